@@ -1,0 +1,694 @@
+//! Parameter identification (thesis 4.5, 4.7): minimise the residual of the position errors
+//! over the identification poses.
+//!
+//! - R2 (eq. 4.49, the Euclidean norm of the error vector) by Levenberg-Marquardt on the
+//!   3n position components, parameters in rad and m (the 1 m characteristic length of
+//!   section 4.6).
+//! - R_inf (eq. 4.50, the maximum norm) by Nelder-Mead (argmin) as in the thesis, started from
+//!   the R2 solution and restarted until it stops improving.
+//!
+//! Before solving, the rank of the error propagation matrix (eq. 4.53-4.56) tells which free
+//! parameters cannot be told apart with the given poses; they are fixed and reported, never
+//! silently fitted (e.g. `dl2` and `dl4`, eq. 4.34). After solving, the parameter covariance
+//! comes from the Jacobian at the solution and the residual variance.
+
+use std::cell::Cell;
+
+use argmin::core::{CostFunction, Executor};
+use argmin::solver::neldermead::NelderMead;
+use levenberg_marquardt::{LeastSquaresProblem, LevenbergMarquardt};
+use nalgebra::{DMatrix, DVector, Dyn, Owned};
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+use serde::{Deserialize, Serialize};
+
+use crate::accuracy::{error_stats, Sample};
+use crate::model::Model;
+use crate::params::ParameterSet;
+
+/// Which norm of the position errors is minimised.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Residual {
+    /// Euclidean norm, eq. 4.49 (least squares).
+    L2,
+    /// Maximum norm, eq. 4.50 (minimax).
+    Linf,
+}
+
+impl Residual {
+    pub fn parse(s: &str) -> Option<Residual> {
+        match s.to_ascii_lowercase().as_str() {
+            "l2" | "r2" => Some(Residual::L2),
+            "linf" | "l_inf" | "rinf" | "max" => Some(Residual::Linf),
+            _ => None,
+        }
+    }
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Residual::L2 => "l2",
+            Residual::Linf => "linf",
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct IdentifyOptions {
+    pub residual: Residual,
+    /// Extra random starts tried when the first fit is poor.
+    pub multistart: usize,
+    /// A fit whose RMS error (mm) is above this is "poor" and triggers the multi-start.
+    pub poor_fit_rms_mm: f64,
+    /// Seed of the multi-start.
+    pub seed: u64,
+    /// Relative tolerance below which a normalised Jacobian column counts as a linear
+    /// combination of the earlier ones (rank analysis).
+    pub rank_tolerance: f64,
+    /// Iteration limit of the Nelder-Mead stage.
+    pub max_nelder_mead_iterations: u64,
+}
+
+impl Default for IdentifyOptions {
+    fn default() -> Self {
+        IdentifyOptions {
+            residual: Residual::L2,
+            multistart: 8,
+            poor_fit_rms_mm: 0.5,
+            seed: 1,
+            rank_tolerance: 1e-6,
+            max_nelder_mead_iterations: 20_000,
+        }
+    }
+}
+
+/// A free parameter that the poses cannot separate from others.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Redundancy {
+    pub parameter: String,
+    /// The free parameters it is a linear combination of (empty: it has no effect at all).
+    pub with: Vec<String>,
+    pub reason: String,
+}
+
+/// How the solver went.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SolverReport {
+    pub method: String,
+    pub converged: bool,
+    pub iterations: usize,
+    pub evaluations: usize,
+    pub starts: usize,
+    pub termination: String,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Identification {
+    /// Identified parameters (interface units); fixed ones at their given values.
+    pub params: ParameterSet,
+    /// Standard deviation of each parameter (interface units), `None` for fixed ones.
+    pub std: Vec<Option<f64>>,
+    /// Names of the parameters that were identified, in order.
+    pub free_names: Vec<String>,
+    /// Correlation matrix of the identified parameters (order of `free_names`).
+    pub correlation: DMatrix<f64>,
+    /// Parameters found redundant and fixed.
+    pub redundant: Vec<Redundancy>,
+    /// Singular values of the column-normalised error propagation matrix at the solution.
+    pub singular_values: Vec<f64>,
+    /// R2 (eq. 4.49) in mm and R_inf (eq. 4.50) in mm at the solution.
+    pub r2_mm: f64,
+    pub rinf_mm: f64,
+    /// Residual standard deviation per coordinate (mm), sqrt(RSS / (3n - k)).
+    pub sigma_mm: f64,
+    pub solver: SolverReport,
+    pub warnings: Vec<String>,
+}
+
+/// Why an identification could not be done.
+#[derive(Debug, Clone, PartialEq)]
+pub enum IdentifyError {
+    NoSamples,
+    TooFewData {
+        data: usize,
+        free: usize,
+    },
+    NoFreeParameters,
+    /// The model has no finite solution at some poses even at the start.
+    InvalidPoses(Vec<String>),
+    /// Every start failed to give finite parameters.
+    Failed(String),
+}
+
+impl std::fmt::Display for IdentifyError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            IdentifyError::NoSamples => write!(f, "no identification poses in the campaign"),
+            IdentifyError::TooFewData { data, free } => write!(
+                f,
+                "too few measurements: {data} data values (3 per pose) for {free} free parameters; \
+                 measure more poses or fix parameters"
+            ),
+            IdentifyError::NoFreeParameters => write!(f, "all parameters are fixed"),
+            IdentifyError::InvalidPoses(p) => write!(
+                f,
+                "the model has no solution at poses {} (the four-bar linkage cannot close); \
+                 check the joint readings",
+                p.join(", ")
+            ),
+            IdentifyError::Failed(m) => write!(f, "identification failed: {m}"),
+        }
+    }
+}
+
+impl std::error::Error for IdentifyError {}
+
+/// Stacks the Jacobians of all samples for the given columns (SI units): the error
+/// propagation matrix X of eq. 4.54.
+pub fn stacked_jacobian(
+    model: &dyn Model,
+    p: &[f64],
+    samples: &[Sample],
+    columns: &[usize],
+) -> DMatrix<f64> {
+    let mut x = DMatrix::zeros(3 * samples.len(), columns.len());
+    for (i, s) in samples.iter().enumerate() {
+        let (_, j) = model.position_jacobian(p, &s.obs, columns);
+        x.view_mut((3 * i, 0), (3, columns.len())).copy_from(&j);
+    }
+    x
+}
+
+/// Rank analysis of the error propagation matrix: walks the columns in parameter order and
+/// flags each one that is (numerically) a linear combination of the earlier kept ones, after
+/// normalising every column to unit length. Returns the kept columns and the redundancies.
+pub fn rank_analysis(
+    x: &DMatrix<f64>,
+    columns: &[usize],
+    names: &[String],
+    tol: f64,
+) -> (Vec<usize>, Vec<Redundancy>) {
+    let mut basis: Vec<DVector<f64>> = Vec::new();
+    let mut kept: Vec<usize> = Vec::new();
+    let mut kept_pos: Vec<usize> = Vec::new();
+    let mut redundant = Vec::new();
+    for (k, &c) in columns.iter().enumerate() {
+        let col = x.column(k).into_owned();
+        let norm = col.norm();
+        if norm < 1e-12 {
+            redundant.push(Redundancy {
+                parameter: names[c].clone(),
+                with: vec![],
+                reason: "has no effect on the TCP position at these poses".into(),
+            });
+            continue;
+        }
+        let mut v = col / norm;
+        let v0 = v.clone();
+        // Modified Gram-Schmidt, twice for stability.
+        for _ in 0..2 {
+            for b in &basis {
+                let d = b.dot(&v);
+                v -= b * d;
+            }
+        }
+        let rest = v.norm();
+        if rest < tol {
+            // Which kept parameters does it depend on? Least squares of v0 on their
+            // normalised columns.
+            let cols: Vec<DVector<f64>> = kept_pos
+                .iter()
+                .map(|&kk| {
+                    let cc = x.column(kk).into_owned();
+                    let n = cc.norm();
+                    cc / n
+                })
+                .collect();
+            let a = DMatrix::from_columns(&cols);
+            let coef = a
+                .clone()
+                .svd(true, true)
+                .solve(&v0, 1e-12)
+                .unwrap_or_else(|_| DVector::zeros(cols.len()));
+            let mut with: Vec<String> = kept
+                .iter()
+                .zip(coef.iter())
+                .filter(|(_, w)| w.abs() > 1e-3)
+                .map(|(&cc, _)| names[cc].clone())
+                .collect();
+            with.dedup();
+            redundant.push(Redundancy {
+                parameter: names[c].clone(),
+                reason: format!(
+                    "is a linear combination of {} at these poses (relative residual {:.1e}); \
+                     fixed at its given value",
+                    if with.is_empty() {
+                        "other parameters".to_string()
+                    } else {
+                        with.join(", ")
+                    },
+                    rest
+                ),
+                with,
+            });
+        } else {
+            basis.push(v / rest);
+            kept.push(c);
+            kept_pos.push(k);
+        }
+    }
+    (kept, redundant)
+}
+
+/// The least-squares problem for Levenberg-Marquardt: residuals r = r_model - r_measured over
+/// the identification samples, parameters restricted to the free columns.
+struct PositionProblem<'a> {
+    model: &'a dyn Model,
+    samples: &'a [Sample],
+    full: Vec<f64>,
+    free: &'a [usize],
+    jacobian_calls: Cell<usize>,
+}
+
+impl PositionProblem<'_> {
+    fn set_free(&mut self, x: &[f64]) {
+        for (&i, &v) in self.free.iter().zip(x) {
+            self.full[i] = v;
+        }
+    }
+}
+
+impl LeastSquaresProblem<f64, Dyn, Dyn> for PositionProblem<'_> {
+    type ResidualStorage = Owned<f64, Dyn>;
+    type JacobianStorage = Owned<f64, Dyn, Dyn>;
+    type ParameterStorage = Owned<f64, Dyn>;
+
+    fn set_params(&mut self, x: &DVector<f64>) {
+        self.set_free(x.as_slice());
+    }
+
+    fn params(&self) -> DVector<f64> {
+        DVector::from_iterator(self.free.len(), self.free.iter().map(|&i| self.full[i]))
+    }
+
+    fn residuals(&self) -> Option<DVector<f64>> {
+        let mut r = DVector::zeros(3 * self.samples.len());
+        for (i, s) in self.samples.iter().enumerate() {
+            let d = self.model.position(&self.full, &s.obs) - s.measured;
+            if !d.iter().all(|v| v.is_finite()) {
+                return None;
+            }
+            r.fixed_rows_mut::<3>(3 * i).copy_from(&d);
+        }
+        Some(r)
+    }
+
+    fn jacobian(&self) -> Option<DMatrix<f64>> {
+        self.jacobian_calls.set(self.jacobian_calls.get() + 1);
+        let j = stacked_jacobian(self.model, &self.full, self.samples, self.free);
+        if j.iter().all(|v| v.is_finite()) {
+            Some(j)
+        } else {
+            None
+        }
+    }
+}
+
+struct LmOutcome {
+    params: Vec<f64>,
+    rms_mm: f64,
+    converged: bool,
+    iterations: usize,
+    evaluations: usize,
+    termination: String,
+}
+
+fn run_lm(
+    model: &dyn Model,
+    samples: &[Sample],
+    start: &[f64],
+    free: &[usize],
+) -> Option<LmOutcome> {
+    let problem = PositionProblem {
+        model,
+        samples,
+        full: start.to_vec(),
+        free,
+        jacobian_calls: Cell::new(0),
+    };
+    // Tolerances near machine precision: the residuals are in metres, so noise-free data must
+    // come back to far below a micrometre.
+    let (problem, report) = LevenbergMarquardt::new()
+        .with_ftol(1e-15)
+        .with_xtol(1e-15)
+        .with_gtol(1e-15)
+        .with_patience(200)
+        .minimize(problem);
+    let params = problem.full.clone();
+    if !params.iter().all(|v| v.is_finite()) {
+        return None;
+    }
+    let rms = error_stats(model, &params, samples).rms_mm;
+    if !rms.is_finite() {
+        return None;
+    }
+    Some(LmOutcome {
+        params,
+        rms_mm: rms,
+        converged: report.termination.was_successful()
+            || matches!(
+                report.termination,
+                levenberg_marquardt::TerminationReason::NoImprovementPossible(_)
+            ),
+        iterations: problem.jacobian_calls.get(),
+        evaluations: report.number_of_evaluations,
+        termination: format!("{:?}", report.termination),
+    })
+}
+
+/// Maximum position error (m) over the samples: the R_inf residual of eq. 4.50.
+struct MaxNormCost<'a> {
+    model: &'a dyn Model,
+    samples: &'a [Sample],
+    base: Vec<f64>,
+    free: &'a [usize],
+}
+
+impl CostFunction for MaxNormCost<'_> {
+    type Param = DVector<f64>;
+    type Output = f64;
+    fn cost(&self, x: &DVector<f64>) -> Result<f64, argmin::core::Error> {
+        let mut p = self.base.clone();
+        for (&i, &v) in self.free.iter().zip(x.iter()) {
+            p[i] = v;
+        }
+        let mut worst: f64 = 0.0;
+        for s in self.samples {
+            let e = (self.model.position(&p, &s.obs) - s.measured).norm();
+            if !e.is_finite() {
+                return Ok(f64::INFINITY);
+            }
+            worst = worst.max(e);
+        }
+        Ok(worst)
+    }
+}
+
+fn run_nelder_mead(
+    model: &dyn Model,
+    samples: &[Sample],
+    start: &[f64],
+    free: &[usize],
+    steps: &[f64],
+    max_iters: u64,
+) -> Result<(Vec<f64>, f64, usize, usize), String> {
+    let mut current = start.to_vec();
+    let cost = MaxNormCost {
+        model,
+        samples,
+        base: start.to_vec(),
+        free,
+    };
+    let mut best = cost
+        .cost(&DVector::from_iterator(
+            free.len(),
+            free.iter().map(|&i| start[i]),
+        ))
+        .map_err(|e| e.to_string())?;
+    let mut iterations = 0usize;
+    let mut restarts = 0usize;
+    let mut scale = 1.0;
+    // Restart from the best vertex with a fresh simplex until a restart gains less than
+    // 0.1 % (the thesis' "several recursive restarts" of fminsearch).
+    while restarts < 12 && iterations < max_iters as usize {
+        restarts += 1;
+        let x0 = DVector::from_iterator(free.len(), free.iter().map(|&i| current[i]));
+        let mut simplex = vec![x0.clone()];
+        for (k, &st) in steps.iter().enumerate() {
+            let mut v = x0.clone();
+            v[k] += st * scale;
+            simplex.push(v);
+        }
+        let solver = NelderMead::new(simplex)
+            .with_sd_tolerance(1e-13)
+            .map_err(|e| e.to_string())?;
+        let problem = MaxNormCost {
+            model,
+            samples,
+            base: current.clone(),
+            free,
+        };
+        let remaining = (max_iters as usize).saturating_sub(iterations).max(1) as u64;
+        let res = Executor::new(problem, solver)
+            .configure(|s| s.max_iters(remaining))
+            .run()
+            .map_err(|e| e.to_string())?;
+        let state = res.state();
+        iterations += state.iter as usize;
+        let Some(x) = state.best_param.clone() else {
+            break;
+        };
+        let c = state.best_cost;
+        let gain = (best - c) / best.max(1e-300);
+        if c < best {
+            for (&i, &v) in free.iter().zip(x.iter()) {
+                current[i] = v;
+            }
+            best = c;
+        }
+        if gain < 1e-3 {
+            if scale < 0.02 {
+                break;
+            }
+            scale *= 0.1;
+        }
+    }
+    Ok((current, best, iterations, restarts))
+}
+
+/// Identifies the free parameters of `start` from the samples.
+pub fn identify(
+    model: &dyn Model,
+    start: &ParameterSet,
+    samples: &[Sample],
+    opts: &IdentifyOptions,
+) -> Result<Identification, IdentifyError> {
+    if samples.is_empty() {
+        return Err(IdentifyError::NoSamples);
+    }
+    let names: Vec<String> = start.specs.iter().map(|s| s.name.clone()).collect();
+    let p0 = start.si();
+    let invalid: Vec<String> = samples
+        .iter()
+        .filter(|s| !model.position(&p0, &s.obs).iter().all(|v| v.is_finite()))
+        .map(|s| format!("{} (cycle {})", s.pose, s.cycle))
+        .collect();
+    if !invalid.is_empty() {
+        return Err(IdentifyError::InvalidPoses(invalid));
+    }
+    let requested = start.free_indices();
+    if requested.is_empty() {
+        return Err(IdentifyError::NoFreeParameters);
+    }
+    let mut warnings = Vec::new();
+
+    // Rank analysis at the start point (eq. 4.53-4.56).
+    let x0 = stacked_jacobian(model, &p0, samples, &requested);
+    let (free, redundant) = rank_analysis(&x0, &requested, &names, opts.rank_tolerance);
+    for r in &redundant {
+        warnings.push(format!("parameter {} {}", r.parameter, r.reason));
+    }
+    let data = 3 * samples.len();
+    if data < free.len() {
+        return Err(IdentifyError::TooFewData {
+            data,
+            free: free.len(),
+        });
+    }
+    if data == free.len() {
+        warnings.push(
+            "as many data values as free parameters: the fit interpolates and gives no \
+             uncertainty"
+                .into(),
+        );
+    }
+
+    // Levenberg-Marquardt from the given start (the nominal model unless told otherwise).
+    let mut rng = StdRng::seed_from_u64(opts.seed);
+    let mut starts = 1;
+    let mut best = run_lm(model, samples, &p0, &free);
+    let poor = |o: &Option<LmOutcome>| match o {
+        None => true,
+        Some(o) => !o.converged || o.rms_mm > opts.poor_fit_rms_mm,
+    };
+    if poor(&best) {
+        // Multi-start: random deviations of a few times the typical magnitudes.
+        for _ in 0..opts.multistart {
+            let mut s = p0.clone();
+            for &i in &free {
+                let spec = &start.specs[i];
+                let span = 3.0 * spec.typical * spec.unit.to_si();
+                s[i] += rng.random_range(-span..=span);
+            }
+            starts += 1;
+            let o = run_lm(model, samples, &s, &free);
+            let better = match (&o, &best) {
+                (Some(a), Some(b)) => a.rms_mm < b.rms_mm,
+                (Some(_), None) => true,
+                _ => false,
+            };
+            if better {
+                best = o;
+            }
+            if !poor(&best) {
+                break;
+            }
+        }
+    }
+    let Some(lm) = best else {
+        return Err(IdentifyError::Failed(format!(
+            "no finite solution from {starts} starts; the data may not belong to this model"
+        )));
+    };
+    if lm.rms_mm > opts.poor_fit_rms_mm {
+        warnings.push(format!(
+            "poor fit: RMS position error {:.3} mm after {starts} starts; the campaign may \
+             contain outliers or an effect the model lacks",
+            lm.rms_mm
+        ));
+    }
+
+    let mut params = lm.params.clone();
+    let mut solver = SolverReport {
+        method: "levenberg-marquardt".into(),
+        converged: lm.converged,
+        iterations: lm.iterations,
+        evaluations: lm.evaluations,
+        starts,
+        termination: lm.termination.clone(),
+    };
+
+    if opts.residual == Residual::Linf {
+        let steps: Vec<f64> = free
+            .iter()
+            .map(|&i| 0.2 * start.specs[i].typical * start.specs[i].unit.to_si())
+            .collect();
+        match run_nelder_mead(
+            model,
+            samples,
+            &params,
+            &free,
+            &steps,
+            opts.max_nelder_mead_iterations,
+        ) {
+            Ok((p, _cost, iters, restarts)) => {
+                params = p;
+                solver = SolverReport {
+                    method: "nelder-mead (argmin), started from the levenberg-marquardt solution"
+                        .into(),
+                    converged: iters < opts.max_nelder_mead_iterations as usize,
+                    iterations: iters,
+                    evaluations: iters,
+                    starts: restarts,
+                    termination: if iters < opts.max_nelder_mead_iterations as usize {
+                        "simplex converged".into()
+                    } else {
+                        "iteration limit reached".into()
+                    },
+                };
+                warnings.push(
+                    "R_inf residual: standard deviations are the least-squares approximation at \
+                     the minimax solution"
+                        .into(),
+                );
+            }
+            Err(e) => {
+                return Err(IdentifyError::Failed(format!("nelder-mead: {e}")));
+            }
+        }
+    }
+
+    // Statistics at the solution.
+    let errors = crate::accuracy::position_errors_mm(model, &params, samples);
+    let r2 = errors.iter().map(|e| e * e).sum::<f64>().sqrt();
+    let rinf = errors.iter().cloned().fold(0.0, f64::max);
+    let dof = data.saturating_sub(free.len());
+    let rss_m2: f64 = samples
+        .iter()
+        .map(|s| (model.position(&params, &s.obs) - s.measured).norm_squared())
+        .sum();
+    let sigma2 = if dof > 0 { rss_m2 / dof as f64 } else { 0.0 };
+    let j = stacked_jacobian(model, &params, samples, &free);
+    let norms: Vec<f64> = j.column_iter().map(|c| c.norm().max(1e-300)).collect();
+    let mut jn = j.clone();
+    for (k, n) in norms.iter().enumerate() {
+        jn.column_mut(k).scale_mut(1.0 / n);
+    }
+    let svd = jn.clone().svd(false, true);
+    let singular_values: Vec<f64> = {
+        let mut s: Vec<f64> = svd.singular_values.iter().cloned().collect();
+        s.sort_by(|a, b| b.total_cmp(a));
+        s
+    };
+    // Covariance of the normalised parameters: sigma^2 V S^-2 V^T, then unscale.
+    let k = free.len();
+    let mut cov = DMatrix::zeros(k, k);
+    if let Some(vt) = &svd.v_t {
+        let smax = svd.singular_values.max();
+        for (idx, &s) in svd.singular_values.iter().enumerate() {
+            if s <= smax * 1e-12 {
+                continue;
+            }
+            let v = vt.row(idx).transpose();
+            cov += (&v * v.transpose()) * (sigma2 / (s * s));
+        }
+    }
+    for a in 0..k {
+        for b in 0..k {
+            cov[(a, b)] /= norms[a] * norms[b];
+        }
+    }
+    let mut std = vec![None; start.len()];
+    for (a, &i) in free.iter().enumerate() {
+        std[i] = Some(cov[(a, a)].max(0.0).sqrt() / start.specs[i].unit.to_si());
+    }
+    let mut correlation = DMatrix::zeros(k, k);
+    for a in 0..k {
+        for b in 0..k {
+            let d = (cov[(a, a)] * cov[(b, b)]).sqrt();
+            correlation[(a, b)] = if d > 0.0 { cov[(a, b)] / d } else { 0.0 };
+        }
+    }
+    let free_names: Vec<String> = free.iter().map(|&i| names[i].clone()).collect();
+    for a in 0..k {
+        for b in (a + 1)..k {
+            if correlation[(a, b)].abs() > 0.995 {
+                warnings.push(format!(
+                    "parameters {} and {} are strongly correlated ({:.4}); their values are \
+                     uncertain individually",
+                    free_names[a],
+                    free_names[b],
+                    correlation[(a, b)]
+                ));
+            }
+        }
+    }
+
+    let mut out = start.clone();
+    out.set_si(&params);
+    for i in 0..out.len() {
+        out.free[i] = free.contains(&i);
+    }
+    Ok(Identification {
+        params: out,
+        std,
+        free_names,
+        correlation,
+        redundant,
+        singular_values,
+        r2_mm: r2,
+        rinf_mm: rinf,
+        sigma_mm: sigma2.sqrt() * 1e3,
+        solver,
+        warnings,
+    })
+}

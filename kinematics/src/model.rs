@@ -1,0 +1,167 @@
+//! The model trait every kinematic model implements (PARAGRIP serial and hybrid models, serial
+//! chains of industrial robots, models extended by effects), and forward-mode automatic
+//! differentiation that gives every model its Jacobians.
+//!
+//! The solver, the accuracy report and the observability analysis only see `dyn Model`, so a
+//! new model plugs in without touching them.
+
+use nalgebra::{Matrix3xX, Vector3};
+use num_dual::{Dual64, DualNum};
+
+use crate::params::ParamSpec;
+
+/// One measured pose as the model sees it: the encoder readings and the context columns a
+/// campaign may carry (time, payload, approach direction, temperature).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Observation {
+    /// Joint readings in radians, in the model's joint order.
+    pub joints: Vec<f64>,
+    pub t_s: Option<f64>,
+    pub payload_kg: Option<f64>,
+    /// Sign of each joint's last motion (+1/-1), when recorded.
+    pub dir: Vec<Option<i8>>,
+    pub temp_c: Option<f64>,
+}
+
+impl Observation {
+    pub fn from_joints(joints: Vec<f64>) -> Self {
+        let n = joints.len();
+        Observation {
+            joints,
+            dir: vec![None; n],
+            ..Default::default()
+        }
+    }
+}
+
+/// A kinematic model: TCP position (metres, arm base frame) as a function of the parameter
+/// vector (SI units, order of [`Model::parameters`]) and an observation.
+pub trait Model: Send + Sync {
+    /// Short name used on the command line and in JSON (`serial`, `hybrid`, `ur5`, ...).
+    fn name(&self) -> &str;
+
+    /// The parameter registry in the model's order.
+    fn parameters(&self) -> &[ParamSpec];
+
+    /// Joint names in order, e.g. `phi0`, `phi1`, `phi4`; CSV columns are `<name>_deg`.
+    fn joint_names(&self) -> Vec<String>;
+
+    /// TCP position in metres. May be non-finite where the model has no solution (an open
+    /// four-bar closure); callers check.
+    fn position(&self, p: &[f64], obs: &Observation) -> Vector3<f64>;
+
+    /// TCP position and its derivatives with respect to the parameters listed in `columns`
+    /// (SI units: m per rad, m per m).
+    fn position_jacobian(
+        &self,
+        p: &[f64],
+        obs: &Observation,
+        columns: &[usize],
+    ) -> (Vector3<f64>, Matrix3xX<f64>);
+
+    /// Derivatives of the TCP position with respect to the joint readings (m per rad); used to
+    /// carry encoder noise into position noise.
+    fn joint_jacobian(&self, p: &[f64], obs: &Observation) -> Matrix3xX<f64>;
+
+    /// Nominal inverse kinematics: joint angles (rad) that reach `target` (m) with all
+    /// deviations zero, when the model has one.
+    fn nominal_inverse(&self, _target: &Vector3<f64>) -> Option<Vec<f64>> {
+        None
+    }
+}
+
+/// A model written once, generically over the scalar type, so that forward-mode dual numbers
+/// give exact derivatives. `p` and `q` are parameters (SI) and joints (rad).
+pub trait Differentiable: Send + Sync {
+    fn eval<D: DualNum<f64> + Copy>(&self, p: &[D], q: &[D], obs: &Observation) -> [D; 3];
+}
+
+/// Position of a differentiable model with plain floats.
+pub fn ad_position<M: Differentiable + ?Sized>(
+    m: &M,
+    p: &[f64],
+    obs: &Observation,
+) -> Vector3<f64> {
+    let r = m.eval::<f64>(p, &obs.joints, obs);
+    Vector3::new(r[0], r[1], r[2])
+}
+
+/// Position and parameter Jacobian by forward-mode AD, one dual pass per requested column.
+pub fn ad_position_jacobian<M: Differentiable + ?Sized>(
+    m: &M,
+    p: &[f64],
+    obs: &Observation,
+    columns: &[usize],
+) -> (Vector3<f64>, Matrix3xX<f64>) {
+    let q: Vec<Dual64> = obs.joints.iter().map(|&x| Dual64::from_re(x)).collect();
+    let mut pd: Vec<Dual64> = p.iter().map(|&x| Dual64::from_re(x)).collect();
+    let mut jac = Matrix3xX::zeros(columns.len());
+    let mut value = None;
+    for (k, &c) in columns.iter().enumerate() {
+        pd[c] = pd[c].derivative();
+        let r = m.eval(&pd, &q, obs);
+        pd[c] = Dual64::from_re(p[c]);
+        for i in 0..3 {
+            jac[(i, k)] = r[i].eps;
+        }
+        value.get_or_insert(Vector3::new(r[0].re, r[1].re, r[2].re));
+    }
+    let value = value.unwrap_or_else(|| ad_position(m, p, obs));
+    (value, jac)
+}
+
+/// Joint Jacobian by forward-mode AD.
+pub fn ad_joint_jacobian<M: Differentiable + ?Sized>(
+    m: &M,
+    p: &[f64],
+    obs: &Observation,
+) -> Matrix3xX<f64> {
+    let pd: Vec<Dual64> = p.iter().map(|&x| Dual64::from_re(x)).collect();
+    let mut q: Vec<Dual64> = obs.joints.iter().map(|&x| Dual64::from_re(x)).collect();
+    let mut jac = Matrix3xX::zeros(q.len());
+    for k in 0..q.len() {
+        q[k] = q[k].derivative();
+        let r = m.eval(&pd, &q, obs);
+        q[k] = Dual64::from_re(obs.joints[k]);
+        for i in 0..3 {
+            jac[(i, k)] = r[i].eps;
+        }
+    }
+    jac
+}
+
+/// Central finite differences of the position with respect to parameter `c`, step `h` (SI).
+/// Used by the tests to check the AD Jacobians.
+pub fn fd_column(m: &dyn Model, p: &[f64], obs: &Observation, c: usize, h: f64) -> Vector3<f64> {
+    let mut pp = p.to_vec();
+    pp[c] = p[c] + h;
+    let a = m.position(&pp, obs);
+    pp[c] = p[c] - h;
+    let b = m.position(&pp, obs);
+    (a - b) / (2.0 * h)
+}
+
+/// Implements [`Model`]'s differentiation methods for a type that implements [`Differentiable`].
+#[macro_export]
+macro_rules! differentiable_model_methods {
+    () => {
+        fn position(&self, p: &[f64], obs: &$crate::model::Observation) -> nalgebra::Vector3<f64> {
+            $crate::model::ad_position(self, p, obs)
+        }
+        fn position_jacobian(
+            &self,
+            p: &[f64],
+            obs: &$crate::model::Observation,
+            columns: &[usize],
+        ) -> (nalgebra::Vector3<f64>, nalgebra::Matrix3xX<f64>) {
+            $crate::model::ad_position_jacobian(self, p, obs, columns)
+        }
+        fn joint_jacobian(
+            &self,
+            p: &[f64],
+            obs: &$crate::model::Observation,
+        ) -> nalgebra::Matrix3xX<f64> {
+            $crate::model::ad_joint_jacobian(self, p, obs)
+        }
+    };
+}

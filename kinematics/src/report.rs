@@ -1,0 +1,176 @@
+//! The JSON shapes that scripts, the REST API and the dashboard rely on (issue: "JSON result of
+//! `identify`"). Built here so the CLI, the server and the browser produce the same thing.
+
+use serde::{Deserialize, Serialize};
+
+use crate::accuracy::{error_stats, reference_accuracy, ErrorStats, ReferenceAccuracy, Sample};
+use crate::identify::{Identification, Redundancy, Residual, SolverReport};
+use crate::model::Model;
+use crate::params::{ParamSpec, ParameterSet, Unit};
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ParameterReport {
+    pub name: String,
+    pub unit: Unit,
+    pub value: f64,
+    #[serde(default)]
+    pub std: Option<f64>,
+    #[serde(default)]
+    pub free: bool,
+}
+
+/// Errors of one parameter set on one campaign.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct AccuracyBlock {
+    pub identification: ErrorStats,
+    pub reference: ReferenceAccuracy,
+}
+
+pub fn accuracy_block(
+    model: &dyn Model,
+    p: &[f64],
+    identification: &[Sample],
+    reference: &[Sample],
+) -> AccuracyBlock {
+    AccuracyBlock {
+        identification: error_stats(model, p, identification),
+        reference: reference_accuracy(model, p, reference),
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Correlation {
+    pub parameters: Vec<String>,
+    pub matrix: Vec<Vec<f64>>,
+}
+
+/// Result of `paracal identify --json` (and of the server's `identify` job).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct IdentifyReport {
+    pub model: String,
+    pub level: u8,
+    pub residual: Residual,
+    pub arm: String,
+    pub parameters: Vec<ParameterReport>,
+    pub identification: ErrorStats,
+    pub reference: ReferenceAccuracy,
+    pub nominal: AccuracyBlock,
+    /// R2 (eq. 4.49) and R_inf (eq. 4.50) of the identification poses, mm.
+    pub r2_mm: f64,
+    pub rinf_mm: f64,
+    /// Residual standard deviation per coordinate, mm.
+    pub sigma_mm: f64,
+    pub redundant: Vec<Redundancy>,
+    pub correlation: Correlation,
+    pub singular_values: Vec<f64>,
+    pub solver: SolverReport,
+    pub warnings: Vec<String>,
+    /// Time of the identification itself (solver and statistics), ms.
+    pub elapsed_ms: f64,
+}
+
+pub fn parameter_reports(set: &ParameterSet, std: Option<&[Option<f64>]>) -> Vec<ParameterReport> {
+    set.specs
+        .iter()
+        .enumerate()
+        .map(|(i, s)| ParameterReport {
+            name: s.name.clone(),
+            unit: s.unit,
+            value: set.values[i],
+            std: std.and_then(|v| v[i]),
+            free: set.free[i],
+        })
+        .collect()
+}
+
+#[allow(clippy::too_many_arguments)]
+pub fn identify_report(
+    model: &dyn Model,
+    level: u8,
+    residual: Residual,
+    arm: &str,
+    start: &ParameterSet,
+    id: &Identification,
+    identification: &[Sample],
+    reference: &[Sample],
+    elapsed_ms: f64,
+) -> IdentifyReport {
+    let p = id.params.si();
+    let after = accuracy_block(model, &p, identification, reference);
+    let before = accuracy_block(model, &start.si(), identification, reference);
+    let mut warnings = id.warnings.clone();
+    if reference.is_empty() {
+        warnings.push("no reference poses in the campaign: no ISO 9283 accuracy".into());
+    }
+    IdentifyReport {
+        model: model.name().to_string(),
+        level,
+        residual,
+        arm: arm.to_string(),
+        parameters: parameter_reports(&id.params, Some(&id.std)),
+        identification: after.identification,
+        reference: after.reference,
+        nominal: before,
+        r2_mm: id.r2_mm,
+        rinf_mm: id.rinf_mm,
+        sigma_mm: id.sigma_mm,
+        redundant: id.redundant.clone(),
+        correlation: Correlation {
+            parameters: id.free_names.clone(),
+            matrix: id
+                .correlation
+                .row_iter()
+                .map(|r| r.iter().cloned().collect())
+                .collect(),
+        },
+        singular_values: id.singular_values.clone(),
+        solver: id.solver.clone(),
+        warnings,
+        elapsed_ms,
+    }
+}
+
+/// What a saved calibration file must contain: the model name and the parameter values (the
+/// `identify` JSON has both, so it is itself a calibration file).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CalibrationFile {
+    pub model: String,
+    #[serde(default)]
+    pub level: Option<u8>,
+    pub parameters: Vec<ParameterReport>,
+}
+
+/// Builds the parameter set of `specs` from a calibration file's parameters, by name. Unknown
+/// names and non-finite values are errors; parameters the file lacks stay nominal.
+pub fn parameters_from_file(
+    specs: &[ParamSpec],
+    params: &[ParameterReport],
+) -> Result<ParameterSet, String> {
+    let mut set = ParameterSet::nominal(specs);
+    for p in params {
+        set.set(&p.name, p.value).map_err(|e| e.to_string())?;
+        if let Some(i) = set.index_of(&p.name) {
+            if specs[i].unit != p.unit {
+                return Err(format!(
+                    "parameter {}: unit {} in the file, the model uses {}",
+                    p.name,
+                    p.unit.symbol(),
+                    specs[i].unit.symbol()
+                ));
+            }
+            set.free[i] = p.free;
+        }
+    }
+    Ok(set)
+}
+
+/// Result of `paracal evaluate --json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EvaluateReport {
+    pub model: String,
+    pub arm: String,
+    pub identification: ErrorStats,
+    pub reference: ReferenceAccuracy,
+    pub nominal: AccuracyBlock,
+    pub warnings: Vec<String>,
+}

@@ -1,0 +1,167 @@
+//! Command line: argument definitions and dispatch. Each subcommand lives in its own module and
+//! returns its JSON report; printing (text or `--json`) happens here.
+
+use std::path::{Path, PathBuf};
+
+use clap::{Args, Parser, Subcommand};
+
+use kinematics::campaign::{parse_campaign, Campaign};
+use kinematics::params::parse_name_list;
+use kinematics::{Model, ParameterSet};
+
+mod identify;
+mod observability;
+mod simulate;
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "paracal",
+    version,
+    about = "Calibration workbench for PARAGRIP arms and serial robots"
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Identify the model parameters of one arm from a campaign CSV.
+    Identify(identify::IdentifyArgs),
+    /// Report how a saved calibration does on another campaign.
+    Evaluate(identify::EvaluateArgs),
+    /// Observability indices of a pose set, and a better set proposed from the workspace.
+    Observability(observability::ObservabilityArgs),
+    /// Write a synthetic campaign for a chosen truth.
+    Simulate(simulate::SimulateArgs),
+}
+
+/// Options shared by the commands that pick a model and its free parameters.
+#[derive(Debug, Clone, Args)]
+pub struct ModelArgs {
+    /// Kinematic model: serial (11 parameters) or hybrid (14, four-bar closure).
+    #[arg(long, default_value = "hybrid")]
+    pub model: String,
+    /// Parameters to keep fixed at their nominal value, comma separated (e.g. dl1,dxaxis).
+    #[arg(long, value_name = "NAMES")]
+    pub fix: Option<String>,
+    /// Parameters to identify that are fixed by default (e.g. dl4), comma separated.
+    #[arg(long, value_name = "NAMES")]
+    pub free: Option<String>,
+}
+
+impl ModelArgs {
+    pub fn model(&self) -> Result<Box<dyn Model>, CliError> {
+        kinematics::model_by_name(&self.model).ok_or_else(|| {
+            CliError::input(format!(
+                "unknown model '{}'; known models: {}",
+                self.model,
+                kinematics::MODEL_NAMES.join(", ")
+            ))
+        })
+    }
+
+    /// Nominal parameters with the free/fixed choice applied.
+    pub fn start(&self, model: &dyn Model) -> Result<ParameterSet, CliError> {
+        let mut set = ParameterSet::nominal(model.parameters());
+        if let Some(list) = &self.free {
+            for n in
+                parse_name_list(list, &set).map_err(|e| CliError::input(format!("--free: {e}")))?
+            {
+                set.set_free(&n, true)
+                    .map_err(|e| CliError::input(e.to_string()))?;
+            }
+        }
+        if let Some(list) = &self.fix {
+            for n in
+                parse_name_list(list, &set).map_err(|e| CliError::input(format!("--fix: {e}")))?
+            {
+                set.set_free(&n, false)
+                    .map_err(|e| CliError::input(e.to_string()))?;
+            }
+        }
+        Ok(set)
+    }
+}
+
+/// An error for the user: bad input (exit code 2) or a failure of the method (exit code 1).
+#[derive(Debug)]
+pub struct CliError {
+    message: String,
+    code: u8,
+}
+
+impl CliError {
+    pub fn input(message: impl Into<String>) -> Self {
+        CliError {
+            message: message.into(),
+            code: 2,
+        }
+    }
+    pub fn failed(message: impl Into<String>) -> Self {
+        CliError {
+            message: message.into(),
+            code: 1,
+        }
+    }
+    pub fn exit_code(&self) -> u8 {
+        self.code
+    }
+}
+
+impl std::fmt::Display for CliError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.message)
+    }
+}
+
+pub fn read_text(path: &Path) -> Result<String, CliError> {
+    let bytes = std::fs::read(path)
+        .map_err(|e| CliError::input(format!("cannot read {}: {e}", path.display())))?;
+    String::from_utf8(bytes).map_err(|e| {
+        CliError::input(format!(
+            "{}: not UTF-8 text (byte {} is invalid); export the file as UTF-8 CSV",
+            path.display(),
+            e.utf8_error().valid_up_to()
+        ))
+    })
+}
+
+/// Reads and validates a campaign file; every error of the file is listed.
+pub fn read_campaign(path: &Path) -> Result<Campaign, CliError> {
+    let text = read_text(path)?;
+    parse_campaign(&text).map_err(|errors| {
+        let mut msg = format!("{}: {} error(s)", path.display(), errors.len());
+        for e in errors.iter().take(50) {
+            msg.push_str(&format!("\n  {e}"));
+        }
+        if errors.len() > 50 {
+            msg.push_str(&format!("\n  ... and {} more", errors.len() - 50));
+        }
+        CliError::input(msg)
+    })
+}
+
+pub fn write_output(path: &PathBuf, text: &str) -> Result<(), CliError> {
+    // Write to a temporary file first and rename, so a failed write leaves no half file.
+    let tmp = path.with_extension("tmp-paracal");
+    std::fs::write(&tmp, text)
+        .and_then(|_| std::fs::rename(&tmp, path))
+        .map_err(|e| {
+            let _ = std::fs::remove_file(&tmp);
+            CliError::input(format!("cannot write {}: {e}", path.display()))
+        })
+}
+
+pub fn to_json<T: serde::Serialize>(v: &T) -> String {
+    serde_json::to_string_pretty(v).unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"))
+}
+
+pub fn run(cli: Cli) -> Result<(), CliError> {
+    match cli.command {
+        Command::Identify(a) => identify::run_identify(a),
+        Command::Evaluate(a) => identify::run_evaluate(a),
+        Command::Observability(a) => observability::run(a),
+        Command::Simulate(a) => simulate::run(a),
+    }
+}
