@@ -66,6 +66,9 @@ pub struct IdentifyOptions {
     pub rank_tolerance: f64,
     /// Iteration limit of the Nelder-Mead stage.
     pub max_nelder_mead_iterations: u64,
+    /// Encoder noise per joint (rad) for the uncertainty; `None`: the model's default
+    /// (thesis Table 6-1 for the PARAGRIP arm).
+    pub encoder_noise_rad: Option<Vec<f64>>,
 }
 
 impl Default for IdentifyOptions {
@@ -77,6 +80,7 @@ impl Default for IdentifyOptions {
             seed: 1,
             rank_tolerance: 1e-6,
             max_nelder_mead_iterations: 20_000,
+            encoder_noise_rad: None,
         }
     }
 }
@@ -118,8 +122,11 @@ pub struct Identification {
     /// R2 (eq. 4.49) in mm and R_inf (eq. 4.50) in mm at the solution.
     pub r2_mm: f64,
     pub rinf_mm: f64,
-    /// Residual standard deviation per coordinate (mm), sqrt(RSS / (3n - k)).
+    /// Estimated CMM noise per coordinate (mm): the residual variance left after the part
+    /// the encoder noise explains, sqrt((RSS - tr((I - H) S_enc)) / (3n - k)).
     pub sigma_mm: f64,
+    /// Encoder noise (deg) used for the uncertainty.
+    pub encoder_noise_deg: Vec<f64>,
     pub solver: SolverReport,
     pub warnings: Vec<String>,
 }
@@ -472,6 +479,60 @@ pub fn identify(
     samples: &[Sample],
     opts: &IdentifyOptions,
 ) -> Result<Identification, IdentifyError> {
+    identify_with_replicates(model, start, samples, samples, opts)
+}
+
+/// Pure-error estimate of the CMM noise from repeated cycles of a pose: the scatter of the
+/// residuals r_ij = r_measured - r_model(reading_ij) about their pose mean, less what the
+/// encoder noise explains. Returns (sum of squares left, degrees of freedom).
+fn replicate_noise(
+    model: &dyn Model,
+    p: &[f64],
+    replicates: &[Sample],
+    enc: &[f64],
+) -> (f64, usize) {
+    let mut ss = 0.0;
+    let mut dof = 0usize;
+    for (_, group) in crate::accuracy::group_by_pose(replicates) {
+        let n = group.len();
+        if n < 2 {
+            continue;
+        }
+        let res: Vec<nalgebra::Vector3<f64>> = group
+            .iter()
+            .map(|s| s.measured - model.position(p, &s.obs))
+            .collect();
+        if !res.iter().all(|r| r.iter().all(|v| v.is_finite())) {
+            continue;
+        }
+        let mean = res.iter().sum::<nalgebra::Vector3<f64>>() / n as f64;
+        let mut enc_tr = 0.0;
+        for s in &group {
+            let jq = model.joint_jacobian(p, &s.obs);
+            for (c, sq) in enc.iter().enumerate().take(jq.ncols()) {
+                enc_tr += jq.column(c).norm_squared() * sq * sq;
+            }
+        }
+        // E[sum |r - mean|^2] = (n - 1)/n * sum_j tr(Sigma_j), Sigma_j = s_c^2 I + S_enc,j.
+        let factor = (n - 1) as f64 / n as f64;
+        ss += res.iter().map(|r| (r - mean).norm_squared()).sum::<f64>() - factor * enc_tr;
+        dof += 3 * (n - 1);
+    }
+    (ss, dof)
+}
+
+/// As [`identify`], with the noise estimate also drawing on repeated cycles (`replicates`,
+/// e.g. the ISO 9283 reference poses measured 30 times). The CMM noise used for the
+/// uncertainty is the larger of the residual estimate and the pooled one, so a model that
+/// does not fit keeps its larger uncertainty while a good fit gains the replicates' many
+/// degrees of freedom.
+pub fn identify_with_replicates(
+    model: &dyn Model,
+    start: &ParameterSet,
+    samples: &[Sample],
+    replicates: &[Sample],
+    opts: &IdentifyOptions,
+) -> Result<Identification, IdentifyError> {
     if samples.is_empty() {
         return Err(IdentifyError::NoSamples);
     }
@@ -489,6 +550,13 @@ pub fn identify(
     if requested.is_empty() {
         return Err(IdentifyError::NoFreeParameters);
     }
+    let data = 3 * samples.len();
+    if data < requested.len() {
+        return Err(IdentifyError::TooFewData {
+            data,
+            free: requested.len(),
+        });
+    }
     let mut warnings = Vec::new();
 
     // Rank analysis at the start point (eq. 4.53-4.56).
@@ -496,13 +564,6 @@ pub fn identify(
     let (free, redundant) = rank_analysis(&x0, &requested, &names, opts.rank_tolerance);
     for r in &redundant {
         warnings.push(format!("parameter {} {}", r.parameter, r.reason));
-    }
-    let data = 3 * samples.len();
-    if data < free.len() {
-        return Err(IdentifyError::TooFewData {
-            data,
-            free: free.len(),
-        });
     }
     if data == free.len() {
         warnings.push(
@@ -616,7 +677,6 @@ pub fn identify(
         .iter()
         .map(|s| (model.position(&params, &s.obs) - s.measured).norm_squared())
         .sum();
-    let sigma2 = if dof > 0 { rss_m2 / dof as f64 } else { 0.0 };
     let j = stacked_jacobian(model, &params, samples, &free);
     let norms: Vec<f64> = j.column_iter().map(|c| c.norm().max(1e-300)).collect();
     let mut jn = j.clone();
@@ -629,9 +689,9 @@ pub fn identify(
         s.sort_by(|a, b| b.total_cmp(a));
         s
     };
-    // Covariance of the normalised parameters: sigma^2 V S^-2 V^T, then unscale.
+    // Pseudo-inverse of the normalised normal matrix, A^-1 = V S^-2 V^T.
     let k = free.len();
-    let mut cov = DMatrix::zeros(k, k);
+    let mut a_inv = DMatrix::zeros(k, k);
     if let Some(vt) = &svd.v_t {
         let smax = svd.singular_values.max();
         for (idx, &s) in svd.singular_values.iter().enumerate() {
@@ -639,12 +699,46 @@ pub fn identify(
                 continue;
             }
             let v = vt.row(idx).transpose();
-            cov += (&v * v.transpose()) * (sigma2 / (s * s));
+            a_inv += (&v * v.transpose()) / (s * s);
         }
     }
+    // Encoder noise carried into position noise per pose, S_i = Jq diag(sq^2) Jq^T. The
+    // positions then have covariance s_c^2 I + S_i; the parameter covariance is the sandwich
+    // A^-1 (s_c^2 A + sum J_i^T S_i J_i) A^-1 = s_c^2 A^-1 + A^-1 B A^-1, and s_c^2 is the
+    // part of the residual the encoders do not explain: E[RSS] = s_c^2 (m - k) + tr((I-H) S).
+    let enc = opts
+        .encoder_noise_rad
+        .clone()
+        .unwrap_or_else(|| model.encoder_noise());
+    let mut b = DMatrix::zeros(k, k);
+    let mut tr_s = 0.0;
+    if enc.iter().any(|s| *s > 0.0) {
+        for (i, smp) in samples.iter().enumerate() {
+            let jq = model.joint_jacobian(&params, &smp.obs);
+            let mut s_i = nalgebra::Matrix3::zeros();
+            for (c, sq) in enc.iter().enumerate().take(jq.ncols()) {
+                let col = jq.column(c);
+                s_i += col * col.transpose() * (sq * sq);
+            }
+            tr_s += s_i.trace();
+            let ji = jn.rows(3 * i, 3);
+            b += ji.transpose() * s_i * ji;
+        }
+    }
+    let tr_hs = (&a_inv * &b).trace();
+    let resid_ss = (rss_m2 - (tr_s - tr_hs)).max(0.0);
+    let (rep_ss, rep_dof) = replicate_noise(model, &params, replicates, &enc);
+    let sigma2_resid = if dof > 0 { resid_ss / dof as f64 } else { 0.0 };
+    let sigma2 = if dof + rep_dof > 0 {
+        let pooled = (resid_ss + rep_ss.max(0.0)) / (dof + rep_dof) as f64;
+        sigma2_resid.max(pooled)
+    } else {
+        0.0
+    };
+    let mut cov = &a_inv * sigma2 + &a_inv * &b * &a_inv;
     for a in 0..k {
-        for b in 0..k {
-            cov[(a, b)] /= norms[a] * norms[b];
+        for bb in 0..k {
+            cov[(a, bb)] /= norms[a] * norms[bb];
         }
     }
     let mut std = vec![None; start.len()];
@@ -688,6 +782,7 @@ pub fn identify(
         r2_mm: r2,
         rinf_mm: rinf,
         sigma_mm: sigma2.sqrt() * 1e3,
+        encoder_noise_deg: enc.iter().map(|s| s.to_degrees()).collect(),
         solver,
         warnings,
     })

@@ -63,6 +63,12 @@ pub trait Model: Send + Sync {
     /// carry encoder noise into position noise.
     fn joint_jacobian(&self, p: &[f64], obs: &Observation) -> Matrix3xX<f64>;
 
+    /// Standard deviation of each joint reading (rad): the encoder noise that the
+    /// identification carries through the joint Jacobian into the position noise.
+    fn encoder_noise(&self) -> Vec<f64> {
+        vec![0.0; self.joint_names().len()]
+    }
+
     /// Nominal inverse kinematics: joint angles (rad) that reach `target` (m) with all
     /// deviations zero, when the model has one.
     fn nominal_inverse(&self, _target: &Vector3<f64>) -> Option<Vec<f64>> {

@@ -112,6 +112,12 @@ impl Model for SerialModel {
         JOINTS.iter().map(|s| s.to_string()).collect()
     }
     differentiable_model_methods!();
+    fn encoder_noise(&self) -> Vec<f64> {
+        crate::simulate::ENCODER_NOISE_DEG
+            .iter()
+            .map(|d| d.to_radians())
+            .collect()
+    }
     fn nominal_inverse(&self, target: &Vector3<f64>) -> Option<Vec<f64>> {
         nominal_inverse(target)
     }
@@ -262,6 +268,12 @@ impl Model for HybridModel {
         JOINTS.iter().map(|s| s.to_string()).collect()
     }
     differentiable_model_methods!();
+    fn encoder_noise(&self) -> Vec<f64> {
+        crate::simulate::ENCODER_NOISE_DEG
+            .iter()
+            .map(|d| d.to_radians())
+            .collect()
+    }
     fn nominal_inverse(&self, target: &Vector3<f64>) -> Option<Vec<f64>> {
         nominal_inverse(target)
     }

@@ -1,10 +1,13 @@
 //! The end-to-end steps behind the CLI commands and the server's jobs, so both give the same
 //! result for the same file. Timing is left to the caller (no clock on wasm32).
 
+use crate::accuracy::group_by_pose;
 use crate::campaign::Campaign;
 use crate::dataset::arm_data;
-use crate::identify::{identify, IdentifyOptions};
-use crate::model::Model;
+use crate::identify::{identify_with_replicates, IdentifyOptions};
+use crate::model::{Model, Observation};
+use crate::observability::{observability, select_poses, Observability, SelectOptions};
+use crate::paragrip::{boundary_poses_deg, Workspace};
 use crate::params::ParameterSet;
 use crate::report::{accuracy_block, identify_report, EvaluateReport, IdentifyReport};
 
@@ -24,7 +27,14 @@ pub fn identify_campaign(
             data.arm
         ));
     }
-    let id = identify(model, start, &data.identification, opts).map_err(|e| e.to_string())?;
+    let replicates: Vec<_> = data
+        .identification
+        .iter()
+        .chain(&data.reference)
+        .cloned()
+        .collect();
+    let id = identify_with_replicates(model, start, &data.identification, &replicates, opts)
+        .map_err(|e| e.to_string())?;
     Ok(identify_report(
         model,
         2,
@@ -63,5 +73,141 @@ pub fn evaluate_campaign(
         reference: after.reference,
         nominal: before,
         warnings,
+    })
+}
+
+/// One pose set with its observability.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct PoseSetReport {
+    pub poses_deg: Vec<Vec<f64>>,
+    #[serde(flatten)]
+    pub observability: Observability,
+}
+
+/// Result of `paracal observability --json` and of the `observability` / `select_poses` jobs.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ObservabilityReport {
+    pub model: String,
+    /// Where the analysed poses come from (a campaign, or the built-in boundary set).
+    pub source: String,
+    pub current: PoseSetReport,
+    /// The set chosen from the workspace grid that maximises O1.
+    pub proposed: PoseSetReport,
+    pub proposed_exchanges: usize,
+    /// The thesis-style manual boundary set, for comparison.
+    pub boundary: PoseSetReport,
+    pub candidates: usize,
+    pub min_distance_mm: f64,
+}
+
+/// What to analyse and what to propose.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ObservabilityRequest {
+    /// Number of poses to propose; `None`: as many as analysed.
+    pub select: Option<usize>,
+    /// Workspace grid candidates to choose from.
+    pub candidates: usize,
+    /// Minimum distance between proposed TCP positions, mm.
+    pub min_distance_mm: f64,
+}
+
+impl Default for ObservabilityRequest {
+    fn default() -> Self {
+        ObservabilityRequest {
+            select: None,
+            candidates: 2000,
+            min_distance_mm: 50.0,
+        }
+    }
+}
+
+fn obs_deg(q: &[f64]) -> Observation {
+    Observation::from_joints(q.iter().map(|d| d.to_radians()).collect())
+}
+
+fn deg(o: &Observation) -> Vec<f64> {
+    o.joints.iter().map(|q| q.to_degrees()).collect()
+}
+
+/// Observability of a campaign's identification poses (one per pose label; cycles add no
+/// information) or, without a campaign, of the built-in boundary set; and a proposed set from
+/// the workspace grid that maximises O1 (thesis 4.6).
+pub fn observability_report(
+    model: &dyn Model,
+    start: &ParameterSet,
+    campaign: Option<(&Campaign, Option<&str>, &str)>,
+    req: &ObservabilityRequest,
+) -> Result<ObservabilityReport, String> {
+    let p = start.si();
+    let columns = start.free_indices();
+    if columns.is_empty() {
+        return Err("all parameters are fixed".into());
+    }
+    if !(req.min_distance_mm.is_finite() && req.min_distance_mm >= 0.0) {
+        return Err("min_distance_mm must be a non-negative number".into());
+    }
+    if req.candidates == 0 || req.candidates > 200_000 {
+        return Err("candidates: between 1 and 200000".into());
+    }
+    if model.joint_names() != ["phi0", "phi1", "phi4"] {
+        return Err(format!(
+            "pose proposal needs a workspace; the {} model has none defined yet",
+            model.name()
+        ));
+    }
+    let default_count = if model.name() == "serial" { 12 } else { 15 };
+    let boundary: Vec<Observation> = boundary_poses_deg(default_count)
+        .iter()
+        .map(|q| obs_deg(q))
+        .collect();
+    let (source, current) = match campaign {
+        Some((c, arm, name)) => {
+            let data = arm_data(c, arm, model)?;
+            let poses: Vec<Observation> = group_by_pose(&data.identification)
+                .into_iter()
+                .map(|(_, g)| g[0].obs.clone())
+                .collect();
+            if poses.is_empty() {
+                return Err(format!("{name}: no identification poses"));
+            }
+            (name.to_string(), poses)
+        }
+        None => ("built-in boundary set".to_string(), boundary.clone()),
+    };
+    let count = req.select.unwrap_or(current.len());
+    let grid: Vec<Observation> = Workspace::default()
+        .grid_deg(req.candidates)
+        .iter()
+        .map(|q| obs_deg(q))
+        .collect();
+    let sel = select_poses(
+        model,
+        &p,
+        &grid,
+        &columns,
+        &SelectOptions {
+            count,
+            min_distance_m: req.min_distance_mm * 1e-3,
+            max_passes: 20,
+        },
+    )?;
+    Ok(ObservabilityReport {
+        model: model.name().to_string(),
+        source,
+        current: PoseSetReport {
+            poses_deg: current.iter().map(deg).collect(),
+            observability: observability(model, &p, &current, &columns),
+        },
+        proposed: PoseSetReport {
+            poses_deg: sel.chosen.iter().map(|&i| deg(&grid[i])).collect(),
+            observability: sel.observability,
+        },
+        proposed_exchanges: sel.exchanges,
+        boundary: PoseSetReport {
+            poses_deg: boundary.iter().map(deg).collect(),
+            observability: observability(model, &p, &boundary, &columns),
+        },
+        candidates: grid.len(),
+        min_distance_mm: req.min_distance_mm,
     })
 }
