@@ -274,6 +274,9 @@ struct PositionProblem<'a> {
     full: Vec<f64>,
     free: &'a [usize],
     jacobian_calls: Cell<usize>,
+    /// The lowest sum of squares seen and its parameters: when a trial step leaves the
+    /// model's domain (an open four-bar closure), the solver stops, and this is the answer.
+    best: std::cell::RefCell<(f64, Vec<f64>)>,
 }
 
 impl PositionProblem<'_> {
@@ -305,6 +308,11 @@ impl LeastSquaresProblem<f64, Dyn, Dyn> for PositionProblem<'_> {
                 return None;
             }
             r.fixed_rows_mut::<3>(3 * i).copy_from(&d);
+        }
+        let ss = r.norm_squared();
+        let mut best = self.best.borrow_mut();
+        if ss < best.0 {
+            *best = (ss, self.full.clone());
         }
         Some(r)
     }
@@ -341,6 +349,7 @@ fn run_lm(
         full: start.to_vec(),
         free,
         jacobian_calls: Cell::new(0),
+        best: std::cell::RefCell::new((f64::INFINITY, start.to_vec())),
     };
     // Tolerances near machine precision: the residuals are in metres, so noise-free data must
     // come back to far below a micrometre.
@@ -350,10 +359,11 @@ fn run_lm(
         .with_gtol(1e-15)
         .with_patience(200)
         .minimize(problem);
-    let params = problem.full.clone();
-    if !params.iter().all(|v| v.is_finite()) {
+    let (best_ss, best_params) = problem.best.borrow().clone();
+    if !best_ss.is_finite() {
         return None;
     }
+    let params = best_params;
     let rms = error_stats(model, &params, samples).rms_mm;
     if !rms.is_finite() {
         return None;

@@ -584,3 +584,24 @@ fn simulated_campaign_survives_the_csv_round_trip() {
     }
     assert_eq!(c.rows.len(), 15 + 5 * 30);
 }
+
+#[test]
+fn a_campaign_that_does_not_fit_gives_finite_parameters_and_a_warning() {
+    let m = HybridModel::new();
+    let truth = thesis_arm1("hybrid", m.parameters()).unwrap();
+    let c = simulate(&m, &truth.si(), &spec_for("hybrid", 3)).unwrap();
+    let mut data = arm_data(&c, None, &m).unwrap();
+    // Positions of the wrong poses: a file whose columns were mixed up.
+    let n = data.identification.len();
+    let measured: Vec<Vector3<f64>> = data.identification.iter().map(|s| s.measured).collect();
+    for (i, s) in data.identification.iter_mut().enumerate() {
+        s.measured = measured[(i * 7 + 3) % n];
+    }
+    match identify(&m, &ParameterSet::nominal(m.parameters()), &data.identification, &IdentifyOptions::default()) {
+        Ok(id) => {
+            assert!(id.params.values.iter().all(|v| v.is_finite()));
+            assert!(id.warnings.iter().any(|w| w.contains("poor fit")), "{:?}", id.warnings);
+        }
+        Err(e) => assert!(e.to_string().contains("identification failed"), "{e}"),
+    }
+}
