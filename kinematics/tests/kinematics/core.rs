@@ -1,5 +1,5 @@
-//! Integration tests of the kinematics crate: spec test vectors, Jacobians against finite
-//! differences, identification round trips, redundancy, accuracy and observability.
+//! Core: spec test vectors, Jacobians against finite differences, identification round
+//! trips, redundancy, accuracy and observability.
 
 use approx::assert_abs_diff_eq;
 use kinematics::accuracy::{reference_accuracy, Sample};
@@ -597,10 +597,19 @@ fn a_campaign_that_does_not_fit_gives_finite_parameters_and_a_warning() {
     for (i, s) in data.identification.iter_mut().enumerate() {
         s.measured = measured[(i * 7 + 3) % n];
     }
-    match identify(&m, &ParameterSet::nominal(m.parameters()), &data.identification, &IdentifyOptions::default()) {
+    match identify(
+        &m,
+        &ParameterSet::nominal(m.parameters()),
+        &data.identification,
+        &IdentifyOptions::default(),
+    ) {
         Ok(id) => {
             assert!(id.params.values.iter().all(|v| v.is_finite()));
-            assert!(id.warnings.iter().any(|w| w.contains("poor fit")), "{:?}", id.warnings);
+            assert!(
+                id.warnings.iter().any(|w| w.contains("poor fit")),
+                "{:?}",
+                id.warnings
+            );
         }
         Err(e) => assert!(e.to_string().contains("identification failed"), "{e}"),
     }

@@ -1,0 +1,3 @@
+//! The kinematics crate's one integration test binary; one module per area.
+
+mod core;
