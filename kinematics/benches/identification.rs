@@ -79,6 +79,36 @@ fn benches(c: &mut Criterion) {
         b.iter(|| select_poses(hybrid.as_ref(), &p, &grid, &cols, &sel).expect("select"))
     });
     g.finish();
+
+    // Diagnosis of a 60-pose campaign (random workspace poses, 5 x 30 reference cycles,
+    // approach directions recorded) with the whole candidate library, one thread.
+    let poses: Vec<Vec<f64>> = Workspace::default()
+        .random_deg(60, 9)
+        .iter()
+        .map(|q| q.to_vec())
+        .collect();
+    let mut spec = SimulationSpec::paragrip(poses, 9);
+    spec.random_directions = true;
+    let truth = thesis_arm1("hybrid", hybrid.parameters()).expect("truth");
+    let diag_campaign = simulate(hybrid.as_ref(), &truth.si(), &spec).expect("simulate");
+    let d = arm_data(&diag_campaign, None, hybrid.as_ref()).expect("arm data");
+    let mut g = c.benchmark_group("diagnosis");
+    g.sample_size(10);
+    g.bench_function("60 poses, all candidates, 1 thread", |b| {
+        b.iter(|| {
+            kinematics::diagnose::diagnose(
+                "hybrid",
+                &hstart,
+                "1",
+                &d.identification,
+                &d.reference,
+                &kinematics::diagnose::DiagnoseOptions::default(),
+                &kinematics::diagnose::Sequential,
+            )
+            .expect("diagnose")
+        })
+    });
+    g.finish();
 }
 
 criterion_group!(core, benches);

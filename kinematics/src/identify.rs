@@ -495,7 +495,7 @@ pub fn identify(
 /// Pure-error estimate of the CMM noise from repeated cycles of a pose: the scatter of the
 /// residuals r_ij = r_measured - r_model(reading_ij) about their pose mean, less what the
 /// encoder noise explains. Returns (sum of squares left, degrees of freedom).
-fn replicate_noise(
+pub(crate) fn replicate_noise(
     model: &dyn Model,
     p: &[f64],
     replicates: &[Sample],

@@ -7,13 +7,20 @@
 pub mod accuracy;
 pub mod campaign;
 pub mod dataset;
+pub mod diagnose;
+pub mod effects;
 pub mod identify;
+pub mod import;
+pub mod mdh;
+pub mod measure;
 pub mod model;
 pub mod observability;
 pub mod paragrip;
 pub mod params;
 pub mod report;
 pub mod simulate;
+pub mod stats;
+pub mod stiffness;
 pub mod workflow;
 
 pub use model::{Model, Observation};
@@ -24,9 +31,10 @@ pub fn model_by_name(name: &str) -> Option<Box<dyn Model>> {
     match name {
         "serial" => Some(Box::new(paragrip::SerialModel::new())),
         "hybrid" => Some(Box::new(paragrip::HybridModel::new())),
+        "ur5" | "ur10" | "wam" => mdh::builtin(name).map(|m| Box::new(m) as Box<dyn Model>),
         _ => None,
     }
 }
 
 /// Names accepted by [`model_by_name`].
-pub const MODEL_NAMES: &[&str] = &["serial", "hybrid"];
+pub const MODEL_NAMES: &[&str] = &["serial", "hybrid", "ur5", "ur10", "wam"];

@@ -48,6 +48,9 @@ pub struct Correlation {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct IdentifyReport {
     pub model: String,
+    /// Effects declared up front (`--effects`), with their configuration.
+    #[serde(default)]
+    pub effects: Vec<crate::effects::EffectSpec>,
     pub level: u8,
     pub residual: Residual,
     pub arm: String,
@@ -104,6 +107,7 @@ pub fn identify_report(
     }
     IdentifyReport {
         model: model.name().to_string(),
+        effects: vec![],
         level,
         residual,
         arm: arm.to_string(),
@@ -137,7 +141,42 @@ pub struct CalibrationFile {
     pub model: String,
     #[serde(default)]
     pub level: Option<u8>,
+    /// Effects added to the model: names or specs (`{"name": "transmission_phi1",
+    /// "orders": [2]}`).
+    #[serde(default)]
+    pub effects: Vec<EffectEntry>,
+    /// The `diagnose` result writes the effects with their configuration here.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub effect_specs: Vec<crate::effects::EffectSpec>,
     pub parameters: Vec<ParameterReport>,
+}
+
+/// An effect in a calibration file: its bare name or its full spec.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum EffectEntry {
+    Name(String),
+    Spec(crate::effects::EffectSpec),
+}
+
+impl CalibrationFile {
+    /// The effects with their configuration: `effect_specs` when present, else `effects`.
+    pub fn effect_list(&self) -> Vec<crate::effects::EffectSpec> {
+        if !self.effect_specs.is_empty() {
+            return self.effect_specs.clone();
+        }
+        self.effects
+            .iter()
+            .map(|e| match e {
+                EffectEntry::Name(n) => crate::effects::EffectSpec {
+                    name: n.clone(),
+                    orders: None,
+                    t0_c: None,
+                },
+                EffectEntry::Spec(s) => s.clone(),
+            })
+            .collect()
+    }
 }
 
 /// Builds the parameter set of `specs` from a calibration file's parameters, by name. Unknown

@@ -6,7 +6,7 @@
 
 use nalgebra::Vector3;
 use rand::rngs::StdRng;
-use rand::SeedableRng;
+use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, Normal};
 
 use crate::campaign::{Campaign, JointLayout, Measurement, Role};
@@ -36,6 +36,12 @@ pub struct SimulationSpec {
     /// Seconds between two measurements (the `t_s` column).
     pub seconds_per_measurement: f64,
     pub seed: u64,
+    /// Record a random approach direction (+1/-1) per joint and pose (`dir_*` columns).
+    pub random_directions: bool,
+    /// Payloads (kg) cycled over the poses (`payload_kg` column); empty: no column.
+    pub payloads_kg: Vec<f64>,
+    /// Temperature (`temp_c` column): start value and rate per hour; `None`: no column.
+    pub temperature_c: Option<(f64, f64)>,
 }
 
 impl SimulationSpec {
@@ -56,6 +62,9 @@ impl SimulationSpec {
             repeatability_deg: 0.001,
             seconds_per_measurement: 20.0,
             seed,
+            random_directions: false,
+            payloads_kg: vec![],
+            temperature_c: None,
         }
     }
 }
@@ -117,6 +126,7 @@ pub fn simulate(
             "R",
         ),
     ];
+    let mut pose_offset = 0;
     for (role, poses, cycles, prefix) in groups {
         let width = if prefix == "P" { 2 } else { 1 };
         for (k, q_cmd) in poses.iter().enumerate() {
@@ -129,11 +139,24 @@ pub fn simulate(
                 ));
             }
             let label = format!("{prefix}{:0width$}", k + 1);
+            // Context of the pose: the approach direction and payload hold for all its
+            // cycles (a pose is approached the same way each time).
+            let dir: Vec<Option<i8>> = (0..nj)
+                .map(|_| {
+                    spec.random_directions
+                        .then(|| if rng.random_bool(0.5) { 1 } else { -1 })
+                })
+                .collect();
+            let payload = (!spec.payloads_kg.is_empty())
+                .then(|| spec.payloads_kg[(k + pose_offset) % spec.payloads_kg.len()]);
             for cycle in 1..=cycles.max(1) {
                 let actual: Vec<f64> = q_cmd.iter().map(|q| q + rep.sample(&mut rng)).collect();
                 let mut obs =
                     Observation::from_joints(actual.iter().map(|d| d.to_radians()).collect());
                 obs.t_s = Some(t);
+                obs.dir = dir.clone();
+                obs.payload_kg = payload;
+                obs.temp_c = spec.temperature_c.map(|(t0, rate)| t0 + rate * t / 3600.0);
                 let r = truth.position(truth_params_si, &obs);
                 if !r.iter().all(|v| v.is_finite()) {
                     return Err(format!("the truth model has no solution at pose {label}"));
@@ -159,14 +182,15 @@ pub fn simulate(
                     position_mm: [noisy.x, noisy.y, noisy.z],
                     orientation_deg: None,
                     t_s: Some(t),
-                    payload_kg: None,
-                    dir: vec![None; nj],
-                    temp_c: None,
+                    payload_kg: obs.payload_kg,
+                    dir: obs.dir.clone(),
+                    temp_c: obs.temp_c,
                     extra: vec![],
                 });
                 t += spec.seconds_per_measurement;
             }
         }
+        pose_offset += poses.len();
     }
     let mut columns: Vec<String> = ["arm", "pose", "cycle", "role"]
         .iter()
@@ -178,6 +202,15 @@ pub fn simulate(
             .iter()
             .map(|s| s.to_string()),
     );
+    if spec.random_directions {
+        columns.extend(truth.joint_names().iter().map(|j| format!("dir_{j}")));
+    }
+    if !spec.payloads_kg.is_empty() {
+        columns.push("payload_kg".into());
+    }
+    if spec.temperature_c.is_some() {
+        columns.push("temp_c".into());
+    }
     Ok(Campaign {
         layout,
         columns,

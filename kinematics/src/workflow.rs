@@ -211,3 +211,48 @@ pub fn observability_report(
         min_distance_mm: req.min_distance_mm,
     })
 }
+
+/// Diagnoses one arm of a campaign ([`crate::diagnose`]). `elapsed_ms` is left to the caller.
+pub fn diagnose_campaign(
+    model_name: &str,
+    start: &ParameterSet,
+    campaign: &Campaign,
+    arm: Option<&str>,
+    opts: &crate::diagnose::DiagnoseOptions,
+    runner: &dyn crate::diagnose::CandidateRunner,
+) -> Result<crate::diagnose::DiagnoseReport, String> {
+    let model =
+        crate::model_by_name(model_name).ok_or_else(|| format!("unknown model '{model_name}'"))?;
+    let data = arm_data(campaign, arm, model.as_ref())?;
+    crate::diagnose::diagnose(
+        model_name,
+        start,
+        &data.arm,
+        &data.identification,
+        &data.reference,
+        opts,
+        runner,
+    )
+}
+
+/// The model a calibration file describes: its base model and the effects it lists.
+pub fn model_from_calibration(
+    file: &crate::report::CalibrationFile,
+) -> Result<Box<dyn Model>, String> {
+    let list = file.effect_list();
+    if list.is_empty() {
+        return crate::model_by_name(&file.model)
+            .ok_or_else(|| format!("unknown model '{}'", file.model));
+    }
+    let base = crate::model_by_name(&file.model)
+        .ok_or_else(|| format!("unknown model '{}'", file.model))?;
+    let joints = base.joint_names();
+    let effects = list
+        .iter()
+        .map(|e| crate::effects::Effect::from_spec(e, &joints))
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok(Box::new(crate::effects::Augmented::new(
+        &file.model,
+        effects,
+    )?))
+}

@@ -1,3 +1,7 @@
 //! The kinematics crate's one integration test binary; one module per area.
 
 mod core;
+mod diagnose;
+mod measure;
+mod robots;
+mod stiffness;

@@ -5,9 +5,12 @@ use std::time::Instant;
 
 use clap::Args;
 
+use kinematics::effects::{Augmented, Effect, EffectSpec};
 use kinematics::identify::{IdentifyOptions, Residual};
 use kinematics::report::{parameters_from_file, CalibrationFile, EvaluateReport, IdentifyReport};
-use kinematics::workflow::{evaluate_campaign, identify_campaign};
+use kinematics::stiffness::arm::ArmStiffness;
+use kinematics::stiffness::level3::WithGravity;
+use kinematics::workflow::{evaluate_campaign, identify_campaign, model_from_calibration};
 
 use super::{read_campaign, read_text, to_json, write_output, CliError, ModelArgs};
 
@@ -30,6 +33,10 @@ pub struct IdentifyArgs {
     /// Save the calibration (the JSON result) to this file.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Effects to add to the model up front, comma separated; harmonic orders of a
+    /// transmission effect after a colon, joined by '+': `backlash_phi1,transmission_phi4:3+5`.
+    #[arg(long, value_name = "EFFECTS")]
+    pub effects: Option<String>,
     /// Seed of the multi-start used when the first fit is poor.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -37,8 +44,57 @@ pub struct IdentifyArgs {
     pub campaign: PathBuf,
 }
 
+/// Parses `--effects`.
+pub fn parse_effects(list: &str) -> Result<Vec<EffectSpec>, CliError> {
+    let mut out = Vec::new();
+    for item in list.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+        let (name, orders) = match item.split_once(':') {
+            Some((n, o)) => {
+                let orders = o
+                    .split('+')
+                    .map(|h| {
+                        h.trim().parse::<u32>().map_err(|_| {
+                            CliError::input(format!(
+                                "--effects {item}: '{h}' is not a harmonic order"
+                            ))
+                        })
+                    })
+                    .collect::<Result<Vec<u32>, CliError>>()?;
+                (n.trim().to_string(), Some(orders))
+            }
+            None => (item.to_string(), None),
+        };
+        out.push(EffectSpec {
+            name,
+            orders,
+            t0_c: None,
+        });
+    }
+    Ok(out)
+}
+
 pub fn run_identify(a: IdentifyArgs) -> Result<(), CliError> {
-    let model = a.model.model()?;
+    let base = a.model.model()?;
+    let effect_specs = match &a.effects {
+        Some(list) => parse_effects(list)?,
+        None => vec![],
+    };
+    let model: Box<dyn kinematics::Model> = if effect_specs.is_empty() {
+        base
+    } else {
+        let joints = base.joint_names();
+        let effects = effect_specs
+            .iter()
+            .map(|e| {
+                Effect::from_spec(e, &joints)
+                    .map_err(|m| CliError::input(format!("--effects: {m}")))
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        Box::new(
+            Augmented::new(base.name(), effects)
+                .map_err(|m| CliError::input(format!("--effects: {m}")))?,
+        )
+    };
     let start = a.model.start(model.as_ref())?;
     let residual = Residual::parse(&a.residual).ok_or_else(|| {
         CliError::input(format!(
@@ -46,13 +102,25 @@ pub fn run_identify(a: IdentifyArgs) -> Result<(), CliError> {
             a.residual
         ))
     })?;
-    if a.level != 2 {
-        return Err(CliError::input(format!(
-            "--level {}: this build identifies level 2 (kinematic parameters); level 3 needs the \
-             stiffness model, which is not available yet",
-            a.level
-        )));
-    }
+    // Level 3 (thesis eq. 4.51): the gravity sag of each pose from the stiffness model is
+    // added to the kinematic model.
+    let model: Box<dyn kinematics::Model> = match a.level {
+        2 => model,
+        3 => {
+            if !matches!(model.name(), "serial" | "hybrid") {
+                return Err(CliError::input(format!(
+                    "--level 3: the stiffness model exists for the PARAGRIP arm only, not for {}",
+                    model.name()
+                )));
+            }
+            Box::new(WithGravity::new(model, ArmStiffness::default()))
+        }
+        other => {
+            return Err(CliError::input(format!(
+                "--level {other}: 2 (kinematic parameters) or 3 (with the gravity sag)"
+            )))
+        }
+    };
     let campaign = read_campaign(&a.campaign)?;
     let opts = IdentifyOptions {
         residual,
@@ -63,6 +131,8 @@ pub fn run_identify(a: IdentifyArgs) -> Result<(), CliError> {
     let mut report = identify_campaign(model.as_ref(), &start, &campaign, a.arm.as_deref(), &opts)
         .map_err(CliError::failed)?;
     report.elapsed_ms = t.elapsed().as_secs_f64() * 1e3;
+    report.effects = effect_specs;
+    report.level = a.level;
     let json = to_json(&report);
     if let Some(out) = &a.out {
         write_output(out, &json)?;
@@ -168,13 +238,8 @@ pub fn run_evaluate(a: EvaluateArgs) -> Result<(), CliError> {
             e.column()
         ))
     })?;
-    let model = kinematics::model_by_name(&calib.model).ok_or_else(|| {
-        CliError::input(format!(
-            "{}: unknown model '{}'",
-            a.params.display(),
-            calib.model
-        ))
-    })?;
+    let model = model_from_calibration(&calib)
+        .map_err(|e| CliError::input(format!("{}: {e}", a.params.display())))?;
     let params = parameters_from_file(model.parameters(), &calib.parameters)
         .map_err(|e| CliError::input(format!("{}: {e}", a.params.display())))?;
     let campaign = read_campaign(&a.campaign)?;

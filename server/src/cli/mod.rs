@@ -9,7 +9,10 @@ use kinematics::campaign::{parse_campaign, Campaign};
 use kinematics::params::parse_name_list;
 use kinematics::{Model, ParameterSet};
 
+mod diagnose;
 mod identify;
+mod import;
+mod measure;
 mod observability;
 mod simulate;
 
@@ -20,8 +23,9 @@ mod simulate;
     about = "Calibration workbench for PARAGRIP arms and serial robots"
 )]
 pub struct Cli {
+    /// Without a subcommand, `paracal` serves the workbench with the defaults of `serve`.
     #[command(subcommand)]
-    pub command: Command,
+    pub command: Option<Command>,
 }
 
 #[derive(Debug, Subcommand)]
@@ -30,10 +34,19 @@ pub enum Command {
     Identify(identify::IdentifyArgs),
     /// Report how a saved calibration does on another campaign.
     Evaluate(identify::EvaluateArgs),
+    /// Find what the model lacks (gravity, transmission error, backlash, drift, ...), add it,
+    /// and report the error before and after.
+    Diagnose(diagnose::DiagnoseArgs),
     /// Observability indices of a pose set, and a better set proposed from the workspace.
     Observability(observability::ObservabilityArgs),
     /// Write a synthetic campaign for a chosen truth.
     Simulate(simulate::SimulateArgs),
+    /// Convert a public tracker campaign (jacobi, landgraf) into a campaign CSV.
+    Import(import::ImportArgs),
+    /// From raw CMM data to TCP positions: sphere fit, registration, burst reduction, drift.
+    Measure(measure::MeasureArgs),
+    /// Serve the workbench: REST API, job runner and dashboard (the default).
+    Serve(paracal::http::ServeArgs),
 }
 
 /// Options shared by the commands that pick a model and its free parameters.
@@ -159,9 +172,28 @@ pub fn to_json<T: serde::Serialize>(v: &T) -> String {
 
 pub fn run(cli: Cli) -> Result<(), CliError> {
     match cli.command {
-        Command::Identify(a) => identify::run_identify(a),
-        Command::Evaluate(a) => identify::run_evaluate(a),
-        Command::Observability(a) => observability::run(a),
-        Command::Simulate(a) => simulate::run(a),
+        Some(Command::Identify(a)) => identify::run_identify(a),
+        Some(Command::Evaluate(a)) => identify::run_evaluate(a),
+        Some(Command::Diagnose(a)) => diagnose::run(a),
+        Some(Command::Observability(a)) => observability::run(a),
+        Some(Command::Simulate(a)) => simulate::run(a),
+        Some(Command::Import(a)) => import::run(a),
+        Some(Command::Measure(a)) => measure::run(a),
+        Some(Command::Serve(a)) => serve(a),
+        None => serve(paracal::http::ServeArgs::from_env()),
     }
+}
+
+/// Runs the server on a multi-threaded runtime until Ctrl-C or SIGTERM. The command-line
+/// subcommands stay synchronous; only `serve` starts a runtime.
+fn serve(args: paracal::http::ServeArgs) -> Result<(), CliError> {
+    let config = args.into_config().map_err(CliError::input)?;
+    paracal::http::init_logging();
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+        .map_err(|e| CliError::failed(format!("cannot start the async runtime: {e}")))?;
+    runtime
+        .block_on(paracal::http::serve(config))
+        .map_err(|e| CliError::failed(format!("{e:#}")))
 }

@@ -5,6 +5,7 @@ use std::path::PathBuf;
 use clap::Args;
 
 use kinematics::campaign::write_campaign;
+use kinematics::effects::{Augmented, Effect};
 use kinematics::paragrip::{boundary_poses_deg, Workspace};
 use kinematics::report::{parameter_reports, parameters_from_file, CalibrationFile};
 use kinematics::simulate::{
@@ -49,6 +50,26 @@ pub struct SimulateArgs {
     /// Write the campaign CSV here instead of standard output.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Effects in the truth, comma separated (as `identify --effects`), e.g.
+    /// `backlash_phi1,transmission_phi4:3`.
+    #[arg(long, value_name = "EFFECTS")]
+    pub effects: Option<String>,
+    /// Truth parameter values, `name=value` comma separated (deg, mm, ...), e.g.
+    /// `backlash_phi1.b=0.03,dl2=-0.5`.
+    #[arg(long, value_name = "VALUES")]
+    pub set: Option<String>,
+    /// Record a random approach direction per joint and pose (dir_* columns).
+    #[arg(long)]
+    pub directions: bool,
+    /// Payloads in kg cycled over the poses (payload_kg column), comma separated.
+    #[arg(long, value_name = "KG")]
+    pub payloads_kg: Option<String>,
+    /// Temperature column: START:RATE (deg C and K per hour), e.g. 20:2.
+    #[arg(long, value_name = "START:RATE")]
+    pub temperature_c: Option<String>,
+    /// Seconds between two measurements (t_s column).
+    #[arg(long, default_value_t = 20.0)]
+    pub seconds_per_measurement: f64,
     /// Also write the truth as a calibration JSON file.
     #[arg(long)]
     pub truth_out: Option<PathBuf>,
@@ -62,28 +83,74 @@ pub fn run(a: SimulateArgs) -> Result<(), CliError> {
             kinematics::MODEL_NAMES.join(", ")
         ))
     })?;
-    let specs = model.parameters();
-    let truth: ParameterSet = match a.truth.as_str() {
-        "thesis" => thesis_arm1(model.name(), specs)
-            .ok_or_else(|| CliError::input("no thesis truth for this model"))?,
-        "random" => random_truth(specs, a.seed.wrapping_add(1000)),
-        "nominal" => ParameterSet::nominal(specs),
-        path => {
-            let text = read_text(std::path::Path::new(path))?;
-            let file: CalibrationFile = serde_json::from_str(&text).map_err(|e| {
-                CliError::input(format!("--truth {path}: not a calibration file: {e}"))
-            })?;
-            if file.model != model.name() {
-                return Err(CliError::input(format!(
-                    "--truth {path}: a {} calibration, but --model is {}",
-                    file.model,
-                    model.name()
-                )));
-            }
-            parameters_from_file(specs, &file.parameters)
-                .map_err(|e| CliError::input(format!("--truth {path}: {e}")))?
+    // The truth model: the base model, the effects of a truth file, or `--effects`.
+    let mut file_truth: Option<CalibrationFile> = None;
+    if !matches!(a.truth.as_str(), "thesis" | "random" | "nominal") {
+        let path = a.truth.as_str();
+        let text = read_text(std::path::Path::new(path))?;
+        let file: CalibrationFile = serde_json::from_str(&text)
+            .map_err(|e| CliError::input(format!("--truth {path}: not a calibration file: {e}")))?;
+        if file.model != model.name() {
+            return Err(CliError::input(format!(
+                "--truth {path}: a {} calibration, but --model is {}",
+                file.model,
+                model.name()
+            )));
         }
+        file_truth = Some(file);
+    }
+    let mut effect_specs = file_truth
+        .as_ref()
+        .map(|f| f.effect_list())
+        .unwrap_or_default();
+    if let Some(list) = &a.effects {
+        effect_specs.extend(super::identify::parse_effects(list)?);
+    }
+    let joints = model.joint_names();
+    let truth_model: Box<dyn kinematics::Model> = if effect_specs.is_empty() {
+        kinematics::model_by_name(model.name()).ok_or_else(|| CliError::input("unknown model"))?
+    } else {
+        let effects = effect_specs
+            .iter()
+            .map(|e| {
+                Effect::from_spec(e, &joints)
+                    .map_err(|m| CliError::input(format!("--effects: {m}")))
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        Box::new(
+            Augmented::new(model.name(), effects)
+                .map_err(|m| CliError::input(format!("--effects: {m}")))?,
+        )
     };
+    let specs = truth_model.parameters();
+    let geometry: ParameterSet = match (a.truth.as_str(), &file_truth) {
+        ("thesis", _) => thesis_arm1(model.name(), model.parameters())
+            .ok_or_else(|| CliError::input("no thesis truth for this model"))?,
+        ("random", _) => random_truth(model.parameters(), a.seed.wrapping_add(1000)),
+        (_, Some(file)) => parameters_from_file(specs, &file.parameters)
+            .map_err(|e| CliError::input(format!("--truth {}: {e}", a.truth)))?,
+        _ => ParameterSet::nominal(model.parameters()),
+    };
+    let mut truth = ParameterSet::nominal(specs);
+    for (i, sp) in geometry.specs.iter().enumerate() {
+        truth
+            .set(&sp.name, geometry.values[i])
+            .map_err(|e| CliError::input(e.to_string()))?;
+    }
+    if let Some(list) = &a.set {
+        for item in list.split(',').map(str::trim).filter(|x| !x.is_empty()) {
+            let (n, v) = item
+                .split_once('=')
+                .ok_or_else(|| CliError::input(format!("--set: '{item}' is not name=value")))?;
+            let v: f64 = v
+                .trim()
+                .parse()
+                .map_err(|_| CliError::input(format!("--set {item}: '{v}' is not a number")))?;
+            truth
+                .set(n.trim(), v)
+                .map_err(|e| CliError::input(format!("--set: {e}")))?;
+        }
+    }
     let default_count = if model.name() == "serial" { 12 } else { 15 };
     let poses: Vec<Vec<f64>> = if a.poses == "boundary" {
         boundary_poses_deg(default_count)
@@ -127,12 +194,47 @@ pub fn run(a: SimulateArgs) -> Result<(), CliError> {
     spec.cmm_noise_mm = [a.noise_mm; 3];
     spec.encoder_noise_deg = encoder;
     spec.repeatability_deg = a.repeatability_deg;
-    let campaign = simulate(model.as_ref(), &truth.si(), &spec).map_err(CliError::input)?;
+    spec.random_directions = a.directions;
+    if let Some(list) = &a.payloads_kg {
+        spec.payloads_kg = list
+            .split(',')
+            .map(|x| {
+                x.trim()
+                    .parse::<f64>()
+                    .ok()
+                    .filter(|v| v.is_finite() && *v >= 0.0)
+                    .ok_or_else(|| {
+                        CliError::input(format!("--payloads-kg: '{x}' is not a mass in kg"))
+                    })
+            })
+            .collect::<Result<Vec<f64>, CliError>>()?;
+    }
+    if let Some(t) = &a.temperature_c {
+        let (t0, rate) = t
+            .split_once(':')
+            .and_then(|(a, b)| Some((a.trim().parse::<f64>().ok()?, b.trim().parse::<f64>().ok()?)))
+            .filter(|(a, b)| a.is_finite() && b.is_finite())
+            .ok_or_else(|| CliError::input(format!("--temperature-c: '{t}' is not START:RATE")))?;
+        spec.temperature_c = Some((t0, rate));
+    }
+    if !(a.seconds_per_measurement.is_finite() && a.seconds_per_measurement >= 0.0) {
+        return Err(CliError::input(
+            "--seconds-per-measurement must be a non-negative number",
+        ));
+    }
+    spec.seconds_per_measurement = a.seconds_per_measurement;
+    let campaign = simulate(truth_model.as_ref(), &truth.si(), &spec).map_err(CliError::input)?;
     let csv = write_campaign(&campaign);
     if let Some(path) = &a.truth_out {
         let file = CalibrationFile {
             model: model.name().to_string(),
             level: None,
+            effects: effect_specs
+                .iter()
+                .cloned()
+                .map(kinematics::report::EffectEntry::Spec)
+                .collect(),
+            effect_specs: vec![],
             parameters: parameter_reports(&truth, None),
         };
         write_output(path, &to_json(&file))?;

@@ -1,0 +1,922 @@
+//! Diagnosis: find what the model lacks, add it, and report the error before and after.
+//!
+//! 1. The noise floor comes from the data: the scatter of repeated cycles of a pose (pure
+//!    error) plus the encoder noise carried through the joint Jacobian.
+//! 2. Forward selection over the effect library ([`crate::effects::library`]), one effect at a
+//!    time, refitting geometry and effects together after each addition. A candidate is
+//!    added only when all of these hold:
+//!    - the Bayesian information criterion drops by more than `bic_threshold`,
+//!    - the nested-model F test rejects "no effect" at `p_threshold`,
+//!    - the cross-validated error (folds by pose: the cycles of a pose stay together) drops
+//!      by more than `min_relative_gain`,
+//!    - the improvement is broad: after dropping the tenth of the poses that gained most, at
+//!      least `min_breadth` of the held-out gain remains, and among the poses where the effect
+//!      moves the TCP by more than the noise, more improve than not (one-sided sign test at
+//!      `sign_threshold`). A local distortion that some regressor happens to fit at a few
+//!      poses fails this.
+//! 3. What remains is compared with the noise floor (chi-square), overall and per pose
+//!    (Bonferroni); structure no candidate explains is reported as `unexplained`.
+//!
+//! Selection runs sequentially here (the crate has no threads); the candidates of a step are
+//! independent, so a caller may evaluate them in parallel through [`CandidateRunner`].
+
+use nalgebra::{Matrix3, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::accuracy::{group_by_pose, reference_accuracy, ErrorStats, ReferenceAccuracy, Sample};
+use crate::effects::{library, map_by_name, Augmented, Effect, EffectSpec};
+use crate::identify::{identify, replicate_noise, IdentifyOptions};
+use crate::model::Model;
+use crate::params::ParameterSet;
+use crate::report::{parameter_reports, ParameterReport};
+use crate::stats::{chi2_sf, f_sf, sign_test_p};
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct DiagnoseOptions {
+    /// Cross-validation folds (by pose).
+    pub folds: usize,
+    pub max_effects: usize,
+    pub bic_threshold: f64,
+    pub p_threshold: f64,
+    pub sign_threshold: f64,
+    pub min_relative_gain: f64,
+    /// Minimum [`StepEvidence::breadth`].
+    pub min_breadth: f64,
+    /// Significance of the unexplained-structure tests.
+    pub unexplained_p: f64,
+    /// CMM noise (mm per axis) when known; otherwise estimated from repeated cycles.
+    pub cmm_noise_mm: Option<f64>,
+    /// Restrict the candidates to these effect names (`transmission_phi1` covers all orders).
+    pub only: Option<Vec<String>>,
+    pub seed: u64,
+}
+
+impl Default for DiagnoseOptions {
+    fn default() -> Self {
+        DiagnoseOptions {
+            folds: 5,
+            max_effects: 6,
+            bic_threshold: -10.0,
+            p_threshold: 1e-4,
+            sign_threshold: 0.2,
+            min_relative_gain: 0.05,
+            min_breadth: 0.3,
+            unexplained_p: 1e-3,
+            cmm_noise_mm: None,
+            only: None,
+            seed: 1,
+        }
+    }
+}
+
+/// Error blocks of one model state.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct DiagnoseBlock {
+    pub identification: ErrorStats,
+    /// Cross-validated errors on the identification poses (each predicted by a fit without
+    /// its fold).
+    pub heldout: ErrorStats,
+    pub reference: ReferenceAccuracy,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StepEvidence {
+    pub delta_bic: f64,
+    pub p_value: f64,
+    /// Sign test: poses (where the effect acts) that predict better held out.
+    pub sign_p_value: f64,
+    pub improved_poses: usize,
+    pub active_poses: usize,
+    pub heldout_gain: f64,
+    /// Share of the held-out improvement left after dropping the 10 % of poses that gained
+    /// most: near 1 for an effect that acts broadly, near 0 (or below) for one that fits a
+    /// few poses.
+    pub breadth: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Step {
+    pub effect: String,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub orders: Option<Vec<u32>>,
+    /// Parameters the step added.
+    pub params: usize,
+    pub heldout_rms_mm: f64,
+    pub ident_rms_mm: f64,
+    pub evidence: StepEvidence,
+    /// Other configurations of the same effect (harmonic orders) that passed every test
+    /// with at least 90 % of the chosen one's held-out gain: over a limited joint range
+    /// neighbouring harmonics are nearly interchangeable, and this says so.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub alternatives: Vec<Alternative>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Alternative {
+    pub orders: Vec<u32>,
+    pub heldout_gain: f64,
+    pub delta_bic: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CandidateReport {
+    pub effect: String,
+    pub applicable: bool,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub reason: Option<String>,
+    /// Best evidence seen for this candidate over the steps (lowest delta BIC).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub best_delta_bic: Option<f64>,
+    /// The full evidence of its best cross-validated trial, when it got that far.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub evidence: Option<StepEvidence>,
+    pub added: bool,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PoseResidual {
+    pub pose: String,
+    pub residual_mm: f64,
+    pub p_value: f64,
+}
+
+/// Residuals against a candidate's regressor, for the dashboard.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EvidencePoint {
+    pub pose: String,
+    pub x: f64,
+    /// Residual (measured - model) of the model before / after the diagnosis, projected on
+    /// the direction in which the effect moves the TCP at this pose, mm.
+    pub before_mm: f64,
+    pub after_mm: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EvidenceSeries {
+    pub effect: String,
+    pub regressor: String,
+    pub points: Vec<EvidencePoint>,
+}
+
+/// Result of `paracal diagnose --json` (and of the server's `diagnose` job).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DiagnoseReport {
+    pub model: String,
+    pub arm: String,
+    /// Expected RMS position error of a perfect model, mm (null when no cycles repeat).
+    pub noise_floor_mm: Option<f64>,
+    /// CMM noise per axis used, mm, and where it came from.
+    pub cmm_noise_mm: Option<f64>,
+    pub noise_source: String,
+    pub effects: Vec<String>,
+    /// The effects with their configuration (harmonic orders, reference temperature).
+    pub effect_specs: Vec<EffectSpec>,
+    pub steps: Vec<Step>,
+    pub candidates: Vec<CandidateReport>,
+    pub unexplained: bool,
+    pub unexplained_poses: Vec<PoseResidual>,
+    /// p value of the overall chi-square test of the final residual against the noise floor.
+    pub residual_p_value: Option<f64>,
+    pub nominal: DiagnoseBlock,
+    pub before: DiagnoseBlock,
+    pub after: DiagnoseBlock,
+    pub parameters: Vec<ParameterReport>,
+    pub evidence: Vec<EvidenceSeries>,
+    pub warnings: Vec<String>,
+    pub elapsed_ms: f64,
+}
+
+/// Evaluates the candidates of one step; the default runs them one after another.
+pub trait CandidateRunner: Sync {
+    fn run(
+        &self,
+        n: usize,
+        f: &(dyn Fn(usize) -> Option<CandidateFit> + Sync),
+    ) -> Vec<Option<CandidateFit>>;
+}
+
+pub struct Sequential;
+
+impl CandidateRunner for Sequential {
+    fn run(
+        &self,
+        n: usize,
+        f: &(dyn Fn(usize) -> Option<CandidateFit> + Sync),
+    ) -> Vec<Option<CandidateFit>> {
+        (0..n).map(f).collect()
+    }
+}
+
+/// A fitted model state.
+pub struct CandidateFit {
+    pub model: Augmented,
+    pub params: ParameterSet,
+    /// Number of identified parameters.
+    pub k: usize,
+    pub rss: f64,
+    /// Cross-validated squared error per pose (m^2), when computed.
+    pub cv_pose_sq: Option<Vec<f64>>,
+}
+
+fn fit_options() -> IdentifyOptions {
+    IdentifyOptions {
+        multistart: 0,
+        ..Default::default()
+    }
+}
+
+/// Fits `model` from start values mapped by name; the free flags of the base parameters
+/// come from `base_free`, every effect parameter is free.
+fn fit(
+    model: Augmented,
+    warm: (&[crate::params::ParamSpec], &[f64]),
+    base_free: &[(String, bool)],
+    train: &[Sample],
+) -> Option<CandidateFit> {
+    let specs = model.parameters().to_vec();
+    let mut start = ParameterSet::nominal(&specs);
+    start.values = map_by_name(warm.0, warm.1, &specs);
+    for (name, free) in base_free {
+        let _ = start.set_free(name, *free);
+    }
+    let id = identify(&model, &start, train, &fit_options()).ok()?;
+    let p = id.params.si();
+    let rss: f64 = train
+        .iter()
+        .map(|s| (model.position(&p, &s.obs) - s.measured).norm_squared())
+        .sum();
+    let k = id.params.free.iter().filter(|f| **f).count();
+    Some(CandidateFit {
+        model,
+        params: id.params,
+        k,
+        rss,
+        cv_pose_sq: None,
+    })
+}
+
+/// Fold of each pose (by pose label), deterministic: poses in order of appearance, dealt
+/// round-robin after a seeded shuffle.
+fn pose_folds(poses: &[String], folds: usize, seed: u64) -> Vec<usize> {
+    use rand::seq::SliceRandom;
+    use rand::SeedableRng;
+    let mut idx: Vec<usize> = (0..poses.len()).collect();
+    let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+    idx.shuffle(&mut rng);
+    let mut fold = vec![0; poses.len()];
+    for (k, i) in idx.into_iter().enumerate() {
+        fold[i] = k % folds;
+    }
+    fold
+}
+
+struct Data<'a> {
+    samples: &'a [Sample],
+    poses: Vec<String>,
+    /// Pose index of each sample.
+    pose_of: Vec<usize>,
+    fold_of_pose: Vec<usize>,
+    folds: usize,
+}
+
+/// Cross-validated squared error per pose and the held-out residual vectors per sample.
+fn cross_validate(
+    fitted: &CandidateFit,
+    base_free: &[(String, bool)],
+    data: &Data,
+) -> Option<(Vec<f64>, Vec<Vector3<f64>>)> {
+    let mut per_pose = vec![0.0; data.poses.len()];
+    let mut resid = vec![Vector3::zeros(); data.samples.len()];
+    let warm_specs = fitted.model.parameters().to_vec();
+    let warm_vals = fitted.params.values.clone();
+    for f in 0..data.folds {
+        let train: Vec<Sample> = data
+            .samples
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| data.fold_of_pose[data.pose_of[*i]] != f)
+            .map(|(_, s)| s.clone())
+            .collect();
+        if train.len() == data.samples.len() {
+            continue;
+        }
+        let model = Augmented::new(fitted.model.name(), fitted.model.effects().to_vec()).ok()?;
+        let cf = fit(model, (&warm_specs, &warm_vals), base_free, &train)?;
+        let p = cf.params.si();
+        for (i, s) in data.samples.iter().enumerate() {
+            if data.fold_of_pose[data.pose_of[i]] == f {
+                let e = s.measured - cf.model.position(&p, &s.obs);
+                per_pose[data.pose_of[i]] += e.norm_squared();
+                resid[i] = e;
+            }
+        }
+    }
+    Some((per_pose, resid))
+}
+
+fn bic(rss: f64, m: usize, k: usize) -> f64 {
+    let m = m as f64;
+    m * (rss / m).max(1e-300).ln() + k as f64 * m.ln()
+}
+
+fn block(
+    model: &dyn Model,
+    p: &[f64],
+    ident: &[Sample],
+    heldout: &[Vector3<f64>],
+    reference: &[Sample],
+) -> DiagnoseBlock {
+    DiagnoseBlock {
+        identification: crate::accuracy::error_stats(model, p, ident),
+        heldout: ErrorStats::from_errors_mm(
+            &heldout.iter().map(|e| e.norm() * 1e3).collect::<Vec<_>>(),
+        ),
+        reference: reference_accuracy(model, p, reference),
+    }
+}
+
+/// Runs the diagnosis on the identification samples (reference samples only for the ISO
+/// report; replicates for the noise floor).
+#[allow(clippy::too_many_arguments)]
+pub fn diagnose(
+    declared: &str,
+    start: &ParameterSet,
+    arm: &str,
+    identification: &[Sample],
+    reference: &[Sample],
+    opts: &DiagnoseOptions,
+    runner: &dyn CandidateRunner,
+) -> Result<DiagnoseReport, String> {
+    if identification.is_empty() {
+        return Err("no identification poses".into());
+    }
+    let base_model = Augmented::new(declared, vec![])?;
+    let joints = base_model.joint_names();
+    let base_free: Vec<(String, bool)> = start
+        .specs
+        .iter()
+        .zip(&start.free)
+        .map(|(s, f)| (s.name.clone(), *f))
+        .collect();
+    let groups = group_by_pose(identification);
+    let poses: Vec<String> = groups.iter().map(|(p, _)| p.clone()).collect();
+    let pose_of: Vec<usize> = identification
+        .iter()
+        .map(|s| poses.iter().position(|p| *p == s.pose).unwrap_or(0))
+        .collect();
+    let folds = opts.folds.clamp(2, poses.len().max(2));
+    if poses.len() < 2 * folds || poses.len() < 6 {
+        return Err(format!(
+            "{} identification poses: the diagnosis needs at least {} (cross-validation by pose)",
+            poses.len(),
+            (2 * folds).max(6)
+        ));
+    }
+    let data = Data {
+        samples: identification,
+        poses: poses.clone(),
+        pose_of,
+        fold_of_pose: pose_folds(&poses, folds, opts.seed),
+        folds,
+    };
+    let m = 3 * identification.len();
+    let mut warnings = Vec::new();
+
+    // The geometric model alone.
+    let mut current = fit(
+        base_model,
+        (&start.specs, &start.values),
+        &base_free,
+        identification,
+    )
+    .ok_or("the geometric model could not be fitted to the identification poses")?;
+    let (cv0, cv_resid0) = cross_validate(&current, &base_free, &data)
+        .ok_or("cross-validation of the geometric model failed")?;
+    current.cv_pose_sq = Some(cv0);
+    let before_params = current.params.si();
+    let before_model = Augmented::new(declared, vec![])?;
+    let before_cv_resid = cv_resid0.clone();
+    let mut current_cv_resid = cv_resid0;
+
+    // Noise floor.
+    let enc = current.model.encoder_noise();
+    let (rep_ss, rep_dof) = {
+        let mut all: Vec<Sample> = identification.to_vec();
+        all.extend_from_slice(reference);
+        replicate_noise(&current.model, &before_params, &all, &enc)
+    };
+    let (sigma_c, noise_source) = match opts.cmm_noise_mm {
+        Some(s) => (Some(s * 1e-3), "given".to_string()),
+        None if rep_dof >= 6 => (
+            Some((rep_ss.max(0.0) / rep_dof as f64).sqrt()),
+            format!("repeated cycles ({rep_dof} degrees of freedom)"),
+        ),
+        None => (
+            None,
+            "unknown: no pose was measured in several cycles".to_string(),
+        ),
+    };
+    let enc_cov = |model: &dyn Model, p: &[f64], s: &Sample| -> Matrix3<f64> {
+        let jq = model.joint_jacobian(p, &s.obs);
+        let mut c = Matrix3::zeros();
+        for (j, sq) in enc.iter().enumerate().take(jq.ncols()) {
+            let col = jq.column(j);
+            c += col * col.transpose() * (sq * sq);
+        }
+        c
+    };
+    let noise_floor_mm = sigma_c.map(|sc| {
+        let mean_tr: f64 = identification
+            .iter()
+            .map(|s| 3.0 * sc * sc + enc_cov(&current.model, &before_params, s).trace())
+            .sum::<f64>()
+            / identification.len() as f64;
+        mean_tr.sqrt() * 1e3
+    });
+    if sigma_c.is_none() {
+        warnings.push(
+            "no repeated cycles: the noise floor is unknown, so unexplained structure cannot be \
+             judged; measure some poses several times or give the CMM noise"
+                .into(),
+        );
+    }
+
+    // Candidates.
+    let lib: Vec<Effect> = library(current.model.base())
+        .into_iter()
+        .map(|e| match e {
+            Effect::Thermal { .. } => {
+                let temps: Vec<f64> = identification.iter().filter_map(|s| s.obs.temp_c).collect();
+                let t0 = if temps.is_empty() {
+                    20.0
+                } else {
+                    temps.iter().sum::<f64>() / temps.len() as f64
+                };
+                Effect::Thermal { t0_c: t0 }
+            }
+            other => other,
+        })
+        .collect();
+    let mut reports: Vec<CandidateReport> = Vec::new();
+    let mut applicable: Vec<Effect> = Vec::new();
+    for e in &lib {
+        let name = e.name(&joints);
+        let restricted = opts.only.as_ref().is_some_and(|only| !only.contains(&name));
+        let verdict = if restricted {
+            Err("not requested".to_string())
+        } else {
+            e.applicable(declared, identification)
+        };
+        if !reports.iter().any(|r| r.effect == name) {
+            reports.push(CandidateReport {
+                effect: name.clone(),
+                applicable: verdict.is_ok(),
+                reason: verdict.clone().err(),
+                best_delta_bic: None,
+                evidence: None,
+                added: false,
+            });
+        }
+        if verdict.is_ok() {
+            applicable.push(e.clone());
+        }
+    }
+
+    let mut steps = Vec::new();
+    for _ in 0..opts.max_effects {
+        let cur_effects = current.model.effects().to_vec();
+        // Candidate model states for this step.
+        let trials: Vec<Vec<Effect>> = applicable
+            .iter()
+            .filter_map(|cand| extend(&cur_effects, cand))
+            .collect();
+        if trials.is_empty() {
+            break;
+        }
+        let cur_rss = current.rss;
+        let cur_k = current.k;
+        let cur_bic = bic(cur_rss, m, cur_k);
+        let cur_cv: f64 = current
+            .cv_pose_sq
+            .as_ref()
+            .map(|v| v.iter().sum())
+            .unwrap_or(f64::INFINITY);
+        let warm_specs = current.model.parameters().to_vec();
+        let warm_vals = current.params.values.clone();
+        let evaluate = |i: usize| -> Option<CandidateFit> {
+            let model = Augmented::new(declared, trials[i].clone()).ok()?;
+            let mut cf = fit(model, (&warm_specs, &warm_vals), &base_free, identification)?;
+            // Screen by BIC before paying for the cross-validation.
+            if bic(cf.rss, m, cf.k) - cur_bic < opts.bic_threshold {
+                cf.cv_pose_sq = cross_validate(&cf, &base_free, &data).map(|(v, _)| v);
+            }
+            Some(cf)
+        };
+        let fits = runner.run(trials.len(), &evaluate);
+        let mut best: Option<(usize, f64, StepEvidence)> = None;
+        let mut passing: Vec<(usize, f64, f64)> = Vec::new();
+        for (i, cf) in fits.iter().enumerate() {
+            let Some(cf) = cf else { continue };
+            let added = added_effect_name(&cur_effects, &trials[i], &joints);
+            let dbic = bic(cf.rss, m, cf.k) - cur_bic;
+            if let Some(r) = reports.iter_mut().find(|r| r.effect == added) {
+                r.best_delta_bic = Some(r.best_delta_bic.map_or(dbic, |b: f64| b.min(dbic)));
+            }
+            let Some(cv) = &cf.cv_pose_sq else { continue };
+            let dk = cf.k.saturating_sub(cur_k).max(1);
+            let dof = m.saturating_sub(cf.k).max(1);
+            let fstat = ((cur_rss - cf.rss) / dk as f64) / (cf.rss / dof as f64).max(1e-300);
+            let p_value = f_sf(fstat, dk as f64, dof as f64);
+            let cv_sum: f64 = cv.iter().sum();
+            let gain = 1.0 - (cv_sum / cur_cv).sqrt();
+            // Poses where the effect acts: its displacement above 10 % of its largest.
+            let act = effect_activity(cf, &trials[i], &cur_effects, identification, &data);
+            let max_act = act.iter().cloned().fold(0.0, f64::max);
+            let cur_pose = current.cv_pose_sq.as_ref().expect("current has cv");
+            // A pose where the effect moves the TCP by less than the noise cannot be
+            // expected to improve; the breadth test counts the others.
+            let floor = noise_floor_mm.map(|n| n * 1e-3).unwrap_or(0.0);
+            let threshold = (0.1 * max_act).max(floor.min(0.5 * max_act));
+            let active: Vec<usize> = (0..poses.len()).filter(|&k| act[k] > threshold).collect();
+            let improved = active.iter().filter(|&&k| cv[k] < cur_pose[k]).count();
+            let sign_p = sign_test_p(improved, active.len());
+            let mut gains: Vec<f64> = (0..poses.len()).map(|k| cur_pose[k] - cv[k]).collect();
+            gains.sort_by(|a, b| b.total_cmp(a));
+            let total: f64 = gains.iter().sum();
+            let drop = (poses.len() / 10).max(1);
+            let rest: f64 = gains[drop..].iter().sum();
+            let breadth = if total > 0.0 { rest / total } else { 0.0 };
+            let ev = StepEvidence {
+                delta_bic: dbic,
+                p_value,
+                sign_p_value: sign_p,
+                improved_poses: improved,
+                active_poses: active.len(),
+                heldout_gain: gain,
+                breadth,
+            };
+            if let Some(r) = reports.iter_mut().find(|r| r.effect == added) {
+                if r.evidence
+                    .as_ref()
+                    .is_none_or(|e| ev.delta_bic < e.delta_bic)
+                {
+                    r.evidence = Some(ev.clone());
+                }
+            }
+            let passes = dbic < opts.bic_threshold
+                && p_value < opts.p_threshold
+                && gain > opts.min_relative_gain
+                && breadth > opts.min_breadth
+                && sign_p < opts.sign_threshold;
+            if passes {
+                passing.push((i, gain, dbic));
+            }
+            if passes && best.as_ref().is_none_or(|(_, g, _)| gain > *g) {
+                best = Some((i, gain, ev));
+            }
+        }
+        let Some((i, _, ev)) = best else { break };
+        let mut chosen = fits.into_iter().nth(i).flatten().expect("best exists");
+        let (_, cv_resid) =
+            cross_validate(&chosen, &base_free, &data).ok_or("cross-validation failed")?;
+        let added = added_effect_name(&cur_effects, &trials[i], &joints);
+        let orders_of = |t: &[Effect]| match t.iter().find(|e| e.name(&joints) == added) {
+            Some(Effect::Transmission { orders, .. }) => Some(orders.clone()),
+            _ => None,
+        };
+        let orders = orders_of(&trials[i]);
+        let best_gain = ev.heldout_gain;
+        let alternatives: Vec<Alternative> = passing
+            .iter()
+            .filter(|(j, g, _)| {
+                *j != i
+                    && *g >= 0.9 * best_gain
+                    && added_effect_name(&cur_effects, &trials[*j], &joints) == added
+            })
+            .filter_map(|(j, g, d)| {
+                orders_of(&trials[*j]).map(|o| Alternative {
+                    orders: o,
+                    heldout_gain: *g,
+                    delta_bic: *d,
+                })
+            })
+            .collect();
+        if let Some(r) = reports.iter_mut().find(|r| r.effect == added) {
+            r.added = true;
+        }
+        let heldout_rms =
+            (cv_resid.iter().map(|e| e.norm_squared()).sum::<f64>() / cv_resid.len() as f64).sqrt();
+        steps.push(Step {
+            effect: added,
+            orders,
+            params: chosen.k.saturating_sub(current.k),
+            heldout_rms_mm: heldout_rms * 1e3,
+            ident_rms_mm: (chosen.rss / identification.len() as f64).sqrt() * 1e3,
+            evidence: ev,
+            alternatives,
+        });
+        chosen.cv_pose_sq = Some(
+            (0..poses.len())
+                .map(|k| {
+                    cv_resid
+                        .iter()
+                        .enumerate()
+                        .filter(|(s, _)| data.pose_of[*s] == k)
+                        .map(|(_, e)| e.norm_squared())
+                        .sum()
+                })
+                .collect(),
+        );
+        current = chosen;
+        current_cv_resid = cv_resid;
+    }
+
+    // Unexplained structure: chi-square of the final residual against the noise floor.
+    let p_final = current.params.si();
+    let mut unexplained = false;
+    let mut unexplained_poses = Vec::new();
+    let mut residual_p_value = None;
+    if let Some(sc) = sigma_c {
+        let mut t_all = 0.0;
+        let mut t_pose = vec![0.0; poses.len()];
+        let mut n_pose = vec![0usize; poses.len()];
+        let mut r_pose = vec![0.0; poses.len()];
+        for (i, s) in identification.iter().enumerate() {
+            let cov = Matrix3::identity() * (sc * sc) + enc_cov(&current.model, &p_final, s);
+            let inv = cov.try_inverse().unwrap_or_else(Matrix3::zeros);
+            let e = s.measured - current.model.position(&p_final, &s.obs);
+            t_all += (e.transpose() * inv * e)[(0, 0)];
+            let ecv = current_cv_resid[i];
+            let k = data.pose_of[i];
+            t_pose[k] += (ecv.transpose() * inv * ecv)[(0, 0)];
+            n_pose[k] += 1;
+            r_pose[k] += ecv.norm_squared();
+        }
+        let dof = m.saturating_sub(current.k).max(1) as f64;
+        let p_all = chi2_sf(t_all, dof);
+        residual_p_value = Some(p_all);
+        let bonferroni = opts.unexplained_p / poses.len() as f64;
+        let mut flagged: Vec<PoseResidual> = (0..poses.len())
+            .filter_map(|k| {
+                let p = chi2_sf(t_pose[k], 3.0 * n_pose[k] as f64);
+                (p < bonferroni).then(|| PoseResidual {
+                    pose: poses[k].clone(),
+                    residual_mm: (r_pose[k] / n_pose[k].max(1) as f64).sqrt() * 1e3,
+                    p_value: p,
+                })
+            })
+            .collect();
+        flagged.sort_by(|a, b| a.p_value.total_cmp(&b.p_value));
+        unexplained = p_all < opts.unexplained_p || !flagged.is_empty();
+        unexplained_poses = flagged;
+        if unexplained {
+            warnings.push(format!(
+                "the residual stays above the noise floor (p = {p_all:.1e}) and no candidate \
+                 effect explains it; look at the listed poses"
+            ));
+        }
+    }
+
+    // Evidence series: residual against each applicable candidate's regressor.
+    let evidence = evidence_series(
+        &applicable,
+        &joints,
+        &before_model,
+        &before_params,
+        &current.model,
+        &p_final,
+        identification,
+    );
+
+    let nominal_model = Augmented::new(declared, vec![])?;
+    let nominal_p = start.si();
+    let nominal_resid: Vec<Vector3<f64>> = identification
+        .iter()
+        .map(|s| s.measured - nominal_model.position(&nominal_p, &s.obs))
+        .collect();
+    let effects: Vec<String> = current
+        .model
+        .effects()
+        .iter()
+        .map(|e| e.name(&joints))
+        .collect();
+    Ok(DiagnoseReport {
+        model: declared.to_string(),
+        arm: arm.to_string(),
+        noise_floor_mm,
+        cmm_noise_mm: sigma_c.map(|s| s * 1e3),
+        noise_source,
+        effect_specs: current.model.effect_specs(),
+        effects,
+        steps,
+        candidates: reports,
+        unexplained,
+        unexplained_poses,
+        residual_p_value,
+        nominal: block(
+            &nominal_model,
+            &nominal_p,
+            identification,
+            &nominal_resid,
+            reference,
+        ),
+        before: block(
+            &before_model,
+            &before_params,
+            identification,
+            &before_cv_resid,
+            reference,
+        ),
+        after: block(
+            &current.model,
+            &p_final,
+            identification,
+            &current_cv_resid,
+            reference,
+        ),
+        parameters: parameter_reports(&current.params, None),
+        evidence,
+        warnings,
+        elapsed_ms: 0.0,
+    })
+}
+
+/// The effect list with `cand` added, or `None` when it is already there. A transmission
+/// order on a joint that already has a transmission effect joins that effect.
+fn extend(current: &[Effect], cand: &Effect) -> Option<Vec<Effect>> {
+    let mut out = current.to_vec();
+    match cand {
+        Effect::Transmission { joint, orders } => {
+            if let Some(Effect::Transmission { orders: have, .. }) = out
+                .iter_mut()
+                .find(|e| matches!(e, Effect::Transmission { joint: j, .. } if j == joint))
+            {
+                if orders.iter().all(|h| have.contains(h)) {
+                    return None;
+                }
+                let new: Vec<u32> = orders
+                    .iter()
+                    .filter(|h| !have.contains(h))
+                    .cloned()
+                    .collect();
+                have.extend(new);
+                have.sort();
+                return Some(out);
+            }
+            out.push(cand.clone());
+            Some(out)
+        }
+        _ => {
+            if out.iter().any(|e| {
+                std::mem::discriminant(e) == std::mem::discriminant(cand) && same_target(e, cand)
+            }) {
+                return None;
+            }
+            out.push(cand.clone());
+            Some(out)
+        }
+    }
+}
+
+fn same_target(a: &Effect, b: &Effect) -> bool {
+    match (a, b) {
+        (Effect::Scale { joint: x }, Effect::Scale { joint: y })
+        | (Effect::Backlash { joint: x }, Effect::Backlash { joint: y }) => x == y,
+        _ => true,
+    }
+}
+
+fn added_effect_name(current: &[Effect], trial: &[Effect], joints: &[String]) -> String {
+    for e in trial {
+        let name = e.name(joints);
+        match current.iter().find(|c| c.name(joints) == name) {
+            None => return name,
+            Some(c) if c != e => return name,
+            _ => {}
+        }
+    }
+    "none".into()
+}
+
+/// How much the added effect moves the TCP at each pose (mean over its samples, m): the
+/// fitted model against the same model with the added effect's new parameters at zero.
+fn effect_activity(
+    cf: &CandidateFit,
+    trial: &[Effect],
+    current: &[Effect],
+    samples: &[Sample],
+    data: &Data,
+) -> Vec<f64> {
+    let p = cf.params.si();
+    let mut p0 = p.clone();
+    let specs = cf.model.parameters();
+    let joints = cf.model.joint_names();
+    let added = added_effect_name(current, trial, &joints);
+    let cur_model_names: Vec<String> = Augmented::new(cf.model.name(), current.to_vec())
+        .map(|m| m.parameters().iter().map(|s| s.name.clone()).collect())
+        .unwrap_or_default();
+    let parallelogram = added == "parallelogram";
+    for (i, s) in specs.iter().enumerate() {
+        let new = !cur_model_names.contains(&s.name);
+        if new && (parallelogram || s.name.starts_with(&format!("{added}."))) {
+            p0[i] = 0.0;
+        }
+    }
+    let mut act = vec![0.0; data.poses.len()];
+    let mut cnt = vec![0usize; data.poses.len()];
+    for (i, s) in samples.iter().enumerate() {
+        let d = (cf.model.position(&p, &s.obs) - cf.model.position(&p0, &s.obs)).norm();
+        act[data.pose_of[i]] += d;
+        cnt[data.pose_of[i]] += 1;
+    }
+    act.iter()
+        .zip(cnt)
+        .map(|(a, c)| a / c.max(1) as f64)
+        .collect()
+}
+
+fn regressor(e: &Effect, joints: &[String], s: &Sample) -> (String, f64) {
+    let q = &s.obs.joints;
+    match e {
+        Effect::Gravity => (
+            "cos(phi1) (gravity torque shape)".into(),
+            q.get(1).map(|x| x.cos()).unwrap_or(0.0),
+        ),
+        Effect::Payload => ("payload_kg".into(), s.obs.payload_kg.unwrap_or(0.0)),
+        Effect::Parallelogram => ("phi1 - phi4 (deg)".into(), (q[1] - q[2]).to_degrees()),
+        Effect::Transmission { joint, .. } | Effect::Scale { joint } => {
+            (format!("{}_deg", joints[*joint]), q[*joint].to_degrees())
+        }
+        Effect::Backlash { joint } => (
+            format!("dir_{}", joints[*joint]),
+            s.obs.dir.get(*joint).cloned().flatten().unwrap_or(0) as f64,
+        ),
+        Effect::Drift => ("t_s".into(), s.obs.t_s.unwrap_or(0.0)),
+        Effect::Thermal { .. } => ("temp_c".into(), s.obs.temp_c.unwrap_or(0.0)),
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn evidence_series(
+    candidates: &[Effect],
+    joints: &[String],
+    before: &dyn Model,
+    pb: &[f64],
+    after: &dyn Model,
+    pa: &[f64],
+    samples: &[Sample],
+) -> Vec<EvidenceSeries> {
+    let mut out: Vec<EvidenceSeries> = Vec::new();
+    for e in candidates {
+        let name = e.name(joints);
+        if out.iter().any(|s| s.effect == name) {
+            continue;
+        }
+        // Direction in which the effect moves the TCP: its Jacobian column(s) on a unit
+        // parameter, from a model that has just this effect.
+        let Ok(probe) = Augmented::new(before.name(), vec![e.clone()]) else {
+            continue;
+        };
+        let nb = probe.base_parameter_count();
+        let pp: Vec<f64> = {
+            let mut v = map_by_name(before.parameters(), pb, probe.parameters());
+            v.truncate(probe.parameters().len());
+            v
+        };
+        let cols: Vec<usize> = (nb..probe.parameters().len()).collect();
+        let mut points = Vec::new();
+        for s in samples {
+            let (_, j) = probe.position_jacobian(&pp, &s.obs, &cols);
+            let dir = if j.ncols() > 0 {
+                let c = j.column(0).into_owned();
+                let n = c.norm();
+                if n > 0.0 {
+                    c / n
+                } else {
+                    Vector3::z()
+                }
+            } else {
+                Vector3::z()
+            };
+            let rb = s.measured - before.position(pb, &s.obs);
+            let ra = s.measured - after.position(pa, &s.obs);
+            let (_, x) = regressor(e, joints, s);
+            points.push(EvidencePoint {
+                pose: s.pose.clone(),
+                x,
+                before_mm: rb.dot(&dir) * 1e3,
+                after_mm: ra.dot(&dir) * 1e3,
+            });
+        }
+        let label = samples
+            .first()
+            .map(|s| regressor(e, joints, s).0)
+            .unwrap_or_default();
+        out.push(EvidenceSeries {
+            effect: name,
+            regressor: label,
+            points,
+        });
+    }
+    out
+}

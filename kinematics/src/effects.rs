@@ -1,0 +1,597 @@
+//! The library of effects a kinematic model may lack, and the model that adds them.
+//!
+//! Each effect is a model extension with its own parameters and the campaign columns it
+//! needs. They act in two places:
+//! - on the joints before the kinematic chain (`q_eff = q + G(q, obs) p_e`, linear in the
+//!   effect parameters): gravity and payload compliance, transmission error, encoder gain
+//!   error, backlash;
+//! - on the position after it: drift of the measurement frame (`+ v t`) and thermal expansion
+//!   (`+ alpha (T - T0) r`);
+//! - `parallelogram` replaces the serial model of the PARAGRIP arm by the hybrid one
+//!   (the four-bar closure) and adds `dl2`, `dl3`, `dxaxis`.
+//!
+//! The Jacobians follow by the chain rule from the base model's parameter and joint
+//! Jacobians, so any base model (PARAGRIP, serial chains) can carry any effect whose columns
+//! exist.
+
+use nalgebra::{Matrix3xX, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::model::{Model, Observation};
+use crate::params::{ParamSpec, Unit};
+
+/// Standard gravity, m/s^2.
+const G: f64 = 9.80665;
+
+/// One effect with its configuration.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Effect {
+    /// Joint deflection under self-weight: drive compliance times gravity torque. For the
+    /// PARAGRIP parallelogram with rigid links the potential energy is
+    /// a sin(q1) + b sin(q4), so the drive torques are proportional to cos(q1) and cos(q4);
+    /// the parameters are the deflections of drives 1 and 4 at a horizontal link.
+    Gravity,
+    /// Joint deflection under a payload m at the TCP: torques m g l1 cos(q1) and
+    /// m g lk cos(q4), times the drive compliances (the parameters).
+    Payload,
+    /// The four-bar closure (serial model -> hybrid model).
+    Parallelogram,
+    /// Periodic transmission error of one joint: sum over the orders h of
+    /// a_h cos(h q) + b_h sin(h q).
+    Transmission { joint: usize, orders: Vec<u32> },
+    /// Encoder gain error: s q.
+    Scale { joint: usize },
+    /// Backlash: b/2 times the sign of the last motion (`dir_*`).
+    Backlash { joint: usize },
+    /// The measurement frame moving linearly with time: v t.
+    Drift,
+    /// Lengths changing with temperature: alpha (T - T0) r.
+    Thermal { t0_c: f64 },
+}
+
+/// How an effect is written in files and JSON.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EffectSpec {
+    pub name: String,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub orders: Option<Vec<u32>>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub t0_c: Option<f64>,
+}
+
+impl Effect {
+    /// The effect's name in the library (`transmission_phi1`, `drift`, ...).
+    pub fn name(&self, joints: &[String]) -> String {
+        let j = |k: &usize| {
+            joints
+                .get(*k)
+                .cloned()
+                .unwrap_or_else(|| format!("q{}", k + 1))
+        };
+        match self {
+            Effect::Gravity => "gravity".into(),
+            Effect::Payload => "payload".into(),
+            Effect::Parallelogram => "parallelogram".into(),
+            Effect::Transmission { joint, .. } => format!("transmission_{}", j(joint)),
+            Effect::Scale { joint } => format!("scale_{}", j(joint)),
+            Effect::Backlash { joint } => format!("backlash_{}", j(joint)),
+            Effect::Drift => "drift".into(),
+            Effect::Thermal { .. } => "thermal".into(),
+        }
+    }
+
+    pub fn spec(&self, joints: &[String]) -> EffectSpec {
+        EffectSpec {
+            name: self.name(joints),
+            orders: match self {
+                Effect::Transmission { orders, .. } => Some(orders.clone()),
+                _ => None,
+            },
+            t0_c: match self {
+                Effect::Thermal { t0_c } => Some(*t0_c),
+                _ => None,
+            },
+        }
+    }
+
+    /// Parses a spec against the base model's joint names.
+    pub fn from_spec(spec: &EffectSpec, joints: &[String]) -> Result<Effect, String> {
+        let joint_of = |prefix: &str| -> Result<usize, String> {
+            let j = &spec.name[prefix.len()..];
+            joints.iter().position(|x| x == j).ok_or_else(|| {
+                format!(
+                    "effect {}: no joint '{j}' in this model (joints: {})",
+                    spec.name,
+                    joints.join(", ")
+                )
+            })
+        };
+        let n = spec.name.as_str();
+        Ok(match n {
+            "gravity" => Effect::Gravity,
+            "payload" => Effect::Payload,
+            "parallelogram" => Effect::Parallelogram,
+            "drift" => Effect::Drift,
+            "thermal" => Effect::Thermal {
+                t0_c: spec.t0_c.unwrap_or(20.0),
+            },
+            _ if n.starts_with("transmission_") => {
+                let joint = joint_of("transmission_")?;
+                let orders = spec.orders.clone().unwrap_or_else(|| vec![1]);
+                if orders.is_empty() || orders.iter().any(|h| !(1..=8).contains(h)) {
+                    return Err(format!("effect {n}: harmonic orders must be 1 to 8"));
+                }
+                Effect::Transmission { joint, orders }
+            }
+            _ if n.starts_with("scale_") => Effect::Scale {
+                joint: joint_of("scale_")?,
+            },
+            _ if n.starts_with("backlash_") => Effect::Backlash {
+                joint: joint_of("backlash_")?,
+            },
+            _ => return Err(format!("unknown effect '{n}'")),
+        })
+    }
+
+    /// Parameters of the effect (names prefixed by the effect name).
+    pub fn parameters(&self, joints: &[String]) -> Vec<ParamSpec> {
+        let name = self.name(joints);
+        let p = |suffix: &str, unit: Unit, typical: f64, d: &str| {
+            ParamSpec::new(&format!("{name}.{suffix}"), unit, typical, d)
+        };
+        match self {
+            Effect::Gravity => vec![
+                p(
+                    "k_phi1",
+                    Unit::Deg,
+                    0.05,
+                    "drive-1 deflection under self-weight, link 1 horizontal",
+                ),
+                p(
+                    "k_phi4",
+                    Unit::Deg,
+                    0.05,
+                    "drive-4 deflection under self-weight, link 4 horizontal",
+                ),
+            ],
+            Effect::Payload => vec![
+                p("c_phi1", Unit::DegPerKnm, 5.0, "compliance of drive 1"),
+                p("c_phi4", Unit::DegPerKnm, 5.0, "compliance of drive 4"),
+            ],
+            Effect::Parallelogram => vec![],
+            Effect::Transmission { orders, .. } => orders
+                .iter()
+                .flat_map(|h| {
+                    [
+                        p(
+                            &format!("a{h}"),
+                            Unit::Deg,
+                            0.02,
+                            "cosine amplitude of the transmission error",
+                        ),
+                        p(
+                            &format!("b{h}"),
+                            Unit::Deg,
+                            0.02,
+                            "sine amplitude of the transmission error",
+                        ),
+                    ]
+                })
+                .collect(),
+            Effect::Scale { .. } => vec![p("s", Unit::One, 1e-4, "encoder gain error")],
+            Effect::Backlash { .. } => vec![p("b", Unit::Deg, 0.02, "backlash (full width)")],
+            Effect::Drift => vec![
+                p(
+                    "vx",
+                    Unit::MmPerH,
+                    0.02,
+                    "drift of the measurement frame in x",
+                ),
+                p(
+                    "vy",
+                    Unit::MmPerH,
+                    0.02,
+                    "drift of the measurement frame in y",
+                ),
+                p(
+                    "vz",
+                    Unit::MmPerH,
+                    0.02,
+                    "drift of the measurement frame in z",
+                ),
+            ],
+            Effect::Thermal { .. } => vec![p(
+                "alpha",
+                Unit::PpmPerK,
+                12.0,
+                "thermal expansion of the arm",
+            )],
+        }
+    }
+
+    /// Whether the campaign has what the effect needs; the reason when not.
+    pub fn applicable(
+        &self,
+        base: &str,
+        samples: &[crate::accuracy::Sample],
+    ) -> Result<(), String> {
+        let paragrip = base == "serial" || base == "hybrid";
+        let spread = |f: &dyn Fn(&Observation) -> Option<f64>| -> Option<f64> {
+            let v: Vec<f64> = samples.iter().filter_map(|s| f(&s.obs)).collect();
+            if v.len() < samples.len() || v.is_empty() {
+                return None;
+            }
+            let lo = v.iter().cloned().fold(f64::INFINITY, f64::min);
+            let hi = v.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+            Some(hi - lo)
+        };
+        match self {
+            Effect::Gravity if !paragrip => Err("PARAGRIP-specific torque model".into()),
+            Effect::Payload if !paragrip => Err("PARAGRIP-specific torque model".into()),
+            Effect::Payload => match spread(&|o| o.payload_kg) {
+                None => Err("no payload_kg column".into()),
+                Some(s) if s <= 0.0 => Err("payload_kg does not vary".into()),
+                _ => Ok(()),
+            },
+            Effect::Parallelogram if base != "serial" => {
+                Err("only for the serial model (the hybrid model has the closure)".into())
+            }
+            Effect::Backlash { joint } => {
+                let dirs: Vec<Option<i8>> = samples
+                    .iter()
+                    .map(|s| s.obs.dir.get(*joint).cloned().flatten())
+                    .collect();
+                if dirs.iter().any(|d| d.is_none()) {
+                    Err("no dir column for this joint".into())
+                } else if dirs.iter().all(|d| *d == dirs[0]) {
+                    Err("the approach direction never changes".into())
+                } else {
+                    Ok(())
+                }
+            }
+            Effect::Drift => match spread(&|o| o.t_s) {
+                None => Err("no t_s column".into()),
+                Some(s) if s <= 0.0 => Err("t_s does not vary".into()),
+                _ => Ok(()),
+            },
+            Effect::Thermal { .. } => match spread(&|o| o.temp_c) {
+                None => Err("no temp_c column".into()),
+                Some(s) if s < 0.1 => Err("temp_c varies by less than 0.1 K".into()),
+                _ => Ok(()),
+            },
+            _ => Ok(()),
+        }
+    }
+
+    /// Joint correction G(q, obs) p: returns, per joint, the row of G (len = n params), or
+    /// `None` when the effect does not act on joints.
+    fn joint_rows(&self, obs: &Observation, nj: usize) -> Option<Vec<Vec<f64>>> {
+        let q = &obs.joints;
+        let np = match self {
+            Effect::Gravity | Effect::Payload => 2,
+            Effect::Transmission { orders, .. } => 2 * orders.len(),
+            Effect::Scale { .. } | Effect::Backlash { .. } => 1,
+            _ => return None,
+        };
+        let mut rows = vec![vec![0.0; np]; nj];
+        match self {
+            Effect::Gravity if nj >= 3 => {
+                rows[1][0] = q[1].cos();
+                rows[2][1] = q[2].cos();
+            }
+            Effect::Payload if nj >= 3 => {
+                let m = obs.payload_kg.unwrap_or(0.0);
+                rows[1][0] = m * G * crate::paragrip::L1 * q[1].cos();
+                rows[2][1] = m * G * crate::paragrip::LK * q[2].cos();
+            }
+            Effect::Transmission { joint, orders } => {
+                for (k, h) in orders.iter().enumerate() {
+                    let x = *h as f64 * q[*joint];
+                    rows[*joint][2 * k] = x.cos();
+                    rows[*joint][2 * k + 1] = x.sin();
+                }
+            }
+            Effect::Scale { joint } => rows[*joint][0] = q[*joint],
+            Effect::Backlash { joint } => {
+                rows[*joint][0] = 0.5 * obs.dir.get(*joint).cloned().flatten().unwrap_or(0) as f64;
+            }
+            _ => {}
+        }
+        Some(rows)
+    }
+
+    /// d(G p)/dq for the joint Jacobian (diagonal terms only: every joint effect here depends
+    /// on its own joint).
+    fn joint_rate(&self, obs: &Observation, p: &[f64], nj: usize) -> Vec<f64> {
+        let q = &obs.joints;
+        let mut d = vec![0.0; nj];
+        match self {
+            Effect::Gravity if nj >= 3 => {
+                d[1] = -p[0] * q[1].sin();
+                d[2] = -p[1] * q[2].sin();
+            }
+            Effect::Payload if nj >= 3 => {
+                let m = obs.payload_kg.unwrap_or(0.0);
+                d[1] = -p[0] * m * G * crate::paragrip::L1 * q[1].sin();
+                d[2] = -p[1] * m * G * crate::paragrip::LK * q[2].sin();
+            }
+            Effect::Transmission { joint, orders } => {
+                for (k, h) in orders.iter().enumerate() {
+                    let h = *h as f64;
+                    let x = h * q[*joint];
+                    d[*joint] += h * (-p[2 * k] * x.sin() + p[2 * k + 1] * x.cos());
+                }
+            }
+            Effect::Scale { joint } => d[*joint] = p[0],
+            _ => {}
+        }
+        d
+    }
+}
+
+/// A base model with effects. Parameters: the base model's, then each effect's in order.
+pub struct Augmented {
+    /// The model named by the user (serial, hybrid, ur5, ...).
+    declared: String,
+    /// The kinematic model the effects extend (the hybrid model when `parallelogram` is on).
+    base: Box<dyn Model>,
+    effects: Vec<Effect>,
+    specs: Vec<ParamSpec>,
+    /// Offset of each effect's parameters in the full vector.
+    offsets: Vec<usize>,
+    joints: Vec<String>,
+}
+
+impl Augmented {
+    /// Builds `declared` (a model name) extended by `effects`.
+    pub fn new(declared: &str, effects: Vec<Effect>) -> Result<Augmented, String> {
+        let has_parallelogram = effects.contains(&Effect::Parallelogram);
+        let base_name = if has_parallelogram {
+            if declared != "serial" {
+                return Err("the parallelogram effect applies to the serial model only".into());
+            }
+            "hybrid"
+        } else {
+            declared
+        };
+        let base = crate::model_by_name(base_name)
+            .ok_or_else(|| format!("unknown model '{base_name}'"))?;
+        Self::with_base(declared, base, effects)
+    }
+
+    /// As [`Augmented::new`] with an explicit base model object.
+    pub fn with_base(
+        declared: &str,
+        base: Box<dyn Model>,
+        effects: Vec<Effect>,
+    ) -> Result<Augmented, String> {
+        let joints = base.joint_names();
+        let mut specs: Vec<ParamSpec> = base.parameters().to_vec();
+        let mut offsets = Vec::new();
+        let mut names = std::collections::HashSet::new();
+        for e in &effects {
+            if !names.insert(e.name(&joints)) {
+                return Err(format!("effect {} given twice", e.name(&joints)));
+            }
+            if let Effect::Transmission { joint, .. }
+            | Effect::Scale { joint }
+            | Effect::Backlash { joint } = e
+            {
+                if *joint >= joints.len() {
+                    return Err(format!(
+                        "effect on joint {} of a {}-joint model",
+                        joint + 1,
+                        joints.len()
+                    ));
+                }
+            }
+            offsets.push(specs.len());
+            specs.extend(e.parameters(&joints));
+        }
+        Ok(Augmented {
+            declared: declared.to_string(),
+            base,
+            effects,
+            specs,
+            offsets,
+            joints,
+        })
+    }
+
+    pub fn effects(&self) -> &[Effect] {
+        &self.effects
+    }
+
+    pub fn base(&self) -> &dyn Model {
+        self.base.as_ref()
+    }
+
+    pub fn base_parameter_count(&self) -> usize {
+        self.base.parameters().len()
+    }
+
+    pub fn effect_specs(&self) -> Vec<EffectSpec> {
+        self.effects.iter().map(|e| e.spec(&self.joints)).collect()
+    }
+
+    fn effect_params<'a>(&self, p: &'a [f64], k: usize) -> &'a [f64] {
+        let start = self.offsets[k];
+        let end = self.offsets.get(k + 1).cloned().unwrap_or(p.len());
+        &p[start..end]
+    }
+
+    /// Effective joints and the per-effect joint rows.
+    fn effective_obs(&self, p: &[f64], obs: &Observation) -> Observation {
+        let nj = obs.joints.len();
+        let mut eff = obs.clone();
+        for (k, e) in self.effects.iter().enumerate() {
+            if let Some(rows) = e.joint_rows(obs, nj) {
+                let pe = self.effect_params(p, k);
+                for (j, row) in rows.iter().enumerate() {
+                    eff.joints[j] += row.iter().zip(pe).map(|(g, x)| g * x).sum::<f64>();
+                }
+            }
+        }
+        eff
+    }
+
+    /// Factor (1 + alpha dT) and additive drift.
+    fn position_terms(&self, p: &[f64], obs: &Observation) -> (f64, Vector3<f64>) {
+        let mut scale = 1.0;
+        let mut add = Vector3::zeros();
+        for (k, e) in self.effects.iter().enumerate() {
+            let pe = self.effect_params(p, k);
+            match e {
+                Effect::Drift => {
+                    let t = obs.t_s.unwrap_or(0.0);
+                    add += Vector3::new(pe[0], pe[1], pe[2]) * t;
+                }
+                Effect::Thermal { t0_c } => {
+                    let dt = obs.temp_c.map(|t| t - t0_c).unwrap_or(0.0);
+                    scale += pe[0] * dt;
+                }
+                _ => {}
+            }
+        }
+        (scale, add)
+    }
+}
+
+impl Model for Augmented {
+    fn name(&self) -> &str {
+        &self.declared
+    }
+
+    fn parameters(&self) -> &[ParamSpec] {
+        &self.specs
+    }
+
+    fn joint_names(&self) -> Vec<String> {
+        self.joints.clone()
+    }
+
+    fn position(&self, p: &[f64], obs: &Observation) -> Vector3<f64> {
+        let nb = self.base_parameter_count();
+        let eff = self.effective_obs(p, obs);
+        let r = self.base.position(&p[..nb], &eff);
+        let (scale, add) = self.position_terms(p, obs);
+        r * scale + add
+    }
+
+    fn position_jacobian(
+        &self,
+        p: &[f64],
+        obs: &Observation,
+        columns: &[usize],
+    ) -> (Vector3<f64>, Matrix3xX<f64>) {
+        let nb = self.base_parameter_count();
+        let nj = obs.joints.len();
+        let eff = self.effective_obs(p, obs);
+        let base_cols: Vec<usize> = columns.iter().cloned().filter(|&c| c < nb).collect();
+        let (r, jb) = self.base.position_jacobian(&p[..nb], &eff, &base_cols);
+        let (scale, add) = self.position_terms(p, obs);
+        let needs_jq = columns.iter().any(|&c| c >= nb);
+        let jq = if needs_jq {
+            self.base.joint_jacobian(&p[..nb], &eff)
+        } else {
+            Matrix3xX::zeros(nj)
+        };
+        let mut out = Matrix3xX::zeros(columns.len());
+        let mut bi = 0;
+        for (k, &c) in columns.iter().enumerate() {
+            if c < nb {
+                out.set_column(k, &(jb.column(bi) * scale));
+                bi += 1;
+                continue;
+            }
+            // Which effect and which of its parameters.
+            let e_idx = self.offsets.iter().rposition(|&o| o <= c).unwrap_or(0);
+            let local = c - self.offsets[e_idx];
+            let e = &self.effects[e_idx];
+            let col = match e {
+                Effect::Drift => {
+                    let mut v = Vector3::zeros();
+                    v[local] = obs.t_s.unwrap_or(0.0);
+                    v
+                }
+                Effect::Thermal { t0_c } => r * obs.temp_c.map(|t| t - t0_c).unwrap_or(0.0),
+                _ => match e.joint_rows(obs, nj) {
+                    Some(rows) => {
+                        let g: Vec<f64> = rows.iter().map(|row| row[local]).collect();
+                        (&jq * nalgebra::DVector::from_vec(g)) * scale
+                    }
+                    None => Vector3::zeros(),
+                },
+            };
+            out.set_column(k, &col);
+        }
+        (r * scale + add, out)
+    }
+
+    fn joint_jacobian(&self, p: &[f64], obs: &Observation) -> Matrix3xX<f64> {
+        let nb = self.base_parameter_count();
+        let nj = obs.joints.len();
+        let eff = self.effective_obs(p, obs);
+        let jq = self.base.joint_jacobian(&p[..nb], &eff);
+        let mut rate = vec![1.0; nj];
+        for (k, e) in self.effects.iter().enumerate() {
+            let d = e.joint_rate(obs, self.effect_params(p, k), nj);
+            for (r, x) in rate.iter_mut().zip(d) {
+                *r += x;
+            }
+        }
+        let (scale, _) = self.position_terms(p, obs);
+        let mut out = jq;
+        for (j, r) in rate.iter().enumerate() {
+            out.column_mut(j).scale_mut(r * scale);
+        }
+        out
+    }
+
+    fn encoder_noise(&self) -> Vec<f64> {
+        self.base.encoder_noise()
+    }
+
+    fn nominal_inverse(&self, target: &Vector3<f64>) -> Option<Vec<f64>> {
+        self.base.nominal_inverse(target)
+    }
+}
+
+/// Maps parameter values by name from one registry to another (for warm starts: the
+/// serial model's values into the hybrid one, a fit without an effect into one with it).
+pub fn map_by_name(from_specs: &[ParamSpec], from: &[f64], to_specs: &[ParamSpec]) -> Vec<f64> {
+    to_specs
+        .iter()
+        .map(|s| {
+            from_specs
+                .iter()
+                .position(|f| f.name == s.name)
+                .map(|i| from[i])
+                .unwrap_or(0.0)
+        })
+        .collect()
+}
+
+/// The candidate effects for a base model: every library effect, transmission with one
+/// harmonic order each (the selection adds orders one at a time).
+pub fn library(base: &dyn Model) -> Vec<Effect> {
+    let nj = base.joint_names().len();
+    let mut out = vec![Effect::Gravity, Effect::Payload, Effect::Parallelogram];
+    for j in 0..nj {
+        for h in 1..=8 {
+            out.push(Effect::Transmission {
+                joint: j,
+                orders: vec![h],
+            });
+        }
+    }
+    for j in 0..nj {
+        out.push(Effect::Scale { joint: j });
+    }
+    for j in 0..nj {
+        out.push(Effect::Backlash { joint: j });
+    }
+    out.push(Effect::Drift);
+    out.push(Effect::Thermal { t0_c: 20.0 });
+    out
+}

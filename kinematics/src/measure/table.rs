@@ -1,0 +1,438 @@
+//! A small CSV reader for the measurement files (sphere-fit paths, marks, raw bursts, drift).
+//!
+//! The campaign reader's helpers are private to `campaign.rs`, so this is a compact reader
+//! with the same rules (RFC 4180 quotes with `""` inside, quoted fields may span lines,
+//! LF or CRLF, a leading BOM ignored, blank lines skipped but counted) and the same error
+//! type, [`CsvError`], so that every problem is reported with its line and column in the
+//! same words as for campaigns.
+
+use std::collections::HashMap;
+
+use crate::campaign::CsvError;
+
+/// A file with more problems than this is not worth listing further (as for campaigns).
+const MAX_ERRORS: usize = 1000;
+/// Longest cell text quoted back in a message.
+const SHOWN_CHARS: usize = 40;
+
+/// Collects the problems of one file, at most [`MAX_ERRORS`].
+#[derive(Default)]
+pub(crate) struct Errors {
+    list: Vec<CsvError>,
+    overflow: bool,
+}
+
+impl Errors {
+    pub(crate) fn push(&mut self, line: usize, column: Option<&str>, message: impl Into<String>) {
+        if self.list.len() + 1 < MAX_ERRORS {
+            self.list.push(CsvError {
+                line,
+                column: column.map(str::to_string),
+                message: message.into(),
+            });
+        } else {
+            self.overflow = true;
+        }
+    }
+
+    pub(crate) fn is_full(&self) -> bool {
+        self.overflow
+    }
+
+    pub(crate) fn is_empty(&self) -> bool {
+        self.list.is_empty() && !self.overflow
+    }
+
+    pub(crate) fn finish(mut self) -> Vec<CsvError> {
+        if self.overflow {
+            let kept = self.list.len();
+            self.list.push(CsvError {
+                line: 0,
+                column: None,
+                message: format!("more than {kept} errors; only the first {kept} are listed"),
+            });
+        }
+        self.list
+    }
+}
+
+/// Cell text for a message, shortened on a char boundary.
+pub(crate) fn shown(text: &str) -> String {
+    let mut chars = text.chars();
+    let head: String = chars.by_ref().take(SHOWN_CHARS).collect();
+    if chars.next().is_some() {
+        format!("{head}...")
+    } else {
+        head
+    }
+}
+
+/// One data record: the physical line it starts on and its fields (quotes removed).
+#[derive(Debug, Clone)]
+pub(crate) struct Record {
+    pub line: usize,
+    pub cells: Vec<String>,
+}
+
+/// A checked header and the data records whose field count matches it.
+pub(crate) struct Table {
+    pub header_line: usize,
+    pub names: Vec<String>,
+    index: HashMap<String, usize>,
+    pub rows: Vec<Record>,
+}
+
+impl Table {
+    /// Position of a column, if the header has it.
+    pub fn col(&self, name: &str) -> Option<usize> {
+        self.index.get(name).copied()
+    }
+
+    /// A required column, or an error on the header line naming it.
+    pub fn required(&self, name: &str, errors: &mut Errors) -> Option<usize> {
+        let col = self.col(name);
+        if col.is_none() {
+            let message = match self.names.iter().find(|n| n.to_lowercase() == name) {
+                Some(found) => format!(
+                    "missing required column (found {:?}; column names are lower case)",
+                    shown(found)
+                ),
+                None => "missing required column".to_string(),
+            };
+            errors.push(self.header_line, Some(name), message);
+        }
+        col
+    }
+
+    /// The cells of one record, with the error reporting every table shares.
+    pub fn cells<'t, 'e>(&'t self, record: &'t Record, errors: &'e mut Errors) -> Cells<'t, 'e> {
+        Cells {
+            line: record.line,
+            cells: &record.cells,
+            names: &self.names,
+            errors,
+            ok: true,
+        }
+    }
+}
+
+/// Raw split of the text into records, each with the first problem met in it.
+struct Raw {
+    line: usize,
+    fields: Vec<(String, bool)>,
+    error: Option<(usize, usize, String)>,
+}
+
+fn split_records(text: &str) -> Vec<Raw> {
+    let mut out = Vec::new();
+    let mut line = 1;
+    let mut rec = Raw {
+        line,
+        fields: Vec::new(),
+        error: None,
+    };
+    let mut field = String::new();
+    let mut quoted = false;
+    let mut in_quotes = false;
+    let mut closed = false;
+    let mut quote_line = line;
+    let mut chars = text.chars().peekable();
+
+    fn end_field(rec: &mut Raw, field: &mut String, quoted: &mut bool, closed: &mut bool) {
+        rec.fields.push((std::mem::take(field), *quoted));
+        *quoted = false;
+        *closed = false;
+    }
+    fn end_record(out: &mut Vec<Raw>, rec: Raw) {
+        // Blank lines (only whitespace, no quotes) are dropped, but were counted.
+        let blank = rec.error.is_none()
+            && rec.fields.len() == 1
+            && rec
+                .fields
+                .first()
+                .is_some_and(|(t, q)| !q && t.trim().is_empty());
+        if !blank {
+            out.push(rec);
+        }
+    }
+
+    while let Some(c) = chars.next() {
+        if in_quotes {
+            if c == '"' {
+                if chars.peek() == Some(&'"') {
+                    chars.next();
+                    field.push('"');
+                } else {
+                    in_quotes = false;
+                    closed = true;
+                }
+            } else {
+                if c == '\n' {
+                    line += 1;
+                }
+                field.push(c);
+            }
+            continue;
+        }
+        match c {
+            ',' => end_field(&mut rec, &mut field, &mut quoted, &mut closed),
+            '\n' => {
+                end_field(&mut rec, &mut field, &mut quoted, &mut closed);
+                line += 1;
+                let done = std::mem::replace(
+                    &mut rec,
+                    Raw {
+                        line,
+                        fields: Vec::new(),
+                        error: None,
+                    },
+                );
+                end_record(&mut out, done);
+            }
+            '\r' if chars.peek() == Some(&'\n') => {}
+            '"' if !quoted && field.trim().is_empty() => {
+                field.clear();
+                quoted = true;
+                in_quotes = true;
+                quote_line = line;
+            }
+            ' ' | '\t' if closed => {}
+            _ if closed => {
+                if rec.error.is_none() {
+                    rec.error = Some((
+                        line,
+                        rec.fields.len(),
+                        format!("unexpected {c:?} after a closing quote"),
+                    ));
+                }
+            }
+            _ => field.push(c),
+        }
+    }
+    if in_quotes && rec.error.is_none() {
+        rec.error = Some((
+            quote_line,
+            rec.fields.len(),
+            "unterminated quote: the file ends inside a quoted field".into(),
+        ));
+    }
+    end_field(&mut rec, &mut field, &mut quoted, &mut closed);
+    end_record(&mut out, rec);
+    out
+}
+
+/// Reads the header and the records. None when nothing further can be checked (empty file,
+/// unreadable header, wrong delimiter).
+pub(crate) fn read_table(text: &str, errors: &mut Errors) -> Option<Table> {
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
+    if text.trim().is_empty() {
+        errors.push(0, None, "empty file");
+        return None;
+    }
+    let mut records = split_records(text).into_iter();
+    let header = records.next()?;
+    if let Some((line, _, message)) = &header.error {
+        errors.push(*line, None, format!("header: {message}"));
+        return None;
+    }
+    if let [(only, false)] = header.fields.as_slice() {
+        let found = if only.contains(';') {
+            Some("';'")
+        } else if only.contains('\t') {
+            Some("a tab")
+        } else {
+            None
+        };
+        if let Some(found) = found {
+            errors.push(
+                header.line,
+                None,
+                format!("the delimiter must be a comma; found {found}"),
+            );
+            return None;
+        }
+    }
+    let names: Vec<String> = header
+        .fields
+        .iter()
+        .map(|(t, _)| t.trim().to_string())
+        .collect();
+    let mut index = HashMap::new();
+    for (i, name) in names.iter().enumerate() {
+        if name.is_empty() {
+            errors.push(
+                header.line,
+                None,
+                format!("column {} of the header has no name", i + 1),
+            );
+            continue;
+        }
+        match index.get(name) {
+            Some(&first) => errors.push(
+                header.line,
+                Some(name),
+                format!(
+                    "duplicate column name (columns {} and {})",
+                    first + 1,
+                    i + 1
+                ),
+            ),
+            None => {
+                index.insert(name.clone(), i);
+            }
+        }
+    }
+    let mut rows = Vec::new();
+    let mut any = false;
+    for raw in records {
+        any = true;
+        if errors.is_full() {
+            break;
+        }
+        if let Some((line, field, message)) = raw.error {
+            errors.push(line, names.get(field).map(String::as_str), message);
+            continue;
+        }
+        if raw.fields.len() != names.len() {
+            errors.push(
+                raw.line,
+                None,
+                format!(
+                    "row has {} fields but the header has {}",
+                    raw.fields.len(),
+                    names.len()
+                ),
+            );
+            continue;
+        }
+        rows.push(Record {
+            line: raw.line,
+            cells: raw.fields.into_iter().map(|(t, _)| t).collect(),
+        });
+    }
+    if !any {
+        errors.push(header.line, None, "no data rows");
+    }
+    Some(Table {
+        header_line: header.line,
+        names,
+        index,
+        rows,
+    })
+}
+
+/// The cells of one data row; a failed check records an error and clears `ok`.
+pub(crate) struct Cells<'t, 'e> {
+    pub line: usize,
+    cells: &'t [String],
+    names: &'t [String],
+    pub errors: &'e mut Errors,
+    pub ok: bool,
+}
+
+impl<'t> Cells<'t, '_> {
+    pub fn fail(&mut self, col: usize, message: String) {
+        self.ok = false;
+        let name = self.names.get(col).map(String::as_str);
+        self.errors.push(self.line, name, message);
+    }
+
+    pub fn raw(&self, col: usize) -> &'t str {
+        self.cells.get(col).map_or("", |s| s.as_str())
+    }
+
+    fn name(&self, col: usize) -> &str {
+        self.names.get(col).map_or("", String::as_str)
+    }
+
+    /// A non-empty label.
+    pub fn label(&mut self, col: Option<usize>) -> Option<String> {
+        let Some(col) = col else {
+            self.ok = false;
+            return None;
+        };
+        let text = self.raw(col).trim();
+        if text.is_empty() {
+            let message = format!("{} label is empty", self.name(col));
+            self.fail(col, message);
+            return None;
+        }
+        Some(text.to_string())
+    }
+
+    /// A finite number; an empty cell is an error only when `required`.
+    pub fn number(&mut self, col: Option<usize>, required: bool) -> Option<f64> {
+        let Some(col) = col else {
+            if required {
+                self.ok = false;
+            }
+            return None;
+        };
+        let text = self.raw(col).trim();
+        if text.is_empty() {
+            if required {
+                self.fail(col, "empty cell; a number is required".into());
+            }
+            return None;
+        }
+        match text.parse::<f64>() {
+            Ok(v) if v.is_finite() => Some(v),
+            Ok(_) => {
+                self.fail(col, format!("{:?} is not a finite number", shown(text)));
+                None
+            }
+            Err(_) => {
+                let hint = if text.contains(',') && text.replace(',', ".").parse::<f64>().is_ok() {
+                    " (the decimal separator must be '.')"
+                } else {
+                    ""
+                };
+                self.fail(col, format!("{:?} is not a number{hint}", shown(text)));
+                None
+            }
+        }
+    }
+
+    /// x, y, z, each finite and the point within `limit_mm` of the origin.
+    pub fn point(&mut self, cols: [Option<usize>; 3], limit_mm: f64) -> Option<[f64; 3]> {
+        let x = self.number(cols[0], true);
+        let y = self.number(cols[1], true);
+        let z = self.number(cols[2], true);
+        let p = [x?, y?, z?];
+        let norm = p[0].hypot(p[1]).hypot(p[2]);
+        if norm > limit_mm {
+            if let Some(col) = cols[0] {
+                self.fail(
+                    col,
+                    format!(
+                        "point ({}, {}, {}) is {norm:.1} mm from the origin, beyond {limit_mm} mm \
+                         (a unit mistake?)",
+                        p[0], p[1], p[2]
+                    ),
+                );
+            }
+            return None;
+        }
+        Some(p)
+    }
+
+    /// A non-negative integer written plainly.
+    pub fn index(&mut self, col: Option<usize>) -> Option<u64> {
+        let col = col?;
+        let text = self.raw(col).trim();
+        let parsed = if !text.is_empty() && text.bytes().all(|b| b.is_ascii_digit()) {
+            text.parse::<u64>().ok()
+        } else {
+            None
+        };
+        if parsed.is_none() {
+            let message = format!(
+                "{} must be a non-negative integer, got {:?}",
+                self.name(col),
+                shown(text)
+            );
+            self.fail(col, message);
+        }
+        parsed
+    }
+}

@@ -1,0 +1,710 @@
+//! The PARAGRIP arm's stiffness model (thesis section 5.4, Annex 9.5, Table 9-4, Figure 9-1),
+//! its gravity sag (section 5.5) and the identification load cases (Annex 9.6, 9.7).
+//!
+//! Nodes (Figure 9-1): 0 base, 1 after drive D0, 2 the arm carrier (after link 5), 3-4 link 1
+//! (A0 to A), 5-6 link 2 (A to C), 6-7 link k (C to the end of the link), 8-9 link 4 (B0 to B),
+//! 10-11 link 3 (B to C), 12 the gripped object at the TCP.
+//!
+//! What Table 9-4 gives is used as printed. The OCR garbles some exponents and a few values,
+//! and the thesis gives no masses, materials or bearing curves; every value chosen here is
+//! documented at its field as ASSUMED, with the reason. The comparison with the thesis is in
+//! `docs/stiffness.md`.
+
+use std::sync::Arc;
+
+use nalgebra::{Matrix3, Vector3};
+
+use super::elements::{
+    Beam, Bearing, CombinedCurve, Curve, Element, Predefined, Section, Stiffness, VacuumGripper,
+};
+use super::gravity::{self, BeamWeight, PointMass};
+use super::{Member, Node, NodeLoad, SolveOptions, StiffnessError, Structure};
+use crate::paragrip::{L1, L2, L3, L4, LK};
+
+/// Node indices of the arm model.
+pub mod node {
+    pub const BASE: usize = 0;
+    pub const D0: usize = 1;
+    pub const CARRIER: usize = 2;
+    pub const LINK1_A0: usize = 3;
+    pub const LINK1_A: usize = 4;
+    pub const LINK2_A: usize = 5;
+    pub const LINK2_C: usize = 6;
+    pub const LINKK_END: usize = 7;
+    pub const LINK4_B0: usize = 8;
+    pub const LINK4_B: usize = 9;
+    pub const LINK3_B: usize = 10;
+    pub const LINK3_C: usize = 11;
+    pub const TCP: usize = 12;
+}
+
+/// Length of the end-effector from the end of link k to the TCP: lk - l2 - (lk - l2 - l_TCP)
+/// with Table 9-4's link-k length 0.3575 m.
+pub const L_TCP: f64 = LK - L2 - 0.3575;
+/// y of link 1's plane and of joints A0 and A (Table 9-4); the two bearings sit 20 mm either side.
+pub const Y_LINK1: f64 = 0.06075;
+/// y of links 3 and 4 and joints B0, B, C (Table 9-4).
+pub const Y_LINK3: f64 = -0.03225;
+/// Half the distance of the two bearings of joints A0, A and B0 (Table 9-4: 0.08075 / 0.04075 m
+/// and -0.01225 / -0.05225 m).
+pub const BEARING_HALF_SPAN: f64 = 0.020;
+
+/// Hertzian characteristic curve `delta = c F^(2/3)`, with stiffness `k_ref` at `f_ref`, sampled
+/// at the given loads. ASSUMED shape (point contact of balls), see [`ArmStiffness`].
+pub fn hertz_curve(k_ref: f64, f_ref: f64, loads: &[f64]) -> Curve {
+    let c = f_ref / k_ref / f_ref.powf(2.0 / 3.0);
+    Curve {
+        points: loads.iter().map(|&f| [f, c * f.powf(2.0 / 3.0)]).collect(),
+    }
+}
+
+/// A linear characteristic curve (rubber of the vacuum gripper).
+pub fn linear_curve(k: f64, max_load: f64) -> Curve {
+    Curve {
+        points: vec![[1.0, 1.0 / k], [max_load, max_load / k]],
+    }
+}
+
+fn scaled(c: &Curve, stiffer_by: f64) -> Curve {
+    Curve {
+        points: c.points.iter().map(|p| [p[0], p[1] / stiffer_by]).collect(),
+    }
+}
+
+const BEARING_LOADS: [f64; 8] = [1.0, 5.0, 20.0, 50.0, 100.0, 200.0, 400.0, 1000.0];
+
+/// All values of the arm model (SI). Defaults: Table 9-4 where it is legible, else ASSUMED.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ArmStiffness {
+    /// Drive D0 (nodes 0-1, at z = -0.1885 m): rotations about x, y (Table 9-4: 5.4462e4
+    /// N m/rad each) and about the main axis z (Table 9-4 prints 7.6735 with a garbled
+    /// exponent; 1e3 follows from load cases 7 and 8: 11.53 N at 0.63 m lever giving about
+    /// 1 mm). Translations rigid (unspecified, eq. 5.50).
+    pub d0_krx: f64,
+    pub d0_kry: f64,
+    pub d0_krz: f64,
+    /// Link 5, the base attachment (nodes 1-2, z = -0.177 m): translations x and z; Table 9-4
+    /// prints 1.2137 with a garbled exponent, 1e6 N/m ASSUMED (it makes load case 1 minus the
+    /// drive-1 share come out near the measured 1.90 mm). Other directions rigid.
+    pub link5_kx: f64,
+    pub link5_kz: f64,
+    /// Drive 1 (nodes 2-3) about the joint axis: 7.0330e3 N m/rad (Table 9-4). Its other
+    /// directions are free: the bearings of joint A0, in parallel, carry them.
+    pub drive1_k: f64,
+    /// Drive 4 (nodes 2-8) about the joint axis: Table 9-4 prints 8.4562 with a garbled
+    /// exponent; 1e3 N m/rad from load case 5 (46.66 N at the TCP, 2.82 mm).
+    pub drive4_k: f64,
+    /// Link 4, predefined from FEA (nodes 8-9, at B): translations; Table 9-4: kz = 2.5642e7
+    /// N/m, kx = 1.5353 and ky = 9.2065 with garbled exponents: ASSUMED kx = 1.5353e8 (axial,
+    /// stiffest), ky = 9.2065e6 N/m (out of plane). Rotations rigid.
+    pub link4_k: [f64; 3],
+    /// Aluminium links 1, 2, k (ASSUMED: E = 70 GPa, G = 26.5 GPa, 2700 kg/m^3).
+    pub e_links: f64,
+    pub g_links: f64,
+    pub rho_links: f64,
+    /// Link 1 wall thickness: the OCR's 0.030 m is impossible for a 50 mm wide tube; ASSUMED
+    /// 0.003 m.
+    pub link1_t: f64,
+    /// Link 3, round tube 13 x 2 mm (ASSUMED steel: 210 GPa, 81 GPa, 7850 kg/m^3).
+    pub e_link3: f64,
+    pub g_link3: f64,
+    pub rho_link3: f64,
+    /// Ball bearing FAG 3807 (joints A0, A, B0; two per joint). The curves of Figure 5-13 are
+    /// not in the text: ASSUMED Hertzian curves with radial 1.0e8 N/m and axial 4.0e7 N/m at
+    /// 100 N, tilt 3.0e3 N m/rad at 1 N m; a 40 N m moment stiffens axially by 89 % and
+    /// radially by 50 % (section 5.3.2).
+    pub bearing_3807: Bearing,
+    /// Pivoting bearing (joints B, C): no moments; ASSUMED radial 3.0e7, axial 1.0e7 N/m at
+    /// 100 N.
+    pub bearing_pivot: Bearing,
+    /// Vacuum end-effector (Figure 5-15 is not in the text): ASSUMED linear rubber,
+    /// compression 4.0e5, tension 1.6e5, lateral parallel to S 2.4e5, perpendicular 1.2e5 N/m
+    /// (tension and perpendicular softer, section 5.3.4); 2.5 times stiffer than a first guess
+    /// of 2500 times softer than the A0 bearings (section 5.4.3), which made load cases 5 and
+    /// 6 twice the measured value. Normal along link k.
+    pub gripper: VacuumGripper,
+    /// ASSUMED masses (kg): joint A (bearings, housing, shaft), joints B and C, the
+    /// end-effector with its wrist joint; link 4 (a short lever).
+    pub mass_joint_a: f64,
+    pub mass_joint_b: f64,
+    pub mass_joint_c: f64,
+    pub mass_end_effector: f64,
+    pub mass_link4: f64,
+}
+
+impl Default for ArmStiffness {
+    fn default() -> Self {
+        let radial = hertz_curve(1.0e8, 100.0, &BEARING_LOADS);
+        let axial = hertz_curve(4.0e7, 100.0, &BEARING_LOADS);
+        let tilt = hertz_curve(3.0e3, 1.0, &[1.0, 2.0, 5.0, 10.0, 20.0, 50.0]);
+        ArmStiffness {
+            d0_krx: 5.4462e4,
+            d0_kry: 5.4462e4,
+            d0_krz: 7.6735e3,
+            link5_kx: 1.2137e6,
+            link5_kz: 1.2137e6,
+            drive1_k: 7.0330e3,
+            drive4_k: 8.4562e3,
+            link4_k: [1.5353e8, 9.2065e6, 2.5642e7],
+            e_links: 70e9,
+            g_links: 26.5e9,
+            rho_links: 2700.0,
+            link1_t: 0.003,
+            e_link3: 210e9,
+            g_link3: 81e9,
+            rho_link3: 7850.0,
+            bearing_3807: Bearing {
+                radial_with_moment: Some(CombinedCurve {
+                    moment: 40.0,
+                    curve: scaled(&radial, 1.5),
+                }),
+                axial_with_moment: Some(CombinedCurve {
+                    moment: 40.0,
+                    curve: scaled(&axial, 1.89),
+                }),
+                radial,
+                axial,
+                tilt: Some(tilt),
+                threshold: 1.0,
+            },
+            bearing_pivot: Bearing {
+                radial: hertz_curve(3.0e7, 100.0, &BEARING_LOADS),
+                axial: hertz_curve(1.0e7, 100.0, &BEARING_LOADS),
+                tilt: None,
+                radial_with_moment: None,
+                axial_with_moment: None,
+                threshold: 1.0,
+            },
+            gripper: VacuumGripper {
+                compression: linear_curve(4.0e5, 200.0),
+                tension: linear_curve(1.6e5, 200.0),
+                lateral_parallel: linear_curve(2.4e5, 200.0),
+                lateral_perpendicular: linear_curve(1.2e5, 200.0),
+                threshold: 2.0,
+            },
+            mass_joint_a: 0.25,
+            mass_joint_b: 0.10,
+            mass_joint_c: 0.10,
+            mass_end_effector: 0.40,
+            mass_link4: 0.20,
+        }
+    }
+}
+
+/// Modifications of the structure for the identification load cases (section 5.4.1).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct ArmConfig {
+    /// Link 3 (and joints B, C) removed (load cases 1-4).
+    pub without_link3: bool,
+    /// Drive D0 bridged by a rigid connection (load cases 1, 3, 5, 6).
+    pub d0_fixed: bool,
+}
+
+/// The arm's structure for a pose, with its gravity masses.
+#[derive(Debug, Clone)]
+pub struct ArmPose {
+    pub structure: Structure,
+    pub point_masses: Vec<PointMass>,
+    pub beam_weights: Vec<BeamWeight>,
+    /// TCP, joint A and joint B positions (m, arm base frame).
+    pub tcp: Vector3<f64>,
+    pub joint_a: Vector3<f64>,
+    pub joint_b: Vector3<f64>,
+}
+
+fn rz(a: f64) -> Matrix3<f64> {
+    let (s, c) = a.sin_cos();
+    Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0)
+}
+
+fn ry(a: f64) -> Matrix3<f64> {
+    let (s, c) = a.sin_cos();
+    Matrix3::new(c, 0.0, s, 0.0, 1.0, 0.0, -s, 0.0, c)
+}
+
+fn fixed_all(k: [Option<f64>; 6]) -> Arc<dyn Element> {
+    Arc::new(Predefined {
+        k: k.map(|v| v.map_or(Stiffness::RIGID, Stiffness::Value)),
+    })
+}
+
+impl ArmStiffness {
+    /// The structure for joints `q = [phi0, phi1, phi4]` (rad, nominal geometry).
+    pub fn pose(&self, q: &[f64], cfg: ArmConfig) -> Result<ArmPose, StiffnessError> {
+        if q.len() != 3 || q.iter().any(|v| !v.is_finite()) {
+            return Err(StiffnessError::Invalid(
+                "the arm pose needs three finite joint angles".into(),
+            ));
+        }
+        let (p0, p1, p4) = (q[0], q[1], q[2]);
+        let r0 = rz(p0);
+        // Positions in the arm plane (x radial, y normal, z up) rotated by phi0 (Table 9-4).
+        let at = |x: f64, y: f64, z: f64| r0 * Vector3::new(x, y, z);
+        let (s1, c1) = p1.sin_cos();
+        let (s4, c4) = p4.sin_cos();
+        let f1 = r0 * ry(-p1); // frames of link 1 and 3: x along link 1
+        let f4 = r0 * ry(-p4); // frames of links 2, k, 4: x along link 4
+        let e1 = f1.column(0).into_owned();
+        let e4 = f4.column(0).into_owned();
+        let a = at(L1 * c1, 0.0, L1 * s1);
+        let b = at(L4 * c4, Y_LINK3, L4 * s4);
+        let c = at(L1 * c1 + L2 * c4, Y_LINK3, L1 * s1 + L2 * s4);
+        let tcp = at(L1 * c1 + LK * c4, 0.0, L1 * s1 + LK * s4);
+        let lkk = LK - L2 - L_TCP;
+        let k_end = tcp - e4 * L_TCP;
+        let c_link2 = a + e4 * L2; // C in link 2's plane (y = 0)
+
+        let n = |name: &str, p: Vector3<f64>, fixed: bool| Node {
+            name: name.to_string(),
+            position: p,
+            fixed: [fixed; 6],
+        };
+        let nodes = vec![
+            n("base", at(0.0, 0.0, -0.1885), true),
+            n("d0", at(0.0, 0.0, -0.1885), false),
+            n("carrier", at(0.0, 0.0, 0.0), false),
+            n("link1.a0", at(0.0, Y_LINK1, 0.0), false),
+            n("link1.a", a + r0 * Vector3::new(0.0, Y_LINK1, 0.0), false),
+            n("link2.a", a, false),
+            n("link2.c", c_link2, false),
+            n("linkk.end", k_end, false),
+            n("link4.b0", at(0.0, Y_LINK3, 0.0), false),
+            n("link4.b", b, false),
+            n("link3.b", b, false),
+            n("link3.c", c, false),
+            n("tcp", tcp, false),
+        ];
+        use node::*;
+        let mut members = Vec::new();
+        let mut add =
+            |name: &str, group: &str, nodes: (usize, usize), p, r, e: Arc<dyn Element>| {
+                members.push(Member::new(name, group, nodes, p, r, e));
+            };
+        let d0: Arc<dyn Element> = if cfg.d0_fixed {
+            fixed_all([None; 6])
+        } else {
+            fixed_all([
+                None,
+                None,
+                None,
+                Some(self.d0_krx),
+                Some(self.d0_kry),
+                Some(self.d0_krz),
+            ])
+        };
+        add(
+            "drive D0",
+            "base",
+            (BASE, D0),
+            at(0.0, 0.0, -0.1885),
+            r0,
+            d0,
+        );
+        add(
+            "link 5",
+            "base",
+            (D0, CARRIER),
+            at(0.0, 0.0, -0.177),
+            r0,
+            fixed_all([
+                Some(self.link5_kx),
+                None,
+                Some(self.link5_kz),
+                None,
+                None,
+                None,
+            ]),
+        );
+        let drive = |k: f64| -> Arc<dyn Element> {
+            Arc::new(Predefined {
+                k: [
+                    Stiffness::FREE,
+                    Stiffness::FREE,
+                    Stiffness::FREE,
+                    Stiffness::FREE,
+                    Stiffness::Value(k),
+                    Stiffness::FREE,
+                ],
+            })
+        };
+        add(
+            "drive 1",
+            "actuators",
+            (CARRIER, LINK1_A0),
+            at(0.0, Y_LINK1, 0.0),
+            f1,
+            drive(self.drive1_k),
+        );
+        let b3807: Arc<dyn Element> = Arc::new(self.bearing_3807.clone());
+        let pivot: Arc<dyn Element> = Arc::new(self.bearing_pivot.clone());
+        let hs = BEARING_HALF_SPAN;
+        for (i, dy) in [hs, -hs].into_iter().enumerate() {
+            add(
+                &format!("joint A0 bearing {}", i + 1),
+                "joints",
+                (CARRIER, LINK1_A0),
+                at(0.0, Y_LINK1 + dy, 0.0),
+                f1,
+                b3807.clone(),
+            );
+        }
+        let al = |t: f64| {
+            Section::Rectangular {
+                b: 0.040,
+                h: 0.060,
+                t,
+            }
+            .properties()
+        };
+        let beam = |l: f64, sec, e: f64, g: f64| -> Arc<dyn Element> {
+            Arc::new(Beam {
+                length: l,
+                e,
+                g,
+                section: sec,
+                shear_factor: 1.0,
+            })
+        };
+        let sec1 = Section::Rectangular {
+            b: 0.050,
+            h: 0.070,
+            t: self.link1_t,
+        }
+        .properties();
+        add(
+            "link 1",
+            "links",
+            (LINK1_A0, LINK1_A),
+            at(L1 / 2.0 * c1, Y_LINK1, L1 / 2.0 * s1),
+            f1,
+            beam(L1, sec1, self.e_links, self.g_links),
+        );
+        for (i, dy) in [hs, -hs].into_iter().enumerate() {
+            add(
+                &format!("joint A bearing {}", i + 1),
+                "joints",
+                (LINK1_A, LINK2_A),
+                a + r0 * Vector3::new(0.0, Y_LINK1 + dy, 0.0),
+                f1,
+                b3807.clone(),
+            );
+        }
+        let sec2 = al(0.002);
+        add(
+            "link 2",
+            "links",
+            (LINK2_A, LINK2_C),
+            a + e4 * (L2 / 2.0),
+            f4,
+            beam(L2, sec2, self.e_links, self.g_links),
+        );
+        add(
+            "link k",
+            "links",
+            (LINK2_C, LINKK_END),
+            c_link2 + e4 * (lkk / 2.0),
+            f4,
+            beam(lkk, sec2, self.e_links, self.g_links),
+        );
+        add(
+            "end-effector",
+            "end-effector",
+            (LINKK_END, TCP),
+            tcp,
+            f4,
+            Arc::new(self.gripper.clone()),
+        );
+        add(
+            "drive 4",
+            "actuators",
+            (CARRIER, LINK4_B0),
+            at(0.0, Y_LINK3, 0.0),
+            f4,
+            drive(self.drive4_k),
+        );
+        for (i, dy) in [hs, -hs].into_iter().enumerate() {
+            add(
+                &format!("joint B0 bearing {}", i + 1),
+                "joints",
+                (CARRIER, LINK4_B0),
+                at(0.0, Y_LINK3 + dy, 0.0),
+                f4,
+                b3807.clone(),
+            );
+        }
+        let [kx, ky, kz] = self.link4_k;
+        add(
+            "link 4",
+            "links",
+            (LINK4_B0, LINK4_B),
+            b,
+            f4,
+            fixed_all([Some(kx), Some(ky), Some(kz), None, None, None]),
+        );
+        let sec3 = Section::Round { d: 0.013, t: 0.002 }.properties();
+        if !cfg.without_link3 {
+            add(
+                "joint B",
+                "joints",
+                (LINK4_B, LINK3_B),
+                b,
+                f1,
+                pivot.clone(),
+            );
+            add(
+                "link 3",
+                "links",
+                (LINK3_B, LINK3_C),
+                b + e1 * (L3 / 2.0),
+                f1,
+                beam(L3, sec3, self.e_link3, self.g_link3),
+            );
+            add("joint C", "joints", (LINK3_C, LINK2_C), c, f4, pivot);
+        }
+        // Gravity (section 5.5): joints as point masses, links as beam weights.
+        let rect_mass = |b: f64, h: f64, t: f64, l: f64| 2.0 * (b + h) * t * l * self.rho_links;
+        let mut point_masses = vec![
+            PointMass {
+                node: LINK1_A,
+                point: a + r0 * Vector3::new(0.0, Y_LINK1, 0.0),
+                mass_kg: self.mass_joint_a,
+            },
+            PointMass {
+                node: TCP,
+                point: tcp,
+                mass_kg: self.mass_end_effector,
+            },
+        ];
+        let mut beam_weights = vec![
+            BeamWeight {
+                nodes: (LINK1_A0, LINK1_A),
+                end1: at(0.0, Y_LINK1, 0.0),
+                end2: a + r0 * Vector3::new(0.0, Y_LINK1, 0.0),
+                mass_kg: rect_mass(0.05, 0.07, self.link1_t, L1),
+            },
+            BeamWeight {
+                nodes: (LINK2_A, LINK2_C),
+                end1: a,
+                end2: c_link2,
+                mass_kg: rect_mass(0.04, 0.06, 0.002, L2),
+            },
+            BeamWeight {
+                nodes: (LINK2_C, LINKK_END),
+                end1: c_link2,
+                end2: k_end,
+                mass_kg: rect_mass(0.04, 0.06, 0.002, lkk),
+            },
+            BeamWeight {
+                nodes: (LINK4_B0, LINK4_B),
+                end1: at(0.0, Y_LINK3, 0.0),
+                end2: b,
+                mass_kg: self.mass_link4,
+            },
+        ];
+        if !cfg.without_link3 {
+            point_masses.push(PointMass {
+                node: LINK3_B,
+                point: b,
+                mass_kg: self.mass_joint_b,
+            });
+            point_masses.push(PointMass {
+                node: LINK3_C,
+                point: c,
+                mass_kg: self.mass_joint_c,
+            });
+            beam_weights.push(BeamWeight {
+                nodes: (LINK3_B, LINK3_C),
+                end1: b,
+                end2: c,
+                mass_kg: sec3.a * L3 * self.rho_link3,
+            });
+        }
+        Ok(ArmPose {
+            structure: Structure { nodes, members },
+            point_masses,
+            beam_weights,
+            tcp,
+            joint_a: a + r0 * Vector3::new(0.0, Y_LINK1, 0.0),
+            joint_b: b,
+        })
+    }
+}
+
+impl ArmPose {
+    /// Gravity loads of the pose (section 5.5).
+    pub fn gravity_loads(&self) -> Vec<NodeLoad> {
+        gravity::gravity_loads(&self.point_masses, &self.beam_weights, &gravity::gravity())
+    }
+
+    /// Displacement (m) of the TCP for loads.
+    pub fn tcp_displacement(
+        &self,
+        loads: &[NodeLoad],
+        opts: &SolveOptions,
+    ) -> Result<Vector3<f64>, StiffnessError> {
+        let sol = self.structure.solve(loads, opts)?;
+        Ok(sol.translation_at(&self.structure, node::TCP, &self.tcp))
+    }
+}
+
+/// Sag of the TCP under the arm's own weight (m, arm base frame) for joints `q` (rad): the
+/// gravity loads of section 5.5 through the stiffness model, 3 solves (fig. 5-9). Pure and
+/// independent per pose, so a caller can map many poses in parallel.
+pub fn gravity_sag(arm: &ArmStiffness, q: &[f64]) -> Result<Vector3<f64>, StiffnessError> {
+    let pose = arm.pose(q, ArmConfig::default())?;
+    pose.tcp_displacement(&pose.gravity_loads(), &SolveOptions::default())
+}
+
+/// One identification load case (Annex 9.6, Table 9-5) and its measurement (Table 9-7).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LoadCase {
+    pub case: u32,
+    /// Joints phi0, phi1, phi4 in degrees (a "-" of the table, a joint whose link is removed,
+    /// is taken as 90 deg for phi1 and 0 deg for phi4).
+    pub joints_deg: [f64; 3],
+    pub config: ArmConfig,
+    /// Where the force acts and the displacement is measured.
+    pub at: LoadPoint,
+    /// Force, N (global axes).
+    pub force: [f64; 3],
+    /// Measured direction (0 x, 1 y, 2 z).
+    pub axis: usize,
+    pub measured_mm: f64,
+    /// The thesis' modelled value (Table 9-6).
+    pub thesis_modelled_mm: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LoadPoint {
+    JointA,
+    JointB,
+    Tcp,
+}
+
+/// The eight load cases of Table 9-5 / 9-6. Force signs follow the measured displacement
+/// (the OCR drops some signs).
+pub fn load_cases() -> Vec<LoadCase> {
+    let lc = |case, q: [f64; 3], without_link3, d0_fixed, at, force, axis, m, t| LoadCase {
+        case,
+        joints_deg: q,
+        config: ArmConfig {
+            without_link3,
+            d0_fixed,
+        },
+        at,
+        force,
+        axis,
+        measured_mm: m,
+        thesis_modelled_mm: t,
+    };
+    use LoadPoint::*;
+    vec![
+        lc(
+            1,
+            [0.0, 90.0, 0.0],
+            true,
+            true,
+            JointA,
+            [-98.1, 0.0, 0.0],
+            0,
+            -1.90,
+            -1.870,
+        ),
+        lc(
+            2,
+            [0.0, 90.0, 0.0],
+            true,
+            false,
+            JointA,
+            [-98.1, 0.0, 0.0],
+            0,
+            -2.36,
+            -2.333,
+        ),
+        lc(
+            3,
+            [0.0, 90.0, 0.0],
+            true,
+            true,
+            JointB,
+            [0.0, 0.0, 98.1],
+            2,
+            0.16,
+            0.183,
+        ),
+        lc(
+            4,
+            [0.0, 90.0, 0.0],
+            true,
+            false,
+            JointB,
+            [0.0, 0.0, 98.1],
+            2,
+            0.18,
+            0.210,
+        ),
+        lc(
+            5,
+            [0.0, 90.0, 0.0],
+            false,
+            true,
+            Tcp,
+            [0.0, 0.0, 46.66],
+            2,
+            2.82,
+            2.775,
+        ),
+        lc(
+            6,
+            [0.0, 90.0, 0.0],
+            false,
+            true,
+            Tcp,
+            [46.66, 0.0, 0.0],
+            0,
+            0.89,
+            0.956,
+        ),
+        lc(
+            7,
+            [0.0, 90.0, 0.0],
+            false,
+            false,
+            Tcp,
+            [0.0, -11.53, 0.0],
+            1,
+            -0.98,
+            -0.981,
+        ),
+        lc(
+            8,
+            [0.0, 90.0, 0.0],
+            false,
+            false,
+            Tcp,
+            [0.0, 11.53, 0.0],
+            1,
+            1.00,
+            0.981,
+        ),
+    ]
+}
+
+/// Modelled displacement (mm) of a load case.
+pub fn model_load_case(arm: &ArmStiffness, c: &LoadCase) -> Result<f64, StiffnessError> {
+    let q = c.joints_deg.map(f64::to_radians);
+    let pose = arm.pose(&q, c.config)?;
+    let (n, p) = match c.at {
+        LoadPoint::JointA => (node::LINK1_A, pose.joint_a),
+        LoadPoint::JointB => (node::LINK4_B, pose.joint_b),
+        LoadPoint::Tcp => (node::TCP, pose.tcp),
+    };
+    let load = NodeLoad {
+        node: n,
+        force: Vector3::from(c.force),
+        moment: Vector3::zeros(),
+        point: Some(p),
+    };
+    let sol = pose.structure.solve(&[load], &SolveOptions::default())?;
+    Ok(sol.translation_at(&pose.structure, n, &p)[c.axis] * 1e3)
+}

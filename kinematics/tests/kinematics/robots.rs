@@ -1,0 +1,573 @@
+//! Serial robots: the MDH chain against published forward kinematics, its analytic Jacobian
+//! against finite differences, identification on simulated MDH data, the redundancy
+//! analysis, and the importers of the public campaigns (those read `../shared/data` and skip
+//! with a note when it is absent).
+
+use std::path::PathBuf;
+
+use kinematics::campaign::{parse_campaign, write_campaign};
+use kinematics::dataset::arm_data;
+use kinematics::identify::{identify, rank_analysis, IdentifyOptions};
+use kinematics::import::{jacobi, landgraf, rigid_fit, DifSign};
+use kinematics::mdh::{builtin, ur10_description, ur5_description, wam_description, MdhModel};
+use kinematics::model::fd_column;
+use kinematics::simulate::{random_truth, simulate, SimulationSpec};
+use kinematics::{Model, Observation, ParameterSet};
+use nalgebra::{Matrix3, Matrix4, Vector3};
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+
+fn obs_deg(q: &[f64]) -> Observation {
+    Observation::from_joints(q.iter().map(|d| d.to_radians()).collect())
+}
+
+fn flange(desc: kinematics::mdh::RobotDescription) -> MdhModel {
+    let mut d = desc;
+    d.tool_mm = [0.0; 3];
+    MdhModel::new(d).expect("valid description")
+}
+
+/// Standard (distal) DH, written independently of the MDH code: T = prod Rz Tz Tx Rx.
+fn standard_dh(rows: &[[f64; 4]], q_deg: &[f64]) -> Vector3<f64> {
+    let mut t = Matrix4::identity();
+    for (r, q) in rows.iter().zip(q_deg) {
+        let (d, a, alpha) = (r[0], r[1], r[2].to_radians());
+        let th = (q + r[3]).to_radians();
+        let (st, ct) = th.sin_cos();
+        let (sa, ca) = alpha.sin_cos();
+        #[rustfmt::skip]
+        let m = Matrix4::new(
+            ct, -st * ca, st * sa, a * ct,
+            st, ct * ca, -ct * sa, a * st,
+            0.0, sa, ca, d,
+            0.0, 0.0, 0.0, 1.0,
+        );
+        t *= m;
+    }
+    Vector3::new(t[(0, 3)], t[(1, 3)], t[(2, 3)])
+}
+
+/// Universal Robots' standard DH tables (d, a, alpha, theta) in mm and deg, from the UR
+/// support article "DH parameters for calculations of kinematics and dynamics".
+const UR5_DH: [[f64; 4]; 6] = [
+    [89.159, 0.0, 90.0, 0.0],
+    [0.0, -425.0, 0.0, 0.0],
+    [0.0, -392.25, 0.0, 0.0],
+    [109.15, 0.0, 90.0, 0.0],
+    [94.65, 0.0, -90.0, 0.0],
+    [82.3, 0.0, 0.0, 0.0],
+];
+const UR10_DH: [[f64; 4]; 6] = [
+    [127.3, 0.0, 90.0, 0.0],
+    [0.0, -612.0, 0.0, 0.0],
+    [0.0, -572.3, 0.0, 0.0],
+    [163.941, 0.0, 90.0, 0.0],
+    [115.7, 0.0, -90.0, 0.0],
+    [92.2, 0.0, 0.0, 0.0],
+];
+/// Barrett Technology, "WAM Arm Kinematics" (standard DH, no hand).
+const WAM_DH: [[f64; 4]; 7] = [
+    [0.0, 0.0, -90.0, 0.0],
+    [0.0, 0.0, 90.0, 0.0],
+    [550.0, 45.0, -90.0, 0.0],
+    [0.0, -45.0, 90.0, 0.0],
+    [300.0, 0.0, -90.0, 0.0],
+    [0.0, 0.0, 90.0, 0.0],
+    [60.0, 0.0, 0.0, 0.0],
+];
+
+#[test]
+fn ur5_zero_and_upright_poses_match_the_published_kinematics() {
+    let m = flange(ur5_description());
+    let p = vec![0.0; m.parameters().len()];
+    // UR's DH article: with all joints at 0 the flange is at x = a2 + a3, y = -(d4 + d6),
+    // z = d1 - d5.
+    let zero = m.position(&p, &obs_deg(&[0.0; 6])) * 1e3;
+    assert!(
+        (zero - Vector3::new(-817.25, -191.45, -5.491)).norm() < 1e-9,
+        "{zero}"
+    );
+    // Arm upright (shoulder and wrist 1 at -90 deg, the UR "home" of the ROS driver): the
+    // flange is d1 + |a2| + |a3| + d5 above the base, offset by d4 and d6.
+    let up = m.position(&p, &obs_deg(&[0.0, -90.0, 0.0, -90.0, 0.0, 0.0])) * 1e3;
+    assert!(
+        (up - Vector3::new(0.0, -191.45, 1001.059)).norm() < 1e-9,
+        "{up}"
+    );
+}
+
+#[test]
+fn mdh_tables_reproduce_standard_dh_forward_kinematics() {
+    let mut rng = StdRng::seed_from_u64(3);
+    let cases: [(MdhModel, &[[f64; 4]]); 3] = [
+        (flange(ur5_description()), &UR5_DH),
+        (flange(ur10_description()), &UR10_DH),
+        (flange(wam_description()), &WAM_DH),
+    ];
+    for (m, dh) in cases {
+        let p = vec![0.0; m.parameters().len()];
+        for _ in 0..50 {
+            let q: Vec<f64> = (0..dh.len())
+                .map(|_| rng.random_range(-180.0..180.0))
+                .collect();
+            let ours = m.position(&p, &obs_deg(&q)) * 1e3;
+            let theirs = standard_dh(dh, &q);
+            assert!(
+                (ours - theirs).norm() < 1e-9,
+                "{}: {ours} vs {theirs} at {q:?}",
+                m.name()
+            );
+        }
+    }
+}
+
+#[test]
+fn analytic_jacobian_matches_finite_differences() {
+    let mut rng = StdRng::seed_from_u64(5);
+    for name in ["ur5", "ur10", "wam"] {
+        let m = builtin(name).expect("built-in");
+        let truth = random_truth(m.parameters(), 11);
+        let mut p = truth.si();
+        // Also the parameters fixed by default, so every column is checked away from zero.
+        for v in p.iter_mut() {
+            *v += rng.random_range(-1e-3..1e-3);
+        }
+        let all: Vec<usize> = (0..p.len()).collect();
+        for _ in 0..10 {
+            let q: Vec<f64> = (0..m.joint_count())
+                .map(|_| rng.random_range(-170.0..170.0))
+                .collect();
+            let o = obs_deg(&q);
+            let (r, j) = m.position_jacobian(&p, &o, &all);
+            assert!((r - m.position(&p, &o)).norm() < 1e-15);
+            for &c in &all {
+                let fd = fd_column(&m, &p, &o, c, 1e-6);
+                let err = (j.column(c) - fd).norm();
+                assert!(
+                    err < 1e-7,
+                    "{name} {}: {} vs {fd}",
+                    m.parameters()[c].name,
+                    j.column(c)
+                );
+            }
+            let jq = m.joint_jacobian(&p, &o);
+            for k in 0..q.len() {
+                let mut a = o.clone();
+                let mut b = o.clone();
+                a.joints[k] += 1e-6;
+                b.joints[k] -= 1e-6;
+                let fd = (m.position(&p, &a) - m.position(&p, &b)) / 2e-6;
+                assert!((jq.column(k) - fd).norm() < 1e-7, "{name} joint {k}");
+            }
+        }
+    }
+}
+
+fn random_poses(n: usize, joints: usize, seed: u64) -> Vec<Vec<f64>> {
+    let mut rng = StdRng::seed_from_u64(seed);
+    (0..n)
+        .map(|_| {
+            (0..joints)
+                .map(|_| rng.random_range(-160.0..160.0))
+                .collect()
+        })
+        .collect()
+}
+
+#[test]
+fn default_free_sets_are_identifiable_and_freeing_all_is_reported() {
+    for (name, expected) in [("ur5", 25), ("ur10", 25), ("wam", 29)] {
+        let m = builtin(name).expect("built-in");
+        let set = ParameterSet::nominal(m.parameters());
+        let free = set.free_indices();
+        // 4 R + 1 identifiable parameters: position-only measurements of a TCP on the last
+        // axis.
+        assert_eq!(free.len(), expected, "{name}");
+        let samples: Vec<_> = random_poses(100, m.joint_count(), 2)
+            .iter()
+            .map(|q| obs_deg(q))
+            .collect();
+        let p = set.si();
+        let names: Vec<String> = set.names().iter().map(|s| s.to_string()).collect();
+        let x = |cols: &[usize]| {
+            let mut x = nalgebra::DMatrix::zeros(3 * samples.len(), cols.len());
+            for (i, o) in samples.iter().enumerate() {
+                let (_, j) = m.position_jacobian(&p, o, cols);
+                x.view_mut((3 * i, 0), (3, cols.len())).copy_from(&j);
+            }
+            x
+        };
+        let (kept, redundant) = rank_analysis(&x(&free), &free, &names, 1e-6);
+        assert!(redundant.is_empty(), "{name}: {redundant:?}");
+        assert_eq!(kept.len(), expected);
+        // Everything free: the rank analysis fixes exactly the surplus, with reasons.
+        let all: Vec<usize> = (0..names.len()).collect();
+        let (kept, redundant) = rank_analysis(&x(&all), &all, &names, 1e-6);
+        assert_eq!(kept.len(), expected, "{name}: {redundant:#?}");
+        assert_eq!(redundant.len(), names.len() - expected);
+        assert!(redundant.iter().all(|r| !r.reason.is_empty()));
+        // The base frame is kept whole (it comes first), joint 1 is not.
+        assert!(kept.iter().take(6).copied().eq(0..6), "{name}");
+        assert!(redundant.iter().any(|r| r.parameter == "j1.theta"));
+    }
+}
+
+#[test]
+fn identification_recovers_a_simulated_mdh_truth() {
+    for name in ["ur5", "wam"] {
+        let m = builtin(name).expect("built-in");
+        let truth = random_truth(m.parameters(), 7);
+        let nj = m.joint_count();
+        // The PARAGRIP defaults for the rest (and whatever fields later issues add), with one
+        // encoder noise entry per joint of this robot.
+        let spec = SimulationSpec {
+            identification_poses_deg: random_poses(80, nj, 9),
+            reference_poses_deg: vec![],
+            cmm_noise_mm: [0.0; 3],
+            encoder_noise_deg: vec![0.0; nj],
+            repeatability_deg: 0.0,
+            ..SimulationSpec::paragrip(vec![], 4)
+        };
+        let c = simulate(&m, &truth.si(), &spec).expect("simulate");
+        // Through the CSV, as a lab's file would come.
+        let c = parse_campaign(&write_campaign(&c)).expect("parse");
+        let data = arm_data(&c, None, &m).expect("arm data");
+        let start = ParameterSet::nominal(m.parameters());
+        let id = identify(
+            &m,
+            &start,
+            &data.identification,
+            &IdentifyOptions::default(),
+        )
+        .expect("identify");
+        assert!(id.redundant.is_empty(), "{:?}", id.redundant);
+        for (i, s) in m.parameters().iter().enumerate() {
+            let err = (id.params.values[i] - truth.values[i]).abs();
+            assert!(
+                err < 1e-6,
+                "{name} {}: {} vs truth {}",
+                s.name,
+                id.params.values[i],
+                truth.values[i]
+            );
+        }
+        assert!(id.r2_mm < 1e-6);
+
+        // With noise (tracker 0.015 mm, encoders 0.001 deg) the truth is within 4 sigma.
+        let mut noisy = spec.clone();
+        noisy.identification_poses_deg = random_poses(300, nj, 10);
+        noisy.cmm_noise_mm = [0.015; 3];
+        noisy.encoder_noise_deg = vec![0.001; nj];
+        let c = simulate(&m, &truth.si(), &noisy).expect("simulate");
+        let data = arm_data(&c, None, &m).expect("arm data");
+        let opts = IdentifyOptions {
+            encoder_noise_rad: Some(vec![0.001f64.to_radians(); nj]),
+            ..Default::default()
+        };
+        let id = identify(&m, &start, &data.identification, &opts).expect("identify");
+        for (i, s) in m.parameters().iter().enumerate() {
+            if let Some(sd) = id.std[i] {
+                let z = (id.params.values[i] - truth.values[i]) / sd;
+                assert!(z.abs() < 4.5, "{name} {}: z = {z}", s.name);
+            }
+        }
+    }
+}
+
+#[test]
+fn robot_description_from_json() {
+    let text = r#"{
+        "name": "planar3",
+        "source": "test",
+        "joints": [
+            {"d_mm": 100},
+            {"a_mm": 300},
+            {"a_mm": 250}
+        ],
+        "tool_mm": [50, 0, 0],
+        "encoder_noise_deg": [0.001, 0.001, 0.002],
+        "fixed": ["j3.beta"]
+    }"#;
+    let m = MdhModel::from_json(text).expect("parses");
+    assert_eq!(m.name(), "planar3");
+    assert_eq!(m.joint_names(), ["q1", "q2", "q3"]);
+    let p = vec![0.0; m.parameters().len()];
+    let r = m.position(&p, &obs_deg(&[0.0, 90.0, 0.0])) * 1e3;
+    // q2 = 90 deg turns links 2.. (a3 = 250, tool 50) about axis 2, at x = 300.
+    assert!((r - Vector3::new(300.0, 300.0, 100.0)).norm() < 1e-9, "{r}");
+    let set = ParameterSet::nominal(m.parameters());
+    // Axes 2 and 3 are parallel to 1: beta free on j2, fixed on j3 as the file asks.
+    assert!(set.free[set.index_of("j2.beta").expect("j2.beta")]);
+    assert!(!set.free[set.index_of("j3.beta").expect("j3.beta")]);
+    assert!(!set.free[set.index_of("j2.d").expect("j2.d")]);
+    assert_eq!(m.encoder_noise().len(), 3);
+
+    for (bad, what) in [
+        ("{", "line"),
+        (r#"{"name": "x", "joints": []}"#, "joints"),
+        (
+            r#"{"name": "x", "joints": [{"a_mm": 1}], "colour": 1}"#,
+            "colour",
+        ),
+        (
+            r#"{"name": "x", "joints": [{"a_mm": 1}], "fixed": ["j9.a"]}"#,
+            "j9.a",
+        ),
+        (
+            r#"{"name": "x", "joints": [{"a_mm": 1}], "encoder_noise_deg": [1, 2]}"#,
+            "encoder noise",
+        ),
+    ] {
+        let e = MdhModel::from_json(bad).expect_err(bad);
+        assert!(e.0.contains(what), "{bad}: {e}");
+    }
+}
+
+#[test]
+fn rigid_fit_recovers_a_transform() {
+    let rot = nalgebra::Rotation3::from_euler_angles(0.3, -0.2, 2.5).into_inner();
+    let t = Vector3::new(1200.0, -3000.0, 40.0);
+    let from: Vec<Vector3<f64>> = random_poses(20, 3, 1)
+        .iter()
+        .map(|v| Vector3::new(v[0], v[1], v[2]) * 5.0)
+        .collect();
+    let to: Vec<Vector3<f64>> = from.iter().map(|p| rot * p + t).collect();
+    let reg = rigid_fit(&from, &to).expect("fit");
+    assert!((reg.rotation - rot).norm() < 1e-9);
+    assert!((reg.translation_mm - t).norm() < 1e-6);
+    assert!((reg.rotation.determinant() - 1.0).abs() < 1e-12);
+    assert!(rigid_fit(&from[..2], &to[..2]).is_none());
+    let line: Vec<Vector3<f64>> = (0..5).map(|k| Vector3::x() * k as f64).collect();
+    assert!(rigid_fit(&line, &line).is_none());
+}
+
+const JACOBI_HEADER: &str =
+    "step_order,x_t,y_t,z_t,x_dif,y_dif,z_dif,joint_1,joint_2,joint_3,joint_4,joint_5,joint_6";
+
+/// A Jacobi-style file for the nominal UR5: targets are its forward kinematics.
+fn jacobi_file(bad_line: Option<(usize, &str)>) -> String {
+    let m = builtin("ur5").expect("ur5");
+    let p = vec![0.0; m.parameters().len()];
+    let mut s = format!("{JACOBI_HEADER}\n");
+    for (k, q) in random_poses(5, 6, 8).iter().enumerate() {
+        let r = m.position(&p, &obs_deg(q)) * 1e3;
+        let line = format!(
+            "{k},{},{},{},1.0,-2.0,0.5,{}",
+            r.x,
+            r.y,
+            r.z,
+            q.iter()
+                .map(|v| v.to_string())
+                .collect::<Vec<_>>()
+                .join(",")
+        );
+        match bad_line {
+            Some((l, text)) if l == k + 2 => s.push_str(text),
+            _ => s.push_str(&line),
+        }
+        s.push('\n');
+    }
+    s
+}
+
+#[test]
+fn jacobi_import_converts_and_rejects_malformed_rows() {
+    let m = builtin("ur5").expect("ur5");
+    let imp = jacobi(&jacobi_file(None), &m, DifSign::TargetMinusMeasured).expect("import");
+    assert_eq!(imp.campaign.rows.len(), 5);
+    // measured = target - dif, so the uncalibrated error is |dif| exactly.
+    assert!((imp.uncalibrated_mean_mm - 5.25f64.sqrt()).abs() < 1e-9);
+    let c = parse_campaign(&write_campaign(&imp.campaign)).expect("written file reads back");
+    let data = arm_data(&c, None, &m).expect("fits the ur5");
+    assert_eq!(data.identification.len(), 5);
+    // The WAM has seven joints: the file does not fit it.
+    let wam = builtin("wam").expect("wam");
+    let e = jacobi(&jacobi_file(None), &wam, DifSign::TargetMinusMeasured).expect_err("6 joints");
+    assert!(e[0].column.as_deref() == Some("joint_7"), "{e:?}");
+
+    // A malformed number: its line and column.
+    let text = jacobi_file(Some((4, "2,1,2,3,1,1,1,0,0,abc,0,0,0")));
+    let e = jacobi(&text, &m, DifSign::TargetMinusMeasured).expect_err("bad row");
+    assert_eq!(e.len(), 1, "{e:?}");
+    assert_eq!(e[0].line, 4);
+    assert_eq!(e[0].column.as_deref(), Some("joint_3"));
+    assert!(
+        e[0].to_string().starts_with("line 4, column joint_3"),
+        "{}",
+        e[0]
+    );
+    // A short row, an out of range joint, a repeated step.
+    let text = jacobi_file(Some((3, "1,1,2,3")));
+    let e = jacobi(&text, &m, DifSign::TargetMinusMeasured).expect_err("short row");
+    assert_eq!((e.len(), e[0].line), (1, 3), "{e:?}");
+    let text = jacobi_file(Some((5, "3,1,2,3,0,0,0,0,0,0,400,0,0")));
+    let e = jacobi(&text, &m, DifSign::TargetMinusMeasured).expect_err("angle");
+    assert_eq!((e[0].line, e[0].column.as_deref()), (5, Some("joint_4")));
+    let text = jacobi_file(Some((5, "0,1,2,3,0,0,0,0,0,0,0,0,0")));
+    let e = jacobi(&text, &m, DifSign::TargetMinusMeasured).expect_err("repeat");
+    assert_eq!((e[0].line, e[0].column.as_deref()), (5, Some("step_order")));
+    assert!(jacobi("", &m, DifSign::TargetMinusMeasured).is_err());
+    assert!(jacobi(JACOBI_HEADER, &m, DifSign::TargetMinusMeasured).is_err());
+}
+
+const LANDGRAF_HEADER: &str = "Timestamp;Goal x;Goal y;Goal z;Goal roll;Goal pitch;Goal yaw;\
+shoulder_pan_joint;shoulder_lift_joint;elbow_joint;wrist_1_joint;wrist_2_joint;wrist_3_joint;\
+measurement_temperature;measurement_x;measurement_y;measurement_z;measurement_rx;\
+measurement_ry;measurement_rz";
+
+/// A Landgraf-style file: nominal UR10 positions moved into a tracker frame, decimal commas.
+fn landgraf_file(bad: Option<(usize, &str)>) -> (String, Matrix3<f64>, Vector3<f64>) {
+    let m = builtin("ur10").expect("ur10");
+    let p = vec![0.0; m.parameters().len()];
+    let rot = nalgebra::Rotation3::from_euler_angles(0.01, -0.02, 2.0).into_inner();
+    let t = Vector3::new(2500.0, -1500.0, -1300.0);
+    let mut s = format!("{LANDGRAF_HEADER}\n");
+    for (k, q) in random_poses(6, 6, 12).iter().enumerate() {
+        let r = m.position(&p, &obs_deg(q)) * 1e3;
+        // tracker = R^T (base - t)
+        let tr = rot.transpose() * (r - t);
+        let qs: Vec<String> = q.iter().map(|d| d.to_radians().to_string()).collect();
+        let line = format!(
+            "2020071416{:02}{:02};0,8;0,6;0,9;1,5;1,5;1,5;{};23,5;{};{};{};-90,4;-59,8;-90,8",
+            10 + k,
+            k * 7,
+            qs.join(";"),
+            tr.x,
+            tr.y,
+            tr.z
+        )
+        .replace('.', ",");
+        match bad {
+            Some((l, text)) if l == k + 2 => s.push_str(text),
+            _ => s.push_str(&line),
+        }
+        s.push_str("\r\n");
+    }
+    (s, rot, t)
+}
+
+#[test]
+fn landgraf_import_registers_and_rejects_malformed_rows() {
+    let m = builtin("ur10").expect("ur10");
+    let (text, rot, t) = landgraf_file(None);
+    let imp = landgraf(&text, &m).expect("import");
+    assert_eq!(imp.campaign.rows.len(), 6);
+    let reg = imp.registration.clone().expect("registration");
+    assert!((reg.rotation - rot).norm() < 1e-9);
+    assert!((reg.translation_mm - t).norm() < 1e-6);
+    assert!(imp.uncalibrated_mean_mm < 1e-6);
+    let r0 = &imp.campaign.rows[0];
+    assert_eq!(r0.t_s, Some(0.0));
+    // 16:11:07 minus 16:10:00.
+    assert_eq!(imp.campaign.rows[1].t_s, Some(67.0));
+    assert_eq!(r0.temp_c, Some(23.5));
+    let c = parse_campaign(&write_campaign(&imp.campaign)).expect("reads back");
+    assert!(c.extra_columns.contains(&"tracker_x_mm".to_string()));
+    arm_data(&c, None, &m).expect("fits the ur10");
+
+    // Spreadsheet-rounded timestamps: no t_s, and a note.
+    let rounded = text
+        .lines()
+        .enumerate()
+        .map(|(i, l)| {
+            if i == 0 {
+                l.to_string()
+            } else {
+                format!("2,02011E+13{}", &l[14..])
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    let imp = landgraf(&rounded, &m).expect("import");
+    assert!(imp.campaign.rows.iter().all(|r| r.t_s.is_none()));
+    assert!(imp.notes.iter().any(|n| n.contains("no t_s")));
+
+    let bad = "20200714161000;0,8;0,6;0,9;1,5;1,5;1,5;0;0;0;0;0;0;23,5;1;2;x,y;0;0;0";
+    let (text, _, _) = landgraf_file(Some((3, bad)));
+    let e = landgraf(&text, &m).expect_err("bad row");
+    assert_eq!(e.len(), 1, "{e:?}");
+    assert_eq!(
+        (e[0].line, e[0].column.as_deref()),
+        (3, Some("measurement_z"))
+    );
+    let (text, _, _) = landgraf_file(Some((6, "20200714161000;1;2")));
+    let e = landgraf(&text, &m).expect_err("short row");
+    assert_eq!((e[0].line, e[0].column.as_deref()), (6, None));
+    let e = landgraf(&text.replace(";elbow_joint;", ";elbow;"), &m).expect_err("header");
+    assert_eq!(
+        (e[0].line, e[0].column.as_deref()),
+        (1, Some("elbow_joint"))
+    );
+    assert!(landgraf("a,b,c\n1,2,3\n", &m).is_err());
+}
+
+fn data_dir(sub: &str) -> Option<PathBuf> {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data");
+    let path = dir.join(sub);
+    if path.exists() {
+        Some(path)
+    } else {
+        println!(
+            "note: {} is absent; skipping the test on the public campaign",
+            path.display()
+        );
+        None
+    }
+}
+
+#[test]
+fn ur5_grid_import_gives_the_published_uncalibrated_error() {
+    let Some(path) = data_dir("ur5-jacobi/grid.csv") else {
+        return;
+    };
+    let text = std::fs::read_to_string(&path).expect("read grid.csv");
+    let m = builtin("ur5").expect("ur5");
+    let imp = jacobi(&text, &m, DifSign::TargetMinusMeasured).expect("import");
+    assert_eq!(imp.campaign.rows.len(), 1000);
+    // Published: mean |dif| 2.635 mm. The targets sit 0.01 mm from the nominal model, so
+    // measured vs nominal gives the same to that.
+    assert!(
+        (imp.uncalibrated_mean_mm - 2.635).abs() < 0.01,
+        "{}",
+        imp.uncalibrated_mean_mm
+    );
+    let c = parse_campaign(&write_campaign(&imp.campaign)).expect("reads back");
+    let data = arm_data(&c, None, &m).expect("arm data");
+    let start = ParameterSet::nominal(m.parameters());
+    let id = identify(
+        &m,
+        &start,
+        &data.identification,
+        &IdentifyOptions::default(),
+    )
+    .expect("identify");
+    let after = kinematics::accuracy::error_stats(&m, &id.params.si(), &data.identification);
+    assert!(after.mean_mm < 0.2, "{after:?}");
+}
+
+#[test]
+fn wam_grid_and_landgraf_series_import() {
+    if let Some(path) = data_dir("wam-jacobi/grid.csv") {
+        let text = std::fs::read_to_string(&path).expect("read");
+        let m = builtin("wam").expect("wam");
+        let imp = jacobi(&text, &m, DifSign::TargetMinusMeasured).expect("import");
+        assert_eq!(imp.campaign.rows.len(), 216);
+        assert!(
+            (imp.uncalibrated_mean_mm - 17.11).abs() < 0.01,
+            "{}",
+            imp.uncalibrated_mean_mm
+        );
+    }
+    if let Some(path) = data_dir("ur10-landgraf/Series_C/measurements_random_poses.csv") {
+        let text = std::fs::read_to_string(&path).expect("read");
+        let m = builtin("ur10").expect("ur10");
+        let imp = landgraf(&text, &m).expect("import");
+        assert_eq!(imp.campaign.rows.len(), 2773);
+        assert!(
+            imp.uncalibrated_mean_mm < 2.0,
+            "{}",
+            imp.uncalibrated_mean_mm
+        );
+        assert!(imp.campaign.rows.iter().all(|r| r.temp_c.is_some()));
+    }
+}

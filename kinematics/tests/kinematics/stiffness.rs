@@ -1,0 +1,703 @@
+//! Stiffness model (thesis section 5): closed forms, the thesis' 1-DOF example, Logan's space
+//! frame, a PyNiteFEA peer, mechanisms, the PARAGRIP arm.
+
+use std::sync::Arc;
+
+use kinematics::stiffness::elements::{Beam, Predefined, Section, SectionProperties, Stiffness};
+use kinematics::stiffness::spec::parse_structure;
+use kinematics::stiffness::{Member, Node, NodeLoad, SolveOptions, StiffnessError, Structure};
+use nalgebra::{Matrix3, Vector3};
+
+fn rel(a: f64, b: f64) -> f64 {
+    (a - b).abs() / b.abs().max(1e-300)
+}
+
+fn cantilever_json(extra_joint: bool) -> String {
+    // E = 11e9 Pa, G = 0.69e9 Pa, 0.2 x 0.6 m, k = 5/6, L = 3 m (the issue's numbers).
+    let beam = |name: &str, a: &str, b: &str| {
+        format!(
+            r#"{{"name": "{name}", "type": "beam", "nodes": ["{a}", "{b}"], "e": 11e9, "g": 0.69e9,
+               "shear_factor": 0.8333333333333334,
+               "section": {{"shape": "general", "a": 0.12, "iy": 3.6e-3, "iz": 4.0e-4, "it": 1.5e-3}}}}"#
+        )
+    };
+    if extra_joint {
+        // Two halves joined by a predefined element with every value unspecified (rigid).
+        format!(
+            r#"{{"nodes": [{{"name": "base", "position": [0,0,0], "fixed": true}},
+                          {{"name": "m1", "position": [1.5,0,0]}},
+                          {{"name": "m2", "position": [1.5,0,0]}},
+                          {{"name": "tip", "position": [3,0,0]}}],
+                "elements": [{}, {{"name": "joint", "type": "predefined", "nodes": ["m1", "m2"]}}, {}]}}"#,
+            beam("b1", "base", "m1"),
+            beam("b2", "m2", "tip")
+        )
+    } else {
+        format!(
+            r#"{{"nodes": [{{"name": "base", "position": [0,0,0], "fixed": true}},
+                          {{"name": "tip", "position": [3,0,0]}}],
+                "elements": [{}]}}"#,
+            beam("b", "base", "tip")
+        )
+    }
+}
+
+#[test]
+fn cantilever_timoshenko_closed_form() {
+    let (e, g, a, iy, iz, it, k, l): (f64, f64, f64, f64, f64, f64, f64, f64) =
+        (11e9, 0.69e9, 0.12, 3.6e-3, 4.0e-4, 1.5e-3, 5.0 / 6.0, 3.0);
+    for joint in [false, true] {
+        let s = parse_structure(&cantilever_json(joint)).unwrap();
+        let tip = s.nodes.len() - 1;
+        let p = 10e3;
+        // bending + shear in z (about y): the issue's value
+        let sol = s
+            .solve(
+                &[NodeLoad::force(tip, Vector3::new(0.0, 0.0, -p))],
+                &SolveOptions::default(),
+            )
+            .unwrap();
+        let w = -sol.displacements[tip][2];
+        let closed = p * l.powi(3) / (3.0 * e * iy) + p * l / (k * g * a);
+        assert!(rel(w, 2.7075099e-3) < 1e-7, "tip {w}");
+        assert!(rel(w, closed) < 1e-12, "tip {w} vs {closed}");
+        // rotation at the tip: P L^2 / 2EI
+        assert!(rel(sol.displacements[tip][4], p * l * l / (2.0 * e * iy)) < 1e-12);
+        // bending in y (about z)
+        let sol = s
+            .solve(
+                &[NodeLoad::force(tip, Vector3::new(0.0, p, 0.0))],
+                &SolveOptions::default(),
+            )
+            .unwrap();
+        let closed = p * l.powi(3) / (3.0 * e * iz) + p * l / (k * g * a);
+        assert!(rel(sol.displacements[tip][1], closed) < 1e-12);
+        // axial and torsion
+        let load = NodeLoad {
+            node: tip,
+            force: Vector3::new(p, 0.0, 0.0),
+            moment: Vector3::new(2e3, 0.0, 0.0),
+            point: None,
+        };
+        let sol = s.solve(&[load], &SolveOptions::default()).unwrap();
+        assert!(rel(sol.displacements[tip][0], p * l / (e * a)) < 1e-12);
+        assert!(rel(sol.displacements[tip][3], 2e3 * l / (g * it)) < 1e-12);
+        // The rigid joint is eliminated exactly: 6 DOFs fewer, no penalty error.
+        assert_eq!(sol.dofs, if joint { 12 } else { 6 });
+    }
+}
+
+#[test]
+fn beam_section_constants() {
+    // eq. 5.42-5.48
+    let r = Section::Rectangular {
+        b: 0.05,
+        h: 0.07,
+        t: 0.003,
+    }
+    .properties();
+    assert!(
+        rel(
+            r.iy,
+            (0.05 * 0.07f64.powi(3) - 0.044 * 0.064f64.powi(3)) / 12.0
+        ) < 1e-12
+    );
+    assert!(
+        rel(
+            r.iz,
+            (0.05f64.powi(3) * 0.07 - 0.044f64.powi(3) * 0.064) / 12.0
+        ) < 1e-12
+    );
+    assert!(rel(r.a, 2.0 * 0.12 * 0.003) < 1e-12);
+    let c = Section::Round { d: 0.013, t: 0.002 }.properties();
+    let i = std::f64::consts::PI / 64.0 * (0.013f64.powi(4) - 0.009f64.powi(4));
+    assert!(rel(c.iy, i) < 1e-12 && rel(c.it, 2.0 * i) < 1e-12);
+}
+
+#[test]
+fn logan_space_frame_example_5_8() {
+    // Logan, A First Course in the Finite Element Method, example 5.8 (kip, in).
+    let json = r#"{"nodes": [
+        {"name": "1", "position": [0, 0, 0]},
+        {"name": "2", "position": [-100, 0, 0], "fixed": true},
+        {"name": "3", "position": [0, 0, -100], "fixed": true},
+        {"name": "4", "position": [0, -100, 0], "fixed": true}],
+      "elements": [
+        {"name": "e1", "type": "beam", "nodes": ["2", "1"], "e": 30000, "g": 10000, "euler_bernoulli": true,
+         "section": {"shape": "general", "a": 10, "iy": 100, "iz": 100, "it": 50}},
+        {"name": "e2", "type": "beam", "nodes": ["3", "1"], "e": 30000, "g": 10000, "euler_bernoulli": true,
+         "section": {"shape": "general", "a": 10, "iy": 100, "iz": 100, "it": 50}},
+        {"name": "e3", "type": "beam", "nodes": ["4", "1"], "e": 30000, "g": 10000, "euler_bernoulli": true,
+         "section": {"shape": "general", "a": 10, "iy": 100, "iz": 100, "it": 50}}]}"#;
+    let s = parse_structure(json).unwrap();
+    let load = NodeLoad {
+        node: 0,
+        force: Vector3::new(0.0, -50.0, 0.0),
+        moment: Vector3::new(-1000.0, 0.0, 0.0),
+        point: None,
+    };
+    let d = s
+        .solve(&[load], &SolveOptions::default())
+        .unwrap()
+        .displacements[0];
+    let logan = [7.098e-5, -0.014, -2.352e-3, -3.996e-3, 1.78e-5, -1.033e-4];
+    for i in 0..6 {
+        // Logan prints 3-4 digits (-0.014 only two).
+        let tol = if i == 1 { 2e-2 } else { 2e-3 };
+        assert!(
+            rel(d[i], logan[i]) < tol,
+            "dof {i}: {} vs {}",
+            d[i],
+            logan[i]
+        );
+    }
+}
+
+fn diag_element(k: [f64; 6]) -> Arc<Predefined> {
+    Arc::new(Predefined {
+        k: k.map(Stiffness::Value),
+    })
+}
+
+/// The thesis' 1-DOF example (Figure 5-7, Annex 9.4): link 1, drive 2, element 3 at 30 deg, all
+/// nodes generalised at the origin O.
+fn one_dof_example(l: f64) -> (Structure, [[f64; 6]; 3]) {
+    let k1 = [11.0, 12.0, 13.0, 14.0, 15.0, 16.0];
+    let k2 = [21.0, 22.0, 23.0, 24.0, 0.0, 26.0];
+    let k3 = [31.0, 32.0, 33.0, 34.0, 35.0, 36.0];
+    let node = |n: &str, fixed| Node {
+        name: n.into(),
+        position: Vector3::zeros(),
+        fixed: [fixed; 6],
+    };
+    let c30 = 30f64.to_radians().cos();
+    let s30 = 30f64.to_radians().sin();
+    let r3 = Matrix3::new(c30, 0.0, -s30, 0.0, 1.0, 0.0, s30, 0.0, c30); // eq. 9.32
+    let s = Structure {
+        nodes: vec![
+            node("0", true),
+            node("1", false),
+            node("2", false),
+            node("3", false),
+        ],
+        members: vec![
+            Member::new(
+                "link 1",
+                "",
+                (0, 1),
+                Vector3::new(l / 2.0, 0.0, 0.0),
+                Matrix3::identity(),
+                diag_element(k1),
+            ),
+            Member::new(
+                "drive 2",
+                "",
+                (1, 2),
+                Vector3::new(l, 0.0, 0.0),
+                Matrix3::identity(),
+                diag_element(k2),
+            ),
+            Member::new(
+                "element 3",
+                "",
+                (2, 3),
+                Vector3::new((1.0 + c30 / 2.0) * l, 0.0, 0.25 * l),
+                r3,
+                diag_element(k3),
+            ),
+        ],
+    };
+    (s, [k1, k2, k3])
+}
+
+#[test]
+fn thesis_one_dof_example_term_by_term() {
+    let l = 0.7;
+    let (s, [k1, k2, k3]) = one_dof_example(l);
+    let close = |a: f64, b: f64| (a - b).abs() <= 1e-12 * (1.0 + b.abs());
+    // eq. 5.25
+    let g1 = s.generalised_matrix(0);
+    let e25 = [
+        ((0, 0), k1[0]),
+        ((1, 1), k1[1]),
+        ((1, 5), l / 2.0 * k1[1]),
+        ((2, 2), k1[2]),
+        ((2, 4), -l / 2.0 * k1[2]),
+        ((3, 3), k1[3]),
+        ((4, 4), l * l / 4.0 * k1[2] + k1[4]),
+        ((5, 5), l * l / 4.0 * k1[1] + k1[5]),
+    ];
+    for ((i, j), v) in e25 {
+        assert!(
+            close(g1[(i, j)], v) && close(g1[(j, i)], v),
+            "5.25 ({i},{j})"
+        );
+    }
+    assert_eq!(g1.iter().filter(|v| v.abs() > 0.0).count(), 10);
+    // eq. 5.27
+    let g2 = s.generalised_matrix(1);
+    let e27 = [
+        ((0, 0), k2[0]),
+        ((1, 1), k2[1]),
+        ((1, 5), l * k2[1]),
+        ((2, 2), k2[2]),
+        ((2, 4), -l * k2[2]),
+        ((3, 3), k2[3]),
+        ((4, 4), l * l * k2[2]),
+        ((5, 5), l * l * k2[1] + k2[5]),
+    ];
+    for ((i, j), v) in e27 {
+        assert!(
+            close(g2[(i, j)], v) && close(g2[(j, i)], v),
+            "5.27 ({i},{j})"
+        );
+    }
+    // eq. 5.29, the terms the thesis prints with their 2-digit coefficients
+    let g3 = s.generalised_matrix(2);
+    let (c, sn) = (30f64.to_radians().cos(), 30f64.to_radians().sin());
+    assert!(close(g3[(0, 0)], c * c * k3[0] + sn * sn * k3[2])); // 0.25 (3 k3x + k3z)
+    assert!(close(g3[(0, 2)], c * sn * (k3[0] - k3[2]))); // 0.43 (k3x - k3z)
+    assert!(close(g3[(1, 1)], k3[1]));
+    assert!(close(g3[(2, 2)], sn * sn * k3[0] + c * c * k3[2])); // 0.25 (k3x + 3 k3z)
+    assert!((g3[(0, 0)] - 0.25 * (3.0 * k3[0] + k3[2])).abs() < 1e-12);
+    assert!((g3[(0, 2)] - 0.43 * (k3[0] - k3[2])).abs() < 0.01 * (k3[2] - k3[0]).abs());
+    // eq. 5.34: link 1 and drive 2 assembled, base rows removed (nodes 1 and 2).
+    let (s12, _) = {
+        let (mut s, k) = one_dof_example(l);
+        s.members.truncate(2);
+        s.nodes.truncate(3);
+        (s, k)
+    };
+    let full = s12.full_matrix();
+    let k = full.view((6, 6), (12, 12));
+    let e34 = [
+        ((0, 0), k1[0] + k2[0]),
+        ((0, 6), -k2[0]),
+        ((1, 1), k1[1] + k2[1]),
+        ((1, 5), l / 2.0 * k1[1] + l * k2[1]),
+        ((1, 7), -k2[1]),
+        ((1, 11), -l * k2[1]),
+        ((2, 2), k1[2] + k2[2]),
+        ((2, 4), -l / 2.0 * k1[2] - l * k2[2]),
+        ((2, 8), -k2[2]),
+        ((2, 10), l * k2[2]),
+        ((3, 3), k1[3] + k2[3]),
+        ((3, 9), -k2[3]),
+        ((4, 4), l * l / 4.0 * k1[2] + k1[4] + l * l * k2[2]),
+        ((4, 8), l * k2[2]),
+        ((4, 10), -l * l * k2[2]),
+        ((5, 5), l * l / 4.0 * k1[1] + k1[5] + l * l * k2[1] + k2[5]),
+        ((5, 7), -l * k2[1]),
+        ((5, 11), -l * l * k2[1] - k2[5]),
+        ((6, 6), k2[0]),
+        ((7, 7), k2[1]),
+        ((7, 11), l * k2[1]),
+        ((8, 8), k2[2]),
+        ((8, 10), -l * k2[2]),
+        ((9, 9), k2[3]),
+        ((10, 10), l * l * k2[2]),
+        ((11, 11), l * l * k2[1] + k2[5]),
+    ];
+    for ((i, j), v) in e34 {
+        assert!(
+            close(k[(i, j)], v) && close(k[(j, i)], v),
+            "5.34 ({i},{j}): {} vs {v}",
+            k[(i, j)]
+        );
+    }
+    let listed: usize = e34
+        .iter()
+        .map(|((i, j), _)| if i == j { 1 } else { 2 })
+        .sum();
+    assert_eq!(
+        k.iter().filter(|v| v.abs() > 0.0).count(),
+        listed,
+        "no other entries in 5.34"
+    );
+    // The structure's one DOF is drive 2's free rotation about y (k2 has 0 there): a vertical
+    // load on node 3 drives it, so it is reported as a mechanism whose free motion is the rigid
+    // rotation of nodes 2 and 3 about drive 2's axis through (l, 0, 0): uz at O = l * ry.
+    match s.solve(
+        &[NodeLoad::force(3, Vector3::new(0.0, 0.0, -1.0))],
+        &SolveOptions::default(),
+    ) {
+        Err(StiffnessError::Mechanism { motion, .. }) => {
+            let get = |n: &str, d: &str| {
+                motion
+                    .iter()
+                    .find(|m| m.0 == n && m.1 == d)
+                    .map_or(0.0, |m| m.2)
+            };
+            assert!(close(get("2", "ry"), get("3", "ry")), "{motion:?}");
+            assert!(close(get("3", "uz"), l * get("3", "ry")), "{motion:?}");
+            assert!(get("1", "ry").abs() < 1e-9, "{motion:?}");
+        }
+        other => panic!("expected the mechanism, got {other:?}"),
+    }
+}
+
+fn hinged_cantilever(hinge_free_ry: bool) -> Structure {
+    let p = SectionProperties {
+        a: 1e-3,
+        iy: 1e-7,
+        iz: 1e-7,
+        it: 2e-7,
+    };
+    let beam = Arc::new(Beam {
+        length: 0.5,
+        e: 70e9,
+        g: 26e9,
+        section: p,
+        shear_factor: 1.0,
+    });
+    let node = |n: &str, x: f64, fixed| Node {
+        name: n.into(),
+        position: Vector3::new(x, 0.0, 0.0),
+        fixed: [fixed; 6],
+    };
+    let mut k = [Stiffness::RIGID; 6];
+    if hinge_free_ry {
+        k[4] = Stiffness::FREE;
+    }
+    Structure {
+        nodes: vec![
+            node("base", 0.0, true),
+            node("a", 0.5, false),
+            node("b", 0.5, false),
+            node("tip", 1.0, false),
+        ],
+        members: vec![
+            Member::new(
+                "beam 1",
+                "links",
+                (0, 1),
+                Vector3::new(0.25, 0.0, 0.0),
+                Matrix3::identity(),
+                beam.clone(),
+            ),
+            Member::new(
+                "hinge",
+                "joints",
+                (1, 2),
+                Vector3::new(0.5, 0.0, 0.0),
+                Matrix3::identity(),
+                Arc::new(Predefined { k }),
+            ),
+            Member::new(
+                "beam 2",
+                "links",
+                (2, 3),
+                Vector3::new(0.75, 0.0, 0.0),
+                Matrix3::identity(),
+                beam,
+            ),
+        ],
+    }
+}
+
+#[test]
+fn released_joint_is_a_mechanism() {
+    let opts = SolveOptions::default();
+    let s = hinged_cantilever(true);
+    let down = [NodeLoad::force(3, Vector3::new(0.0, 0.0, -10.0))];
+    match s.solve(&down, &opts) {
+        Err(StiffnessError::Mechanism { motion, .. }) => {
+            // The free motion: beam 2 turns about the hinge; the tip moves in z.
+            assert!(
+                motion.iter().any(|(n, d, _)| n == "tip" && *d == "uz"),
+                "{motion:?}"
+            );
+            assert!(motion.iter().all(|(n, _, _)| n != "a"), "{motion:?}");
+        }
+        other => panic!("expected a mechanism, got {other:?}"),
+    }
+    // An axial load does no work on that motion: solved, the free motion reported.
+    let axial = [NodeLoad::force(3, Vector3::new(10.0, 0.0, 0.0))];
+    let sol = s.solve(&axial, &opts).unwrap();
+    assert_eq!(sol.free_modes, 1);
+    assert!(rel(sol.displacements[3][0], 10.0 * 1.0 / (70e9 * 1e-3)) < 1e-9);
+    // With the hinge locked it is a cantilever again.
+    let sol = hinged_cantilever(false).solve(&down, &opts).unwrap();
+    assert_eq!(sol.free_modes, 0);
+    let closed = 10.0 / (3.0 * 70e9 * 1e-7) + 10.0 / (26e9 * 1e-3);
+    assert!(rel(-sol.displacements[3][2], closed) < 1e-9);
+}
+
+#[test]
+fn structure_json_errors_name_the_element() {
+    let e = parse_structure(r#"{"nodes": [{"name": "a"}], "elements": [{"name": "x", "type": "predefined", "nodes": ["a", "q"]}]}"#)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("element 'x'") && e.contains("unknown node 'q'"),
+        "{e}"
+    );
+    let e = parse_structure(
+        r#"{"nodes": [{"name": "a"}, {"name": "b", "position": [1,0,0]}],
+            "elements": [{"name": "bad", "type": "beam", "nodes": ["a", "b"], "e": 1e9, "g": 1e9,
+                          "section": {"shape": "rectangular", "b": 0.05, "h": 0.07, "t": 0.03}}]}"#,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("element 'bad'") && e.contains("wall thickness"),
+        "{e}"
+    );
+    let e = parse_structure(r#"{"nodes": [{"name": "a", "fixed": ["uq"]}], "elements": []}"#)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("node 'a'") && e.contains("uq"), "{e}");
+    assert!(parse_structure("{").is_err());
+}
+
+#[test]
+fn pynite_frame_peer() {
+    // tests/reference/frame_pynite.py: 13 nodes, 25 members in mixed orientations, 4 fixed
+    // supports, forces and moments; PyNiteFEA's displacements as the reference.
+    let text = include_str!("fixtures/frame_pynite.json");
+    let v: serde_json::Value = serde_json::from_str(text).unwrap();
+    let spec: kinematics::stiffness::spec::StructureSpec =
+        serde_json::from_value(v["structure"].clone()).unwrap();
+    let loads: Vec<kinematics::stiffness::spec::LoadSpec> =
+        serde_json::from_value(v["loads"].clone()).unwrap();
+    assert!(spec.elements.len() >= 10);
+    let s = spec.build().unwrap();
+    let sol = s
+        .solve(&spec.loads(&loads).unwrap(), &SolveOptions::default())
+        .unwrap();
+    let reference = v["displacements"].as_object().unwrap();
+    let mut scale = [0.0f64; 2];
+    for d in reference.values() {
+        for i in 0..6 {
+            let x = d[i].as_f64().unwrap().abs();
+            scale[i / 3] = scale[i / 3].max(x);
+        }
+    }
+    assert!(scale[0] > 1e-4, "the frame must move: {scale:?}");
+    let mut worst = 0.0f64;
+    for (name, d) in reference {
+        let n = s.nodes.iter().position(|n| &n.name == name).unwrap();
+        for i in 0..6 {
+            let r = d[i].as_f64().unwrap();
+            let err = (sol.displacements[n][i] - r).abs() / r.abs().max(1e-3 * scale[i / 3]);
+            worst = worst.max(err);
+        }
+    }
+    assert!(
+        worst < 1e-6,
+        "worst relative deviation from PyNite {worst:e}"
+    );
+}
+
+#[test]
+#[ignore = "prints the thesis comparison for docs/stiffness.md"]
+fn print_arm_comparison() {
+    use kinematics::stiffness::arm::*;
+    let arm = ArmStiffness::default();
+    for c in load_cases() {
+        let m = model_load_case(&arm, &c);
+        println!(
+            "case {}: measured {:.3} thesis {:.3} ours {:?}",
+            c.case, c.measured_mm, c.thesis_modelled_mm, m
+        );
+    }
+    let grid = kinematics::paragrip::Workspace::default().grid_deg(1000);
+    let (mut v, mut h, mut bad) = (Vec::new(), Vec::new(), 0);
+    for q in &grid {
+        match gravity_sag(&arm, &q.map(f64::to_radians)) {
+            Ok(d) => {
+                v.push(-d.z * 1e3);
+                h.push(d.x.hypot(d.y) * 1e3);
+            }
+            Err(e) => {
+                bad += 1;
+                if bad < 3 {
+                    println!("{q:?}: {e}");
+                }
+            }
+        }
+    }
+    let st = |x: &[f64]| {
+        (
+            x.iter().cloned().fold(f64::INFINITY, f64::min),
+            x.iter().sum::<f64>() / x.len() as f64,
+            x.iter().cloned().fold(f64::NEG_INFINITY, f64::max),
+        )
+    };
+    println!(
+        "poses {} invalid {bad}; vertical {:?}; horizontal {:?}",
+        grid.len(),
+        st(&v),
+        st(&h)
+    );
+}
+
+fn arm_residual(arm: &kinematics::stiffness::arm::ArmStiffness) -> f64 {
+    use kinematics::stiffness::{analysis::load_case_residual, arm::*};
+    let cases = load_cases();
+    let modelled: Vec<f64> = cases
+        .iter()
+        .map(|c| model_load_case(arm, c).unwrap())
+        .collect();
+    let measured: Vec<f64> = cases.iter().map(|c| c.measured_mm).collect();
+    load_case_residual(&measured, &modelled)
+}
+
+#[test]
+fn paragrip_load_cases_and_sag_do_not_get_worse() {
+    use kinematics::stiffness::arm::*;
+    let arm = ArmStiffness::default();
+    // Table 9-6 with the Table 9-4 values as read (docs/stiffness.md): R of eq. 5.56 is 2.06
+    // (the thesis' identified model: 0.153); cases 7 and 8 are mirror images.
+    let r = arm_residual(&arm);
+    assert!(r < 2.1, "R = {r}");
+    let cases = load_cases();
+    let m7 = model_load_case(&arm, &cases[6]).unwrap();
+    let m8 = model_load_case(&arm, &cases[7]).unwrap();
+    assert!(
+        (m7 + m8).abs() < 1e-9 && (m8 - 1.0).abs() < 0.1,
+        "{m7} {m8}"
+    );
+    // Self-weight sag over the workspace: thesis vertical 0.15-1.28 mm, mean 0.63 mm.
+    let grid = kinematics::paragrip::Workspace::default().grid_deg(200);
+    let sags: Vec<_> = grid
+        .iter()
+        .map(|q| gravity_sag(&arm, &q.map(f64::to_radians)).unwrap())
+        .collect();
+    let mean_v = sags.iter().map(|d| -d.z).sum::<f64>() / sags.len() as f64 * 1e3;
+    assert!(
+        (mean_v - 0.63).abs() < 0.15,
+        "mean vertical sag {mean_v} mm"
+    );
+    assert!(
+        sags.iter().all(|d| d.z < 0.0),
+        "the arm sags downwards everywhere"
+    );
+    // Continuity: a 0.1 deg step changes the sag by little.
+    let q = [10f64.to_radians(), 100f64.to_radians(), 10f64.to_radians()];
+    let a = gravity_sag(&arm, &q).unwrap();
+    let b = gravity_sag(&arm, &[q[0], q[1] + 0.1f64.to_radians(), q[2]]).unwrap();
+    assert!((a - b).norm() < 0.01 * a.norm(), "{a} {b}");
+}
+
+#[test]
+fn stiffness_identification_lowers_the_residual() {
+    use kinematics::stiffness::analysis::*;
+    use kinematics::stiffness::arm::*;
+    let start = ArmStiffness::default();
+    let r0 = arm_residual(&start);
+    let fit = identify_arm_stiffness(
+        &start,
+        &[ArmParam::Drive4, ArmParam::D0Main],
+        &load_cases(),
+        30,
+    )
+    .unwrap();
+    assert!(fit.residual < 0.8 * r0, "R {r0} -> {}", fit.residual);
+    assert!((arm_residual(&fit.arm) - fit.residual).abs() < 1e-12);
+}
+
+#[test]
+fn influence_of_a_single_compliant_component() {
+    use kinematics::stiffness::analysis::*;
+    use kinematics::stiffness::arm::*;
+    // Eq. 5.57 on one arm pose: each of the five groups of Figure 5-23 alone compliant.
+    let arm = ArmStiffness::default();
+    let q = [0.0, 90f64.to_radians(), 0.0];
+    let pose = arm.pose(&q, ArmConfig::default()).unwrap();
+    let groups = arm_groups(&pose.structure);
+    let load = [NodeLoad {
+        node: node::TCP,
+        force: Vector3::new(0.0, 0.0, -20.0),
+        moment: Vector3::zeros(),
+        point: Some(pose.tcp),
+    }];
+    let r = influence(
+        &pose.structure,
+        &load,
+        node::TCP,
+        &pose.tcp,
+        &groups,
+        &SolveOptions::default(),
+    )
+    .unwrap();
+    assert_eq!(r.len(), 5);
+    // Each group alone moves the TCP less than the whole arm, and together about as much.
+    assert!(r.iter().all(|&x| x > 0.0 && x < 1.0), "{r:?}");
+    let total: f64 = r.iter().sum();
+    assert!(total > 0.8 && total < 1.3, "{r:?}");
+}
+
+#[test]
+fn with_gravity_model_adds_the_sag() {
+    use kinematics::model::{Model, Observation};
+    use kinematics::stiffness::arm::{gravity_sag, ArmStiffness};
+    use kinematics::stiffness::level3::WithGravity;
+    let m = WithGravity::new(
+        Box::new(kinematics::paragrip::HybridModel::new()),
+        ArmStiffness::default(),
+    );
+    let base = kinematics::paragrip::HybridModel::new();
+    assert_eq!(m.name(), base.name());
+    let p = vec![0.0; base.parameters().len()];
+    let obs = Observation::from_joints(vec![0.2, 1.7, 0.1]);
+    let sag = gravity_sag(&ArmStiffness::default(), &obs.joints).unwrap();
+    assert!(sag.norm() > 1e-4);
+    assert!((m.position(&p, &obs) - base.position(&p, &obs) - sag).norm() < 1e-15);
+    let (v, j) = m.position_jacobian(&p, &obs, &[0, 3]);
+    let (vb, jb) = base.position_jacobian(&p, &obs, &[0, 3]);
+    assert!((v - vb - sag).norm() < 1e-15 && (j - jb).norm() == 0.0);
+}
+
+#[test]
+fn level_3_beats_level_2_when_the_truth_sags_under_gravity() {
+    use kinematics::dataset::arm_data;
+    use kinematics::identify::{identify, IdentifyOptions};
+    use kinematics::simulate::{simulate, thesis_arm1, SimulationSpec};
+    use kinematics::stiffness::arm::ArmStiffness;
+    use kinematics::stiffness::level3::WithGravity;
+    use kinematics::{Model, ParameterSet};
+    let hybrid = kinematics::model_by_name("hybrid").unwrap();
+    let truth = thesis_arm1("hybrid", hybrid.parameters()).unwrap();
+    let sagging = WithGravity::new(
+        kinematics::model_by_name("hybrid").unwrap(),
+        ArmStiffness::default(),
+    );
+    let mut ap = [0.0; 2];
+    for seed in 0..3 {
+        let spec = SimulationSpec::paragrip(
+            kinematics::paragrip::boundary_poses_deg(15)
+                .iter()
+                .map(|q| q.to_vec())
+                .collect(),
+            seed,
+        );
+        let c = simulate(&sagging, &truth.si(), &spec).unwrap();
+        for (k, model) in [hybrid.as_ref() as &dyn Model, &sagging]
+            .into_iter()
+            .enumerate()
+        {
+            let d = arm_data(&c, None, model).unwrap();
+            let id = identify(
+                model,
+                &ParameterSet::nominal(model.parameters()),
+                &d.identification,
+                &IdentifyOptions::default(),
+            )
+            .unwrap();
+            ap[k] += kinematics::accuracy::reference_accuracy(model, &id.params.si(), &d.reference)
+                .ap_mean_mm
+                / 3.0;
+        }
+    }
+    eprintln!(
+        "reference AP mean: level 2 {:.4} mm, level 3 {:.4} mm",
+        ap[0], ap[1]
+    );
+    assert!(
+        ap[1] < 0.9 * ap[0],
+        "level 3 {} vs level 2 {}",
+        ap[1],
+        ap[0]
+    );
+}

@@ -1,0 +1,214 @@
+//! `paracal diagnose`: find what the model lacks, add it, report the error before and after.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use clap::Args;
+
+use kinematics::diagnose::{DiagnoseOptions, DiagnoseReport};
+use kinematics::report::{CalibrationFile, EffectEntry};
+use kinematics::workflow::diagnose_campaign;
+
+use super::{read_campaign, to_json, write_output, CliError, ModelArgs};
+
+#[derive(Debug, Args)]
+pub struct DiagnoseArgs {
+    #[command(flatten)]
+    pub model: ModelArgs,
+    #[arg(long)]
+    pub arm: Option<String>,
+    /// Try only these candidate effects, comma separated (default: the whole library).
+    #[arg(long, value_name = "NAMES")]
+    pub only: Option<String>,
+    /// CMM noise per axis in mm, when known (default: estimated from repeated cycles).
+    #[arg(long)]
+    pub cmm_noise_mm: Option<f64>,
+    /// Cross-validation folds (by pose).
+    #[arg(long, default_value_t = 5)]
+    pub folds: usize,
+    /// Most effects to add.
+    #[arg(long, default_value_t = 6)]
+    pub max_effects: usize,
+    /// Seed of the fold assignment.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    #[arg(long)]
+    pub json: bool,
+    /// Save the calibration (geometry plus the effects found) for `paracal evaluate`.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    pub campaign: PathBuf,
+}
+
+pub fn run(a: DiagnoseArgs) -> Result<(), CliError> {
+    let model = a.model.model()?;
+    let start = a.model.start(model.as_ref())?;
+    if let Some(n) = a.cmm_noise_mm {
+        if !(n.is_finite() && n > 0.0) {
+            return Err(CliError::input("--cmm-noise-mm must be a positive number"));
+        }
+    }
+    let opts = DiagnoseOptions {
+        folds: a.folds,
+        max_effects: a.max_effects,
+        cmm_noise_mm: a.cmm_noise_mm,
+        only: a.only.as_ref().map(|s| {
+            s.split(',')
+                .map(|x| x.trim().to_string())
+                .filter(|x| !x.is_empty())
+                .collect()
+        }),
+        seed: a.seed,
+        ..Default::default()
+    };
+    let campaign = read_campaign(&a.campaign)?;
+    let t = Instant::now();
+    let mut report = diagnose_campaign(
+        model.name(),
+        &start,
+        &campaign,
+        a.arm.as_deref(),
+        &opts,
+        &paracal::parallel::Threads::default(),
+    )
+    .map_err(CliError::failed)?;
+    report.elapsed_ms = t.elapsed().as_secs_f64() * 1e3;
+    let json = to_json(&report);
+    if let Some(out) = &a.out {
+        let calib = CalibrationFile {
+            model: report.model.clone(),
+            level: Some(2),
+            effects: report
+                .effect_specs
+                .iter()
+                .cloned()
+                .map(EffectEntry::Spec)
+                .collect(),
+            effect_specs: vec![],
+            parameters: report.parameters.clone(),
+        };
+        write_output(out, &to_json(&calib))?;
+    }
+    if a.json {
+        println!("{json}");
+    } else {
+        print!("{}", text(&report));
+    }
+    Ok(())
+}
+
+fn text(r: &DiagnoseReport) -> String {
+    let mut s = format!(
+        "{} model, arm {}: diagnosis in {:.0} ms\n",
+        r.model, r.arm, r.elapsed_ms
+    );
+    match r.noise_floor_mm {
+        Some(n) => s.push_str(&format!(
+            "noise floor {:.4} mm (CMM {:.4} mm per axis from {}, plus encoder noise)\n",
+            n,
+            r.cmm_noise_mm.unwrap_or(0.0),
+            r.noise_source
+        )),
+        None => s.push_str(&format!("noise floor unknown ({})\n", r.noise_source)),
+    }
+    if r.steps.is_empty() {
+        s.push_str("\nno effect added: nothing improves the held-out error significantly\n");
+    } else {
+        s.push_str("\nstep  effect                 params  held-out rms   ident rms    delta BIC   p value\n");
+        for (i, st) in r.steps.iter().enumerate() {
+            let name = match &st.orders {
+                Some(o) => format!(
+                    "{} (orders {})",
+                    st.effect,
+                    o.iter()
+                        .map(|h| h.to_string())
+                        .collect::<Vec<_>>()
+                        .join(",")
+                ),
+                None => st.effect.clone(),
+            };
+            s.push_str(&format!(
+                "{:>4}  {:<22} {:>6}  {:>9.4} mm  {:>8.4} mm  {:>10.1}  {:>8.1e}\n",
+                i + 1,
+                name,
+                st.params,
+                st.heldout_rms_mm,
+                st.ident_rms_mm,
+                st.evidence.delta_bic,
+                st.evidence.p_value
+            ));
+            if !st.alternatives.is_empty() {
+                let alt: Vec<String> = st
+                    .alternatives
+                    .iter()
+                    .map(|a| {
+                        a.orders
+                            .iter()
+                            .map(|h| h.to_string())
+                            .collect::<Vec<_>>()
+                            .join("+")
+                    })
+                    .collect();
+                s.push_str(&format!(
+                    "      orders {} fit nearly as well: the joint range cannot tell them apart\n",
+                    alt.join(", ")
+                ));
+            }
+        }
+    }
+    s.push_str("\n                       nominal     before      after   (mm)\n");
+    let row =
+        |label: &str, a: f64, b: f64, c: f64| format!("{label:<22} {a:>9.4}  {b:>9.4}  {c:>9.4}\n");
+    s.push_str(&row(
+        "identification rms",
+        r.nominal.identification.rms_mm,
+        r.before.identification.rms_mm,
+        r.after.identification.rms_mm,
+    ));
+    s.push_str(&row(
+        "held-out rms",
+        r.nominal.heldout.rms_mm,
+        r.before.heldout.rms_mm,
+        r.after.heldout.rms_mm,
+    ));
+    if !r.after.reference.points.is_empty() {
+        s.push_str(&row(
+            "reference AP mean",
+            r.nominal.reference.ap_mean_mm,
+            r.before.reference.ap_mean_mm,
+            r.after.reference.ap_mean_mm,
+        ));
+        s.push_str(&row(
+            "reference AP max",
+            r.nominal.reference.ap_max_mm,
+            r.before.reference.ap_max_mm,
+            r.after.reference.ap_max_mm,
+        ));
+    }
+    if r.unexplained {
+        s.push_str("\nunexplained structure remains");
+        if !r.unexplained_poses.is_empty() {
+            let poses: Vec<String> = r
+                .unexplained_poses
+                .iter()
+                .take(10)
+                .map(|p| format!("{} ({:.3} mm)", p.pose, p.residual_mm))
+                .collect();
+            s.push_str(&format!(", largest at: {}", poses.join(", ")));
+        }
+        s.push('\n');
+    }
+    let skipped: Vec<String> = r
+        .candidates
+        .iter()
+        .filter(|c| !c.applicable)
+        .map(|c| format!("{} ({})", c.effect, c.reason.clone().unwrap_or_default()))
+        .collect();
+    if !skipped.is_empty() {
+        s.push_str(&format!("\nnot applicable: {}\n", skipped.join("; ")));
+    }
+    for w in &r.warnings {
+        s.push_str(&format!("warning: {w}\n"));
+    }
+    s
+}

@@ -1,0 +1,119 @@
+//! `paracal import jacobi|landgraf FILE`: converts a public tracker campaign into the
+//! project's campaign CSV (shared/spec/DATA.md, serial robots), on standard output or into
+//! `--out`. The conversion itself is `kinematics::import`; this only reads and writes.
+
+use std::path::PathBuf;
+
+use clap::{Args, Subcommand};
+
+use kinematics::campaign::write_campaign;
+use kinematics::import::{jacobi, landgraf, DifSign, Imported};
+
+use super::{read_text, write_output, CliError};
+
+#[derive(Debug, Args)]
+pub struct ImportArgs {
+    #[command(subcommand)]
+    pub format: ImportFormat,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum ImportFormat {
+    /// Jacobi 2025 `grid.csv` (UR5 or WAM): targets, differences, commanded joints.
+    Jacobi(JacobiArgs),
+    /// Landgraf 2021 measurement file (UR10): `;` separated, decimal commas, tracker frame.
+    Landgraf(LandgrafArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct JacobiArgs {
+    /// Robot of the file: ur5 (6 joints) or wam (7 joints).
+    #[arg(long, default_value = "ur5")]
+    pub robot: String,
+    /// How `dif` relates measured and target: target-minus-measured (the source's
+    /// definition) or measured-minus-target.
+    #[arg(long, default_value = "target-minus-measured")]
+    pub dif: String,
+    /// Write the campaign here instead of standard output.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// The grid.csv file.
+    pub file: PathBuf,
+}
+
+#[derive(Debug, Args)]
+pub struct LandgrafArgs {
+    /// Robot of the file (its nominal model registers tracker to base).
+    #[arg(long, default_value = "ur10")]
+    pub robot: String,
+    /// Write the campaign here instead of standard output.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// The measurements_*.csv file.
+    pub file: PathBuf,
+}
+
+fn robot(name: &str, allowed: &[&str]) -> Result<kinematics::mdh::MdhModel, CliError> {
+    if !allowed.contains(&name) {
+        return Err(CliError::input(format!(
+            "--robot: '{name}' is not one of {}",
+            allowed.join(", ")
+        )));
+    }
+    kinematics::mdh::builtin(name)
+        .ok_or_else(|| CliError::input(format!("--robot: unknown robot '{name}'")))
+}
+
+fn finish(
+    path: &std::path::Path,
+    result: Result<Imported, Vec<kinematics::campaign::CsvError>>,
+    out: Option<&PathBuf>,
+) -> Result<(), CliError> {
+    let imported = result.map_err(|errors| {
+        let mut msg = format!("{}: {} error(s)", path.display(), errors.len());
+        for e in errors.iter().take(50) {
+            msg.push_str(&format!("\n  {e}"));
+        }
+        if errors.len() > 50 {
+            msg.push_str(&format!("\n  ... and {} more", errors.len() - 50));
+        }
+        CliError::input(msg)
+    })?;
+    // Notes go to standard error so that standard output stays a clean CSV.
+    for n in &imported.notes {
+        eprintln!("{}: {n}", path.display());
+    }
+    let csv = write_campaign(&imported.campaign);
+    match out {
+        Some(out) => write_output(out, &csv),
+        None => {
+            print!("{csv}");
+            Ok(())
+        }
+    }
+}
+
+pub fn run(a: ImportArgs) -> Result<(), CliError> {
+    match a.format {
+        ImportFormat::Jacobi(a) => {
+            let model = robot(&a.robot, &["ur5", "wam"])?;
+            let sign = match a.dif.as_str() {
+                "target-minus-measured" => DifSign::TargetMinusMeasured,
+                "measured-minus-target" => DifSign::MeasuredMinusTarget,
+                other => {
+                    return Err(CliError::input(format!(
+                        "--dif: '{other}' is not one of target-minus-measured, \
+                         measured-minus-target"
+                    )))
+                }
+            };
+            let text = read_text(&a.file)?;
+            finish(&a.file, jacobi(&text, &model, sign), a.out.as_ref())
+        }
+        ImportFormat::Landgraf(a) => {
+            let model = robot(&a.robot, &["ur10", "ur5"])?;
+            let text = read_text(&a.file)?;
+            finish(&a.file, landgraf(&text, &model), a.out.as_ref())
+        }
+    }
+}

@@ -1,0 +1,518 @@
+//! `/api/campaigns`: a campaign is one calibration effort (its arms, its measurement files, the
+//! jobs run on them). Its history lists every file and job, newest first, with who and when.
+
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+use axum::body::Bytes;
+use axum::extract::State;
+use axum::http::{header, StatusCode};
+use axum::response::{IntoResponse, Response};
+use axum::Json;
+use serde::{Deserialize, Serialize};
+use sqlx::SqlitePool;
+use utoipa::ToSchema;
+use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
+
+use super::auth::Actor;
+use super::error::{ApiJson, ApiPath, ApiQuery, ApiResult, ErrorBody};
+use super::jobs::{self, JobView};
+use super::measurements::{self, MeasurementSetInfo};
+use super::{db, ApiError, AppState};
+
+pub fn router() -> OpenApiRouter<AppState> {
+    OpenApiRouter::new()
+        .routes(routes!(list_campaigns, create_campaign))
+        .routes(routes!(get_campaign, update_campaign, delete_campaign))
+        .routes(routes!(campaign_history))
+        .routes(routes!(set_arm_model))
+}
+
+/// A campaign in the list.
+#[derive(Debug, Serialize, ToSchema, sqlx::FromRow)]
+pub struct CampaignSummary {
+    pub id: i64,
+    pub name: String,
+    pub description: String,
+    pub created_by: String,
+    pub created_at: String,
+    pub measurement_set_count: i64,
+    pub row_count: i64,
+    pub job_count: i64,
+    /// Newest upload or job, or the creation time.
+    pub updated_at: String,
+    #[sqlx(skip)]
+    pub arms: Vec<String>,
+}
+
+/// An arm of a campaign, with the rows measured on it.
+#[derive(Debug, Serialize, ToSchema, sqlx::FromRow)]
+pub struct ArmInfo {
+    pub label: String,
+    /// `paragrip` (phi0_deg, phi1_deg, phi4_deg) or `serial:N` (q1_deg .. qN_deg).
+    pub layout: String,
+    /// The model the campaign names for this arm (jobs use it when they name none).
+    pub model: Option<String>,
+    pub rows: i64,
+    pub identification_rows: i64,
+    pub reference_rows: i64,
+    pub poses: i64,
+}
+
+#[derive(Debug, Default, Serialize, ToSchema)]
+pub struct JobCounts {
+    pub queued: i64,
+    pub running: i64,
+    pub done: i64,
+    pub failed: i64,
+    pub cancelled: i64,
+}
+
+/// One campaign with its arms and measurement sets (without their raw text).
+#[derive(Debug, Serialize, ToSchema)]
+pub struct CampaignDetail {
+    pub id: i64,
+    pub name: String,
+    pub description: String,
+    pub created_by: String,
+    pub created_at: String,
+    pub row_count: i64,
+    pub arms: Vec<ArmInfo>,
+    pub measurement_sets: Vec<MeasurementSetInfo>,
+    pub job_counts: JobCounts,
+}
+
+#[derive(Debug, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct NewCampaign {
+    pub name: String,
+    #[serde(default)]
+    pub description: String,
+}
+
+#[derive(Debug, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct CampaignUpdate {
+    pub name: Option<String>,
+    pub description: Option<String>,
+}
+
+#[derive(Debug, Serialize, ToSchema)]
+pub struct Created {
+    pub id: i64,
+}
+
+fn check_name(name: &str) -> ApiResult<String> {
+    let name = name.trim();
+    if name.is_empty() {
+        return Err(ApiError::unprocessable("name: a campaign needs a name"));
+    }
+    if name.chars().count() > 200 {
+        return Err(ApiError::unprocessable("name: at most 200 characters"));
+    }
+    Ok(name.to_string())
+}
+
+fn check_description(d: &str) -> ApiResult<String> {
+    if d.chars().count() > 10_000 {
+        return Err(ApiError::unprocessable(
+            "description: at most 10000 characters",
+        ));
+    }
+    Ok(d.to_string())
+}
+
+/// 404 unless the campaign exists.
+pub async fn require_campaign(db: &SqlitePool, id: i64) -> ApiResult<String> {
+    let name: Option<(String,)> = sqlx::query_as("SELECT name FROM campaigns WHERE id = $1")
+        .bind(id)
+        .fetch_optional(db)
+        .await?;
+    name.map(|(n,)| n)
+        .ok_or_else(|| ApiError::not_found(format!("no campaign {id}")))
+}
+
+/// The campaign list is what every dashboard and script polls, and building it takes several
+/// queries; it is kept serialised until a write changes it. The generation counter is bumped
+/// after each such write commits and read before each rebuild, so a list built from data
+/// older than the newest write is never served. The age limit bounds how stale the list can
+/// be when another server writes to the same database (a PostgreSQL deployment).
+#[derive(Default)]
+pub struct ListCache {
+    generation: AtomicU64,
+    cached: Mutex<Option<(u64, Instant, Bytes)>>,
+}
+
+const LIST_MAX_AGE: Duration = Duration::from_secs(1);
+
+impl ListCache {
+    pub fn invalidate(&self) {
+        self.generation.fetch_add(1, Ordering::SeqCst);
+    }
+
+    fn get(&self) -> (u64, Option<Bytes>) {
+        let generation = self.generation.load(Ordering::SeqCst);
+        let hit = self.cached.lock().ok().and_then(|c| match c.as_ref() {
+            Some((g, at, bytes)) if *g == generation && at.elapsed() < LIST_MAX_AGE => {
+                Some(bytes.clone())
+            }
+            _ => None,
+        });
+        (generation, hit)
+    }
+
+    fn put(&self, generation: u64, bytes: Bytes) {
+        if let Ok(mut c) = self.cached.lock() {
+            *c = Some((generation, Instant::now(), bytes));
+        }
+    }
+}
+
+/// List the campaigns, newest first.
+#[utoipa::path(get, path = "/api/campaigns", tag = "campaigns",
+    responses((status = 200, body = Vec<CampaignSummary>)))]
+async fn list_campaigns(State(state): State<AppState>) -> ApiResult<Response> {
+    let (generation, hit) = state.campaign_list.get();
+    let bytes = match hit {
+        Some(b) => b,
+        None => {
+            let list = build_campaign_list(&state.db).await?;
+            let bytes = Bytes::from(serde_json::to_vec(&list).map_err(ApiError::internal)?);
+            state.campaign_list.put(generation, bytes.clone());
+            bytes
+        }
+    };
+    Ok(([(header::CONTENT_TYPE, "application/json")], bytes).into_response())
+}
+
+async fn build_campaign_list(db: &SqlitePool) -> Result<Vec<CampaignSummary>, sqlx::Error> {
+    let mut list: Vec<CampaignSummary> = sqlx::query_as(
+        "SELECT c.id, c.name, c.description, c.created_by, c.created_at,
+            (SELECT COUNT(*) FROM measurement_sets s WHERE s.campaign_id = c.id)
+                AS measurement_set_count,
+            (SELECT COALESCE(SUM(s.row_count), 0) FROM measurement_sets s
+                WHERE s.campaign_id = c.id) AS row_count,
+            (SELECT COUNT(*) FROM jobs j WHERE j.campaign_id = c.id) AS job_count,
+            COALESCE((SELECT MAX(x.at) FROM (
+                SELECT s.created_at AS at FROM measurement_sets s WHERE s.campaign_id = c.id
+                UNION ALL
+                SELECT j.created_at AS at FROM jobs j WHERE j.campaign_id = c.id) x),
+                c.created_at) AS updated_at
+         FROM campaigns c ORDER BY c.id DESC",
+    )
+    .fetch_all(db)
+    .await?;
+    let arms: Vec<(i64, String)> =
+        sqlx::query_as("SELECT campaign_id, label FROM arms ORDER BY id")
+            .fetch_all(db)
+            .await?;
+    for (campaign, label) in arms {
+        if let Some(c) = list.iter_mut().find(|c| c.id == campaign) {
+            c.arms.push(label);
+        }
+    }
+    Ok(list)
+}
+
+/// Create a campaign.
+#[utoipa::path(post, path = "/api/campaigns", tag = "campaigns", request_body = NewCampaign,
+    responses((status = 201, body = Created), (status = 422, body = ErrorBody)))]
+async fn create_campaign(
+    State(state): State<AppState>,
+    actor: Actor,
+    ApiJson(body): ApiJson<NewCampaign>,
+) -> ApiResult<impl IntoResponse> {
+    let name = check_name(&body.name)?;
+    let description = check_description(&body.description)?;
+    let id = insert_campaign(&state.db, &name, &description, &actor.0).await?;
+    state.campaigns_changed();
+    Ok((StatusCode::CREATED, Json(Created { id })))
+}
+
+pub async fn insert_campaign(
+    db: &SqlitePool,
+    name: &str,
+    description: &str,
+    by: &str,
+) -> Result<i64, sqlx::Error> {
+    let (id,): (i64,) = sqlx::query_as(
+        "INSERT INTO campaigns (name, description, created_by, created_at)
+         VALUES ($1, $2, $3, $4) RETURNING id",
+    )
+    .bind(name)
+    .bind(description)
+    .bind(by)
+    .bind(db::now())
+    .fetch_one(db)
+    .await?;
+    Ok(id)
+}
+
+/// One campaign: its arms, measurement sets (without the raw files) and job counts.
+#[utoipa::path(get, path = "/api/campaigns/{id}", tag = "campaigns",
+    params(("id" = i64, Path, description = "campaign id")),
+    responses((status = 200, body = CampaignDetail), (status = 404, body = ErrorBody)))]
+async fn get_campaign(
+    State(state): State<AppState>,
+    ApiPath(id): ApiPath<i64>,
+) -> ApiResult<Json<CampaignDetail>> {
+    let row: Option<(String, String, String, String)> = sqlx::query_as(
+        "SELECT name, description, created_by, created_at FROM campaigns WHERE id = $1",
+    )
+    .bind(id)
+    .fetch_optional(&state.db)
+    .await?;
+    let Some((name, description, created_by, created_at)) = row else {
+        return Err(ApiError::not_found(format!("no campaign {id}")));
+    };
+    let arms: Vec<ArmInfo> = sqlx::query_as(
+        "SELECT a.label, a.layout, a.model,
+            COUNT(m.id) AS rows,
+            COALESCE(SUM(CASE WHEN m.role = 'identification' THEN 1 ELSE 0 END), 0)
+                AS identification_rows,
+            COALESCE(SUM(CASE WHEN m.role = 'reference' THEN 1 ELSE 0 END), 0)
+                AS reference_rows,
+            COUNT(DISTINCT m.pose) AS poses
+         FROM arms a LEFT JOIN measurements m ON m.arm_id = a.id
+         WHERE a.campaign_id = $1 GROUP BY a.id, a.label, a.layout, a.model ORDER BY a.id",
+    )
+    .bind(id)
+    .fetch_all(&state.db)
+    .await?;
+    let sets = measurements::list_sets(&state.db, id).await?;
+    let counts: Vec<(String, i64)> =
+        sqlx::query_as("SELECT status, COUNT(*) FROM jobs WHERE campaign_id = $1 GROUP BY status")
+            .bind(id)
+            .fetch_all(&state.db)
+            .await?;
+    let mut job_counts = JobCounts::default();
+    for (status, n) in counts {
+        match status.as_str() {
+            "queued" => job_counts.queued = n,
+            "running" => job_counts.running = n,
+            "done" => job_counts.done = n,
+            "failed" => job_counts.failed = n,
+            _ => job_counts.cancelled += n,
+        }
+    }
+    Ok(Json(CampaignDetail {
+        id,
+        name,
+        description,
+        created_by,
+        created_at,
+        row_count: sets.iter().map(|s| s.rows).sum(),
+        arms,
+        measurement_sets: sets,
+        job_counts,
+    }))
+}
+
+/// Rename a campaign or change its description.
+#[utoipa::path(put, path = "/api/campaigns/{id}", tag = "campaigns",
+    params(("id" = i64, Path, description = "campaign id")), request_body = CampaignUpdate,
+    responses((status = 200, body = Created), (status = 404, body = ErrorBody),
+        (status = 422, body = ErrorBody)))]
+async fn update_campaign(
+    State(state): State<AppState>,
+    ApiPath(id): ApiPath<i64>,
+    ApiJson(body): ApiJson<CampaignUpdate>,
+) -> ApiResult<Json<Created>> {
+    require_campaign(&state.db, id).await?;
+    let name = body.name.as_deref().map(check_name).transpose()?;
+    let description = body
+        .description
+        .as_deref()
+        .map(check_description)
+        .transpose()?;
+    sqlx::query(
+        "UPDATE campaigns SET name = COALESCE($1, name),
+            description = COALESCE($2, description) WHERE id = $3",
+    )
+    .bind(name)
+    .bind(description)
+    .bind(id)
+    .execute(&state.db)
+    .await?;
+    state.campaigns_changed();
+    Ok(Json(Created { id }))
+}
+
+/// Delete a campaign with its files, jobs and results. Refused (409) while a job of the
+/// campaign is queued or running: cancel it first.
+#[utoipa::path(delete, path = "/api/campaigns/{id}", tag = "campaigns",
+    params(("id" = i64, Path, description = "campaign id")),
+    responses((status = 204), (status = 404, body = ErrorBody), (status = 409, body = ErrorBody)))]
+async fn delete_campaign(
+    State(state): State<AppState>,
+    ApiPath(id): ApiPath<i64>,
+) -> ApiResult<StatusCode> {
+    require_campaign(&state.db, id).await?;
+    let (active,): (i64,) = sqlx::query_as(
+        "SELECT COUNT(*) FROM jobs WHERE campaign_id = $1 AND status IN ('queued', 'running')",
+    )
+    .bind(id)
+    .fetch_one(&state.db)
+    .await?;
+    if active > 0 {
+        return Err(ApiError::conflict(format!(
+            "campaign {id} has {active} queued or running job(s); cancel them first"
+        )));
+    }
+    sqlx::query("DELETE FROM campaigns WHERE id = $1")
+        .bind(id)
+        .execute(&state.db)
+        .await?;
+    state.campaigns_changed();
+    Ok(StatusCode::NO_CONTENT)
+}
+
+/// One entry of a campaign's history.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct HistoryItem {
+    /// `measurement_set` or `job`
+    #[serde(rename = "type")]
+    pub kind: String,
+    /// When it was uploaded or submitted.
+    pub at: String,
+    /// Who uploaded or submitted it.
+    pub by: String,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub measurement_set: Option<MeasurementSetInfo>,
+    /// The job with its parameters and, when done, its result.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub job: Option<JobView>,
+}
+
+#[derive(Debug, Serialize, ToSchema)]
+pub struct History {
+    pub campaign_id: i64,
+    pub name: String,
+    pub items: Vec<HistoryItem>,
+}
+
+#[derive(Debug, Deserialize, utoipa::IntoParams)]
+pub struct HistoryQuery {
+    /// Most entries returned (default 500).
+    pub limit: Option<usize>,
+}
+
+/// Every measurement set and job of the campaign (each job with its result), newest first.
+#[utoipa::path(get, path = "/api/campaigns/{id}/history", tag = "campaigns",
+    params(("id" = i64, Path, description = "campaign id"), HistoryQuery),
+    responses((status = 200, body = History), (status = 404, body = ErrorBody)))]
+async fn campaign_history(
+    State(state): State<AppState>,
+    ApiPath(id): ApiPath<i64>,
+    ApiQuery(q): ApiQuery<HistoryQuery>,
+) -> ApiResult<Json<History>> {
+    let name = require_campaign(&state.db, id).await?;
+    let mut items: Vec<HistoryItem> = measurements::list_sets(&state.db, id)
+        .await?
+        .into_iter()
+        .map(|s| HistoryItem {
+            kind: "measurement_set".into(),
+            at: s.created_at.clone(),
+            by: s.uploaded_by.clone(),
+            measurement_set: Some(s),
+            job: None,
+        })
+        .collect();
+    items.extend(
+        jobs::list_jobs(&state.db, Some(id), None, usize::MAX)
+            .await?
+            .into_iter()
+            .map(|j| HistoryItem {
+                kind: "job".into(),
+                at: j.created_at.clone(),
+                by: j.created_by.clone(),
+                measurement_set: None,
+                job: Some(j),
+            }),
+    );
+    // Newest first; at equal times a job before the upload it was run on ("job" sorts
+    // before "measurement_set").
+    items.sort_by(|a, b| {
+        b.at.cmp(&a.at)
+            .then_with(|| a.kind.cmp(&b.kind))
+            .then_with(|| item_id(b).cmp(&item_id(a)))
+    });
+    items.truncate(q.limit.unwrap_or(500));
+    Ok(Json(History {
+        campaign_id: id,
+        name,
+        items,
+    }))
+}
+
+fn item_id(i: &HistoryItem) -> i64 {
+    i.job
+        .as_ref()
+        .map(|j| j.id)
+        .or(i.measurement_set.as_ref().map(|s| s.id))
+        .unwrap_or(0)
+}
+
+#[derive(Debug, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ArmModel {
+    /// A model name from `/api/models`, or null to clear it.
+    pub model: Option<String>,
+}
+
+/// Name the kinematic model of an arm (files never name it); jobs that name no model use it.
+#[utoipa::path(put, path = "/api/campaigns/{id}/arms/{arm}", tag = "campaigns",
+    params(("id" = i64, Path, description = "campaign id"),
+        ("arm" = String, Path, description = "arm label")),
+    request_body = ArmModel,
+    responses((status = 200, body = ArmInfo), (status = 404, body = ErrorBody),
+        (status = 422, body = ErrorBody)))]
+async fn set_arm_model(
+    State(state): State<AppState>,
+    ApiPath((id, arm)): ApiPath<(i64, String)>,
+    ApiJson(body): ApiJson<ArmModel>,
+) -> ApiResult<Json<ArmInfo>> {
+    require_campaign(&state.db, id).await?;
+    let layout: Option<(String,)> =
+        sqlx::query_as("SELECT layout FROM arms WHERE campaign_id = $1 AND label = $2")
+            .bind(id)
+            .bind(&arm)
+            .fetch_optional(&state.db)
+            .await?;
+    let Some((layout,)) = layout else {
+        return Err(ApiError::not_found(format!(
+            "campaign {id} has no arm '{arm}'"
+        )));
+    };
+    if let Some(name) = &body.model {
+        let model = super::kinds::model(name).map_err(ApiError::unprocessable)?;
+        if let Some(problem) = super::kinds::layout_mismatch(&layout, model.as_ref()) {
+            return Err(ApiError::unprocessable(problem));
+        }
+    }
+    sqlx::query("UPDATE arms SET model = $1 WHERE campaign_id = $2 AND label = $3")
+        .bind(&body.model)
+        .bind(id)
+        .bind(&arm)
+        .execute(&state.db)
+        .await?;
+    state.campaigns_changed();
+    let info: ArmInfo = sqlx::query_as(
+        "SELECT a.label, a.layout, a.model,
+            COUNT(m.id) AS rows,
+            COALESCE(SUM(CASE WHEN m.role = 'identification' THEN 1 ELSE 0 END), 0)
+                AS identification_rows,
+            COALESCE(SUM(CASE WHEN m.role = 'reference' THEN 1 ELSE 0 END), 0)
+                AS reference_rows,
+            COUNT(DISTINCT m.pose) AS poses
+         FROM arms a LEFT JOIN measurements m ON m.arm_id = a.id
+         WHERE a.campaign_id = $1 AND a.label = $2 GROUP BY a.id, a.label, a.layout, a.model",
+    )
+    .bind(id)
+    .bind(&arm)
+    .fetch_one(&state.db)
+    .await?;
+    Ok(Json(info))
+}

@@ -1,0 +1,783 @@
+//! The job kinds. Each kind checks its parameters when the job is submitted (so a bad request
+//! is a 422 at once, not a failed job later), stores them with the defaults filled in (the
+//! history then shows the settings that gave the result), and runs on a blocking thread with
+//! the campaign's measurements. Adding a kind is one [`JobKind`] impl and one entry in
+//! [`KINDS`].
+//!
+//! Results are exactly the JSON that the command line's `--json` prints for the same input,
+//! built by the same `kinematics::workflow` functions.
+
+use std::time::Instant;
+
+use kinematics::campaign::{Campaign, JointLayout};
+use kinematics::identify::{IdentifyOptions, Residual};
+use kinematics::params::parse_name_list;
+use kinematics::workflow::{identify_campaign, observability_report, ObservabilityRequest};
+use kinematics::{Model, ParameterSet};
+use serde::de::DeserializeOwned;
+use serde::{Deserialize, Serialize};
+use serde_json::value::RawValue;
+use serde_json::{Map, Value};
+
+use super::runner::{JobContext, JobError};
+
+/// What a kind needs to know of the campaign to check a job's parameters.
+#[derive(Debug, Clone)]
+pub struct CampaignInfo {
+    pub id: i64,
+    pub name: String,
+    pub arms: Vec<ArmSummary>,
+    /// Ids of the measurement sets the job will read.
+    pub sets: Vec<i64>,
+}
+
+#[derive(Debug, Clone)]
+pub struct ArmSummary {
+    pub label: String,
+    pub layout: String,
+    pub model: Option<String>,
+    pub identification_rows: i64,
+}
+
+pub trait JobKind: Sync {
+    fn name(&self) -> &'static str;
+    /// One line for `/api/job_kinds`.
+    fn description(&self) -> &'static str;
+    /// The parameters a client may send, for `/api/job_kinds`.
+    fn parameters(&self) -> &'static [(&'static str, &'static str)];
+    /// Checks the parameters against the campaign; returns them with the defaults filled in.
+    fn prepare(&self, params: Map<String, Value>, campaign: &CampaignInfo)
+        -> Result<Value, String>;
+    /// Runs the job; the result is the command line's `--json` output for the same input.
+    fn run(&self, params: &Value, ctx: &JobContext) -> Result<Box<RawValue>, JobError>;
+}
+
+/// The kinds this build runs.
+pub static KINDS: &[&dyn JobKind] = &[&Identify, &Diagnose, &ObservabilityKind, &SelectPoses];
+
+/// Kinds the API will take when the later issues land; submitting one is a 422 that says so.
+pub const PLANNED: &[(&str, &str)] = &[
+    ("gravity_map", "the stiffness model (issue 3)"),
+    ("influence", "the stiffness model (issue 3)"),
+    ("selfcal_identify", "self-calibration (issue 4)"),
+    ("selfcal_simulate", "self-calibration (issue 4)"),
+];
+
+pub fn kind(name: &str) -> Option<&'static dyn JobKind> {
+    KINDS.iter().copied().find(|k| k.name() == name)
+}
+
+pub fn available_names() -> Vec<&'static str> {
+    KINDS.iter().map(|k| k.name()).collect()
+}
+
+/// The model of that name, or a message listing the known ones.
+pub fn model(name: &str) -> Result<Box<dyn Model>, String> {
+    kinematics::model_by_name(name).ok_or_else(|| {
+        format!(
+            "model: unknown model '{name}'; known models: {}",
+            kinematics::MODEL_NAMES.join(", ")
+        )
+    })
+}
+
+/// Why a model cannot read files of that joint layout, if it cannot.
+pub fn layout_mismatch(layout: &str, model: &dyn Model) -> Option<String> {
+    let paragrip = model.joint_names() == ["phi0", "phi1", "phi4"];
+    let fits = match super::measurements::parse_layout(layout) {
+        Some(JointLayout::Paragrip) => paragrip,
+        Some(JointLayout::Serial { joints }) => !paragrip && joints == model.joint_names().len(),
+        None => false,
+    };
+    (!fits).then(|| {
+        format!(
+            "model: the {} model (joints {}) does not fit files with the {layout} joint columns",
+            model.name(),
+            model.joint_names().join(", ")
+        )
+    })
+}
+
+// ---------------------------------------------------------------------------------------
+// Shared parameters
+// ---------------------------------------------------------------------------------------
+
+/// The client's parameters of a job, read field by field so that every error names its
+/// field (`level: invalid type: string "two", expected u8`).
+struct Params<'a>(&'a Map<String, Value>);
+
+impl Params<'_> {
+    /// The value of `key` (absent or null: None).
+    fn get<T: DeserializeOwned>(&self, key: &str) -> Result<Option<T>, String> {
+        match self.0.get(key) {
+            None | Some(Value::Null) => Ok(None),
+            Some(v) => serde_json::from_value(v.clone())
+                .map(Some)
+                .map_err(|e| format!("{key}: {e}")),
+        }
+    }
+
+    /// A list of parameter names, as `"dl1,dxaxis"` or `["dl1", "dxaxis"]`.
+    fn names(&self, key: &str) -> Result<Option<String>, String> {
+        match self.0.get(key) {
+            None | Some(Value::Null) => Ok(None),
+            Some(Value::String(s)) => Ok(Some(s.clone())),
+            Some(Value::Array(items)) => items
+                .iter()
+                .map(|v| v.as_str().map(str::to_string))
+                .collect::<Option<Vec<String>>>()
+                .map(|l| Some(l.join(",")))
+                .ok_or_else(|| format!("{key}: a list of parameter names")),
+            Some(_) => Err(format!(
+                "{key}: parameter names, as \"dl1,dxaxis\" or [\"dl1\", \"dxaxis\"]"
+            )),
+        }
+    }
+
+    /// An arm label, as `"1"` or `1`.
+    fn label(&self, key: &str) -> Result<Option<String>, String> {
+        match self.0.get(key) {
+            None | Some(Value::Null) => Ok(None),
+            Some(Value::String(s)) => Ok(Some(s.clone())),
+            Some(Value::Number(n)) => Ok(Some(n.to_string())),
+            Some(_) => Err(format!("{key}: an arm label such as \"1\"")),
+        }
+    }
+}
+
+/// Model, free/fixed parameters and arm, as sent by the client.
+#[derive(Debug, Clone)]
+struct ModelChoice {
+    arm: Option<String>,
+    model: Option<String>,
+    fix: Option<String>,
+    free: Option<String>,
+}
+
+impl ModelChoice {
+    fn read(p: &Params) -> Result<ModelChoice, String> {
+        Ok(ModelChoice {
+            arm: p.label("arm")?,
+            model: p.get("model")?,
+            fix: p.names("fix")?,
+            free: p.names("free")?,
+        })
+    }
+}
+
+/// The same, resolved and checked: what is stored with the job.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct ResolvedChoice {
+    arm: Option<String>,
+    model: String,
+    fix: Vec<String>,
+    free: Vec<String>,
+}
+
+impl ResolvedChoice {
+    fn model(&self) -> Result<Box<dyn Model>, String> {
+        model(&self.model)
+    }
+
+    /// Nominal parameters with `free` then `fix` applied, as the command line does.
+    fn start(&self, model: &dyn Model) -> Result<ParameterSet, String> {
+        let mut set = ParameterSet::nominal(model.parameters());
+        for n in &self.free {
+            set.set_free(n, true).map_err(|e| format!("free: {e}"))?;
+        }
+        for n in &self.fix {
+            set.set_free(n, false).map_err(|e| format!("fix: {e}"))?;
+        }
+        Ok(set)
+    }
+}
+
+/// Picks the arm (the only one when none is named), then the model (the one named, else the
+/// arm's, else the PARAGRIP default `hybrid`), and checks the parameter names.
+fn resolve(
+    choice: &ModelChoice,
+    campaign: &CampaignInfo,
+    needs_data: bool,
+) -> Result<ResolvedChoice, String> {
+    let arm = match &choice.arm {
+        Some(a) => {
+            let a = a.clone();
+            if !campaign.arms.iter().any(|x| x.label == a) {
+                let have: Vec<&str> = campaign.arms.iter().map(|x| x.label.as_str()).collect();
+                return Err(if have.is_empty() {
+                    format!("arm: the campaign has no measurements yet, so no arm '{a}'")
+                } else {
+                    format!(
+                        "arm: no arm '{a}' in the campaign; it has {}",
+                        have.join(", ")
+                    )
+                });
+            }
+            Some(a)
+        }
+        None => match campaign.arms.as_slice() {
+            [one] => Some(one.label.clone()),
+            [] => None,
+            many => {
+                let have: Vec<&str> = many.iter().map(|x| x.label.as_str()).collect();
+                return Err(format!(
+                    "arm: the campaign has several arms ({}); choose one with \"arm\"",
+                    have.join(", ")
+                ));
+            }
+        },
+    };
+    if needs_data && arm.is_none() {
+        return Err(format!(
+            "campaign {} has no measurements yet: upload a file first",
+            campaign.id
+        ));
+    }
+    let arm_info = arm
+        .as_ref()
+        .and_then(|a| campaign.arms.iter().find(|x| &x.label == a));
+    let model_name = match (&choice.model, arm_info) {
+        (Some(m), _) => m.clone(),
+        (None, Some(ArmSummary { model: Some(m), .. })) => m.clone(),
+        (None, Some(ArmSummary { layout, .. })) if layout != "paragrip" => {
+            return Err(format!(
+                "model: arm {} has {layout} joint columns; name its model",
+                arm.as_deref().unwrap_or("?")
+            ))
+        }
+        (None, _) => "hybrid".to_string(),
+    };
+    let m = model(&model_name)?;
+    if let Some(a) = arm_info {
+        if let Some(problem) = layout_mismatch(&a.layout, m.as_ref()) {
+            return Err(problem);
+        }
+    }
+    let nominal = ParameterSet::nominal(m.parameters());
+    let names = |list: &Option<String>, what: &str| -> Result<Vec<String>, String> {
+        match list {
+            Some(l) => parse_name_list(l, &nominal).map_err(|e| {
+                format!(
+                    "{what}: {e} (the {} model has {})",
+                    m.name(),
+                    nominal.names().join(", ")
+                )
+            }),
+            None => Ok(Vec::new()),
+        }
+    };
+    let resolved = ResolvedChoice {
+        arm,
+        model: model_name.clone(),
+        fix: names(&choice.fix, "fix")?,
+        free: names(&choice.free, "free")?,
+    };
+    let start = resolved.start(m.as_ref())?;
+    if start.free_indices().is_empty() {
+        return Err("fix: all parameters are fixed; nothing to identify".into());
+    }
+    Ok(resolved)
+}
+
+fn to_raw<T: Serialize>(v: &T) -> Result<Box<RawValue>, JobError> {
+    serde_json::value::to_raw_value(v).map_err(|e| JobError::Failed(format!("result: {e}")))
+}
+
+fn stored<T: DeserializeOwned>(params: &Value) -> Result<T, JobError> {
+    serde_json::from_value(params.clone())
+        .map_err(|e| JobError::Failed(format!("stored parameters: {e}")))
+}
+
+/// Keys the model choice reads; each kind adds its own.
+const CHOICE_KEYS: &[&str] = &["arm", "model", "fix", "free"];
+
+/// Unknown keys are refused, so a typo (`"modle"`) is not silently ignored.
+fn reject_unknown(params: &Map<String, Value>, own: &[&str]) -> Result<(), String> {
+    let unknown: Vec<&str> = params
+        .keys()
+        .map(String::as_str)
+        .filter(|k| !CHOICE_KEYS.contains(k) && !own.contains(k))
+        .collect();
+    if unknown.is_empty() {
+        Ok(())
+    } else {
+        let mut known: Vec<&str> = CHOICE_KEYS.to_vec();
+        known.extend_from_slice(own);
+        Err(format!(
+            "unknown parameter(s) {}; this kind takes {}",
+            unknown.join(", "),
+            known.join(", ")
+        ))
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// identify
+// ---------------------------------------------------------------------------------------
+
+struct Identify;
+
+#[derive(Debug, Serialize, Deserialize)]
+struct IdentifyParams {
+    #[serde(flatten)]
+    choice: ResolvedChoice,
+    level: u8,
+    residual: String,
+    seed: u64,
+}
+
+impl JobKind for Identify {
+    fn name(&self) -> &'static str {
+        "identify"
+    }
+
+    fn description(&self) -> &'static str {
+        "identify the model parameters of one arm (the result of `paracal identify --json`)"
+    }
+
+    fn parameters(&self) -> &'static [(&'static str, &'static str)] {
+        &[
+            (
+                "arm",
+                "arm label; may be left out when the campaign has one arm",
+            ),
+            (
+                "model",
+                "serial or hybrid (default: the arm's model, else hybrid)",
+            ),
+            ("level", "calibration level; 2 (kinematic parameters)"),
+            (
+                "residual",
+                "l2 (Levenberg-Marquardt) or linf (Nelder-Mead); default l2",
+            ),
+            (
+                "fix",
+                "parameters kept at nominal, e.g. \"dl1,dxaxis\" or [\"dl1\"]",
+            ),
+            (
+                "free",
+                "parameters identified that are fixed by default, e.g. \"dl4\"",
+            ),
+            (
+                "seed",
+                "seed of the multi-start used when the first fit is poor; default 1",
+            ),
+        ]
+    }
+
+    fn prepare(
+        &self,
+        params: Map<String, Value>,
+        campaign: &CampaignInfo,
+    ) -> Result<Value, String> {
+        reject_unknown(&params, &["level", "residual", "seed"])?;
+        let p = Params(&params);
+        let choice = ModelChoice::read(&p)?;
+        let level: u8 = p.get("level")?.unwrap_or(2);
+        let residual_name: String = p.get("residual")?.unwrap_or_else(|| "l2".into());
+        let seed: u64 = p.get("seed")?.unwrap_or(1);
+        let residual = Residual::parse(&residual_name)
+            .ok_or_else(|| format!("residual: '{residual_name}' is not one of l2, linf"))?;
+        if level != 2 && level != 3 {
+            return Err(format!(
+                "level: {level}: 2 (kinematic parameters) or 3 (with the gravity sag)"
+            ));
+        }
+        let choice = resolve(&choice, campaign, true)?;
+        if let Some(a) = campaign
+            .arms
+            .iter()
+            .find(|a| Some(&a.label) == choice.arm.as_ref())
+        {
+            if a.identification_rows == 0 {
+                return Err(format!(
+                    "arm {}: no rows with role 'identification' to identify from",
+                    a.label
+                ));
+            }
+        }
+        serde_json::to_value(IdentifyParams {
+            choice,
+            level,
+            residual: residual.as_str().to_string(),
+            seed,
+        })
+        .map_err(|e| e.to_string())
+    }
+
+    fn run(&self, params: &Value, ctx: &JobContext) -> Result<Box<RawValue>, JobError> {
+        let p: IdentifyParams = stored(params)?;
+        let model = p.choice.model().map_err(JobError::Failed)?;
+        // Level 3 (thesis eq. 4.51): the gravity sag from the stiffness model is added.
+        let model: Box<dyn Model> = if p.level == 3 {
+            if !matches!(model.name(), "serial" | "hybrid") {
+                return Err(JobError::Failed(format!(
+                    "level 3: the stiffness model exists for the PARAGRIP arm only, not for {}",
+                    model.name()
+                )));
+            }
+            Box::new(kinematics::stiffness::level3::WithGravity::new(
+                model,
+                kinematics::stiffness::arm::ArmStiffness::default(),
+            ))
+        } else {
+            model
+        };
+        let start = p.choice.start(model.as_ref()).map_err(JobError::Failed)?;
+        let residual = Residual::parse(&p.residual)
+            .ok_or_else(|| JobError::Failed(format!("residual '{}'", p.residual)))?;
+        ctx.progress.step(0.05, "reading the measurements")?;
+        let campaign = ctx
+            .campaign()?
+            .ok_or_else(|| JobError::Failed("the campaign has no measurements".into()))?;
+        ctx.progress.step(
+            0.2,
+            format!(
+                "identifying {} parameters of arm {} ({} model, {})",
+                start.free_indices().len(),
+                p.choice.arm.as_deref().unwrap_or("?"),
+                model.name(),
+                residual.as_str()
+            ),
+        )?;
+        let opts = IdentifyOptions {
+            residual,
+            seed: p.seed,
+            ..Default::default()
+        };
+        // Timed like the command line: the identification itself, not reading the files.
+        let t = Instant::now();
+        let mut report = identify_campaign(
+            model.as_ref(),
+            &start,
+            &campaign,
+            p.choice.arm.as_deref(),
+            &opts,
+        )
+        .map_err(JobError::Failed)?;
+        report.elapsed_ms = t.elapsed().as_secs_f64() * 1e3;
+        report.level = p.level;
+        ctx.progress.step(0.95, "storing the result")?;
+        to_raw(&report)
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// diagnose
+// ---------------------------------------------------------------------------------------
+
+struct Diagnose;
+
+#[derive(Debug, Serialize, Deserialize)]
+struct DiagnoseParams {
+    #[serde(flatten)]
+    choice: ResolvedChoice,
+    only: Option<Vec<String>>,
+    cmm_noise_mm: Option<f64>,
+    folds: usize,
+    max_effects: usize,
+    seed: u64,
+}
+
+impl JobKind for Diagnose {
+    fn name(&self) -> &'static str {
+        "diagnose"
+    }
+
+    fn description(&self) -> &'static str {
+        "find what the model lacks, add it, report the error before and after (the result of \
+         `paracal diagnose --json`)"
+    }
+
+    fn parameters(&self) -> &'static [(&'static str, &'static str)] {
+        &[
+            (
+                "arm",
+                "arm label; may be left out when the campaign has one arm",
+            ),
+            (
+                "model",
+                "serial or hybrid (default: the arm's model, else hybrid)",
+            ),
+            ("fix", "parameters kept at nominal"),
+            ("free", "parameters identified that are fixed by default"),
+            (
+                "only",
+                "candidate effects to try, e.g. [\"drift\", \"backlash_phi1\"]",
+            ),
+            (
+                "cmm_noise_mm",
+                "CMM noise per axis when known (default: from repeated cycles)",
+            ),
+            ("folds", "cross-validation folds by pose; default 5"),
+            ("max_effects", "most effects to add; default 6"),
+            ("seed", "seed of the fold assignment; default 1"),
+        ]
+    }
+
+    fn prepare(
+        &self,
+        params: Map<String, Value>,
+        campaign: &CampaignInfo,
+    ) -> Result<Value, String> {
+        reject_unknown(
+            &params,
+            &["only", "cmm_noise_mm", "folds", "max_effects", "seed"],
+        )?;
+        let p = Params(&params);
+        let choice = ModelChoice::read(&p)?;
+        let only: Option<Vec<String>> = p.names("only")?.map(|s| {
+            s.split(',')
+                .map(|x| x.trim().to_string())
+                .filter(|x| !x.is_empty())
+                .collect()
+        });
+        let cmm_noise_mm: Option<f64> = p.get("cmm_noise_mm")?;
+        if let Some(n) = cmm_noise_mm {
+            if !(n.is_finite() && n > 0.0) {
+                return Err("cmm_noise_mm: a positive number".into());
+            }
+        }
+        let folds: usize = p.get("folds")?.unwrap_or(5);
+        if !(2..=20).contains(&folds) {
+            return Err("folds: between 2 and 20".into());
+        }
+        let max_effects: usize = p.get("max_effects")?.unwrap_or(6);
+        let seed: u64 = p.get("seed")?.unwrap_or(1);
+        let choice = resolve(&choice, campaign, true)?;
+        serde_json::to_value(DiagnoseParams {
+            choice,
+            only,
+            cmm_noise_mm,
+            folds,
+            max_effects,
+            seed,
+        })
+        .map_err(|e| e.to_string())
+    }
+
+    fn run(&self, params: &Value, ctx: &JobContext) -> Result<Box<RawValue>, JobError> {
+        let p: DiagnoseParams = stored(params)?;
+        let model = p.choice.model().map_err(JobError::Failed)?;
+        let start = p.choice.start(model.as_ref()).map_err(JobError::Failed)?;
+        ctx.progress.step(0.05, "reading the measurements")?;
+        let campaign = ctx
+            .campaign()?
+            .ok_or_else(|| JobError::Failed("the campaign has no measurements".into()))?;
+        ctx.progress
+            .step(0.1, "fitting the geometry and trying the candidate effects")?;
+        let opts = kinematics::diagnose::DiagnoseOptions {
+            folds: p.folds,
+            max_effects: p.max_effects,
+            cmm_noise_mm: p.cmm_noise_mm,
+            only: p.only.clone(),
+            seed: p.seed,
+            ..Default::default()
+        };
+        let t = Instant::now();
+        let mut report = kinematics::workflow::diagnose_campaign(
+            model.name(),
+            &start,
+            &campaign,
+            p.choice.arm.as_deref(),
+            &opts,
+            &crate::parallel::Threads::default(),
+        )
+        .map_err(JobError::Failed)?;
+        report.elapsed_ms = t.elapsed().as_secs_f64() * 1e3;
+        ctx.progress.step(0.95, "storing the result")?;
+        to_raw(&report)
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// observability and select_poses
+// ---------------------------------------------------------------------------------------
+
+#[derive(Debug, Serialize, Deserialize)]
+struct ObservabilityParams {
+    #[serde(flatten)]
+    choice: ResolvedChoice,
+    /// Poses to propose; None: as many as analysed.
+    select: Option<usize>,
+    candidates: usize,
+    min_distance_mm: f64,
+}
+
+/// Checks shared by `observability` and `select_poses`; `count_key` is how the kind names
+/// the number of poses to propose.
+fn prepare_observability(
+    params: Map<String, Value>,
+    campaign: &CampaignInfo,
+    count_key: &str,
+) -> Result<Value, String> {
+    reject_unknown(&params, &[count_key, "candidates", "min_distance_mm"])?;
+    let p = Params(&params);
+    let choice = ModelChoice::read(&p)?;
+    let select: Option<usize> = p.get(count_key)?;
+    let defaults = ObservabilityRequest::default();
+    let candidates: usize = p.get("candidates")?.unwrap_or(defaults.candidates);
+    let min_distance_mm: f64 = p
+        .get("min_distance_mm")?
+        .unwrap_or(defaults.min_distance_mm);
+    if select == Some(0) {
+        return Err(format!("{count_key}: at least 1 pose"));
+    }
+    if candidates == 0 || candidates > 200_000 {
+        return Err("candidates: between 1 and 200000".into());
+    }
+    if !(min_distance_mm.is_finite() && min_distance_mm >= 0.0) {
+        return Err("min_distance_mm: a non-negative number".into());
+    }
+    // Which models have a workspace to propose poses from is the kinematics crate's to say:
+    // a model without one fails the job with its message.
+    let choice = resolve(&choice, campaign, false)?;
+    serde_json::to_value(ObservabilityParams {
+        choice,
+        select,
+        candidates,
+        min_distance_mm,
+    })
+    .map_err(|e| e.to_string())
+}
+
+fn run_observability(params: &Value, ctx: &JobContext) -> Result<Box<RawValue>, JobError> {
+    let p: ObservabilityParams = stored(params)?;
+    let model = p.choice.model().map_err(JobError::Failed)?;
+    let start = p.choice.start(model.as_ref()).map_err(JobError::Failed)?;
+    ctx.progress.step(0.05, "reading the measurements")?;
+    let campaign: Option<Campaign> = if p.choice.arm.is_some() {
+        ctx.campaign()?
+    } else {
+        None
+    };
+    let source = format!("campaign {} ({})", ctx.campaign_id, ctx.campaign_name);
+    ctx.progress.step(
+        0.1,
+        format!(
+            "choosing {} poses from {} candidates",
+            p.select
+                .map(|n| n.to_string())
+                .unwrap_or_else(|| "as many".into()),
+            p.candidates
+        ),
+    )?;
+    let report = observability_report(
+        model.as_ref(),
+        &start,
+        campaign
+            .as_ref()
+            .map(|c| (c, p.choice.arm.as_deref(), source.as_str())),
+        &ObservabilityRequest {
+            select: p.select,
+            candidates: p.candidates,
+            min_distance_mm: p.min_distance_mm,
+        },
+    )
+    .map_err(JobError::Failed)?;
+    ctx.progress.step(0.95, "storing the result")?;
+    to_raw(&report)
+}
+
+struct ObservabilityKind;
+
+impl JobKind for ObservabilityKind {
+    fn name(&self) -> &'static str {
+        "observability"
+    }
+
+    fn description(&self) -> &'static str {
+        "observability indices O1..O5 of the campaign's identification poses (or of the \
+         built-in boundary set when it has no measurements) and a better set proposed from \
+         the workspace (the result of `paracal observability --json`)"
+    }
+
+    fn parameters(&self) -> &'static [(&'static str, &'static str)] {
+        &[
+            (
+                "arm",
+                "arm label; may be left out when the campaign has one arm",
+            ),
+            (
+                "model",
+                "serial or hybrid (default: the arm's model, else hybrid)",
+            ),
+            ("fix", "parameters kept at nominal"),
+            ("free", "parameters identified that are fixed by default"),
+            ("select", "poses to propose (default: as many as analysed)"),
+            (
+                "candidates",
+                "workspace grid candidates to choose from (default 2000)",
+            ),
+            (
+                "min_distance_mm",
+                "minimum distance between proposed poses (default 50)",
+            ),
+        ]
+    }
+
+    fn prepare(
+        &self,
+        params: Map<String, Value>,
+        campaign: &CampaignInfo,
+    ) -> Result<Value, String> {
+        prepare_observability(params, campaign, "select")
+    }
+
+    fn run(&self, params: &Value, ctx: &JobContext) -> Result<Box<RawValue>, JobError> {
+        run_observability(params, ctx)
+    }
+}
+
+struct SelectPoses;
+
+impl JobKind for SelectPoses {
+    fn name(&self) -> &'static str {
+        "select_poses"
+    }
+
+    fn description(&self) -> &'static str {
+        "choose `count` poses from a workspace grid that maximise O1 (exchange algorithm), \
+         compared with the campaign's poses and the manual boundary set (the result of \
+         `paracal observability --select COUNT --json`)"
+    }
+
+    fn parameters(&self) -> &'static [(&'static str, &'static str)] {
+        &[
+            (
+                "count",
+                "poses to choose (default: as many as the campaign has)",
+            ),
+            (
+                "candidates",
+                "workspace grid candidates to choose from (default 2000)",
+            ),
+            (
+                "min_distance_mm",
+                "minimum distance between chosen poses (default 50)",
+            ),
+            (
+                "arm",
+                "arm label; may be left out when the campaign has one arm",
+            ),
+            (
+                "model",
+                "serial or hybrid (default: the arm's model, else hybrid)",
+            ),
+            ("fix", "parameters kept at nominal"),
+            ("free", "parameters identified that are fixed by default"),
+        ]
+    }
+
+    fn prepare(
+        &self,
+        params: Map<String, Value>,
+        campaign: &CampaignInfo,
+    ) -> Result<Value, String> {
+        prepare_observability(params, campaign, "count")
+    }
+
+    fn run(&self, params: &Value, ctx: &JobContext) -> Result<Box<RawValue>, JobError> {
+        run_observability(params, ctx)
+    }
+}

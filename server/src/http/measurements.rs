@@ -1,0 +1,1104 @@
+//! Uploading measurement files and reading them back.
+//!
+//! A file is read whole and validated by `kinematics::campaign::parse_campaign` (the same
+//! reader as the command line) before anything is written; then the file (verbatim) and its
+//! rows are stored in one transaction. A file with any problem is answered with every
+//! problem (line, column, message) and nothing is stored: an identification run on half a
+//! file would silently give wrong parameters.
+
+use std::collections::{HashMap, HashSet};
+
+use axum::body::Body;
+use axum::extract::{DefaultBodyLimit, FromRequest, Multipart, Request, State};
+use axum::http::{header, HeaderMap, StatusCode};
+use axum::response::{IntoResponse, Response};
+use axum::Json;
+use kinematics::campaign::{parse_campaign, Campaign, JointLayout, Measurement, Role};
+use serde::{Deserialize, Serialize};
+use serde_json::{Map, Value};
+use sqlx::{QueryBuilder, Sqlite, SqliteConnection, SqlitePool};
+use utoipa::ToSchema;
+use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
+
+use super::auth::Actor;
+use super::campaigns::require_campaign;
+use super::error::{ApiPath, ApiQuery, ApiResult, ErrorBody, ErrorDetail};
+use super::{db, ApiError, AppState};
+
+/// Rows shown by a validation preview.
+const PREVIEW_ROWS: usize = 20;
+/// Values bound in one INSERT statement, under SQLite's limit of 32766.
+const MAX_BOUND_VALUES: usize = 32_000;
+
+pub fn router(max_body_bytes: usize) -> OpenApiRouter<AppState> {
+    OpenApiRouter::new()
+        .routes(routes!(upload_measurements))
+        .routes(routes!(validate_file))
+        .routes(routes!(get_measurement_set, delete_measurement_set))
+        .routes(routes!(get_measurement_set_raw))
+        // Multipart reads its limit from here; plain bodies are read with the same limit.
+        .layer(DefaultBodyLimit::max(max_body_bytes))
+}
+
+/// A stored measurement file, without its raw text.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct MeasurementSetInfo {
+    pub id: i64,
+    pub campaign_id: i64,
+    pub filename: Option<String>,
+    pub layout: String,
+    pub rows: i64,
+    pub arms: Vec<String>,
+    pub columns: Vec<String>,
+    pub extra_columns: Vec<String>,
+    pub size_bytes: i64,
+    pub uploaded_by: String,
+    pub created_at: String,
+}
+
+type SetRow = (
+    i64,
+    i64,
+    Option<String>,
+    String,
+    i64,
+    String,
+    String,
+    String,
+    i64,
+    String,
+    String,
+);
+
+const SET_COLUMNS: &str = "id, campaign_id, filename, layout, row_count, arms, columns, \
+                           extra_columns, size_bytes, uploaded_by, created_at";
+
+fn json_list(text: &str) -> Vec<String> {
+    serde_json::from_str(text).unwrap_or_default()
+}
+
+fn set_info(r: SetRow) -> MeasurementSetInfo {
+    MeasurementSetInfo {
+        id: r.0,
+        campaign_id: r.1,
+        filename: r.2,
+        layout: r.3,
+        rows: r.4,
+        arms: json_list(&r.5),
+        columns: json_list(&r.6),
+        extra_columns: json_list(&r.7),
+        size_bytes: r.8,
+        uploaded_by: r.9,
+        created_at: r.10,
+    }
+}
+
+pub async fn list_sets(
+    db: &SqlitePool,
+    campaign_id: i64,
+) -> Result<Vec<MeasurementSetInfo>, sqlx::Error> {
+    let rows: Vec<SetRow> = sqlx::query_as(&format!(
+        "SELECT {SET_COLUMNS} FROM measurement_sets WHERE campaign_id = $1 ORDER BY id"
+    ))
+    .bind(campaign_id)
+    .fetch_all(db)
+    .await?;
+    Ok(rows.into_iter().map(set_info).collect())
+}
+
+async fn find_set(db: &SqlitePool, id: i64) -> ApiResult<MeasurementSetInfo> {
+    let row: Option<SetRow> = sqlx::query_as(&format!(
+        "SELECT {SET_COLUMNS} FROM measurement_sets WHERE id = $1"
+    ))
+    .bind(id)
+    .fetch_optional(db)
+    .await?;
+    row.map(set_info)
+        .ok_or_else(|| ApiError::not_found(format!("no measurement set {id}")))
+}
+
+// ---------------------------------------------------------------------------------------
+// Reading an upload
+// ---------------------------------------------------------------------------------------
+
+/// An uploaded file as text.
+#[derive(Debug)]
+pub struct Upload {
+    pub text: String,
+    pub filename: Option<String>,
+    pub size_bytes: usize,
+}
+
+fn too_large(limit: usize) -> ApiError {
+    ApiError::too_large(format!(
+        "the file is larger than the server's limit of {} MB",
+        limit >> 20
+    ))
+    .with_details(vec![ErrorDetail {
+        line: None,
+        column: None,
+        message: "split the campaign into several files, or raise the limit with \
+                  --max-upload-mb"
+            .into(),
+    }])
+}
+
+/// How much of a too-large body is read and thrown away before the 413 is sent.
+fn drain_limit(limit: usize) -> u64 {
+    (limit as u64).saturating_mul(4).max(64 << 20)
+}
+
+/// Reads the body, at most `limit` bytes. Past the limit the rest is read and thrown away (up
+/// to [`drain_limit`]) before answering: a client still sending would otherwise see a broken
+/// connection instead of the 413 (nginx's "lingering close" does the same).
+async fn read_body(mut body: Body, limit: usize) -> ApiResult<Vec<u8>> {
+    use http_body_util::BodyExt;
+    let mut buf = Vec::new();
+    let mut total: u64 = 0;
+    while let Some(frame) = body.frame().await {
+        let frame =
+            frame.map_err(|e| ApiError::bad_request(format!("cannot read the body: {e}")))?;
+        let Ok(data) = frame.into_data() else {
+            continue;
+        };
+        total += data.len() as u64;
+        if total > limit as u64 {
+            if total > drain_limit(limit) {
+                break;
+            }
+            continue;
+        }
+        buf.extend_from_slice(&data);
+    }
+    if total > limit as u64 {
+        return Err(too_large(limit));
+    }
+    Ok(buf)
+}
+
+/// Reads the body of an upload: `text/csv` (also `application/csv`, `text/plain`) or a
+/// `multipart/form-data` form with the file in a field named `file` (or the first field with a
+/// file name). Checks the size before reading when the client says it, and while reading.
+pub async fn read_upload(
+    req: Request,
+    limit: usize,
+    filename: Option<String>,
+) -> ApiResult<Upload> {
+    let content_type = req
+        .headers()
+        .get(header::CONTENT_TYPE)
+        .and_then(|v| v.to_str().ok())
+        .unwrap_or("")
+        .to_ascii_lowercase();
+    let mut parts = content_type.split(';').map(str::trim);
+    let mime = parts.next().unwrap_or("").to_string();
+    for p in parts {
+        if let Some(charset) = p.strip_prefix("charset=") {
+            let charset = charset.trim_matches('"');
+            if !matches!(charset, "utf-8" | "utf8" | "us-ascii") {
+                return Err(ApiError::unsupported_media_type(format!(
+                    "charset {charset}: files must be UTF-8 (export the CSV as UTF-8)"
+                )));
+            }
+        }
+    }
+    if let Some(len) = declared_length(req.headers()) {
+        if len > limit as u64 {
+            if len <= drain_limit(limit) {
+                let _ = read_body(req.into_body(), 0).await;
+            }
+            return Err(too_large(limit));
+        }
+    }
+    let (bytes, filename) = match mime.as_str() {
+        "text/csv" | "application/csv" | "text/plain" => {
+            (read_body(req.into_body(), limit).await?, filename)
+        }
+        "multipart/form-data" => read_multipart(req, limit, filename).await?,
+        "" => {
+            return Err(ApiError::unsupported_media_type(
+                "no Content-Type: send the file as text/csv, or as multipart/form-data with a \
+                 field named 'file'",
+            ))
+        }
+        other => {
+            return Err(ApiError::unsupported_media_type(format!(
+                "Content-Type {other} is not accepted: send the file as text/csv, or as \
+                 multipart/form-data with a field named 'file'"
+            )))
+        }
+    };
+    if bytes.is_empty() {
+        return Err(ApiError::bad_request(
+            "the body is empty: send the CSV file as the request body",
+        ));
+    }
+    let size_bytes = bytes.len();
+    let text = String::from_utf8(bytes).map_err(|e| {
+        let at = e.utf8_error().valid_up_to();
+        let line = e.as_bytes()[..at].iter().filter(|&&b| b == b'\n').count() + 1;
+        ApiError::bad_request("the file is not UTF-8 text; export the CSV as UTF-8").with_details(
+            vec![ErrorDetail {
+                line: Some(line),
+                column: None,
+                message: format!("byte {at} is not valid UTF-8"),
+            }],
+        )
+    })?;
+    Ok(Upload {
+        text,
+        filename,
+        size_bytes,
+    })
+}
+
+fn declared_length(h: &HeaderMap) -> Option<u64> {
+    h.get(header::CONTENT_LENGTH)?.to_str().ok()?.parse().ok()
+}
+
+async fn read_multipart(
+    req: Request,
+    limit: usize,
+    filename: Option<String>,
+) -> ApiResult<(Vec<u8>, Option<String>)> {
+    let multipart_error = |e: axum::extract::multipart::MultipartError| {
+        if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
+            too_large(limit)
+        } else {
+            ApiError::bad_request(format!("cannot read the form: {}", e.body_text()))
+        }
+    };
+    let mut form = Multipart::from_request(req, &())
+        .await
+        .map_err(|e| ApiError::bad_request(format!("cannot read the form: {}", e.body_text())))?;
+    while let Some(field) = form.next_field().await.map_err(multipart_error)? {
+        let is_file = field.name() == Some("file") || field.file_name().is_some();
+        if !is_file {
+            continue;
+        }
+        let name = filename.or_else(|| field.file_name().map(str::to_string));
+        let bytes = field.bytes().await.map_err(multipart_error)?;
+        if bytes.len() > limit {
+            return Err(too_large(limit));
+        }
+        return Ok((bytes.to_vec(), name));
+    }
+    Err(ApiError::bad_request(
+        "the form has no file: put the CSV in a field named 'file'",
+    ))
+}
+
+// ---------------------------------------------------------------------------------------
+// Validation
+// ---------------------------------------------------------------------------------------
+
+/// Parses and checks a whole file off the async runtime (a 200,000-row file takes a while).
+pub async fn validate(text: String, max_rows: usize) -> ApiResult<(String, Campaign)> {
+    tokio::task::spawn_blocking(move || {
+        let parsed = parse_campaign(&text);
+        (text, parsed)
+    })
+    .await
+    .map_err(ApiError::from)
+    .and_then(|(text, parsed)| match parsed {
+        Ok(c) if c.rows.len() > max_rows => Err(ApiError::too_large(format!(
+            "the file has {} rows; the server takes at most {max_rows} in one file",
+            c.rows.len()
+        ))),
+        Ok(c) => Ok((text, c)),
+        Err(errors) => {
+            let mut e = ApiError::csv(StatusCode::UNPROCESSABLE_ENTITY, "the file", &errors);
+            if first_line(&text)
+                .split(',')
+                .any(|c| c.trim() == "alpha_r_deg")
+            {
+                e.message.push_str(
+                    " (this looks like a self-calibration table; the server stores arm \
+                     measurement tables so far)",
+                );
+            }
+            Err(e)
+        }
+    })
+}
+
+fn first_line(text: &str) -> &str {
+    text.trim_start_matches('\u{feff}')
+        .lines()
+        .next()
+        .unwrap_or("")
+}
+
+pub fn layout_name(layout: &JointLayout) -> String {
+    match layout {
+        JointLayout::Paragrip => "paragrip".into(),
+        JointLayout::Serial { joints } => format!("serial:{joints}"),
+    }
+}
+
+pub fn parse_layout(name: &str) -> Option<JointLayout> {
+    if name == "paragrip" {
+        return Some(JointLayout::Paragrip);
+    }
+    let joints = name.strip_prefix("serial:")?.parse().ok()?;
+    Some(JointLayout::Serial { joints })
+}
+
+/// Per-arm counts of a parsed file.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct ArmCounts {
+    pub label: String,
+    pub rows: usize,
+    pub identification_rows: usize,
+    pub reference_rows: usize,
+    pub poses: usize,
+}
+
+fn arm_counts(c: &Campaign) -> Vec<ArmCounts> {
+    c.arms()
+        .into_iter()
+        .map(|label| {
+            let rows: Vec<&Measurement> = c.rows.iter().filter(|r| r.arm == label).collect();
+            let poses: HashSet<&str> = rows.iter().map(|r| r.pose.as_str()).collect();
+            ArmCounts {
+                rows: rows.len(),
+                identification_rows: rows
+                    .iter()
+                    .filter(|r| r.role == Role::Identification)
+                    .count(),
+                reference_rows: rows.iter().filter(|r| r.role == Role::Reference).count(),
+                poses: poses.len(),
+                label,
+            }
+        })
+        .collect()
+}
+
+/// One row as JSON with the spec's column names (absent optional values left out).
+pub fn row_json(layout: &JointLayout, extra_columns: &[String], m: &Measurement) -> Value {
+    let mut o = Map::new();
+    o.insert("line".into(), m.line.into());
+    o.insert("arm".into(), m.arm.clone().into());
+    o.insert("pose".into(), m.pose.clone().into());
+    o.insert("cycle".into(), m.cycle.into());
+    o.insert(
+        "role".into(),
+        match m.role {
+            Role::Identification => "identification",
+            Role::Reference => "reference",
+        }
+        .into(),
+    );
+    let (joints, dirs): (Vec<String>, Vec<String>) = match layout {
+        JointLayout::Paragrip => (
+            vec!["phi0_deg".into(), "phi1_deg".into(), "phi4_deg".into()],
+            vec!["dir_phi0".into(), "dir_phi1".into(), "dir_phi4".into()],
+        ),
+        JointLayout::Serial { joints } => (
+            (1..=*joints).map(|k| format!("q{k}_deg")).collect(),
+            (1..=*joints).map(|k| format!("dir_q{k}")).collect(),
+        ),
+    };
+    for (name, v) in joints.iter().zip(&m.joints_deg) {
+        o.insert(name.clone(), (*v).into());
+    }
+    for (name, v) in ["x_mm", "y_mm", "z_mm"].iter().zip(m.position_mm) {
+        o.insert((*name).into(), v.into());
+    }
+    if let Some(r) = m.orientation_deg {
+        for (name, v) in ["rx_deg", "ry_deg", "rz_deg"].iter().zip(r) {
+            o.insert((*name).into(), v.into());
+        }
+    }
+    for (name, v) in [
+        ("t_s", m.t_s),
+        ("payload_kg", m.payload_kg),
+        ("temp_c", m.temp_c),
+    ] {
+        if let Some(v) = v {
+            o.insert(name.into(), v.into());
+        }
+    }
+    for (name, d) in dirs.iter().zip(&m.dir) {
+        if let Some(d) = d {
+            o.insert(name.clone(), (*d).into());
+        }
+    }
+    if !extra_columns.is_empty() {
+        let extra: Map<String, Value> = extra_columns
+            .iter()
+            .zip(&m.extra)
+            .map(|(k, v)| (k.clone(), Value::String(v.clone())))
+            .collect();
+        o.insert("extra".into(), Value::Object(extra));
+    }
+    Value::Object(o)
+}
+
+/// What a file would give, without storing it.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct Preview {
+    pub rows: usize,
+    pub arms: Vec<String>,
+    pub arm_counts: Vec<ArmCounts>,
+    pub layout: String,
+    pub columns: Vec<String>,
+    pub extra_columns: Vec<String>,
+    /// The first rows as read, with the spec's column names.
+    #[schema(value_type = Vec<Object>)]
+    pub preview: Vec<Value>,
+    pub size_bytes: usize,
+    pub stored: bool,
+}
+
+fn preview(c: &Campaign, size_bytes: usize) -> Preview {
+    Preview {
+        rows: c.rows.len(),
+        arms: c.arms(),
+        arm_counts: arm_counts(c),
+        layout: layout_name(&c.layout),
+        columns: c.columns.clone(),
+        extra_columns: c.extra_columns.clone(),
+        preview: c
+            .rows
+            .iter()
+            .take(PREVIEW_ROWS)
+            .map(|m| row_json(&c.layout, &c.extra_columns, m))
+            .collect(),
+        size_bytes,
+        stored: false,
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// Storing
+// ---------------------------------------------------------------------------------------
+
+/// The checks against what the campaign already holds: one joint layout per campaign (its
+/// files are merged for the jobs) and no (arm, pose, cycle) twice across its files.
+async fn check_against_campaign(
+    conn: &mut SqliteConnection,
+    campaign_id: i64,
+    c: &Campaign,
+) -> ApiResult<()> {
+    let layouts: Vec<(String, String)> =
+        sqlx::query_as("SELECT label, layout FROM arms WHERE campaign_id = $1")
+            .bind(campaign_id)
+            .fetch_all(&mut *conn)
+            .await?;
+    let layout = layout_name(&c.layout);
+    if let Some((label, other)) = layouts.iter().find(|(_, l)| *l != layout) {
+        return Err(ApiError::conflict(format!(
+            "the campaign's files have the {other} joint columns (arm {label}); this file has \
+             {layout}: put it in its own campaign"
+        )));
+    }
+    if layouts.is_empty() {
+        return Ok(());
+    }
+    let existing: Vec<(String, String, i64, i64, i64)> = sqlx::query_as(
+        "SELECT a.label, m.pose, m.cycle, m.set_id, m.line
+         FROM measurements m JOIN arms a ON a.id = m.arm_id WHERE a.campaign_id = $1",
+    )
+    .bind(campaign_id)
+    .fetch_all(&mut *conn)
+    .await?;
+    let mut seen: HashMap<(&str, &str, i64), (i64, i64)> = HashMap::new();
+    for (arm, pose, cycle, set, line) in &existing {
+        seen.insert((arm, pose, *cycle), (*set, *line));
+    }
+    let clashes: Vec<ErrorDetail> = c
+        .rows
+        .iter()
+        .filter_map(|m| {
+            seen.get(&(m.arm.as_str(), m.pose.as_str(), i64::from(m.cycle)))
+                .map(|(set, line)| ErrorDetail {
+                    line: Some(m.line),
+                    column: Some("pose".into()),
+                    message: format!(
+                        "arm {:?}, pose {:?}, cycle {} is already in measurement set {set} \
+                         (line {line})",
+                        m.arm, m.pose, m.cycle
+                    ),
+                })
+        })
+        .take(1000)
+        .collect();
+    if !clashes.is_empty() {
+        return Err(ApiError::conflict(format!(
+            "{} row(s) repeat an (arm, pose, cycle) the campaign already has; nothing was \
+             stored",
+            clashes.len()
+        ))
+        .with_details(clashes));
+    }
+    Ok(())
+}
+
+/// A column of `measurements`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Col {
+    SetId,
+    ArmId,
+    Line,
+    Pose,
+    Cycle,
+    Role,
+    Phi(usize),
+    QDeg,
+    Position(usize),
+    Orientation(usize),
+    Ts,
+    Payload,
+    DirPhi(usize),
+    DirQ,
+    Temp,
+    Extra,
+}
+
+impl Col {
+    fn name(self) -> &'static str {
+        match self {
+            Col::SetId => "set_id",
+            Col::ArmId => "arm_id",
+            Col::Line => "line",
+            Col::Pose => "pose",
+            Col::Cycle => "cycle",
+            Col::Role => "role",
+            Col::Phi(k) => ["phi0_deg", "phi1_deg", "phi4_deg"][k.min(2)],
+            Col::QDeg => "q_deg",
+            Col::Position(k) => ["x_mm", "y_mm", "z_mm"][k.min(2)],
+            Col::Orientation(k) => ["rx_deg", "ry_deg", "rz_deg"][k.min(2)],
+            Col::Ts => "t_s",
+            Col::Payload => "payload_kg",
+            Col::DirPhi(k) => ["dir_phi0", "dir_phi1", "dir_phi4"][k.min(2)],
+            Col::DirQ => "dir_q",
+            Col::Temp => "temp_c",
+            Col::Extra => "extra",
+        }
+    }
+}
+
+/// The columns this file has values for; the others stay NULL. Fewer bound values make a
+/// 100,000-row upload markedly faster, and more rows fit in one statement.
+fn columns_for(c: &Campaign) -> Vec<Col> {
+    let mut cols = vec![
+        Col::SetId,
+        Col::ArmId,
+        Col::Line,
+        Col::Pose,
+        Col::Cycle,
+        Col::Role,
+    ];
+    let any = |f: &dyn Fn(&Measurement) -> bool| c.rows.iter().any(f);
+    match c.layout {
+        JointLayout::Paragrip => {
+            cols.extend([Col::Phi(0), Col::Phi(1), Col::Phi(2)]);
+            for k in 0..3 {
+                if any(&|m| m.dir.get(k).copied().flatten().is_some()) {
+                    cols.push(Col::DirPhi(k));
+                }
+            }
+        }
+        JointLayout::Serial { .. } => {
+            cols.push(Col::QDeg);
+            if any(&|m| m.dir.iter().any(Option::is_some)) {
+                cols.push(Col::DirQ);
+            }
+        }
+    }
+    cols.extend([Col::Position(0), Col::Position(1), Col::Position(2)]);
+    if any(&|m| m.orientation_deg.is_some()) {
+        cols.extend([
+            Col::Orientation(0),
+            Col::Orientation(1),
+            Col::Orientation(2),
+        ]);
+    }
+    if any(&|m| m.t_s.is_some()) {
+        cols.push(Col::Ts);
+    }
+    if any(&|m| m.payload_kg.is_some()) {
+        cols.push(Col::Payload);
+    }
+    if any(&|m| m.temp_c.is_some()) {
+        cols.push(Col::Temp);
+    }
+    if !c.extra_columns.is_empty() {
+        cols.push(Col::Extra);
+    }
+    cols
+}
+
+/// What an upload stored.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct Uploaded {
+    pub measurement_set: i64,
+    pub campaign_id: i64,
+    pub rows: usize,
+    pub arms: Vec<String>,
+    pub layout: String,
+    pub columns: Vec<String>,
+    pub extra_columns: Vec<String>,
+}
+
+/// Stores a validated file and its rows in one transaction.
+pub async fn store(
+    db: &SqlitePool,
+    campaign_id: i64,
+    filename: Option<&str>,
+    text: &str,
+    c: &Campaign,
+    by: &str,
+) -> ApiResult<Uploaded> {
+    let mut tx = db.begin().await?;
+    let arms = c.arms();
+    let layout = layout_name(&c.layout);
+    let now = db::now();
+    // The write comes first: SQLite then holds the write lock for the whole transaction, and
+    // the reads below cannot be overtaken by another upload (a deferred transaction that reads
+    // first fails with SQLITE_BUSY when another writer commits in between).
+    let inserted: Result<(i64,), sqlx::Error> = sqlx::query_as(
+        "INSERT INTO measurement_sets (campaign_id, filename, layout, columns, extra_columns,
+            arms, row_count, size_bytes, uploaded_by, created_at, raw)
+         VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11) RETURNING id",
+    )
+    .bind(campaign_id)
+    .bind(filename)
+    .bind(&layout)
+    .bind(serde_json::to_string(&c.columns).unwrap_or_default())
+    .bind(serde_json::to_string(&c.extra_columns).unwrap_or_default())
+    .bind(serde_json::to_string(&arms).unwrap_or_default())
+    .bind(c.rows.len() as i64)
+    .bind(text.len() as i64)
+    .bind(by)
+    .bind(&now)
+    .bind(text)
+    .fetch_one(&mut *tx)
+    .await;
+    let set_id = match inserted {
+        Ok((id,)) => id,
+        Err(sqlx::Error::Database(d)) if d.is_foreign_key_violation() => {
+            return Err(ApiError::not_found(format!("no campaign {campaign_id}")))
+        }
+        Err(e) => return Err(e.into()),
+    };
+    check_against_campaign(&mut tx, campaign_id, c).await?;
+    for label in &arms {
+        sqlx::query(
+            "INSERT INTO arms (campaign_id, label, layout, created_at) VALUES ($1, $2, $3, $4)
+             ON CONFLICT (campaign_id, label) DO NOTHING",
+        )
+        .bind(campaign_id)
+        .bind(label)
+        .bind(&layout)
+        .bind(&now)
+        .execute(&mut *tx)
+        .await?;
+    }
+    let ids: Vec<(i64, String)> =
+        sqlx::query_as("SELECT id, label FROM arms WHERE campaign_id = $1")
+            .bind(campaign_id)
+            .fetch_all(&mut *tx)
+            .await?;
+    let arm_ids: HashMap<String, i64> = ids.into_iter().map(|(id, l)| (l, id)).collect();
+    let cols = columns_for(c);
+    let names: Vec<&str> = cols.iter().map(|col| col.name()).collect();
+    let insert = format!("INSERT INTO measurements ({}) ", names.join(", "));
+    let batch = (MAX_BOUND_VALUES / cols.len()).max(1);
+    for chunk in c.rows.chunks(batch) {
+        let mut q = QueryBuilder::<Sqlite>::new(&insert);
+        q.push_values(chunk, |mut b, m| {
+            for col in &cols {
+                match *col {
+                    Col::SetId => b.push_bind(set_id),
+                    Col::ArmId => b.push_bind(arm_ids.get(&m.arm).copied()),
+                    Col::Line => b.push_bind(m.line as i64),
+                    Col::Pose => b.push_bind(m.pose.as_str()),
+                    Col::Cycle => b.push_bind(i64::from(m.cycle)),
+                    Col::Role => b.push_bind(match m.role {
+                        Role::Identification => "identification",
+                        Role::Reference => "reference",
+                    }),
+                    Col::Phi(k) => b.push_bind(m.joints_deg.get(k).copied()),
+                    Col::QDeg => b.push_bind(serde_json::to_string(&m.joints_deg).ok()),
+                    Col::Position(k) => b.push_bind(m.position_mm[k]),
+                    Col::Orientation(k) => b.push_bind(m.orientation_deg.map(|o| o[k])),
+                    Col::Ts => b.push_bind(m.t_s),
+                    Col::Payload => b.push_bind(m.payload_kg),
+                    Col::DirPhi(k) => b.push_bind(m.dir.get(k).copied().flatten().map(i64::from)),
+                    Col::DirQ => b.push_bind(
+                        m.dir
+                            .iter()
+                            .any(Option::is_some)
+                            .then(|| serde_json::to_string(&m.dir).unwrap_or_default()),
+                    ),
+                    Col::Temp => b.push_bind(m.temp_c),
+                    Col::Extra => {
+                        let extra: Map<String, Value> = c
+                            .extra_columns
+                            .iter()
+                            .zip(&m.extra)
+                            .map(|(k, v)| (k.clone(), Value::String(v.clone())))
+                            .collect();
+                        b.push_bind(Value::Object(extra).to_string())
+                    }
+                };
+            }
+        });
+        match q.build().execute(&mut *tx).await {
+            Ok(_) => {}
+            Err(e) if db::is_unique_violation(&e) => {
+                return Err(ApiError::conflict(
+                    "another upload stored some of these (arm, pose, cycle) rows at the same \
+                     time; nothing was stored",
+                ))
+            }
+            Err(e) => return Err(e.into()),
+        }
+    }
+    let t = std::time::Instant::now();
+    tx.commit().await?;
+    tracing::debug!(commit_ms = t.elapsed().as_millis(), "upload committed");
+    Ok(Uploaded {
+        measurement_set: set_id,
+        campaign_id,
+        rows: c.rows.len(),
+        arms,
+        layout,
+        columns: c.columns.clone(),
+        extra_columns: c.extra_columns.clone(),
+    })
+}
+
+// ---------------------------------------------------------------------------------------
+// Handlers
+// ---------------------------------------------------------------------------------------
+
+#[derive(Debug, Deserialize, utoipa::IntoParams)]
+pub struct UploadQuery {
+    /// Validate and preview only: nothing is stored.
+    #[serde(default)]
+    pub dry_run: bool,
+    /// File name to record (multipart uploads bring their own).
+    pub filename: Option<String>,
+}
+
+/// Upload a measurement file (DATA.md) to a campaign: `text/csv` body, or a multipart form
+/// with a field `file`. The whole file is validated first and stored in one transaction, or
+/// rejected with every problem. `?dry_run=true` gives the preview without storing.
+#[utoipa::path(post, path = "/api/campaigns/{id}/measurements", tag = "measurements",
+    params(("id" = i64, Path, description = "campaign id"), UploadQuery),
+    request_body(content = String, content_type = "text/csv",
+        description = "the campaign CSV (or multipart/form-data with a field 'file')"),
+    responses(
+        (status = 201, description = "stored", body = Uploaded),
+        (status = 200, description = "dry run: what would be stored", body = Preview),
+        (status = 400, description = "empty body, not UTF-8", body = ErrorBody),
+        (status = 404, body = ErrorBody),
+        (status = 409, description = "rows the campaign already has", body = ErrorBody),
+        (status = 413, description = "too large or too many rows", body = ErrorBody),
+        (status = 415, description = "not text/csv or multipart", body = ErrorBody),
+        (status = 422, description = "every problem of the file", body = ErrorBody)))]
+async fn upload_measurements(
+    State(state): State<AppState>,
+    ApiPath(id): ApiPath<i64>,
+    ApiQuery(q): ApiQuery<UploadQuery>,
+    actor: Actor,
+    req: Request,
+) -> ApiResult<Response> {
+    require_campaign(&state.db, id).await?;
+    let t = std::time::Instant::now();
+    let upload = read_upload(req, state.config.max_body_bytes, q.filename).await?;
+    let size = upload.size_bytes;
+    let read_ms = t.elapsed().as_millis();
+    let (text, campaign) = validate(upload.text, state.config.max_rows).await?;
+    let validate_ms = t.elapsed().as_millis() - read_ms;
+    if q.dry_run {
+        let mut conn = state.db.acquire().await?;
+        check_against_campaign(&mut conn, id, &campaign).await?;
+        return Ok(Json(preview(&campaign, size)).into_response());
+    }
+    let stored = store(
+        &state.db,
+        id,
+        upload.filename.as_deref(),
+        &text,
+        &campaign,
+        &actor.0,
+    )
+    .await?;
+    state.campaigns_changed();
+    tracing::info!(
+        campaign = id,
+        set = stored.measurement_set,
+        rows = stored.rows,
+        by = %actor.0,
+        read_ms,
+        validate_ms,
+        store_ms = t.elapsed().as_millis() - read_ms - validate_ms,
+        "measurement set stored"
+    );
+    Ok((StatusCode::CREATED, Json(stored)).into_response())
+}
+
+/// Validate a measurement file without a campaign: the preview (first rows, arms, row
+/// count) or every problem, nothing stored. Same body as an upload.
+#[utoipa::path(post, path = "/api/validate", tag = "measurements",
+    request_body(content = String, content_type = "text/csv"),
+    responses((status = 200, body = Preview), (status = 400, body = ErrorBody),
+        (status = 413, body = ErrorBody), (status = 415, body = ErrorBody),
+        (status = 422, body = ErrorBody)))]
+async fn validate_file(
+    State(state): State<AppState>,
+    ApiQuery(q): ApiQuery<UploadQuery>,
+    req: Request,
+) -> ApiResult<Json<Preview>> {
+    let upload = read_upload(req, state.config.max_body_bytes, q.filename).await?;
+    let size = upload.size_bytes;
+    let (_, campaign) = validate(upload.text, state.config.max_rows).await?;
+    Ok(Json(preview(&campaign, size)))
+}
+
+#[derive(Debug, Deserialize, utoipa::IntoParams)]
+pub struct RowsQuery {
+    /// First row (0-based, in file order).
+    pub offset: Option<i64>,
+    /// Rows returned (default 1000, at most 200000).
+    pub limit: Option<i64>,
+}
+
+/// A measurement set and its rows.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct MeasurementSetRows {
+    #[serde(flatten)]
+    pub set: MeasurementSetInfo,
+    pub offset: i64,
+    #[schema(value_type = Vec<Object>)]
+    pub measurements: Vec<Value>,
+}
+
+type MeasurementRow = (
+    i64,
+    String,
+    String,
+    i64,
+    String,
+    Option<f64>,
+    Option<f64>,
+    Option<f64>,
+    Option<String>,
+    f64,
+    f64,
+    f64,
+    Option<f64>,
+    Option<f64>,
+    Option<f64>,
+    Option<f64>,
+);
+type MeasurementRowRest = (
+    Option<f64>,
+    Option<i64>,
+    Option<i64>,
+    Option<i64>,
+    Option<String>,
+    Option<f64>,
+    Option<String>,
+);
+
+/// One measurement set with its rows (paged), as stored.
+#[utoipa::path(get, path = "/api/measurement_sets/{id}", tag = "measurements",
+    params(("id" = i64, Path, description = "measurement set id"), RowsQuery),
+    responses((status = 200, body = MeasurementSetRows), (status = 404, body = ErrorBody)))]
+async fn get_measurement_set(
+    State(state): State<AppState>,
+    ApiPath(id): ApiPath<i64>,
+    ApiQuery(q): ApiQuery<RowsQuery>,
+) -> ApiResult<Json<MeasurementSetRows>> {
+    let set = find_set(&state.db, id).await?;
+    let offset = q.offset.unwrap_or(0).max(0);
+    let limit = q.limit.unwrap_or(1000).clamp(0, 200_000);
+    let layout = parse_layout(&set.layout)
+        .ok_or_else(|| ApiError::internal(format!("set {id}: bad layout '{}'", set.layout)))?;
+    // Two tuples: sqlx decodes tuples of at most 16 columns.
+    let head: Vec<MeasurementRow> = sqlx::query_as(
+        "SELECT m.line, a.label, m.pose, m.cycle, m.role, m.phi0_deg, m.phi1_deg, m.phi4_deg,
+            m.q_deg, m.x_mm, m.y_mm, m.z_mm, m.rx_deg, m.ry_deg, m.rz_deg, m.t_s
+         FROM measurements m JOIN arms a ON a.id = m.arm_id
+         WHERE m.set_id = $1 ORDER BY m.line LIMIT $2 OFFSET $3",
+    )
+    .bind(id)
+    .bind(limit)
+    .bind(offset)
+    .fetch_all(&state.db)
+    .await?;
+    let rest: Vec<MeasurementRowRest> = sqlx::query_as(
+        "SELECT m.payload_kg, m.dir_phi0, m.dir_phi1, m.dir_phi4, m.dir_q, m.temp_c, m.extra
+         FROM measurements m WHERE m.set_id = $1 ORDER BY m.line LIMIT $2 OFFSET $3",
+    )
+    .bind(id)
+    .bind(limit)
+    .bind(offset)
+    .fetch_all(&state.db)
+    .await?;
+    let measurements = head
+        .into_iter()
+        .zip(rest)
+        .map(|(h, r)| {
+            let m = stored_measurement(&layout, &set.extra_columns, h, r);
+            row_json(&layout, &set.extra_columns, &m)
+        })
+        .collect();
+    Ok(Json(MeasurementSetRows {
+        set,
+        offset,
+        measurements,
+    }))
+}
+
+fn stored_measurement(
+    layout: &JointLayout,
+    extra_columns: &[String],
+    h: MeasurementRow,
+    r: MeasurementRowRest,
+) -> Measurement {
+    let paragrip = matches!(layout, JointLayout::Paragrip);
+    let joints_deg: Vec<f64> = if paragrip {
+        [h.5, h.6, h.7]
+            .iter()
+            .map(|v| v.unwrap_or(f64::NAN))
+            .collect()
+    } else {
+        h.8.as_deref()
+            .and_then(|t| serde_json::from_str(t).ok())
+            .unwrap_or_default()
+    };
+    let dir: Vec<Option<i8>> = if paragrip {
+        [r.1, r.2, r.3]
+            .iter()
+            .map(|d| d.and_then(|d| i8::try_from(d).ok()))
+            .collect()
+    } else {
+        r.4.as_deref()
+            .and_then(|t| serde_json::from_str(t).ok())
+            .unwrap_or_else(|| vec![None; joints_deg.len()])
+    };
+    let extra_map: Map<String, Value> =
+        r.6.as_deref()
+            .and_then(|t| serde_json::from_str(t).ok())
+            .unwrap_or_default();
+    let orientation_deg = match (h.12, h.13, h.14) {
+        (Some(a), Some(b), Some(c)) => Some([a, b, c]),
+        _ => None,
+    };
+    Measurement {
+        line: h.0.max(0) as usize,
+        arm: h.1,
+        pose: h.2,
+        cycle: u32::try_from(h.3).unwrap_or(0),
+        role: if h.4 == "reference" {
+            Role::Reference
+        } else {
+            Role::Identification
+        },
+        joints_deg,
+        position_mm: [h.9, h.10, h.11],
+        orientation_deg,
+        t_s: h.15,
+        payload_kg: r.0,
+        dir,
+        temp_c: r.5,
+        extra: extra_columns
+            .iter()
+            .map(|k| {
+                extra_map
+                    .get(k)
+                    .and_then(Value::as_str)
+                    .unwrap_or("")
+                    .to_string()
+            })
+            .collect(),
+    }
+}
+
+/// The file as it was uploaded, byte for byte.
+#[utoipa::path(get, path = "/api/measurement_sets/{id}/raw", tag = "measurements",
+    params(("id" = i64, Path, description = "measurement set id")),
+    responses((status = 200, content_type = "text/csv", body = String),
+        (status = 404, body = ErrorBody)))]
+async fn get_measurement_set_raw(
+    State(state): State<AppState>,
+    ApiPath(id): ApiPath<i64>,
+) -> ApiResult<Response> {
+    let row: Option<(String, Option<String>)> =
+        sqlx::query_as("SELECT raw, filename FROM measurement_sets WHERE id = $1")
+            .bind(id)
+            .fetch_optional(&state.db)
+            .await?;
+    let Some((raw, filename)) = row else {
+        return Err(ApiError::not_found(format!("no measurement set {id}")));
+    };
+    let name: String = filename
+        .unwrap_or_else(|| format!("measurement-set-{id}.csv"))
+        .chars()
+        .filter(|c| c.is_ascii_graphic() && *c != '"' && *c != '\\')
+        .collect();
+    Ok((
+        [
+            (header::CONTENT_TYPE, "text/csv; charset=utf-8".to_string()),
+            (
+                header::CONTENT_DISPOSITION,
+                format!("attachment; filename=\"{name}\""),
+            ),
+        ],
+        Body::from(raw),
+    )
+        .into_response())
+}
+
+/// Delete a measurement set that no job has used (a used one is part of a result's history:
+/// 409; delete the campaign to remove everything).
+#[utoipa::path(delete, path = "/api/measurement_sets/{id}", tag = "measurements",
+    params(("id" = i64, Path, description = "measurement set id")),
+    responses((status = 204), (status = 404, body = ErrorBody), (status = 409, body = ErrorBody)))]
+async fn delete_measurement_set(
+    State(state): State<AppState>,
+    ApiPath(id): ApiPath<i64>,
+) -> ApiResult<StatusCode> {
+    let set = find_set(&state.db, id).await?;
+    let mut tx = state.db.begin().await?;
+    // Write first (see `store`): the arms clean-up below must see a stable campaign.
+    let used: Result<_, sqlx::Error> = sqlx::query("DELETE FROM measurement_sets WHERE id = $1")
+        .bind(id)
+        .execute(&mut *tx)
+        .await;
+    match used {
+        Ok(_) => {}
+        Err(sqlx::Error::Database(d)) if d.is_foreign_key_violation() => {
+            let jobs: Vec<(i64,)> = sqlx::query_as(
+                "SELECT job_id FROM job_inputs WHERE measurement_set_id = $1 ORDER BY job_id",
+            )
+            .bind(id)
+            .fetch_all(&state.db)
+            .await?;
+            let list: Vec<String> = jobs.iter().map(|(j,)| j.to_string()).collect();
+            return Err(ApiError::conflict(format!(
+                "measurement set {id} was used by job(s) {}; their results keep it",
+                list.join(", ")
+            )));
+        }
+        Err(e) => return Err(e.into()),
+    }
+    // Arms left without rows go too, so a re-upload may bring another layout.
+    sqlx::query(
+        "DELETE FROM arms WHERE campaign_id = $1
+         AND NOT EXISTS (SELECT 1 FROM measurements m WHERE m.arm_id = arms.id)",
+    )
+    .bind(set.campaign_id)
+    .execute(&mut *tx)
+    .await?;
+    tx.commit().await?;
+    state.campaigns_changed();
+    Ok(StatusCode::NO_CONTENT)
+}

@@ -1,0 +1,226 @@
+//! `paracal serve`: the lab's shared workbench. Campaigns, their measurement files and the jobs
+//! run on them live in one SQLite database; scripts and the dashboard use the REST API under
+//! `/api` (described at `/api/openapi.json`); `static/` is served at `/`.
+//!
+//! Layout, in the style of the axum examples: one [`AppState`], one router per resource
+//! ([`campaigns`], [`measurements`], [`jobs`], [`models`]) merged by [`app`], one error type
+//! ([`error::ApiError`]). Jobs run on blocking threads ([`runner`]), never on the async runtime,
+//! so a long identification never delays a request.
+
+use std::io::IsTerminal;
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Duration;
+
+use anyhow::Context;
+use axum::extract::DefaultBodyLimit;
+use axum::{Extension, Router};
+use sqlx::SqlitePool;
+use tokio::sync::watch;
+use tower_http::trace::TraceLayer;
+use utoipa::OpenApi;
+use utoipa_axum::router::OpenApiRouter;
+
+pub mod auth;
+pub mod campaigns;
+pub mod config;
+pub mod db;
+pub mod demo;
+pub mod error;
+pub mod jobs;
+pub mod kinds;
+pub mod measurements;
+pub mod models;
+pub mod runner;
+pub mod site;
+
+pub use config::{Config, ServeArgs, Token};
+pub use error::ApiError;
+
+/// Largest JSON request body (campaigns, jobs): far above any real one.
+pub const JSON_BODY_LIMIT: usize = 1 << 20;
+
+/// What every handler can reach: the database, the settings and the job queue. Cheap to clone
+/// (all shared behind `Arc`s), as axum clones it for each request.
+#[derive(Clone)]
+pub struct AppState {
+    pub db: SqlitePool,
+    pub config: Arc<Config>,
+    pub jobs: Arc<runner::JobQueue>,
+    /// The campaign list as last served; every write that changes it calls
+    /// [`AppState::campaigns_changed`].
+    pub campaign_list: Arc<campaigns::ListCache>,
+    /// Turns `true` when the server is shutting down, so that open event streams end and the
+    /// graceful shutdown does not wait for browsers that never close them.
+    pub shutdown: watch::Receiver<bool>,
+    shutdown_tx: Arc<watch::Sender<bool>>,
+}
+
+impl AppState {
+    /// Opens (creating if needed) and migrates the database, marks the jobs a dead server left
+    /// `running` as failed, starts the job workers and, on an empty database, adds the demo
+    /// campaign. Needs a running tokio runtime.
+    pub async fn new(config: Config) -> anyhow::Result<AppState> {
+        let db = db::connect(&config.database_url, config.db_connections).await?;
+        db::migrate(&db).await?;
+        let failed = runner::fail_interrupted(&db).await?;
+        if failed > 0 {
+            tracing::warn!(
+                jobs = failed,
+                "marked jobs that were running when the server stopped as failed"
+            );
+        }
+        let (shutdown_tx, shutdown) = watch::channel(false);
+        let state = AppState {
+            db,
+            config: Arc::new(config),
+            jobs: Arc::new(runner::JobQueue::new()),
+            campaign_list: Arc::new(campaigns::ListCache::default()),
+            shutdown,
+            shutdown_tx: Arc::new(shutdown_tx),
+        };
+        runner::start_workers(&state);
+        if state.config.demo {
+            demo::seed_if_empty(&state)
+                .await
+                .context("creating the demo campaign")?;
+        }
+        Ok(state)
+    }
+
+    /// Call after a committed write that changes what `GET /api/campaigns` shows (a campaign,
+    /// a measurement set, a job created or deleted).
+    pub fn campaigns_changed(&self) {
+        self.campaign_list.invalidate();
+    }
+
+    /// Stops the workers from taking new jobs and ends the event streams.
+    pub fn begin_shutdown(&self) {
+        let _ = self.shutdown_tx.send(true);
+    }
+}
+
+/// The API described by `/api/openapi.json`; the paths are added by the resource routers.
+#[derive(OpenApi)]
+#[openapi(
+    info(
+        title = "Paracal",
+        description = "Robot-arm calibration workbench: campaigns, measurement files, \
+                       identification and observability jobs. Writes need \
+                       `Authorization: Bearer <token>` when the server has a token."
+    ),
+    tags(
+        (name = "campaigns", description = "Measurement campaigns and their history"),
+        (name = "measurements", description = "Uploading and reading measurement files"),
+        (name = "jobs", description = "Identification, observability and pose-selection jobs"),
+        (name = "meta", description = "Models, job kinds, health, this document"),
+    )
+)]
+pub struct ApiDoc;
+
+/// The API routes with their OpenAPI document (the document is built from the same handler
+/// attributes that register the routes, so the two cannot drift apart).
+pub fn api(config: &Config) -> (Router<AppState>, utoipa::openapi::OpenApi) {
+    OpenApiRouter::with_openapi(ApiDoc::openapi())
+        .merge(campaigns::router())
+        .merge(measurements::router(config.max_body_bytes))
+        .merge(jobs::router())
+        .merge(models::router())
+        .split_for_parts()
+}
+
+/// The whole application: API, OpenAPI document, static files and the JSON fallbacks. Tests
+/// call this without a socket.
+pub fn app(state: AppState) -> Router {
+    let (api, doc) = api(&state.config);
+    let doc_json = serde_json::to_string(&doc).unwrap_or_else(|_| "{}".into());
+    api.merge(site::router(&doc, state.config.static_dir.clone()))
+        .method_not_allowed_fallback(site::method_not_allowed)
+        .layer(Extension(models::OpenApiJson(Arc::new(doc_json))))
+        .layer(axum::middleware::from_fn_with_state(
+            state.clone(),
+            auth::require_token_for_writes,
+        ))
+        // JSON bodies are small; the upload routes set the file limit themselves.
+        .layer(DefaultBodyLimit::max(JSON_BODY_LIMIT))
+        .layer(TraceLayer::new_for_http())
+        .with_state(state)
+}
+
+/// Runs the server until Ctrl-C or SIGTERM: binds, prints `listening on http://ADDR` (the real
+/// port when asked for port 0) once connections are accepted, and serves.
+pub async fn serve(config: Config) -> anyhow::Result<()> {
+    let bind = config.bind.clone();
+    let listener = tokio::net::TcpListener::bind(&bind)
+        .await
+        .with_context(|| format!("cannot listen on {bind}"))?;
+    let addr: SocketAddr = listener.local_addr()?;
+    let state = AppState::new(config).await?;
+    let router = app(state.clone());
+    // Printed on stdout (logs go to stderr), exactly this, for scripts and tests to read.
+    println!("listening on http://{addr}");
+    tracing::info!(%addr, "serving");
+
+    let mut stopping = state.shutdown.clone();
+    let server = axum::serve(listener, router).with_graceful_shutdown(async move {
+        let _ = stopping.wait_for(|s| *s).await;
+    });
+    let server = tokio::spawn(async move { server.await });
+    shutdown_signal().await;
+    tracing::info!("shutting down");
+    state.begin_shutdown();
+    // Requests in flight get a few seconds; running jobs are marked failed, as on a restart.
+    match tokio::time::timeout(Duration::from_secs(5), server).await {
+        Ok(Ok(Ok(()))) => {}
+        Ok(Ok(Err(e))) => tracing::error!(error = %e, "server error"),
+        Ok(Err(e)) => tracing::error!(error = %e, "server task failed"),
+        Err(_) => tracing::warn!("connections still open after 5 s; closing them"),
+    }
+    runner::fail_interrupted(&state.db).await?;
+    state.db.close().await;
+    Ok(())
+}
+
+async fn shutdown_signal() {
+    let ctrl_c = async {
+        let _ = tokio::signal::ctrl_c().await;
+    };
+    #[cfg(unix)]
+    let term = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(_) => std::future::pending::<()>().await,
+        }
+    };
+    #[cfg(not(unix))]
+    let term = std::future::pending::<()>();
+    tokio::select! {
+        _ = ctrl_c => {},
+        _ = term => {},
+    }
+}
+
+/// Starts the tracing subscriber (logs on stderr, `RUST_LOG` filter, `info` by default).
+/// Does nothing when one is already installed (tests start several servers in one process).
+pub fn init_logging() {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_ansi(std::io::stderr().is_terminal())
+        .with_writer(std::io::stderr)
+        .try_init();
+}
+
+/// Where `static/` is when none is given: next to the working directory (`cargo run` from the
+/// workspace root), else the workspace this binary was built from.
+pub fn default_static_dir() -> PathBuf {
+    let here = PathBuf::from("static");
+    if here.is_dir() {
+        return here;
+    }
+    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../static"))
+}

@@ -1,0 +1,449 @@
+//! The job runner: a queue in the database and a pool of workers.
+//!
+//! A job is a row of `jobs` with status `queued`. Each worker (one per core by default) claims
+//! the oldest queued job in one UPDATE, loads the campaign's measurement files, runs the kind
+//! on a blocking thread (`spawn_blocking`: the computation never holds up the async runtime)
+//! and stores the result. Progress goes from the blocking thread through a channel to the
+//! worker, which writes it to the database and tells the event streams.
+//!
+//! Cancelling a queued job is immediate. A running job is cancelled at its next progress
+//! point (the kind's `progress.step`), and a result that arrives after the cancel is thrown
+//! away. A job still `running` when the server starts was interrupted by a crash or a kill:
+//! it is marked `failed` with the reason; queued jobs simply run.
+
+use std::collections::HashMap;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use kinematics::campaign::{parse_campaign, Campaign};
+use serde_json::value::RawValue;
+use serde_json::Value;
+use sqlx::SqlitePool;
+use tokio::sync::{broadcast, mpsc, Notify};
+
+use super::{db, AppState};
+
+/// The reason given to jobs found `running` when the server starts.
+pub const INTERRUPTED: &str = "server stopped while the job was running";
+
+/// Shared between the request handlers and the workers.
+pub struct JobQueue {
+    /// Wakes an idle worker when a job is queued.
+    wake: Notify,
+    /// Cancel flags of the jobs running in this process.
+    running: Mutex<HashMap<i64, Arc<AtomicBool>>>,
+    /// Ids of jobs whose row changed (status, progress): the event streams re-read them.
+    changes: broadcast::Sender<i64>,
+}
+
+impl Default for JobQueue {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl JobQueue {
+    pub fn new() -> Self {
+        let (changes, _) = broadcast::channel(1024);
+        JobQueue {
+            wake: Notify::new(),
+            running: Mutex::new(HashMap::new()),
+            changes,
+        }
+    }
+
+    /// Call after a job was queued.
+    pub fn queued(&self) {
+        self.wake.notify_one();
+    }
+
+    pub fn changed(&self, id: i64) {
+        let _ = self.changes.send(id);
+    }
+
+    pub fn subscribe(&self) -> broadcast::Receiver<i64> {
+        self.changes.subscribe()
+    }
+
+    /// Asks a job running in this process to stop at its next progress point. False when it
+    /// is not running here.
+    pub fn request_cancel(&self, id: i64) -> bool {
+        match self.running.lock() {
+            Ok(map) => match map.get(&id) {
+                Some(flag) => {
+                    flag.store(true, Ordering::SeqCst);
+                    true
+                }
+                None => false,
+            },
+            Err(_) => false,
+        }
+    }
+
+    fn register(&self, id: i64) -> Arc<AtomicBool> {
+        let flag = Arc::new(AtomicBool::new(false));
+        if let Ok(mut map) = self.running.lock() {
+            map.insert(id, flag.clone());
+        }
+        flag
+    }
+
+    fn unregister(&self, id: i64) {
+        if let Ok(mut map) = self.running.lock() {
+            map.remove(&id);
+        }
+    }
+}
+
+/// Why a job did not give a result.
+#[derive(Debug, Clone, PartialEq)]
+pub enum JobError {
+    Cancelled,
+    Failed(String),
+}
+
+/// A running job's way to report progress. Each report is also a cancellation point.
+pub struct Progress {
+    tx: mpsc::UnboundedSender<(f64, String)>,
+    cancel: Arc<AtomicBool>,
+}
+
+impl Progress {
+    /// Reports `fraction` (0 to 1) done with a message, or stops the job if it was cancelled.
+    pub fn step(&self, fraction: f64, message: impl Into<String>) -> Result<(), JobError> {
+        if self.cancel.load(Ordering::SeqCst) {
+            return Err(JobError::Cancelled);
+        }
+        let f = if fraction.is_finite() {
+            fraction.clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        let _ = self.tx.send((f, message.into()));
+        Ok(())
+    }
+}
+
+/// What a kind's `run` gets: its campaign's files and the progress handle.
+pub struct JobContext {
+    pub job_id: i64,
+    pub campaign_id: i64,
+    pub campaign_name: String,
+    /// (measurement set id, raw file) of the sets the job was given, in upload order.
+    pub sets: Vec<(i64, String)>,
+    pub progress: Progress,
+}
+
+impl JobContext {
+    /// The job's measurement files read back into one campaign (None when there are none).
+    /// The stored raw files are read with the same reader as at upload, so the job sees
+    /// exactly what the command line would see in those files.
+    pub fn campaign(&self) -> Result<Option<Campaign>, JobError> {
+        let mut merged: Option<Campaign> = None;
+        for (id, text) in &self.sets {
+            let c = parse_campaign(text).map_err(|e| {
+                JobError::Failed(format!(
+                    "measurement set {id} no longer reads ({} problems, first: {})",
+                    e.len(),
+                    e.first().map(|e| e.to_string()).unwrap_or_default()
+                ))
+            })?;
+            merged = Some(match merged {
+                None => c,
+                Some(m) => merge(m, c).map_err(JobError::Failed)?,
+            });
+        }
+        Ok(merged)
+    }
+}
+
+/// Appends the rows of `b` to `a`. Extra columns become the union (a row that lacks one gets
+/// an empty value). The upload checks already refused other layouts and repeated rows.
+pub fn merge(mut a: Campaign, b: Campaign) -> Result<Campaign, String> {
+    if a.layout != b.layout {
+        return Err("the campaign's files have different joint columns".into());
+    }
+    for col in &b.columns {
+        if !a.columns.contains(col) {
+            a.columns.push(col.clone());
+        }
+    }
+    for col in &b.extra_columns {
+        if !a.extra_columns.contains(col) {
+            a.extra_columns.push(col.clone());
+            for r in &mut a.rows {
+                r.extra.push(String::new());
+            }
+        }
+    }
+    for mut row in b.rows {
+        let extra = a
+            .extra_columns
+            .iter()
+            .map(|col| {
+                b.extra_columns
+                    .iter()
+                    .position(|c| c == col)
+                    .and_then(|i| row.extra.get(i).cloned())
+                    .unwrap_or_default()
+            })
+            .collect();
+        row.extra = extra;
+        a.rows.push(row);
+    }
+    Ok(a)
+}
+
+/// Marks the jobs left `running` by a server that died as failed; returns how many.
+pub async fn fail_interrupted(db: &SqlitePool) -> Result<u64, sqlx::Error> {
+    let r = sqlx::query(
+        "UPDATE jobs SET status = 'failed', error = $1, finished_at = $2,
+            message = 'interrupted'
+         WHERE status = 'running'",
+    )
+    .bind(INTERRUPTED)
+    .bind(db::now())
+    .execute(db)
+    .await?;
+    Ok(r.rows_affected())
+}
+
+pub fn start_workers(state: &AppState) {
+    for n in 0..state.config.workers {
+        let state = state.clone();
+        tokio::spawn(async move { worker(state, n).await });
+    }
+}
+
+struct Claimed {
+    id: i64,
+    campaign_id: i64,
+    kind: String,
+    params: String,
+}
+
+/// Takes the oldest queued job, in one statement so two workers never take the same job.
+async fn claim(db: &SqlitePool) -> Result<Option<Claimed>, sqlx::Error> {
+    let row: Option<(i64, i64, String, String)> = sqlx::query_as(
+        "UPDATE jobs SET status = 'running', started_at = $1, progress = 0,
+            message = 'starting'
+         WHERE id = (SELECT id FROM jobs WHERE status = 'queued' ORDER BY id LIMIT 1)
+           AND status = 'queued'
+         RETURNING id, campaign_id, kind, params",
+    )
+    .bind(db::now())
+    .fetch_optional(db)
+    .await?;
+    Ok(row.map(|(id, campaign_id, kind, params)| Claimed {
+        id,
+        campaign_id,
+        kind,
+        params,
+    }))
+}
+
+async fn worker(state: AppState, n: usize) {
+    let mut stopping = state.shutdown.clone();
+    loop {
+        if *stopping.borrow() {
+            return;
+        }
+        match claim(&state.db).await {
+            Ok(Some(job)) => {
+                let id = job.id;
+                tracing::info!(worker = n, job = id, kind = %job.kind, "job started");
+                state.jobs.changed(id);
+                run(&state, job).await;
+                state.jobs.changed(id);
+            }
+            Ok(None) => {
+                // Woken by a new job; the timeout also picks up jobs queued by another
+                // server sharing the database.
+                tokio::select! {
+                    _ = state.jobs.wake.notified() => {}
+                    _ = tokio::time::sleep(Duration::from_secs(2)) => {}
+                    _ = stopping.changed() => {}
+                }
+            }
+            Err(e) => {
+                tracing::error!(error = %e, "cannot claim a job");
+                tokio::time::sleep(Duration::from_secs(1)).await;
+            }
+        }
+    }
+}
+
+enum Outcome {
+    Done(Box<RawValue>),
+    Cancelled,
+    Failed(String),
+}
+
+async fn run(state: &AppState, job: Claimed) {
+    let id = job.id;
+    let cancel = state.jobs.register(id);
+    // A cancel that came between the claim and the registration of the flag.
+    if let Ok(Some((true,))) =
+        sqlx::query_as::<_, (bool,)>("SELECT cancel_requested FROM jobs WHERE id = $1")
+            .bind(id)
+            .fetch_optional(&state.db)
+            .await
+    {
+        cancel.store(true, Ordering::SeqCst);
+    }
+    let outcome = match prepare_context(state, &job, cancel.clone()).await {
+        Ok((ctx, rx)) => execute(state, &job, ctx, rx, &cancel).await,
+        Err(e) => Outcome::Failed(e),
+    };
+    state.jobs.unregister(id);
+    if let Err(e) = finish(&state.db, &job, outcome).await {
+        tracing::error!(job = id, error = %e, "cannot store the end of a job");
+    }
+}
+
+async fn prepare_context(
+    state: &AppState,
+    job: &Claimed,
+    cancel: Arc<AtomicBool>,
+) -> Result<(JobContext, mpsc::UnboundedReceiver<(f64, String)>), String> {
+    let internal = |e: sqlx::Error| {
+        tracing::error!(job = job.id, error = %e, "cannot load a job's input");
+        "internal error while loading the measurements; see the server log".to_string()
+    };
+    let name: Option<(String,)> = sqlx::query_as("SELECT name FROM campaigns WHERE id = $1")
+        .bind(job.campaign_id)
+        .fetch_optional(&state.db)
+        .await
+        .map_err(internal)?;
+    let name = name.map(|(n,)| n).unwrap_or_default();
+    let sets: Vec<(i64, String)> = sqlx::query_as(
+        "SELECT s.id, s.raw FROM job_inputs i JOIN measurement_sets s
+            ON s.id = i.measurement_set_id
+         WHERE i.job_id = $1 ORDER BY s.id",
+    )
+    .bind(job.id)
+    .fetch_all(&state.db)
+    .await
+    .map_err(internal)?;
+    let (tx, rx) = mpsc::unbounded_channel();
+    Ok((
+        JobContext {
+            job_id: job.id,
+            campaign_id: job.campaign_id,
+            campaign_name: name,
+            sets,
+            progress: Progress { tx, cancel },
+        },
+        rx,
+    ))
+}
+
+async fn execute(
+    state: &AppState,
+    job: &Claimed,
+    ctx: JobContext,
+    mut rx: mpsc::UnboundedReceiver<(f64, String)>,
+    cancel: &AtomicBool,
+) -> Outcome {
+    let Some(kind) = super::kinds::kind(&job.kind) else {
+        return Outcome::Failed(format!(
+            "this server cannot run jobs of kind '{}'",
+            job.kind
+        ));
+    };
+    let params: Value = match serde_json::from_str(&job.params) {
+        Ok(p) => p,
+        Err(e) => return Outcome::Failed(format!("stored parameters: {e}")),
+    };
+    let mut handle = tokio::task::spawn_blocking(move || kind.run(&params, &ctx));
+    let result = loop {
+        tokio::select! {
+            r = &mut handle => break r,
+            Some((f, msg)) = rx.recv() => {
+                // Only the newest report matters; skip those already superseded.
+                let mut latest = (f, msg);
+                while let Ok(next) = rx.try_recv() {
+                    latest = next;
+                }
+                report_progress(state, job.id, latest.0, &latest.1).await;
+            }
+        }
+    };
+    match result {
+        _ if cancel.load(Ordering::SeqCst) => Outcome::Cancelled,
+        Ok(Ok(v)) => Outcome::Done(v),
+        Ok(Err(JobError::Cancelled)) => Outcome::Cancelled,
+        Ok(Err(JobError::Failed(m))) => Outcome::Failed(m),
+        Err(e) => {
+            tracing::error!(job = job.id, error = %e, "job panicked");
+            Outcome::Failed("internal error: the computation stopped unexpectedly".into())
+        }
+    }
+}
+
+async fn report_progress(state: &AppState, id: i64, fraction: f64, message: &str) {
+    let r = sqlx::query(
+        "UPDATE jobs SET progress = $1, message = $2 WHERE id = $3 AND status = 'running'",
+    )
+    .bind(fraction)
+    .bind(message)
+    .bind(id)
+    .execute(&state.db)
+    .await;
+    match r {
+        Ok(_) => state.jobs.changed(id),
+        Err(e) => tracing::warn!(job = id, error = %e, "cannot store progress"),
+    }
+}
+
+/// Stores the end of a job. A cancel requested at any time before this point wins (the
+/// database flag, not only this process's: the cancel may have come between the claim and
+/// the registration of the flag, or from another server), and the result is dropped.
+async fn finish(db: &SqlitePool, job: &Claimed, outcome: Outcome) -> Result<(), sqlx::Error> {
+    let (status, error, result) = match outcome {
+        Outcome::Done(result) => ("done", None, Some(result)),
+        Outcome::Cancelled => ("cancelled", None, None),
+        Outcome::Failed(error) => ("failed", Some(error), None),
+    };
+    let now = db::now();
+    let mut tx = db.begin().await?;
+    let ended: Option<(String,)> = sqlx::query_as(
+        "UPDATE jobs SET
+            status = CASE WHEN cancel_requested = 1 THEN 'cancelled' ELSE $1 END,
+            message = CASE WHEN cancel_requested = 1 THEN 'cancelled' ELSE $1 END,
+            error = CASE WHEN cancel_requested = 1 THEN NULL ELSE $2 END,
+            progress = CASE WHEN cancel_requested = 0 AND $1 = 'done' THEN 1 ELSE progress END,
+            finished_at = $3
+         WHERE id = $4 AND status = 'running'
+         RETURNING status",
+    )
+    .bind(status)
+    .bind(&error)
+    .bind(&now)
+    .bind(job.id)
+    .fetch_optional(&mut *tx)
+    .await?;
+    // None: the campaign was deleted meanwhile, or a restart already failed the job.
+    let ended = ended.map(|(s,)| s);
+    if let (Some("done"), Some(result)) = (ended.as_deref(), &result) {
+        sqlx::query(
+            "INSERT INTO results (job_id, campaign_id, kind, data, created_at)
+             VALUES ($1, $2, $3, $4, $5)",
+        )
+        .bind(job.id)
+        .bind(job.campaign_id)
+        .bind(&job.kind)
+        .bind(result.get())
+        .bind(&now)
+        .execute(&mut *tx)
+        .await?;
+    }
+    tx.commit().await?;
+    match (ended.as_deref(), &error) {
+        (Some("failed"), Some(e)) => tracing::info!(job = job.id, error = %e, "job failed"),
+        (Some(s), _) => tracing::info!(job = job.id, status = s, "job ended"),
+        (None, _) => tracing::info!(job = job.id, "job ended after its row was gone"),
+    }
+    Ok(())
+}

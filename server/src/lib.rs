@@ -1,0 +1,5 @@
+//! The `paracal` library: the HTTP server of `paracal serve` (the binary is the command line).
+//! A library so that the integration tests and benchmarks build the router without a socket.
+
+pub mod http;
+pub mod parallel;

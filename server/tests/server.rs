@@ -1,0 +1,14 @@
+//! Integration tests of `paracal serve`: a real server on 127.0.0.1 with a temporary database
+//! file (never `:memory:`), driven over HTTP with reqwest. The acceptance list: the
+//! whole path (its result equal to the command line's), bad input, concurrency, restart,
+//! the OpenAPI document and access.
+
+mod server {
+    mod access;
+    mod bad_input;
+    mod common;
+    mod concurrency;
+    mod openapi;
+    mod restart;
+    mod whole_path;
+}

@@ -1,0 +1,146 @@
+//! 20 uploads and 20 jobs at once all complete, and reads are answered meanwhile; jobs can
+//! be cancelled queued or running.
+
+use std::time::{Duration, Instant};
+
+use serde_json::{json, Value};
+
+use super::common::{campaign_csv, wait_job, wait_status, TestServer};
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn twenty_uploads_and_twenty_jobs_at_once() {
+    let s = TestServer::start().await;
+    // Ten campaigns get one file each; one campaign gets ten files (arms a1..a10) at once,
+    // so the uploads also contend for the same campaign's rows.
+    let mut targets = Vec::new();
+    for k in 0..10 {
+        targets.push((s.create_campaign(&format!("c{k}")).await, "1".to_string()));
+    }
+    let shared = s.create_campaign("shared").await;
+    for k in 1..=10 {
+        targets.push((shared, format!("a{k}")));
+    }
+    let files: Vec<(i64, String)> = targets
+        .iter()
+        .enumerate()
+        .map(|(k, (c, arm))| (*c, campaign_csv(arm, k as u64 + 1, 5)))
+        .collect();
+
+    // A reader polls the list and the jobs throughout.
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let reader = {
+        let (client, base, stop) = (s.client.clone(), s.base.clone(), stop.clone());
+        tokio::spawn(async move {
+            let mut latencies = Vec::new();
+            while !stop.load(std::sync::atomic::Ordering::SeqCst) {
+                for path in ["/api/campaigns", "/api/jobs?limit=50"] {
+                    let t = Instant::now();
+                    let r = client.get(format!("{base}{path}")).send().await.unwrap();
+                    assert_eq!(r.status(), 200);
+                    let _: Value = r.json().await.unwrap();
+                    latencies.push(t.elapsed());
+                }
+            }
+            latencies
+        })
+    };
+
+    let uploads = files.iter().map(|(c, csv)| s.upload(*c, csv));
+    let results = futures_util::future::join_all(uploads).await;
+    for r in results {
+        assert_eq!(r.status(), 201);
+    }
+    assert_eq!(s.counts().await["measurements"], 20 * 40);
+
+    let jobs = targets
+        .iter()
+        .map(|(c, arm)| s.submit(*c, json!({"kind": "identify", "arm": arm})));
+    let mut ids = Vec::new();
+    for r in futures_util::future::join_all(jobs).await {
+        assert_eq!(r.status(), 202);
+        ids.push(r.json::<Value>().await.unwrap()["id"].as_i64().unwrap());
+    }
+    let waits = ids
+        .iter()
+        .map(|id| wait_job(&s.client, &s.base, *id, Duration::from_secs(120)));
+    for job in futures_util::future::join_all(waits).await {
+        assert_eq!(job["status"], "done", "{job}");
+        assert!(job["result"]["identification"]["rms_mm"].as_f64().unwrap() < 0.1);
+    }
+    stop.store(true, std::sync::atomic::Ordering::SeqCst);
+    let latencies = reader.await.unwrap();
+    assert!(
+        latencies.len() >= 10,
+        "only {} reads answered",
+        latencies.len()
+    );
+    let worst = latencies.iter().max().unwrap();
+    assert!(*worst < Duration::from_secs(2), "a read took {worst:?}");
+
+    let (_, c) = s.get(&format!("/api/campaigns/{shared}")).await;
+    assert_eq!(c["arms"].as_array().unwrap().len(), 10);
+    assert_eq!(c["measurement_sets"].as_array().unwrap().len(), 10);
+    assert_eq!(c["job_counts"]["done"], 10);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn cancel_a_queued_job_and_a_running_one() {
+    let s = TestServer::start_with(|c| c.workers = 1).await;
+    let id = s.create_campaign("cancel").await;
+    assert_eq!(s.upload(id, &campaign_csv("1", 1, 2)).await.status(), 201);
+    // A pose selection from many candidates keeps the only worker busy for a few seconds
+    // (an optimised build is some 50 times faster).
+    let candidates = if cfg!(debug_assertions) { 700 } else { 30_000 };
+    let r = s
+        .submit(
+            id,
+            json!({"kind": "select_poses", "count": 15, "candidates": candidates}),
+        )
+        .await;
+    let slow = r.json::<Value>().await.unwrap()["id"].as_i64().unwrap();
+    let r = s.submit(id, json!({"kind": "identify"})).await;
+    let queued = r.json::<Value>().await.unwrap()["id"].as_i64().unwrap();
+    wait_status(&s.client, &s.base, slow, "running", Duration::from_secs(30)).await;
+
+    // While jobs are queued or running, the campaign cannot be deleted.
+    let r = s
+        .client
+        .delete(s.url(&format!("/api/campaigns/{id}")))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 409);
+
+    let r = s
+        .client
+        .post(s.url(&format!("/api/jobs/{queued}/cancel")))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 200);
+    let j: Value = r.json().await.unwrap();
+    assert_eq!(
+        j["status"], "cancelled",
+        "a queued job is cancelled at once"
+    );
+
+    let r = s
+        .client
+        .post(s.url(&format!("/api/jobs/{slow}/cancel")))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 202);
+    let j: Value = r.json().await.unwrap();
+    assert_eq!(j["cancel_requested"], true);
+    let end = wait_job(&s.client, &s.base, slow, Duration::from_secs(120)).await;
+    assert_eq!(end["status"], "cancelled", "{end}");
+    assert!(end["result"].is_null(), "a cancelled job keeps no result");
+    assert_eq!(s.counts().await["results"], 0);
+    let (_, q) = s.get(&format!("/api/jobs/{queued}")).await;
+    assert_eq!(
+        q["status"], "cancelled",
+        "the cancelled queued job never ran"
+    );
+    assert!(q["started_at"].is_null());
+}
