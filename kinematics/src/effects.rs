@@ -26,10 +26,11 @@ const G: f64 = 9.80665;
 /// One effect with its configuration.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Effect {
-    /// Joint deflection under self-weight: drive compliance times gravity torque. For the
-    /// PARAGRIP parallelogram with rigid links the potential energy is
-    /// a sin(q1) + b sin(q4), so the drive torques are proportional to cos(q1) and cos(q4);
-    /// the parameters are the deflections of drives 1 and 4 at a horizontal link.
+    /// Sag under self-weight: the stiffness model's TCP sag of the pose (thesis 5.5) times an
+    /// identified scale, plus identified drive compliances. For the parallelogram with rigid
+    /// links the potential energy is a sin(q1) + b sin(q4), so the drive torques are
+    /// proportional to cos(q1) and cos(q4); those parameters are the deflections of drives 1
+    /// and 4 at a horizontal link.
     Gravity,
     /// Joint deflection under a payload m at the TCP: torques m g l1 cos(q1) and
     /// m g lk cos(q4), times the drive compliances (the parameters).
@@ -141,6 +142,12 @@ impl Effect {
         };
         match self {
             Effect::Gravity => vec![
+                p(
+                    "scale",
+                    Unit::One,
+                    0.3,
+                    "scale of the stiffness model's self-weight sag (1: as modelled)",
+                ),
                 p(
                     "k_phi1",
                     Unit::Deg,
@@ -268,7 +275,8 @@ impl Effect {
     fn joint_rows(&self, obs: &Observation, nj: usize) -> Option<Vec<Vec<f64>>> {
         let q = &obs.joints;
         let np = match self {
-            Effect::Gravity | Effect::Payload => 2,
+            Effect::Gravity => 3,
+            Effect::Payload => 2,
             Effect::Transmission { orders, .. } => 2 * orders.len(),
             Effect::Scale { .. } | Effect::Backlash { .. } => 1,
             _ => return None,
@@ -276,8 +284,8 @@ impl Effect {
         let mut rows = vec![vec![0.0; np]; nj];
         match self {
             Effect::Gravity if nj >= 3 => {
-                rows[1][0] = q[1].cos();
-                rows[2][1] = q[2].cos();
+                rows[1][1] = q[1].cos();
+                rows[2][2] = q[2].cos();
             }
             Effect::Payload if nj >= 3 => {
                 let m = obs.payload_kg.unwrap_or(0.0);
@@ -307,8 +315,8 @@ impl Effect {
         let mut d = vec![0.0; nj];
         match self {
             Effect::Gravity if nj >= 3 => {
-                d[1] = -p[0] * q[1].sin();
-                d[2] = -p[1] * q[2].sin();
+                d[1] = -p[1] * q[1].sin();
+                d[2] = -p[2] * q[2].sin();
             }
             Effect::Payload if nj >= 3 => {
                 let m = obs.payload_kg.unwrap_or(0.0);
@@ -442,6 +450,11 @@ impl Augmented {
         for (k, e) in self.effects.iter().enumerate() {
             let pe = self.effect_params(p, k);
             match e {
+                // The sag costs a structure solve the first time a pose is seen: skip it while
+                // its scale is zero.
+                Effect::Gravity if pe[0] != 0.0 => {
+                    add += msa_sag(&obs.joints) * pe[0];
+                }
                 Effect::Drift => {
                     let t = obs.t_s.unwrap_or(0.0);
                     add += Vector3::new(pe[0], pe[1], pe[2]) * t;
@@ -509,6 +522,7 @@ impl Model for Augmented {
             let local = c - self.offsets[e_idx];
             let e = &self.effects[e_idx];
             let col = match e {
+                Effect::Gravity if local == 0 => msa_sag(&obs.joints),
                 Effect::Drift => {
                     let mut v = Vector3::zeros();
                     v[local] = obs.t_s.unwrap_or(0.0);
@@ -555,6 +569,35 @@ impl Model for Augmented {
     fn nominal_inverse(&self, target: &Vector3<f64>) -> Option<Vec<f64>> {
         self.base.nominal_inverse(target)
     }
+}
+
+/// The stiffness model's self-weight sag (m) of the PARAGRIP arm at the joint readings (rad),
+/// memoised: the diagnosis evaluates every pose many times, and the sag of a pose costs a
+/// structure solve. NaN where the stiffness model has no trustworthy solution.
+pub fn msa_sag(joints: &[f64]) -> Vector3<f64> {
+    use std::collections::HashMap;
+    use std::sync::{Mutex, OnceLock};
+    static CACHE: OnceLock<Mutex<HashMap<Vec<u64>, Vector3<f64>>>> = OnceLock::new();
+    static ARM: OnceLock<crate::stiffness::arm::ArmStiffness> = OnceLock::new();
+    if joints.len() != 3 {
+        return Vector3::repeat(f64::NAN);
+    }
+    let key: Vec<u64> = joints.iter().map(|q| q.to_bits()).collect();
+    let cache = CACHE.get_or_init(|| Mutex::new(HashMap::new()));
+    if let Some(v) = cache.lock().ok().and_then(|c| c.get(&key).cloned()) {
+        return v;
+    }
+    let arm = ARM.get_or_init(crate::stiffness::arm::ArmStiffness::default);
+    let v = crate::stiffness::arm::gravity_sag(arm, joints)
+        .unwrap_or_else(|_| Vector3::repeat(f64::NAN));
+    if let Ok(mut c) = cache.lock() {
+        // Bounded: a long-running server sees many poses.
+        if c.len() > 200_000 {
+            c.clear();
+        }
+        c.insert(key, v);
+    }
+    v
 }
 
 /// Maps parameter values by name from one registry to another (for warm starts: the

@@ -231,6 +231,12 @@ fn thermal_alone_is_found() {
 
 #[test]
 fn gravity_alone_is_found() {
+    // The truth sags as the stiffness model says (the level-3 truth of thesis eq. 4.51).
+    check_single("gravity", None, &[("gravity.scale", 1.0)], 19);
+}
+
+#[test]
+fn gravity_through_drive_compliance_alone_is_found() {
     check_single(
         "gravity",
         None,
