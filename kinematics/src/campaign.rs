@@ -205,13 +205,13 @@ const COMMON: [&str; 10] = [
 /// Collects the problems of one file, keeping at most [`MAX_ERRORS`] of them (the last
 /// place says that more were left out).
 #[derive(Default)]
-struct Errors {
+pub(crate) struct Errors {
     list: Vec<CsvError>,
     overflow: bool,
 }
 
 impl Errors {
-    fn push(&mut self, line: usize, column: Option<&str>, message: impl Into<String>) {
+    pub(crate) fn push(&mut self, line: usize, column: Option<&str>, message: impl Into<String>) {
         if self.list.len() + 1 < MAX_ERRORS {
             self.list.push(CsvError {
                 line,
@@ -224,15 +224,15 @@ impl Errors {
     }
 
     /// True once no further error can be recorded: reading on would be wasted work.
-    fn is_full(&self) -> bool {
+    pub(crate) fn is_full(&self) -> bool {
         self.overflow
     }
 
-    fn is_empty(&self) -> bool {
+    pub(crate) fn is_empty(&self) -> bool {
         self.list.is_empty() && !self.overflow
     }
 
-    fn finish(mut self) -> Vec<CsvError> {
+    pub(crate) fn finish(mut self) -> Vec<CsvError> {
         if self.overflow {
             let kept = self.list.len();
             self.list.push(CsvError {
@@ -247,7 +247,7 @@ impl Errors {
 
 /// Cell text for a message, shortened (on a char boundary) so that a huge cell does not
 /// swamp the error list.
-fn shown(text: &str) -> String {
+pub(crate) fn shown(text: &str) -> String {
     let mut chars = text.chars();
     let head: String = chars.by_ref().take(SHOWN_CHARS).collect();
     if chars.next().is_some() {

@@ -216,6 +216,8 @@ pub struct CandidateFit {
     pub rss: f64,
     /// Cross-validated squared error per pose (m^2), when computed.
     pub cv_pose_sq: Option<Vec<f64>>,
+    /// Cross-validated residual of each sample (m), computed with `cv_pose_sq`.
+    pub cv_resid: Option<Vec<Vector3<f64>>>,
 }
 
 fn fit_options() -> IdentifyOptions {
@@ -252,6 +254,7 @@ fn fit(
         k,
         rss,
         cv_pose_sq: None,
+        cv_resid: None,
     })
 }
 
@@ -508,7 +511,10 @@ pub fn diagnose(
             let mut cf = fit(model, (&warm_specs, &warm_vals), &base_free, identification)?;
             // Screen by BIC before paying for the cross-validation.
             if bic(cf.rss, m, cf.k) - cur_bic < opts.bic_threshold {
-                cf.cv_pose_sq = cross_validate(&cf, &base_free, &data).map(|(v, _)| v);
+                if let Some((per_pose, resid)) = cross_validate(&cf, &base_free, &data) {
+                    cf.cv_pose_sq = Some(per_pose);
+                    cf.cv_resid = Some(resid);
+                }
             }
             Some(cf)
         };
@@ -577,8 +583,8 @@ pub fn diagnose(
         }
         let Some((i, _, ev)) = best else { break };
         let mut chosen = fits.into_iter().nth(i).flatten().expect("best exists");
-        let (_, cv_resid) =
-            cross_validate(&chosen, &base_free, &data).ok_or("cross-validation failed")?;
+        // The candidate passed, so its cross-validation was done during the evaluation.
+        let cv_resid = chosen.cv_resid.take().ok_or("cross-validation failed")?;
         let added = added_effect_name(&cur_effects, &trials[i], &joints);
         let orders_of = |t: &[Effect]| match t.iter().find(|e| e.name(&joints) == added) {
             Some(Effect::Transmission { orders, .. }) => Some(orders.clone()),
@@ -615,18 +621,6 @@ pub fn diagnose(
             evidence: ev,
             alternatives,
         });
-        chosen.cv_pose_sq = Some(
-            (0..poses.len())
-                .map(|k| {
-                    cv_resid
-                        .iter()
-                        .enumerate()
-                        .filter(|(s, _)| data.pose_of[*s] == k)
-                        .map(|(_, e)| e.norm_squared())
-                        .sum()
-                })
-                .collect(),
-        );
         current = chosen;
         current_cv_resid = cv_resid;
     }

@@ -180,6 +180,20 @@ impl ParameterSet {
         }
     }
 
+    /// Frees the parameters in `free`, then fixes those in `fix` (a name in both ends up
+    /// fixed). The error names the list: `free: unknown parameter ...`.
+    pub fn apply_free_fix(&mut self, free: &[String], fix: &[String]) -> Result<(), ParamError> {
+        for n in free {
+            self.set_free(n, true)
+                .map_err(|e| ParamError(format!("free: {e}")))?;
+        }
+        for n in fix {
+            self.set_free(n, false)
+                .map_err(|e| ParamError(format!("fix: {e}")))?;
+        }
+        Ok(())
+    }
+
     pub fn free_indices(&self) -> Vec<usize> {
         (0..self.len()).filter(|&i| self.free[i]).collect()
     }

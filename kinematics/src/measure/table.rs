@@ -1,71 +1,14 @@
 //! A small CSV reader for the measurement files (sphere-fit paths, marks, raw bursts, drift).
 //!
-//! The campaign reader's helpers are private to `campaign.rs`, so this is a compact reader
-//! with the same rules (RFC 4180 quotes with `""` inside, quoted fields may span lines,
+//! It shares the error collection ([`Errors`]) and message helpers of the campaign reader
+//! and follows the same rules (RFC 4180 quotes with `""` inside, quoted fields may span lines,
 //! LF or CRLF, a leading BOM ignored, blank lines skipped but counted) and the same error
 //! type, [`CsvError`], so that every problem is reported with its line and column in the
 //! same words as for campaigns.
 
 use std::collections::HashMap;
 
-use crate::campaign::CsvError;
-
-/// A file with more problems than this is not worth listing further (as for campaigns).
-const MAX_ERRORS: usize = 1000;
-/// Longest cell text quoted back in a message.
-const SHOWN_CHARS: usize = 40;
-
-/// Collects the problems of one file, at most [`MAX_ERRORS`].
-#[derive(Default)]
-pub(crate) struct Errors {
-    list: Vec<CsvError>,
-    overflow: bool,
-}
-
-impl Errors {
-    pub(crate) fn push(&mut self, line: usize, column: Option<&str>, message: impl Into<String>) {
-        if self.list.len() + 1 < MAX_ERRORS {
-            self.list.push(CsvError {
-                line,
-                column: column.map(str::to_string),
-                message: message.into(),
-            });
-        } else {
-            self.overflow = true;
-        }
-    }
-
-    pub(crate) fn is_full(&self) -> bool {
-        self.overflow
-    }
-
-    pub(crate) fn is_empty(&self) -> bool {
-        self.list.is_empty() && !self.overflow
-    }
-
-    pub(crate) fn finish(mut self) -> Vec<CsvError> {
-        if self.overflow {
-            let kept = self.list.len();
-            self.list.push(CsvError {
-                line: 0,
-                column: None,
-                message: format!("more than {kept} errors; only the first {kept} are listed"),
-            });
-        }
-        self.list
-    }
-}
-
-/// Cell text for a message, shortened on a char boundary.
-pub(crate) fn shown(text: &str) -> String {
-    let mut chars = text.chars();
-    let head: String = chars.by_ref().take(SHOWN_CHARS).collect();
-    if chars.next().is_some() {
-        format!("{head}...")
-    } else {
-        head
-    }
-}
+pub(crate) use crate::campaign::{shown, Errors};
 
 /// One data record: the physical line it starts on and its fields (quotes removed).
 #[derive(Debug, Clone)]

@@ -77,22 +77,18 @@ impl ModelArgs {
     /// Nominal parameters with the free/fixed choice applied.
     pub fn start(&self, model: &dyn Model) -> Result<ParameterSet, CliError> {
         let mut set = ParameterSet::nominal(model.parameters());
-        if let Some(list) = &self.free {
-            for n in
-                parse_name_list(list, &set).map_err(|e| CliError::input(format!("--free: {e}")))?
-            {
-                set.set_free(&n, true)
-                    .map_err(|e| CliError::input(e.to_string()))?;
+        let names = |list: &Option<String>, flag: &str| -> Result<Vec<String>, CliError> {
+            match list {
+                Some(l) => {
+                    parse_name_list(l, &set).map_err(|e| CliError::input(format!("--{flag}: {e}")))
+                }
+                None => Ok(vec![]),
             }
-        }
-        if let Some(list) = &self.fix {
-            for n in
-                parse_name_list(list, &set).map_err(|e| CliError::input(format!("--fix: {e}")))?
-            {
-                set.set_free(&n, false)
-                    .map_err(|e| CliError::input(e.to_string()))?;
-            }
-        }
+        };
+        let free = names(&self.free, "free")?;
+        let fix = names(&self.fix, "fix")?;
+        set.apply_free_fix(&free, &fix)
+            .map_err(|e| CliError::input(format!("--{e}")))?;
         Ok(set)
     }
 }

@@ -182,12 +182,8 @@ impl ResolvedChoice {
     /// Nominal parameters with `free` then `fix` applied, as the command line does.
     fn start(&self, model: &dyn Model) -> Result<ParameterSet, String> {
         let mut set = ParameterSet::nominal(model.parameters());
-        for n in &self.free {
-            set.set_free(n, true).map_err(|e| format!("free: {e}"))?;
-        }
-        for n in &self.fix {
-            set.set_free(n, false).map_err(|e| format!("fix: {e}"))?;
-        }
+        set.apply_free_fix(&self.free, &self.fix)
+            .map_err(|e| e.to_string())?;
         Ok(set)
     }
 }
