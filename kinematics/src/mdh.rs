@@ -513,6 +513,20 @@ impl Model for MdhModel {
         }
     }
 
+    /// The base, each joint's origin (on its rotation axis) and the TCP.
+    fn linkage(&self, p: &[f64], q: &[f64]) -> Vec<Vector3<f64>> {
+        if p.len() != self.specs.len() || q.len() != self.joint_count() {
+            return Vec::new();
+        }
+        let mut axes = Vec::with_capacity(self.joint_count());
+        let tcp = self.walk(p, q, None, Some(&mut axes));
+        let b = &self.nominal_base;
+        let mut points = vec![Vector3::new(b[0] + p[0], b[1] + p[1], b[2] + p[2])];
+        points.extend(axes.iter().filter_map(|a| a.origin));
+        points.push(tcp);
+        points
+    }
+
     fn position(&self, p: &[f64], obs: &Observation) -> Vector3<f64> {
         if p.len() != self.specs.len() {
             return Vector3::repeat(f64::NAN);

@@ -74,6 +74,13 @@ pub trait Model: Send + Sync {
     fn nominal_inverse(&self, _target: &Vector3<f64>) -> Option<Vec<f64>> {
         None
     }
+
+    /// Points of the arm's stick figure (m, arm base frame) at parameters `p` and joints `q`
+    /// (rad), for drawing: the dashboard joins them in the order the model documents. Empty
+    /// when the model has no picture.
+    fn linkage(&self, _p: &[f64], _q: &[f64]) -> Vec<Vector3<f64>> {
+        Vec::new()
+    }
 }
 
 /// A model written once, generically over the scalar type, so that forward-mode dual numbers

@@ -55,6 +55,45 @@ fn mm(name: &str, typical: f64, description: &str) -> ParamSpec {
     ParamSpec::new(name, Unit::Mm, typical, description)
 }
 
+/// The arm's stick figure in the order A0 (main axis joint), A (end of link 1), C (end of
+/// link 2 at the parallelogram), TCP, B (end of link 4): link 1 is A0-A, link 2 A-C-TCP,
+/// link 3 B-C, link 4 A0-B. `phi2` is the passive angle of link 2 (phi4 for the ideal
+/// parallelogram). `p` and `q` are SI; lengths are the model's own.
+#[allow(clippy::too_many_arguments)]
+fn linkage_points(
+    q: &[f64],
+    offsets: [f64; 3],
+    lengths: [f64; 5],
+    phi2: f64,
+    xaxis: f64,
+    ytcp: f64,
+    tilt: [f64; 2],
+    t: [f64; 3],
+) -> Vec<Vector3<f64>> {
+    let [l1, l2, _l3, l4, lk] = lengths;
+    let q0 = q[0] + offsets[0];
+    let q1 = q[1] + offsets[1];
+    let q4 = q[2] + offsets[2];
+    let a = [l1 * q1.cos(), l1 * q1.sin()];
+    let planar = [
+        [0.0, 0.0],
+        a,
+        [a[0] + l2 * phi2.cos(), a[1] + l2 * phi2.sin()],
+        [a[0] + lk * phi2.cos(), a[1] + lk * phi2.sin()],
+        [l4 * q4.cos(), l4 * q4.sin()],
+    ];
+    planar
+        .iter()
+        .enumerate()
+        .map(|(k, r)| {
+            // Only the TCP carries the out-of-plane offset.
+            let y = if k == 3 { ytcp } else { 0.0 };
+            let v = rotated_and_offset(q0, [r[0] + xaxis, y, r[1]], tilt[0], tilt[1], t);
+            Vector3::new(v[0], v[1], v[2])
+        })
+        .collect()
+}
+
 /// Serial model of the arm: ideal parallelogram, 11 parameters (eq. 4.6).
 #[derive(Debug, Clone)]
 pub struct SerialModel {
@@ -120,6 +159,21 @@ impl Model for SerialModel {
     }
     fn nominal_inverse(&self, target: &Vector3<f64>) -> Option<Vec<f64>> {
         nominal_inverse(target)
+    }
+    fn linkage(&self, p: &[f64], q: &[f64]) -> Vec<Vector3<f64>> {
+        if p.len() != self.specs.len() || q.len() != 3 {
+            return Vec::new();
+        }
+        linkage_points(
+            q,
+            [p[0], p[1], p[2]],
+            [p[3] + L1, L2, L3, L4, p[4] + LK],
+            q[2] + p[2],
+            0.0,
+            p[8],
+            [p[9], p[10]],
+            [p[5], p[6], p[7]],
+        )
     }
 }
 
@@ -276,6 +330,28 @@ impl Model for HybridModel {
     }
     fn nominal_inverse(&self, target: &Vector3<f64>) -> Option<Vec<f64>> {
         nominal_inverse(target)
+    }
+    fn linkage(&self, p: &[f64], q: &[f64]) -> Vec<Vector3<f64>> {
+        use hybrid_index::*;
+        if p.len() != self.specs.len() || q.len() != 3 {
+            return Vec::new();
+        }
+        linkage_points(
+            q,
+            [p[DPHI0], p[DPHI1], p[DPHI4]],
+            [
+                p[DL1] + L1,
+                p[DL2] + L2,
+                p[DL3] + L3,
+                p[DL4] + L4,
+                p[DLK] + LK,
+            ],
+            self.phi2(p, q),
+            p[DXAXIS],
+            p[DYTCP],
+            [p[DALPHA], p[DBETA]],
+            [p[DX], p[DY], p[DZ]],
+        )
     }
 }
 

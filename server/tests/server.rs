@@ -8,6 +8,7 @@ mod server {
     mod bad_input;
     mod common;
     mod concurrency;
+    mod dashboard;
     mod openapi;
     mod restart;
     mod whole_path;

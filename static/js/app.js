@@ -1,0 +1,273 @@
+// The Paracal dashboard: campaign history, uploads with validation preview, jobs with live
+// progress, and the result views. Kinematics (forward kinematics, deviations, stick figures,
+// observability) is computed by the wasm module built from the same `kinematics` crate as the
+// server (web/, static/pkg/); this file only fetches, arranges and draws.
+import { api, followJob, setToken } from "./api.js";
+import { COLORS } from "./charts.js";
+import * as views from "./views.js";
+
+const $ = (sel, root = document) => root.querySelector(sel);
+
+export function h(tag, attrs = {}, ...children) {
+  const el = document.createElement(tag);
+  for (const [k, v] of Object.entries(attrs || {})) {
+    if (v == null || v === false) continue;
+    if (k === "class") el.className = v;
+    else if (k.startsWith("on")) el.addEventListener(k.slice(2), v);
+    else if (k === "html") el.innerHTML = v;
+    else el.setAttribute(k, v === true ? "" : v);
+  }
+  for (const c of children.flat()) if (c != null && c !== false) el.append(c instanceof Node ? c : String(c));
+  return el;
+}
+
+export function errorBox(e) {
+  const box = h("div", { class: "error", role: "alert" }, e.message || String(e));
+  if (e.details?.length) {
+    const list = h("ul", { class: "error-details" });
+    for (const d of e.details) {
+      const where = [d.line != null ? `line ${d.line}` : null, d.column ? `column ${d.column}` : null, d.field ? `field ${d.field}` : null]
+        .filter(Boolean).join(", ");
+      list.append(h("li", {}, where ? `${where}: ${d.message}` : d.message));
+    }
+    box.append(list);
+  }
+  return box;
+}
+
+const state = {
+  campaigns: [],
+  kinds: [],
+  models: [],
+  campaign: null,
+  jobs: [],
+  sets: new Map(), // measurement set id -> rows
+  tab: "data",
+  arm: null,
+};
+window.paracalState = state;
+
+function status(text) {
+  $("#status").textContent = text || "";
+}
+
+// The wasm module (static/pkg, built by `cargo xtask web`), loaded in start().
+let Arm = null;
+
+export const wasm = {
+  arm(model, parameters) {
+    // Only the base model's parameters (an identification with effects also lists theirs).
+    const info = state.models.find((m) => m.name === model);
+    const known = new Set(info ? info.parameters.map((p) => p.name) : []);
+    const list = (parameters || []).filter((p) => known.has(p.name));
+    return new Arm(model, JSON.stringify(list));
+  },
+  modelInfo(model) {
+    return state.models.find((m) => m.name === model);
+  },
+};
+
+async function loadCampaigns() {
+  state.campaigns = await api("/api/campaigns");
+  const list = $("#campaign-list");
+  list.innerHTML = "";
+  for (const c of state.campaigns) {
+    list.append(h("li", {}, h("a", { href: `#/campaigns/${c.id}`, "aria-current": state.campaign?.id === c.id ? "page" : null },
+      c.name, h("small", {}, `${c.row_count} rows · ${c.job_count} jobs · ${c.updated_at?.slice(0, 10) ?? ""}`))));
+  }
+  if (!state.campaigns.length) list.append(h("li", { class: "note" }, "No campaigns yet: create one above."));
+}
+
+async function loadCampaign(id) {
+  const [detail, jobs] = await Promise.all([api(`/api/campaigns/${id}`), api(`/api/jobs?campaign=${id}&limit=200`)]);
+  state.campaign = detail;
+  state.jobs = jobs; // newest first
+  if (!state.arm || !detail.arms.some((a) => a.label === state.arm)) state.arm = detail.arms[0]?.label ?? null;
+}
+
+export async function measurementsOf(campaign, arm) {
+  const rows = [];
+  for (const s of campaign.measurement_sets) {
+    if (!s.arms.includes(arm)) continue;
+    if (!state.sets.has(s.id)) {
+      const all = [];
+      let offset = 0;
+      for (;;) {
+        const page = await api(`/api/measurement_sets/${s.id}?offset=${offset}&limit=10000`);
+        all.push(...page.measurements);
+        offset += page.measurements.length;
+        if (!page.measurements.length || offset >= s.rows) break;
+      }
+      state.sets.set(s.id, all);
+    }
+    rows.push(...state.sets.get(s.id).filter((r) => r.arm === arm));
+  }
+  return rows;
+}
+
+export function jobsOf(kind, arm) {
+  return state.jobs.filter((j) => j.kind === kind && (arm == null || j.params?.arm == null || j.params.arm === arm));
+}
+
+// ------------------------------------------------------------------------------------
+// Home and campaign pages
+// ------------------------------------------------------------------------------------
+
+function home() {
+  const main = $("#main");
+  main.innerHTML = "";
+  main.append(
+    h("h1", {}, "Paracal"),
+    h("p", { class: "desc" }, "Identify the kinematic and stiffness parameters of robot arms from CMM or laser-tracker measurements, see how accurate each arm is (EN ISO 9283), find what the model still misses, and keep the lab's campaign history."),
+  );
+  const card = h("div", { class: "card" }, h("h2", {}, "Campaigns"));
+  const t = h("table", {}, h("tr", {}, h("th", {}, "name"), h("th", {}, "arms"), h("th", {}, "rows"), h("th", {}, "jobs"), h("th", {}, "updated")));
+  for (const c of state.campaigns) {
+    t.append(h("tr", {}, h("td", {}, h("a", { href: `#/campaigns/${c.id}` }, c.name)), h("td", {}, c.arms.join(", ")), h("td", {}, c.row_count), h("td", {}, c.job_count), h("td", {}, c.updated_at?.replace("T", " ").slice(0, 16))));
+  }
+  card.append(h("div", { class: "scroll" }, t));
+  main.append(card);
+}
+
+const TABS = [
+  ["data", "Data & jobs"],
+  ["deviations", "3D deviations"],
+  ["accuracy", "Accuracy"],
+  ["parameters", "Parameters"],
+  ["observability", "Observability"],
+  ["diagnosis", "Diagnosis"],
+  ["stiffness", "Stiffness"],
+  ["selfcal", "Self-calibration"],
+];
+
+async function campaignPage(id, tab) {
+  state.tab = tab || state.tab || "data";
+  if (!TABS.some(([k]) => k === state.tab)) state.tab = "data";
+  if (state.campaign?.id !== id) state.sets.clear();
+  await loadCampaign(id);
+  await loadCampaigns();
+  const c = state.campaign;
+  const main = $("#main");
+  main.innerHTML = "";
+  const armSelect = h("select", { id: "arm-select", "aria-label": "arm", onchange: (e) => { state.arm = e.target.value; renderTab(); } },
+    c.arms.map((a) => h("option", { value: a.label, selected: a.label === state.arm ? true : null }, `arm ${a.label} (${a.layout}, ${a.rows} rows)`)));
+  main.append(
+    h("h1", {}, c.name),
+    h("p", { class: "desc" }, c.description || ""),
+    h("div", { class: "form-row" }, c.arms.length ? h("label", {}, "Arm", armSelect) : h("span", { class: "note" }, "No measurements yet: drop a CSV file below.")),
+  );
+  const tabs = h("div", { class: "tabs", role: "tablist", "aria-label": "views" });
+  for (const [key, label] of TABS) {
+    tabs.append(h("button", { role: "tab", id: `tab-${key}`, "aria-selected": String(key === state.tab), "aria-controls": "panel", tabindex: key === state.tab ? "0" : "-1",
+      onclick: () => { location.hash = `#/campaigns/${id}/${key}`; },
+      onkeydown: (e) => {
+        const i = TABS.findIndex(([k]) => k === key);
+        const j = e.key === "ArrowRight" ? (i + 1) % TABS.length : e.key === "ArrowLeft" ? (i + TABS.length - 1) % TABS.length : -1;
+        if (j >= 0) { e.preventDefault(); location.hash = `#/campaigns/${id}/${TABS[j][0]}`; }
+      } }, label));
+  }
+  main.append(tabs, h("section", { id: "panel", role: "tabpanel", "aria-labelledby": `tab-${state.tab}` }));
+  await renderTab();
+  $(`#tab-${state.tab}`)?.focus({ preventScroll: true });
+}
+
+export async function renderTab() {
+  const panel = $("#panel");
+  if (!panel) return;
+  panel.innerHTML = "";
+  panel.dataset.ready = "false";
+  const ctx = { state, api, h, errorBox, wasm, measurementsOf, jobsOf, runJob, refresh: () => refreshCampaign(), COLORS };
+  try {
+    const view = {
+      data: views.dataView,
+      deviations: views.deviationsView,
+      accuracy: views.accuracyView,
+      parameters: views.parametersView,
+      observability: views.observabilityView,
+      diagnosis: views.diagnosisView,
+      stiffness: views.stiffnessView,
+      selfcal: views.selfcalView,
+    }[state.tab];
+    await view(panel, ctx);
+  } catch (e) {
+    console.warn(e);
+    panel.append(errorBox(e));
+  }
+  panel.dataset.ready = "true";
+}
+
+// After an upload or a job: the whole campaign page again (its header lists the arms).
+async function refreshCampaign() {
+  if (!state.campaign) return;
+  const y = window.scrollY;
+  await campaignPage(state.campaign.id, state.tab);
+  window.scrollTo(0, y);
+}
+
+// Submits a job and follows its progress into `row` (a progress element from views).
+export async function runJob(body, onUpdate) {
+  const id = state.campaign.id;
+  const { id: jobId } = await api(`/api/campaigns/${id}/jobs`, { method: "POST", json: body });
+  const job = await followJob(jobId, onUpdate);
+  return job;
+}
+
+async function route() {
+  const m = location.hash.match(/^#\/campaigns\/(\d+)(?:\/(\w+))?/);
+  try {
+    if (m) await campaignPage(Number(m[1]), m[2]);
+    else {
+      state.campaign = null;
+      await loadCampaigns();
+      home();
+    }
+    status("");
+  } catch (e) {
+    const main = $("#main");
+    main.innerHTML = "";
+    main.append(h("h1", {}, "Paracal"), errorBox(e));
+  }
+}
+
+async function start() {
+  $("#new-campaign").addEventListener("submit", async (e) => {
+    e.preventDefault();
+    const input = $("#new-campaign-name");
+    try {
+      const { id } = await api("/api/campaigns", { method: "POST", json: { name: input.value.trim() } });
+      input.value = "";
+      location.hash = `#/campaigns/${id}/data`;
+    } catch (err) {
+      $("#new-campaign").append(errorBox(err));
+    }
+  });
+  const tokenInput = h("input", { id: "api-token", type: "password", placeholder: "only if the server has --token", value: localStorage.getItem("paracal-token") || "",
+    onchange: (e) => setToken(e.target.value.trim()) });
+  $("#sidebar").append(h("details", { class: "note" }, h("summary", {}, "API token"),
+    h("form", { onsubmit: (e) => e.preventDefault() }, h("label", { for: "api-token" }, "Bearer token for writes"), tokenInput)));
+  status("loading the wasm module…");
+  try {
+    let pkg;
+    try {
+      pkg = await import("../pkg/paracal_web.js");
+      await pkg.default();
+    } catch (e) {
+      throw new Error(`the dashboard's wasm module did not load (${e.message}); build it with \`cargo xtask web\``);
+    }
+    Arm = pkg.Arm;
+    state.models = JSON.parse(pkg.models());
+    state.kinds = await api("/api/job_kinds");
+  } catch (e) {
+    $("#main").innerHTML = "";
+    $("#main").append(errorBox(e));
+    status("");
+    return;
+  }
+  window.addEventListener("hashchange", route);
+  await route();
+  // Time from navigation start to the first view drawn and usable (reported by the tests).
+  window.paracalReadyMs = performance.now();
+  document.body.dataset.ready = "true";
+}
+
+start();

@@ -1,0 +1,595 @@
+// The dashboard's views, one function per tab. Each gets the panel element and a context
+// (state, api, wasm, helpers) from app.js, fetches what it needs and draws pictures first,
+// tables second. Numbers are the server's results or the wasm module's; nothing kinematic is
+// computed here.
+import { barChart, boxChart, lineChart, scatterChart, COLORS } from "./charts.js";
+import { armView } from "./arm3d.js";
+
+const f3 = (v) => (v == null || !Number.isFinite(v) ? "–" : v.toFixed(3));
+const f4 = (v) => (v == null || !Number.isFinite(v) ? "–" : Math.abs(v) < 1e-3 && v !== 0 ? v.toExponential(2) : v.toFixed(4));
+const norm = (v) => Math.hypot(v[0], v[1], v[2]);
+
+function card(ctx, title, ...children) {
+  return ctx.h("div", { class: "card" }, ctx.h("h2", {}, title), ...children);
+}
+
+function chartBox(ctx, id) {
+  return ctx.h("div", { id, class: "chart" });
+}
+
+function table(ctx, head, rows, rowAttrs) {
+  const t = ctx.h("table", {}, ctx.h("tr", {}, head.map((c) => ctx.h("th", { scope: "col" }, c))));
+  rows.forEach((r, i) => t.append(ctx.h("tr", rowAttrs ? rowAttrs(i) : {}, r.map((c) => ctx.h("td", {}, c)))));
+  return ctx.h("div", { class: "scroll" }, t);
+}
+
+function doneJobs(ctx, kind) {
+  return ctx.jobsOf(kind, ctx.state.arm).filter((j) => j.status === "done" && j.result);
+}
+
+function kindInfo(ctx, name) {
+  return ctx.state.kinds.find((k) => k.name === name);
+}
+
+// A button that runs a job of `kind` with `body` and re-renders the view when it ends,
+// showing progress and errors in place.
+function runButton(ctx, label, body) {
+  const out = ctx.h("div", { class: "job-progress" });
+  const info = kindInfo(ctx, body.kind);
+  const btn = ctx.h("button", {
+    type: "button",
+    disabled: info && !info.available ? true : null,
+    onclick: async () => {
+      btn.disabled = true;
+      out.innerHTML = "";
+      const bar = progressBar(ctx);
+      out.append(bar.el);
+      try {
+        const job = await ctx.runJob(body, bar.update);
+        if (job?.status === "done") await ctx.refresh();
+        else if (job) out.append(ctx.errorBox(new Error(job.error || `job ${job.status}`)));
+      } catch (e) {
+        out.append(ctx.errorBox(e));
+      } finally {
+        btn.disabled = false;
+      }
+    },
+  }, label);
+  const note = info && !info.available ? ctx.h("span", { class: "note" }, ` ${info.description}`) : null;
+  return ctx.h("div", { class: "form-row" }, btn, note, out);
+}
+
+function progressBar(ctx) {
+  const fill = ctx.h("div", { style: "width: 0%" });
+  const bar = ctx.h("div", { class: "progress", role: "progressbar", "aria-valuemin": "0", "aria-valuemax": "100", "aria-valuenow": "0" }, fill);
+  const label = ctx.h("span", { class: "note job-message" }, "queued");
+  const el = ctx.h("div", { class: "form-row job-live" }, bar, label);
+  return {
+    el,
+    update(job) {
+      const pct = Math.round((job.progress ?? 0) * 100);
+      fill.style.width = `${pct}%`;
+      bar.setAttribute("aria-valuenow", String(pct));
+      label.textContent = `${job.status}: ${job.message || ""}`;
+      label.className = `note job-message status-${job.status}`;
+      el.dataset.status = job.status;
+    },
+  };
+}
+
+// Poses of one role, averaged over cycles: labels, joints (flat, deg), measured TCP (flat, mm).
+function posesOf(rows, model, role) {
+  const joints = model.joints.map((j) => `${j}_deg`);
+  const groups = new Map();
+  for (const r of rows) {
+    if (role && r.role !== role) continue;
+    const key = `${r.role}:${r.pose}`;
+    if (!groups.has(key)) groups.set(key, { pose: r.pose, role: r.role, n: 0, q: joints.map(() => 0), x: [0, 0, 0] });
+    const g = groups.get(key);
+    g.n++;
+    joints.forEach((c, k) => { g.q[k] += r[c] ?? NaN; });
+    g.x[0] += r.x_mm; g.x[1] += r.y_mm; g.x[2] += r.z_mm;
+  }
+  const list = [...groups.values()].map((g) => ({ ...g, q: g.q.map((v) => v / g.n), x: g.x.map((v) => v / g.n) }));
+  return { list, joints: list.flatMap((g) => g.q), measured: list.flatMap((g) => g.x) };
+}
+
+const chunks3 = (a) => Array.from({ length: a.length / 3 }, (_, i) => [a[3 * i], a[3 * i + 1], a[3 * i + 2]]);
+
+function armModelName(ctx) {
+  const runs = doneJobs(ctx, "identify");
+  if (runs.length) return runs[0].result.model;
+  const arm = ctx.state.campaign.arms.find((a) => a.label === ctx.state.arm);
+  if (arm?.model) return arm.model;
+  return arm && arm.layout !== "paragrip" ? "ur5" : "hybrid";
+}
+
+// ------------------------------------------------------------------------------------
+// Data & jobs
+// ------------------------------------------------------------------------------------
+
+export async function dataView(panel, ctx) {
+  const c = ctx.state.campaign;
+  const sets = table(ctx, ["file", "layout", "rows", "arms", "uploaded"],
+    c.measurement_sets.map((s) => [s.filename || `set ${s.id}`, s.layout, s.rows, s.arms.join(", "), `${s.created_at.replace("T", " ").slice(0, 16)} by ${s.uploaded_by}`]));
+  panel.append(card(ctx, "Measurement sets", c.measurement_sets.length ? sets : ctx.h("p", { class: "note" }, "None yet.")));
+
+  // Upload: validate first (nothing stored), show the preview or every error, then store.
+  const preview = ctx.h("div", { id: "upload-preview" });
+  const fileInput = ctx.h("input", { type: "file", id: "upload-file", accept: ".csv,text/csv", "aria-label": "choose a CSV file" });
+  const drop = ctx.h("div", { class: "drop", id: "drop-zone", tabindex: "0" },
+    "Drop a measurement CSV here (spec/DATA.md columns), or ", ctx.h("label", { for: "upload-file" }, "choose a file"), " ", fileInput);
+  const handle = async (file) => {
+    preview.innerHTML = "";
+    const text = await file.text();
+    let v;
+    try {
+      v = await ctx.api("/api/validate", { method: "POST", body: text, contentType: "text/csv" });
+    } catch (e) {
+      preview.append(ctx.h("p", {}, ctx.h("b", {}, file.name), ": not stored."), ctx.errorBox(e));
+      preview.dataset.result = "invalid";
+      return;
+    }
+    const cols = v.columns;
+    const rows = v.preview.slice(0, 12).map((r) => cols.map((k) => (typeof r[k] === "number" ? +r[k].toFixed(4) : r[k] ?? "")));
+    const storeBtn = ctx.h("button", { type: "button", id: "store-upload", onclick: async () => {
+      storeBtn.disabled = true;
+      try {
+        const form = new FormData();
+        form.append("file", new File([text], file.name, { type: "text/csv" }));
+        await ctx.api(`/api/campaigns/${c.id}/measurements`, { method: "POST", body: form });
+        await ctx.refresh();
+      } catch (e) {
+        preview.append(ctx.errorBox(e));
+        storeBtn.disabled = false;
+      }
+    } }, `Store ${v.rows} rows`);
+    preview.dataset.result = "valid";
+    preview.append(
+      ctx.h("p", {}, ctx.h("b", {}, file.name), `: ${v.rows} rows, layout ${v.layout}, arms ${v.arms.join(", ")}; `,
+        v.arm_counts.map((a) => `arm ${a.label}: ${a.identification_rows} identification, ${a.reference_rows} reference rows, ${a.poses} poses`).join("; ")),
+      table(ctx, cols, rows),
+      ctx.h("p", { class: "note" }, `first ${rows.length} of ${v.rows} rows`),
+      storeBtn,
+    );
+  };
+  fileInput.addEventListener("change", () => fileInput.files[0] && handle(fileInput.files[0]));
+  drop.addEventListener("dragover", (e) => { e.preventDefault(); drop.classList.add("over"); });
+  drop.addEventListener("dragleave", () => drop.classList.remove("over"));
+  drop.addEventListener("drop", (e) => { e.preventDefault(); drop.classList.remove("over"); if (e.dataTransfer.files[0]) handle(e.dataTransfer.files[0]); });
+  drop.addEventListener("keydown", (e) => { if (e.key === "Enter" || e.key === " ") { e.preventDefault(); fileInput.click(); } });
+  panel.append(card(ctx, "Add measurements", drop, preview));
+
+  // Run a job.
+  const available = ctx.state.kinds.filter((k) => k.available);
+  const kindSel = ctx.h("select", { id: "job-kind" }, available.map((k) => ctx.h("option", { value: k.name }, k.name)));
+  const modelSel = ctx.h("select", { id: "job-model" }, ctx.h("option", { value: "" }, "default"), ctx.state.models.map((m) => ctx.h("option", { value: m.name }, m.name)));
+  const levelSel = ctx.h("select", { id: "job-level" }, ctx.h("option", { value: "2" }, "2 (kinematic)"), ctx.h("option", { value: "3" }, "3 (+ gravity sag)"));
+  const extra = ctx.h("input", { id: "job-extra", size: "40", placeholder: '{"residual": "linf"}' });
+  const desc = ctx.h("p", { class: "note", id: "job-kind-description" });
+  const showDesc = () => {
+    const k = available.find((x) => x.name === kindSel.value);
+    desc.textContent = k ? `${k.description}. Parameters: ${k.parameters.map(([n]) => n).join(", ")}` : "";
+  };
+  kindSel.addEventListener("change", showDesc);
+  showDesc();
+  const live = ctx.h("div", { id: "job-live" });
+  const submit = async (e) => {
+    e.preventDefault();
+    live.innerHTML = "";
+    let body;
+    try {
+      body = extra.value.trim() ? JSON.parse(extra.value) : {};
+      if (typeof body !== "object" || Array.isArray(body)) throw new Error("must be a JSON object");
+    } catch (err) {
+      live.append(ctx.errorBox(new Error(`extra parameters: ${err.message}`)));
+      return;
+    }
+    body.kind = kindSel.value;
+    if (ctx.state.arm) body.arm = ctx.state.arm;
+    if (modelSel.value) body.model = modelSel.value;
+    if (kindSel.value === "identify") body.level = Number(levelSel.value);
+    const bar = progressBar(ctx);
+    live.append(bar.el);
+    try {
+      const job = await ctx.runJob(body, bar.update);
+      if (job?.status === "failed") live.append(ctx.errorBox(new Error(job.error || "the job failed")));
+      else await ctx.refresh();
+    } catch (err) {
+      live.append(ctx.errorBox(err));
+    }
+  };
+  const form = ctx.h("form", { id: "job-form", onsubmit: submit },
+    ctx.h("div", { class: "form-row" },
+      ctx.h("label", {}, "Job", kindSel), ctx.h("label", {}, "Model", modelSel), ctx.h("label", {}, "Level (identify)", levelSel),
+      ctx.h("label", {}, "Extra parameters (JSON)", extra), ctx.h("button", { type: "submit", id: "run-job" }, "Run")),
+    desc, live);
+  panel.append(card(ctx, "Run a job", form));
+
+  // Job history.
+  const jobs = ctx.state.jobs;
+  const rows = jobs.map((j) => {
+    const pct = Math.round((j.progress ?? 0) * 100);
+    const bar = ctx.h("div", { class: "progress", role: "progressbar", "aria-valuenow": String(pct), "aria-valuemin": "0", "aria-valuemax": "100", "aria-label": `job ${j.id} progress` }, ctx.h("div", { style: `width: ${pct}%` }));
+    let summary = "";
+    if (j.status === "failed") summary = j.error || "";
+    else if (j.result?.reference?.ap_mean_mm != null) summary = `AP mean ${f3(j.result.reference.ap_mean_mm)} mm, residual RMS ${f3(j.result.identification.rms_mm)} mm`;
+    else if (j.result?.effects && j.kind === "diagnose") summary = j.result.effects.length ? `added ${j.result.effects.join(", ")}` : "nothing added";
+    else if (j.result?.current?.indices) summary = `O1 ${f4(j.result.current.indices.o1)} → proposed ${f4(j.result.proposed.indices.o1)}`;
+    return [`#${j.id}`, j.kind, j.params?.arm ?? "", j.params?.model ?? "", ctx.h("span", { class: `status-${j.status}` }, j.status), bar, j.created_at.replace("T", " ").slice(0, 19), summary];
+  });
+  panel.append(card(ctx, "Jobs", jobs.length ? table(ctx, ["job", "kind", "arm", "model", "status", "progress", "submitted", "result"], rows) : ctx.h("p", { class: "note" }, "No jobs yet.")));
+}
+
+// ------------------------------------------------------------------------------------
+// 3D deviations (thesis Figures 4-10, 4-24)
+// ------------------------------------------------------------------------------------
+
+export async function deviationsView(panel, ctx) {
+  if (!ctx.state.arm) { panel.append(ctx.h("p", { class: "note" }, "No measurements yet.")); return; }
+  const runs = doneJobs(ctx, "identify");
+  const modelName = runs[0]?.result.model ?? armModelName(ctx);
+  const info = ctx.wasm.modelInfo(modelName);
+  const runSel = ctx.h("select", { id: "dev-run" }, runs.map((j) => ctx.h("option", { value: j.id }, `#${j.id} ${j.result.model}, level ${j.result.level}`)));
+  const roleSel = ctx.h("select", { id: "dev-role" }, ["identification", "reference"].map((r) => ctx.h("option", { value: r }, r)));
+  const magnify = ctx.h("input", { id: "dev-magnify", type: "number", value: "100", min: "1", step: "10", style: "width: 6em" });
+  const view = ctx.h("div", { id: "arm3d", class: "view3d" });
+  const legend = ctx.h("div", { class: "legend3d" });
+  const bars = chartBox(ctx, "dev-bars");
+  const tableBox = ctx.h("div");
+  if (!runs.length) {
+    panel.append(card(ctx, "No identification yet", ctx.h("p", { class: "note" }, "The view compares the measured poses with the nominal and the identified model."),
+      runButton(ctx, "Run identification", { kind: "identify", arm: ctx.state.arm })));
+  }
+  panel.append(card(ctx, "The arm and its poses, deviations magnified",
+    ctx.h("div", { class: "form-row" }, runs.length ? ctx.h("label", {}, "Identification", runSel) : null, ctx.h("label", {}, "Poses", roleSel), ctx.h("label", {}, "Magnification ×", magnify)),
+    legend, view,
+    ctx.h("p", { class: "note" }, "Drag to rotate, wheel to zoom, right-drag to pan; with the view focused, arrow keys rotate and +/− zoom. Grid squares 100 mm; axes x red, y green, z blue (arm base frame 0A).")));
+  panel.append(card(ctx, "Deviation of each pose", ctx.h("div", { id: "dev-bars-wrap" }, bars), tableBox));
+  const rows = await ctx.measurementsOf(ctx.state.campaign, ctx.state.arm);
+
+  const draw = () => {
+    const run = runs.find((j) => String(j.id) === runSel.value) || runs[0];
+    const model = run ? run.result.model : modelName;
+    const minfo = ctx.wasm.modelInfo(model) || info;
+    const poses = posesOf(rows, minfo, roleSel.value);
+    if (!poses.list.length) { view.innerHTML = ""; view.append(ctx.h("p", { class: "note" }, `No ${roleSel.value} poses for arm ${ctx.state.arm}.`)); return; }
+    const nominal = ctx.wasm.arm(model, []);
+    const ident = run ? ctx.wasm.arm(model, run.result.parameters) : null;
+    const nomTcp = chunks3(nominal.tcp(poses.joints));
+    const devNom = chunks3(nominal.deviations(poses.joints, poses.measured));
+    const idTcp = ident ? chunks3(ident.tcp(poses.joints)) : [];
+    const devId = ident ? chunks3(ident.deviations(poses.joints, poses.measured)) : [];
+    const k = (ident || nominal).linkage_points;
+    const link = chunks3((ident || nominal).linkage(poses.joints));
+    const segments = minfo.workspace
+      ? [[0, 1], [1, 3], [0, 4], [4, 2]] // A0-A, A-C-TCP, A0-B, B-C (the parallelogram)
+      : Array.from({ length: k - 1 }, (_, i) => [i, i + 1]);
+    const figures = poses.list.map((_, p) => ({ points: link.slice(p * k, (p + 1) * k), segments, color: 0x44556a, opacity: poses.list.length > 1 ? 0.35 : 1 }));
+    const mag = Math.max(1, Number(magnify.value) || 100);
+    const deviations = [{ label: "measured − nominal", color: 0xc62828, from: nomTcp, vec: devNom }];
+    if (ident) deviations.push({ label: "measured − identified", color: 0x2e7d32, from: idTcp, vec: devId });
+    const v = armView(view, { figures, markers: [{ points: chunks3(poses.measured), color: 0x111111, size: 6 }], deviations, magnify: mag });
+    window.paracalArmView = v;
+    legend.innerHTML = "";
+    legend.append(
+      ctx.h("span", {}, ctx.h("span", { class: "swatch", style: "background:#44556a" }), `arm (${model} model${ident ? ", identified" : ""})`),
+      ctx.h("span", {}, ctx.h("span", { class: "swatch", style: "background:#111" }), "measured TCP"),
+      ...deviations.map((d, i) => ctx.h("label", {}, ctx.h("input", { type: "checkbox", checked: true, onchange: (e) => v?.setVisible(i, e.target.checked) }),
+        ctx.h("span", { class: "swatch", style: `background:#${d.color.toString(16).padStart(6, "0")}` }), `${d.label} × ${mag}`)),
+    );
+    const labels = poses.list.map((p) => p.pose);
+    const groups = [{ label: "measured − nominal (mm)", values: devNom.map(norm), color: COLORS[4] }];
+    if (ident) groups.push({ label: "measured − identified (mm)", values: devId.map(norm), color: COLORS[2] });
+    barChart(bars, { title: `|deviation| per ${roleSel.value} pose`, categories: labels, groups, yLabel: "mm", log: true, rotate: labels.length > 12 });
+    tableBox.innerHTML = "";
+    tableBox.append(table(ctx, ["pose", ...minfo.joints.map((j) => `${j} (deg)`), "measured x, y, z (mm)", "|nominal| (mm)", "|identified| (mm)"],
+      poses.list.map((p, i) => [p.pose, ...p.q.map((q) => q.toFixed(3)), p.x.map((x) => x.toFixed(3)).join(", "), f3(norm(devNom[i])), ident ? f4(norm(devId[i])) : "–"])));
+  };
+  runSel.addEventListener("change", draw);
+  roleSel.addEventListener("change", draw);
+  magnify.addEventListener("change", draw);
+  draw();
+}
+
+// ------------------------------------------------------------------------------------
+// Accuracy: residual versus absolute accuracy over runs (Figure 4-17), ISO 9283 per pose
+// ------------------------------------------------------------------------------------
+
+export async function accuracyView(panel, ctx) {
+  const runs = doneJobs(ctx, "identify").slice().reverse(); // oldest first
+  if (!runs.length) {
+    panel.append(card(ctx, "No identification yet", runButton(ctx, "Run identification", { kind: "identify", arm: ctx.state.arm })));
+    return;
+  }
+  const x = runs.map((_, i) => i + 1);
+  const label = (v) => { const j = runs[Math.round(v) - 1]; return j && Math.abs(v - Math.round(v)) < 1e-6 ? `#${j.id} ${j.result.model} L${j.result.level}` : ""; };
+  const fig = chartBox(ctx, "chart-residual-accuracy");
+  panel.append(card(ctx, "Identification residual versus absolute accuracy, per run (thesis Figure 4-17)", fig,
+    ctx.h("p", { class: "note" }, "Residual: RMS distance of the identification poses after identification. Accuracy: EN ISO 9283 AP mean over the reference poses, which the identification did not see.")));
+  lineChart(fig, {
+    x, xLabel: "identification run", xValues: label, xSplits: x, yLabel: "mm", log: true,
+    series: [
+      { label: "identification residual RMS", y: runs.map((j) => j.result.identification.rms_mm), points: true, color: COLORS[0] },
+      { label: "reference AP mean", y: runs.map((j) => j.result.reference.ap_mean_mm), points: true, color: COLORS[1] },
+      { label: "reference AP mean, nominal model", y: runs.map((j) => j.result.nominal.reference.ap_mean_mm), points: true, color: COLORS[4], dash: [6, 4] },
+    ],
+  });
+  const runSel = ctx.h("select", { id: "iso-run" }, runs.slice().reverse().map((j) => ctx.h("option", { value: j.id }, `#${j.id} ${j.result.model}, level ${j.result.level}`)));
+  const iso = chartBox(ctx, "chart-iso");
+  const rp = chartBox(ctx, "chart-rp");
+  const isoTable = ctx.h("div");
+  panel.append(card(ctx, "EN ISO 9283 accuracy per reference pose, before and after", ctx.h("label", {}, "Run ", runSel), ctx.h("div", { class: "grid2" }, iso, rp), isoTable));
+  const draw = () => {
+    const j = runs.find((r) => String(r.id) === runSel.value);
+    const pts = j.result.reference.points;
+    const nom = new Map(j.result.nominal.reference.points.map((p) => [p.pose, p]));
+    const cats = pts.map((p) => p.pose);
+    barChart(iso, { title: "positioning accuracy AP (log scale)", categories: cats, yLabel: "mm", log: true,
+      groups: [{ label: "before: nominal model", values: pts.map((p) => nom.get(p.pose)?.ap_mm), color: COLORS[4] }, { label: "after: identified", values: pts.map((p) => p.ap_mm), color: COLORS[2] }] });
+    barChart(rp, { title: "repeatability RP (the same before and after)", categories: cats, yLabel: "mm", groups: [{ label: "RP", values: pts.map((p) => p.rp_mm), color: COLORS[0] }] });
+    isoTable.innerHTML = "";
+    isoTable.append(table(ctx, ["pose", "cycles", "AP before (mm)", "AP after (mm)", "RP (mm)", "AP after x, y, z (mm)"],
+      pts.map((p) => [p.pose, p.cycles, f3(nom.get(p.pose)?.ap_mm), f4(p.ap_mm), f4(p.rp_mm), p.deviation_mm.map(f4).join(", ")])),
+      ctx.h("p", { class: "note" }, `AP mean ${f3(j.result.nominal.reference.ap_mean_mm)} → ${f4(j.result.reference.ap_mean_mm)} mm; AP max ${f3(j.result.nominal.reference.ap_max_mm)} → ${f4(j.result.reference.ap_max_mm)} mm.`));
+  };
+  runSel.addEventListener("change", draw);
+  draw();
+}
+
+// ------------------------------------------------------------------------------------
+// Parameters with their uncertainty, per run (Figures 4-20, 4-22)
+// ------------------------------------------------------------------------------------
+
+export async function parametersView(panel, ctx) {
+  const all = doneJobs(ctx, "identify");
+  if (!all.length) {
+    panel.append(card(ctx, "No identification yet", runButton(ctx, "Run identification", { kind: "identify", arm: ctx.state.arm })));
+    return;
+  }
+  const model = all[0].result.model;
+  const runs = all.filter((j) => j.result.model === model).slice(0, 4).reverse();
+  const units = [...new Set(runs[0].result.parameters.map((p) => p.unit))];
+  panel.append(ctx.h("p", { class: "note" }, `Identified deviations from nominal of the ${model} model, the last ${runs.length} run(s) side by side; whiskers ±1 standard deviation (sandwich covariance with CMM and encoder noise). Fixed parameters show as 0 without whisker.`));
+  const box = ctx.h("div", { class: "grid2" });
+  panel.append(box);
+  units.forEach((unit, u) => {
+    const names = runs[0].result.parameters.filter((p) => p.unit === unit).map((p) => p.name);
+    const el = chartBox(ctx, `chart-params-${u}`);
+    box.append(ctx.h("div", { class: "card" }, el));
+    barChart(el, {
+      title: `parameters in ${unit}`, categories: names, yLabel: unit, rotate: names.length > 6,
+      groups: runs.map((j, k) => {
+        const by = new Map(j.result.parameters.map((p) => [p.name, p]));
+        return { label: `#${j.id} level ${j.result.level}`, values: names.map((n) => by.get(n)?.value ?? null), errors: names.map((n) => by.get(n)?.std ?? null), color: COLORS[k % COLORS.length] };
+      }),
+    });
+  });
+  const last = runs[runs.length - 1].result;
+  panel.append(card(ctx, `Run #${runs[runs.length - 1].id}`, table(ctx, ["parameter", "unit", "value", "std", "free"], last.parameters.map((p) => [p.name, p.unit, f4(p.value), f4(p.std), p.free ? "free" : "fixed"])),
+    last.redundant?.length ? ctx.h("p", { class: "note" }, `Fixed as redundant: ${last.redundant.map((r) => r.parameter || JSON.stringify(r)).join(", ")}`) : null));
+}
+
+// ------------------------------------------------------------------------------------
+// Observability: singular values and O1..O5, live pose editing in wasm (thesis 4.6)
+// ------------------------------------------------------------------------------------
+
+export async function observabilityView(panel, ctx) {
+  const obsJobs = ctx.jobsOf("observability", ctx.state.arm).concat(ctx.jobsOf("select_poses", ctx.state.arm)).filter((j) => j.status === "done" && j.result)
+    .sort((a, b) => b.id - a.id);
+  const job = obsJobs[0];
+  const runs = doneJobs(ctx, "identify");
+  const model = job?.result.model ?? armModelName(ctx);
+  const info = ctx.wasm.modelInfo(model);
+  const params = runs.find((j) => j.result.model === model)?.result.parameters ?? [];
+  const arm = ctx.wasm.arm(model, params);
+  let poses = [];
+  if (ctx.state.arm) {
+    const rows = await ctx.measurementsOf(ctx.state.campaign, ctx.state.arm);
+    const p = posesOf(rows, info, "identification");
+    poses = p.list.map((g) => ({ label: g.pose, q: g.q }));
+  }
+  if (!poses.length && job) poses = job.result.current.poses_deg.map((q, i) => ({ label: `P${i + 1}`, q }));
+  const kpi = ctx.h("div", { id: "obs-kpi" });
+  const sv = chartBox(ctx, "chart-singular-values");
+  const editor = ctx.h("div", { class: "poses" });
+  const err = ctx.h("div");
+  panel.append(card(ctx, `Observability of the ${model} model's ${arm.free_parameters.split(",").length} free parameters`, kpi, sv,
+    ctx.h("p", { class: "note" }, `Computed in the browser by the wasm module at ${params.length ? "the latest identified" : "the nominal"} parameters. O1 (Born-Menq, eq. 4.57) is what the pose selection maximises.`)),
+    ctx.h("div", { class: "grid2" },
+      card(ctx, "Poses (edit, add, remove: the indices update at once)", editor, err),
+      card(ctx, "Proposed optimal set", job ? proposedBox(ctx, job) : ctx.h("p", { class: "note" }, "No proposal yet."),
+        runButton(ctx, "Propose a set from the workspace (job)", { kind: "select_poses", arm: ctx.state.arm ?? undefined, model, count: Math.max(poses.length, arm.free_parameters.split(",").length) }))));
+
+  const compute = () => {
+    err.innerHTML = "";
+    const flat = poses.flatMap((p) => p.q);
+    let o = null;
+    try {
+      if (poses.length) o = JSON.parse(arm.observability(new Float64Array(flat)));
+    } catch (e) {
+      err.append(ctx.errorBox(e));
+    }
+    const inside = poses.length ? arm.workspace_check(new Float64Array(flat)) : [];
+    editor.querySelectorAll("tr[data-row]").forEach((tr) => tr.classList.toggle("outside", inside[Number(tr.dataset.row)] === 0));
+    kpi.innerHTML = "";
+    const col = (name, r) => r ? [name, r.poses ?? "", f4(r.indices.o1), f4(r.indices.o2), f4(r.indices.o3), f4(r.indices.o4), f4(r.indices.o5), `${r.rank ?? ""} / ${r.singular_values.length}`] : [name, "–", "–", "–", "–", "–", "–", "–"];
+    const rowsT = [col("edited set", o)];
+    if (job) rowsT.push(col("proposed", job.result.proposed), col("manual boundary set", job.result.boundary));
+    kpi.append(table(ctx, ["set", "poses", "O1", "O2", "O3", "O4", "O5", "rank"], rowsT));
+    kpi.dataset.o1 = o ? String(o.indices.o1) : "";
+    const L = Math.max(o?.singular_values.length ?? 0, job?.result.proposed.singular_values.length ?? 0);
+    const x = Array.from({ length: L }, (_, i) => i + 1);
+    const pad = (a) => x.map((_, i) => (a && a[i] > 0 ? a[i] : null));
+    const series = [{ label: "edited set", y: pad(o?.singular_values), points: true, color: COLORS[0] }];
+    if (job) series.push({ label: "proposed", y: pad(job.result.proposed.singular_values), points: true, color: COLORS[2] }, { label: "manual boundary set", y: pad(job.result.boundary.singular_values), points: true, color: COLORS[1], dash: [5, 4] });
+    lineChart(sv, { title: "singular values of the error propagation matrix (eq. 4.56)", x, xLabel: "index", yLabel: "singular value (m per rad or m)", log: true, series });
+  };
+
+  const renderEditor = () => {
+    editor.innerHTML = "";
+    const t = ctx.h("table", { id: "pose-editor" }, ctx.h("tr", {}, ctx.h("th", {}, "pose"), info.joints.map((j) => ctx.h("th", {}, `${j} (deg)`)), ctx.h("th", {}, "")));
+    poses.forEach((p, i) => {
+      const tr = ctx.h("tr", { "data-row": String(i) }, ctx.h("td", {}, p.label));
+      p.q.forEach((v, k) => {
+        tr.append(ctx.h("td", {}, ctx.h("input", { type: "number", step: "1", value: v.toFixed(2), "aria-label": `${p.label} ${info.joints[k]} in degrees`,
+          oninput: (e) => { const n = Number(e.target.value); if (Number.isFinite(n)) { p.q[k] = n; compute(); } } })));
+      });
+      tr.append(ctx.h("td", {}, ctx.h("button", { type: "button", class: "secondary", "aria-label": `remove ${p.label}`, onclick: () => { poses.splice(i, 1); renderEditor(); compute(); } }, "remove")));
+      t.append(tr);
+    });
+    editor.append(ctx.h("div", { class: "scroll" }, t),
+      ctx.h("div", { class: "form-row" }, ctx.h("button", { type: "button", id: "add-pose", onclick: () => { poses.push(randomPose(arm, info, poses.length + 1)); renderEditor(); compute(); } }, "Add a pose"),
+        ctx.h("span", { class: "note" }, "New poses are drawn at random inside the workspace; poses outside it show in red.")));
+  };
+  renderEditor();
+  compute();
+}
+
+function randomPose(arm, info, n) {
+  const w = info.workspace;
+  for (let tries = 0; tries < 1000; tries++) {
+    const q = w ? [w.phi0_deg, w.phi1_deg, w.phi4_deg].map(([a, b]) => a + Math.random() * (b - a)) : info.joints.map(() => -170 + Math.random() * 340);
+    if (arm.workspace_check(new Float64Array(q))[0] === 1) return { label: `N${n}`, q };
+  }
+  return { label: `N${n}`, q: info.joints.map(() => 0) };
+}
+
+function proposedBox(ctx, job) {
+  const r = job.result;
+  return ctx.h("div", {},
+    ctx.h("p", { class: "note" }, `Job #${job.id}: ${r.proposed.poses_deg.length} poses chosen from ${r.candidates} workspace grid candidates (exchange algorithm, ${r.proposed_exchanges} exchanges, at least ${r.min_distance_mm} mm apart).`),
+    table(ctx, ["#", "joints (deg)"], r.proposed.poses_deg.map((q, i) => [i + 1, q.map((v) => v.toFixed(1)).join(", ")])));
+}
+
+// ------------------------------------------------------------------------------------
+// Diagnosis: what the model still misses
+// ------------------------------------------------------------------------------------
+
+export async function diagnosisView(panel, ctx) {
+  const jobs = doneJobs(ctx, "diagnose");
+  panel.append(card(ctx, "Diagnosis", ctx.h("p", { class: "note" }, "Finds structure in the residual, traces it to an effect the model lacks (gravity, transmission error, backlash, drift, …), adds it only when it predicts held-out poses better, and reports the error before and after."),
+    runButton(ctx, jobs.length ? "Run the diagnosis again" : "Run the diagnosis", { kind: "diagnose", arm: ctx.state.arm ?? undefined })));
+  if (!jobs.length) return;
+  const j = jobs[0];
+  const r = j.result;
+  const kpi = ctx.h("div", { class: "kpi", id: "diag-kpi" },
+    ctx.h("div", {}, "effects added", ctx.h("b", {}, r.effects.length ? r.effects.join(", ") : "none")),
+    ctx.h("div", {}, "reference AP mean", ctx.h("b", {}, `${f4(r.before.reference.ap_mean_mm)} → ${f4(r.after.reference.ap_mean_mm)} mm`)),
+    ctx.h("div", {}, "CMM noise", ctx.h("b", {}, `${f4(r.cmm_noise_mm)} mm`), r.noise_source),
+    ctx.h("div", {}, "unexplained structure", ctx.h("b", { class: r.unexplained ? "status-failed" : "ok" }, r.unexplained ? `yes (${r.unexplained_poses.length} poses)` : "none"), `residual p = ${f4(r.residual_p_value)}`));
+  const bars = chartBox(ctx, "chart-diag-bars");
+  panel.append(card(ctx, `Job #${j.id}: error before and after`, kpi, bars));
+  const cats = ["identification RMS", "held-out RMS (CV by pose)", "reference AP mean", "reference AP max"];
+  const vals = (b) => [b.identification.rms_mm, b.heldout?.rms_mm, b.reference.ap_mean_mm, b.reference.ap_max_mm];
+  barChart(bars, { title: "error of the model without and with the added effects", categories: cats, yLabel: "mm", groups: [
+    { label: "before: identified, no effects", values: vals(r.before), color: COLORS[4] },
+    { label: `after: + ${r.effects.join(", ") || "nothing"}`, values: vals(r.after), color: COLORS[2] }] });
+  if (r.steps.length) {
+    panel.append(card(ctx, "Effects added, in order", table(ctx, ["effect", "params", "ΔBIC", "F-test p", "sign-test p", "held-out gain", "improved poses", "held-out RMS (mm)"],
+      r.steps.map((s) => [s.effect, s.params, s.evidence.delta_bic.toFixed(1), s.evidence.p_value.toExponential(2), s.evidence.sign_p_value.toExponential(2), `${(100 * s.evidence.heldout_gain).toFixed(1)} %`, `${s.evidence.improved_poses} / ${s.evidence.active_poses}`, f4(s.heldout_rms_mm)]))));
+  }
+  // Residual against each candidate's regressor, before and after.
+  const unexplained = new Set((r.unexplained_poses || []).map((p) => p.pose ?? p));
+  const grid = ctx.h("div", { class: "grid2", id: "diag-evidence" });
+  panel.append(card(ctx, "Residual against each candidate regressor", ctx.h("p", { class: "note" }, "Each point is an identification pose: the residual projected on the direction the effect would move the TCP, before (red) and after (green) the added effects. Structure that the after-points lose was explained; unexplained poses are listed below."), grid));
+  r.evidence.forEach((e, i) => {
+    const el = chartBox(ctx, `chart-evidence-${i}`);
+    const added = r.effects.includes(e.effect);
+    grid.append(ctx.h("div", {}, el));
+    scatterChart(el, { title: `${e.effect}${added ? " (added)" : ""}`, xLabel: e.regressor, yLabel: "residual (mm)", height: 220, series: [
+      { label: "before", x: e.points.map((p) => p.x), y: e.points.map((p) => p.before_mm), color: COLORS[4], size: 5 },
+      { label: "after", x: e.points.map((p) => p.x), y: e.points.map((p) => p.after_mm), color: COLORS[2], size: 5 },
+      ...(unexplained.size ? [{ label: "unexplained poses (after)", x: e.points.filter((p) => unexplained.has(p.pose)).map((p) => p.x), y: e.points.filter((p) => unexplained.has(p.pose)).map((p) => p.after_mm), color: "#ff9800", size: 10 }] : []),
+    ] });
+  });
+  const cands = r.candidates.map((c) => [c.effect, c.applicable ? "yes" : `no: ${c.reason}`, c.best_delta_bic != null ? c.best_delta_bic.toFixed(1) : "–", c.added ? "added" : ""]);
+  panel.append(card(ctx, "All candidates", table(ctx, ["effect", "applicable", "best ΔBIC", ""], cands)));
+  if (r.unexplained_poses?.length) {
+    panel.append(card(ctx, "Unexplained poses", table(ctx, Object.keys(r.unexplained_poses[0]), r.unexplained_poses.map((p) => Object.values(p).map((v) => (typeof v === "number" ? f4(v) : String(v))))), null));
+  }
+}
+
+// ------------------------------------------------------------------------------------
+// Stiffness (thesis Figures 5-23, 5-24) and self-calibration (Figures 6-16, 6-17)
+// ------------------------------------------------------------------------------------
+
+export async function stiffnessView(panel, ctx) {
+  const kinds = ["gravity_map", "influence"];
+  for (const kind of kinds) {
+    const info = kindInfo(ctx, kind);
+    const jobs = doneJobs(ctx, kind);
+    const title = kind === "gravity_map" ? "Gravity sag over the workspace (thesis Figure 5-24)" : "Stiffness contributions of the components (thesis Figure 5-23)";
+    const body = card(ctx, title, runButton(ctx, jobs.length ? "Run again" : "Run", { kind }));
+    if (!info?.available) body.append(ctx.h("p", { class: "note" }, `This server does not run ${kind} jobs: ${info?.description ?? "unknown kind"}.`));
+    panel.append(body);
+    if (jobs.length) drawStiffness(ctx, body, kind, jobs[0]);
+  }
+}
+
+function drawStiffness(ctx, box, kind, job) {
+  const r = job.result;
+  if (kind === "gravity_map") {
+    const poses = (r.poses || []).filter((p) => p.valid !== false);
+    box.append(ctx.h("div", { class: "kpi" },
+      ctx.h("div", {}, "vertical sag (mm)", ctx.h("b", {}, `${f3(r.vertical_mm.min)} … ${f3(r.vertical_mm.max)}`), `mean ${f3(r.vertical_mm.mean)}`),
+      ctx.h("div", {}, "horizontal sag (mm)", ctx.h("b", {}, `${f3(r.horizontal_mm.min)} … ${f3(r.horizontal_mm.max)}`), `mean ${f3(r.horizontal_mm.mean)}`),
+      ctx.h("div", {}, "poses", ctx.h("b", {}, String(poses.length)), `${r.invalid_poses} invalid`)));
+    const el1 = chartBox(ctx, "chart-gravity-vertical");
+    const el2 = chartBox(ctx, "chart-gravity-horizontal");
+    box.append(ctx.h("div", { class: "grid2" }, el1, el2));
+    const reach = poses.map((p) => Math.hypot(p.tcp_mm[0], p.tcp_mm[1]));
+    scatterChart(el1, { title: "vertical sag against reach", xLabel: "horizontal distance of the TCP from the main axis (mm)", yLabel: "mm", series: [{ label: "vertical sag", x: reach, y: poses.map((p) => p.vertical_mm), color: COLORS[0], size: 4 }] });
+    scatterChart(el2, { title: "horizontal sag against TCP height", xLabel: "TCP z (mm)", yLabel: "mm", series: [{ label: "horizontal sag", x: poses.map((p) => p.tcp_mm[2]), y: poses.map((p) => p.horizontal_mm), color: COLORS[1], size: 4 }] });
+  } else {
+    const variants = Object.entries(r).filter(([, v]) => v && Array.isArray(v.components));
+    const grid = ctx.h("div", { class: "grid2" });
+    box.append(grid);
+    variants.forEach(([name, v], i) => {
+      const el = chartBox(ctx, `chart-influence-${i}`);
+      grid.append(el);
+      barChart(el, { title: `${name.replace(/_/g, " ")}: share of the TCP displacement`, categories: v.components.map((c) => c.name), yLabel: "%", rotate: v.components.length > 5,
+        groups: [{ label: "Paracal model", values: v.components.map((c) => 100 * c.share), color: COLORS[0] },
+          ...(v.components.some((c) => c.thesis_share != null) ? [{ label: "thesis (Figure 5-23)", values: v.components.map((c) => (c.thesis_share == null ? null : 100 * c.thesis_share)), color: COLORS[1] }] : [])] });
+    });
+  }
+}
+
+export async function selfcalView(panel, ctx) {
+  for (const kind of ["selfcal_simulate", "selfcal_identify"]) {
+    const info = kindInfo(ctx, kind);
+    const jobs = doneJobs(ctx, kind);
+    const title = kind === "selfcal_simulate" ? "Verification study: Monte Carlo (thesis Figures 6-16, 6-17)" : "Identified grasp points";
+    const body = card(ctx, title, runButton(ctx, jobs.length ? "Run again" : "Run", kind === "selfcal_simulate" ? { kind, trials: 200 } : { kind }));
+    if (!info?.available) body.append(ctx.h("p", { class: "note" }, `This server does not run ${kind} jobs: ${info?.description ?? "unknown kind"}.`));
+    panel.append(body);
+    if (jobs.length) drawSelfcal(ctx, body, kind, jobs[0]);
+  }
+}
+
+function accuracyTriple(ctx, el, acc) {
+  const cats = ["AP mean (mm)", "AP max (mm)", "AO mean (deg)", "AO max (deg)"];
+  const val = (a) => (a ? [a.ap_mean_mm, a.ap_max_mm, a.ao_mean_deg, a.ao_max_deg] : [null, null, null, null]);
+  barChart(el, { title: "object accuracy at the reference poses", categories: cats, yLabel: "mm or deg", log: true, groups: [
+    { label: "nominal arms and grasp points", values: val(acc.nominal), color: COLORS[4] },
+    { label: "before: calibrated arms", values: val(acc.before), color: COLORS[1] },
+    { label: "after: self-calibrated", values: val(acc.after), color: COLORS[2] }] });
+}
+
+function drawSelfcal(ctx, box, kind, job) {
+  const r = job.result;
+  const acc = r.accuracy || r;
+  const el = chartBox(ctx, `chart-${kind}-accuracy`);
+  box.append(el);
+  if (acc.nominal || acc.before) accuracyTriple(ctx, el, acc);
+  if (kind === "selfcal_simulate" && r.distributions) {
+    const d = r.distributions;
+    const names = Object.keys(d).filter((k) => Array.isArray(d[k]) && d[k].length);
+    const el2 = chartBox(ctx, "chart-selfcal-box");
+    box.append(el2);
+    boxChart(el2, { title: `distributions over ${r.trials ?? ""} trials`, categories: names, samples: names.map((k) => d[k]), yLabel: "mm or deg" });
+  }
+  if (kind === "selfcal_identify" && r.grasp_points) {
+    box.append(table(ctx, ["arm", "nominal (mm)", "identified (mm)", "std (mm)"], r.grasp_points.map((g) => [g.arm, (g.nominal_mm || []).map(f3).join(", "), (g.identified_mm || []).map(f3).join(", "), (g.std_mm || []).map(f4).join(", ")])));
+  }
+}
