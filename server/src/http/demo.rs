@@ -7,7 +7,7 @@
 use kinematics::campaign::{parse_campaign, write_campaign};
 use kinematics::paragrip::boundary_poses_deg;
 use kinematics::simulate::{simulate, thesis_arm1, SimulationSpec};
-use serde_json::{json, Map, Value};
+use serde_json::{json, Value};
 
 use super::{campaigns, jobs, measurements, AppState};
 
@@ -63,14 +63,25 @@ pub async fn seed_if_empty(state: &AppState) -> anyhow::Result<()> {
     .await
     .map_err(|e| anyhow::anyhow!("storing the demo file: {e}"))?;
     state.campaigns_changed();
-    let mut job = Map::new();
-    job.insert("kind".into(), Value::String("identify".into()));
-    if let Value::Object(p) = json!({"arm": "1", "model": "hybrid", "level": 2, "residual": "l2"}) {
-        job.extend(p);
+    // Enough jobs that every view has something real to show: two identification runs
+    // (levels 2 and 3, side by side in the parameter and accuracy views), the observability
+    // of the poses with a proposed set, and a diagnosis.
+    for body in demo_jobs() {
+        let Value::Object(job) = body else { continue };
+        jobs::submit(state, id, job, DEMO_USER)
+            .await
+            .map_err(|e| anyhow::anyhow!("queuing the demo job: {e}"))?;
     }
-    jobs::submit(state, id, job, DEMO_USER)
-        .await
-        .map_err(|e| anyhow::anyhow!("queuing the demo job: {e}"))?;
     tracing::info!(campaign = id, "created the demo campaign");
     Ok(())
+}
+
+/// The jobs queued on the demo campaign, in order.
+pub fn demo_jobs() -> Vec<Value> {
+    vec![
+        json!({"kind": "identify", "arm": "1", "model": "hybrid", "level": 2, "residual": "l2"}),
+        json!({"kind": "identify", "arm": "1", "model": "hybrid", "level": 3, "residual": "l2"}),
+        json!({"kind": "observability", "arm": "1", "model": "hybrid"}),
+        json!({"kind": "diagnose", "arm": "1", "model": "hybrid"}),
+    ]
 }

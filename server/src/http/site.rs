@@ -1,16 +1,19 @@
 //! Everything that is not an API handler: `static/` at `/` (the dashboard), a built-in page
-//! listing the API while there is no dashboard yet, and JSON answers for unknown API routes
-//! and wrong methods (axum's defaults are empty bodies).
+//! listing the API when the static folder has no `index.html`, and JSON answers for unknown
+//! API routes and wrong methods (axum's defaults are empty bodies).
 
 use std::path::PathBuf;
 
 use axum::extract::{Request, State};
 use axum::handler::HandlerWithoutStateExt;
+use axum::http::{header, HeaderValue};
 use axum::http::{StatusCode, Uri};
 use axum::response::{Html, IntoResponse, Response};
 use axum::routing::{any, get};
 use axum::Router;
+use tower_http::compression::CompressionLayer;
 use tower_http::services::ServeDir;
+use tower_http::set_header::SetResponseHeaderLayer;
 
 use super::{ApiError, AppState};
 
@@ -26,7 +29,18 @@ pub fn router(doc: &utoipa::openapi::OpenApi, static_dir: PathBuf) -> Router<App
         )
         .route("/api", any(api_not_found))
         .route("/api/{*rest}", any(api_not_found))
-        .fallback_service(ServeDir::new(static_dir).fallback(not_found.into_service()))
+        // The dashboard's files go out gzipped when the browser accepts it (three.js is
+        // 0.7 MB, 0.17 MB gzipped) and must be revalidated, so a rebuilt wasm module is
+        // never mixed with stale glue.
+        .fallback_service(
+            tower::ServiceBuilder::new()
+                .layer(CompressionLayer::new())
+                .layer(SetResponseHeaderLayer::overriding(
+                    header::CACHE_CONTROL,
+                    HeaderValue::from_static("no-cache"),
+                ))
+                .service(ServeDir::new(static_dir).fallback(not_found.into_service())),
+        )
 }
 
 async fn index(static_dir: &std::path::Path, listing: &str) -> Response {

@@ -307,10 +307,17 @@ async fn demo_campaign_on_an_empty_database_only() {
     assert_eq!(list[0]["name"], paracal::http::demo::DEMO_NAME);
     assert_eq!(list[0]["row_count"], 165);
     let (_, jobs) = s.get("/api/jobs").await;
-    let job = jobs[0]["id"].as_i64().unwrap();
-    let done = s.wait_job(job, Duration::from_secs(60)).await;
-    assert_eq!(done["status"], "done", "{done}");
-    assert!(done["result"]["reference"]["ap_mean_mm"].as_f64().unwrap() < 0.1);
+    let jobs = jobs.as_array().unwrap();
+    assert_eq!(jobs.len(), paracal::http::demo::demo_jobs().len());
+    for job in jobs {
+        let done = s
+            .wait_job(job["id"].as_i64().unwrap(), Duration::from_secs(120))
+            .await;
+        assert_eq!(done["status"], "done", "{done}");
+        if done["kind"] == "identify" {
+            assert!(done["result"]["reference"]["ap_mean_mm"].as_f64().unwrap() < 0.1);
+        }
+    }
     // A second start on the same database adds nothing.
     let again = paracal::http::AppState::new(paracal::http::Config::new(url))
         .await
