@@ -97,7 +97,7 @@ fn benches(c: &mut Criterion) {
     g.bench_function("60 poses, all candidates, 1 thread", |b| {
         b.iter(|| {
             kinematics::diagnose::diagnose(
-                "hybrid",
+                &kinematics::paragrip::HybridModel::new(),
                 &hstart,
                 "1",
                 &d.identification,

@@ -303,7 +303,7 @@ fn cross_validate(
         if train.len() == data.samples.len() {
             continue;
         }
-        let model = Augmented::new(fitted.model.name(), fitted.model.effects().to_vec()).ok()?;
+        let model = fitted.model.rebuild(fitted.model.effects().to_vec()).ok()?;
         let cf = fit(model, (&warm_specs, &warm_vals), base_free, &train)?;
         let p = cf.params.si();
         for (i, s) in data.samples.iter().enumerate() {
@@ -342,7 +342,7 @@ fn block(
 /// report; replicates for the noise floor).
 #[allow(clippy::too_many_arguments)]
 pub fn diagnose(
-    declared: &str,
+    declared: &dyn Model,
     start: &ParameterSet,
     arm: &str,
     identification: &[Sample],
@@ -353,7 +353,7 @@ pub fn diagnose(
     if identification.is_empty() {
         return Err("no identification poses".into());
     }
-    let base_model = Augmented::new(declared, vec![])?;
+    let base_model = Augmented::new_on(declared, vec![])?;
     let joints = base_model.joint_names();
     let base_free: Vec<(String, bool)> = start
         .specs
@@ -397,7 +397,7 @@ pub fn diagnose(
         .ok_or("cross-validation of the geometric model failed")?;
     current.cv_pose_sq = Some(cv0);
     let before_params = current.params.si();
-    let before_model = Augmented::new(declared, vec![])?;
+    let before_model = Augmented::new_on(declared, vec![])?;
     let before_cv_resid = cv_resid0.clone();
     let mut current_cv_resid = cv_resid0;
 
@@ -468,7 +468,7 @@ pub fn diagnose(
         let verdict = if restricted {
             Err("not requested".to_string())
         } else {
-            e.applicable(declared, identification)
+            e.applicable(declared.name(), identification)
         };
         if !reports.iter().any(|r| r.effect == name) {
             reports.push(CandidateReport {
@@ -507,7 +507,7 @@ pub fn diagnose(
         let warm_specs = current.model.parameters().to_vec();
         let warm_vals = current.params.values.clone();
         let evaluate = |i: usize| -> Option<CandidateFit> {
-            let model = Augmented::new(declared, trials[i].clone()).ok()?;
+            let model = Augmented::new_on(declared, trials[i].clone()).ok()?;
             let mut cf = fit(model, (&warm_specs, &warm_vals), &base_free, identification)?;
             // Screen by BIC before paying for the cross-validation.
             if bic(cf.rss, m, cf.k) - cur_bic < opts.bic_threshold {
@@ -682,7 +682,7 @@ pub fn diagnose(
         identification,
     );
 
-    let nominal_model = Augmented::new(declared, vec![])?;
+    let nominal_model = Augmented::new_on(declared, vec![])?;
     let nominal_p = start.si();
     let nominal_resid: Vec<Vector3<f64>> = identification
         .iter()
@@ -695,7 +695,7 @@ pub fn diagnose(
         .map(|e| e.name(&joints))
         .collect();
     Ok(DiagnoseReport {
-        model: declared.to_string(),
+        model: declared.name().to_string(),
         arm: arm.to_string(),
         noise_floor_mm,
         cmm_noise_mm: sigma_c.map(|s| s * 1e3),
@@ -806,7 +806,9 @@ fn effect_activity(
     let specs = cf.model.parameters();
     let joints = cf.model.joint_names();
     let added = added_effect_name(current, trial, &joints);
-    let cur_model_names: Vec<String> = Augmented::new(cf.model.name(), current.to_vec())
+    let cur_model_names: Vec<String> = cf
+        .model
+        .rebuild(current.to_vec())
         .map(|m| m.parameters().iter().map(|s| s.name.clone()).collect())
         .unwrap_or_default();
     let parallelogram = added == "parallelogram";
@@ -854,7 +856,7 @@ fn regressor(e: &Effect, joints: &[String], s: &Sample) -> (String, f64) {
 fn evidence_series(
     candidates: &[Effect],
     joints: &[String],
-    before: &dyn Model,
+    before: &Augmented,
     pb: &[f64],
     after: &dyn Model,
     pa: &[f64],
@@ -868,7 +870,7 @@ fn evidence_series(
         }
         // Direction in which the effect moves the TCP: its Jacobian column(s) on a unit
         // parameter, from a model that has just this effect.
-        let Ok(probe) = Augmented::new(before.name(), vec![e.clone()]) else {
+        let Ok(probe) = before.rebuild(vec![e.clone()]) else {
             continue;
         };
         let nb = probe.base_parameter_count();

@@ -348,6 +348,9 @@ pub struct Augmented {
     /// Offset of each effect's parameters in the full vector.
     offsets: Vec<usize>,
     joints: Vec<String>,
+    /// The user's base model when it is not a built-in one (a robot from a file), so that
+    /// [`Augmented::rebuild`] can add other effects to the same base.
+    declared_model: Option<Box<dyn Model>>,
 }
 
 impl Augmented {
@@ -365,6 +368,31 @@ impl Augmented {
         let base = crate::model_by_name(base_name)
             .ok_or_else(|| format!("unknown model '{base_name}'"))?;
         Self::with_base(declared, base, effects)
+    }
+
+    /// `base` (any model, a robot read from a file included) extended by `effects`; the
+    /// parallelogram effect turns the serial PARAGRIP model into the hybrid one as in
+    /// [`Augmented::new`].
+    pub fn new_on(base: &dyn Model, effects: Vec<Effect>) -> Result<Augmented, String> {
+        if effects.contains(&Effect::Parallelogram) {
+            return Self::new(base.name(), effects);
+        }
+        let own = match base.boxed_clone() {
+            Some(m) => m,
+            None => crate::model_by_name(base.name())
+                .ok_or_else(|| format!("unknown model '{}'", base.name()))?,
+        };
+        let mut out = Self::with_base(base.name(), own, effects)?;
+        out.declared_model = base.boxed_clone();
+        Ok(out)
+    }
+
+    /// The same declared base model with other effects.
+    pub fn rebuild(&self, effects: Vec<Effect>) -> Result<Augmented, String> {
+        match &self.declared_model {
+            Some(m) => Self::new_on(m.as_ref(), effects),
+            None => Self::new(&self.declared, effects),
+        }
     }
 
     /// As [`Augmented::new`] with an explicit base model object.
@@ -403,6 +431,7 @@ impl Augmented {
             specs,
             offsets,
             joints,
+            declared_model: None,
         })
     }
 
@@ -564,6 +593,10 @@ impl Model for Augmented {
 
     fn encoder_noise(&self) -> Vec<f64> {
         self.base.encoder_noise()
+    }
+
+    fn robot_description(&self) -> Option<&crate::mdh::RobotDescription> {
+        self.base.robot_description()
     }
 
     fn nominal_inverse(&self, target: &Vector3<f64>) -> Option<Vec<f64>> {

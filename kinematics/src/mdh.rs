@@ -513,6 +513,14 @@ impl Model for MdhModel {
         }
     }
 
+    fn boxed_clone(&self) -> Option<Box<dyn Model>> {
+        Some(Box::new(self.clone()))
+    }
+
+    fn robot_description(&self) -> Option<&RobotDescription> {
+        Some(&self.desc)
+    }
+
     /// The base, each joint's origin (on its rotation axis) and the TCP.
     fn linkage(&self, p: &[f64], q: &[f64]) -> Vec<Vector3<f64>> {
         if p.len() != self.specs.len() || q.len() != self.joint_count() {

@@ -81,6 +81,19 @@ pub trait Model: Send + Sync {
     fn linkage(&self, _p: &[f64], _q: &[f64]) -> Vec<Vector3<f64>> {
         Vec::new()
     }
+
+    /// A copy of the model, for the places that build models around a user's base model
+    /// (the diagnosis adds effects to it). `None`: rebuild it by name with
+    /// [`crate::model_by_name`].
+    fn boxed_clone(&self) -> Option<Box<dyn Model>> {
+        None
+    }
+
+    /// The robot description of a serial chain read from a file (`--model-file`), so that a
+    /// calibration file can carry it and be evaluated without the original file.
+    fn robot_description(&self) -> Option<&crate::mdh::RobotDescription> {
+        None
+    }
 }
 
 /// A model written once, generically over the scalar type, so that forward-mode dual numbers

@@ -160,6 +160,9 @@ impl Model for SerialModel {
     fn nominal_inverse(&self, target: &Vector3<f64>) -> Option<Vec<f64>> {
         nominal_inverse(target)
     }
+    fn boxed_clone(&self) -> Option<Box<dyn Model>> {
+        Some(Box::new(self.clone()))
+    }
     fn linkage(&self, p: &[f64], q: &[f64]) -> Vec<Vector3<f64>> {
         if p.len() != self.specs.len() || q.len() != 3 {
             return Vec::new();
@@ -330,6 +333,9 @@ impl Model for HybridModel {
     }
     fn nominal_inverse(&self, target: &Vector3<f64>) -> Option<Vec<f64>> {
         nominal_inverse(target)
+    }
+    fn boxed_clone(&self) -> Option<Box<dyn Model>> {
+        Some(Box::new(self.clone()))
     }
     fn linkage(&self, p: &[f64], q: &[f64]) -> Vec<Vector3<f64>> {
         use hybrid_index::*;

@@ -70,6 +70,10 @@ pub struct IdentifyReport {
     pub warnings: Vec<String>,
     /// Time of the identification itself (solver and statistics), ms.
     pub elapsed_ms: f64,
+    /// The robot's description when it is not a built-in model (`--model-file`), so that
+    /// this report is a calibration file `evaluate` can apply without the original file.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub robot: Option<crate::mdh::RobotDescription>,
 }
 
 pub fn parameter_reports(set: &ParameterSet, std: Option<&[Option<f64>]>) -> Vec<ParameterReport> {
@@ -131,6 +135,17 @@ pub fn identify_report(
         solver: id.solver.clone(),
         warnings,
         elapsed_ms,
+        robot: custom_robot(model),
+    }
+}
+
+/// The description of a robot that is not built in, for reports and calibration files.
+pub fn custom_robot(model: &dyn Model) -> Option<crate::mdh::RobotDescription> {
+    let desc = model.robot_description()?;
+    let builtin = crate::mdh::builtin(&desc.name);
+    match builtin {
+        Some(b) if b.description() == desc => None,
+        _ => Some(desc.clone()),
     }
 }
 
@@ -149,6 +164,9 @@ pub struct CalibrationFile {
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub effect_specs: Vec<crate::effects::EffectSpec>,
     pub parameters: Vec<ParameterReport>,
+    /// The robot's description when it is not a built-in model (`--model-file`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub robot: Option<crate::mdh::RobotDescription>,
 }
 
 /// An effect in a calibration file: its bare name or its full spec.

@@ -94,8 +94,10 @@ pub struct ObservabilityReport {
     /// The set chosen from the workspace grid that maximises O1.
     pub proposed: PoseSetReport,
     pub proposed_exchanges: usize,
-    /// The thesis-style manual boundary set, for comparison.
-    pub boundary: PoseSetReport,
+    /// The thesis-style manual boundary set, for comparison (PARAGRIP arms; a serial robot
+    /// has none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub boundary: Option<PoseSetReport>,
     pub candidates: usize,
     pub min_distance_mm: f64,
 }
@@ -149,11 +151,9 @@ pub fn observability_report(
     if req.candidates == 0 || req.candidates > 200_000 {
         return Err("candidates: between 1 and 200000".into());
     }
-    if model.joint_names() != ["phi0", "phi1", "phi4"] {
-        return Err(format!(
-            "pose proposal needs a workspace; the {} model has none defined yet",
-            model.name()
-        ));
+    let paragrip = model.joint_names() == crate::paragrip::JOINTS;
+    if !paragrip {
+        return serial_observability_report(model, &p, &columns, campaign, req);
     }
     let default_count = if model.name() == "serial" { 12 } else { 15 };
     let boundary: Vec<Observation> = boundary_poses_deg(default_count)
@@ -203,29 +203,83 @@ pub fn observability_report(
             observability: sel.observability,
         },
         proposed_exchanges: sel.exchanges,
-        boundary: PoseSetReport {
+        boundary: Some(PoseSetReport {
             poses_deg: boundary.iter().map(deg).collect(),
             observability: observability(model, &p, &boundary, &columns),
-        },
+        }),
         candidates: grid.len(),
+        min_distance_mm: req.min_distance_mm,
+    })
+}
+
+/// A serial robot has no workspace model here, so the candidates are the campaign's own
+/// identification poses (one per label): the proposal says which of the poses measured are
+/// worth measuring again, or which few to keep when a campaign must be short. Default size:
+/// twice the free parameters (at most all poses).
+fn serial_observability_report(
+    model: &dyn Model,
+    p: &[f64],
+    columns: &[usize],
+    campaign: Option<(&Campaign, Option<&str>, &str)>,
+    req: &ObservabilityRequest,
+) -> Result<ObservabilityReport, String> {
+    let Some((c, arm, name)) = campaign else {
+        return Err(format!(
+            "the {} model has no workspace to propose poses from: give a campaign, whose \
+             poses are then the candidates",
+            model.name()
+        ));
+    };
+    let data = arm_data(c, arm, model)?;
+    let poses: Vec<Observation> = group_by_pose(&data.identification)
+        .into_iter()
+        .map(|(_, g)| g[0].obs.clone())
+        .collect();
+    if poses.is_empty() {
+        return Err(format!("{name}: no identification poses"));
+    }
+    let count = req.select.unwrap_or(2 * columns.len()).min(poses.len());
+    let sel = select_poses(
+        model,
+        p,
+        &poses,
+        columns,
+        &SelectOptions {
+            count,
+            min_distance_m: req.min_distance_mm * 1e-3,
+            max_passes: 20,
+        },
+    )?;
+    Ok(ObservabilityReport {
+        model: model.name().to_string(),
+        source: name.to_string(),
+        current: PoseSetReport {
+            poses_deg: poses.iter().map(deg).collect(),
+            observability: observability(model, p, &poses, columns),
+        },
+        proposed: PoseSetReport {
+            poses_deg: sel.chosen.iter().map(|&i| deg(&poses[i])).collect(),
+            observability: sel.observability,
+        },
+        proposed_exchanges: sel.exchanges,
+        boundary: None,
+        candidates: poses.len(),
         min_distance_mm: req.min_distance_mm,
     })
 }
 
 /// Diagnoses one arm of a campaign ([`crate::diagnose`]). `elapsed_ms` is left to the caller.
 pub fn diagnose_campaign(
-    model_name: &str,
+    model: &dyn Model,
     start: &ParameterSet,
     campaign: &Campaign,
     arm: Option<&str>,
     opts: &crate::diagnose::DiagnoseOptions,
     runner: &dyn crate::diagnose::CandidateRunner,
 ) -> Result<crate::diagnose::DiagnoseReport, String> {
-    let model =
-        crate::model_by_name(model_name).ok_or_else(|| format!("unknown model '{model_name}'"))?;
-    let data = arm_data(campaign, arm, model.as_ref())?;
+    let data = arm_data(campaign, arm, model)?;
     crate::diagnose::diagnose(
-        model_name,
+        model,
         start,
         &data.arm,
         &data.identification,
@@ -240,19 +294,34 @@ pub fn model_from_calibration(
     file: &crate::report::CalibrationFile,
 ) -> Result<Box<dyn Model>, String> {
     let list = file.effect_list();
+    // A robot read from a file travels with its calibration.
+    let base: Box<dyn Model> = match &file.robot {
+        Some(desc) => {
+            if desc.name != file.model {
+                return Err(format!(
+                    "the calibration is of model '{}' but carries the robot '{}'",
+                    file.model, desc.name
+                ));
+            }
+            Box::new(crate::mdh::MdhModel::new(desc.clone()).map_err(|e| format!("robot: {e}"))?)
+        }
+        None => crate::model_by_name(&file.model).ok_or_else(|| {
+            format!(
+                "unknown model '{}' (a robot of your own needs its description in the file's \"robot\" field, as `identify --model-file` writes it)",
+                file.model
+            )
+        })?,
+    };
     if list.is_empty() {
-        return crate::model_by_name(&file.model)
-            .ok_or_else(|| format!("unknown model '{}'", file.model));
+        return Ok(base);
     }
-    let base = crate::model_by_name(&file.model)
-        .ok_or_else(|| format!("unknown model '{}'", file.model))?;
     let joints = base.joint_names();
     let effects = list
         .iter()
         .map(|e| crate::effects::Effect::from_spec(e, &joints))
         .collect::<Result<Vec<_>, _>>()?;
-    Ok(Box::new(crate::effects::Augmented::new(
-        &file.model,
+    Ok(Box::new(crate::effects::Augmented::new_on(
+        base.as_ref(),
         effects,
     )?))
 }

@@ -415,14 +415,16 @@ export async function observabilityView(panel, ctx) {
     kpi.innerHTML = "";
     const col = (name, r) => r ? [name, r.poses ?? "", f4(r.indices.o1), f4(r.indices.o2), f4(r.indices.o3), f4(r.indices.o4), f4(r.indices.o5), `${r.rank ?? ""} / ${r.singular_values.length}`] : [name, "–", "–", "–", "–", "–", "–", "–"];
     const rowsT = [col("edited set", o)];
-    if (job) rowsT.push(col("proposed", job.result.proposed), col("manual boundary set", job.result.boundary));
+    if (job) rowsT.push(col("proposed", job.result.proposed));
+    if (job?.result.boundary) rowsT.push(col("manual boundary set", job.result.boundary));
     kpi.append(table(ctx, ["set", "poses", "O1", "O2", "O3", "O4", "O5", "rank"], rowsT));
     kpi.dataset.o1 = o ? String(o.indices.o1) : "";
     const L = Math.max(o?.singular_values.length ?? 0, job?.result.proposed.singular_values.length ?? 0);
     const x = Array.from({ length: L }, (_, i) => i + 1);
     const pad = (a) => x.map((_, i) => (a && a[i] > 0 ? a[i] : null));
     const series = [{ label: "edited set", y: pad(o?.singular_values), points: true, color: COLORS[0] }];
-    if (job) series.push({ label: "proposed", y: pad(job.result.proposed.singular_values), points: true, color: COLORS[2] }, { label: "manual boundary set", y: pad(job.result.boundary.singular_values), points: true, color: COLORS[1], dash: [5, 4] });
+    if (job) series.push({ label: "proposed", y: pad(job.result.proposed.singular_values), points: true, color: COLORS[2] });
+    if (job?.result.boundary) series.push({ label: "manual boundary set", y: pad(job.result.boundary.singular_values), points: true, color: COLORS[1], dash: [5, 4] });
     lineChart(sv, { title: "singular values of the error propagation matrix (eq. 4.56)", x, xLabel: "index", yLabel: "singular value (m per rad or m)", log: true, series });
   };
 

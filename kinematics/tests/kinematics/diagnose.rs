@@ -138,7 +138,7 @@ pub fn run(model: &str, s: &Scenario) -> DiagnoseReport {
     let base = kinematics::model_by_name(model).unwrap();
     let start = ParameterSet::nominal(base.parameters());
     diagnose(
-        model,
+        base.as_ref(),
         &start,
         "1",
         &s.identification,

@@ -571,3 +571,145 @@ fn wam_grid_and_landgraf_series_import() {
         assert!(imp.campaign.rows.iter().all(|r| r.temp_c.is_some()));
     }
 }
+
+/// A robot described in a file (not built in) goes through the diagnosis and its calibration
+/// file, which carries the description, so `evaluate` rebuilds geometry plus effects without
+/// the original file; a transmission error in the truth is found on that robot.
+#[test]
+fn a_robot_of_ones_own_is_diagnosed_and_its_calibration_rebuilds_it() {
+    use kinematics::diagnose::{DiagnoseOptions, Sequential};
+    use kinematics::effects::{Augmented, Effect};
+    use kinematics::report::{custom_robot, CalibrationFile, EffectEntry};
+    use kinematics::workflow::{diagnose_campaign, model_from_calibration};
+
+    let mut desc = ur5_description();
+    desc.name = "lab-arm".into();
+    desc.joints[2].a_mm = -430.0; // not the UR5 any more
+    let m = MdhModel::new(desc.clone()).expect("model");
+    assert!(kinematics::model_by_name("lab-arm").is_none());
+    assert_eq!(custom_robot(&m).as_ref(), Some(&desc));
+    assert!(custom_robot(&builtin("ur5").unwrap()).is_none());
+
+    // Truth: random geometry plus a once-per-revolution error of joint 2 (0.02 deg).
+    let effect = Effect::Transmission {
+        joint: 1,
+        orders: vec![1],
+    };
+    let truth_model = Augmented::new_on(&m, vec![effect.clone()]).expect("augmented");
+    let mut truth = ParameterSet::nominal(truth_model.parameters());
+    let geometry = random_truth(m.parameters(), 21);
+    for (i, v) in geometry.values.iter().enumerate() {
+        truth.values[i] = *v;
+    }
+    truth.set("transmission_q2.a1", 0.02).unwrap();
+    truth.set("transmission_q2.b1", -0.015).unwrap();
+    let spec = SimulationSpec {
+        identification_poses_deg: random_poses(120, 6, 31),
+        reference_poses_deg: vec![],
+        cmm_noise_mm: [0.005; 3],
+        encoder_noise_deg: vec![0.0; 6],
+        repeatability_deg: 0.0,
+        ..SimulationSpec::paragrip(vec![], 5)
+    };
+    let c = simulate(&truth_model, &truth.si(), &spec).expect("simulate");
+    let c = parse_campaign(&write_campaign(&c)).expect("parse");
+    let start = ParameterSet::nominal(m.parameters());
+    let opts = DiagnoseOptions {
+        cmm_noise_mm: Some(0.005),
+        only: Some(vec![
+            "transmission_q2".into(),
+            "scale_q3".into(),
+            "drift".into(),
+        ]),
+        ..Default::default()
+    };
+    let report = diagnose_campaign(&m, &start, &c, None, &opts, &Sequential).expect("diagnose");
+    assert_eq!(report.model, "lab-arm");
+    assert_eq!(report.effects, vec!["transmission_q2".to_string()]);
+    assert!(
+        report.after.identification.rms_mm < 0.5 * report.before.identification.rms_mm,
+        "{} -> {}",
+        report.before.identification.rms_mm,
+        report.after.identification.rms_mm
+    );
+
+    // The calibration file as `diagnose --out` writes it, through JSON, rebuilt.
+    let calib = CalibrationFile {
+        model: report.model.clone(),
+        level: Some(2),
+        effects: report
+            .effect_specs
+            .iter()
+            .cloned()
+            .map(EffectEntry::Spec)
+            .collect(),
+        effect_specs: vec![],
+        parameters: report.parameters.clone(),
+        robot: custom_robot(&m),
+    };
+    let text = serde_json::to_string(&calib).unwrap();
+    let back: CalibrationFile = serde_json::from_str(&text).unwrap();
+    let rebuilt = model_from_calibration(&back).expect("rebuilt");
+    assert_eq!(rebuilt.name(), "lab-arm");
+    let p = kinematics::report::parameters_from_file(rebuilt.parameters(), &back.parameters)
+        .expect("parameters");
+    let data = arm_data(&c, None, rebuilt.as_ref()).expect("data");
+    let rms = (data
+        .identification
+        .iter()
+        .map(|s| (s.measured - rebuilt.position(&p.si(), &s.obs)).norm_squared())
+        .sum::<f64>()
+        / data.identification.len() as f64)
+        .sqrt()
+        * 1e3;
+    approx::assert_relative_eq!(rms, report.after.identification.rms_mm, max_relative = 1e-6);
+
+    // Without the description the file names an unknown model, and says what is missing.
+    let mut bare = back.clone();
+    bare.robot = None;
+    let err = model_from_calibration(&bare).err().expect("unknown model");
+    assert!(err.contains("robot"), "{err}");
+}
+
+/// A serial robot's observability: the candidates are the campaign's own poses.
+#[test]
+fn serial_observability_proposes_from_the_campaigns_poses() {
+    use kinematics::workflow::{observability_report, ObservabilityRequest};
+    let m = builtin("ur5").unwrap();
+    let spec = SimulationSpec {
+        identification_poses_deg: random_poses(200, 6, 41),
+        reference_poses_deg: vec![],
+        encoder_noise_deg: vec![0.0; 6],
+        ..SimulationSpec::paragrip(vec![], 6)
+    };
+    let c = simulate(&m, &ParameterSet::nominal(m.parameters()).si(), &spec).unwrap();
+    let start = ParameterSet::nominal(m.parameters());
+    let req = ObservabilityRequest {
+        select: Some(30),
+        ..Default::default()
+    };
+    let r = observability_report(&m, &start, Some((&c, None, "sim")), &req).expect("report");
+    assert!(r.boundary.is_none());
+    assert_eq!(r.candidates, 200);
+    assert_eq!(r.proposed.poses_deg.len(), 30);
+    assert_eq!(r.proposed.observability.rank, 25);
+    // Every proposed pose is one of the campaign's.
+    for q in &r.proposed.poses_deg {
+        assert!(r
+            .current
+            .poses_deg
+            .iter()
+            .any(|c| c.iter().zip(q).all(|(a, b)| (a - b).abs() < 1e-9)));
+    }
+    // The chosen 30 beat 30 poses taken in file order (O1 per pose, eq. 4.57).
+    let first: Vec<Observation> = r.current.poses_deg[..30]
+        .iter()
+        .map(|q| obs_deg(q))
+        .collect();
+    let cols = start.free_indices();
+    let o = kinematics::observability::observability(&m, &start.si(), &first, &cols);
+    assert!(r.proposed.observability.indices.o1 > o.indices.o1);
+    // Without a campaign there is nothing to choose from, and the error says so.
+    let err = observability_report(&m, &start, None, &req).unwrap_err();
+    assert!(err.contains("no workspace"), "{err}");
+}

@@ -64,7 +64,7 @@ pub fn run(a: DiagnoseArgs) -> Result<(), CliError> {
     let campaign = read_campaign(&a.campaign)?;
     let t = Instant::now();
     let mut report = diagnose_campaign(
-        model.name(),
+        model.as_ref(),
         &start,
         &campaign,
         a.arm.as_deref(),
@@ -86,6 +86,7 @@ pub fn run(a: DiagnoseArgs) -> Result<(), CliError> {
                 .collect(),
             effect_specs: vec![],
             parameters: report.parameters.clone(),
+            robot: kinematics::report::custom_robot(model.as_ref()),
         };
         write_output(out, &to_json(&calib))?;
     }

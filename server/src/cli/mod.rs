@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 use clap::{Args, Parser, Subcommand};
 
 use kinematics::campaign::{parse_campaign, Campaign};
+use kinematics::mdh::{MdhModel, RobotDescription};
 use kinematics::params::parse_name_list;
 use kinematics::{Model, ParameterSet};
 
@@ -52,9 +53,14 @@ pub enum Command {
 /// Options shared by the commands that pick a model and its free parameters.
 #[derive(Debug, Clone, Args)]
 pub struct ModelArgs {
-    /// Kinematic model: serial (11 parameters) or hybrid (14, four-bar closure).
+    /// Kinematic model: serial (11 parameters), hybrid (14, four-bar closure), or a serial
+    /// robot built in: ur5, ur10, wam.
     #[arg(long, default_value = "hybrid")]
     pub model: String,
+    /// A serial robot of your own: its modified Denavit-Hartenberg table as JSON or TOML
+    /// (docs/real-robots.md). Replaces --model.
+    #[arg(long, value_name = "FILE", conflicts_with = "model")]
+    pub model_file: Option<PathBuf>,
     /// Parameters to keep fixed at their nominal value, comma separated (e.g. dl1,dxaxis).
     #[arg(long, value_name = "NAMES")]
     pub fix: Option<String>,
@@ -65,13 +71,7 @@ pub struct ModelArgs {
 
 impl ModelArgs {
     pub fn model(&self) -> Result<Box<dyn Model>, CliError> {
-        kinematics::model_by_name(&self.model).ok_or_else(|| {
-            CliError::input(format!(
-                "unknown model '{}'; known models: {}",
-                self.model,
-                kinematics::MODEL_NAMES.join(", ")
-            ))
-        })
+        load_model(&self.model, self.model_file.as_deref())
     }
 
     /// Nominal parameters with the free/fixed choice applied.
@@ -91,6 +91,28 @@ impl ModelArgs {
             .map_err(|e| CliError::input(format!("--{e}")))?;
         Ok(set)
     }
+}
+
+/// The model named on the command line, or the robot described in `file` (JSON, or TOML
+/// when the name ends in `.toml`).
+pub fn load_model(name: &str, file: Option<&Path>) -> Result<Box<dyn Model>, CliError> {
+    let Some(path) = file else {
+        return kinematics::model_by_name(name).ok_or_else(|| {
+            CliError::input(format!(
+                "unknown model '{name}'; known models: {} (or --model-file robot.json)",
+                kinematics::MODEL_NAMES.join(", ")
+            ))
+        });
+    };
+    let text = read_text(path)?;
+    let where_ = path.display();
+    let desc: RobotDescription = if path.extension().is_some_and(|e| e == "toml") {
+        toml::from_str(&text).map_err(|e| CliError::input(format!("{where_}: {e}")))?
+    } else {
+        RobotDescription::from_json(&text).map_err(|e| CliError::input(format!("{where_}: {e}")))?
+    };
+    let model = MdhModel::new(desc).map_err(|e| CliError::input(format!("{where_}: {e}")))?;
+    Ok(Box::new(model))
 }
 
 /// An error for the user: bad input (exit code 2) or a failure of the method (exit code 1).

@@ -67,11 +67,14 @@ fn text(r: &ObservabilityReport) -> String {
     s.push_str(
         "set                        poses  rank        O1          O2          O3          O4          O5\n",
     );
-    for (name, set) in [
+    let mut sets = vec![
         (r.source.as_str(), &r.current),
         ("proposed (max O1)", &r.proposed),
-        ("boundary (manual)", &r.boundary),
-    ] {
+    ];
+    if let Some(b) = &r.boundary {
+        sets.push(("boundary (manual)", b));
+    }
+    for (name, set) in sets {
         let o = &set.observability;
         let i = &o.indices;
         s.push_str(&format!(
@@ -86,12 +89,20 @@ fn text(r: &ObservabilityReport) -> String {
             i.o5
         ));
     }
+    let from = if r.boundary.is_some() {
+        "the workspace grid"
+    } else {
+        "the campaign's poses"
+    };
     s.push_str(&format!(
-        "\nproposed poses (phi0, phi1, phi4 deg), from {} candidates, min distance {} mm:\n",
-        r.candidates, r.min_distance_mm
+        "\nproposed poses (joints in deg), {} of {} candidates from {from}, min distance {} mm:\n",
+        r.proposed.poses_deg.len(),
+        r.candidates,
+        r.min_distance_mm
     ));
     for q in &r.proposed.poses_deg {
-        s.push_str(&format!("  {:8.2} {:8.2} {:8.2}\n", q[0], q[1], q[2]));
+        let row: Vec<String> = q.iter().map(|v| format!("{v:8.2}")).collect();
+        s.push_str(&format!("  {}\n", row.join(" ")));
     }
     s
 }

@@ -17,7 +17,7 @@ use super::{read_text, to_json, write_output, CliError};
 
 #[derive(Debug, Args)]
 pub struct SimulateArgs {
-    /// Model of the truth: serial or hybrid.
+    /// Model of the truth: serial or hybrid (the simulator draws PARAGRIP workspace poses).
     #[arg(long, default_value = "hybrid")]
     pub model: String,
     /// The truth: `thesis` (arm 1 of thesis Annex 9.3), `random` (typical magnitudes),
@@ -76,13 +76,14 @@ pub struct SimulateArgs {
 }
 
 pub fn run(a: SimulateArgs) -> Result<(), CliError> {
-    let model = kinematics::model_by_name(&a.model).ok_or_else(|| {
-        CliError::input(format!(
-            "unknown model '{}'; known models: {}",
-            a.model,
-            kinematics::MODEL_NAMES.join(", ")
-        ))
-    })?;
+    let model = super::load_model(&a.model, None)?;
+    if model.joint_names() != kinematics::paragrip::JOINTS {
+        return Err(CliError::input(format!(
+            "--model {}: the simulator draws PARAGRIP workspace and reference poses; for a \
+             serial robot import its measured campaign (`paracal import`) instead",
+            model.name()
+        )));
+    }
     // The truth model: the base model, the effects of a truth file, or `--effects`.
     let mut file_truth: Option<CalibrationFile> = None;
     if !matches!(a.truth.as_str(), "thesis" | "random" | "nominal") {
@@ -108,7 +109,7 @@ pub fn run(a: SimulateArgs) -> Result<(), CliError> {
     }
     let joints = model.joint_names();
     let truth_model: Box<dyn kinematics::Model> = if effect_specs.is_empty() {
-        kinematics::model_by_name(model.name()).ok_or_else(|| CliError::input("unknown model"))?
+        super::load_model(&a.model, None)?
     } else {
         let effects = effect_specs
             .iter()
@@ -118,7 +119,7 @@ pub fn run(a: SimulateArgs) -> Result<(), CliError> {
             })
             .collect::<Result<Vec<_>, _>>()?;
         Box::new(
-            Augmented::new(model.name(), effects)
+            Augmented::new_on(model.as_ref(), effects)
                 .map_err(|m| CliError::input(format!("--effects: {m}")))?,
         )
     };
@@ -236,6 +237,7 @@ pub fn run(a: SimulateArgs) -> Result<(), CliError> {
                 .collect(),
             effect_specs: vec![],
             parameters: parameter_reports(&truth, None),
+            robot: kinematics::report::custom_robot(model.as_ref()),
         };
         write_output(path, &to_json(&file))?;
     }

@@ -572,7 +572,7 @@ impl JobKind for Diagnose {
         };
         let t = Instant::now();
         let mut report = kinematics::workflow::diagnose_campaign(
-            model.name(),
+            model.as_ref(),
             &start,
             &campaign,
             p.choice.arm.as_deref(),
