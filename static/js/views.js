@@ -558,40 +558,108 @@ function drawStiffness(ctx, box, kind, job) {
 }
 
 export async function selfcalView(panel, ctx) {
-  for (const kind of ["selfcal_simulate", "selfcal_identify"]) {
+  panel.append(ctx.h("p", { class: "note" }, "Three PARAGRIP arms hold one object at three contact planes; their redundant sensors reveal where they really grasp it (thesis section 6). The identification needs the campaign's self-calibration measurement set (DATA.md, second table); the verification study simulates the thesis' Monte Carlo study on the built-in system."));
+  for (const kind of ["selfcal_identify", "selfcal_simulate"]) {
     const info = kindInfo(ctx, kind);
     const jobs = doneJobs(ctx, kind);
-    const title = kind === "selfcal_simulate" ? "Verification study: Monte Carlo (thesis Figures 6-16, 6-17)" : "Identified grasp points";
+    const title = kind === "selfcal_simulate" ? "Verification study: Monte Carlo (thesis Figures 6-16, 6-17, Table 6-3)" : "Identified grasp points and wrist-joint offsets";
     const body = card(ctx, title, runButton(ctx, jobs.length ? "Run again" : "Run", kind === "selfcal_simulate" ? { kind, trials: 200 } : { kind }));
     if (!info?.available) body.append(ctx.h("p", { class: "note" }, `This server does not run ${kind} jobs: ${info?.description ?? "unknown kind"}.`));
     panel.append(body);
-    if (jobs.length) drawSelfcal(ctx, body, kind, jobs[0]);
+    if (jobs.length) {
+      try {
+        drawSelfcal(ctx, body, kind, jobs[0]);
+      } catch (e) {
+        body.append(ctx.errorBox(e));
+      }
+    }
   }
 }
 
-function accuracyTriple(ctx, el, acc) {
+function accuracyTriple(ctx, el, acc, title) {
   const cats = ["AP mean (mm)", "AP max (mm)", "AO mean (deg)", "AO max (deg)"];
   const val = (a) => (a ? [a.ap_mean_mm, a.ap_max_mm, a.ao_mean_deg, a.ao_max_deg] : [null, null, null, null]);
-  barChart(el, { title: "object accuracy at the reference poses", categories: cats, yLabel: "mm or deg", log: true, groups: [
+  barChart(el, { title, categories: cats, yLabel: "mm or deg (log scale)", log: true, groups: [
     { label: "nominal arms and grasp points", values: val(acc.nominal), color: COLORS[4] },
-    { label: "before: calibrated arms", values: val(acc.before), color: COLORS[1] },
+    { label: "before: calibrated arms, nominal grasp points", values: val(acc.before), color: COLORS[1] },
     { label: "after: self-calibrated", values: val(acc.after), color: COLORS[2] }] });
+}
+
+// The object with its contact planes and the grasp points, in 3D (object frame, mm); the
+// shift from nominal to identified magnified.
+function objectScene(ctx, el, object, grasps, magnify) {
+  const [sx, sy, sz] = object.size_mm.map((v) => v / 2);
+  const corners = [];
+  for (const x of [-sx, sx]) for (const y of [-sy, sy]) for (const z of [-sz, sz]) corners.push([x, y, z]);
+  const edges = [[0, 1], [2, 3], [4, 5], [6, 7], [0, 2], [1, 3], [4, 6], [5, 7], [0, 4], [1, 5], [2, 6], [3, 7]];
+  const figures = [{ points: corners, segments: edges, color: 0x667788, opacity: 0.8 }];
+  const half = Math.max(20, Math.min(sx, sy, sz) * 0.6);
+  object.planes.forEach((p) => {
+    const c = p.point_mm, u = p.u, v = p.v;
+    const at = (a, b) => [0, 1, 2].map((k) => c[k] + a * u[k] + b * v[k]);
+    const n = [0, 1, 2].map((k) => c[k] + 40 * p.normal[k]);
+    figures.push({ points: [at(-half, -half), at(half, -half), at(half, half), at(-half, half), c, n], segments: [[0, 1], [1, 2], [2, 3], [3, 0], [4, 5]], color: 0x1f6feb });
+  });
+  return armView(el, {
+    label: "the object, its contact planes and the grasp points",
+    figures,
+    markers: [
+      { points: grasps.map((g) => g.nominal), color: 0x888888, size: 9 },
+      ...(grasps[0]?.identified ? [{ points: grasps.map((g) => g.identified), color: 0x2e7d32, size: 9 }] : []),
+    ],
+    deviations: grasps[0]?.identified ? [{ label: "identified − nominal", color: 0xc62828, from: grasps.map((g) => g.nominal), vec: grasps.map((g) => [0, 1, 2].map((k) => g.identified[k] - g.nominal[k])) }] : [],
+    magnify,
+  });
 }
 
 function drawSelfcal(ctx, box, kind, job) {
   const r = job.result;
-  const acc = r.accuracy || r;
-  const el = chartBox(ctx, `chart-${kind}-accuracy`);
-  box.append(el);
-  if (acc.nominal || acc.before) accuracyTriple(ctx, el, acc);
-  if (kind === "selfcal_simulate" && r.distributions) {
-    const d = r.distributions;
-    const names = Object.keys(d).filter((k) => Array.isArray(d[k]) && d[k].length);
-    const el2 = chartBox(ctx, "chart-selfcal-box");
-    box.append(el2);
-    boxChart(el2, { title: `distributions over ${r.trials ?? ""} trials`, categories: names, samples: names.map((k) => d[k]), yLabel: "mm or deg" });
+  const scene = ctx.h("div", { id: `selfcal-object-${kind}`, class: "view3d" });
+  if (kind === "selfcal_identify") {
+    box.append(ctx.h("div", { class: "kpi" },
+      ctx.h("div", {}, "R_sc (eq. 6.34)", ctx.h("b", {}, r.residual.r_sc.toExponential(3)), `${r.poses} poses, ${r.solver}`),
+      ctx.h("div", {}, "TCP distance RMS", ctx.h("b", {}, `${f4(r.residual.rms_distance_mm)} mm`)),
+      ctx.h("div", {}, "wrist angle RMS", ctx.h("b", {}, `${f4(r.residual.rms_alpha_deg)} deg`))));
+    box.append(ctx.h("h3", {}, "The object and the grasp points (grey nominal, green identified, red shift × 10)"), scene);
+    objectScene(ctx, scene, r.object, r.arms.map((a) => ({ nominal: a.grasp_nominal_mm, identified: a.grasp_mm })), 10);
+    const dev = chartBox(ctx, "chart-selfcal-grasp");
+    const wrist = chartBox(ctx, "chart-selfcal-wrist");
+    box.append(ctx.h("div", { class: "grid2" }, dev, wrist));
+    const arms = r.arms.map((a) => `arm ${a.arm} (${a.plane})`);
+    barChart(dev, { title: "grasp point: identified − nominal on the contact plane", categories: arms, yLabel: "mm", groups: [
+      { label: "u", values: r.arms.map((a) => a.surface_mm[0] - a.surface_nominal_mm[0]), errors: r.arms.map((a) => a.surface_sd_mm[0]), color: COLORS[0] },
+      { label: "v", values: r.arms.map((a) => a.surface_mm[1] - a.surface_nominal_mm[1]), errors: r.arms.map((a) => a.surface_sd_mm[1]), color: COLORS[5] }] });
+    barChart(wrist, { title: "wrist-joint offset", categories: arms, yLabel: "deg", groups: [
+      { label: "offset ± 1 std", values: r.arms.map((a) => a.wrist_offset_deg), errors: r.arms.map((a) => a.wrist_offset_sd_deg), color: COLORS[3] }] });
+    const acc = chartBox(ctx, "chart-selfcal_identify-accuracy");
+    box.append(acc);
+    accuracyTriple(ctx, acc, r.accuracy, "object accuracy at the reference poses (predicted)");
+    box.append(table(ctx, ["arm", "plane", "grasp nominal (mm)", "grasp identified (mm)", "std (mm)", "wrist offset (deg)", "min alpha_S (deg)"],
+      r.arms.map((a) => [a.arm, a.plane, a.grasp_nominal_mm.map(f3).join(", "), a.grasp_mm.map(f3).join(", "), a.grasp_sd_mm.map(f4).join(", "), `${f4(a.wrist_offset_deg)} ± ${f4(a.wrist_offset_sd_deg)}`, f3(a.min_alpha_s_deg)])));
+    if (r.warnings?.length) box.append(ctx.h("p", { class: "note" }, r.warnings.join("; ")));
+    return;
   }
-  if (kind === "selfcal_identify" && r.grasp_points) {
-    box.append(table(ctx, ["arm", "nominal (mm)", "identified (mm)", "std (mm)"], r.grasp_points.map((g) => [g.arm, (g.nominal_mm || []).map(f3).join(", "), (g.identified_mm || []).map(f3).join(", "), (g.std_mm || []).map(f4).join(", ")])));
-  }
+  // The verification study.
+  const imp = r.improvement;
+  box.append(ctx.h("div", { class: "kpi" },
+    ctx.h("div", {}, "trials", ctx.h("b", {}, String(r.trials)), `${r.failed_trials} failed, ${r.arms} arms, ${r.solver}`),
+    ctx.h("div", {}, "AP mean before → after", ctx.h("b", {}, `${f3(r.accuracy.before.ap_mean_mm)} → ${f3(r.accuracy.after.ap_mean_mm)} mm`), `factor ${imp.ap_mean.toFixed(1)}`),
+    ctx.h("div", {}, "AO mean before → after", ctx.h("b", {}, `${f3(r.accuracy.before.ao_mean_deg)} → ${f3(r.accuracy.after.ao_mean_deg)} deg`), `factor ${imp.ao_mean.toFixed(1)}`),
+    ctx.h("div", {}, "grasp point deviation left", ctx.h("b", {}, `${f3(r.grasp_deviation_mm.median)} mm`), "median over trials")));
+  const acc = chartBox(ctx, "chart-selfcal_simulate-accuracy");
+  box.append(acc);
+  accuracyTriple(ctx, acc, r.accuracy, "object accuracy at the reference poses, mean over trials (Table 6-3)");
+  const s = r.samples;
+  const clean = (a) => (a || []).filter((v) => v != null && Number.isFinite(v));
+  const ap = chartBox(ctx, "chart-selfcal-box-ap");
+  const ao = chartBox(ctx, "chart-selfcal-box-ao");
+  const gd = chartBox(ctx, "chart-selfcal-box-grasp");
+  box.append(ctx.h("div", { class: "grid2" }, ap, ao), gd);
+  const cases = ["nominal", "before", "after"];
+  const colors = [COLORS[4], COLORS[1], COLORS[2]];
+  boxChart(ap, { title: "position accuracy AP mean per trial (Figure 6-16)", categories: cases, samples: [clean(s.nominal_ap_mean_mm), clean(s.before_ap_mean_mm), clean(s.after_ap_mean_mm)], yLabel: "mm", colors });
+  boxChart(ao, { title: "orientation accuracy AO mean per trial (Figure 6-17)", categories: cases, samples: [clean(s.nominal_ao_mean_deg), clean(s.before_ao_mean_deg), clean(s.after_ao_mean_deg)], yLabel: "deg", colors });
+  boxChart(gd, { title: "remaining deviation after self-calibration", categories: ["grasp point (mm)", "wrist offset (deg)"], samples: [clean(s.grasp_deviation_mm), clean(s.wrist_deviation_deg)], yLabel: "mm or deg", colors: [COLORS[0], COLORS[3]], height: 240 });
+  box.append(ctx.h("h3", {}, "The simulated system's object and nominal grasp points"), scene);
+  objectScene(ctx, scene, r.object, r.nominal_grasp_mm.map((g) => ({ nominal: g })), 10);
 }
