@@ -18,6 +18,7 @@ pub mod observability;
 pub mod paragrip;
 pub mod params;
 pub mod report;
+pub mod selfcal;
 pub mod simulate;
 pub mod stats;
 pub mod stiffness;

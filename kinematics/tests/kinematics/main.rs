@@ -4,4 +4,5 @@ mod core;
 mod diagnose;
 mod measure;
 mod robots;
+mod selfcal;
 mod stiffness;
