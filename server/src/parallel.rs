@@ -4,6 +4,7 @@
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use kinematics::diagnose::{CandidateFit, CandidateRunner};
+use kinematics::selfcal::montecarlo::{Trial, TrialRunner};
 
 /// Runs independent candidate fits on `threads` scoped threads.
 pub struct Threads {
@@ -26,39 +27,72 @@ impl CandidateRunner for Threads {
         n: usize,
         f: &(dyn Fn(usize) -> Option<CandidateFit> + Sync),
     ) -> Vec<Option<CandidateFit>> {
-        let threads = self.threads.clamp(1, n.max(1));
-        if threads == 1 {
-            return (0..n).map(f).collect();
-        }
-        // Work stealing by a shared counter: candidate fits differ a lot in cost.
-        let next = AtomicUsize::new(0);
-        let mut parts: Vec<Vec<(usize, Option<CandidateFit>)>> = std::thread::scope(|s| {
-            let handles: Vec<_> = (0..threads)
-                .map(|_| {
-                    s.spawn(|| {
-                        let mut out = Vec::new();
-                        loop {
-                            let i = next.fetch_add(1, Ordering::Relaxed);
-                            if i >= n {
-                                break;
-                            }
-                            out.push((i, f(i)));
-                        }
-                        out
-                    })
-                })
-                .collect();
-            handles
-                .into_iter()
-                .map(|h| h.join().unwrap_or_default())
-                .collect()
-        });
-        let mut all: Vec<Option<CandidateFit>> = (0..n).map(|_| None).collect();
-        for part in parts.iter_mut() {
-            for (i, fit) in part.drain(..) {
-                all[i] = fit;
-            }
-        }
-        all
+        run_indexed(self.threads, n, f)
+            .into_iter()
+            .map(Option::flatten)
+            .collect()
     }
+}
+
+/// The self-calibration's Monte Carlo trials (thesis 6.6) on the same threads.
+impl TrialRunner for Threads {
+    fn run(&self, n: usize, f: &(dyn Fn(usize) -> Trial + Sync)) -> Vec<Trial> {
+        run_indexed(self.threads, n, f)
+            .into_iter()
+            .map(|t| {
+                t.unwrap_or_else(|| Trial {
+                    nominal: Default::default(),
+                    before: Default::default(),
+                    after: None,
+                    grasp_deviation_mm: None,
+                    wrist_deviation_deg: None,
+                    r_sc: None,
+                    error: Some("the trial's worker thread failed".into()),
+                })
+            })
+            .collect()
+    }
+}
+
+/// `f(0) .. f(n - 1)` on up to `threads` scoped threads, results in index order; None for
+/// the tasks of a worker that panicked.
+pub fn run_indexed<T: Send>(
+    threads: usize,
+    n: usize,
+    f: &(dyn Fn(usize) -> T + Sync),
+) -> Vec<Option<T>> {
+    let threads = threads.clamp(1, n.max(1));
+    if threads == 1 {
+        return (0..n).map(|i| Some(f(i))).collect();
+    }
+    // Work stealing by a shared counter: the tasks differ a lot in cost.
+    let next = AtomicUsize::new(0);
+    let mut parts: Vec<Vec<(usize, T)>> = std::thread::scope(|s| {
+        let handles: Vec<_> = (0..threads)
+            .map(|_| {
+                s.spawn(|| {
+                    let mut out = Vec::new();
+                    loop {
+                        let i = next.fetch_add(1, Ordering::Relaxed);
+                        if i >= n {
+                            break;
+                        }
+                        out.push((i, f(i)));
+                    }
+                    out
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| h.join().unwrap_or_default())
+            .collect()
+    });
+    let mut all: Vec<Option<T>> = (0..n).map(|_| None).collect();
+    for part in parts.iter_mut() {
+        for (i, t) in part.drain(..) {
+            all[i] = Some(t);
+        }
+    }
+    all
 }

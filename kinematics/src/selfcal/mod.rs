@@ -692,3 +692,79 @@ pub fn simulate_measurement_set(
     };
     Ok((report, readings))
 }
+
+/// Reads a self-calibration file and identifies: what `paracal selfcal identify` and the
+/// `selfcal_identify` job compute. File errors name their line and column.
+pub fn identify_csv(
+    system: &System,
+    csv: &str,
+    solver: Solver,
+) -> Result<IdentifyReport, SelfcalError> {
+    let rows = crate::campaign::parse_selfcal(csv).map_err(|errors| {
+        let mut msg = format!("{} error(s) in the file", errors.len());
+        for e in errors.iter().take(50) {
+            msg.push_str(&format!("\n  {e}"));
+        }
+        if errors.len() > 50 {
+            msg.push_str(&format!("\n  ... and {} more", errors.len() - 50));
+        }
+        SelfcalError::Input(msg)
+    })?;
+    let opts = IdentifyOptions {
+        solver,
+        ..Default::default()
+    };
+    identify_report(system, &rows, &opts)
+}
+
+/// A study as chosen on the command line or in a job's parameters.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct StudyChoice {
+    pub trials: usize,
+    pub seed: u64,
+    pub solver: Solver,
+    pub pose_set: PoseSet,
+    /// Arm accuracy (mm per direction) for the identification and before/after; None: the
+    /// system's calibrated accuracy.
+    pub arm_sigma_mm: Option<[f64; 3]>,
+    /// Identify with the nominal arm models' accuracy instead.
+    pub nominal_arms: bool,
+    /// Factor on the arm accuracy (one-factor-at-a-time sensitivity).
+    pub arm_scale: f64,
+    /// Factor on the encoder noise of Table 6-1.
+    pub encoder_scale: f64,
+}
+
+impl StudyChoice {
+    /// The thesis' study on `system` with this choice applied; an error names the field.
+    pub fn options(&self, system: &System) -> Result<StudyOptions, String> {
+        if !(self.arm_scale.is_finite() && self.arm_scale >= 0.0) {
+            return Err(format!("arm_scale {}: a factor >= 0", self.arm_scale));
+        }
+        if !(self.encoder_scale.is_finite() && self.encoder_scale >= 0.0) {
+            return Err(format!(
+                "encoder_scale {}: a factor >= 0",
+                self.encoder_scale
+            ));
+        }
+        if self.trials > 1_000_000 {
+            return Err(format!("trials {}: at most 1000000", self.trials));
+        }
+        if let Some(s) = self.arm_sigma_mm {
+            if !s.iter().all(|v| v.is_finite() && *v >= 0.0) {
+                return Err("arm_sigma_mm: three standard deviations >= 0".into());
+            }
+        }
+        let mut o = StudyOptions::thesis(system, self.trials, self.seed);
+        o.identify.solver = self.solver;
+        if let Some(s) = self.arm_sigma_mm {
+            o.arm_sigma_mm = s;
+        }
+        if self.nominal_arms {
+            o.arm_sigma_mm = system.spec.accuracy.nominal_mm;
+        }
+        o.arm_sigma_mm = o.arm_sigma_mm.map(|s| s * self.arm_scale);
+        o.encoder_sigma_deg = o.encoder_sigma_deg.map(|s| s * self.encoder_scale);
+        Ok(o)
+    }
+}

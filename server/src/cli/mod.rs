@@ -14,6 +14,7 @@ mod identify;
 mod import;
 mod measure;
 mod observability;
+mod selfcal;
 mod simulate;
 
 #[derive(Debug, Parser)]
@@ -41,6 +42,8 @@ pub enum Command {
     Observability(observability::ObservabilityArgs),
     /// Write a synthetic campaign for a chosen truth.
     Simulate(simulate::SimulateArgs),
+    /// Self-calibration of the handling system: grasp points and wrist offsets (thesis 6).
+    Selfcal(selfcal::SelfcalArgs),
     /// Convert a public tracker campaign (jacobi, landgraf) into a campaign CSV.
     Import(import::ImportArgs),
     /// From raw CMM data to TCP positions: sphere fit, registration, burst reduction, drift.
@@ -173,6 +176,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
         Some(Command::Diagnose(a)) => diagnose::run(a),
         Some(Command::Observability(a)) => observability::run(a),
         Some(Command::Simulate(a)) => simulate::run(a),
+        Some(Command::Selfcal(a)) => selfcal::run(a),
         Some(Command::Import(a)) => import::run(a),
         Some(Command::Measure(a)) => measure::run(a),
         Some(Command::Serve(a)) => serve(a),

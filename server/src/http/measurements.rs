@@ -13,7 +13,9 @@ use axum::extract::{DefaultBodyLimit, FromRequest, Multipart, Request, State};
 use axum::http::{header, HeaderMap, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::Json;
-use kinematics::campaign::{parse_campaign, Campaign, JointLayout, Measurement, Role};
+use kinematics::campaign::{
+    parse_campaign, parse_selfcal, Campaign, JointLayout, Measurement, ObjectPoseReading, Role,
+};
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
 use sqlx::{QueryBuilder, Sqlite, SqliteConnection, SqlitePool};
@@ -307,19 +309,11 @@ pub async fn validate(text: String, max_rows: usize) -> ApiResult<(String, Campa
             c.rows.len()
         ))),
         Ok(c) => Ok((text, c)),
-        Err(errors) => {
-            let mut e = ApiError::csv(StatusCode::UNPROCESSABLE_ENTITY, "the file", &errors);
-            if first_line(&text)
-                .split(',')
-                .any(|c| c.trim() == "alpha_r_deg")
-            {
-                e.message.push_str(
-                    " (this looks like a self-calibration table; the server stores arm \
-                     measurement tables so far)",
-                );
-            }
-            Err(e)
-        }
+        Err(errors) => Err(ApiError::csv(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "the file",
+            &errors,
+        )),
     })
 }
 
@@ -813,6 +807,23 @@ async fn upload_measurements(
     let upload = read_upload(req, state.config.max_body_bytes, q.filename).await?;
     let size = upload.size_bytes;
     let read_ms = t.elapsed().as_millis();
+    if is_selfcal_table(&upload.text) {
+        let (text, rows) = validate_selfcal(upload.text, state.config.max_rows).await?;
+        if q.dry_run {
+            return Ok(Json(selfcal_preview(&text, &rows, size)).into_response());
+        }
+        let stored = store_selfcal(
+            &state.db,
+            id,
+            upload.filename.as_deref(),
+            &text,
+            &rows,
+            &actor.0,
+        )
+        .await?;
+        state.campaigns_changed();
+        return Ok((StatusCode::CREATED, Json(stored)).into_response());
+    }
     let (text, campaign) = validate(upload.text, state.config.max_rows).await?;
     let validate_ms = t.elapsed().as_millis() - read_ms;
     if q.dry_run {
@@ -857,6 +868,10 @@ async fn validate_file(
 ) -> ApiResult<Json<Preview>> {
     let upload = read_upload(req, state.config.max_body_bytes, q.filename).await?;
     let size = upload.size_bytes;
+    if is_selfcal_table(&upload.text) {
+        let (text, rows) = validate_selfcal(upload.text, state.config.max_rows).await?;
+        return Ok(Json(selfcal_preview(&text, &rows, size)));
+    }
     let (_, campaign) = validate(upload.text, state.config.max_rows).await?;
     Ok(Json(preview(&campaign, size)))
 }
@@ -919,6 +934,14 @@ async fn get_measurement_set(
     let set = find_set(&state.db, id).await?;
     let offset = q.offset.unwrap_or(0).max(0);
     let limit = q.limit.unwrap_or(1000).clamp(0, 200_000);
+    if set.layout == SELFCAL_LAYOUT {
+        let measurements = selfcal_rows(&state.db, id, offset, limit).await?;
+        return Ok(Json(MeasurementSetRows {
+            set,
+            offset,
+            measurements,
+        }));
+    }
     let layout = parse_layout(&set.layout)
         .ok_or_else(|| ApiError::internal(format!("set {id}: bad layout '{}'", set.layout)))?;
     // Two tuples: sqlx decodes tuples of at most 16 columns.
@@ -1101,4 +1124,167 @@ async fn delete_measurement_set(
     tx.commit().await?;
     state.campaigns_changed();
     Ok(StatusCode::NO_CONTENT)
+}
+
+// ---------------------------------------------------------------------------------------
+// Self-calibration tables (DATA.md, second table)
+// ---------------------------------------------------------------------------------------
+
+/// The layout name of a stored self-calibration table. Such a set keeps its raw file only
+/// (no measurement rows, no arms): its rows are one arm in one object pose, not TCP
+/// measurements, and the `selfcal_identify` job reads the file again.
+pub const SELFCAL_LAYOUT: &str = "selfcal";
+
+/// A self-calibration table: the header names `alpha_r_deg` and no TCP position.
+pub fn is_selfcal_table(text: &str) -> bool {
+    let cols: Vec<&str> = first_line(text)
+        .split(',')
+        .map(|c| c.trim().trim_matches('"'))
+        .collect();
+    cols.contains(&"alpha_r_deg") && !cols.contains(&"x_mm")
+}
+
+async fn validate_selfcal(
+    text: String,
+    max_rows: usize,
+) -> ApiResult<(String, Vec<ObjectPoseReading>)> {
+    tokio::task::spawn_blocking(move || {
+        let parsed = parse_selfcal(&text);
+        (text, parsed)
+    })
+    .await
+    .map_err(ApiError::from)
+    .and_then(|(text, parsed)| match parsed {
+        Ok(rows) if rows.len() > max_rows => Err(ApiError::too_large(format!(
+            "the file has {} rows; the server takes at most {max_rows} in one file",
+            rows.len()
+        ))),
+        Ok(rows) => Ok((text, rows)),
+        Err(errors) => Err(ApiError::csv(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "the self-calibration file",
+            &errors,
+        )),
+    })
+}
+
+fn selfcal_labels(rows: &[ObjectPoseReading]) -> Vec<String> {
+    let mut arms: Vec<String> = Vec::new();
+    for r in rows {
+        if !arms.contains(&r.arm) {
+            arms.push(r.arm.clone());
+        }
+    }
+    arms
+}
+
+fn selfcal_columns(text: &str) -> Vec<String> {
+    first_line(text)
+        .split(',')
+        .map(|c| c.trim().trim_matches('"').to_string())
+        .collect()
+}
+
+fn selfcal_row_json(r: &ObjectPoseReading) -> Value {
+    serde_json::json!({
+        "line": r.line,
+        "pose": r.pose,
+        "arm": r.arm,
+        "phi0_deg": r.joints_deg[0],
+        "phi1_deg": r.joints_deg[1],
+        "phi4_deg": r.joints_deg[2],
+        "alpha_r_deg": r.alpha_r_deg,
+        "t_s": r.t_s,
+    })
+}
+
+fn selfcal_preview(text: &str, rows: &[ObjectPoseReading], size_bytes: usize) -> Preview {
+    let arms = selfcal_labels(rows);
+    let arm_counts = arms
+        .iter()
+        .map(|a| {
+            let n = rows.iter().filter(|r| &r.arm == a).count();
+            ArmCounts {
+                label: a.clone(),
+                rows: n,
+                identification_rows: n,
+                reference_rows: 0,
+                poses: n,
+            }
+        })
+        .collect();
+    Preview {
+        rows: rows.len(),
+        arms,
+        arm_counts,
+        layout: SELFCAL_LAYOUT.into(),
+        columns: selfcal_columns(text),
+        extra_columns: Vec::new(),
+        preview: rows.iter().take(20).map(selfcal_row_json).collect(),
+        size_bytes,
+        stored: false,
+    }
+}
+
+/// Stores a validated self-calibration file (the raw text and its summary) in one statement.
+async fn store_selfcal(
+    db: &SqlitePool,
+    campaign_id: i64,
+    filename: Option<&str>,
+    text: &str,
+    rows: &[ObjectPoseReading],
+    by: &str,
+) -> ApiResult<Uploaded> {
+    let arms = selfcal_labels(rows);
+    let columns = selfcal_columns(text);
+    let inserted: Result<(i64,), sqlx::Error> = sqlx::query_as(
+        "INSERT INTO measurement_sets (campaign_id, filename, layout, columns, extra_columns,
+            arms, row_count, size_bytes, uploaded_by, created_at, raw)
+         VALUES ($1, $2, $3, $4, '[]', $5, $6, $7, $8, $9, $10) RETURNING id",
+    )
+    .bind(campaign_id)
+    .bind(filename)
+    .bind(SELFCAL_LAYOUT)
+    .bind(serde_json::to_string(&columns).unwrap_or_default())
+    .bind(serde_json::to_string(&arms).unwrap_or_default())
+    .bind(rows.len() as i64)
+    .bind(text.len() as i64)
+    .bind(by)
+    .bind(db::now())
+    .bind(text)
+    .fetch_one(db)
+    .await;
+    let set_id = match inserted {
+        Ok((id,)) => id,
+        Err(sqlx::Error::Database(d)) if d.is_foreign_key_violation() => {
+            return Err(ApiError::not_found(format!("no campaign {campaign_id}")))
+        }
+        Err(e) => return Err(e.into()),
+    };
+    Ok(Uploaded {
+        measurement_set: set_id,
+        campaign_id,
+        rows: rows.len(),
+        arms,
+        layout: SELFCAL_LAYOUT.into(),
+        columns,
+        extra_columns: Vec::new(),
+    })
+}
+
+/// The rows of a stored self-calibration set, read again from its raw file.
+async fn selfcal_rows(db: &SqlitePool, id: i64, offset: i64, limit: i64) -> ApiResult<Vec<Value>> {
+    let (raw,): (String,) = sqlx::query_as("SELECT raw FROM measurement_sets WHERE id = $1")
+        .bind(id)
+        .fetch_one(db)
+        .await?;
+    let rows = parse_selfcal(&raw).map_err(|e| {
+        ApiError::internal(format!("set {id} no longer reads: {} problems", e.len()))
+    })?;
+    Ok(rows
+        .iter()
+        .skip(offset as usize)
+        .take(limit as usize)
+        .map(selfcal_row_json)
+        .collect())
 }

@@ -141,7 +141,12 @@ impl JobContext {
     /// exactly what the command line would see in those files.
     pub fn campaign(&self) -> Result<Option<Campaign>, JobError> {
         let mut merged: Option<Campaign> = None;
-        for (id, text) in &self.sets {
+        // Self-calibration tables are read by their own job kind.
+        let arm_sets = self
+            .sets
+            .iter()
+            .filter(|(_, text)| !super::measurements::is_selfcal_table(text));
+        for (id, text) in arm_sets {
             let c = parse_campaign(text).map_err(|e| {
                 JobError::Failed(format!(
                     "measurement set {id} no longer reads ({} problems, first: {})",
@@ -155,6 +160,15 @@ impl JobContext {
             });
         }
         Ok(merged)
+    }
+
+    /// The job's self-calibration tables (id, raw file), in upload order.
+    pub fn selfcal_sets(&self) -> Vec<(i64, &str)> {
+        self.sets
+            .iter()
+            .filter(|(_, text)| super::measurements::is_selfcal_table(text))
+            .map(|(id, text)| (*id, text.as_str()))
+            .collect()
     }
 }
 
