@@ -11,5 +11,6 @@ mod server {
     mod dashboard;
     mod openapi;
     mod restart;
+    mod selfcal;
     mod whole_path;
 }
