@@ -154,7 +154,8 @@ async function campaignPage(id, tab) {
   main.append(
     h("h1", {}, c.name),
     h("p", { class: "desc" }, c.description || ""),
-    h("div", { class: "form-row" }, c.arms.length ? h("label", {}, "Arm", armSelect) : h("span", { class: "note" }, "No measurements yet: drop a CSV file below.")),
+    h("div", { class: "form-row" }, c.arms.length ? h("label", {}, "Arm", armSelect)
+      : h("span", { class: "note" }, c.measurement_sets.length ? "No single-arm measurements (self-calibration sets only)." : "No measurements yet: drop a CSV file below.")),
   );
   const tabs = h("div", { class: "tabs", role: "tablist", "aria-label": "views" });
   for (const [key, label] of TABS) {

@@ -38,6 +38,7 @@ function runButton(ctx, label, body) {
   const info = kindInfo(ctx, body.kind);
   const btn = ctx.h("button", {
     type: "button",
+    id: `run-${body.kind}`,
     disabled: info && !info.available ? true : null,
     onclick: async () => {
       btn.disabled = true;

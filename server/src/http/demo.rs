@@ -65,7 +65,7 @@ pub async fn seed_if_empty(state: &AppState) -> anyhow::Result<()> {
     state.campaigns_changed();
     // Enough jobs that every view has something real to show: two identification runs
     // (levels 2 and 3, side by side in the parameter and accuracy views), the observability
-    // of the poses with a proposed set, and a diagnosis.
+    // of the poses with a proposed set, a diagnosis and the self-calibration study.
     for body in demo_jobs() {
         let Value::Object(job) = body else { continue };
         jobs::submit(state, id, job, DEMO_USER)
@@ -83,5 +83,7 @@ pub fn demo_jobs() -> Vec<Value> {
         json!({"kind": "identify", "arm": "1", "model": "hybrid", "level": 3, "residual": "l2"}),
         json!({"kind": "observability", "arm": "1", "model": "hybrid"}),
         json!({"kind": "diagnose", "arm": "1", "model": "hybrid"}),
+        // The thesis' verification study of self-calibration on the built-in system.
+        json!({"kind": "selfcal_simulate", "trials": 200}),
     ]
 }

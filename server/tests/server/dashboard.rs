@@ -422,10 +422,17 @@ async fn a_lab_engineer_uploads_identifies_and_reads_every_view_in_chromium() {
     assert_drawn(&c, "chart-evidence-0", 15).await;
     screenshot(&c, "08-diagnosis").await;
 
-    for tab in ["stiffness", "selfcal"] {
-        open_tab(&c, &base, campaign, tab).await;
-        screenshot(&c, &format!("09-{tab}")).await;
-    }
+    // Self-calibration: the verification study, run from its view, drawn as box plots.
+    open_tab(&c, &base, campaign, "selfcal").await;
+    c.find(Locator::Css("#run-selfcal_simulate")).await.unwrap().click().await.unwrap();
+    until(&c, "the Monte Carlo study", "document.getElementById('chart-selfcal-box-ap')?.dataset.drawn > 0").await;
+    assert_drawn(&c, "chart-selfcal-box-ap", 3).await; // nominal, before, after
+    assert_drawn(&c, "chart-selfcal-box-ao", 3).await;
+    assert_drawn(&c, "chart-selfcal_simulate-accuracy", 12).await;
+    screenshot(&c, "09-selfcal").await;
+
+    open_tab(&c, &base, campaign, "stiffness").await;
+    screenshot(&c, "09-stiffness").await;
 
     // Keyboard: the tabs are reachable and move with the arrow keys.
     open_tab(&c, &base, campaign, "data").await;
