@@ -1,0 +1,101 @@
+//! Speed of the self-calibration (issue targets on the 2-core machine: one identification
+//! under 5 ms; a 1,000-trial Monte Carlo study under 10 s on 2 cores). Data: the built-in
+//! 3-arm system, the thesis' tolerances (grasp points 3 mm, wrist offsets 0.48 deg, encoder
+//! noise of Table 6-1, arm accuracy of Table 6-2, serial level 2), the 12 manual poses.
+
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use kinematics::campaign::parse_selfcal;
+use kinematics::selfcal::identify::{identify, IdentifyOptions, Problem, Solver};
+use kinematics::selfcal::montecarlo::{
+    simulate_readings, Noise, Sequential, StudyOptions, Trial, TrialRunner, Truth,
+};
+use kinematics::selfcal::system::builtin;
+use kinematics::selfcal::{identify_report, simulate_report, write_poses_csv, PoseSet};
+use rand::rngs::StdRng;
+use rand::SeedableRng;
+
+/// Scoped threads for the bench (the server's `parallel::Threads` does the same; the
+/// kinematics crate itself has no threads).
+struct Scoped(usize);
+
+impl TrialRunner for Scoped {
+    fn run(&self, n: usize, f: &(dyn Fn(usize) -> Trial + Sync)) -> Vec<Trial> {
+        let next = AtomicUsize::new(0);
+        let mut parts: Vec<Vec<(usize, Trial)>> = std::thread::scope(|s| {
+            let hs: Vec<_> = (0..self.0)
+                .map(|_| {
+                    s.spawn(|| {
+                        let mut out = Vec::new();
+                        loop {
+                            let i = next.fetch_add(1, Ordering::Relaxed);
+                            if i >= n {
+                                break;
+                            }
+                            out.push((i, f(i)));
+                        }
+                        out
+                    })
+                })
+                .collect();
+            hs.into_iter().map(|h| h.join().expect("worker")).collect()
+        });
+        let mut all: Vec<(usize, Trial)> = parts.iter_mut().flat_map(|p| p.drain(..)).collect();
+        all.sort_by_key(|(i, _)| *i);
+        all.into_iter().map(|(_, t)| t).collect()
+    }
+}
+
+fn benches(c: &mut Criterion) {
+    let system = builtin(3);
+    let mut rng = StdRng::seed_from_u64(1);
+    let truth = Truth::draw(&system, 3.0, 0.48, &mut rng);
+    let noise = Noise {
+        arm_sigma_mm: system.spec.accuracy.calibrated_mm,
+        encoder_sigma_deg: kinematics::selfcal::montecarlo::ENCODER_SIGMA_DEG,
+    };
+    let readings = simulate_readings(
+        &system,
+        &truth,
+        &system.identification_poses,
+        &noise,
+        &mut rng,
+    )
+    .expect("simulate");
+    for (name, solver) in [
+        ("lm", Solver::LevenbergMarquardt),
+        ("nm", Solver::NelderMead),
+    ] {
+        let opts = IdentifyOptions {
+            solver,
+            ..Default::default()
+        };
+        c.bench_function(&format!("selfcal identify 3 arms 12 poses, {name}"), |b| {
+            b.iter(|| {
+                let p = Problem::new(&system, &readings, &opts).expect("problem");
+                identify(&p).expect("identify")
+            })
+        });
+    }
+    let rows = parse_selfcal(&write_poses_csv(&system, &readings)).expect("csv");
+    let opts = IdentifyOptions::default();
+    c.bench_function(
+        "selfcal identify report (with prediction and recommended poses)",
+        |b| b.iter(|| identify_report(&system, &rows, &opts).expect("report")),
+    );
+
+    let mut group = c.benchmark_group("selfcal study");
+    group.sample_size(10);
+    let study = StudyOptions::thesis(&system, 1000, 1);
+    group.bench_function("1000 trials, 2 threads", |b| {
+        b.iter(|| simulate_report(&system, &study, PoseSet::Manual, &Scoped(2)).expect("study"))
+    });
+    group.bench_function("1000 trials, 1 thread", |b| {
+        b.iter(|| simulate_report(&system, &study, PoseSet::Manual, &Sequential).expect("study"))
+    });
+    group.finish();
+}
+
+criterion_group!(selfcal, benches);
+criterion_main!(selfcal);
