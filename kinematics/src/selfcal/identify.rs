@@ -313,6 +313,10 @@ impl<'a> Problem<'a> {
                 dist.push(d - g); // eq. 6.31-6.33
             }
         }
+        // A hybrid arm whose four-bar does not close gives NaN: no residual, not a fit.
+        if !alpha.iter().chain(&dist).all(|v| v.is_finite()) {
+            return None;
+        }
         Some(Residuals {
             alpha_deg: alpha,
             distance_mm: dist,

@@ -747,8 +747,8 @@ impl StudyChoice {
                 self.encoder_scale
             ));
         }
-        if self.trials > 1_000_000 {
-            return Err(format!("trials {}: at most 1000000", self.trials));
+        if self.trials > 100_000 {
+            return Err(format!("trials {}: at most 100000", self.trials));
         }
         if let Some(s) = self.arm_sigma_mm {
             if !s.iter().all(|v| v.is_finite() && *v >= 0.0) {

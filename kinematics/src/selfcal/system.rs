@@ -302,6 +302,11 @@ impl System {
                 spec.arms.len()
             )));
         }
+        if spec.reference_poses.is_empty() {
+            return Err(err(
+                "reference_poses: at least one object pose to evaluate the accuracy at".into(),
+            ));
+        }
         finite(&spec.object.size_mm, "object.size_mm")?;
         if spec.object.size_mm.iter().any(|&s| s <= 0.0) {
             return Err(err("object.size_mm: dimensions must be positive".into()));

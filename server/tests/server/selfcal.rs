@@ -212,3 +212,44 @@ async fn selfcal_identify_without_a_table_fails_with_the_reason() {
         .await;
     assert_eq!(r.status(), 202);
 }
+
+#[test]
+fn the_command_line_names_the_bad_field_or_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let system = dir.path().join("system.json");
+    let poses = dir.path().join("poses.csv");
+    std::fs::write(&system, "{\n  \"name\": \"x\",\n  \"object\": 3\n}\n").unwrap();
+    std::fs::write(
+        &poses,
+        "pose,arm,phi0_deg,phi1_deg,phi4_deg,alpha_r_deg\nO1,1,0,90,10,abc\n",
+    )
+    .unwrap();
+    let run = |args: &[&str]| {
+        let out = Command::new(env!("CARGO_BIN_EXE_paracal"))
+            .args(args)
+            .output()
+            .unwrap();
+        (
+            out.status.code(),
+            String::from_utf8_lossy(&out.stderr).to_string(),
+        )
+    };
+    let (code, err) = run(&[
+        "selfcal",
+        "identify",
+        "--system",
+        system.to_str().unwrap(),
+        poses.to_str().unwrap(),
+    ]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(
+        err.contains("system.json") && err.contains("line 3"),
+        "{err}"
+    );
+    let (code, err) = run(&["selfcal", "identify", poses.to_str().unwrap()]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("line 2, column alpha_r_deg"), "{err}");
+    let (code, err) = run(&["selfcal", "simulate", "--arm-sigma-mm", "0.3,x,0.2"]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("--arm-sigma-mm"), "{err}");
+}
