@@ -9,6 +9,7 @@ mod server {
     mod common;
     mod concurrency;
     mod dashboard;
+    mod measure_jobs;
     mod openapi;
     mod restart;
     mod whole_path;

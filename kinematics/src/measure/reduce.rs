@@ -111,6 +111,25 @@ pub struct Reduced {
     pub report: ReduceReport,
 }
 
+/// The JSON of `paracal measure reduce --json` and of the server's `reduce` job: the
+/// summary with the campaign CSV (ready to upload) in `campaign_csv`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ReduceOutput {
+    #[serde(flatten)]
+    pub report: ReduceReport,
+    pub campaign_csv: String,
+}
+
+impl Reduced {
+    /// The summary with the campaign written as CSV.
+    pub fn output(&self) -> ReduceOutput {
+        ReduceOutput {
+            report: self.report.clone(),
+            campaign_csv: crate::campaign::write_campaign(&self.campaign),
+        }
+    }
+}
+
 /// One record written back as CSV text, for the campaign reader.
 fn record_text(fields: &[String]) -> String {
     let mut out = String::new();

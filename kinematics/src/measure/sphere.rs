@@ -71,6 +71,9 @@ pub struct LedSphere {
     pub mean_deviation_mm: f64,
     pub points: usize,
     pub lines: [usize; 2],
+    /// Signed distance |p - c| - r of every point of the path to this LED's sphere, in file
+    /// order (the picture of how well the path lies on its sphere).
+    pub residuals_mm: Vec<f64>,
 }
 
 /// `paracal measure sphere-fit` result.
@@ -147,6 +150,7 @@ struct Single {
     radius_std: f64,
     rms: f64,
     mean_dev: f64,
+    residuals: Vec<f64>,
 }
 
 fn where_(path: &LedPath) -> String {
@@ -267,6 +271,7 @@ fn fit_single(
         radius_std: cov[(3, 3)].max(0.0).sqrt(),
         rms: (fit.residuals.norm_squared() / n).sqrt(),
         mean_dev: fit.residuals.iter().map(|v| v.abs()).sum::<f64>() / n,
+        residuals: fit.residuals.iter().copied().collect(),
     })
 }
 
@@ -340,6 +345,7 @@ pub fn sphere_fit(
             mean_deviation_mm: s.mean_dev,
             points: points.len(),
             lines: path.lines,
+            residuals_mm: s.residuals.clone(),
         });
         singles.push(s);
     }

@@ -6,7 +6,6 @@ use std::path::{Path, PathBuf};
 
 use clap::{Args, Subcommand};
 
-use kinematics::campaign::write_campaign;
 use kinematics::measure::{
     drift_csv, reduce_csv, register_csv, sphere_fit_csv, DriftOptions, DriftReport, MeasureError,
     NominalFrame, ReduceOptions, ReduceReport, RegisterReport, RigidTransform, SphereFitOptions,
@@ -234,13 +233,6 @@ fn register_text(r: &RegisterReport) -> String {
     s
 }
 
-#[derive(serde::Serialize)]
-struct ReduceJson<'a> {
-    #[serde(flatten)]
-    report: &'a ReduceReport,
-    campaign_csv: &'a str,
-}
-
 fn reduce(a: ReduceArgs) -> Result<(), CliError> {
     if !(a.mad_k.is_finite() && a.mad_k > 0.0) {
         return Err(CliError::input(format!(
@@ -255,16 +247,13 @@ fn reduce(a: ReduceArgs) -> Result<(), CliError> {
     };
     let text = read_text(&a.raw)?;
     let reduced = reduce_csv(&text, &opts).map_err(|e| measure_error(&a.raw, e))?;
-    let csv = write_campaign(&reduced.campaign);
+    let output = reduced.output();
+    let csv = &output.campaign_csv;
     if let Some(out) = &a.out {
-        write_output(out, &csv)?;
+        write_output(out, csv)?;
     }
     if a.json {
-        let j = ReduceJson {
-            report: &reduced.report,
-            campaign_csv: &csv,
-        };
-        println!("{}", to_json(&j));
+        println!("{}", to_json(&output));
     } else if a.out.is_some() {
         print!("{}", reduce_text(&reduced.report));
     } else {

@@ -97,6 +97,8 @@ pub async fn table_counts(db: &SqlitePool) -> Result<Vec<(String, i64)>, sqlx::E
         "jobs",
         "job_inputs",
         "results",
+        "raw_files",
+        "job_raw_inputs",
     ] {
         let (n,): (i64,) = sqlx::query_as(&format!("SELECT COUNT(*) FROM {table}"))
             .fetch_one(db)

@@ -200,6 +200,7 @@ async fn campaign_info(db: &SqlitePool, id: i64) -> ApiResult<CampaignInfo> {
             })
             .collect(),
         sets: sets.into_iter().map(|(s,)| s).collect(),
+        raw_files: super::raw_files::kinds_of(db, id).await?,
     })
 }
 
@@ -258,7 +259,12 @@ pub async fn submit(
         }
         _ => e.into(),
     })?;
-    for set in &info.sets {
+    let sets: &[i64] = if kind.reads_measurements() {
+        &info.sets
+    } else {
+        &[]
+    };
+    for set in sets {
         sqlx::query("INSERT INTO job_inputs (job_id, measurement_set_id) VALUES ($1, $2)")
             .bind(id)
             .bind(set)
@@ -267,6 +273,19 @@ pub async fn submit(
             .map_err(|e| match &e {
                 sqlx::Error::Database(d) if d.is_foreign_key_violation() => ApiError::conflict(
                     format!("measurement set {set} was deleted meanwhile; submit again"),
+                ),
+                _ => e.into(),
+            })?;
+    }
+    for file in kind.raw_inputs(&params) {
+        sqlx::query("INSERT INTO job_raw_inputs (job_id, raw_file_id) VALUES ($1, $2)")
+            .bind(id)
+            .bind(file)
+            .execute(&mut *tx)
+            .await
+            .map_err(|e| match &e {
+                sqlx::Error::Database(d) if d.is_foreign_key_violation() => ApiError::conflict(
+                    format!("raw file {file} was deleted meanwhile; submit again"),
                 ),
                 _ => e.into(),
             })?;

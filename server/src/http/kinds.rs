@@ -29,6 +29,8 @@ pub struct CampaignInfo {
     pub arms: Vec<ArmSummary>,
     /// Ids of the measurement sets the job will read.
     pub sets: Vec<i64>,
+    /// (id, kind) of the campaign's raw files (`raw_files.rs`).
+    pub raw_files: Vec<(i64, String)>,
 }
 
 #[derive(Debug, Clone)]
@@ -50,10 +52,28 @@ pub trait JobKind: Sync {
         -> Result<Value, String>;
     /// Runs the job; the result is the command line's `--json` output for the same input.
     fn run(&self, params: &Value, ctx: &JobContext) -> Result<Box<RawValue>, JobError>;
+    /// Whether the job reads the campaign's measurement sets (recorded as its inputs).
+    fn reads_measurements(&self) -> bool {
+        true
+    }
+    /// The raw files (`raw_files.rs`) the prepared parameters name, given to `run` in
+    /// [`JobContext::raw_files`] and recorded as the job's inputs.
+    fn raw_inputs(&self, _params: &Value) -> Vec<i64> {
+        Vec::new()
+    }
 }
 
 /// The kinds this build runs.
-pub static KINDS: &[&dyn JobKind] = &[&Identify, &Diagnose, &ObservabilityKind, &SelectPoses];
+pub static KINDS: &[&dyn JobKind] = &[
+    &Identify,
+    &Diagnose,
+    &ObservabilityKind,
+    &SelectPoses,
+    &super::kinds_measure::SphereFit,
+    &super::kinds_measure::Register,
+    &super::kinds_measure::Reduce,
+    &super::kinds_measure::Drift,
+];
 
 /// Kinds the API will take when the later issues land; submitting one is a 422 that says so.
 pub const PLANNED: &[(&str, &str)] = &[

@@ -30,8 +30,10 @@ pub mod demo;
 pub mod error;
 pub mod jobs;
 pub mod kinds;
+pub mod kinds_measure;
 pub mod measurements;
 pub mod models;
+pub mod raw_files;
 pub mod runner;
 pub mod site;
 
@@ -127,6 +129,7 @@ pub fn api(config: &Config) -> (Router<AppState>, utoipa::openapi::OpenApi) {
         .merge(measurements::router(config.max_body_bytes))
         .merge(jobs::router())
         .merge(models::router())
+        .merge(raw_files::router(config.max_body_bytes))
         .split_for_parts()
 }
 

@@ -132,6 +132,8 @@ pub struct JobContext {
     pub campaign_name: String,
     /// (measurement set id, raw file) of the sets the job was given, in upload order.
     pub sets: Vec<(i64, String)>,
+    /// (raw file id, text) of the raw files the job was given (`JobKind::raw_inputs`).
+    pub raw_files: Vec<(i64, String)>,
     pub progress: Progress,
 }
 
@@ -326,6 +328,14 @@ async fn prepare_context(
     .fetch_all(&state.db)
     .await
     .map_err(internal)?;
+    let raw_files: Vec<(i64, String)> = sqlx::query_as(
+        "SELECT f.id, f.raw FROM job_raw_inputs i JOIN raw_files f ON f.id = i.raw_file_id
+         WHERE i.job_id = $1 ORDER BY f.id",
+    )
+    .bind(job.id)
+    .fetch_all(&state.db)
+    .await
+    .map_err(internal)?;
     let (tx, rx) = mpsc::unbounded_channel();
     Ok((
         JobContext {
@@ -333,6 +343,7 @@ async fn prepare_context(
             campaign_id: job.campaign_id,
             campaign_name: name,
             sets,
+            raw_files,
             progress: Progress { tx, cancel },
         },
         rx,

@@ -21,6 +21,10 @@ const ROUTES: &[(&str, &str)] = &[
     ("get", "/api/measurement_sets/{id}"),
     ("delete", "/api/measurement_sets/{id}"),
     ("get", "/api/measurement_sets/{id}/raw"),
+    ("post", "/api/campaigns/{id}/raw_files"),
+    ("get", "/api/campaigns/{id}/raw_files"),
+    ("get", "/api/raw_files/{id}"),
+    ("delete", "/api/raw_files/{id}"),
     ("get", "/api/jobs"),
     ("get", "/api/jobs/{id}"),
     ("post", "/api/jobs/{id}/cancel"),
@@ -152,6 +156,15 @@ async fn root_lists_the_api_until_the_dashboard_exists() {
         .collect();
     assert_eq!(
         available,
-        ["identify", "diagnose", "observability", "select_poses"]
+        [
+            "identify",
+            "diagnose",
+            "observability",
+            "select_poses",
+            "sphere_fit",
+            "register",
+            "reduce",
+            "drift"
+        ]
     );
 }
