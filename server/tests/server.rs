@@ -9,6 +9,7 @@ mod server {
     mod common;
     mod concurrency;
     mod dashboard;
+    mod dashboard_measure;
     mod measure_jobs;
     mod openapi;
     mod restart;

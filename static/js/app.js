@@ -5,6 +5,7 @@
 import { api, followJob, setToken } from "./api.js";
 import { COLORS } from "./charts.js";
 import * as views from "./views.js";
+import { measureView } from "./measure.js";
 
 const $ = (sel, root = document) => root.querySelector(sel);
 
@@ -138,6 +139,7 @@ const TABS = [
   ["diagnosis", "Diagnosis"],
   ["stiffness", "Stiffness"],
   ["selfcal", "Self-calibration"],
+  ["measure", "CMM preprocessing"],
 ];
 
 async function campaignPage(id, tab) {
@@ -187,6 +189,7 @@ export async function renderTab() {
       diagnosis: views.diagnosisView,
       stiffness: views.stiffnessView,
       selfcal: views.selfcalView,
+      measure: measureView,
     }[state.tab];
     await view(panel, ctx);
   } catch (e) {

@@ -65,6 +65,9 @@ pub struct DriftReport {
     pub residual_std_mm: [f64; 3],
     /// Fitted position at the first reading.
     pub start_mm: [f64; 3],
+    /// Time of the first reading, hours (`t_s / 3600`): the fitted deviation of the series
+    /// at `t_h` is `rate_mm_per_h * (t_h - start_t_h)`.
+    pub start_t_h: f64,
     pub duration_h: f64,
     pub samples: usize,
     pub series: Vec<DriftPoint>,
@@ -207,6 +210,7 @@ pub fn drift(samples: &[DriftSample], opts: &DriftOptions) -> Result<DriftReport
         std_mm: std,
         residual_std_mm: res_std,
         start_mm: start,
+        start_t_h: t0,
         duration_h: duration,
         samples: n,
         series,
