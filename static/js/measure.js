@@ -206,6 +206,7 @@ function drawSphere(panel, ctx, job) {
   barChart(centres, {
     title: "Sphere centres − TCP, with 1 std",
     categories: cats,
+    xLabel: "centre",
     yLabel: "offset (mm)",
     groups: AXES.map((a, k) => ({
       label: a,
@@ -229,10 +230,11 @@ function drawRegister(panel, ctx, job) {
   barChart(el, {
     title: "Registration residual per mark (robot frame)",
     categories: r.marks.map((m) => m.mark),
+    xLabel: "mark",
     yLabel: "residual (mm)",
     groups: [
       { label: "|d|", values: r.marks.map((m) => m.residual_mm), color: "#333" },
-      ...AXES.map((a, k) => ({ label: `d${a}`, values: r.marks.map((m) => m.residual_xyz_mm[k]) })),
+      ...AXES.map((a, k) => ({ label: `d${a}`, values: r.marks.map((m) => m.residual_xyz_mm[k]), color: COLORS[k] })),
     ],
   });
 }
@@ -262,6 +264,7 @@ function drawReduce(panel, ctx, job) {
   barChart(el, {
     title: "Standard deviation of each burst",
     categories: r.poses.map((p) => `${p.pose}/${p.cycle}`),
+    xLabel: "pose/cycle",
     yLabel: "std (mm)",
     rotate: r.poses.length > 8,
     groups: AXES.map((a, k) => ({ label: a, values: r.poses.map((p) => p.std_mm[k]) })),
