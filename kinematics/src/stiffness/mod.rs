@@ -611,11 +611,8 @@ impl Structure {
         }
         let mut symmetric = true;
         let sparse = n >= opts.sparse_from;
-        let mut dense = if sparse {
-            DMatrix::zeros(0, 0)
-        } else {
-            DMatrix::zeros(n, n)
-        };
+        // Dense: column-major n x n (symmetric, so rows read the same).
+        let mut dense = if sparse { Vec::new() } else { vec![0.0; n * n] };
         let mut triplets: Vec<(usize, usize, f64)> = Vec::new();
         for (i, m) in self.members.iter().enumerate() {
             let k = &locals[i];
@@ -630,11 +627,50 @@ impl Structure {
             let mut b = nalgebra::SMatrix::<f64, 6, 12>::zeros();
             b.fixed_view_mut::<6, 6>(0, 0).copy_from(bk);
             b.fixed_view_mut::<6, 6>(0, 6).copy_from(&(-bl));
-            let ke = b.transpose() * k * b;
+            let diagonal = (0..6).all(|r| (0..6).all(|c| r == c || k[(r, c)] == 0.0));
+            let ke = if diagonal {
+                // Diagonal (every catalog element): (B^T K) B with K's diagonal.
+                let mut bt_k = b.transpose();
+                for d in 0..6 {
+                    bt_k.column_mut(d).scale_mut(k[(d, d)]);
+                }
+                bt_k * b
+            } else {
+                b.transpose() * k * b
+            };
             let (a, c) = m.nodes;
             let dof = |e: usize| if e < 6 { 6 * a + e } else { 6 * c + e - 6 };
+            let rows: [&[(usize, f64)]; 12] = std::array::from_fn(|e| red.rows[dof(e)].as_slice());
+            // Most DOFs are independent (x = y_j): scatter directly (1 * v * 1 = v exactly).
+            let direct: Option<[usize; 12]> = (!sparse)
+                .then(|| {
+                    let mut idx = [usize::MAX; 12];
+                    for e in 0..12 {
+                        match rows[e] {
+                            [] => {}
+                            [(j, c)] if *c == 1.0 => idx[e] = *j,
+                            _ => return None,
+                        }
+                    }
+                    Some(idx)
+                })
+                .flatten();
+            if let Some(idx) = direct {
+                for r in 0..12 {
+                    if idx[r] == usize::MAX {
+                        continue;
+                    }
+                    for s in 0..12 {
+                        let v = ke[(r, s)];
+                        if v != 0.0 && idx[s] != usize::MAX {
+                            dense[idx[s] * n + idx[r]] += v;
+                        }
+                    }
+                }
+                continue;
+            }
             for r in 0..12 {
-                let tr = &red.rows[dof(r)];
+                let tr = rows[r];
                 if tr.is_empty() {
                     continue;
                 }
@@ -644,11 +680,11 @@ impl Structure {
                         continue;
                     }
                     for &(jr, cr) in tr {
-                        for &(js, cs) in &red.rows[dof(s)] {
+                        for &(js, cs) in rows[s] {
                             if sparse {
                                 triplets.push((jr, js, cr * v * cs));
                             } else {
-                                dense[(jr, js)] += cr * v * cs;
+                                dense[js * n + jr] += cr * v * cs;
                             }
                         }
                     }
@@ -666,7 +702,7 @@ impl Structure {
             }
         } else {
             for (i, d) in diag.iter_mut().enumerate() {
-                *d = dense[(i, i)];
+                *d = dense[i * n + i];
             }
         }
         let dmax = diag.iter().cloned().fold(0.0, f64::max);
@@ -683,8 +719,8 @@ impl Structure {
         for (p, &j) in keep.iter().enumerate() {
             pos[j] = p;
         }
-        let fk = DVector::from_fn(keep.len(), |p, _| fr[keep[p]]);
         let result = if sparse {
+            let fk = DVector::from_fn(keep.len(), |p, _| fr[keep[p]]);
             let t: Vec<(usize, usize, f64)> = triplets
                 .into_iter()
                 .filter(|&(r, c, _)| !empty[r] && !empty[c])
@@ -692,8 +728,8 @@ impl Structure {
                 .collect();
             solver::solve_sparse(keep.len(), &t, &fk, symmetric, opts.residual_tolerance)
         } else {
-            let kk = DMatrix::from_fn(keep.len(), keep.len(), |p, q| dense[(keep[p], keep[q])]);
-            solver::solve_dense(&kk, &fk, symmetric, opts.residual_tolerance)
+            let fk: Vec<f64> = keep.iter().map(|&j| fr[j]).collect();
+            solver::solve_dense_indexed(&dense, n, &keep, &fk, symmetric, opts.residual_tolerance)
         };
         let mut lin = match result {
             Ok(l) => l,

@@ -53,30 +53,110 @@ pub fn solve_dense(
     symmetric: bool,
     residual_tol: f64,
 ) -> Result<LinearSolution, LinearError> {
-    let n = k.nrows();
-    let s = scaling(k.diagonal().iter().copied());
-    let ks = DMatrix::from_fn(n, n, |i, j| k[(i, j)] * s[i] * s[j]);
-    let fs = DVector::from_fn(n, |i, _| f[i] * s[i]);
-    let (y, min_pivot, free_modes, method) = if symmetric {
-        match ks.clone().cholesky() {
-            Some(ch) if ch.l_dirty().diagonal().min().powi(2) > 1e3 * ZERO_PIVOT => {
-                let mp = ch.l_dirty().diagonal().min().powi(2);
-                (ch.solve(&fs), Some(mp), 0, "dense cholesky")
+    let idx: Vec<usize> = (0..k.nrows()).collect();
+    solve_dense_indexed(
+        k.as_slice(),
+        k.nrows(),
+        &idx,
+        f.as_slice(),
+        symmetric,
+        residual_tol,
+    )
+}
+
+/// Dense solve of the system `k[idx, idx] x = f` with the Jacobi scaling: `k` is column-major
+/// with leading dimension `ld`, `idx` (length n) picks and orders its rows and columns, so a
+/// caller passes a compaction without copying the matrix first. `f` and the solution are in
+/// the order of `idx`.
+pub fn solve_dense_indexed(
+    k: &[f64],
+    ld: usize,
+    idx: &[usize],
+    f: &[f64],
+    symmetric: bool,
+    residual_tol: f64,
+) -> Result<LinearSolution, LinearError> {
+    let n = idx.len();
+    let s = scaling(idx.iter().map(|&i| k[i * ld + i]));
+    // The scaled matrix ks[p, q] = s_p k[idx_p, idx_q] s_q (column-major).
+    let gather = || {
+        let mut ks = vec![0.0; n * n];
+        // A contiguous `idx` (no DOF removed, natural order) is a plain strided copy.
+        let contiguous = idx.iter().enumerate().all(|(p, &i)| i == idx[0] + p);
+        for ((out, &j), &sq) in ks.chunks_exact_mut(n).zip(idx).zip(&s) {
+            let col = &k[j * ld..(j + 1) * ld];
+            if contiguous {
+                let col = &col[idx[0]..idx[0] + n];
+                for ((o, &kij), &sp) in out.iter_mut().zip(col).zip(&s) {
+                    *o = kij * sp * sq;
+                }
+            } else {
+                for ((o, &i), &sp) in out.iter_mut().zip(idx).zip(&s) {
+                    *o = col[i] * sp * sq;
+                }
             }
-            _ => match semidefinite_cholesky(&ks, &fs).map_err(|e| match e {
-                LinearError::Mechanism { mode: Some(v) } => LinearError::Mechanism {
-                    mode: Some(DVector::from_fn(n, |i, _| v[i] * s[i])),
-                },
-                other => other,
-            })? {
-                Some((y, mp, free)) => (y, Some(mp), free, "dense semidefinite cholesky"),
-                None => lu(&ks, &fs)?,
+        }
+        ks
+    };
+    let fs: Vec<f64> = f.iter().zip(&s).map(|(fi, si)| fi * si).collect();
+    let (y, min_pivot, free_modes, method, ks) = if symmetric {
+        let ks = gather();
+        // The factorisation overwrites the lower triangle and keeps the upper one; the residual
+        // reads the upper triangle and this diagonal.
+        let diag: Vec<f64> = (0..n).map(|i| ks[i * n + i]).collect();
+        match semidefinite_cholesky(ks, &fs, n).map_err(|e| match e {
+            LinearError::Mechanism { mode: Some(v) } => LinearError::Mechanism {
+                mode: Some(DVector::from_fn(n, |i, _| v[i] * s[i])),
             },
+            other => other,
+        })? {
+            Some((y, mp, free, upper)) => {
+                let method = if free == 0 {
+                    "dense cholesky"
+                } else {
+                    "dense semidefinite cholesky"
+                };
+                (y, Some(mp), free, method, Scaled::Upper(upper, diag))
+            }
+            None => {
+                let ks = gather();
+                let (y, mp, free, method) = lu(&ks, &fs, n)?;
+                (y, mp, free, method, Scaled::Full(ks))
+            }
         }
     } else {
-        lu(&ks, &fs)?
+        let ks = gather();
+        let (y, mp, free, method) = lu(&ks, &fs, n)?;
+        (y, mp, free, method, Scaled::Full(ks))
     };
-    let residual = (&ks * &y - &fs).norm() / fs.norm().max(f64::MIN_POSITIVE);
+    // Relative residual ||Ks y - fs|| / ||fs||.
+    let mut r = fs.iter().map(|v| -v).collect::<Vec<f64>>();
+    match &ks {
+        Scaled::Full(ks) => {
+            for (col, &yj) in ks.chunks_exact(n).zip(&y) {
+                if yj != 0.0 {
+                    for (ri, &kij) in r.iter_mut().zip(col) {
+                        *ri += kij * yj;
+                    }
+                }
+            }
+        }
+        Scaled::Upper(u, diag) => {
+            for q in 0..n {
+                r[q] += diag[q] * y[q];
+                let col = &u[q * n..q * n + q];
+                let yq = y[q];
+                let mut acc = 0.0;
+                for ((rp, &a), &yp) in r[..q].iter_mut().zip(col).zip(&y[..q]) {
+                    *rp += a * yq;
+                    acc += a * yp;
+                }
+                r[q] += acc;
+            }
+        }
+    }
+    let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+    let residual = norm(&r) / norm(&fs).max(f64::MIN_POSITIVE);
     let x = DVector::from_fn(n, |i, _| y[i] * s[i]);
     if residual.is_nan() || residual > residual_tol || x.iter().any(|v| !v.is_finite()) {
         return Err(LinearError::IllConditioned { residual });
@@ -90,113 +170,163 @@ pub fn solve_dense(
     })
 }
 
-type Lu = (DVector<f64>, Option<f64>, usize, &'static str);
-
-fn lu(ks: &DMatrix<f64>, fs: &DVector<f64>) -> Result<Lu, LinearError> {
-    // nalgebra's LU "succeeds" on singular matrices; the residual check catches those.
-    let y = ks
-        .clone()
-        .lu()
-        .solve(fs)
-        .ok_or(LinearError::Mechanism { mode: None })?;
-    Ok((y, None, 0, "dense lu"))
+/// The scaled matrix kept for the residual.
+enum Scaled {
+    Full(Vec<f64>),
+    /// The upper triangle (column-major n x n buffer) and the diagonal.
+    Upper(Vec<f64>, Vec<f64>),
 }
 
-/// Cholesky of a positive semidefinite scaled matrix that pins zero pivots whose mode the load
-/// does not excite. `Ok(None)` when the matrix is indefinite (then LU is used).
+type Lu = (Vec<f64>, Option<f64>, usize, &'static str);
+
+fn lu(ks: &[f64], fs: &[f64], n: usize) -> Result<Lu, LinearError> {
+    // nalgebra's LU "succeeds" on singular matrices; the residual check catches those.
+    let m = DMatrix::from_column_slice(n, n, ks);
+    let y = m
+        .lu()
+        .solve(&DVector::from_column_slice(fs))
+        .ok_or(LinearError::Mechanism { mode: None })?;
+    Ok((y.as_slice().to_vec(), None, 0, "dense lu"))
+}
+
+/// Cholesky `A = L L^T` of a positive semidefinite scaled matrix (n x n, column-major) that
+/// pins zero pivots whose mode the load does not excite. `Ok(None)` when the matrix is
+/// indefinite (then LU is used). The factor is computed in place of the lower triangle; the
+/// strict upper triangle is left as it was and returned with the solution.
+///
+/// Right-looking: after column j of L is known, it updates the trailing columns, skipping the
+/// zero entries of L. Every entry receives the same subtractions in the same order as the
+/// textbook left-looking form (`a_ij - sum_k l_ik l_jk`, k ascending), so the result is the
+/// same to the bit, but the inner loops run over contiguous memory without a dependency
+/// chain, and the sparsity of a structure matrix (a node couples to few others) is used.
 #[allow(clippy::type_complexity)]
 fn semidefinite_cholesky(
-    a: &DMatrix<f64>,
-    f: &DVector<f64>,
-) -> Result<Option<(DVector<f64>, f64, usize)>, LinearError> {
-    let n = a.nrows();
-    let mut l = DMatrix::<f64>::zeros(n, n);
+    a: Vec<f64>,
+    f: &[f64],
+    n: usize,
+) -> Result<Option<(Vec<f64>, f64, usize, Vec<f64>)>, LinearError> {
+    // Lower triangle of L, column-major: column j is l[j * n + j..(j + 1) * n]; `rows`
+    // lists the rows i > j where column j is non-zero. The strict upper triangle keeps A.
+    let mut l = a;
+    let mut rows = Rows {
+        start: vec![0; n + 1],
+        index: Vec::with_capacity(4 * n),
+    };
     let mut pinned = vec![false; n];
     let mut min_pivot = f64::INFINITY;
-    let fnorm = f.norm().max(f64::MIN_POSITIVE);
+    let fnorm = f
+        .iter()
+        .map(|v| v * v)
+        .sum::<f64>()
+        .sqrt()
+        .max(f64::MIN_POSITIVE);
     for j in 0..n {
-        let mut d = a[(j, j)];
-        for k in 0..j {
-            d -= l[(j, k)] * l[(j, k)];
-        }
+        let d = l[j * n + j];
         if d <= ZERO_PIVOT {
             if d < -1e-6 {
                 return Ok(None);
             }
             // Zero energy mode: v_j = 1, v_i = 0 for i > j, and the leading block solves
             // A11 v1 = -a1j over the DOFs that are not pinned.
-            let mut rhs = DVector::from_fn(j, |i, _| if pinned[i] { 0.0 } else { -a[(i, j)] });
-            // forward: L y = rhs
-            for i in 0..j {
-                if pinned[i] {
-                    rhs[i] = 0.0;
-                    continue;
-                }
-                let mut s = rhs[i];
-                for k in 0..i {
-                    s -= l[(i, k)] * rhs[k];
-                }
-                rhs[i] = s / l[(i, i)];
-            }
-            // backward: L^T v = y
-            for i in (0..j).rev() {
-                if pinned[i] {
-                    rhs[i] = 0.0;
-                    continue;
-                }
-                let mut s = rhs[i];
-                for k in i + 1..j {
-                    s -= l[(k, i)] * rhs[k];
-                }
-                rhs[i] = s / l[(i, i)];
-            }
-            let mut v = DVector::zeros(n);
-            v.rows_mut(0, j).copy_from(&rhs);
+            let mut v: Vec<f64> = (0..n)
+                .map(|i| {
+                    if i < j && !pinned[i] {
+                        -l[j * n + i]
+                    } else {
+                        0.0
+                    }
+                })
+                .collect();
+            forward(&l, &rows, &pinned, n, &mut v, j);
+            backward(&l, &rows, &pinned, n, &mut v, j);
             v[j] = 1.0;
-            let work = v.dot(f).abs() / (v.norm() * fnorm);
+            let vnorm = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+            let work = v.iter().zip(f).map(|(a, b)| a * b).sum::<f64>().abs() / (vnorm * fnorm);
             if work > 1e-9 {
-                return Err(LinearError::Mechanism { mode: Some(v) });
+                return Err(LinearError::Mechanism {
+                    mode: Some(DVector::from_vec(v)),
+                });
             }
             pinned[j] = true;
+            rows.start[j + 1] = rows.index.len();
             continue;
         }
         min_pivot = min_pivot.min(d);
         let ljj = d.sqrt();
-        l[(j, j)] = ljj;
-        for i in j + 1..n {
-            let mut s = a[(i, j)];
-            for k in 0..j {
-                s -= l[(i, k)] * l[(j, k)];
+        l[j * n + j] = ljj;
+        let first = rows.index.len();
+        rows.index
+            .extend((j + 1..n).filter(|&i| l[j * n + i] != 0.0));
+        rows.start[j + 1] = rows.index.len();
+        let nz = &rows.index[first..];
+        for &i in nz {
+            l[j * n + i] /= ljj;
+        }
+        // Trailing update: column m (> j) loses l_ij l_mj for i >= m, over the non-zero
+        // entries of column j only (skipping a zero product leaves an entry unchanged).
+        let (head, tail) = l.split_at_mut((j + 1) * n);
+        let col_j = &head[j * n..];
+        for (p, &m) in nz.iter().enumerate() {
+            let lmj = col_j[m];
+            let col_m = &mut tail[(m - j - 1) * n..(m - j) * n];
+            for &i in &nz[p..] {
+                col_m[i] -= col_j[i] * lmj;
             }
-            l[(i, j)] = s / ljj;
         }
     }
     // Solve with pinned DOFs at zero.
-    let mut y = f.clone();
-    for i in 0..n {
-        if pinned[i] {
-            y[i] = 0.0;
-            continue;
-        }
-        let mut s = y[i];
-        for k in 0..i {
-            s -= l[(i, k)] * y[k];
-        }
-        y[i] = s / l[(i, i)];
-    }
-    for i in (0..n).rev() {
-        if pinned[i] {
-            y[i] = 0.0;
-            continue;
-        }
-        let mut s = y[i];
-        for k in i + 1..n {
-            s -= l[(k, i)] * y[k];
-        }
-        y[i] = s / l[(i, i)];
-    }
+    let mut y = f.to_vec();
+    forward(&l, &rows, &pinned, n, &mut y, n);
+    backward(&l, &rows, &pinned, n, &mut y, n);
     let free = pinned.iter().filter(|&&p| p).count();
-    Ok(Some((y, min_pivot.min(1.0), free)))
+    Ok(Some((y, min_pivot.min(1.0), free, l)))
+}
+
+/// The rows of the non-zero entries below the diagonal of each column of L.
+struct Rows {
+    start: Vec<usize>,
+    index: Vec<usize>,
+}
+
+impl Rows {
+    fn of(&self, j: usize) -> &[usize] {
+        // Columns not factored yet (a zero-energy mode's partial solve) have no entries.
+        let end = self.start[j + 1].max(self.start[j]);
+        &self.index[self.start[j]..end]
+    }
+}
+
+/// Forward substitution `L y = b` over the leading `m` DOFs, by columns (each entry receives
+/// its subtractions in ascending column order); pinned DOFs are zero.
+fn forward(l: &[f64], rows: &Rows, pinned: &[bool], n: usize, y: &mut [f64], m: usize) {
+    for i in 0..m {
+        if pinned[i] {
+            y[i] = 0.0;
+            continue;
+        }
+        y[i] /= l[i * n + i];
+        let yi = y[i];
+        if yi != 0.0 {
+            for &k in rows.of(i).iter().take_while(|&&k| k < m) {
+                y[k] -= l[i * n + k] * yi;
+            }
+        }
+    }
+}
+
+/// Backward substitution `L^T x = y` over the leading `m` DOFs; pinned DOFs are zero.
+fn backward(l: &[f64], rows: &Rows, pinned: &[bool], n: usize, y: &mut [f64], m: usize) {
+    for i in (0..m).rev() {
+        if pinned[i] {
+            y[i] = 0.0;
+            continue;
+        }
+        let mut s = y[i];
+        for &k in rows.of(i).iter().take_while(|&&k| k < m) {
+            s -= l[i * n + k] * y[k];
+        }
+        y[i] = s / l[i * n + i];
+    }
 }
 
 /// Sparse solve from triplets (duplicates are summed).

@@ -701,3 +701,94 @@ fn level_3_beats_level_2_when_the_truth_sags_under_gravity() {
         ap[0]
     );
 }
+
+#[test]
+fn arm_results_equal_the_stored_values_of_the_first_implementation() {
+    use kinematics::stiffness::arm::*;
+    // Printed (`{:e}`, shortest round-trip digits) by the solver as it was before the speed
+    // work (commit d4a6ca3: nalgebra Cholesky, then the left-looking semidefinite one). The
+    // right-looking factorisation makes the same operations in the same order per entry, so
+    // today's values are the same to the bit; the tolerance leaves room for a future
+    // reordering (the issue allows 1e-9 relative).
+    let sags: [([f64; 3], [f64; 3]); 6] = [
+        (
+            [10.0, 100.0, 10.0],
+            [
+                5.8901016554206225e-5,
+                2.546153839198941e-5,
+                -4.946301664428668e-4,
+            ],
+        ),
+        (
+            [0.0, 90.0, 0.0],
+            [
+                4.503448807354397e-5,
+                1.895613705312705e-5,
+                -5.155302506147713e-4,
+            ],
+        ),
+        (
+            [-45.0, 145.0, 40.0],
+            [
+                2.5418469259086863e-5,
+                -4.912783640207628e-5,
+                -4.907764342086556e-4,
+            ],
+        ),
+        (
+            [30.0, 62.0, -18.0],
+            [
+                1.753614859253764e-5,
+                5.7080636719700296e-5,
+                -5.931505867016139e-4,
+            ],
+        ),
+        (
+            [-20.0, 120.0, 30.0],
+            [
+                6.744943515447719e-5,
+                -1.867761120517616e-5,
+                -4.387226272189596e-4,
+            ],
+        ),
+        (
+            [50.0, 80.0, 39.0],
+            [
+                1.78618758164273e-4,
+                3.4783678150774255e-4,
+                -3.869044951435618e-4,
+            ],
+        ),
+    ];
+    let arm = ArmStiffness::default();
+    for (q, want) in sags {
+        let got = gravity_sag(&arm, &q.map(f64::to_radians)).unwrap();
+        let scale = Vector3::from(want).norm();
+        for i in 0..3 {
+            assert!(
+                (got[i] - want[i]).abs() <= 1e-12 * scale,
+                "pose {q:?} axis {i}: {:e} vs stored {:e}",
+                got[i],
+                want[i]
+            );
+        }
+    }
+    let cases: [f64; 8] = [
+        -1.834741352320361,
+        -2.4042546986404645,
+        0.34629531780509376,
+        0.3886969947770967,
+        3.083149737233993,
+        1.1740308148529188,
+        -1.0635583730200417,
+        1.0635583730200617,
+    ];
+    for (c, want) in load_cases().iter().zip(cases) {
+        let got = model_load_case(&arm, c).unwrap();
+        assert!(
+            (got - want).abs() <= 1e-12 * want.abs(),
+            "load case {}: {got:e} vs stored {want:e}",
+            c.case
+        );
+    }
+}
