@@ -4,6 +4,7 @@
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use kinematics::diagnose::{CandidateFit, CandidateRunner};
+use kinematics::stiffness::studies::PoseRunner;
 
 /// Runs independent candidate fits on `threads` scoped threads.
 pub struct Threads {
@@ -26,13 +27,31 @@ impl CandidateRunner for Threads {
         n: usize,
         f: &(dyn Fn(usize) -> Option<CandidateFit> + Sync),
     ) -> Vec<Option<CandidateFit>> {
+        self.map_indexed(n, f)
+    }
+}
+
+/// The stiffness studies' poses (gravity map, influence samples).
+impl PoseRunner for Threads {
+    fn map(&self, n: usize, f: &(dyn Fn(usize) -> Vec<f64> + Sync)) -> Vec<Vec<f64>> {
+        self.map_indexed(n, f)
+    }
+}
+
+impl Threads {
+    /// `f(0..n)` on the threads, results in index order.
+    pub fn map_indexed<T: Send + Default>(
+        &self,
+        n: usize,
+        f: &(dyn Fn(usize) -> T + Sync),
+    ) -> Vec<T> {
         let threads = self.threads.clamp(1, n.max(1));
         if threads == 1 {
             return (0..n).map(f).collect();
         }
         // Work stealing by a shared counter: candidate fits differ a lot in cost.
         let next = AtomicUsize::new(0);
-        let mut parts: Vec<Vec<(usize, Option<CandidateFit>)>> = std::thread::scope(|s| {
+        let mut parts: Vec<Vec<(usize, T)>> = std::thread::scope(|s| {
             let handles: Vec<_> = (0..threads)
                 .map(|_| {
                     s.spawn(|| {
@@ -53,7 +72,7 @@ impl CandidateRunner for Threads {
                 .map(|h| h.join().unwrap_or_default())
                 .collect()
         });
-        let mut all: Vec<Option<CandidateFit>> = (0..n).map(|_| None).collect();
+        let mut all: Vec<T> = (0..n).map(|_| T::default()).collect();
         for part in parts.iter_mut() {
             for (i, fit) in part.drain(..) {
                 all[i] = fit;

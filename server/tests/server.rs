@@ -10,5 +10,6 @@ mod server {
     mod concurrency;
     mod openapi;
     mod restart;
+    mod stiffness;
     mod whole_path;
 }

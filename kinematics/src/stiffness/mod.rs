@@ -25,6 +25,7 @@ pub mod gravity;
 pub mod level3;
 pub mod solver;
 pub mod spec;
+pub mod studies;
 
 use std::sync::Arc;
 

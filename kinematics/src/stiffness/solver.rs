@@ -77,6 +77,16 @@ pub fn solve_dense_indexed(
     residual_tol: f64,
 ) -> Result<LinearSolution, LinearError> {
     let n = idx.len();
+    if n == 0 {
+        // Nothing left to solve (every DOF was free and unloaded, and pinned).
+        return Ok(LinearSolution {
+            x: DVector::zeros(0),
+            residual: 0.0,
+            min_pivot: None,
+            free_modes: 0,
+            method: "none (no stiff DOF)",
+        });
+    }
     let s = scaling(idx.iter().map(|&i| k[i * ld + i]));
     // The scaled matrix ks[p, q] = s_p k[idx_p, idx_q] s_q (column-major).
     let gather = || {

@@ -792,3 +792,145 @@ fn arm_results_equal_the_stored_values_of_the_first_implementation() {
         );
     }
 }
+
+/// The gravity map on a joint grid at one phi0 (grid values over phi1 and phi4).
+fn sag_map_at(phi0: f64, grid: usize) -> kinematics::stiffness::studies::GravityMapReport {
+    use kinematics::stiffness::studies::*;
+    let mut req = GravityMapRequest {
+        grid,
+        ..Default::default()
+    };
+    req.workspace.phi0_deg = [phi0, phi0];
+    gravity_map(
+        &kinematics::stiffness::arm::ArmStiffness::default(),
+        &req,
+        &Sequential,
+        &no_progress,
+    )
+    .unwrap()
+}
+
+/// Largest change of the sag (mm) between grid neighbours (one step in phi1 or phi4).
+fn largest_neighbour_step(m: &kinematics::stiffness::studies::GravityMapReport) -> f64 {
+    use std::collections::HashMap;
+    let ws = m.workspace;
+    let step = |r: [f64; 2]| (r[1] - r[0]) / (m.grid - 1) as f64;
+    let (s1, s4) = (step(ws.phi1_deg), step(ws.phi4_deg));
+    let key = |q: &[f64; 3]| {
+        (
+            ((q[1] - ws.phi1_deg[0]) / s1).round() as i64,
+            ((q[2] - ws.phi4_deg[0]) / s4).round() as i64,
+        )
+    };
+    let by: HashMap<(i64, i64), Vector3<f64>> = m
+        .poses
+        .iter()
+        .map(|p| (key(&p.joints_deg), Vector3::from(p.sag_mm.unwrap())))
+        .collect();
+    let mut worst: f64 = 0.0;
+    let mut pairs = 0;
+    for (&(i, k), s) in &by {
+        for n in [(i + 1, k), (i, k + 1)] {
+            if let Some(t) = by.get(&n) {
+                worst = worst.max((s - t).norm());
+                pairs += 1;
+            }
+        }
+    }
+    assert!(pairs > 20, "only {pairs} neighbour pairs");
+    worst
+}
+
+#[test]
+fn gravity_map_is_continuous_over_the_workspace() {
+    // Every pose of the map is valid, and halving the grid step halves the largest change
+    // between neighbours (a jump, e.g. a different branch or a pinned mode, would not shrink):
+    // the map is continuous, with a bounded slope.
+    let coarse = sag_map_at(20.0, 9);
+    let fine = sag_map_at(20.0, 17);
+    assert_eq!(coarse.invalid_poses + fine.invalid_poses, 0);
+    let (a, b) = (
+        largest_neighbour_step(&coarse),
+        largest_neighbour_step(&fine),
+    );
+    assert!(
+        a / b > 1.6 && a / b < 2.6,
+        "largest neighbour change {a:.4} mm (step 11.25 deg) vs {b:.4} mm (5.6 deg)"
+    );
+    // And the slope is modest: under 0.03 mm per degree everywhere.
+    let step_deg = (150.0 - 60.0) / 16.0;
+    assert!(b / step_deg < 0.03, "{b} mm per {step_deg} deg");
+}
+
+#[test]
+fn gravity_sag_is_symmetric_under_the_mirror_pose() {
+    use kinematics::stiffness::arm::{gravity_sag, ArmStiffness};
+    // Gravity is along the main axis, so turning phi0 turns the sag with the arm exactly. The
+    // arm is not mirror-symmetric about its own plane (link 1 lies at y = +60.75 mm, links 3
+    // and 4 at -32.25 mm, Table 9-4), so under phi0 -> -phi0 the components in the arm's
+    // plane (radial, vertical) and the horizontal magnitude are mirrored exactly, while the
+    // small out-of-plane component keeps its sign in the arm's frame instead of flipping.
+    let arm = ArmStiffness::default();
+    let in_arm_frame = |phi0: f64, s: Vector3<f64>| {
+        let (sn, c) = phi0.to_radians().sin_cos();
+        Vector3::new(c * s.x + sn * s.y, -sn * s.x + c * s.y, s.z)
+    };
+    let mut out_of_plane: f64 = 0.0;
+    for (p0, p1, p4) in [
+        (35.0, 100.0, 10.0),
+        (12.5, 140.0, 40.0),
+        (48.0, 70.0, -15.0),
+    ] {
+        let a = gravity_sag(&arm, &[p0, p1, p4].map(f64::to_radians)).unwrap();
+        let b = gravity_sag(&arm, &[-p0, p1, p4].map(f64::to_radians)).unwrap();
+        let (la, lb) = (in_arm_frame(p0, a), in_arm_frame(-p0, b));
+        let tol = 1e-10 * a.norm();
+        assert!((la - lb).norm() < tol, "{la} vs {lb}");
+        assert!((a.z - b.z).abs() < tol);
+        assert!((a.x.hypot(a.y) - b.x.hypot(b.y)).abs() < tol);
+        // The mirror image of a (y -> -y) is b up to twice the out-of-plane component.
+        let mirrored = Vector3::new(a.x, -a.y, a.z);
+        let t = la.y;
+        let e_t = Vector3::new(-(-p0).to_radians().sin(), (-p0).to_radians().cos(), 0.0);
+        assert!(
+            (mirrored + 2.0 * t * e_t - b).norm() < tol,
+            "{mirrored} {b}"
+        );
+        out_of_plane = out_of_plane.max(t.abs() / a.norm());
+    }
+    // The asymmetry is real but small (a few per cent of the sag).
+    assert!(out_of_plane > 1e-3 && out_of_plane < 0.2, "{out_of_plane}");
+}
+
+#[test]
+fn gravity_map_statistics_mirror_in_phi0() {
+    use kinematics::stiffness::studies::*;
+    // A phi0 range symmetric about 0: the vertical and horizontal sags of pose (phi0, ..) and
+    // (-phi0, ..) are equal, so the map's poses pair up.
+    let req = GravityMapRequest {
+        grid: 5,
+        ..Default::default()
+    };
+    let m = gravity_map(
+        &kinematics::stiffness::arm::ArmStiffness::default(),
+        &req,
+        &Sequential,
+        &no_progress,
+    )
+    .unwrap();
+    assert_eq!(m.invalid_poses, 0);
+    for p in &m.poses {
+        let q = p.joints_deg;
+        let twin = m
+            .poses
+            .iter()
+            .find(|o| o.joints_deg == [-q[0], q[1], q[2]])
+            .unwrap();
+        let (v, w) = (p.vertical_mm.unwrap(), twin.vertical_mm.unwrap());
+        assert!((v - w).abs() < 1e-10 * v, "{q:?}: {v} vs {w}");
+        let (h, g) = (p.horizontal_mm.unwrap(), twin.horizontal_mm.unwrap());
+        assert!((h - g).abs() < 1e-9 * v, "{q:?}");
+        // TCP positions mirror exactly in y.
+        assert!((p.tcp_mm[1] + twin.tcp_mm[1]).abs() < 1e-9);
+    }
+}

@@ -15,6 +15,7 @@ mod import;
 mod measure;
 mod observability;
 mod simulate;
+mod stiffness;
 
 #[derive(Debug, Parser)]
 #[command(
@@ -45,6 +46,9 @@ pub enum Command {
     Import(import::ImportArgs),
     /// From raw CMM data to TCP positions: sphere fit, registration, burst reduction, drift.
     Measure(measure::MeasureArgs),
+    /// The stiffness model (thesis section 5): solve a structure, the gravity sag map, the
+    /// identification load cases, the influence analysis.
+    Stiffness(stiffness::StiffnessArgs),
     /// Serve the workbench: REST API, job runner and dashboard (the default).
     Serve(paracal::http::ServeArgs),
 }
@@ -175,6 +179,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
         Some(Command::Simulate(a)) => simulate::run(a),
         Some(Command::Import(a)) => import::run(a),
         Some(Command::Measure(a)) => measure::run(a),
+        Some(Command::Stiffness(a)) => stiffness::run(a),
         Some(Command::Serve(a)) => serve(a),
         None => serve(paracal::http::ServeArgs::from_env()),
     }

@@ -53,12 +53,18 @@ pub trait JobKind: Sync {
 }
 
 /// The kinds this build runs.
-pub static KINDS: &[&dyn JobKind] = &[&Identify, &Diagnose, &ObservabilityKind, &SelectPoses];
+pub static KINDS: &[&dyn JobKind] = &[
+    &Identify,
+    &Diagnose,
+    &ObservabilityKind,
+    &SelectPoses,
+    &super::kinds_stiffness::GravityMap,
+    &super::kinds_stiffness::Influence,
+    &super::kinds_stiffness::LoadCases,
+];
 
 /// Kinds the API will take when the later issues land; submitting one is a 422 that says so.
 pub const PLANNED: &[(&str, &str)] = &[
-    ("gravity_map", "the stiffness model (issue 3)"),
-    ("influence", "the stiffness model (issue 3)"),
     ("selfcal_identify", "self-calibration (issue 4)"),
     ("selfcal_simulate", "self-calibration (issue 4)"),
 ];

@@ -30,6 +30,7 @@ pub mod demo;
 pub mod error;
 pub mod jobs;
 pub mod kinds;
+pub mod kinds_stiffness;
 pub mod measurements;
 pub mod models;
 pub mod runner;

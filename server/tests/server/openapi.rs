@@ -152,6 +152,14 @@ async fn root_lists_the_api_until_the_dashboard_exists() {
         .collect();
     assert_eq!(
         available,
-        ["identify", "diagnose", "observability", "select_poses"]
+        [
+            "identify",
+            "diagnose",
+            "observability",
+            "select_poses",
+            "gravity_map",
+            "influence",
+            "loadcases"
+        ]
     );
 }

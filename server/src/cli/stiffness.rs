@@ -1,0 +1,509 @@
+//! `paracal stiffness`: the stiffness model (thesis section 5) from the command line: solve a
+//! structure, the gravity sag map, the identification load cases, the influence analysis.
+//! The numbers come from `kinematics::stiffness::studies`, the same functions the server's
+//! jobs call, so `--json` equals the job's result.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use clap::{Args, Subcommand};
+use nalgebra::Vector3;
+
+use kinematics::stiffness::arm::{self, ArmConfig, ArmStiffness};
+use kinematics::stiffness::spec::{LoadSpec, StructureSpec};
+use kinematics::stiffness::studies::{
+    gravity_map, influence_report, load_cases_report, no_progress, solve_report, GravityMapReport,
+    GravityMapRequest, InfluenceReport, InfluenceRequest, LoadCasesReport, SolveReport,
+    WorkspaceDeg,
+};
+use kinematics::stiffness::NodeLoad;
+
+use super::{read_text, to_json, write_output, CliError};
+
+#[derive(Debug, Args)]
+pub struct StiffnessArgs {
+    #[command(subcommand)]
+    pub command: StiffnessCommand,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum StiffnessCommand {
+    /// Solve a structure (a JSON file, or the PARAGRIP arm at a pose) for loads and print every
+    /// node's displacement.
+    Solve(SolveArgs),
+    /// The PARAGRIP arm's sag under its own weight over a grid of the workspace (thesis 5.5,
+    /// Figure 5-24).
+    GravityMap(GravityMapArgs),
+    /// The identification load cases of Table 9-5 / 9-6: measured, the thesis' model, ours.
+    Loadcases(LoadcasesArgs),
+    /// Each component's share of the TCP displacement (thesis 5.4.3, eq. 5.57, Figure 5-23),
+    /// for the single arm and for three arms holding one object.
+    Influence(InfluenceArgs),
+}
+
+#[derive(Debug, Args)]
+#[command(after_help = "\
+Units: the structure JSON is SI (m, Pa, N/m, N m/rad; see kinematics/src/stiffness/spec.rs \
+for its fields); loads are N and N m in global axes; the output is mm and deg.
+
+Examples:
+  paracal stiffness solve --structure frame.json --load tip:0,0,-1000
+  paracal stiffness solve --structure frame.json --loads loads.json --json
+  paracal stiffness solve --paragrip --pose 10,100,10 --gravity
+  paracal stiffness solve --paragrip --pose 0,90,0 --load tcp:0,0,-46.66 --json
+
+The PARAGRIP arm's nodes: base, d0, carrier, link1.a0, link1.a, link2.a, link2.c, \
+linkk.end, link4.b0, link4.b, link3.b, link3.c, tcp.")]
+pub struct SolveArgs {
+    /// Structure JSON file (nodes, elements; SI units).
+    #[arg(long, value_name = "FILE", conflicts_with = "paragrip")]
+    pub structure: Option<PathBuf>,
+    /// The PARAGRIP arm's stiffness model (Table 9-4) instead of a file; needs --pose.
+    #[arg(long, requires = "pose")]
+    pub paragrip: bool,
+    /// Joint angles phi0,phi1,phi4 of the arm, deg.
+    #[arg(long, value_name = "PHI0,PHI1,PHI4", allow_hyphen_values = true)]
+    pub pose: Option<String>,
+    /// A load NODE:FX,FY,FZ[,MX,MY,MZ] (N, N m, global axes, at the node's reference point);
+    /// repeat for several.
+    #[arg(
+        long,
+        value_name = "NODE:FX,FY,FZ[,MX,MY,MZ]",
+        allow_hyphen_values = true
+    )]
+    pub load: Vec<String>,
+    /// A JSON file with a list of loads: [{"node": "tip", "force": [0, 0, -1000],
+    /// "moment": [0, 0, 0], "point": [3, 0, 0]}].
+    #[arg(long, value_name = "FILE")]
+    pub loads: Option<PathBuf>,
+    /// The arm's own weight (section 5.5), added to the other loads (--paragrip only).
+    #[arg(long, requires = "paragrip")]
+    pub gravity: bool,
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, Args)]
+#[command(after_help = "\
+The grid has N values per joint over the workspace box (phi0 -50..50, phi1 60..150, \
+phi4 -20..45 deg by default), keeping the poses with phi1 - phi4 inside the spread \
+(40..140 deg). --grid 24 gives 10,032 poses. Poses where the stiffness matrix is too \
+ill-conditioned for a trustworthy result are listed as invalid with the reason.")]
+pub struct GravityMapArgs {
+    /// Grid values per joint (1 to 101).
+    #[arg(long, default_value_t = 11)]
+    pub grid: usize,
+    /// Joint range phi0 MIN,MAX (deg).
+    #[arg(long, value_name = "MIN,MAX", allow_hyphen_values = true)]
+    pub phi0: Option<String>,
+    #[arg(long, value_name = "MIN,MAX", allow_hyphen_values = true)]
+    pub phi1: Option<String>,
+    #[arg(long, value_name = "MIN,MAX", allow_hyphen_values = true)]
+    pub phi4: Option<String>,
+    /// Allowed range of phi1 - phi4 (deg).
+    #[arg(long, value_name = "MIN,MAX", allow_hyphen_values = true)]
+    pub spread: Option<String>,
+    /// Threads (default: one per core).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    #[arg(long)]
+    pub json: bool,
+    /// Also write the JSON to this file.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+#[derive(Debug, Args)]
+pub struct LoadcasesArgs {
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, Args)]
+#[command(after_help = "\
+Each sample is a random pose (the arm) or a random position of the held object (the \
+handling system) with a force of random direction; for each component (and each group) \
+everything else is made rigid and |dx_i| / |dx| of eq. 5.57 is computed. The shares are the \
+ratios normalised to sum 1 per sample, averaged. The handling system is three arms at \
+120 deg around a rigid object gripped at three points (the layout is assumed; see \
+docs/stiffness.md).")]
+pub struct InfluenceArgs {
+    /// Random samples per variant (the thesis: 100).
+    #[arg(long, default_value_t = 100)]
+    pub samples: usize,
+    /// Magnitude of the random force, N.
+    #[arg(long, default_value_t = 50.0)]
+    pub force_n: f64,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Threads (default: one per core).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn run(a: StiffnessArgs) -> Result<(), CliError> {
+    match a.command {
+        StiffnessCommand::Solve(a) => solve(a),
+        StiffnessCommand::GravityMap(a) => map(a),
+        StiffnessCommand::Loadcases(a) => loadcases(a),
+        StiffnessCommand::Influence(a) => influence(a),
+    }
+}
+
+/// Numbers separated by commas, `count` of them (or one of `counts`), for the flag `flag`.
+fn numbers(text: &str, flag: &str, counts: &[usize]) -> Result<Vec<f64>, CliError> {
+    let v: Vec<f64> = text
+        .split(',')
+        .map(|x| {
+            let x = x.trim();
+            x.parse::<f64>()
+                .ok()
+                .filter(|v| v.is_finite())
+                .ok_or_else(|| CliError::input(format!("{flag}: '{x}' is not a finite number")))
+        })
+        .collect::<Result<_, _>>()?;
+    if !counts.contains(&v.len()) {
+        let want: Vec<String> = counts.iter().map(|c| c.to_string()).collect();
+        return Err(CliError::input(format!(
+            "{flag}: {} values in '{text}', expected {}",
+            v.len(),
+            want.join(" or ")
+        )));
+    }
+    Ok(v)
+}
+
+/// `NODE:FX,FY,FZ[,MX,MY,MZ]`.
+fn parse_load(text: &str) -> Result<LoadSpec, CliError> {
+    let (node, rest) = text.split_once(':').ok_or_else(|| {
+        CliError::input(format!(
+            "--load '{text}': write NODE:FX,FY,FZ or NODE:FX,FY,FZ,MX,MY,MZ"
+        ))
+    })?;
+    let v = numbers(rest, &format!("--load {node}"), &[3, 6])?;
+    Ok(LoadSpec {
+        node: node.trim().to_string(),
+        force: [v[0], v[1], v[2]],
+        moment: if v.len() == 6 {
+            [v[3], v[4], v[5]]
+        } else {
+            [0.0; 3]
+        },
+        point: None,
+    })
+}
+
+fn read_loads(a: &SolveArgs) -> Result<Vec<LoadSpec>, CliError> {
+    let mut loads: Vec<LoadSpec> = a
+        .load
+        .iter()
+        .map(|l| parse_load(l))
+        .collect::<Result<_, _>>()?;
+    if let Some(path) = &a.loads {
+        let text = read_text(path)?;
+        let list: Vec<LoadSpec> = serde_json::from_str(&text)
+            .map_err(|e| CliError::input(format!("{}: {e}", path.display())))?;
+        loads.extend(list);
+    }
+    Ok(loads)
+}
+
+fn solve(a: SolveArgs) -> Result<(), CliError> {
+    let loads = read_loads(&a)?;
+    let report = if a.paragrip {
+        let pose = a
+            .pose
+            .as_deref()
+            .ok_or_else(|| CliError::input("--paragrip needs --pose PHI0,PHI1,PHI4"))?;
+        let q = numbers(pose, "--pose", &[3])?;
+        let arm = ArmStiffness::default();
+        let p = arm
+            .pose(
+                &q.iter().map(|v| v.to_radians()).collect::<Vec<_>>(),
+                ArmConfig::default(),
+            )
+            .map_err(|e| CliError::input(format!("--pose: {e}")))?;
+        let mut node_loads = resolve_loads(&p.structure, &loads)?;
+        if a.gravity {
+            node_loads.extend(p.gravity_loads());
+        }
+        if node_loads.is_empty() {
+            return Err(CliError::input(
+                "no load: give --load NODE:FX,FY,FZ, --loads FILE or --gravity",
+            ));
+        }
+        solve_report(
+            &p.structure,
+            &node_loads,
+            &format!(
+                "paragrip arm at phi0 {} phi1 {} phi4 {} deg",
+                q[0], q[1], q[2]
+            ),
+            Some((arm::node::TCP, p.tcp)),
+        )
+        .map_err(|e| CliError::failed(e.to_string()))?
+    } else {
+        let path = a.structure.as_ref().ok_or_else(|| {
+            CliError::input("give --structure FILE (a structure JSON) or --paragrip --pose ...")
+        })?;
+        let text = read_text(path)?;
+        let spec = StructureSpec::from_json(&text)
+            .map_err(|e| CliError::input(format!("{}: {e}", path.display())))?;
+        let s = spec
+            .build()
+            .map_err(|e| CliError::input(format!("{}: {e}", path.display())))?;
+        if loads.is_empty() {
+            return Err(CliError::input(
+                "no load: give --load NODE:FX,FY,FZ or --loads FILE",
+            ));
+        }
+        let node_loads = spec
+            .loads(&loads)
+            .map_err(|e| CliError::input(e.to_string()))?;
+        solve_report(&s, &node_loads, &path.display().to_string(), None)
+            .map_err(|e| CliError::failed(e.to_string()))?
+    };
+    if a.json {
+        println!("{}", to_json(&report));
+    } else {
+        print!("{}", solve_text(&report));
+    }
+    Ok(())
+}
+
+/// Loads by node name on a built structure (the PARAGRIP arm).
+fn resolve_loads(
+    s: &kinematics::stiffness::Structure,
+    loads: &[LoadSpec],
+) -> Result<Vec<NodeLoad>, CliError> {
+    loads
+        .iter()
+        .map(|l| {
+            let node = s
+                .nodes
+                .iter()
+                .position(|n| n.name == l.node)
+                .ok_or_else(|| {
+                    let names: Vec<&str> = s.nodes.iter().map(|n| n.name.as_str()).collect();
+                    CliError::input(format!(
+                        "load: unknown node '{}'; the arm's nodes are {}",
+                        l.node,
+                        names.join(", ")
+                    ))
+                })?;
+            if l.force.iter().chain(&l.moment).any(|v| !v.is_finite()) {
+                return Err(CliError::input(format!(
+                    "load on '{}' is not finite",
+                    l.node
+                )));
+            }
+            Ok(NodeLoad {
+                node,
+                force: Vector3::from(l.force),
+                moment: Vector3::from(l.moment),
+                point: l.point.map(Vector3::from),
+            })
+        })
+        .collect()
+}
+
+fn solve_text(r: &SolveReport) -> String {
+    let mut s = format!(
+        "{}: {} DOF, {}, {} solve(s), residual {:.1e}, {} free mode(s) pinned\n",
+        r.structure, r.dofs, r.method, r.solves, r.residual, r.free_modes
+    );
+    s.push_str(&format!(
+        "{:<14} {:>11} {:>11} {:>11}   {:>11} {:>11} {:>11}\n",
+        "node", "ux mm", "uy mm", "uz mm", "rx deg", "ry deg", "rz deg"
+    ));
+    for n in &r.nodes {
+        let t = n.translation_mm;
+        let d = n.rotation_deg;
+        s.push_str(&format!(
+            "{:<14} {:>11.5} {:>11.5} {:>11.5}   {:>11.6} {:>11.6} {:>11.6}\n",
+            n.name, t[0], t[1], t[2], d[0], d[1], d[2]
+        ));
+    }
+    if let (Some(t), Some(p)) = (r.tcp_mm, r.tcp_position_mm) {
+        s.push_str(&format!(
+            "TCP at ({:.1}, {:.1}, {:.1}) mm moves ({:.5}, {:.5}, {:.5}) mm\n",
+            p[0], p[1], p[2], t[0], t[1], t[2]
+        ));
+    }
+    s
+}
+
+fn range(text: &Option<String>, flag: &str, default: [f64; 2]) -> Result<[f64; 2], CliError> {
+    match text {
+        None => Ok(default),
+        Some(t) => {
+            let v = numbers(t, flag, &[2])?;
+            Ok([v[0], v[1]])
+        }
+    }
+}
+
+fn threads(n: Option<usize>) -> Result<paracal::parallel::Threads, CliError> {
+    match n {
+        Some(0) => Err(CliError::input("--threads: at least 1")),
+        Some(t) => Ok(paracal::parallel::Threads { threads: t }),
+        None => Ok(paracal::parallel::Threads::default()),
+    }
+}
+
+fn map(a: GravityMapArgs) -> Result<(), CliError> {
+    let d = WorkspaceDeg::from(&kinematics::paragrip::Workspace::default());
+    let ws = WorkspaceDeg {
+        phi0_deg: range(&a.phi0, "--phi0", d.phi0_deg)?,
+        phi1_deg: range(&a.phi1, "--phi1", d.phi1_deg)?,
+        phi4_deg: range(&a.phi4, "--phi4", d.phi4_deg)?,
+        spread_deg: range(&a.spread, "--spread", d.spread_deg)?,
+    };
+    let req = GravityMapRequest {
+        grid: a.grid,
+        workspace: ws,
+    };
+    req.validate()
+        .map_err(|e| CliError::input(format!("--{}", e.replace("_deg", ""))))?;
+    let runner = threads(a.threads)?;
+    let t = Instant::now();
+    let report = gravity_map(&ArmStiffness::default(), &req, &runner, &no_progress)
+        .ok_or_else(|| CliError::failed("the gravity map did not finish"))?;
+    let elapsed = t.elapsed().as_secs_f64();
+    let json = to_json(&report);
+    if let Some(out) = &a.out {
+        write_output(out, &json)?;
+    }
+    if a.json {
+        println!("{json}");
+    } else {
+        print!("{}", map_text(&report));
+        eprintln!(
+            "{} poses in {:.3} s on {} thread(s)",
+            report.poses.len(),
+            elapsed,
+            runner.threads
+        );
+    }
+    Ok(())
+}
+
+fn map_text(r: &GravityMapReport) -> String {
+    let mut s = format!(
+        "gravity sag of the PARAGRIP arm: {} poses ({} per joint), {} invalid\n",
+        r.poses.len(),
+        r.grid,
+        r.invalid_poses
+    );
+    for (name, st) in [("vertical", r.vertical_mm), ("horizontal", r.horizontal_mm)] {
+        match st {
+            Some(st) => s.push_str(&format!(
+                "  {name:<10} min {:.3} mm, mean {:.3} mm, max {:.3} mm\n",
+                st.min, st.mean, st.max
+            )),
+            None => s.push_str(&format!("  {name:<10} no valid pose\n")),
+        }
+    }
+    s.push_str("  (thesis 5.5: vertical 0.15-1.28 mm, mean 0.63 mm; horizontal 0.01-1.20 mm, mean 0.25 mm)\n");
+    for p in r.poses.iter().filter(|p| !p.valid).take(10) {
+        s.push_str(&format!(
+            "  invalid {:?} deg: {}\n",
+            p.joints_deg,
+            p.reason.as_deref().unwrap_or("")
+        ));
+    }
+    s
+}
+
+fn loadcases(a: LoadcasesArgs) -> Result<(), CliError> {
+    let r =
+        load_cases_report(&ArmStiffness::default()).map_err(|e| CliError::failed(e.to_string()))?;
+    if a.json {
+        println!("{}", to_json(&r));
+    } else {
+        print!("{}", loadcases_text(&r));
+    }
+    Ok(())
+}
+
+fn loadcases_text(r: &LoadCasesReport) -> String {
+    let mut s = format!(
+        "{:>4}  {:<32} {:<8} {:>4} {:>10} {:>10} {:>10}\n",
+        "case", "structure", "at", "axis", "measured", "thesis", "ours"
+    );
+    for c in &r.cases {
+        s.push_str(&format!(
+            "{:>4}  {:<32} {:<8} {:>4} {:>10.3} {:>10.3} {:>10.3}\n",
+            c.case, c.structure, c.at, c.axis, c.measured_mm, c.thesis_modelled_mm, c.modelled_mm
+        ));
+    }
+    s.push_str(&format!(
+        "residual R (eq. 5.56): ours {:.3}, the thesis' model {:.3}\n",
+        r.residual, r.thesis_residual
+    ));
+    s
+}
+
+fn influence(a: InfluenceArgs) -> Result<(), CliError> {
+    let req = InfluenceRequest {
+        samples: a.samples,
+        force_n: a.force_n,
+        seed: a.seed,
+    };
+    req.validate()
+        .map_err(|e| CliError::input(format!("--{}", e.replace('_', "-"))))?;
+    let runner = threads(a.threads)?;
+    let t = Instant::now();
+    let r = influence_report(&ArmStiffness::default(), &req, &runner, &no_progress)
+        .ok_or_else(|| CliError::failed("the influence analysis did not finish"))?;
+    if a.json {
+        println!("{}", to_json(&r));
+    } else {
+        print!("{}", influence_text(&r));
+        eprintln!(
+            "{:.2} s on {} thread(s)",
+            t.elapsed().as_secs_f64(),
+            runner.threads
+        );
+    }
+    Ok(())
+}
+
+fn influence_text(r: &InfluenceReport) -> String {
+    let pct = |v: f64| format!("{:.1} %", 100.0 * v);
+    let mut s = String::new();
+    for v in &r.variants {
+        s.push_str(&format!(
+            "{} ({} samples used, {} skipped): {}\n",
+            v.variant, v.samples_used, v.samples_skipped, v.description
+        ));
+        s.push_str(&format!(
+            "  {:<14} {:>8} {:>8}\n",
+            "group", "share", "thesis"
+        ));
+        for g in &v.groups {
+            s.push_str(&format!(
+                "  {:<14} {:>8} {:>8}\n",
+                g.name,
+                pct(g.share),
+                g.thesis_share.map(pct).unwrap_or_else(|| "-".into())
+            ));
+        }
+        s.push_str(&format!(
+            "  {:<14} {:<13} {:>8} {:>9}\n",
+            "component", "group", "share", "in group"
+        ));
+        for c in &v.components {
+            s.push_str(&format!(
+                "  {:<14} {:<13} {:>8} {:>9}\n",
+                c.name,
+                c.group,
+                pct(c.share),
+                pct(c.share_in_group)
+            ));
+        }
+    }
+    s
+}

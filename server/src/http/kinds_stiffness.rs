@@ -1,0 +1,253 @@
+//! The stiffness job kinds (issue 3): `gravity_map`, `influence` and `loadcases`. They need no
+//! measurements (the model is the PARAGRIP arm of thesis Table 9-4), so they run on any
+//! campaign; the result is exactly `paracal stiffness gravity-map --json` (`influence
+//! --json`, `loadcases --json`) for the same parameters, built by the same functions of
+//! `kinematics::stiffness::studies`. Poses and samples run on the machine's cores through
+//! [`crate::parallel::Threads`]; progress is reported every chunk and is a cancellation point.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use kinematics::stiffness::arm::ArmStiffness;
+use kinematics::stiffness::studies::{
+    gravity_map, influence_report, load_cases_report, GravityMapRequest, InfluenceRequest,
+    WorkspaceDeg,
+};
+use serde::de::DeserializeOwned;
+use serde_json::value::RawValue;
+use serde_json::{Map, Value};
+
+use super::kinds::{CampaignInfo, JobKind};
+use super::runner::{JobContext, JobError};
+
+fn get<T: DeserializeOwned>(params: &Map<String, Value>, key: &str) -> Result<Option<T>, String> {
+    match params.get(key) {
+        None | Some(Value::Null) => Ok(None),
+        Some(v) => serde_json::from_value(v.clone())
+            .map(Some)
+            .map_err(|e| format!("{key}: {e}")),
+    }
+}
+
+fn reject_unknown(params: &Map<String, Value>, own: &[&str]) -> Result<(), String> {
+    let unknown: Vec<&str> = params
+        .keys()
+        .map(String::as_str)
+        .filter(|k| !own.contains(k))
+        .collect();
+    if unknown.is_empty() {
+        Ok(())
+    } else if own.is_empty() {
+        Err(format!(
+            "unknown parameter(s) {}; this kind takes none",
+            unknown.join(", ")
+        ))
+    } else {
+        Err(format!(
+            "unknown parameter(s) {}; this kind takes {}",
+            unknown.join(", "),
+            own.join(", ")
+        ))
+    }
+}
+
+fn to_raw<T: serde::Serialize>(v: &T) -> Result<Box<RawValue>, JobError> {
+    serde_json::value::to_raw_value(v).map_err(|e| JobError::Failed(format!("result: {e}")))
+}
+
+fn stored<T: DeserializeOwned>(params: &Value) -> Result<T, JobError> {
+    serde_json::from_value(params.clone())
+        .map_err(|e| JobError::Failed(format!("stored parameters: {e}")))
+}
+
+/// A progress callback for the studies: reports to the job and stops it when cancelled.
+struct Reporter<'a> {
+    ctx: &'a JobContext,
+    cancelled: AtomicBool,
+    what: &'static str,
+}
+
+impl Reporter<'_> {
+    fn step(&self, done: usize, total: usize) -> bool {
+        let f = 0.05 + 0.9 * done as f64 / total.max(1) as f64;
+        let ok = self
+            .ctx
+            .progress
+            .step(f, format!("{} {done} of {total}", self.what))
+            .is_ok();
+        if !ok {
+            self.cancelled.store(true, Ordering::SeqCst);
+        }
+        ok
+    }
+
+    fn outcome(&self) -> JobError {
+        if self.cancelled.load(Ordering::SeqCst) {
+            JobError::Cancelled
+        } else {
+            JobError::Failed(format!("the {} did not finish", self.what))
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// gravity_map
+// ---------------------------------------------------------------------------------------
+
+pub struct GravityMap;
+
+const MAP_KEYS: &[&str] = &["grid", "phi0_deg", "phi1_deg", "phi4_deg", "spread_deg"];
+
+impl JobKind for GravityMap {
+    fn name(&self) -> &'static str {
+        "gravity_map"
+    }
+
+    fn description(&self) -> &'static str {
+        "the PARAGRIP arm's sag under its own weight on a joint grid of the workspace (thesis \
+         5.5, Figure 5-24): statistics and every pose's TCP position and sag in mm (the \
+         result of `paracal stiffness gravity-map --json`)"
+    }
+
+    fn parameters(&self) -> &'static [(&'static str, &'static str)] {
+        &[
+            (
+                "grid",
+                "values per joint, 1 to 101; default 11 (24 gives 10,032 poses)",
+            ),
+            ("phi0_deg", "[min, max] of phi0; default [-50, 50]"),
+            ("phi1_deg", "[min, max] of phi1; default [60, 150]"),
+            ("phi4_deg", "[min, max] of phi4; default [-20, 45]"),
+            ("spread_deg", "[min, max] of phi1 - phi4; default [40, 140]"),
+        ]
+    }
+
+    fn prepare(&self, params: Map<String, Value>, _: &CampaignInfo) -> Result<Value, String> {
+        reject_unknown(&params, MAP_KEYS)?;
+        let d = GravityMapRequest::default();
+        let req = GravityMapRequest {
+            grid: get(&params, "grid")?.unwrap_or(d.grid),
+            workspace: WorkspaceDeg {
+                phi0_deg: get(&params, "phi0_deg")?.unwrap_or(d.workspace.phi0_deg),
+                phi1_deg: get(&params, "phi1_deg")?.unwrap_or(d.workspace.phi1_deg),
+                phi4_deg: get(&params, "phi4_deg")?.unwrap_or(d.workspace.phi4_deg),
+                spread_deg: get(&params, "spread_deg")?.unwrap_or(d.workspace.spread_deg),
+            },
+        };
+        req.validate()?;
+        serde_json::to_value(req).map_err(|e| e.to_string())
+    }
+
+    fn run(&self, params: &Value, ctx: &JobContext) -> Result<Box<RawValue>, JobError> {
+        let req: GravityMapRequest = stored(params)?;
+        ctx.progress.step(0.02, "computing the gravity sag map")?;
+        let r = Reporter {
+            ctx,
+            cancelled: AtomicBool::new(false),
+            what: "gravity map: pose",
+        };
+        let report = gravity_map(
+            &ArmStiffness::default(),
+            &req,
+            &crate::parallel::Threads::default(),
+            &|d, t| r.step(d, t),
+        )
+        .ok_or_else(|| r.outcome())?;
+        ctx.progress.step(0.97, "storing the result")?;
+        to_raw(&report)
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// influence
+// ---------------------------------------------------------------------------------------
+
+pub struct Influence;
+
+impl JobKind for Influence {
+    fn name(&self) -> &'static str {
+        "influence"
+    }
+
+    fn description(&self) -> &'static str {
+        "each component's and group's share of the displacement (thesis 5.4.3, eq. 5.57, \
+         Figure 5-23) for the single arm and the handling system of three arms holding an \
+         object (the result of `paracal stiffness influence --json`)"
+    }
+
+    fn parameters(&self) -> &'static [(&'static str, &'static str)] {
+        &[
+            (
+                "samples",
+                "random poses and loads per variant, 1 to 10000; default 100",
+            ),
+            ("force_n", "magnitude of the random force, N; default 50"),
+            ("seed", "seed of the random poses and loads; default 1"),
+        ]
+    }
+
+    fn prepare(&self, params: Map<String, Value>, _: &CampaignInfo) -> Result<Value, String> {
+        reject_unknown(&params, &["samples", "force_n", "seed"])?;
+        let d = InfluenceRequest::default();
+        let req = InfluenceRequest {
+            samples: get(&params, "samples")?.unwrap_or(d.samples),
+            force_n: get(&params, "force_n")?.unwrap_or(d.force_n),
+            seed: get(&params, "seed")?.unwrap_or(d.seed),
+        };
+        req.validate()?;
+        serde_json::to_value(req).map_err(|e| e.to_string())
+    }
+
+    fn run(&self, params: &Value, ctx: &JobContext) -> Result<Box<RawValue>, JobError> {
+        let req: InfluenceRequest = stored(params)?;
+        ctx.progress.step(0.02, "influence analysis")?;
+        let r = Reporter {
+            ctx,
+            cancelled: AtomicBool::new(false),
+            what: "influence analysis: sample",
+        };
+        let report = influence_report(
+            &ArmStiffness::default(),
+            &req,
+            &crate::parallel::Threads::default(),
+            &|d, t| r.step(d, t),
+        )
+        .ok_or_else(|| r.outcome())?;
+        ctx.progress.step(0.97, "storing the result")?;
+        to_raw(&report)
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// loadcases
+// ---------------------------------------------------------------------------------------
+
+pub struct LoadCases;
+
+impl JobKind for LoadCases {
+    fn name(&self) -> &'static str {
+        "loadcases"
+    }
+
+    fn description(&self) -> &'static str {
+        "the identification load cases of thesis Table 9-5 / 9-6: measured, the thesis' \
+         model and this model, with the residual of eq. 5.56 (the result of `paracal \
+         stiffness loadcases --json`)"
+    }
+
+    fn parameters(&self) -> &'static [(&'static str, &'static str)] {
+        &[]
+    }
+
+    fn prepare(&self, params: Map<String, Value>, _: &CampaignInfo) -> Result<Value, String> {
+        reject_unknown(&params, &[])?;
+        Ok(Value::Object(Map::new()))
+    }
+
+    fn run(&self, _: &Value, ctx: &JobContext) -> Result<Box<RawValue>, JobError> {
+        ctx.progress.step(0.1, "solving the eight load cases")?;
+        let report = load_cases_report(&ArmStiffness::default())
+            .map_err(|e| JobError::Failed(e.to_string()))?;
+        ctx.progress.step(0.95, "storing the result")?;
+        to_raw(&report)
+    }
+}

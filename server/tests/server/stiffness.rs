@@ -1,0 +1,117 @@
+//! The stiffness jobs (`gravity_map`, `influence`, `loadcases`) through the API: each result
+//! equals the command line's `paracal stiffness ... --json` for the same parameters; bad
+//! parameters are a 422 naming the field.
+
+use std::process::Command;
+use std::time::Duration;
+
+use serde_json::{json, Value};
+
+use super::common::TestServer;
+
+fn cli(args: &[&str]) -> Value {
+    let out = Command::new(env!("CARGO_BIN_EXE_paracal"))
+        .arg("stiffness")
+        .args(args)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "paracal stiffness {args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+async fn run_job(s: &TestServer, campaign: i64, body: Value) -> Value {
+    let r = s.submit(campaign, body.clone()).await;
+    assert_eq!(r.status(), 202, "{body}");
+    let id = r.json::<Value>().await.unwrap()["id"].as_i64().unwrap();
+    let done = s.wait_job(id, Duration::from_secs(300)).await;
+    assert_eq!(done["status"], "done", "{done}");
+    assert_eq!(done["progress"], 1.0);
+    done["result"].clone()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn stiffness_jobs_equal_the_command_line() {
+    let s = TestServer::start().await;
+    // The stiffness model needs no measurements: an empty campaign takes the jobs.
+    let id = s.create_campaign("stiffness").await;
+
+    let map = run_job(
+        &s,
+        id,
+        json!({"kind": "gravity_map", "grid": 4, "phi0_deg": [-30, 30]}),
+    )
+    .await;
+    let poses = map["poses"].as_array().unwrap();
+    assert_eq!(poses.len(), map["valid_poses"].as_u64().unwrap() as usize);
+    assert!(poses.len() > 10, "{}", poses.len());
+    let p = &poses[0];
+    for key in ["joints_deg", "tcp_mm", "sag_mm"] {
+        assert_eq!(p[key].as_array().unwrap().len(), 3, "{key}: {p}");
+    }
+    assert!(p["vertical_mm"].as_f64().unwrap() > 0.0 && p["valid"] == true);
+    assert!(map["vertical_mm"]["mean"].as_f64().unwrap() > 0.1);
+    assert_eq!(
+        map,
+        cli(&["gravity-map", "--grid", "4", "--phi0", "-30,30", "--json"]),
+        "the job's gravity map differs from `paracal stiffness gravity-map --json`"
+    );
+
+    let influence = run_job(
+        &s,
+        id,
+        json!({"kind": "influence", "samples": 2, "seed": 3}),
+    )
+    .await;
+    assert_eq!(
+        influence,
+        cli(&["influence", "--samples", "2", "--seed", "3", "--json"]),
+        "the job's influence analysis differs from `paracal stiffness influence --json`"
+    );
+    let variants = influence["variants"].as_array().unwrap();
+    assert_eq!(variants.len(), 2);
+    assert_eq!(variants[0]["variant"], "arm");
+    assert_eq!(variants[1]["variant"], "handling_system");
+    for v in variants {
+        let total: f64 = v["groups"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|g| g["share"].as_f64().unwrap())
+            .sum();
+        assert!((total - 1.0).abs() < 1e-9, "{v}");
+        assert!(v["components"].as_array().unwrap().len() >= 10);
+    }
+
+    let cases = run_job(&s, id, json!({"kind": "loadcases"})).await;
+    assert_eq!(cases, cli(&["loadcases", "--json"]));
+    assert_eq!(cases["cases"].as_array().unwrap().len(), 8);
+    assert_eq!(cases["cases"][0]["measured_mm"], -1.9);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn stiffness_job_parameters_are_checked_at_submission() {
+    let s = TestServer::start().await;
+    let id = s.create_campaign("stiffness").await;
+    for (body, says) in [
+        (json!({"kind": "gravity_map", "grid": 0}), "grid"),
+        (json!({"kind": "gravity_map", "grid": "ten"}), "grid"),
+        (
+            json!({"kind": "gravity_map", "phi1_deg": [150, 60]}),
+            "phi1_deg",
+        ),
+        (json!({"kind": "gravity_map", "phi0_deg": [0]}), "phi0_deg"),
+        (json!({"kind": "gravity_map", "gird": 5}), "gird"),
+        (json!({"kind": "influence", "samples": 0}), "samples"),
+        (json!({"kind": "influence", "force_n": -1}), "force_n"),
+        (json!({"kind": "loadcases", "case": 1}), "case"),
+    ] {
+        let r = s.submit(id, body.clone()).await;
+        assert_eq!(r.status(), 422, "{body}");
+        let e: Value = r.json().await.unwrap();
+        assert!(e["error"].as_str().unwrap().contains(says), "{body}: {e}");
+    }
+}
