@@ -5,6 +5,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 use kinematics::diagnose::{CandidateFit, CandidateRunner};
 use kinematics::selfcal::montecarlo::{Trial, TrialRunner};
+use kinematics::stiffness::studies::PoseRunner;
 
 /// Runs independent candidate fits on `threads` scoped threads.
 pub struct Threads {
@@ -50,6 +51,16 @@ impl TrialRunner for Threads {
                     error: Some("the trial's worker thread failed".into()),
                 })
             })
+            .collect()
+    }
+}
+
+/// The stiffness studies' poses (gravity map, influence samples).
+impl PoseRunner for Threads {
+    fn map(&self, n: usize, f: &(dyn Fn(usize) -> Vec<f64> + Sync)) -> Vec<Vec<f64>> {
+        run_indexed(self.threads, n, f)
+            .into_iter()
+            .map(Option::unwrap_or_default)
             .collect()
     }
 }

@@ -14,5 +14,6 @@ mod server {
     mod openapi;
     mod restart;
     mod selfcal;
+    mod stiffness;
     mod whole_path;
 }

@@ -17,6 +17,7 @@ mod measure;
 mod observability;
 mod selfcal;
 mod simulate;
+mod stiffness;
 
 #[derive(Debug, Parser)]
 #[command(
@@ -49,6 +50,9 @@ pub enum Command {
     Import(import::ImportArgs),
     /// From raw CMM data to TCP positions: sphere fit, registration, burst reduction, drift.
     Measure(measure::MeasureArgs),
+    /// The stiffness model (thesis section 5): solve a structure, the gravity sag map, the
+    /// identification load cases, the influence analysis.
+    Stiffness(stiffness::StiffnessArgs),
     /// Serve the workbench: REST API, job runner and dashboard (the default).
     Serve(paracal::http::ServeArgs),
 }
@@ -201,6 +205,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
         Some(Command::Selfcal(a)) => selfcal::run(a),
         Some(Command::Import(a)) => import::run(a),
         Some(Command::Measure(a)) => measure::run(a),
+        Some(Command::Stiffness(a)) => stiffness::run(a),
         Some(Command::Serve(a)) => serve(a),
         None => serve(paracal::http::ServeArgs::from_env()),
     }

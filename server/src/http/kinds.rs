@@ -75,13 +75,13 @@ pub static KINDS: &[&dyn JobKind] = &[
     &super::kinds_measure::Register,
     &super::kinds_measure::Reduce,
     &super::kinds_measure::Drift,
+    &super::kinds_stiffness::GravityMap,
+    &super::kinds_stiffness::Influence,
+    &super::kinds_stiffness::LoadCases,
 ];
 
 /// Kinds the API will take when the later issues land; submitting one is a 422 that says so.
-pub const PLANNED: &[(&str, &str)] = &[
-    ("gravity_map", "the stiffness model (issue 3)"),
-    ("influence", "the stiffness model (issue 3)"),
-];
+pub const PLANNED: &[(&str, &str)] = &[];
 
 pub fn kind(name: &str) -> Option<&'static dyn JobKind> {
     KINDS.iter().copied().find(|k| k.name() == name)

@@ -424,8 +424,18 @@ async fn a_lab_engineer_uploads_identifies_and_reads_every_view_in_chromium() {
 
     // Self-calibration: the verification study, run from its view, drawn as box plots.
     open_tab(&c, &base, campaign, "selfcal").await;
-    c.find(Locator::Css("#run-selfcal_simulate")).await.unwrap().click().await.unwrap();
-    until(&c, "the Monte Carlo study", "document.getElementById('chart-selfcal-box-ap')?.dataset.drawn > 0").await;
+    c.find(Locator::Css("#run-selfcal_simulate"))
+        .await
+        .unwrap()
+        .click()
+        .await
+        .unwrap();
+    until(
+        &c,
+        "the Monte Carlo study",
+        "document.getElementById('chart-selfcal-box-ap')?.dataset.drawn > 0",
+    )
+    .await;
     assert_drawn(&c, "chart-selfcal-box-ap", 3).await; // nominal, before, after
     assert_drawn(&c, "chart-selfcal-box-ao", 3).await;
     assert_drawn(&c, "chart-selfcal_simulate-accuracy", 12).await;

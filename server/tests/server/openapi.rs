@@ -166,7 +166,10 @@ async fn root_lists_the_api_until_the_dashboard_exists() {
             "sphere_fit",
             "register",
             "reduce",
-            "drift"
+            "drift",
+            "gravity_map",
+            "influence",
+            "loadcases"
         ]
     );
 }
