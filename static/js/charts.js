@@ -18,15 +18,25 @@ function mount(el, opts, data, height) {
   el.innerHTML = "";
   el.classList.add("chart");
   const plot = new uPlot({ ...sizeOf(el, height), ...opts }, data, el);
+  // The resize waits for the next frame: resizing inside the observer's callback would
+  // trigger it again in the same frame ("ResizeObserver loop completed ...").
+  let pending = false;
   const ro = new ResizeObserver(() => {
     if (!el.isConnected) { ro.disconnect(); plot.destroy(); return; }
-    const s = sizeOf(el, height);
-    if (Math.abs(s.width - plot.width) > 4) plot.setSize(s);
+    if (pending) return;
+    pending = true;
+    requestAnimationFrame(() => {
+      pending = false;
+      const s = sizeOf(el, height);
+      if (el.isConnected && Math.abs(s.width - plot.width) > 4) plot.setSize(s);
+    });
   });
   ro.observe(el);
   return plot;
 }
 
+// Axis ticks: no trailing zeros, exponents only for the very small or very large.
+const tick = (v) => (v == null || !Number.isFinite(v) ? "" : v !== 0 && (Math.abs(v) < 1e-3 || Math.abs(v) >= 1e6) ? v.toExponential(1) : String(+v.toPrecision(6)));
 const fmt = (v, digits = 3) => (v == null || !Number.isFinite(v) ? "–" : Math.abs(v) >= 1000 || (Math.abs(v) < 1e-3 && v !== 0) ? v.toExponential(2) : v.toFixed(digits));
 
 // Grouped bars with optional symmetric error whiskers.
@@ -58,7 +68,7 @@ export function barChart(el, spec) {
     axes: [
       { values: (u, splits) => splits.map((s) => (Number.isInteger(s) && s >= 0 && s < n ? spec.categories[s] : "")),
         splits: () => xs, gap: 4, size: spec.rotate ? 60 : 40, rotate: spec.rotate ? -40 : 0 },
-      { label: spec.yLabel, size: 64, values: (u, splits) => splits.map((v) => fmt(v, 3)) },
+      { label: spec.yLabel, size: 64, values: (u, splits) => splits.map(tick) },
     ],
     series: [
       { label: spec.xLabel || "", value: (u, v) => (v == null ? "" : spec.categories[v] ?? "") },
@@ -115,7 +125,7 @@ export function lineChart(el, spec) {
     scales: { x: { time: false }, y: spec.log ? { distr: 3 } : {} },
     axes: [
       { label: spec.xLabel, values: spec.xValues ? (u, s) => s.map(spec.xValues) : undefined, splits: spec.xSplits ? () => spec.xSplits : undefined },
-      { label: spec.yLabel, size: 64, values: (u, s) => s.map((v) => fmt(v, 3)) },
+      { label: spec.yLabel, size: 64, values: (u, s) => s.map(tick) },
     ],
     series: [
       { label: spec.xLabel, value: (u, v) => (spec.xValues ? spec.xValues(v) : fmt(v)) },
@@ -190,7 +200,7 @@ export function boxChart(el, spec) {
     scales: { x: { time: false, range: () => [-0.6, n - 0.4] }, y: { range: () => [ymin, ymax * 1.08] } },
     axes: [
       { values: (u, s) => s.map((v) => (Number.isInteger(v) && v >= 0 && v < n ? spec.categories[v] : "")), splits: () => spec.categories.map((_, i) => i) },
-      { label: spec.yLabel, size: 64, values: (u, s) => s.map((v) => fmt(v, 3)) },
+      { label: spec.yLabel, size: 64, values: (u, s) => s.map(tick) },
     ],
     series: [
       { label: "", value: (u, v) => (v == null ? "" : spec.categories[v] ?? "") },

@@ -187,8 +187,11 @@ export async function dataView(panel, ctx) {
       return;
     }
     body.kind = kindSel.value;
-    if (ctx.state.arm) body.arm = ctx.state.arm;
-    if (modelSel.value) body.model = modelSel.value;
+    // Only what the kind takes (the stiffness, self-calibration and preprocessing kinds have
+    // no arm or model).
+    const takes = new Set((available.find((k) => k.name === kindSel.value)?.parameters || []).map(([n]) => n));
+    if (ctx.state.arm && takes.has("arm") && body.arm == null) body.arm = ctx.state.arm;
+    if (modelSel.value && takes.has("model")) body.model = modelSel.value;
     if (kindSel.value === "identify") body.level = Number(levelSel.value);
     const bar = progressBar(ctx);
     live.append(bar.el);
@@ -518,42 +521,100 @@ export async function diagnosisView(panel, ctx) {
 // ------------------------------------------------------------------------------------
 
 export async function stiffnessView(panel, ctx) {
-  const kinds = ["gravity_map", "influence"];
-  for (const kind of kinds) {
+  panel.append(ctx.h("p", { class: "note" }, "The PARAGRIP arm's stiffness model (extended Matrix Structure Analysis, thesis section 5 and Table 9-4): the sag under self-weight over the workspace, the modelled load cases beside the thesis' measured ones, and which components make the arm compliant."));
+  const titles = {
+    gravity_map: "Gravity sag over the workspace (thesis Figure 5-24, section 5.5)",
+    loadcases: "Load cases of Table 9-6: measured, modelled here and in the thesis",
+    influence: "Stiffness contributions of the components (thesis Figure 5-23, eq. 5.57)",
+  };
+  for (const kind of ["gravity_map", "loadcases", "influence"]) {
     const info = kindInfo(ctx, kind);
     const jobs = doneJobs(ctx, kind);
-    const title = kind === "gravity_map" ? "Gravity sag over the workspace (thesis Figure 5-24)" : "Stiffness contributions of the components (thesis Figure 5-23)";
-    const body = card(ctx, title, runButton(ctx, jobs.length ? "Run again" : "Run", { kind }));
+    const body = card(ctx, titles[kind], runButton(ctx, jobs.length ? "Run again" : "Run", { kind }));
     if (!info?.available) body.append(ctx.h("p", { class: "note" }, `This server does not run ${kind} jobs: ${info?.description ?? "unknown kind"}.`));
     panel.append(body);
-    if (jobs.length) drawStiffness(ctx, body, kind, jobs[0]);
+    if (jobs.length) {
+      try {
+        drawStiffness(ctx, body, kind, jobs[0]);
+      } catch (e) {
+        body.append(ctx.errorBox(e));
+      }
+    }
   }
+}
+
+// Points coloured by a value on a blue-to-red scale, drawn in uPlot's hook on its axes.
+function heatScatter(ctx, el, spec) {
+  const pts = spec.x.map((x, i) => ({ x, y: spec.y[i], v: spec.v[i] })).filter((p) => [p.x, p.y, p.v].every(Number.isFinite));
+  pts.sort((a, b) => a.x - b.x);
+  const lo = Math.min(...pts.map((p) => p.v)), hi = Math.max(...pts.map((p) => p.v));
+  const color = (v) => {
+    const t = hi > lo ? (v - lo) / (hi - lo) : 0.5;
+    return `hsl(${Math.round(240 * (1 - t))}, 80%, 45%)`;
+  };
+  let last = -Infinity;
+  const xs = pts.map((p) => { const x = p.x <= last ? last + 1e-9 : p.x; last = x; return x; });
+  return lineChart(el, {
+    title: spec.title, x: xs, xLabel: spec.xLabel, yLabel: spec.yLabel, height: spec.height || 320,
+    series: [{ label: `${spec.vLabel}: blue ${lo.toFixed(3)} … red ${hi.toFixed(3)}`, y: pts.map((p) => p.y), line: false, points: false, color: "#888" }],
+    after: (u) => {
+      const c = u.ctx;
+      c.save();
+      pts.forEach((p, i) => {
+        c.fillStyle = color(p.v);
+        c.beginPath();
+        c.arc(u.valToPos(xs[i], "x", true), u.valToPos(p.y, "y", true), 3.5 * devicePixelRatio, 0, 7);
+        c.fill();
+      });
+      c.restore();
+      el.dataset.drawn = String(pts.length);
+    },
+  });
 }
 
 function drawStiffness(ctx, box, kind, job) {
   const r = job.result;
   if (kind === "gravity_map") {
-    const poses = (r.poses || []).filter((p) => p.valid !== false);
+    const poses = r.poses.filter((p) => p.valid);
+    const stat = (s) => (s ? `${f3(s.min)} … ${f3(s.max)}` : "–");
     box.append(ctx.h("div", { class: "kpi" },
-      ctx.h("div", {}, "vertical sag (mm)", ctx.h("b", {}, `${f3(r.vertical_mm.min)} … ${f3(r.vertical_mm.max)}`), `mean ${f3(r.vertical_mm.mean)}`),
-      ctx.h("div", {}, "horizontal sag (mm)", ctx.h("b", {}, `${f3(r.horizontal_mm.min)} … ${f3(r.horizontal_mm.max)}`), `mean ${f3(r.horizontal_mm.mean)}`),
-      ctx.h("div", {}, "poses", ctx.h("b", {}, String(poses.length)), `${r.invalid_poses} invalid`)));
+      ctx.h("div", {}, "vertical sag", ctx.h("b", {}, `${stat(r.vertical_mm)} mm`), `mean ${f3(r.vertical_mm?.mean)} (thesis 0.15 … 1.28, mean 0.63)`),
+      ctx.h("div", {}, "horizontal sag", ctx.h("b", {}, `${stat(r.horizontal_mm)} mm`), `mean ${f3(r.horizontal_mm?.mean)} (thesis 0.01 … 1.20, mean 0.25)`),
+      ctx.h("div", {}, "poses", ctx.h("b", {}, String(r.valid_poses)), `${r.invalid_poses} invalid, grid ${r.grid} per joint`)));
+    const map = chartBox(ctx, "chart-gravity-map");
     const el1 = chartBox(ctx, "chart-gravity-vertical");
     const el2 = chartBox(ctx, "chart-gravity-horizontal");
-    box.append(ctx.h("div", { class: "grid2" }, el1, el2));
+    box.append(map, ctx.h("div", { class: "grid2" }, el1, el2));
     const reach = poses.map((p) => Math.hypot(p.tcp_mm[0], p.tcp_mm[1]));
-    scatterChart(el1, { title: "vertical sag against reach", xLabel: "horizontal distance of the TCP from the main axis (mm)", yLabel: "mm", series: [{ label: "vertical sag", x: reach, y: poses.map((p) => p.vertical_mm), color: COLORS[0], size: 4 }] });
-    scatterChart(el2, { title: "horizontal sag against TCP height", xLabel: "TCP z (mm)", yLabel: "mm", series: [{ label: "horizontal sag", x: poses.map((p) => p.tcp_mm[2]), y: poses.map((p) => p.horizontal_mm), color: COLORS[1], size: 4 }] });
+    heatScatter(ctx, map, { title: "vertical sag over the arm plane (all phi0)", x: reach, y: poses.map((p) => p.tcp_mm[2]), v: poses.map((p) => p.vertical_mm), xLabel: "TCP distance from the main axis (mm)", yLabel: "TCP z (mm)", vLabel: "vertical sag (mm)" });
+    scatterChart(el1, { title: "vertical sag against reach", xLabel: "TCP distance from the main axis (mm)", yLabel: "mm", series: [{ label: "vertical sag", x: reach, y: poses.map((p) => p.vertical_mm), color: COLORS[0], size: 4 }] });
+    scatterChart(el2, { title: "horizontal sag against phi0", xLabel: "phi0 (deg)", yLabel: "mm", series: [{ label: "horizontal sag", x: poses.map((p) => p.joints_deg[0]), y: poses.map((p) => p.horizontal_mm), color: COLORS[1], size: 4 }] });
+    const bad = r.poses.filter((p) => !p.valid).slice(0, 10);
+    if (bad.length) box.append(ctx.h("p", { class: "note" }, `Invalid poses (first ${bad.length}): ${bad.map((p) => `${p.joints_deg.map((v) => v.toFixed(0)).join("/")}: ${p.reason}`).join("; ")}`));
+  } else if (kind === "loadcases") {
+    const el = chartBox(ctx, "chart-loadcases");
+    box.append(el);
+    const cats = r.cases.map((c) => `case ${c.case}`);
+    barChart(el, { title: "TCP displacement along the load (mm)", categories: cats, yLabel: "mm", groups: [
+      { label: "measured (thesis)", values: r.cases.map((c) => c.measured_mm), color: COLORS[6] },
+      { label: "modelled here", values: r.cases.map((c) => c.modelled_mm), color: COLORS[0] },
+      { label: "modelled in the thesis", values: r.cases.map((c) => c.thesis_modelled_mm), color: COLORS[1] }] });
+    box.append(table(ctx, ["case", "joints (deg)", "load (N)", "axis", "measured (mm)", "modelled (mm)", "thesis model (mm)"],
+      r.cases.map((c) => [c.case, c.joints_deg.map((v) => v.toFixed(0)).join(", "), c.force_n.map((v) => v.toFixed(0)).join(", "), c.axis, f3(c.measured_mm), f3(c.modelled_mm), f3(c.thesis_modelled_mm)])),
+      ctx.h("p", { class: "note" }, `Residual ${f4(r.residual)} here, ${f4(r.thesis_residual)} for the thesis' model.`));
   } else {
-    const variants = Object.entries(r).filter(([, v]) => v && Array.isArray(v.components));
     const grid = ctx.h("div", { class: "grid2" });
-    box.append(grid);
-    variants.forEach(([name, v], i) => {
-      const el = chartBox(ctx, `chart-influence-${i}`);
-      grid.append(el);
-      barChart(el, { title: `${name.replace(/_/g, " ")}: share of the TCP displacement`, categories: v.components.map((c) => c.name), yLabel: "%", rotate: v.components.length > 5,
-        groups: [{ label: "Paracal model", values: v.components.map((c) => 100 * c.share), color: COLORS[0] },
-          ...(v.components.some((c) => c.thesis_share != null) ? [{ label: "thesis (Figure 5-23)", values: v.components.map((c) => (c.thesis_share == null ? null : 100 * c.thesis_share)), color: COLORS[1] }] : [])] });
+    box.append(ctx.h("p", { class: "note" }, `${r.samples} random poses and loads of ${r.force_n} N per variant; each component alone compliant, its share of the TCP (or object) displacement.`), grid);
+    r.variants.forEach((v, i) => {
+      const g = chartBox(ctx, `chart-influence-${i}`);
+      const c = chartBox(ctx, `chart-influence-components-${i}`);
+      grid.append(ctx.h("div", {}, g, c));
+      const thesis = v.groups.some((s) => s.thesis_share != null);
+      barChart(g, { title: `${v.variant.replace(/_/g, " ")}: share per group`, categories: v.groups.map((s) => s.name), yLabel: "%", groups: [
+        { label: "Paracal model", values: v.groups.map((s) => 100 * s.share), color: COLORS[0] },
+        ...(thesis ? [{ label: "thesis (section 5.4.3)", values: v.groups.map((s) => (s.thesis_share == null ? null : 100 * s.thesis_share)), color: COLORS[1] }] : [])] });
+      barChart(c, { title: `${v.variant.replace(/_/g, " ")}: share per component`, categories: v.components.map((s) => s.name), yLabel: "%", rotate: true, height: 300,
+        groups: [{ label: "share of the displacement", values: v.components.map((s) => 100 * s.share), color: COLORS[5] }] });
     });
   }
 }

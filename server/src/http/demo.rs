@@ -65,7 +65,7 @@ pub async fn seed_if_empty(state: &AppState) -> anyhow::Result<()> {
     state.campaigns_changed();
     // Enough jobs that every view has something real to show: two identification runs
     // (levels 2 and 3, side by side in the parameter and accuracy views), the observability
-    // of the poses with a proposed set, a diagnosis and the self-calibration study.
+    // of the poses with a proposed set, a diagnosis, the self-calibration study and the stiffness studies.
     for body in demo_jobs() {
         let Value::Object(job) = body else { continue };
         jobs::submit(state, id, job, DEMO_USER)
@@ -85,5 +85,10 @@ pub fn demo_jobs() -> Vec<Value> {
         json!({"kind": "diagnose", "arm": "1", "model": "hybrid"}),
         // The thesis' verification study of self-calibration on the built-in system.
         json!({"kind": "selfcal_simulate", "trials": 200}),
+        // The stiffness model: the self-weight sag map, Table 9-6 and the influence analysis
+        // (20 samples instead of the thesis' 100, so the demo is ready in seconds).
+        json!({"kind": "gravity_map"}),
+        json!({"kind": "loadcases"}),
+        json!({"kind": "influence", "samples": 20}),
     ]
 }

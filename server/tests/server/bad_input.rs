@@ -306,7 +306,7 @@ async fn bad_job_requests_are_422() {
     let cases = [
         (json!({"kind": "fly"}), "unknown kind 'fly'"),
         (json!({"kind": "diagnose", "folds": 1}), "folds"),
-        (json!({"kind": "gravity_map"}), "not available yet"),
+        (json!({"kind": "gravity_map", "grid": 0}), "grid"),
         (json!({"arm": "1"}), "kind: missing"),
         (json!({"kind": 3}), "kind: must be a string"),
         (

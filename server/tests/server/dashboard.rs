@@ -441,7 +441,35 @@ async fn a_lab_engineer_uploads_identifies_and_reads_every_view_in_chromium() {
     assert_drawn(&c, "chart-selfcal_simulate-accuracy", 12).await;
     screenshot(&c, "09-selfcal").await;
 
+    // Stiffness: the gravity sag map and the load cases, run from their view.
     open_tab(&c, &base, campaign, "stiffness").await;
+    c.find(Locator::Css("#run-loadcases"))
+        .await
+        .unwrap()
+        .click()
+        .await
+        .unwrap();
+    until(
+        &c,
+        "the load cases",
+        "document.getElementById('chart-loadcases')?.dataset.drawn > 0",
+    )
+    .await;
+    assert_drawn(&c, "chart-loadcases", 16).await; // 8 cases x (measured, modelled)
+    c.find(Locator::Css("#run-gravity_map"))
+        .await
+        .unwrap()
+        .click()
+        .await
+        .unwrap();
+    until(
+        &c,
+        "the gravity map",
+        "document.getElementById('chart-gravity-map')?.dataset.drawn > 0",
+    )
+    .await;
+    assert_drawn(&c, "chart-gravity-map", 500).await;
+    assert_drawn(&c, "chart-gravity-vertical", 500).await;
     screenshot(&c, "09-stiffness").await;
 
     // Keyboard: the tabs are reachable and move with the arrow keys.
