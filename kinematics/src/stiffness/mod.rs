@@ -461,6 +461,7 @@ impl Structure {
             .collect();
         let rigid: Vec<[bool; 6]> = self.members.iter().map(|m| m.rigid()).collect();
         let mut cut: Option<Vec<Vector6<f64>>> = None;
+        let mut ke_cache = vec![None; self.members.len()];
         let mut prev: Option<DVector<f64>> = None;
         let mut solves = 0;
         let mut last_change = f64::NAN;
@@ -491,7 +492,8 @@ impl Structure {
                     self.members[i].name
                 )));
             }
-            let (x_full, lin) = self.solve_linear(&red, &bs, &locals, &f_full, opts)?;
+            let (x_full, lin) =
+                self.solve_linear(&red, &bs, &locals, &f_full, opts, &mut ke_cache)?;
             solves += 1;
             stats = (lin.residual, lin.min_pivot, lin.free_modes, lin.method);
             // Cut loads (eq. 5.35, 5.36).
@@ -589,6 +591,7 @@ impl Structure {
         locals: &[Matrix6<f64>],
         f_full: &DVector<f64>,
         opts: &SolveOptions,
+        ke_cache: &mut [Option<nalgebra::SMatrix<f64, 12, 12>>],
     ) -> Result<(DVector<f64>, solver::LinearSolution), StiffnessError> {
         let n = red.n;
         if n == 0 {
@@ -623,21 +626,29 @@ impl Structure {
             if (k - k.transpose()).amax() > 1e-12 * k.amax() {
                 symmetric = false;
             }
-            // Generalised 12 x 12 matrix (eq. 5.22, 5.31): [B_k, -B_l]^T K [B_k, -B_l].
-            let (bk, bl) = &bs[i];
-            let mut b = nalgebra::SMatrix::<f64, 6, 12>::zeros();
-            b.fixed_view_mut::<6, 6>(0, 0).copy_from(bk);
-            b.fixed_view_mut::<6, 6>(0, 6).copy_from(&(-bl));
-            let diagonal = (0..6).all(|r| (0..6).all(|c| r == c || k[(r, c)] == 0.0));
-            let ke = if diagonal {
-                // Diagonal (every catalog element): (B^T K) B with K's diagonal.
-                let mut bt_k = b.transpose();
-                for d in 0..6 {
-                    bt_k.column_mut(d).scale_mut(k[(d, d)]);
+            // Generalised 12 x 12 matrix (eq. 5.22, 5.31): [B_k, -B_l]^T K [B_k, -B_l]; an
+            // element whose stiffness does not depend on the load keeps it across iterations.
+            let ke = match &ke_cache[i] {
+                Some(ke) if !m.element.is_load_dependent() => *ke,
+                _ => {
+                    let (bk, bl) = &bs[i];
+                    let mut b = nalgebra::SMatrix::<f64, 6, 12>::zeros();
+                    b.fixed_view_mut::<6, 6>(0, 0).copy_from(bk);
+                    b.fixed_view_mut::<6, 6>(0, 6).copy_from(&(-bl));
+                    let diagonal = (0..6).all(|r| (0..6).all(|c| r == c || k[(r, c)] == 0.0));
+                    let ke = if diagonal {
+                        // Diagonal (every catalog element): (B^T K) B with K's diagonal.
+                        let mut bt_k = b.transpose();
+                        for d in 0..6 {
+                            bt_k.column_mut(d).scale_mut(k[(d, d)]);
+                        }
+                        bt_k * b
+                    } else {
+                        b.transpose() * k * b
+                    };
+                    ke_cache[i] = Some(ke);
+                    ke
                 }
-                bt_k * b
-            } else {
-                b.transpose() * k * b
             };
             let (a, c) = m.nodes;
             let dof = |e: usize| if e < 6 { 6 * a + e } else { 6 * c + e - 6 };

@@ -87,7 +87,7 @@ pub struct SolveArgs {
 #[command(after_help = "\
 The grid has N values per joint over the workspace box (phi0 -50..50, phi1 60..150, \
 phi4 -20..45 deg by default), keeping the poses with phi1 - phi4 inside the spread \
-(40..140 deg). --grid 24 gives 10,032 poses. Poses where the stiffness matrix is too \
+(40..140 deg). --grid 23 gives 10,327 poses. Poses where the stiffness matrix is too \
 ill-conditioned for a trustworthy result are listed as invalid with the reason.")]
 pub struct GravityMapArgs {
     /// Grid values per joint (1 to 101).

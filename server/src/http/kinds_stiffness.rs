@@ -112,7 +112,7 @@ impl JobKind for GravityMap {
         &[
             (
                 "grid",
-                "values per joint, 1 to 101; default 11 (24 gives 10,032 poses)",
+                "values per joint, 1 to 101; default 11 (23 gives 10,327 poses)",
             ),
             ("phi0_deg", "[min, max] of phi0; default [-50, 50]"),
             ("phi1_deg", "[min, max] of phi1; default [60, 150]"),
