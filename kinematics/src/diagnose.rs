@@ -849,6 +849,14 @@ fn regressor(e: &Effect, joints: &[String], s: &Sample) -> (String, f64) {
         ),
         Effect::Drift => ("t_s".into(), s.obs.t_s.unwrap_or(0.0)),
         Effect::Thermal { .. } => ("temp_c".into(), s.obs.temp_c.unwrap_or(0.0)),
+        // The shoulder's share of the gravity torque, the largest for an upright arm.
+        Effect::JointGravity => (
+            format!(
+                "cos({}) (shoulder gravity torque shape)",
+                joints.get(1).map(String::as_str).unwrap_or("q2")
+            ),
+            q.get(1).map(|x| x.cos()).unwrap_or(0.0),
+        ),
     }
 }
 

@@ -48,6 +48,11 @@ pub enum Effect {
     Drift,
     /// Lengths changing with temperature: alpha (T - T0) r.
     Thermal { t0_c: f64 },
+    /// Joint compliance times gravity torque, for serial chains: joint k deflects by
+    /// c_k tau_k(q), with tau_k the gravity torque about axis k of unit masses (1 kg) at the
+    /// downstream joints and the TCP, gravity along -z of the base frame. The link masses are
+    /// unknown, so c_k absorbs them: it is the deflection per N m of that lumped torque.
+    JointGravity,
 }
 
 /// How an effect is written in files and JSON.
@@ -78,6 +83,7 @@ impl Effect {
             Effect::Backlash { joint } => format!("backlash_{}", j(joint)),
             Effect::Drift => "drift".into(),
             Effect::Thermal { .. } => "thermal".into(),
+            Effect::JointGravity => "joint_gravity".into(),
         }
     }
 
@@ -113,6 +119,7 @@ impl Effect {
             "payload" => Effect::Payload,
             "parallelogram" => Effect::Parallelogram,
             "drift" => Effect::Drift,
+            "joint_gravity" => Effect::JointGravity,
             "thermal" => Effect::Thermal {
                 t0_c: spec.t0_c.unwrap_or(20.0),
             },
@@ -213,6 +220,17 @@ impl Effect {
                 12.0,
                 "thermal expansion of the arm",
             )],
+            Effect::JointGravity => joints
+                .iter()
+                .map(|j| {
+                    p(
+                        &format!("c_{j}"),
+                        Unit::DegPerKnm,
+                        2.0,
+                        "deflection per N m of the unit-mass gravity torque about this joint",
+                    )
+                })
+                .collect(),
         }
     }
 
@@ -233,7 +251,12 @@ impl Effect {
             Some(hi - lo)
         };
         match self {
-            Effect::Gravity if !paragrip => Err("PARAGRIP-specific torque model".into()),
+            Effect::Gravity if !paragrip => {
+                Err("PARAGRIP-specific torque model (serial chains: joint_gravity)".into())
+            }
+            Effect::JointGravity if paragrip => {
+                Err("for serial chains (the PARAGRIP arm has gravity)".into())
+            }
             Effect::Payload if !paragrip => Err("PARAGRIP-specific torque model".into()),
             Effect::Payload => match spread(&|o| o.payload_kg) {
                 None => Err("no payload_kg column".into()),
@@ -272,8 +295,19 @@ impl Effect {
 
     /// Joint correction G(q, obs) p: returns, per joint, the row of G (len = n params), or
     /// `None` when the effect does not act on joints.
-    fn joint_rows(&self, obs: &Observation, nj: usize) -> Option<Vec<Vec<f64>>> {
+    fn joint_rows(&self, base: &dyn Model, obs: &Observation, nj: usize) -> Option<Vec<Vec<f64>>> {
         let q = &obs.joints;
+        if let Effect::JointGravity = self {
+            let tau = gravity_torque_shapes(base, q);
+            if tau.len() != nj {
+                return None;
+            }
+            let mut rows = vec![vec![0.0; nj]; nj];
+            for (k, t) in tau.iter().enumerate() {
+                rows[k][k] = *t;
+            }
+            return Some(rows);
+        }
         let np = match self {
             Effect::Gravity => 3,
             Effect::Payload => 2,
@@ -462,7 +496,7 @@ impl Augmented {
         let nj = obs.joints.len();
         let mut eff = obs.clone();
         for (k, e) in self.effects.iter().enumerate() {
-            if let Some(rows) = e.joint_rows(obs, nj) {
+            if let Some(rows) = e.joint_rows(self.base.as_ref(), obs, nj) {
                 let pe = self.effect_params(p, k);
                 for (j, row) in rows.iter().enumerate() {
                     eff.joints[j] += row.iter().zip(pe).map(|(g, x)| g * x).sum::<f64>();
@@ -558,7 +592,7 @@ impl Model for Augmented {
                     v
                 }
                 Effect::Thermal { t0_c } => r * obs.temp_c.map(|t| t - t0_c).unwrap_or(0.0),
-                _ => match e.joint_rows(obs, nj) {
+                _ => match e.joint_rows(self.base.as_ref(), obs, nj) {
                     Some(rows) => {
                         let g: Vec<f64> = rows.iter().map(|row| row[local]).collect();
                         (&jq * nalgebra::DVector::from_vec(g)) * scale
@@ -633,6 +667,31 @@ pub fn msa_sag(joints: &[f64]) -> Vector3<f64> {
     v
 }
 
+/// Gravity torque about each joint axis (N m) of unit masses (1 kg) at every joint origin
+/// downstream of it and at the TCP, nominal geometry, gravity along -z: the shape of
+/// [`Effect::JointGravity`]. Empty when the model exposes no joint axes.
+pub fn gravity_torque_shapes(base: &dyn Model, q: &[f64]) -> Vec<f64> {
+    let p0 = vec![0.0; base.parameters().len()];
+    let axes = base.joint_axes(&p0, q);
+    if axes.is_empty() {
+        return Vec::new();
+    }
+    let tcp = base.position(&p0, &Observation::from_joints(q.to_vec()));
+    let weight = Vector3::new(0.0, 0.0, -G);
+    (0..axes.len())
+        .map(|k| {
+            let (axis, origin) = axes[k];
+            let masses = axes[k + 1..]
+                .iter()
+                .map(|(_, o)| *o)
+                .chain(std::iter::once(tcp));
+            masses
+                .map(|r| axis.dot(&(r - origin).cross(&weight)))
+                .sum::<f64>()
+        })
+        .collect()
+}
+
 /// Maps parameter values by name from one registry to another (for warm starts: the
 /// serial model's values into the hybrid one, a fit without an effect into one with it).
 pub fn map_by_name(from_specs: &[ParamSpec], from: &[f64], to_specs: &[ParamSpec]) -> Vec<f64> {
@@ -669,5 +728,6 @@ pub fn library(base: &dyn Model) -> Vec<Effect> {
     }
     out.push(Effect::Drift);
     out.push(Effect::Thermal { t0_c: 20.0 });
+    out.push(Effect::JointGravity);
     out
 }

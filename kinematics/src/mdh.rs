@@ -521,6 +521,18 @@ impl Model for MdhModel {
         Some(&self.desc)
     }
 
+    fn joint_axes(&self, p: &[f64], q: &[f64]) -> Vec<(Vector3<f64>, Vector3<f64>)> {
+        if p.len() != self.specs.len() || q.len() != self.joint_count() {
+            return Vec::new();
+        }
+        let mut axes = Vec::with_capacity(self.joint_count());
+        let tcp = self.walk(p, q, None, Some(&mut axes));
+        let _ = tcp;
+        axes.iter()
+            .filter_map(|a| a.origin.map(|o| (a.axis, o)))
+            .collect()
+    }
+
     /// The base, each joint's origin (on its rotation axis) and the TCP.
     fn linkage(&self, p: &[f64], q: &[f64]) -> Vec<Vector3<f64>> {
         if p.len() != self.specs.len() || q.len() != self.joint_count() {

@@ -89,6 +89,13 @@ pub trait Model: Send + Sync {
         None
     }
 
+    /// Each joint's rotation axis (unit vector) and a point on it, base frame, m, at
+    /// parameters `p` and joints `q`; empty when the model does not expose them. The joint
+    /// gravity effect computes its torque shapes from them.
+    fn joint_axes(&self, _p: &[f64], _q: &[f64]) -> Vec<(Vector3<f64>, Vector3<f64>)> {
+        Vec::new()
+    }
+
     /// The robot description of a serial chain read from a file (`--model-file`), so that a
     /// calibration file can carry it and be evaluated without the original file.
     fn robot_description(&self) -> Option<&crate::mdh::RobotDescription> {

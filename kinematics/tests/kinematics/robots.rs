@@ -713,3 +713,85 @@ fn serial_observability_proposes_from_the_campaigns_poses() {
     let err = observability_report(&m, &start, None, &req).unwrap_err();
     assert!(err.contains("no workspace"), "{err}");
 }
+
+/// Joint compliance times gravity torque on a serial chain: the torque shapes are those of
+/// unit masses downstream of each axis (zero about the vertical base axis), the Jacobian of
+/// the effect's parameters matches finite differences, and a UR5 truth that sags this way is
+/// diagnosed as `joint_gravity`.
+#[test]
+fn joint_gravity_is_found_on_a_serial_chain_that_sags() {
+    use kinematics::diagnose::{DiagnoseOptions, Sequential};
+    use kinematics::effects::{gravity_torque_shapes, Augmented, Effect};
+    use kinematics::workflow::diagnose_campaign;
+
+    let m = builtin("ur5").unwrap();
+    // Upright (all joints 0 but the shoulder lifted): no torque about the vertical axis 1.
+    let q: Vec<f64> = [10.0f64, -60.0, 45.0, -30.0, 80.0, 0.0]
+        .iter()
+        .map(|d| d.to_radians())
+        .collect();
+    let tau = gravity_torque_shapes(&m, &q);
+    assert_eq!(tau.len(), 6);
+    assert!(tau[0].abs() < 1e-9, "vertical axis: {}", tau[0]);
+    assert!(tau[1].abs() > 5.0, "shoulder: {}", tau[1]);
+
+    let model = Augmented::new_on(&m, vec![Effect::JointGravity]).unwrap();
+    let mut truth = ParameterSet::nominal(model.parameters());
+    let geometry = random_truth(m.parameters(), 3);
+    for (i, v) in geometry.values.iter().enumerate() {
+        truth.values[i] = *v;
+    }
+    truth.set("joint_gravity.c_q2", 3.0).unwrap();
+    truth.set("joint_gravity.c_q3", 4.0).unwrap();
+    // Finite differences of the effect's columns.
+    let p = truth.si();
+    let obs = Observation::from_joints(q.clone());
+    let cols: Vec<usize> = (m.parameters().len()..model.parameters().len()).collect();
+    let (_, jac) = model.position_jacobian(&p, &obs, &cols);
+    for (k, &c) in cols.iter().enumerate() {
+        let fd = fd_column(&model, &p, &obs, c, 1e-7);
+        approx::assert_abs_diff_eq!(jac.column(k).into_owned(), fd, epsilon = 1e-8);
+    }
+
+    let spec = SimulationSpec {
+        identification_poses_deg: random_poses(150, 6, 51),
+        reference_poses_deg: vec![],
+        cmm_noise_mm: [0.01; 3],
+        encoder_noise_deg: vec![0.0; 6],
+        repeatability_deg: 0.0,
+        ..SimulationSpec::paragrip(vec![], 8)
+    };
+    let c = simulate(&model, &truth.si(), &spec).expect("simulate");
+    let start = ParameterSet::nominal(m.parameters());
+    let opts = DiagnoseOptions {
+        cmm_noise_mm: Some(0.01),
+        only: Some(vec![
+            "joint_gravity".into(),
+            "transmission_q2".into(),
+            "scale_q3".into(),
+        ]),
+        ..Default::default()
+    };
+    let r = diagnose_campaign(&m, &start, &c, None, &opts, &Sequential).expect("diagnose");
+    assert_eq!(
+        r.effects.first().map(String::as_str),
+        Some("joint_gravity"),
+        "{:?}",
+        r.effects
+    );
+    assert!(
+        r.after.heldout.rms_mm < 0.5 * r.before.heldout.rms_mm,
+        "held-out {} -> {}",
+        r.before.heldout.rms_mm,
+        r.after.heldout.rms_mm
+    );
+    // The effect is refused on the PARAGRIP arm, which has its own gravity model.
+    let hybrid = kinematics::model_by_name("hybrid").unwrap();
+    let samples = kinematics::dataset::arm_data(&c, None, &m)
+        .unwrap()
+        .identification;
+    assert!(Effect::JointGravity
+        .applicable(hybrid.name(), &samples)
+        .unwrap_err()
+        .contains("serial chains"));
+}
