@@ -253,3 +253,32 @@ fn the_command_line_names_the_bad_field_or_line() {
     assert_eq!(code, Some(2), "{err}");
     assert!(err.contains("--arm-sigma-mm"), "{err}");
 }
+
+#[test]
+fn the_study_does_not_depend_on_the_thread_count() {
+    let study = |threads: &str| {
+        let mut v: Value = serde_json::from_slice(&paracal(&[
+            "selfcal",
+            "simulate",
+            "--json",
+            "--trials",
+            "60",
+            "--seed",
+            "9",
+            "--threads",
+            threads,
+        ]))
+        .unwrap();
+        v.as_object_mut().unwrap().remove("elapsed_ms");
+        v
+    };
+    let one = study("1");
+    assert_eq!(one, study("2"));
+    assert_eq!(
+        one["samples"]["grasp_deviation_mm"]
+            .as_array()
+            .unwrap()
+            .len(),
+        60
+    );
+}
