@@ -66,8 +66,10 @@ export function barChart(el, spec) {
       y: spec.log ? { distr: 3, range: () => [lo, hi] } : { range: () => [lo - (lo < 0 ? pad : 0), hi + pad] },
     },
     axes: [
+      // With many categories only every k-th is labelled, so the labels stay readable.
       { values: (u, splits) => splits.map((s) => (Number.isInteger(s) && s >= 0 && s < n ? spec.categories[s] : "")),
-        splits: () => xs, gap: 4, size: spec.rotate ? 60 : 40, rotate: spec.rotate ? -40 : 0 },
+        splits: () => { const k = Math.max(1, Math.ceil(n / 40)); return xs.filter((i) => i % k === 0); },
+        gap: 4, size: spec.rotate ? 60 : 40, rotate: spec.rotate ? -40 : 0 },
       { label: spec.yLabel, size: 64, values: (u, splits) => splits.map(tick) },
     ],
     series: [

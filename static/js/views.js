@@ -464,7 +464,7 @@ function randomPose(arm, info, n) {
 function proposedBox(ctx, job) {
   const r = job.result;
   return ctx.h("div", {},
-    ctx.h("p", { class: "note" }, `Job #${job.id}: ${r.proposed.poses_deg.length} poses chosen from ${r.candidates} workspace grid candidates (exchange algorithm, ${r.proposed_exchanges} exchanges, at least ${r.min_distance_mm} mm apart).`),
+    ctx.h("p", { class: "note" }, `Job #${job.id}: ${r.proposed.poses_deg.length} poses chosen from ${r.candidates} ${r.boundary ? "workspace grid candidates" : "of the campaign's own poses (a serial robot has no workspace model here)"} (exchange algorithm, ${r.proposed_exchanges} exchanges, at least ${r.min_distance_mm} mm apart).`),
     table(ctx, ["#", "joints (deg)"], r.proposed.poses_deg.map((q, i) => [i + 1, q.map((v) => v.toFixed(1)).join(", ")])));
 }
 
