@@ -526,8 +526,7 @@ impl Model for MdhModel {
             return Vec::new();
         }
         let mut axes = Vec::with_capacity(self.joint_count());
-        let tcp = self.walk(p, q, None, Some(&mut axes));
-        let _ = tcp;
+        self.walk(p, q, None, Some(&mut axes));
         axes.iter()
             .filter_map(|a| a.origin.map(|o| (a.axis, o)))
             .collect()

@@ -6,6 +6,7 @@
 mod server {
     mod access;
     mod bad_input;
+    mod browser;
     mod common;
     mod concurrency;
     mod dashboard;

@@ -129,12 +129,7 @@ struct Params<'a>(&'a Map<String, Value>);
 impl Params<'_> {
     /// The value of `key` (absent or null: None).
     fn get<T: DeserializeOwned>(&self, key: &str) -> Result<Option<T>, String> {
-        match self.0.get(key) {
-            None | Some(Value::Null) => Ok(None),
-            Some(v) => serde_json::from_value(v.clone())
-                .map(Some)
-                .map_err(|e| format!("{key}: {e}")),
-        }
+        param(self.0, key)
     }
 
     /// A list of parameter names, as `"dl1,dxaxis"` or `["dl1", "dxaxis"]`.
@@ -295,11 +290,52 @@ fn resolve(
     Ok(resolved)
 }
 
-fn to_raw<T: Serialize>(v: &T) -> Result<Box<RawValue>, JobError> {
+// Helpers shared by every kind module (`kinds_*.rs`).
+
+/// The value of `key` in a client's parameters (absent or null: None); an error names the
+/// field (`level: invalid type: string "two", expected u8`).
+pub(super) fn param<T: DeserializeOwned>(
+    params: &Map<String, Value>,
+    key: &str,
+) -> Result<Option<T>, String> {
+    match params.get(key) {
+        None | Some(Value::Null) => Ok(None),
+        Some(v) => serde_json::from_value(v.clone())
+            .map(Some)
+            .map_err(|e| format!("{key}: {e}")),
+    }
+}
+
+/// Unknown keys are refused, so a typo (`"modle"`) is not silently ignored.
+pub(super) fn only_keys(params: &Map<String, Value>, known: &[&str]) -> Result<(), String> {
+    let unknown: Vec<&str> = params
+        .keys()
+        .map(String::as_str)
+        .filter(|k| !known.contains(k))
+        .collect();
+    if unknown.is_empty() {
+        Ok(())
+    } else if known.is_empty() {
+        Err(format!(
+            "unknown parameter(s) {}; this kind takes none",
+            unknown.join(", ")
+        ))
+    } else {
+        Err(format!(
+            "unknown parameter(s) {}; this kind takes {}",
+            unknown.join(", "),
+            known.join(", ")
+        ))
+    }
+}
+
+/// A job's result as stored JSON.
+pub(super) fn to_raw<T: Serialize>(v: &T) -> Result<Box<RawValue>, JobError> {
     serde_json::value::to_raw_value(v).map_err(|e| JobError::Failed(format!("result: {e}")))
 }
 
-fn stored<T: DeserializeOwned>(params: &Value) -> Result<T, JobError> {
+/// The parameters `prepare` stored, read back by `run`.
+pub(super) fn stored<T: DeserializeOwned>(params: &Value) -> Result<T, JobError> {
     serde_json::from_value(params.clone())
         .map_err(|e| JobError::Failed(format!("stored parameters: {e}")))
 }
@@ -307,24 +343,9 @@ fn stored<T: DeserializeOwned>(params: &Value) -> Result<T, JobError> {
 /// Keys the model choice reads; each kind adds its own.
 const CHOICE_KEYS: &[&str] = &["arm", "model", "fix", "free"];
 
-/// Unknown keys are refused, so a typo (`"modle"`) is not silently ignored.
+/// The model choice's keys and the kind's own; anything else is refused.
 fn reject_unknown(params: &Map<String, Value>, own: &[&str]) -> Result<(), String> {
-    let unknown: Vec<&str> = params
-        .keys()
-        .map(String::as_str)
-        .filter(|k| !CHOICE_KEYS.contains(k) && !own.contains(k))
-        .collect();
-    if unknown.is_empty() {
-        Ok(())
-    } else {
-        let mut known: Vec<&str> = CHOICE_KEYS.to_vec();
-        known.extend_from_slice(own);
-        Err(format!(
-            "unknown parameter(s) {}; this kind takes {}",
-            unknown.join(", "),
-            known.join(", ")
-        ))
-    }
+    only_keys(params, &[CHOICE_KEYS, own].concat())
 }
 
 // ---------------------------------------------------------------------------------------

@@ -17,7 +17,7 @@ use serde::{Deserialize, Serialize};
 use serde_json::value::RawValue;
 use serde_json::{Map, Value};
 
-use super::kinds::{CampaignInfo, JobKind};
+use super::kinds::{only_keys, param, stored, to_raw, CampaignInfo, JobKind};
 use super::raw_files::{parse_frame, RawKind};
 use super::runner::{JobContext, JobError};
 
@@ -31,31 +31,12 @@ struct Params<'a> {
 
 impl Params<'_> {
     fn get<T: DeserializeOwned>(&self, key: &str) -> Result<Option<T>, String> {
-        match self.map.get(key) {
-            None | Some(Value::Null) => Ok(None),
-            Some(v) => serde_json::from_value(v.clone())
-                .map(Some)
-                .map_err(|e| format!("{key}: {e}")),
-        }
+        param(self.map, key)
     }
 
     /// Unknown keys are refused, so a typo (`"fiel"`) is not silently ignored.
     fn only(&self, known: &[&str]) -> Result<(), String> {
-        let unknown: Vec<&str> = self
-            .map
-            .keys()
-            .map(String::as_str)
-            .filter(|k| !known.contains(k))
-            .collect();
-        if unknown.is_empty() {
-            Ok(())
-        } else {
-            Err(format!(
-                "unknown parameter(s) {}; this kind takes {}",
-                unknown.join(", "),
-                known.join(", ")
-            ))
-        }
+        only_keys(self.map, known)
     }
 
     /// The id of a raw file of the campaign of the `want` kind.
@@ -86,15 +67,6 @@ impl Params<'_> {
     fn transform(&self) -> Result<Option<RigidTransform>, String> {
         self.get("transform")
     }
-}
-
-fn to_raw<T: Serialize>(v: &T) -> Result<Box<RawValue>, JobError> {
-    serde_json::value::to_raw_value(v).map_err(|e| JobError::Failed(format!("result: {e}")))
-}
-
-fn stored<T: DeserializeOwned>(params: &Value) -> Result<T, JobError> {
-    serde_json::from_value(params.clone())
-        .map_err(|e| JobError::Failed(format!("stored parameters: {e}")))
 }
 
 fn to_value<T: Serialize>(v: &T) -> Result<Value, String> {

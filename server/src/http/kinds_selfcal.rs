@@ -12,37 +12,10 @@ use serde::{Deserialize, Serialize};
 use serde_json::value::RawValue;
 use serde_json::{Map, Value};
 
-use super::kinds::{CampaignInfo, JobKind};
+use super::kinds::{
+    only_keys as reject_unknown, param as get, stored, to_raw, CampaignInfo, JobKind,
+};
 use super::runner::{JobContext, JobError};
-
-fn reject_unknown(params: &Map<String, Value>, known: &[&str]) -> Result<(), String> {
-    let unknown: Vec<&str> = params
-        .keys()
-        .map(String::as_str)
-        .filter(|k| !known.contains(k))
-        .collect();
-    if unknown.is_empty() {
-        Ok(())
-    } else {
-        Err(format!(
-            "unknown parameter(s) {}; this kind takes {}",
-            unknown.join(", "),
-            known.join(", ")
-        ))
-    }
-}
-
-fn get<T: serde::de::DeserializeOwned>(
-    p: &Map<String, Value>,
-    key: &str,
-) -> Result<Option<T>, String> {
-    match p.get(key) {
-        None | Some(Value::Null) => Ok(None),
-        Some(v) => serde_json::from_value(v.clone())
-            .map(Some)
-            .map_err(|e| format!("{key}: {e}")),
-    }
-}
 
 /// The `system` parameter: a system description (the JSON of `paracal selfcal system`), or
 /// the built-in system with `arms` arms when absent. Checked whole, so a bad system is a 422.
@@ -70,15 +43,6 @@ fn system(spec: &SystemSpec) -> Result<System, JobError> {
 fn solver(p: &Map<String, Value>) -> Result<Solver, String> {
     let name: String = get(p, "solver")?.unwrap_or_else(|| "lm".into());
     Solver::parse(&name).ok_or_else(|| format!("solver: '{name}' is not one of lm, nm"))
-}
-
-fn to_raw<T: Serialize>(v: &T) -> Result<Box<RawValue>, JobError> {
-    serde_json::value::to_raw_value(v).map_err(|e| JobError::Failed(format!("result: {e}")))
-}
-
-fn stored<T: serde::de::DeserializeOwned>(params: &Value) -> Result<T, JobError> {
-    serde_json::from_value(params.clone())
-        .map_err(|e| JobError::Failed(format!("stored parameters: {e}")))
 }
 
 // ---------------------------------------------------------------------------------------

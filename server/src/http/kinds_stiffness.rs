@@ -12,52 +12,13 @@ use kinematics::stiffness::studies::{
     gravity_map, influence_report, load_cases_report, GravityMapRequest, InfluenceRequest,
     WorkspaceDeg,
 };
-use serde::de::DeserializeOwned;
 use serde_json::value::RawValue;
 use serde_json::{Map, Value};
 
-use super::kinds::{CampaignInfo, JobKind};
+use super::kinds::{
+    only_keys as reject_unknown, param as get, stored, to_raw, CampaignInfo, JobKind,
+};
 use super::runner::{JobContext, JobError};
-
-fn get<T: DeserializeOwned>(params: &Map<String, Value>, key: &str) -> Result<Option<T>, String> {
-    match params.get(key) {
-        None | Some(Value::Null) => Ok(None),
-        Some(v) => serde_json::from_value(v.clone())
-            .map(Some)
-            .map_err(|e| format!("{key}: {e}")),
-    }
-}
-
-fn reject_unknown(params: &Map<String, Value>, own: &[&str]) -> Result<(), String> {
-    let unknown: Vec<&str> = params
-        .keys()
-        .map(String::as_str)
-        .filter(|k| !own.contains(k))
-        .collect();
-    if unknown.is_empty() {
-        Ok(())
-    } else if own.is_empty() {
-        Err(format!(
-            "unknown parameter(s) {}; this kind takes none",
-            unknown.join(", ")
-        ))
-    } else {
-        Err(format!(
-            "unknown parameter(s) {}; this kind takes {}",
-            unknown.join(", "),
-            own.join(", ")
-        ))
-    }
-}
-
-fn to_raw<T: serde::Serialize>(v: &T) -> Result<Box<RawValue>, JobError> {
-    serde_json::value::to_raw_value(v).map_err(|e| JobError::Failed(format!("result: {e}")))
-}
-
-fn stored<T: DeserializeOwned>(params: &Value) -> Result<T, JobError> {
-    serde_json::from_value(params.clone())
-        .map_err(|e| JobError::Failed(format!("stored parameters: {e}")))
-}
 
 /// A progress callback for the studies: reports to the job and stops it when cancelled.
 struct Reporter<'a> {
