@@ -519,31 +519,7 @@ fn read_table(text: &str, errors: &mut Errors) -> Option<Table> {
         .iter()
         .map(|f| f.text.trim().to_string())
         .collect();
-    let mut index = HashMap::new();
-    for (i, name) in names.iter().enumerate() {
-        if name.is_empty() {
-            errors.push(
-                header.line,
-                None,
-                format!("column {} of the header has no name", i + 1),
-            );
-            continue;
-        }
-        match index.get(name) {
-            Some(&first) => errors.push(
-                header.line,
-                Some(name),
-                format!(
-                    "duplicate column name (columns {} and {})",
-                    first + 1,
-                    i + 1
-                ),
-            ),
-            None => {
-                index.insert(name.clone(), i);
-            }
-        }
-    }
+    let index = header_index(&names, header.line, errors);
 
     let rows: Vec<Record> = records.collect();
     if rows.is_empty() {
@@ -1350,6 +1326,41 @@ pub fn write_campaign(c: &Campaign) -> String {
 // ---------------------------------------------------------------------------------------
 // Tests
 // ---------------------------------------------------------------------------------------
+
+/// Column name to index for a header row; an empty or repeated name is an error on the
+/// header's line (the campaign reader and the raw-measurement tables share it).
+pub(crate) fn header_index(
+    names: &[String],
+    line: usize,
+    errors: &mut Errors,
+) -> HashMap<String, usize> {
+    let mut index = HashMap::new();
+    for (i, name) in names.iter().enumerate() {
+        if name.is_empty() {
+            errors.push(
+                line,
+                None,
+                format!("column {} of the header has no name", i + 1),
+            );
+            continue;
+        }
+        match index.get(name) {
+            Some(&first) => errors.push(
+                line,
+                Some(name),
+                format!(
+                    "duplicate column name (columns {} and {})",
+                    first + 1,
+                    i + 1
+                ),
+            ),
+            None => {
+                index.insert(name.clone(), i);
+            }
+        }
+    }
+    index
+}
 
 #[cfg(test)]
 mod tests {

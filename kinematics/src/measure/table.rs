@@ -8,6 +8,7 @@
 
 use std::collections::HashMap;
 
+use crate::campaign::header_index;
 pub(crate) use crate::campaign::{shown, Errors};
 
 /// One data record: the physical line it starts on and its fields (quotes removed).
@@ -200,31 +201,7 @@ pub(crate) fn read_table(text: &str, errors: &mut Errors) -> Option<Table> {
         .iter()
         .map(|(t, _)| t.trim().to_string())
         .collect();
-    let mut index = HashMap::new();
-    for (i, name) in names.iter().enumerate() {
-        if name.is_empty() {
-            errors.push(
-                header.line,
-                None,
-                format!("column {} of the header has no name", i + 1),
-            );
-            continue;
-        }
-        match index.get(name) {
-            Some(&first) => errors.push(
-                header.line,
-                Some(name),
-                format!(
-                    "duplicate column name (columns {} and {})",
-                    first + 1,
-                    i + 1
-                ),
-            ),
-            None => {
-                index.insert(name.clone(), i);
-            }
-        }
-    }
+    let index = header_index(&names, header.line, errors);
     let mut rows = Vec::new();
     let mut any = false;
     for raw in records {
