@@ -112,7 +112,15 @@ impl Member {
     /// `B = ^miR_0 V_{P,node}` (eq. 5.13) for one of the member's nodes: from the node's
     /// generalised displacement to the displacement at the element origin in element axes.
     fn b(&self, node_position: &Vector3<f64>) -> Matrix6<f64> {
-        rot6(&self.rotation).transpose() * transfer(&(self.position - node_position))
+        // R^T V_P in blocks: [[R^T, -R^T [r]x], [0, R^T]] (eq. 5.4, 5.9), without the 6 x 6
+        // product.
+        let rt = self.rotation.transpose();
+        let mut b = Matrix6::zeros();
+        b.fixed_view_mut::<3, 3>(0, 0).copy_from(&rt);
+        b.fixed_view_mut::<3, 3>(3, 3).copy_from(&rt);
+        b.fixed_view_mut::<3, 3>(0, 3)
+            .copy_from(&(-(rt * skew(&(self.position - node_position)))));
+        b
     }
 }
 
@@ -237,12 +245,40 @@ impl Solution {
     }
 }
 
-/// The map from full DOFs (6 per node) to independent DOFs: `x_full = T y`.
+/// The map from full DOFs (6 per node) to independent DOFs: `x_full = T y`, stored by rows
+/// (a fixed DOF has an empty row, an independent one `[(j, 1)]`, a slave its combination).
 #[derive(Debug, Clone)]
 pub struct Reduction {
-    /// For each full DOF the combination of independent DOFs.
-    pub rows: Vec<Vec<(usize, f64)>>,
+    rows: SparseRows,
+    /// Number of independent DOFs.
     pub n: usize,
+}
+
+/// Sparse rows in one buffer: row `r` is `entries[start[r]..start[r + 1]]`.
+#[derive(Debug, Clone, Default)]
+struct SparseRows {
+    start: Vec<usize>,
+    entries: Vec<(usize, f64)>,
+}
+
+impl SparseRows {
+    fn with_capacity(rows: usize, entries: usize) -> Self {
+        let mut start = Vec::with_capacity(rows + 1);
+        start.push(0);
+        SparseRows {
+            start,
+            entries: Vec::with_capacity(entries),
+        }
+    }
+    fn row(&self, r: usize) -> &[(usize, f64)] {
+        &self.entries[self.start[r]..self.start[r + 1]]
+    }
+    fn end_row(&mut self) {
+        self.start.push(self.entries.len());
+    }
+    fn len(&self) -> usize {
+        self.start.len() - 1
+    }
 }
 
 impl Structure {
@@ -292,7 +328,7 @@ impl Structure {
         let nf = 6 * self.nodes.len();
         let fixed: Vec<bool> = (0..nf).map(|i| self.nodes[i / 6].fixed[i % 6]).collect();
         // Constraint rows over full DOFs (fixed DOFs dropped: they are zero).
-        let mut rows: Vec<Vec<(usize, f64)>> = Vec::new();
+        let mut rows = SparseRows::with_capacity(6 * self.members.len(), 72);
         for m in &self.members {
             let rigid = m.rigid();
             if !rigid.iter().any(|&r| r) {
@@ -301,52 +337,49 @@ impl Structure {
             let (k, l) = m.nodes;
             let bk = m.b(&self.nodes[k].position);
             let bl = m.b(&self.nodes[l].position);
-            for d in 0..6 {
-                if !rigid[d] {
-                    continue;
-                }
-                let mut row = Vec::with_capacity(12);
+            for d in (0..6).filter(|&d| rigid[d]) {
                 for j in 0..6 {
                     if !fixed[6 * k + j] && bk[(d, j)] != 0.0 {
-                        row.push((6 * k + j, bk[(d, j)]));
+                        rows.entries.push((6 * k + j, bk[(d, j)]));
                     }
                     if !fixed[6 * l + j] && bl[(d, j)] != 0.0 {
-                        row.push((6 * l + j, -bl[(d, j)]));
+                        rows.entries.push((6 * l + j, -bl[(d, j)]));
                     }
                 }
-                rows.push(row);
+                rows.end_row();
             }
         }
-        // Dense elimination over the DOFs the constraints touch.
-        let mut involved: Vec<usize> = rows.iter().flatten().map(|&(i, _)| i).collect();
+        // Dense elimination over the DOFs the constraints touch: `c` is m x q, row-major.
+        let mut involved: Vec<usize> = rows.entries.iter().map(|&(i, _)| i).collect();
         involved.sort_unstable();
         involved.dedup();
-        let col_of = |dof: usize| involved.binary_search(&dof).ok();
         let (m, q) = (rows.len(), involved.len());
-        let mut c = DMatrix::<f64>::zeros(m, q);
-        for (r, row) in rows.iter().enumerate() {
-            for &(dof, v) in row {
-                if let Some(j) = col_of(dof) {
-                    c[(r, j)] += v;
-                }
+        let mut col_of = vec![usize::MAX; nf];
+        for (j, &dof) in involved.iter().enumerate() {
+            col_of[dof] = j;
+        }
+        let mut c = vec![0.0; m * q];
+        for r in 0..m {
+            for &(dof, v) in rows.row(r) {
+                c[r * q + col_of[dof]] += v;
+            }
+            // Row scaling: each constraint is compared with the others at unit size.
+            let row = &mut c[r * q..(r + 1) * q];
+            let s = row.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+            if s > 0.0 {
+                row.iter_mut().for_each(|v| *v /= s);
             }
         }
-        let row_scale: Vec<f64> = (0..m)
-            .map(|r| c.row(r).amax().max(f64::MIN_POSITIVE))
-            .collect();
-        for r in 0..m {
-            let s = row_scale[r];
-            c.row_mut(r).scale_mut(1.0 / s);
-        }
-        let mut pivots: Vec<(usize, usize)> = Vec::new(); // (row, column)
         let mut used_row = vec![false; m];
         let mut used_col = vec![false; q];
+        let mut slave_row = vec![usize::MAX; q];
+        let mut pivot_row = vec![0.0; q];
         loop {
             let mut best = (0.0, 0, 0);
             for r in (0..m).filter(|&r| !used_row[r]) {
-                for j in (0..q).filter(|&j| !used_col[j]) {
-                    if c[(r, j)].abs() > best.0 {
-                        best = (c[(r, j)].abs(), r, j);
+                for (j, &v) in c[r * q..(r + 1) * q].iter().enumerate() {
+                    if v.abs() > best.0 && !used_col[j] {
+                        best = (v.abs(), r, j);
                     }
                 }
             }
@@ -354,55 +387,50 @@ impl Structure {
                 break; // the remaining constraints are redundant
             }
             let (_, pr, pc) = best;
-            let pv = c[(pr, pc)];
-            c.row_mut(pr).scale_mut(1.0 / pv);
-            for r in 0..m {
-                if r != pr {
-                    let f = c[(r, pc)];
-                    if f != 0.0 {
-                        for j in 0..q {
-                            let v = c[(pr, j)];
-                            c[(r, j)] -= f * v;
-                        }
+            let pv = c[pr * q + pc];
+            c[pr * q..(pr + 1) * q].iter_mut().for_each(|v| *v /= pv);
+            pivot_row.copy_from_slice(&c[pr * q..(pr + 1) * q]);
+            for r in (0..m).filter(|&r| r != pr) {
+                let row = &mut c[r * q..(r + 1) * q];
+                let f = row[pc];
+                if f != 0.0 {
+                    for (v, &p) in row.iter_mut().zip(&pivot_row) {
+                        *v -= f * p;
                     }
                 }
             }
             used_row[pr] = true;
             used_col[pc] = true;
-            pivots.push((pr, pc));
+            slave_row[pc] = pr;
         }
-        let slave: Vec<Option<usize>> = {
-            let mut s = vec![None; nf];
-            for &(r, j) in &pivots {
-                s[involved[j]] = Some(r);
-            }
-            s
-        };
         // Independent DOFs: neither fixed nor slave.
+        let is_slave = |i: usize| col_of[i] != usize::MAX && slave_row[col_of[i]] != usize::MAX;
         let mut index = vec![usize::MAX; nf];
         let mut n = 0;
         for i in 0..nf {
-            if !fixed[i] && slave[i].is_none() {
+            if !fixed[i] && !is_slave(i) {
                 index[i] = n;
                 n += 1;
             }
         }
-        let rows_out = (0..nf)
-            .map(|i| {
-                if fixed[i] {
-                    Vec::new()
-                } else if let Some(r) = slave[i] {
-                    // x_s = - sum_j c[r, j] x_j over the non-pivot columns (reduced form).
-                    (0..q)
-                        .filter(|&j| !used_col[j] && c[(r, j)].abs() > 1e-14)
-                        .map(|j| (index[involved[j]], -c[(r, j)]))
-                        .collect()
-                } else {
-                    vec![(index[i], 1.0)]
+        let mut out = SparseRows::with_capacity(nf, nf + 4 * m);
+        for i in 0..nf {
+            if fixed[i] {
+            } else if is_slave(i) {
+                // x_s = - sum_j c[r, j] x_j over the non-pivot columns (reduced form).
+                let r = slave_row[col_of[i]];
+                for j in (0..q).filter(|&j| !used_col[j]) {
+                    let v = c[r * q + j];
+                    if v.abs() > 1e-14 {
+                        out.entries.push((index[involved[j]], -v));
+                    }
                 }
-            })
-            .collect();
-        Reduction { rows: rows_out, n }
+            } else {
+                out.entries.push((index[i], 1.0));
+            }
+            out.end_row();
+        }
+        Reduction { rows: out, n }
     }
 
     /// Generalised load vector of the full DOFs (eq. 5.7, 5.17): a force at point P acting on
@@ -440,6 +468,14 @@ impl Structure {
 
     /// Solves the structure for the loads (fig. 5-9): local matrices, generalisation,
     /// assembly, solve, cut loads, and again for load dependent elements.
+    ///
+    /// The generalisation and the reduction are combined once per solve: row `d` of a
+    /// member's `[B_k, -B_l]` (eq. 5.13, 5.19) taken through the reduction `T` gives `g_d`,
+    /// the member's relative displacement in direction `d` per independent DOF. The member's
+    /// share of the reduced structure matrix `T^T K T` (eq. 5.22, 5.31) is then
+    /// `sum_de k_de g_d g_e^T`, a few outer products of short sparse rows, and its cut load
+    /// (eq. 5.35) is `K (G y)`. Members whose stiffness does not depend on the load are
+    /// assembled once; each iteration adds only the load dependent ones.
     pub fn solve(
         &self,
         loads: &[NodeLoad],
@@ -448,66 +484,93 @@ impl Structure {
         self.validate()?;
         let red = self.reduction();
         let f_full = self.load_vector(loads)?;
-        let iterate = self.members.iter().any(|m| m.element.is_load_dependent());
-        let bs: Vec<(Matrix6<f64>, Matrix6<f64>)> = self
+        let rigid: Vec<[bool; 6]> = self.members.iter().map(|m| m.rigid()).collect();
+        let maps = self.member_maps(&red, &rigid);
+        let sparse = red.n >= opts.sparse_from;
+        let fr = red.reduce_load(&f_full);
+        let load_dependent: Vec<bool> = self
             .members
             .iter()
-            .map(|m| {
-                (
-                    m.b(&self.nodes[m.nodes.0].position),
-                    m.b(&self.nodes[m.nodes.1].position),
-                )
-            })
+            .map(|m| m.element.is_load_dependent())
             .collect();
-        let rigid: Vec<[bool; 6]> = self.members.iter().map(|m| m.rigid()).collect();
-        let mut cut: Option<Vec<Vector6<f64>>> = None;
-        let mut ke_cache = vec![None; self.members.len()];
-        let mut prev: Option<DVector<f64>> = None;
-        let mut solves = 0;
-        let mut last_change = f64::NAN;
-        let mut stats;
-        loop {
-            let locals: Vec<Matrix6<f64>> = self
-                .members
-                .iter()
-                .enumerate()
-                .map(|(i, m)| {
-                    let mut k = m.element.local_stiffness(cut.as_ref().map(|c| &c[i]));
-                    for d in 0..6 {
-                        if rigid[i][d] {
-                            k.row_mut(d).fill(0.0);
-                            k.column_mut(d).fill(0.0);
-                        }
-                    }
-                    k
-                })
-                .collect();
-            if let Some((i, _)) = locals
-                .iter()
-                .enumerate()
-                .find(|(_, k)| k.iter().any(|v| !v.is_finite()))
-            {
+        let iterate = load_dependent.iter().any(|&d| d);
+        let local = |i: usize, cut: Option<&Vector6<f64>>| {
+            let mut k = self.members[i].element.local_stiffness(cut);
+            for d in 0..6 {
+                if rigid[i][d] {
+                    k.row_mut(d).fill(0.0);
+                    k.column_mut(d).fill(0.0);
+                }
+            }
+            if k.iter().any(|v| !v.is_finite()) {
                 return Err(StiffnessError::Invalid(format!(
                     "element '{}': stiffness is not finite",
                     self.members[i].name
                 )));
             }
-            let (x_full, lin) =
-                self.solve_linear(&red, &bs, &locals, &f_full, opts, &mut ke_cache)?;
+            Ok(k)
+        };
+        let symmetric = |k: &Matrix6<f64>| {
+            let (mut asym, mut amax) = (0.0f64, 0.0f64);
+            for c in 0..6 {
+                for r in 0..6 {
+                    amax = amax.max(k[(r, c)].abs());
+                    if r > c {
+                        asym = asym.max((k[(r, c)] - k[(c, r)]).abs());
+                    }
+                }
+            }
+            asym <= 1e-12 * amax
+        };
+        // The load independent part of the structure matrix.
+        let mut locals = vec![Matrix6::zeros(); self.members.len()];
+        let mut base_symmetric = true;
+        for i in (0..self.members.len()).filter(|&i| !load_dependent[i]) {
+            locals[i] = local(i, None)?;
+            base_symmetric &= symmetric(&locals[i]);
+        }
+        let mut base = Assembly::new(red.n, sparse, base_symmetric);
+        for i in (0..self.members.len()).filter(|&i| !load_dependent[i]) {
+            base.add_member(&maps, i, &locals[i]);
+        }
+        let mut cut: Option<Vec<Vector6<f64>>> = None;
+        let mut prev: Option<DVector<f64>> = None;
+        let mut solves = 0;
+        let mut last_change = f64::NAN;
+        let mut stats;
+        loop {
+            let mut is_symmetric = base_symmetric;
+            for i in (0..self.members.len()).filter(|&i| load_dependent[i]) {
+                locals[i] = local(i, cut.as_ref().map(|c| &c[i]))?;
+                is_symmetric &= symmetric(&locals[i]);
+            }
+            let mut assembly = if is_symmetric || !base_symmetric {
+                base.clone()
+            } else {
+                // A load dependent element turned non-symmetric: the lower triangle of the
+                // base no longer suffices, assemble everything in full.
+                let mut full = Assembly::new(red.n, sparse, false);
+                for i in (0..self.members.len()).filter(|&i| !load_dependent[i]) {
+                    full.add_member(&maps, i, &locals[i]);
+                }
+                full
+            };
+            for i in (0..self.members.len()).filter(|&i| load_dependent[i]) {
+                assembly.add_member(&maps, i, &locals[i]);
+            }
+            let (y, lin) = self.solve_assembled(&red, assembly, &fr, is_symmetric, opts)?;
             solves += 1;
             stats = (lin.residual, lin.min_pivot, lin.free_modes, lin.method);
-            // Cut loads (eq. 5.35, 5.36).
-            let c: Vec<Vector6<f64>> = self
-                .members
-                .iter()
-                .enumerate()
-                .map(|(i, m)| {
-                    let (k, l) = m.nodes;
-                    let u = bs[i].0 * x_full.fixed_rows::<6>(6 * k)
-                        - bs[i].1 * x_full.fixed_rows::<6>(6 * l);
+            // Cut loads (eq. 5.35, 5.36): K u with the relative displacement u = G y.
+            let c: Vec<Vector6<f64>> = (0..self.members.len())
+                .map(|i| {
+                    let u = Vector6::from_fn(|d, _| {
+                        maps.row(6 * i + d).iter().map(|&(j, g)| g * y[j]).sum()
+                    });
                     locals[i] * u
                 })
                 .collect();
+            let x_full = red.expand(&y);
             if let Some(p) = &prev {
                 let scale = x_full.amax().max(f64::MIN_POSITIVE);
                 last_change = (&x_full - p).amax() / scale;
@@ -541,6 +604,51 @@ impl Structure {
             dofs: red.n,
             method,
         })
+    }
+
+    /// For each member and local direction `d` that is not rigid, `g_d`: row `d` of
+    /// `[B_k, -B_l]` through the reduction, over independent DOFs (row `6 i + d`; rigid
+    /// directions have empty rows).
+    fn member_maps(&self, red: &Reduction, rigid: &[[bool; 6]]) -> SparseRows {
+        let mut rows = SparseRows::with_capacity(6 * self.members.len(), 60 * self.members.len());
+        let mut acc = vec![0.0; red.n];
+        let mut seen = vec![false; red.n];
+        let mut touched: Vec<usize> = Vec::with_capacity(24);
+        for (i, m) in self.members.iter().enumerate() {
+            let (k, l) = m.nodes;
+            let bk = m.b(&self.nodes[k].position);
+            let bl = m.b(&self.nodes[l].position);
+            for d in 0..6 {
+                if !rigid[i][d] {
+                    for (node, b, sign) in [(k, &bk, 1.0), (l, &bl, -1.0)] {
+                        for e in 0..6 {
+                            let v = sign * b[(d, e)];
+                            if v == 0.0 {
+                                continue;
+                            }
+                            for &(j, t) in red.rows.row(6 * node + e) {
+                                if !seen[j] {
+                                    seen[j] = true;
+                                    touched.push(j);
+                                }
+                                acc[j] += v * t;
+                            }
+                        }
+                    }
+                    touched.sort_unstable();
+                    for &j in &touched {
+                        if acc[j] != 0.0 {
+                            rows.entries.push((j, acc[j]));
+                        }
+                        acc[j] = 0.0;
+                        seen[j] = false;
+                    }
+                    touched.clear();
+                }
+                rows.end_row();
+            }
+        }
+        rows
     }
 
     /// Generalised element stiffness matrix `0K_mi,0` (eq. 5.22) of member `i` for the first
@@ -583,15 +691,15 @@ impl Structure {
         k
     }
 
-    /// One linear solve of the assembled, reduced system; returns the full displacements.
-    fn solve_linear(
+    /// One linear solve of the assembled, reduced system; returns the independent
+    /// displacements.
+    fn solve_assembled(
         &self,
         red: &Reduction,
-        bs: &[(Matrix6<f64>, Matrix6<f64>)],
-        locals: &[Matrix6<f64>],
-        f_full: &DVector<f64>,
+        assembly: Assembly,
+        fr: &DVector<f64>,
+        symmetric: bool,
         opts: &SolveOptions,
-        ke_cache: &mut [Option<nalgebra::SMatrix<f64, 12, 12>>],
     ) -> Result<(DVector<f64>, solver::LinearSolution), StiffnessError> {
         let n = red.n;
         if n == 0 {
@@ -602,107 +710,19 @@ impl Structure {
                 free_modes: 0,
                 method: "none (no free DOF)",
             };
-            return Ok((DVector::zeros(f_full.len()), lin));
+            return Ok((DVector::zeros(0), lin));
         }
-        // Reduced load f_r = T^T f.
-        let mut fr = DVector::<f64>::zeros(n);
-        for (i, row) in red.rows.iter().enumerate() {
-            if f_full[i] != 0.0 {
-                for &(j, c) in row {
-                    fr[j] += c * f_full[i];
-                }
+        let (sparse, dense, triplets, storage) = match assembly {
+            Assembly::Dense { a, lower, .. } => {
+                let storage = match (lower, symmetric) {
+                    (true, _) => solver::Storage::Lower,
+                    (false, true) => solver::Storage::Symmetric,
+                    (false, false) => solver::Storage::Full,
+                };
+                (false, a, Vec::new(), storage)
             }
-        }
-        let mut symmetric = true;
-        let sparse = n >= opts.sparse_from;
-        // Dense: column-major n x n (symmetric, so rows read the same).
-        let mut dense = if sparse { Vec::new() } else { vec![0.0; n * n] };
-        let mut triplets: Vec<(usize, usize, f64)> = Vec::new();
-        for (i, m) in self.members.iter().enumerate() {
-            let k = &locals[i];
-            if k.iter().all(|&v| v == 0.0) {
-                continue;
-            }
-            if (k - k.transpose()).amax() > 1e-12 * k.amax() {
-                symmetric = false;
-            }
-            // Generalised 12 x 12 matrix (eq. 5.22, 5.31): [B_k, -B_l]^T K [B_k, -B_l]; an
-            // element whose stiffness does not depend on the load keeps it across iterations.
-            let ke = match &ke_cache[i] {
-                Some(ke) if !m.element.is_load_dependent() => *ke,
-                _ => {
-                    let (bk, bl) = &bs[i];
-                    let mut b = nalgebra::SMatrix::<f64, 6, 12>::zeros();
-                    b.fixed_view_mut::<6, 6>(0, 0).copy_from(bk);
-                    b.fixed_view_mut::<6, 6>(0, 6).copy_from(&(-bl));
-                    let diagonal = (0..6).all(|r| (0..6).all(|c| r == c || k[(r, c)] == 0.0));
-                    let ke = if diagonal {
-                        // Diagonal (every catalog element): (B^T K) B with K's diagonal.
-                        let mut bt_k = b.transpose();
-                        for d in 0..6 {
-                            bt_k.column_mut(d).scale_mut(k[(d, d)]);
-                        }
-                        bt_k * b
-                    } else {
-                        b.transpose() * k * b
-                    };
-                    ke_cache[i] = Some(ke);
-                    ke
-                }
-            };
-            let (a, c) = m.nodes;
-            let dof = |e: usize| if e < 6 { 6 * a + e } else { 6 * c + e - 6 };
-            let rows: [&[(usize, f64)]; 12] = std::array::from_fn(|e| red.rows[dof(e)].as_slice());
-            // Most DOFs are independent (x = y_j): scatter directly (1 * v * 1 = v exactly).
-            let direct: Option<[usize; 12]> = (!sparse)
-                .then(|| {
-                    let mut idx = [usize::MAX; 12];
-                    for e in 0..12 {
-                        match rows[e] {
-                            [] => {}
-                            [(j, c)] if *c == 1.0 => idx[e] = *j,
-                            _ => return None,
-                        }
-                    }
-                    Some(idx)
-                })
-                .flatten();
-            if let Some(idx) = direct {
-                for r in 0..12 {
-                    if idx[r] == usize::MAX {
-                        continue;
-                    }
-                    for s in 0..12 {
-                        let v = ke[(r, s)];
-                        if v != 0.0 && idx[s] != usize::MAX {
-                            dense[idx[s] * n + idx[r]] += v;
-                        }
-                    }
-                }
-                continue;
-            }
-            for r in 0..12 {
-                let tr = rows[r];
-                if tr.is_empty() {
-                    continue;
-                }
-                for s in 0..12 {
-                    let v = ke[(r, s)];
-                    if v == 0.0 {
-                        continue;
-                    }
-                    for &(jr, cr) in tr {
-                        for &(js, cs) in rows[s] {
-                            if sparse {
-                                triplets.push((jr, js, cr * v * cs));
-                            } else {
-                                dense[js * n + jr] += cr * v * cs;
-                            }
-                        }
-                    }
-                }
-            }
-        }
+            Assembly::Triplets(t) => (true, Vec::new(), t, solver::Storage::Full),
+        };
         // DOFs without any stiffness: unloaded ones are free and pinned, loaded ones are a
         // mechanism.
         let mut diag = vec![0.0; n];
@@ -724,14 +744,22 @@ impl Structure {
             let mode = DVector::from_fn(n, |i, _| if i == j { 1.0 } else { 0.0 });
             return Err(self.mechanism(red, &mode, "a loaded DOF has no stiffness"));
         }
-        let n_empty = empty.iter().filter(|&&e| e).count();
-        // Compact the matrix without the empty DOFs.
-        let keep: Vec<usize> = (0..n).filter(|&j| !empty[j]).collect();
-        let mut pos = vec![usize::MAX; n];
-        for (p, &j) in keep.iter().enumerate() {
-            pos[j] = p;
-        }
+        let mut n_empty = empty.iter().filter(|&&e| e).count();
+        // Exactly empty DOFs (no element acts on them) of a symmetric matrix can stay: the
+        // factorisation pins them in place, which spares the copy of a compaction.
+        let in_place = !sparse
+            && storage != solver::Storage::Full
+            && (0..n).all(|j| !empty[j] || diag[j] == 0.0);
+        let keep: Vec<usize> = if in_place {
+            (0..n).collect()
+        } else {
+            (0..n).filter(|&j| !empty[j]).collect()
+        };
         let result = if sparse {
+            let mut pos = vec![usize::MAX; n];
+            for (p, &j) in keep.iter().enumerate() {
+                pos[j] = p;
+            }
             let fk = DVector::from_fn(keep.len(), |p, _| fr[keep[p]]);
             let t: Vec<(usize, usize, f64)> = triplets
                 .into_iter()
@@ -739,9 +767,13 @@ impl Structure {
                 .map(|(r, c, v)| (pos[r], pos[c], v))
                 .collect();
             solver::solve_sparse(keep.len(), &t, &fk, symmetric, opts.residual_tolerance)
+        } else if in_place {
+            // The pinned empty DOFs are counted by the factorisation.
+            n_empty = 0;
+            solver::solve_dense_owned(dense, n, fr.as_slice(), storage, opts.residual_tolerance)
         } else {
             let fk: Vec<f64> = keep.iter().map(|&j| fr[j]).collect();
-            solver::solve_dense_indexed(&dense, n, &keep, &fk, symmetric, opts.residual_tolerance)
+            solver::solve_dense_indexed(&dense, n, &keep, &fk, storage, opts.residual_tolerance)
         };
         let mut lin = match result {
             Ok(l) => l,
@@ -770,7 +802,7 @@ impl Structure {
         for (p, &j) in keep.iter().enumerate() {
             y[j] = lin.x[p];
         }
-        Ok((red.expand(&y), lin))
+        Ok((y, lin))
     }
 
     fn mechanism(&self, red: &Reduction, mode: &DVector<f64>, why: &str) -> StiffnessError {
@@ -801,7 +833,91 @@ impl Reduction {
     /// Full displacements from the independent ones.
     pub fn expand(&self, y: &DVector<f64>) -> DVector<f64> {
         DVector::from_fn(self.rows.len(), |i, _| {
-            self.rows[i].iter().map(|&(j, c)| c * y[j]).sum()
+            self.rows.row(i).iter().map(|&(j, c)| c * y[j]).sum()
         })
+    }
+
+    /// Reduced load `T^T f`.
+    pub fn reduce_load(&self, f_full: &DVector<f64>) -> DVector<f64> {
+        let mut fr = DVector::<f64>::zeros(self.n);
+        for i in 0..self.rows.len() {
+            if f_full[i] != 0.0 {
+                for &(j, c) in self.rows.row(i) {
+                    fr[j] += c * f_full[i];
+                }
+            }
+        }
+        fr
+    }
+
+    /// Full DOF `i` as a combination of independent DOFs `(j, coefficient)`.
+    pub fn row(&self, i: usize) -> &[(usize, f64)] {
+        self.rows.row(i)
+    }
+}
+
+/// The reduced structure matrix being assembled: dense column-major (its lower triangle only
+/// while every element is symmetric), or triplets for the sparse solver (duplicates are
+/// summed by it).
+#[derive(Debug, Clone)]
+enum Assembly {
+    Dense { a: Vec<f64>, n: usize, lower: bool },
+    Triplets(Vec<(usize, usize, f64)>),
+}
+
+impl Assembly {
+    fn new(n: usize, sparse: bool, symmetric: bool) -> Self {
+        if sparse {
+            Assembly::Triplets(Vec::new())
+        } else {
+            Assembly::Dense {
+                a: vec![0.0; n * n],
+                n,
+                lower: symmetric,
+            }
+        }
+    }
+
+    /// Adds member `i`'s `sum_de k_de g_d g_e^T` (eq. 5.22, 5.31 in independent DOFs).
+    fn add_member(&mut self, maps: &SparseRows, i: usize, k: &Matrix6<f64>) {
+        for e in 0..6 {
+            let ge = maps.row(6 * i + e);
+            if ge.is_empty() {
+                continue;
+            }
+            for d in 0..6 {
+                let kde = k[(d, e)];
+                if kde == 0.0 {
+                    continue;
+                }
+                let gd = maps.row(6 * i + d);
+                match self {
+                    Assembly::Dense { a, n, lower } => {
+                        for &(js, b) in ge {
+                            let col = &mut a[js * *n..(js + 1) * *n];
+                            let f = kde * b;
+                            if !*lower {
+                                for &(jr, g) in gd {
+                                    col[jr] += g * f;
+                                }
+                                continue;
+                            }
+                            // The rows of g are sorted by DOF: the lower triangle (jr >= js)
+                            // is their tail.
+                            let from = gd.partition_point(|&(jr, _)| jr < js);
+                            for &(jr, g) in &gd[from..] {
+                                col[jr] += g * f;
+                            }
+                        }
+                    }
+                    Assembly::Triplets(t) => {
+                        for &(js, b) in ge {
+                            let f = kde * b;
+                            t.extend(gd.iter().map(|&(jr, g)| (jr, js, g * f)));
+                        }
+                    }
+                }
+            }
+        }
     }
 }

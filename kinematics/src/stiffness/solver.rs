@@ -54,14 +54,30 @@ pub fn solve_dense(
     residual_tol: f64,
 ) -> Result<LinearSolution, LinearError> {
     let idx: Vec<usize> = (0..k.nrows()).collect();
+    let storage = if symmetric {
+        Storage::Symmetric
+    } else {
+        Storage::Full
+    };
     solve_dense_indexed(
         k.as_slice(),
         k.nrows(),
         &idx,
         f.as_slice(),
-        symmetric,
+        storage,
         residual_tol,
     )
+}
+
+/// What a dense matrix buffer holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Storage {
+    /// A general (non-symmetric) matrix, solved by LU.
+    Full,
+    /// A symmetric matrix, both triangles filled.
+    Symmetric,
+    /// A symmetric matrix of which only the lower triangle (row >= column) is filled.
+    Lower,
 }
 
 /// Dense solve of the system `k[idx, idx] x = f` with the Jacobi scaling: `k` is column-major
@@ -73,9 +89,10 @@ pub fn solve_dense_indexed(
     ld: usize,
     idx: &[usize],
     f: &[f64],
-    symmetric: bool,
+    storage: Storage,
     residual_tol: f64,
 ) -> Result<LinearSolution, LinearError> {
+    let symmetric = storage != Storage::Full;
     let n = idx.len();
     if n == 0 {
         // Nothing left to solve (every DOF was free and unloaded, and pinned).
@@ -89,38 +106,86 @@ pub fn solve_dense_indexed(
     }
     let s = scaling(idx.iter().map(|&i| k[i * ld + i]));
     // The scaled matrix ks[p, q] = s_p k[idx_p, idx_q] s_q (column-major).
-    let gather = || {
-        let mut ks = vec![0.0; n * n];
-        // A contiguous `idx` (no DOF removed, natural order) is a plain strided copy.
-        let contiguous = idx.iter().enumerate().all(|(p, &i)| i == idx[0] + p);
-        for ((out, &j), &sq) in ks.chunks_exact_mut(n).zip(idx).zip(&s) {
-            let col = &k[j * ld..(j + 1) * ld];
-            if contiguous {
-                let col = &col[idx[0]..idx[0] + n];
-                for ((o, &kij), &sp) in out.iter_mut().zip(col).zip(&s) {
-                    *o = kij * sp * sq;
-                }
-            } else {
-                for ((o, &i), &sp) in out.iter_mut().zip(idx).zip(&s) {
-                    *o = col[i] * sp * sq;
-                }
+    let mut ks = vec![0.0; n * n];
+    // A contiguous `idx` (no DOF removed, natural order) is a plain strided copy.
+    let contiguous = idx.iter().enumerate().all(|(p, &i)| i == idx[0] + p);
+    for ((out, &j), &sq) in ks.chunks_exact_mut(n).zip(idx).zip(&s) {
+        let col = &k[j * ld..(j + 1) * ld];
+        if storage == Storage::Lower {
+            // Entry (i, j) of the upper triangle is stored at (j, i).
+            for ((o, &i), &sp) in out.iter_mut().zip(idx).zip(&s) {
+                let kij = if i >= j { col[i] } else { k[i * ld + j] };
+                *o = kij * sp * sq;
+            }
+        } else if contiguous {
+            let col = &col[idx[0]..idx[0] + n];
+            for ((o, &kij), &sp) in out.iter_mut().zip(col).zip(&s) {
+                *o = kij * sp * sq;
+            }
+        } else {
+            for ((o, &i), &sp) in out.iter_mut().zip(idx).zip(&s) {
+                *o = col[i] * sp * sq;
             }
         }
-        ks
-    };
-    let fs: Vec<f64> = f.iter().zip(&s).map(|(fi, si)| fi * si).collect();
+    }
+    solve_scaled(ks, n, &s, f, symmetric, residual_tol)
+}
+
+/// Dense solve of `a x = f` for an `n x n` column-major matrix the caller gives away: it is
+/// scaled and factorised in place, without a copy. DOFs without any stiffness (a zero row and
+/// column) need not be removed first: the factorisation pins them as free modes when the load
+/// does not act on them, and reports a mechanism when it does.
+pub fn solve_dense_owned(
+    mut a: Vec<f64>,
+    n: usize,
+    f: &[f64],
+    storage: Storage,
+    residual_tol: f64,
+) -> Result<LinearSolution, LinearError> {
+    if n == 0 {
+        return solve_dense_indexed(&a, 0, &[], f, storage, residual_tol);
+    }
+    let s = scaling((0..n).map(|i| a[i * n + i]));
+    if storage == Storage::Full {
+        for (col, &sq) in a.chunks_exact_mut(n).zip(&s) {
+            for (v, &sp) in col.iter_mut().zip(&s) {
+                *v *= sp * sq;
+            }
+        }
+    } else {
+        // Scale the lower triangle and copy it to the upper one (the residual reads that).
+        for j in 0..n {
+            let sj = s[j];
+            for i in j..n {
+                let v = a[j * n + i] * s[i] * sj;
+                a[j * n + i] = v;
+                a[i * n + j] = v;
+            }
+        }
+    }
+    solve_scaled(a, n, &s, f, storage != Storage::Full, residual_tol)
+}
+
+/// Factorises and solves the Jacobi scaled matrix `ks` (`s` the scaling, `f` unscaled), then
+/// checks the residual.
+fn solve_scaled(
+    ks: Vec<f64>,
+    n: usize,
+    s: &[f64],
+    f: &[f64],
+    symmetric: bool,
+    residual_tol: f64,
+) -> Result<LinearSolution, LinearError> {
+    let fs: Vec<f64> = f.iter().zip(s).map(|(fi, si)| fi * si).collect();
     let (y, min_pivot, free_modes, method, ks) = if symmetric {
-        let ks = gather();
         // The factorisation overwrites the lower triangle and keeps the upper one; the residual
         // reads the upper triangle and this diagonal.
         let diag: Vec<f64> = (0..n).map(|i| ks[i * n + i]).collect();
-        match semidefinite_cholesky(ks, &fs, n).map_err(|e| match e {
-            LinearError::Mechanism { mode: Some(v) } => LinearError::Mechanism {
-                mode: Some(DVector::from_fn(n, |i, _| v[i] * s[i])),
-            },
-            other => other,
-        })? {
-            Some((y, mp, free, upper)) => {
+        // Zero pivots are pinned without looking at their modes first: a load that works on
+        // one cannot be balanced, which the residual check below sees; only then are the
+        // modes computed, to name the mechanism.
+        match semidefinite_cholesky(ks, &fs, n, false)? {
+            Ok((y, mp, free, upper)) => {
                 let method = if free == 0 {
                     "dense cholesky"
                 } else {
@@ -128,14 +193,19 @@ pub fn solve_dense_indexed(
                 };
                 (y, Some(mp), free, method, Scaled::Upper(upper, diag))
             }
-            None => {
-                let ks = gather();
+            Err(mut ks) => {
+                // Indefinite: LU of the matrix rebuilt from the upper triangle it kept.
+                for j in 0..n {
+                    ks[j * n + j] = diag[j];
+                    for i in j + 1..n {
+                        ks[j * n + i] = ks[i * n + j];
+                    }
+                }
                 let (y, mp, free, method) = lu(&ks, &fs, n)?;
                 (y, mp, free, method, Scaled::Full(ks))
             }
         }
     } else {
-        let ks = gather();
         let (y, mp, free, method) = lu(&ks, &fs, n)?;
         (y, mp, free, method, Scaled::Full(ks))
     };
@@ -169,6 +239,26 @@ pub fn solve_dense_indexed(
     let residual = norm(&r) / norm(&fs).max(f64::MIN_POSITIVE);
     let x = DVector::from_fn(n, |i, _| y[i] * s[i]);
     if residual.is_nan() || residual > residual_tol || x.iter().any(|v| !v.is_finite()) {
+        if let Scaled::Upper(u, diag) = ks {
+            if free_modes > 0 {
+                // Was it a loaded free motion? Factorise again, now checking each mode.
+                let mut a = u;
+                for j in 0..n {
+                    a[j * n + j] = diag[j];
+                    for i in j + 1..n {
+                        a[j * n + i] = a[i * n + j];
+                    }
+                }
+                if let Err(e) = semidefinite_cholesky(a, &fs, n, true) {
+                    return Err(match e {
+                        LinearError::Mechanism { mode: Some(v) } => LinearError::Mechanism {
+                            mode: Some(DVector::from_fn(n, |i, _| v[i] * s[i])),
+                        },
+                        other => other,
+                    });
+                }
+            }
+        }
         return Err(LinearError::IllConditioned { residual });
     }
     Ok(LinearSolution {
@@ -200,8 +290,8 @@ fn lu(ks: &[f64], fs: &[f64], n: usize) -> Result<Lu, LinearError> {
 }
 
 /// Cholesky `A = L L^T` of a positive semidefinite scaled matrix (n x n, column-major) that
-/// pins zero pivots whose mode the load does not excite. `Ok(None)` when the matrix is
-/// indefinite (then LU is used). The factor is computed in place of the lower triangle; the
+/// pins zero pivots whose mode the load does not excite. `Ok(Err(matrix))` when the matrix is
+/// indefinite (then LU is used; the strict upper triangle is intact). The factor is computed in place of the lower triangle; the
 /// strict upper triangle is left as it was and returned with the solution.
 ///
 /// Right-looking: after column j of L is known, it updates the trailing columns, skipping the
@@ -214,13 +304,15 @@ fn semidefinite_cholesky(
     a: Vec<f64>,
     f: &[f64],
     n: usize,
-) -> Result<Option<(Vec<f64>, f64, usize, Vec<f64>)>, LinearError> {
+    check_modes: bool,
+) -> Result<Result<(Vec<f64>, f64, usize, Vec<f64>), Vec<f64>>, LinearError> {
     // Lower triangle of L, column-major: column j is l[j * n + j..(j + 1) * n]; `rows`
     // lists the rows i > j where column j is non-zero. The strict upper triangle keeps A.
     let mut l = a;
     let mut rows = Rows {
         start: vec![0; n + 1],
-        index: Vec::with_capacity(4 * n),
+        // Room for a full lower triangle: growing this buffer on the way costs more than it.
+        index: Vec::with_capacity(n * (n + 1) / 2),
     };
     let mut pinned = vec![false; n];
     let mut min_pivot = f64::INFINITY;
@@ -234,7 +326,12 @@ fn semidefinite_cholesky(
         let d = l[j * n + j];
         if d <= ZERO_PIVOT {
             if d < -1e-6 {
-                return Ok(None);
+                return Ok(Err(l));
+            }
+            if !check_modes {
+                pinned[j] = true;
+                rows.start[j + 1] = rows.index.len();
+                continue;
             }
             // Zero energy mode: v_j = 1, v_i = 0 for i > j, and the leading block solves
             // A11 v1 = -a1j over the DOFs that are not pinned.
@@ -247,8 +344,11 @@ fn semidefinite_cholesky(
                     }
                 })
                 .collect();
-            forward(&l, &rows, &pinned, n, &mut v, j);
-            backward(&l, &rows, &pinned, n, &mut v, j);
+            // A DOF without any coupling (no element acts on it) is its own mode.
+            if v.iter().any(|&x| x != 0.0) {
+                forward(&l, &rows, &pinned, n, &mut v, j);
+                backward(&l, &rows, &pinned, n, &mut v, j);
+            }
             v[j] = 1.0;
             let vnorm = v.iter().map(|x| x * x).sum::<f64>().sqrt();
             let work = v.iter().zip(f).map(|(a, b)| a * b).sum::<f64>().abs() / (vnorm * fnorm);
@@ -289,7 +389,7 @@ fn semidefinite_cholesky(
     forward(&l, &rows, &pinned, n, &mut y, n);
     backward(&l, &rows, &pinned, n, &mut y, n);
     let free = pinned.iter().filter(|&&p| p).count();
-    Ok(Some((y, min_pivot.min(1.0), free, l)))
+    Ok(Ok((y, min_pivot.min(1.0), free, l)))
 }
 
 /// The rows of the non-zero entries below the diagonal of each column of L.
@@ -317,8 +417,11 @@ fn forward(l: &[f64], rows: &Rows, pinned: &[bool], n: usize, y: &mut [f64], m: 
         y[i] /= l[i * n + i];
         let yi = y[i];
         if yi != 0.0 {
-            for &k in rows.of(i).iter().take_while(|&&k| k < m) {
-                y[k] -= l[i * n + k] * yi;
+            let col = &l[i * n..(i + 1) * n];
+            let below = rows.of(i);
+            let below = &below[..below.partition_point(|&k| k < m)];
+            for &k in below {
+                y[k] -= col[k] * yi;
             }
         }
     }
@@ -332,8 +435,10 @@ fn backward(l: &[f64], rows: &Rows, pinned: &[bool], n: usize, y: &mut [f64], m:
             continue;
         }
         let mut s = y[i];
-        for &k in rows.of(i).iter().take_while(|&&k| k < m) {
-            s -= l[i * n + k] * y[k];
+        let col = &l[i * n..(i + 1) * n];
+        let below = rows.of(i);
+        for &k in &below[..below.partition_point(|&k| k < m)] {
+            s -= col[k] * y[k];
         }
         y[i] = s / l[i * n + i];
     }

@@ -707,9 +707,9 @@ fn arm_results_equal_the_stored_values_of_the_first_implementation() {
     use kinematics::stiffness::arm::*;
     // Printed (`{:e}`, shortest round-trip digits) by the solver as it was before the speed
     // work (commit d4a6ca3: nalgebra Cholesky, then the left-looking semidefinite one). The
-    // right-looking factorisation makes the same operations in the same order per entry, so
-    // today's values are the same to the bit; the tolerance leaves room for a future
-    // reordering (the issue allows 1e-9 relative).
+    // assembly in independent DOFs (member maps through the reduction) adds the same terms in
+    // another order, so the results differ by rounding only: about 1e-10 of the sag, well
+    // inside the 1e-9 relative allowed here.
     let sags: [([f64; 3], [f64; 3]); 6] = [
         (
             [10.0, 100.0, 10.0],
@@ -766,7 +766,7 @@ fn arm_results_equal_the_stored_values_of_the_first_implementation() {
         let scale = Vector3::from(want).norm();
         for i in 0..3 {
             assert!(
-                (got[i] - want[i]).abs() <= 1e-12 * scale,
+                (got[i] - want[i]).abs() <= 1e-9 * scale,
                 "pose {q:?} axis {i}: {:e} vs stored {:e}",
                 got[i],
                 want[i]
@@ -786,7 +786,7 @@ fn arm_results_equal_the_stored_values_of_the_first_implementation() {
     for (c, want) in load_cases().iter().zip(cases) {
         let got = model_load_case(&arm, c).unwrap();
         assert!(
-            (got - want).abs() <= 1e-12 * want.abs(),
+            (got - want).abs() <= 1e-9 * want.abs(),
             "load case {}: {got:e} vs stored {want:e}",
             c.case
         );
