@@ -191,26 +191,44 @@ pub enum ArmParam {
     D0Main,
     /// Link 5, x and z together.
     Link5,
+    /// Vacuum gripper, normal stiffness under tension (load case 6 pulls along link k); the
+    /// curve is scaled, its shape kept.
+    GripperTension,
+    /// Vacuum gripper, lateral parallel to the S axis (load cases 7, 8).
+    GripperParallel,
+    /// Vacuum gripper, lateral perpendicular to the S axis (load case 5).
+    GripperPerpendicular,
 }
 
 impl ArmParam {
-    pub const ALL: [ArmParam; 5] = [
+    pub const ALL: [ArmParam; 8] = [
         ArmParam::Drive1,
         ArmParam::Drive4,
         ArmParam::D0Tilt,
         ArmParam::D0Main,
         ArmParam::Link5,
+        ArmParam::GripperTension,
+        ArmParam::GripperParallel,
+        ArmParam::GripperPerpendicular,
     ];
+    /// The gripper's curves are linear in the defaults, so their stiffness is the same at
+    /// every load; it is read at 10 N.
     pub fn get(self, a: &ArmStiffness) -> f64 {
+        let g = &a.gripper;
         match self {
             ArmParam::Drive1 => a.drive1_k,
             ArmParam::Drive4 => a.drive4_k,
             ArmParam::D0Tilt => a.d0_krx,
             ArmParam::D0Main => a.d0_krz,
             ArmParam::Link5 => a.link5_kx,
+            ArmParam::GripperTension => g.tension.stiffness(10.0, g.threshold),
+            ArmParam::GripperParallel => g.lateral_parallel.stiffness(10.0, g.threshold),
+            ArmParam::GripperPerpendicular => g.lateral_perpendicular.stiffness(10.0, g.threshold),
         }
     }
     pub fn set(self, a: &mut ArmStiffness, v: f64) {
+        let by = v / self.get(a);
+        let g = &mut a.gripper;
         match self {
             ArmParam::Drive1 => a.drive1_k = v,
             ArmParam::Drive4 => a.drive4_k = v,
@@ -222,6 +240,11 @@ impl ArmParam {
             ArmParam::Link5 => {
                 a.link5_kx = v;
                 a.link5_kz = v;
+            }
+            ArmParam::GripperTension => g.tension = arm::scaled(&g.tension, by),
+            ArmParam::GripperParallel => g.lateral_parallel = arm::scaled(&g.lateral_parallel, by),
+            ArmParam::GripperPerpendicular => {
+                g.lateral_perpendicular = arm::scaled(&g.lateral_perpendicular, by)
             }
         }
     }
@@ -321,4 +344,160 @@ pub fn identify_arm_stiffness(
         modelled_mm: modelled,
         iterations: state.iter,
     })
+}
+
+/// A Table 9-4 value whose mantissa is legible but whose exponent is not: the OCR prints
+/// "10°" for drive D0's main axis (7.6735), link 5 (1.2137, kx and kz), link 4's ky (9.2065)
+/// and drive 4 (8.4562); link 4's kx prints "15353 105", read here as a candidate too (the
+/// "105" may be 10^5 or a misread superscript).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum GarbledValue {
+    /// Drive D0 about the main axis, N m/rad.
+    D0Main,
+    /// Link 5, kx and kz together (the same printed number twice), N/m.
+    Link5,
+    /// Drive 4 about its axis, N m/rad.
+    Drive4,
+    /// Link 4 along the link, N/m.
+    Link4Kx,
+    /// Link 4 out of the arm plane, N/m.
+    Link4Ky,
+}
+
+impl GarbledValue {
+    pub const ALL: [GarbledValue; 5] = [
+        GarbledValue::D0Main,
+        GarbledValue::Link5,
+        GarbledValue::Drive4,
+        GarbledValue::Link4Kx,
+        GarbledValue::Link4Ky,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            GarbledValue::D0Main => "drive D0 main axis",
+            GarbledValue::Link5 => "link 5 kx, kz",
+            GarbledValue::Drive4 => "drive 4",
+            GarbledValue::Link4Kx => "link 4 kx",
+            GarbledValue::Link4Ky => "link 4 ky",
+        }
+    }
+
+    /// The printed mantissa (Table 9-4).
+    pub fn mantissa(self) -> f64 {
+        match self {
+            GarbledValue::D0Main => 7.6735,
+            GarbledValue::Link5 => 1.2137,
+            GarbledValue::Drive4 => 8.4562,
+            GarbledValue::Link4Kx => 1.5353,
+            GarbledValue::Link4Ky => 9.2065,
+        }
+    }
+
+    /// Exponents that are physically possible: a geared drive or a bearing-supported axis
+    /// between 10^2 and 10^6 N m/rad (Table 9-4's legible drive values are 7.0e3 and 5.4e4),
+    /// a structural part between 10^5 and 10^9 N/m (link 4's legible kz is 2.6e7).
+    pub fn exponents(self) -> std::ops::RangeInclusive<i32> {
+        match self {
+            GarbledValue::D0Main | GarbledValue::Drive4 => 2..=6,
+            GarbledValue::Link5 | GarbledValue::Link4Kx | GarbledValue::Link4Ky => 5..=9,
+        }
+    }
+
+    pub fn get(self, a: &ArmStiffness) -> f64 {
+        match self {
+            GarbledValue::D0Main => a.d0_krz,
+            GarbledValue::Link5 => a.link5_kx,
+            GarbledValue::Drive4 => a.drive4_k,
+            GarbledValue::Link4Kx => a.link4_k[0],
+            GarbledValue::Link4Ky => a.link4_k[1],
+        }
+    }
+
+    pub fn set(self, a: &mut ArmStiffness, v: f64) {
+        match self {
+            GarbledValue::D0Main => a.d0_krz = v,
+            GarbledValue::Link5 => {
+                a.link5_kx = v;
+                a.link5_kz = v;
+            }
+            GarbledValue::Drive4 => a.drive4_k = v,
+            GarbledValue::Link4Kx => a.link4_k[0] = v,
+            GarbledValue::Link4Ky => a.link4_k[1] = v,
+        }
+    }
+
+    /// The exponent of the value in `a` (the power of ten of its leading digit).
+    pub fn exponent(self, a: &ArmStiffness) -> i32 {
+        self.get(a).log10().floor() as i32
+    }
+}
+
+/// One combination of exponents and its fit to the load cases.
+#[derive(Debug, Clone)]
+pub struct ExponentFit {
+    /// Exponent of each value, in the order asked for.
+    pub exponents: Vec<i32>,
+    /// R of eq. 5.56.
+    pub residual: f64,
+    pub modelled_mm: Vec<f64>,
+    /// The model of this combination (with the identified values, if any).
+    pub arm: ArmStiffness,
+}
+
+/// Every combination of the exponents of `values` (each over its [`GarbledValue::exponents`],
+/// the printed mantissa kept), all other values from `start`, with R of eq. 5.56 over
+/// `cases`; sorted by R, best first. With `identify` non-empty, each combination first fits
+/// those values (Nelder-Mead, [`identify_arm_stiffness`], at most `max_iters` iterations), so
+/// that unknown values (the gripper's) do not decide the exponents by their start values.
+///
+/// This is how the garbled exponents of Table 9-4 are derived: the thesis identified the
+/// same values from the same measurements (section 5.4.1), so the printed exponent is the
+/// one whose model fits them.
+pub fn rank_exponents(
+    start: &ArmStiffness,
+    values: &[GarbledValue],
+    cases: &[LoadCase],
+    identify: &[ArmParam],
+    max_iters: u64,
+) -> Result<Vec<ExponentFit>, StiffnessError> {
+    let measured: Vec<f64> = cases.iter().map(|c| c.measured_mm).collect();
+    let mut combos: Vec<Vec<i32>> = vec![Vec::new()];
+    for v in values {
+        combos = combos
+            .into_iter()
+            .flat_map(|c| {
+                v.exponents().map(move |e| {
+                    let mut c = c.clone();
+                    c.push(e);
+                    c
+                })
+            })
+            .collect();
+    }
+    let mut out = Vec::with_capacity(combos.len());
+    for exponents in combos {
+        let mut a = start.clone();
+        for (v, e) in values.iter().zip(&exponents) {
+            v.set(&mut a, v.mantissa() * 10f64.powi(*e));
+        }
+        let (arm, residual, modelled_mm) = if identify.is_empty() {
+            let modelled = cases
+                .iter()
+                .map(|c| arm::model_load_case(&a, c))
+                .collect::<Result<Vec<f64>, _>>()?;
+            (a, load_case_residual(&measured, &modelled), modelled)
+        } else {
+            let fit = identify_arm_stiffness(&a, identify, cases, max_iters)?;
+            (fit.arm, fit.residual, fit.modelled_mm)
+        };
+        out.push(ExponentFit {
+            exponents,
+            residual,
+            modelled_mm,
+            arm,
+        });
+    }
+    out.sort_by(|a, b| a.residual.total_cmp(&b.residual));
+    Ok(out)
 }

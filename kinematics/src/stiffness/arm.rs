@@ -5,10 +5,12 @@
 //! (A0 to A), 5-6 link 2 (A to C), 6-7 link k (C to the end of the link), 8-9 link 4 (B0 to B),
 //! 10-11 link 3 (B to C), 12 the gripped object at the TCP.
 //!
-//! What Table 9-4 gives is used as printed. The OCR garbles some exponents and a few values,
-//! and the thesis gives no masses, materials or bearing curves; every value chosen here is
-//! documented at its field as ASSUMED, with the reason. The comparison with the thesis is in
-//! `docs/stiffness.md`.
+//! What Table 9-4 gives legibly is used as printed. The OCR garbles some exponents: they are
+//! derived from the load cases of Table 9-6 ([`super::analysis::rank_exponents`]), the
+//! printed mantissas kept. The thesis gives no masses, materials, bearing or gripper curves:
+//! the gripper's values that the load cases determine are identified from them (as section
+//! 5.4.1 identifies its unknown values), the rest is ASSUMED. Each field says which, and why.
+//! The comparison with the thesis is in `docs/stiffness.md`.
 
 use std::sync::Arc;
 
@@ -65,7 +67,8 @@ pub fn linear_curve(k: f64, max_load: f64) -> Curve {
     }
 }
 
-fn scaled(c: &Curve, stiffer_by: f64) -> Curve {
+/// The curve `c` made `stiffer_by` times stiffer at every load.
+pub fn scaled(c: &Curve, stiffer_by: f64) -> Curve {
     Curve {
         points: c.points.iter().map(|p| [p[0], p[1] / stiffer_by]).collect(),
     }
@@ -73,58 +76,107 @@ fn scaled(c: &Curve, stiffer_by: f64) -> Curve {
 
 const BEARING_LOADS: [f64; 8] = [1.0, 5.0, 20.0, 50.0, 100.0, 200.0, 400.0, 1000.0];
 
-/// All values of the arm model (SI). Defaults: Table 9-4 where it is legible, else ASSUMED.
+/// All values of the arm model (SI). Each field says where its default comes from:
+/// "Table 9-4" (printed and legible), "DERIVED" (a garbled Table 9-4 exponent chosen by
+/// [`super::analysis::rank_exponents`] over the load cases of Table 9-6, printed mantissa
+/// kept), "IDENTIFIED" (not in the text, fitted to Table 9-6 as section 5.4.1 does) or
+/// "ASSUMED" (not in the text and not determined by the load cases). The derivation and the
+/// residuals are in `docs/stiffness.md` and the tests `garbled_exponents_*`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ArmStiffness {
-    /// Drive D0 (nodes 0-1, at z = -0.1885 m): rotations about x, y (Table 9-4: 5.4462e4
-    /// N m/rad each) and about the main axis z (Table 9-4 prints 7.6735 with a garbled
-    /// exponent; 1e3 follows from load cases 7 and 8: 11.53 N at 0.63 m lever giving about
-    /// 1 mm). Translations rigid (unspecified, eq. 5.50).
+    /// Drive D0 (nodes 0-1, at z = -0.1885 m), tilts about x and y: 5.4462e4 N m/rad each
+    /// (Table 9-4, its "10*" read as 10^4). Translations rigid (unspecified, eq. 5.50).
     pub d0_krx: f64,
     pub d0_kry: f64,
+    /// Drive D0 about the main axis z: 7.6735e4 N m/rad. Table 9-4 prints 7.6735 with a
+    /// garbled exponent; DERIVED 10^4 (with the gripper identified for each combination):
+    /// 10^2 fails load cases 7, 8 (11.53 N at 0.63 m; R = 15.3), 10^3 fits them only with a
+    /// gripper that is rigid parallel to S (identified 1.7e10 N/m, against the soft
+    /// end-effector of sections 5.3.4 and 5.4.3; R = 0.379), and 10^4 to 10^6 fit equally
+    /// (R = 0.366, the same to 1e-5). 10^4 is taken as the physically sound one of these: a
+    /// geared main axis about as stiff as the bearing support of its tilts (5.4e4), not 10
+    /// to 100 times stiffer.
     pub d0_krz: f64,
-    /// Link 5, the base attachment (nodes 1-2, z = -0.177 m): translations x and z; Table 9-4
-    /// prints 1.2137 with a garbled exponent, 1e6 N/m ASSUMED (it makes load case 1 minus the
-    /// drive-1 share come out near the measured 1.90 mm). Other directions rigid.
+    /// Link 5, the base attachment (nodes 1-2, z = -0.177 m), translations x and z: 1.2137e6
+    /// N/m each. Table 9-4 prints 1.2137 twice with the same garbled exponent; DERIVED 10^6
+    /// from load cases 1-4, which load neither link 3 nor the gripper (R over cases 1-4 with
+    /// drive 4 at 10^4: 0.366 with 10^6, 1.12 with 10^7, 6.9 with 10^5, which puts case 1 at
+    /// 2.56 mm against the measured 1.90 mm). Other directions rigid.
     pub link5_kx: f64,
     pub link5_kz: f64,
     /// Drive 1 (nodes 2-3) about the joint axis: 7.0330e3 N m/rad (Table 9-4). Its other
     /// directions are free: the bearings of joint A0, in parallel, carry them.
     pub drive1_k: f64,
-    /// Drive 4 (nodes 2-8) about the joint axis: Table 9-4 prints 8.4562 with a garbled
-    /// exponent; 1e3 N m/rad from load case 5 (46.66 N at the TCP, 2.82 mm).
+    /// Drive 4 (nodes 2-8) about the joint axis: 8.4562e4 N m/rad. Table 9-4 prints 8.4562
+    /// with a garbled exponent; DERIVED 10^4 from load cases 3 and 4 (98.1 N at B, 0.15 m
+    /// lever): 10^3 gives 0.26 mm from the drive alone against the measured 0.16 mm of case 3
+    /// (and the thesis' own modelled 0.183 mm), 10^5 leaves 0.09 mm; R over cases 1-4 is
+    /// 0.366 with 10^4, 1.93 with 10^3, 0.62 with 10^5. Its other directions are free (the
+    /// bearings of joint B0).
     pub drive4_k: f64,
-    /// Link 4, predefined from FEA (nodes 8-9, at B): translations; Table 9-4: kz = 2.5642e7
-    /// N/m, kx = 1.5353 and ky = 9.2065 with garbled exponents: ASSUMED kx = 1.5353e8 (axial,
-    /// stiffest), ky = 9.2065e6 N/m (out of plane). Rotations rigid.
+    /// Link 4, predefined from FEA (nodes 8-9, at B), translations [kx along the link, ky out
+    /// of the arm plane, kz in the plane]; rotations rigid. kz = 2.5642e7 N/m (Table 9-4).
+    /// kx: the OCR prints "15353 105". No load case decides it (with phi4 = 0 link 3 is
+    /// perpendicular to link 4, so no case loads kx; R is the same for 10^5 to 10^9).
+    /// 1.5353e5 N/m would make the 0.15 m lever 170 times softer along its axis than in
+    /// bending (kz), which a lever carrying link 3's force is not, and link 4 alone would
+    /// then take 17 % of the single arm's compliance in the influence analysis, against
+    /// section 5.4.3's "the influence of the second kinematic chain ... is low for the single
+    /// arm"; so the "5" is read as a misprinted "8": 1.5353e8 N/m ASSUMED. (The printed
+    /// reading would bring the self-weight sag closer to section 5.5, see
+    /// `docs/stiffness.md`; the sag is kept as an independent check, not used to choose.)
+    /// ky: 9.2065 with a garbled exponent, 9.2065e6 N/m ASSUMED; no result depends on it:
+    /// link 3 is a two-force member (pivoting bearings) in the plane y = -0.03225 m and
+    /// never loads link 4 out of that plane.
     pub link4_k: [f64; 3],
     /// Aluminium links 1, 2, k (ASSUMED: E = 70 GPa, G = 26.5 GPa, 2700 kg/m^3).
     pub e_links: f64,
     pub g_links: f64,
     pub rho_links: f64,
-    /// Link 1 wall thickness: the OCR's 0.030 m is impossible for a 50 mm wide tube; ASSUMED
-    /// 0.003 m.
+    /// Link 1 wall thickness: the OCR's 0.030 m is impossible for a thin-walled 50 mm wide
+    /// tube (it would be solid); ASSUMED 0.003 m, the same digits with the zero misplaced.
     pub link1_t: f64,
-    /// Link 3, round tube 13 x 2 mm (ASSUMED steel: 210 GPa, 81 GPa, 7850 kg/m^3).
+    /// Link 3, round tube 13 x 2 mm (Table 9-4; ASSUMED steel: 210 GPa, 81 GPa, 7850
+    /// kg/m^3).
     pub e_link3: f64,
     pub g_link3: f64,
     pub rho_link3: f64,
     /// Ball bearing FAG 3807 (joints A0, A, B0; two per joint). The curves of Figure 5-13 are
-    /// not in the text: ASSUMED Hertzian curves with radial 1.0e8 N/m and axial 4.0e7 N/m at
-    /// 100 N, tilt 3.0e3 N m/rad at 1 N m; a 40 N m moment stiffens axially by 89 % and
-    /// radially by 50 % (section 5.3.2).
+    /// not in the text: ASSUMED Hertzian curves (delta ~ F^(2/3), ball contacts) with radial
+    /// 1.0e8 N/m and axial 4.0e7 N/m at 100 N, tilt 3.0e3 N m/rad at 1 N m; a 40 N m moment
+    /// stiffens axially by 89 % and radially by 50 % (section 5.3.2). The load cases load the
+    /// joints little (all joints alone: 0.13 mm of case 5's 2.82 mm, 0.10 mm of cases 7 and
+    /// 8, at most 0.05 mm elsewhere), too little to identify curves from Table 9-6.
     pub bearing_3807: Bearing,
     /// Pivoting bearing (joints B, C): no moments; ASSUMED radial 3.0e7, axial 1.0e7 N/m at
-    /// 100 N.
+    /// 100 N (Hertzian).
     pub bearing_pivot: Bearing,
-    /// Vacuum end-effector (Figure 5-15 is not in the text): ASSUMED linear rubber,
-    /// compression 4.0e5, tension 1.6e5, lateral parallel to S 2.4e5, perpendicular 1.2e5 N/m
-    /// (tension and perpendicular softer, section 5.3.4); 2.5 times stiffer than a first guess
-    /// of 2500 times softer than the A0 bearings (section 5.4.3), which made load cases 5 and
-    /// 6 twice the measured value. Normal along link k.
+    /// Vacuum end-effector (Figure 5-15 is not in the text), linear curves, normal along link
+    /// k, lateral y parallel to the S axis.
+    /// - lateral parallel 2.26e4 N/m and perpendicular 2.23e4 N/m: IDENTIFIED from Table 9-6
+    ///   (load cases 7, 8 and 5) by `analysis::identify_arm_stiffness` with
+    ///   `ArmParam::GripperParallel` and `GripperPerpendicular` (Nelder-Mead on R of eq. 5.56,
+    ///   from 2.4e5 and 1.2e5, all other values at their defaults), rounded to 3 digits. The
+    ///   cases are then met within 0.01 mm, where R is flat (eq. 5.55 weights deviations
+    ///   below 0.03 mm by 0.05), so the third digit is not determined. They agree with the
+    ///   text: perpendicular slightly the softer (section 5.3.4), and 1800 to 4400 times
+    ///   below the assumed A0 bearings (4.0e7 axial, 1.0e8 radial), where section 5.4.3 says
+    ///   "approximately 2500 times lower".
+    /// - tension 2.5e6 N/m: bounded by Table 9-6, not identified: case 6 (46.66 N along link
+    ///   k) measures 0.89 mm, 0.468 times case 1 (1.90 mm for 98.1 N through the same drive 1
+    ///   and link 1) for 0.476 times the force, so the gripper's share is zero within the
+    ///   bands of the two measurements (0.02 and 0.03 mm); identified together with the
+    ///   lateral values it runs above 1e8 N/m, i.e. no compliance at all (the rest of the
+    ///   model gives 0.88 mm). 2.5e6 N/m gives 0.019 mm at 46.66 N.
+    ///   Physically: below the vacuum's holding force the object stays pressed on the plastic
+    ///   contact surface.
+    /// - compression 6.25e6 N/m: ASSUMED 2.5 times the tension (section 5.3.4: tension is
+    ///   the softer); no load case loads it.
     pub gripper: VacuumGripper,
     /// ASSUMED masses (kg): joint A (bearings, housing, shaft), joints B and C, the
-    /// end-effector with its wrist joint; link 4 (a short lever).
+    /// end-effector with its wrist joint (at the middle of the end-effector, on the arm's
+    /// side of the rubber contact: without a gripped object the rubber carries no weight);
+    /// link 4 (a short lever).
     pub mass_joint_a: f64,
     pub mass_joint_b: f64,
     pub mass_joint_c: f64,
@@ -140,11 +192,11 @@ impl Default for ArmStiffness {
         ArmStiffness {
             d0_krx: 5.4462e4,
             d0_kry: 5.4462e4,
-            d0_krz: 7.6735e3,
+            d0_krz: 7.6735e4,
             link5_kx: 1.2137e6,
             link5_kz: 1.2137e6,
             drive1_k: 7.0330e3,
-            drive4_k: 8.4562e3,
+            drive4_k: 8.4562e4,
             link4_k: [1.5353e8, 9.2065e6, 2.5642e7],
             e_links: 70e9,
             g_links: 26.5e9,
@@ -176,10 +228,10 @@ impl Default for ArmStiffness {
                 threshold: 1.0,
             },
             gripper: VacuumGripper {
-                compression: linear_curve(4.0e5, 200.0),
-                tension: linear_curve(1.6e5, 200.0),
-                lateral_parallel: linear_curve(2.4e5, 200.0),
-                lateral_perpendicular: linear_curve(1.2e5, 200.0),
+                compression: linear_curve(6.25e6, 200.0),
+                tension: linear_curve(2.5e6, 200.0),
+                lateral_parallel: linear_curve(2.26e4, 200.0),
+                lateral_perpendicular: linear_curve(2.23e4, 200.0),
                 threshold: 2.0,
             },
             mass_joint_a: 0.25,
@@ -191,13 +243,32 @@ impl Default for ArmStiffness {
     }
 }
 
-/// Modifications of the structure for the identification load cases (section 5.4.1).
+/// Modifications of the structure for the identification load cases (section 5.4.1). Table
+/// 9-5's "drive 1 stopped", "drives 1,4 stopped" and "drives active" need none: section
+/// 5.4.1 says the drives were braked or position controlled and that "the results for
+/// stopped and activated motors did not differ", so each drive has one stiffness.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct ArmConfig {
     /// Link 3 (and joints B, C) removed (load cases 1-4).
     pub without_link3: bool,
     /// Drive D0 bridged by a rigid connection (load cases 1, 3, 5, 6).
     pub d0_fixed: bool,
+    /// The carrier clamped to the base: drive D0 and link 5 both rigid, whatever `d0_fixed`
+    /// says; see [`FixationReading`].
+    pub link5_fixed: bool,
+}
+
+/// What the rigid connection of load cases 1, 3, 5 and 6 bridges. Table 9-5 calls the cases
+/// "link 5 fixed" (1, 3) and "drive D0 fixed" (5, 6); section 5.4.1 says "the drive D0 was
+/// fixed for load cases 1, 3, 5 and 6 using a rigid connection to directly attach link 5 to
+/// the base", which does not say whether the connection grips link 5 above or below the
+/// compliance that the element `link 5` (nodes 1-2, 11.5 mm above D0) stands for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FixationReading {
+    /// Only drive D0 is bridged; link 5 stays compliant.
+    DriveD0,
+    /// The carrier is clamped to the base: drive D0 and link 5 are both bridged.
+    DriveD0AndLink5,
 }
 
 /// The arm's structure for a pose, with its gravity masses.
@@ -280,7 +351,7 @@ impl ArmStiffness {
             |name: &str, group: &str, nodes: (usize, usize), p, r, e: Arc<dyn Element>| {
                 members.push(Member::new(name, group, nodes, p, r, e));
             };
-        let d0: Arc<dyn Element> = if cfg.d0_fixed {
+        let d0: Arc<dyn Element> = if cfg.d0_fixed || cfg.link5_fixed {
             fixed_all([None; 6])
         } else {
             fixed_all([
@@ -306,14 +377,18 @@ impl ArmStiffness {
             (D0, CARRIER),
             at(0.0, 0.0, -0.177),
             r0,
-            fixed_all([
-                Some(self.link5_kx),
-                None,
-                Some(self.link5_kz),
-                None,
-                None,
-                None,
-            ]),
+            if cfg.link5_fixed {
+                fixed_all([None; 6])
+            } else {
+                fixed_all([
+                    Some(self.link5_kx),
+                    None,
+                    Some(self.link5_kz),
+                    None,
+                    None,
+                    None,
+                ])
+            },
         );
         let drive = |k: f64| -> Arc<dyn Element> {
             Arc::new(Predefined {
@@ -470,8 +545,8 @@ impl ArmStiffness {
                 mass_kg: self.mass_joint_a,
             },
             PointMass {
-                node: TCP,
-                point: tcp,
+                node: LINKK_END,
+                point: k_end + e4 * (L_TCP / 2.0),
                 mass_kg: self.mass_end_effector,
             },
         ];
@@ -559,8 +634,9 @@ pub fn gravity_sag(arm: &ArmStiffness, q: &[f64]) -> Result<Vector3<f64>, Stiffn
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LoadCase {
     pub case: u32,
-    /// Joints phi0, phi1, phi4 in degrees (a "-" of the table, a joint whose link is removed,
-    /// is taken as 90 deg for phi1 and 0 deg for phi4).
+    /// Joints phi0, phi1, phi4 in degrees (a "-" of the table, the joint of the chain that
+    /// does not carry the load once link 3 is removed, is taken as 90 deg for phi1 and 0 deg
+    /// for phi4).
     pub joints_deg: [f64; 3],
     pub config: ArmConfig,
     /// Where the force acts and the displacement is measured.
@@ -581,15 +657,30 @@ pub enum LoadPoint {
     Tcp,
 }
 
-/// The eight load cases of Table 9-5 / 9-6. Force signs follow the measured displacement
-/// (the OCR drops some signs).
+/// The reading of the rigid connection used by [`load_cases`]: only drive D0 bridged. Over
+/// load cases 1-4 (which neither the gripper nor link 3 enter) the best exponents give R =
+/// 0.366 with this reading and 0.965 with link 5 bridged too: case 1 needs link 5's
+/// compliance (1.835 mm with it, 1.754 without, measured 1.90) and so does case 3 (0.111 mm
+/// against 0.031, measured 0.16). Section 5.4.1's "This allows for the determination of
+/// K_link 5 from the measured displacements without fixation" can be read either way.
+pub const LOAD_CASE_READING: FixationReading = FixationReading::DriveD0;
+
+/// The eight load cases of Table 9-5 / 9-6 with the reading of the rigid connection that
+/// the models uses ([`LOAD_CASE_READING`]).
 pub fn load_cases() -> Vec<LoadCase> {
+    load_cases_read_as(LOAD_CASE_READING)
+}
+
+/// The eight load cases of Table 9-5 / 9-6, the rigid connection of cases 1, 3, 5, 6 read as
+/// `reading`. Force signs follow the measured displacement (the OCR drops some signs).
+pub fn load_cases_read_as(reading: FixationReading) -> Vec<LoadCase> {
     let lc = |case, q: [f64; 3], without_link3, d0_fixed, at, force, axis, m, t| LoadCase {
         case,
         joints_deg: q,
         config: ArmConfig {
             without_link3,
             d0_fixed,
+            link5_fixed: d0_fixed && reading == FixationReading::DriveD0AndLink5,
         },
         at,
         force,

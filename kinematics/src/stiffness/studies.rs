@@ -447,16 +447,24 @@ pub fn load_cases_report(a: &ArmStiffness) -> Result<LoadCasesReport, StiffnessE
     let mut rows = Vec::new();
     for c in &cases {
         let m = arm::model_load_case(a, c)?;
-        let structure = match (c.config.without_link3, c.config.d0_fixed) {
-            (true, true) => "link 3 removed, drive D0 fixed",
-            (true, false) => "link 3 removed",
-            (false, true) => "drive D0 fixed",
-            (false, false) => "unmodified",
+        let mut parts = Vec::new();
+        if c.config.without_link3 {
+            parts.push("link 3 removed");
+        }
+        if c.config.link5_fixed {
+            parts.push("drive D0 and link 5 fixed");
+        } else if c.config.d0_fixed {
+            parts.push("drive D0 fixed");
+        }
+        let structure = if parts.is_empty() {
+            "unmodified".to_string()
+        } else {
+            parts.join(", ")
         };
         rows.push(LoadCaseRow {
             case: c.case,
             joints_deg: c.joints_deg,
-            structure: structure.into(),
+            structure,
             at: match c.at {
                 arm::LoadPoint::JointA => "joint_a",
                 arm::LoadPoint::JointB => "joint_b",

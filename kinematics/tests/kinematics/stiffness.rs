@@ -501,22 +501,10 @@ fn print_arm_comparison() {
             c.case, c.measured_mm, c.thesis_modelled_mm, m
         );
     }
+    println!("R {}", arm_residual(&arm));
+    // Self-weight sag on about 1000 poses of the default workspace, for the defaults and for
+    // the alternatives named in docs/stiffness.md (sensitivities, not fits).
     let grid = kinematics::paragrip::Workspace::default().grid_deg(1000);
-    let (mut v, mut h, mut bad) = (Vec::new(), Vec::new(), 0);
-    for q in &grid {
-        match gravity_sag(&arm, &q.map(f64::to_radians)) {
-            Ok(d) => {
-                v.push(-d.z * 1e3);
-                h.push(d.x.hypot(d.y) * 1e3);
-            }
-            Err(e) => {
-                bad += 1;
-                if bad < 3 {
-                    println!("{q:?}: {e}");
-                }
-            }
-        }
-    }
     let st = |x: &[f64]| {
         (
             x.iter().cloned().fold(f64::INFINITY, f64::min),
@@ -524,12 +512,66 @@ fn print_arm_comparison() {
             x.iter().cloned().fold(f64::NEG_INFINITY, f64::max),
         )
     };
-    println!(
-        "poses {} invalid {bad}; vertical {:?}; horizontal {:?}",
-        grid.len(),
-        st(&v),
-        st(&h)
-    );
+    let mut kx5 = arm.clone();
+    kx5.link4_k[0] = 1.5353e5;
+    let mut d4 = arm.clone();
+    d4.drive4_k = 8.4562e3;
+    let mut heavy = arm.clone();
+    heavy.rho_links *= 2.0;
+    heavy.rho_link3 *= 2.0;
+    for m in [
+        &mut heavy.mass_joint_a,
+        &mut heavy.mass_joint_b,
+        &mut heavy.mass_joint_c,
+        &mut heavy.mass_end_effector,
+        &mut heavy.mass_link4,
+    ] {
+        *m *= 2.0;
+    }
+    // The end-effector's weight on the object's side of the rubber (the TCP node) instead of
+    // the arm's.
+    let ee_beyond_rubber = |q: &[f64]| {
+        let mut pose = arm.pose(q, ArmConfig::default())?;
+        for m in &mut pose.point_masses {
+            if m.node == node::LINKK_END {
+                m.node = node::TCP;
+                m.point = pose.tcp;
+            }
+        }
+        pose.tcp_displacement(&pose.gravity_loads(), &SolveOptions::default())
+    };
+    type Sag<'a> = Box<dyn Fn(&[f64]) -> Result<Vector3<f64>, StiffnessError> + 'a>;
+    let variants: [(&str, Sag); 5] = [
+        ("defaults", Box::new(|q| gravity_sag(&arm, q))),
+        ("link 4 kx 1.5353e5", Box::new(|q| gravity_sag(&kx5, q))),
+        ("drive 4 8.4562e3", Box::new(|q| gravity_sag(&d4, q))),
+        ("all masses x2", Box::new(|q| gravity_sag(&heavy, q))),
+        (
+            "end-effector mass on the TCP node",
+            Box::new(ee_beyond_rubber),
+        ),
+    ];
+    for (name, sag) in variants {
+        let (mut v, mut h, mut bad) = (Vec::new(), Vec::new(), 0);
+        for q in &grid {
+            match sag(&q.map(f64::to_radians)) {
+                Ok(d) => {
+                    v.push(-d.z * 1e3);
+                    h.push(d.x.hypot(d.y) * 1e3);
+                }
+                Err(_) => bad += 1,
+            }
+        }
+        println!(
+            "{name}: poses {} invalid {bad}; vertical {:?}; horizontal {:?}",
+            grid.len(),
+            st(&v),
+            st(&h)
+        );
+    }
+    let ws = kinematics::paragrip::Workspace::default();
+    let (shares, skipped) = kinematics::stiffness::analysis::arm_influence(&arm, &ws, 100, 50.0, 1);
+    println!("influence (100 samples, seed 1, 50 N), skipped {skipped}: {shares:?}");
 }
 
 fn arm_residual(arm: &kinematics::stiffness::arm::ArmStiffness) -> f64 {
@@ -547,18 +589,19 @@ fn arm_residual(arm: &kinematics::stiffness::arm::ArmStiffness) -> f64 {
 fn paragrip_load_cases_and_sag_do_not_get_worse() {
     use kinematics::stiffness::arm::*;
     let arm = ArmStiffness::default();
-    // Table 9-6 with the Table 9-4 values as read (docs/stiffness.md): R of eq. 5.56 is 2.06
-    // (the thesis' identified model: 0.153); cases 7 and 8 are mirror images.
+    // Table 9-6 (docs/stiffness.md): R of eq. 5.56 is 0.366 (the thesis' identified model:
+    // 0.153; before the exponent derivation: 2.06); cases 7 and 8 are mirror images.
     let r = arm_residual(&arm);
-    assert!(r < 2.1, "R = {r}");
+    assert!(r < 0.37, "R = {r}");
     let cases = load_cases();
     let m7 = model_load_case(&arm, &cases[6]).unwrap();
     let m8 = model_load_case(&arm, &cases[7]).unwrap();
     assert!(
-        (m7 + m8).abs() < 1e-9 && (m8 - 1.0).abs() < 0.1,
+        (m7 + m8).abs() < 1e-9 && (m8 - 1.0).abs() < 0.02,
         "{m7} {m8}"
     );
-    // Self-weight sag over the workspace: thesis vertical 0.15-1.28 mm, mean 0.63 mm.
+    // Self-weight sag over the workspace: thesis vertical 0.15-1.28 mm, mean 0.63 mm; ours is
+    // lower (mean 0.22 mm, docs/stiffness.md) and must not move further away.
     let grid = kinematics::paragrip::Workspace::default().grid_deg(200);
     let sags: Vec<_> = grid
         .iter()
@@ -566,13 +609,33 @@ fn paragrip_load_cases_and_sag_do_not_get_worse() {
         .collect();
     let mean_v = sags.iter().map(|d| -d.z).sum::<f64>() / sags.len() as f64 * 1e3;
     assert!(
-        (mean_v - 0.63).abs() < 0.15,
+        (mean_v - 0.63).abs() < 0.43,
         "mean vertical sag {mean_v} mm"
     );
     assert!(
         sags.iter().all(|d| d.z < 0.0),
         "the arm sags downwards everywhere"
     );
+    // Figure 5-23, single arm (actuators 41 %, base 25 %, links 12 %, joints 9 %): ours are
+    // 16 %, 13 %, 16 %, 5 % (100 samples, seed 1, 50 N, as `paracal stiffness influence`);
+    // the sum of the four differences, 44 percentage points, must not grow.
+    let ws = kinematics::paragrip::Workspace::default();
+    let (shares, skipped) = kinematics::stiffness::analysis::arm_influence(&arm, &ws, 100, 50.0, 1);
+    assert_eq!(skipped, 0);
+    let thesis = [
+        ("actuators", 0.41),
+        ("base", 0.25),
+        ("links", 0.12),
+        ("joints", 0.09),
+    ];
+    let off: f64 = thesis
+        .iter()
+        .map(|(g, t)| {
+            let s = shares.iter().find(|s| s.0 == *g).unwrap().2;
+            (s - t).abs()
+        })
+        .sum();
+    assert!(off < 0.45, "shares {shares:?}, {off} off the thesis");
     // Continuity: a 0.1 deg step changes the sag by little.
     let q = [10f64.to_radians(), 100f64.to_radians(), 10f64.to_radians()];
     let a = gravity_sag(&arm, &q).unwrap();
@@ -584,7 +647,12 @@ fn paragrip_load_cases_and_sag_do_not_get_worse() {
 fn stiffness_identification_lowers_the_residual() {
     use kinematics::stiffness::analysis::*;
     use kinematics::stiffness::arm::*;
-    let start = ArmStiffness::default();
+    // From drive 4 and D0's main axis at the first implementation's exponents (10^3).
+    let start = ArmStiffness {
+        drive4_k: 8.4562e3,
+        d0_krz: 7.6735e3,
+        ..Default::default()
+    };
     let r0 = arm_residual(&start);
     let fit = identify_arm_stiffness(
         &start,
@@ -593,7 +661,7 @@ fn stiffness_identification_lowers_the_residual() {
         30,
     )
     .unwrap();
-    assert!(fit.residual < 0.8 * r0, "R {r0} -> {}", fit.residual);
+    assert!(fit.residual < 0.5 * r0, "R {r0} -> {}", fit.residual);
     assert!((arm_residual(&fit.arm) - fit.residual).abs() < 1e-12);
 }
 
@@ -705,58 +773,60 @@ fn level_3_beats_level_2_when_the_truth_sags_under_gravity() {
 #[test]
 fn arm_results_equal_the_stored_values_of_the_first_implementation() {
     use kinematics::stiffness::arm::*;
-    // Printed (`{:e}`, shortest round-trip digits) by the solver as it was before the speed
-    // work (commit d4a6ca3: nalgebra Cholesky, then the left-looking semidefinite one). The
-    // right-looking factorisation makes the same operations in the same order per entry, so
-    // today's values are the same to the bit; the tolerance leaves room for a future
+    // Regenerated for the new defaults of the Table 9-4 derivation (drive 4 and D0's main
+    // axis at 10^4, the identified gripper, the end-effector's mass on the arm's side of the
+    // rubber) with the solver unchanged, printed with `{:e}` (shortest round-trip digits).
+    // The values before them were printed by the solver as it was before the speed work
+    // (commit d4a6ca3) and the right-looking factorisation reproduced them to the bit (the
+    // same operations in the same order per entry). The tolerance leaves room for a future
     // reordering (the issue allows 1e-9 relative).
     let sags: [([f64; 3], [f64; 3]); 6] = [
         (
             [10.0, 100.0, 10.0],
             [
-                5.8901016554206225e-5,
-                2.546153839198941e-5,
-                -4.946301664428668e-4,
+                -1.1320999591118115e-7,
+                1.3946611705767231e-5,
+                -1.5724394049092936e-4,
             ],
         ),
         (
             [0.0, 90.0, 0.0],
             [
-                4.503448807354397e-5,
-                1.895613705312705e-5,
-                -5.155302506147713e-4,
+                4.267162577309539e-5,
+                1.7906099765097656e-5,
+                -1.6769039428836733e-4,
             ],
         ),
         (
             [-45.0, 145.0, 40.0],
             [
-                2.5418469259086863e-5,
-                -4.912783640207628e-5,
-                -4.907764342086556e-4,
+                -9.337854231266361e-5,
+                6.948468685658729e-5,
+                -2.8332548091657443e-4,
             ],
         ),
         (
             [30.0, 62.0, -18.0],
             [
-                1.753614859253764e-5,
-                5.7080636719700296e-5,
-                -5.931505867016139e-4,
+                9.882538781269822e-5,
+                1.0213640180936627e-4,
+                -2.753818851772072e-4,
             ],
         ),
         (
             [-20.0, 120.0, 30.0],
             [
-                6.744943515447719e-5,
-                -1.867761120517616e-5,
-                -4.387226272189596e-4,
+                -7.22506650051209e-5,
+                3.100948219320732e-5,
+                -1.7604001042973845e-4,
             ],
         ),
         (
             [50.0, 80.0, 39.0],
             [
-                1.78618758164273e-4,
-                3.4783678150774255e-4,
-                -3.869044951435618e-4,
+                7.345239972765512e-5,
+                2.1506082815532155e-4,
+                -1.7055940233875411e-4,
             ],
         ),
     ];
@@ -774,14 +844,14 @@ fn arm_results_equal_the_stored_values_of_the_first_implementation() {
         }
     }
     let cases: [f64; 8] = [
-        -1.834741352320361,
-        -2.4042546986404645,
-        0.34629531780509376,
-        0.3886969947770967,
-        3.083149737233993,
-        1.1740308148529188,
-        -1.0635583730200417,
-        1.0635583730200617,
+        -1.8347413523223628e0,
+        -2.3617917074174106e0,
+        1.1137596868846134e-1,
+        1.537776456604902e-1,
+        2.8200413425266717e0,
+        9.010698148558741e-1,
+        -9.901513933753029e-1,
+        9.901513933753066e-1,
     ];
     for (c, want) in load_cases().iter().zip(cases) {
         let got = model_load_case(&arm, c).unwrap();
@@ -933,4 +1003,166 @@ fn gravity_map_statistics_mirror_in_phi0() {
         // TCP positions mirror exactly in y.
         assert!((p.tcp_mm[1] + twin.tcp_mm[1]).abs() < 1e-9);
     }
+}
+
+/// The exponents of `a` for `values` (the power of ten of each value).
+fn exponents_of(
+    a: &kinematics::stiffness::arm::ArmStiffness,
+    values: &[kinematics::stiffness::analysis::GarbledValue],
+) -> Vec<i32> {
+    values.iter().map(|v| v.exponent(a)).collect()
+}
+
+#[test]
+fn garbled_exponents_follow_from_the_load_cases() {
+    use kinematics::stiffness::analysis::*;
+    use kinematics::stiffness::arm::*;
+    let arm = ArmStiffness::default();
+    let three = [
+        GarbledValue::D0Main,
+        GarbledValue::Link5,
+        GarbledValue::Drive4,
+    ];
+    // The defaults keep the printed mantissas.
+    for v in GarbledValue::ALL {
+        let m = v.get(&arm) / 10f64.powi(v.exponent(&arm));
+        assert!((m - v.mantissa()).abs() < 1e-12, "{}: {m}", v.name());
+    }
+    // Cases 1-4 load neither link 3 nor the gripper, so they rank link 5 and drive 4 without
+    // any assumed value of the gripper: 10^6 and 10^4. D0's main axis enters only case 2 and
+    // stays within its 0.03 mm threshold for 10^4 to 10^6 (R equal to 1e-5).
+    let cases = load_cases();
+    let r = rank_exponents(&arm, &three, &cases[..4], &[], 0).unwrap();
+    // The table of docs/stiffness.md (`-- --nocapture`): R over cases 1-4 by the exponents of
+    // link 5 (rows) and drive 4 (columns), D0's main axis at 10^4.
+    for e5 in GarbledValue::Link5.exponents() {
+        let row: Vec<String> = GarbledValue::Drive4
+            .exponents()
+            .map(|e4| {
+                let f = r.iter().find(|f| f.exponents == [4, e5, e4]).unwrap();
+                format!("{:.3}", f.residual)
+            })
+            .collect();
+        println!("link 5 10^{e5}: {}", row.join(" "));
+    }
+    assert_eq!(r[0].exponents[1..], [6, 4], "{:?}", r[0]);
+    let ours = r
+        .iter()
+        .find(|f| f.exponents == exponents_of(&arm, &three))
+        .unwrap();
+    assert!(ours.residual - r[0].residual < 1e-5, "{ours:?} {:?}", r[0]);
+    for e in [2, 3] {
+        let f = r.iter().find(|f| f.exponents == [e, 6, 4]).unwrap();
+        assert!(f.residual > r[0].residual + 1e-3, "D0 main 10^{e}: {f:?}");
+    }
+    // All eight cases with the default (identified) gripper: the defaults are the best
+    // combination, so deriving the exponents again from them gives them back.
+    let r = rank_exponents(&arm, &three, &cases, &[], 0).unwrap();
+    assert_eq!(r[0].exponents, exponents_of(&arm, &three), "{:?}", r[0]);
+    assert!((r[0].residual - arm_residual(&arm)).abs() < 1e-12);
+    // Link 4's kx and ky: no load case loads them (phi4 = 0, link 3 a two-force member
+    // perpendicular to link 4), so R is the same for every exponent and they stay assumed.
+    let r = rank_exponents(
+        &arm,
+        &[GarbledValue::Link4Kx, GarbledValue::Link4Ky],
+        &cases,
+        &[],
+        0,
+    )
+    .unwrap();
+    assert_eq!(r.len(), 25);
+    let spread = r[r.len() - 1].residual - r[0].residual;
+    assert!(spread < 1e-9, "link 4 changes R by {spread}");
+    // The other reading of the rigid connection (link 5 bridged too) fits clearly worse.
+    let other = load_cases_read_as(FixationReading::DriveD0AndLink5);
+    let r_other = rank_exponents(&arm, &three, &other[..4], &[], 0).unwrap();
+    let r_ours = rank_exponents(&arm, &three, &cases[..4], &[], 0).unwrap();
+    assert!(
+        r_other[0].residual > 2.0 * r_ours[0].residual,
+        "{:?} vs {:?}",
+        r_other[0],
+        r_ours[0]
+    );
+}
+
+#[test]
+#[ignore = "slow (about 35 s in release): the derivation with the gripper identified per combination, printed for docs/stiffness.md"]
+fn garbled_exponents_with_the_gripper_identified() {
+    use kinematics::stiffness::analysis::*;
+    use kinematics::stiffness::arm::*;
+    // Start from the first implementation's assumed gripper, so that the identified default
+    // does not decide its own exponents.
+    let mut start = ArmStiffness::default();
+    ArmParam::GripperParallel.set(&mut start, 2.4e5);
+    ArmParam::GripperPerpendicular.set(&mut start, 1.2e5);
+    let three = [
+        GarbledValue::D0Main,
+        GarbledValue::Link5,
+        GarbledValue::Drive4,
+    ];
+    let grip = [
+        ArmParam::GripperTension,
+        ArmParam::GripperParallel,
+        ArmParam::GripperPerpendicular,
+    ];
+    let mut best = Vec::new();
+    for reading in [FixationReading::DriveD0, FixationReading::DriveD0AndLink5] {
+        let cases = load_cases_read_as(reading);
+        let r = rank_exponents(&start, &three, &cases, &grip, 100).unwrap();
+        println!("{reading:?}: exponents of {three:?}, R, cases 1-8 mm, gripper tension / parallel / perpendicular N/m");
+        for f in r.iter().take(12) {
+            println!(
+                "{:?} R {:.4} [{}] gripper [{}]",
+                f.exponents,
+                f.residual,
+                f.modelled_mm
+                    .iter()
+                    .map(|v| format!("{v:.3}"))
+                    .collect::<Vec<_>>()
+                    .join(", "),
+                grip.map(|p| format!("{:.3e}", p.get(&f.arm))).join(", ")
+            );
+        }
+        for e in [2, 3] {
+            let f = r.iter().find(|f| f.exponents == [e, 6, 4]).unwrap();
+            println!(
+                "D0 main 10^{e}: R {:.4}, gripper parallel {:.3e}",
+                f.residual,
+                ArmParam::GripperParallel.get(&f.arm)
+            );
+        }
+        best.push(r[0].clone());
+    }
+    // Link 5 and drive 4 as derived; D0's main axis at 10^4 or above, and the reading of the
+    // defaults clearly better.
+    assert_eq!(best[0].exponents[1..], [6, 4], "{:?}", best[0]);
+    assert!(best[0].exponents[0] >= 4, "{:?}", best[0]);
+    assert!(best[1].residual > 2.0 * best[0].residual);
+}
+
+#[test]
+fn gripper_stiffness_is_identified_from_table_9_6() {
+    use kinematics::stiffness::analysis::*;
+    use kinematics::stiffness::arm::*;
+    // The defaults of the gripper's lateral stiffnesses are this identification's result
+    // (rounded): from the first implementation's assumed 2.4e5 and 1.2e5 N/m.
+    let arm = ArmStiffness::default();
+    let mut start = arm.clone();
+    ArmParam::GripperParallel.set(&mut start, 2.4e5);
+    ArmParam::GripperPerpendicular.set(&mut start, 1.2e5);
+    let params = [ArmParam::GripperParallel, ArmParam::GripperPerpendicular];
+    let fit = identify_arm_stiffness(&start, &params, &load_cases(), 200).unwrap();
+    for p in params {
+        let (got, want) = (p.get(&fit.arm), p.get(&arm));
+        assert!(
+            rel(got, want) < 0.01,
+            "{p:?}: identified {got:e}, default {want:e}"
+        );
+    }
+    assert!(
+        fit.residual < 0.5 * arm_residual(&start),
+        "{}",
+        fit.residual
+    );
+    assert!((fit.residual - arm_residual(&arm)).abs() < 1e-4);
 }
