@@ -1086,7 +1086,7 @@ fn garbled_exponents_follow_from_the_load_cases() {
 }
 
 #[test]
-#[ignore = "slow (about 35 s in release): the derivation with the gripper identified per combination, printed for docs/stiffness.md"]
+#[ignore = "slow (about 31 s in release): the derivation with the gripper identified per combination, printed for docs/stiffness.md"]
 fn garbled_exponents_with_the_gripper_identified() {
     use kinematics::stiffness::analysis::*;
     use kinematics::stiffness::arm::*;
