@@ -90,12 +90,39 @@ pub struct ArmStiffness {
     pub d0_kry: f64,
     /// Drive D0 about the main axis z: 7.6735e4 N m/rad. Table 9-4 prints 7.6735 with a
     /// garbled exponent; DERIVED 10^4 (with the gripper identified for each combination):
-    /// 10^2 fails load cases 7, 8 (11.53 N at 0.63 m; R = 15.3), 10^3 fits them only with a
-    /// gripper that is rigid parallel to S (identified 1.7e10 N/m, against the soft
-    /// end-effector of sections 5.3.4 and 5.4.3; R = 0.379), and 10^4 to 10^6 fit equally
-    /// (R = 0.366, the same to 1e-5). 10^4 is taken as the physically sound one of these: a
-    /// geared main axis about as stiff as the bearing support of its tilts (5.4e4), not 10
-    /// to 100 times stiffer.
+    /// 10^2 fails load cases 7, 8 (11.53 N at 0.63 m; R = 15.3); 10^4 to 10^6 fit equally
+    /// (R = 0.366, the same to 1e-5). 10^3 (7.6735e3, drive 1's decade) was evaluated as the
+    /// alternative and fits almost as well, but is not taken (test
+    /// `d0_main_axis_readings_compared`, the table in `docs/stiffness.md`):
+    /// - Load cases: they lean to 10^4 without excluding 10^3. Cases 7 and 8 see the main
+    ///   axis and the gripper's lateral stiffness parallel to S in series: with 10^4 the
+    ///   gripper takes half of them (0.51 of 0.99 mm, identified 2.26e4 N/m); with 10^3 the
+    ///   softer axis takes that half (a rigid gripper gives 1.016 mm against 0.480 with
+    ///   10^4), so the gripper must be rigid (identified at its limit, 2.2e10 N/m; R 0.547
+    ///   at 1e5, 0.384 at 1e6, 0.379 from 1e7 up). R = 0.379 against 0.366; case 2 -2.404 mm
+    ///   against -2.362 (measured -2.36), cases 7, 8 -1.016 / 1.016 against -0.990 / 0.990
+    ///   (measured -0.98 / 1.00): the readings differ by 0.042 and 0.026 mm, about the 0.03
+    ///   mm of eq. 5.55 below which the thesis counts a deviation as measurement accuracy.
+    /// - Physically 10^3 is not the sounder one. D0 is not a drive of drive 1's kind:
+    ///   "the main actuators are realized using standard servo drives in combination with
+    ///   form-fit traction belts, while the additional actuators are servo drives directly
+    ///   attached to the main axis of rotation" (section 3), and section 5.4 counts the
+    ///   belt gear into drives 1 and 4 but the internal bearings and the connection to the
+    ///   base into D0; drive 4, a belt drive like drive 1, is 8.4562e4 by cases 3 and 4.
+    ///   And a gripper rigid parallel to S (at least 1e7 N/m: 450 times its perpendicular
+    ///   stiffness and only 4 to 10 times below the assumed A0 bearings) contradicts section
+    ///   5.3.4 (parallel to S the stiffness "is mainly determined by the lateral stiffness
+    ///   of the rubber contact element and the wrist-joint bearings") and 5.4.3 ("the
+    ///   translational stiffness values are approximately 2500 times lower for the
+    ///   end-effector, compared to the bearings in joint A0").
+    /// - The other checks do not decide it and were not used: the self-weight sag is the
+    ///   same for both (gravity is parallel to the main axis, the gripper carries no weight;
+    ///   largest change over the 10,327 poses of the map below 2e-10 mm), and Figure 5-23's
+    ///   single-arm shares agree better with 10^3 (actuators 31.5 %, end-effector 34.8 %;
+    ///   with 10^4 16.4 % and 49.7 %; thesis 41 % and about 13 %).
+    ///
+    /// Of 10^4 to 10^6, 10^4 is taken: the main axis about as stiff as the bearing support
+    /// of its tilts (5.4e4), not 10 to 100 times stiffer.
     pub d0_krz: f64,
     /// Link 5, the base attachment (nodes 1-2, z = -0.177 m), translations x and z: 1.2137e6
     /// N/m each. Table 9-4 prints 1.2137 twice with the same garbled exponent; DERIVED 10^6
@@ -159,7 +186,8 @@ pub struct ArmStiffness {
     ///   from 2.4e5 and 1.2e5, all other values at their defaults), rounded to 3 digits. The
     ///   cases are then met within 0.01 mm, where R is flat (eq. 5.55 weights deviations
     ///   below 0.03 mm by 0.05), so the third digit is not determined. They agree with the
-    ///   text: perpendicular slightly the softer (section 5.3.4), and 1800 to 4400 times
+    ///   text: perpendicular the softer (section 5.3.4; the 1 % between them is below what R
+    ///   determines), parallel to S the rubber's lateral stiffness, and 1800 to 4400 times
     ///   below the assumed A0 bearings (4.0e7 axial, 1.0e8 radial), where section 5.4.3 says
     ///   "approximately 2500 times lower".
     /// - tension 2.5e6 N/m: bounded by Table 9-6, not identified: case 6 (46.66 N along link

@@ -1166,3 +1166,214 @@ fn gripper_stiffness_is_identified_from_table_9_6() {
     );
     assert!((fit.residual - arm_residual(&arm)).abs() < 1e-4);
 }
+
+#[test]
+#[ignore = "slow (about 80 s in release): the two readings of drive D0's main axis, printed for docs/stiffness.md"]
+fn d0_main_axis_readings_compared() {
+    use kinematics::stiffness::analysis::*;
+    use kinematics::stiffness::arm::*;
+    use kinematics::stiffness::studies::*;
+    // Drive D0's main axis prints 7.6735 with a garbled exponent; 10^3 (drive 1's class,
+    // 7.0330e3) and 10^4 both fit Table 9-6. For each, the gripper's lateral stiffnesses are
+    // identified as for the defaults (from the first implementation's 2.4e5 and 1.2e5 N/m,
+    // everything else at its default), then the rounded values are run through the studies
+    // as `paracal stiffness gravity-map --grid 23` and `influence --samples 100` run them.
+    let params = [ArmParam::GripperParallel, ArmParam::GripperPerpendicular];
+    let cases = load_cases();
+    for d0 in [7.6735e4, 7.6735e3] {
+        let mut start = ArmStiffness {
+            d0_krz: d0,
+            ..Default::default()
+        };
+        ArmParam::GripperParallel.set(&mut start, 2.4e5);
+        ArmParam::GripperPerpendicular.set(&mut start, 1.2e5);
+        for iters in [200, 400] {
+            let fit = identify_arm_stiffness(&start, &params, &cases, iters).unwrap();
+            println!(
+                "D0 main {d0:e}, {iters} iterations: R {:.4}, parallel {:.4e}, perpendicular {:.4e}, cases [{}]",
+                fit.residual,
+                ArmParam::GripperParallel.get(&fit.arm),
+                ArmParam::GripperPerpendicular.get(&fit.arm),
+                fit.modelled_mm
+                    .iter()
+                    .map(|v| format!("{v:.3}"))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            );
+        }
+        // R against the parallel stiffness, the perpendicular one identified for each.
+        for par in [2.26e4, 1e5, 1e6, 1e7, 1e8, 1e10] {
+            let mut a = start.clone();
+            ArmParam::GripperParallel.set(&mut a, par);
+            let fit =
+                identify_arm_stiffness(&a, &[ArmParam::GripperPerpendicular], &cases, 200).unwrap();
+            println!(
+                "  parallel {par:e}: R {:.4} (perpendicular {:.4e}), cases [{}]",
+                fit.residual,
+                ArmParam::GripperPerpendicular.get(&fit.arm),
+                fit.modelled_mm
+                    .iter()
+                    .map(|v| format!("{v:.3}"))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            );
+        }
+    }
+    // The readings as run (rounded values): the defaults; D0's main axis at 10^3 with the
+    // gripper as identified for it (parallel to S it runs to the rigid limit, 2.23e10 N/m);
+    // the same with 1e8 N/m parallel, to show that the results do not depend on how rigid.
+    let readings = [
+        (7.6735e4, 2.26e4, 2.23e4),
+        (7.6735e3, 2.23e10, 2.23e4),
+        (7.6735e3, 1e8, 2.23e4),
+    ];
+    let mut first_map: Option<Vec<Option<[f64; 3]>>> = None;
+    for (d0, par, perp) in readings {
+        let mut arm = ArmStiffness {
+            d0_krz: d0,
+            ..Default::default()
+        };
+        ArmParam::GripperParallel.set(&mut arm, par);
+        ArmParam::GripperPerpendicular.set(&mut arm, perp);
+        let modelled: Vec<f64> = cases
+            .iter()
+            .map(|c| model_load_case(&arm, c).unwrap())
+            .collect();
+        println!(
+            "reading D0 main {d0:e}, gripper parallel {par:e}, perpendicular {perp:e}: R {:.4}, cases [{}]",
+            arm_residual(&arm),
+            modelled
+                .iter()
+                .map(|v| format!("{v:.3}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+        let map = gravity_map(
+            &arm,
+            &GravityMapRequest {
+                grid: 23,
+                ..Default::default()
+            },
+            &Sequential,
+            &no_progress,
+        )
+        .unwrap();
+        let (v, h) = (map.vertical_mm.unwrap(), map.horizontal_mm.unwrap());
+        println!(
+            "  gravity map grid 23: {} valid, {} invalid; vertical {:.4} / {:.4} / {:.4} mm, horizontal {:.4} / {:.4} / {:.4} mm",
+            map.valid_poses, map.invalid_poses, v.min, v.mean, v.max, h.min, h.mean, h.max
+        );
+        let sags: Vec<Option<[f64; 3]>> = map.poses.iter().map(|p| p.sag_mm).collect();
+        match &first_map {
+            None => first_map = Some(sags),
+            Some(f) => {
+                let diff = f
+                    .iter()
+                    .zip(&sags)
+                    .map(|(a, b)| {
+                        let (a, b) = (Vector3::from(a.unwrap()), Vector3::from(b.unwrap()));
+                        (a - b).norm()
+                    })
+                    .fold(0.0, f64::max);
+                println!("  largest sag change from the first reading over the map: {diff:e} mm");
+            }
+        }
+        let r = influence_report(
+            &arm,
+            &InfluenceRequest::default(),
+            &Sequential,
+            &no_progress,
+        )
+        .unwrap();
+        for var in &r.variants {
+            println!(
+                "  influence {} ({} used, {} skipped): {}",
+                var.variant,
+                var.samples_used,
+                var.samples_skipped,
+                var.groups
+                    .iter()
+                    .map(|g| format!("{} {:.1} %", g.name, 100.0 * g.share))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            );
+            let share = |g: &str| var.groups.iter().find(|s| s.name == g).unwrap().share;
+            let thesis: &[(&str, f64)] = if var.variant == "arm" {
+                &[
+                    ("actuators", 0.41),
+                    ("base", 0.25),
+                    ("links", 0.12),
+                    ("joints", 0.09),
+                ]
+            } else {
+                &[("base", 0.12), ("links", 0.29), ("joints", 0.21)]
+            };
+            let off: f64 = thesis.iter().map(|(g, t)| (share(g) - t).abs()).sum();
+            println!(
+                "    sum of the differences to the thesis' given shares: {:.1} percentage points",
+                100.0 * off
+            );
+            if var.variant == "arm" {
+                println!(
+                    "    components: {}",
+                    var.components
+                        .iter()
+                        .map(|c| format!(
+                            "{} {:.1} % ({:.0} % of {})",
+                            c.name,
+                            100.0 * c.share,
+                            100.0 * c.share_in_group,
+                            c.group
+                        ))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn d0_main_axis_at_10_3_needs_a_gripper_rigid_parallel_to_s() {
+    use kinematics::stiffness::analysis::*;
+    use kinematics::stiffness::arm::*;
+    // The other reading of drive D0's main axis (7.6735e3 N m/rad, drive 1's decade) against
+    // the defaults (docs/stiffness.md, `d0_main_axis_readings_compared`). Cases 7 and 8 see
+    // the main axis and the gripper's lateral stiffness parallel to S in series, so 10^3
+    // fits them only with that gripper stiffness at 1e7 N/m or above.
+    let default = ArmStiffness::default();
+    let r_default = arm_residual(&default);
+    let with = |par: f64| {
+        let mut a = ArmStiffness {
+            d0_krz: 7.6735e3,
+            ..Default::default()
+        };
+        ArmParam::GripperParallel.set(&mut a, par);
+        a
+    };
+    let r = |par: f64| arm_residual(&with(par));
+    assert!(r(2.26e4) > 1.5, "{}", r(2.26e4));
+    assert!(r(1e6) > r(1e8) + 0.003, "{} {}", r(1e6), r(1e8));
+    assert!((r(1e8) - r(2.23e10)).abs() < 1e-4);
+    // Close to the defaults' R, but above it; case 2 leaves the 0.03 mm band of eq. 5.55.
+    assert!(
+        r(2.23e10) > r_default + 0.01 && r(2.23e10) < 0.38,
+        "{}",
+        r(2.23e10)
+    );
+    let case2 = &load_cases()[1];
+    let off = |a: &ArmStiffness| (model_load_case(a, case2).unwrap() - case2.measured_mm).abs();
+    assert!(off(&default) < 0.03 && off(&with(2.23e10)) > 0.03);
+    // The self-weight sag sees neither value: gravity is parallel to the main axis and the
+    // gripper carries no weight.
+    for q in [
+        [10.0, 100.0, 10.0],
+        [-45.0, 145.0, 40.0],
+        [30.0, 62.0, -18.0],
+    ] {
+        let q = q.map(f64::to_radians);
+        let a = gravity_sag(&default, &q).unwrap();
+        let b = gravity_sag(&with(1e8), &q).unwrap();
+        assert!((a - b).norm() < 1e-9 * a.norm(), "{a} {b}");
+    }
+}
