@@ -1,10 +1,12 @@
 //! Stiffness model benchmarks: one PARAGRIP arm pose (assembly, solve, 3 load iterations),
-//! target < 100 us; a 10,000-DOF frame (sparse Cholesky), target < 1 s.
+//! target < 100 us; the gravity map of 10,327 poses on every core (the machine of the issue
+//! has 2), target < 1 s; a 10,000-DOF frame (sparse Cholesky), target < 1 s.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use kinematics::stiffness::arm::{gravity_sag, ArmStiffness};
 use kinematics::stiffness::elements::Section;
 use kinematics::stiffness::spec::{ElementKind, ElementSpec, Fixed, NodeSpec, StructureSpec};
+use kinematics::stiffness::studies::{gravity_map, no_progress, GravityMapRequest, PoseRunner};
 use kinematics::stiffness::{NodeLoad, SolveOptions};
 use nalgebra::Vector3;
 
@@ -66,6 +68,48 @@ pub fn grid_frame(n: usize, levels: usize) -> StructureSpec {
     StructureSpec { nodes, elements }
 }
 
+/// The poses of a study on scoped threads, as the server's and the CLI's runner does (the
+/// crate itself has no threads: it builds for wasm32).
+struct ScopedThreads(usize);
+
+impl PoseRunner for ScopedThreads {
+    fn map(&self, n: usize, f: &(dyn Fn(usize) -> Vec<f64> + Sync)) -> Vec<Vec<f64>> {
+        let chunk = n.div_ceil(self.0.max(1)).max(1);
+        let mut out: Vec<Vec<f64>> = Vec::with_capacity(n);
+        std::thread::scope(|s| {
+            let parts: Vec<_> = (0..n)
+                .step_by(chunk)
+                .map(|start| s.spawn(move || (start..(start + chunk).min(n)).map(f).collect()))
+                .collect();
+            for p in parts {
+                let part: Vec<Vec<f64>> = p.join().expect("pose thread");
+                out.extend(part);
+            }
+        });
+        out
+    }
+}
+
+fn gravity_map_10k(c: &mut Criterion) {
+    let arm = ArmStiffness::default();
+    let req = GravityMapRequest {
+        grid: 23,
+        ..GravityMapRequest::default()
+    };
+    let threads = ScopedThreads(std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let poses = gravity_map(&arm, &req, &threads, &no_progress)
+        .unwrap()
+        .poses
+        .len();
+    let mut g = c.benchmark_group("gravity map");
+    g.sample_size(10);
+    g.bench_function(
+        format!("{poses} poses (grid 23) on {} threads", threads.0),
+        |b| b.iter(|| gravity_map(&arm, &req, &threads, &no_progress).unwrap()),
+    );
+    g.finish();
+}
+
 fn frame_10k(c: &mut Criterion) {
     // 21 x 21 nodes per level, 5 levels: 4 free levels x 441 nodes x 6 = 10,584 DOF.
     let s = grid_frame(21, 5).build().unwrap();
@@ -82,5 +126,5 @@ fn frame_10k(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, arm_pose, frame_10k);
+criterion_group!(benches, arm_pose, gravity_map_10k, frame_10k);
 criterion_main!(benches);
