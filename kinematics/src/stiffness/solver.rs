@@ -193,14 +193,9 @@ fn solve_scaled(
                 };
                 (y, Some(mp), free, method, Scaled::Upper(upper, diag))
             }
-            Err(mut ks) => {
+            Err(ks) => {
                 // Indefinite: LU of the matrix rebuilt from the upper triangle it kept.
-                for j in 0..n {
-                    ks[j * n + j] = diag[j];
-                    for i in j + 1..n {
-                        ks[j * n + i] = ks[i * n + j];
-                    }
-                }
+                let ks = restore_from_upper(ks, &diag, n);
                 let (y, mp, free, method) = lu(&ks, &fs, n)?;
                 (y, mp, free, method, Scaled::Full(ks))
             }
@@ -242,13 +237,7 @@ fn solve_scaled(
         if let Scaled::Upper(u, diag) = ks {
             if free_modes > 0 {
                 // Was it a loaded free motion? Factorise again, now checking each mode.
-                let mut a = u;
-                for j in 0..n {
-                    a[j * n + j] = diag[j];
-                    for i in j + 1..n {
-                        a[j * n + i] = a[i * n + j];
-                    }
-                }
+                let a = restore_from_upper(u, &diag, n);
                 if let Err(e) = semidefinite_cholesky(a, &fs, n, true) {
                     return Err(match e {
                         LinearError::Mechanism { mode: Some(v) } => LinearError::Mechanism {
@@ -268,6 +257,18 @@ fn solve_scaled(
         free_modes,
         method,
     })
+}
+
+/// The symmetric matrix again from a factorised buffer: its strict upper triangle (which the
+/// factorisation keeps) mirrored into the lower one, and the saved diagonal.
+fn restore_from_upper(mut a: Vec<f64>, diag: &[f64], n: usize) -> Vec<f64> {
+    for j in 0..n {
+        a[j * n + j] = diag[j];
+        for i in j + 1..n {
+            a[j * n + i] = a[i * n + j];
+        }
+    }
+    a
 }
 
 /// The scaled matrix kept for the residual.

@@ -1194,11 +1194,7 @@ fn d0_main_axis_readings_compared() {
                 fit.residual,
                 ArmParam::GripperParallel.get(&fit.arm),
                 ArmParam::GripperPerpendicular.get(&fit.arm),
-                fit.modelled_mm
-                    .iter()
-                    .map(|v| format!("{v:.3}"))
-                    .collect::<Vec<_>>()
-                    .join(", ")
+                mm_list(&fit.modelled_mm)
             );
         }
         // R against the parallel stiffness, the perpendicular one identified for each.
@@ -1211,11 +1207,7 @@ fn d0_main_axis_readings_compared() {
                 "  parallel {par:e}: R {:.4} (perpendicular {:.4e}), cases [{}]",
                 fit.residual,
                 ArmParam::GripperPerpendicular.get(&fit.arm),
-                fit.modelled_mm
-                    .iter()
-                    .map(|v| format!("{v:.3}"))
-                    .collect::<Vec<_>>()
-                    .join(", ")
+                mm_list(&fit.modelled_mm)
             );
         }
     }
@@ -1376,4 +1368,12 @@ fn d0_main_axis_at_10_3_needs_a_gripper_rigid_parallel_to_s() {
         let b = gravity_sag(&with(1e8), &q).unwrap();
         assert!((a - b).norm() < 1e-9 * a.norm(), "{a} {b}");
     }
+}
+
+/// Displacements in mm to three decimals, comma separated.
+fn mm_list(v: &[f64]) -> String {
+    v.iter()
+        .map(|v| format!("{v:.3}"))
+        .collect::<Vec<_>>()
+        .join(", ")
 }
