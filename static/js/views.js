@@ -526,8 +526,9 @@ export async function stiffnessView(panel, ctx) {
     gravity_map: "Gravity sag over the workspace (thesis Figure 5-24, section 5.5)",
     loadcases: "Load cases of Table 9-6: measured, modelled here and in the thesis",
     influence: "Stiffness contributions of the components (thesis Figure 5-23, eq. 5.57)",
+    stiffness_identify: "Stiffness values identified from the load tests (thesis 5.4.1, eq. 5.56)",
   };
-  for (const kind of ["gravity_map", "loadcases", "influence"]) {
+  for (const kind of ["gravity_map", "loadcases", "influence", "stiffness_identify"]) {
     const info = kindInfo(ctx, kind);
     const jobs = doneJobs(ctx, kind);
     const body = card(ctx, titles[kind], runButton(ctx, jobs.length ? "Run again" : "Run", { kind }));
@@ -602,6 +603,16 @@ function drawStiffness(ctx, box, kind, job) {
     box.append(table(ctx, ["case", "joints (deg)", "load (N)", "axis", "measured (mm)", "modelled (mm)", "thesis model (mm)"],
       r.cases.map((c) => [c.case, c.joints_deg.map((v) => v.toFixed(0)).join(", "), c.force_n.map((v) => v.toFixed(0)).join(", "), c.axis, f3(c.measured_mm), f3(c.modelled_mm), f3(c.thesis_modelled_mm)])),
       ctx.h("p", { class: "note" }, `Residual ${f4(r.residual)} here, ${f4(r.thesis_residual)} for the thesis' model.`));
+  } else if (kind === "stiffness_identify") {
+    const el = chartBox(ctx, "chart-stiffness-identify");
+    box.append(el);
+    barChart(el, { title: "displacement along the load, before and after the identification (mm)", categories: r.cases.map((c) => `test ${c.case}`), yLabel: "mm", groups: [
+      { label: "measured", values: r.cases.map((c) => c.measured_mm), color: COLORS[6] },
+      { label: "model before", values: r.cases.map((c) => c.before_mm), color: COLORS[1] },
+      { label: "model after", values: r.cases.map((c) => c.after_mm), color: COLORS[0] }] });
+    box.append(table(ctx, ["value", "before", "identified", "change", "unit"],
+      r.values.map((p) => [p.name, p.start.toExponential(4), p.identified.toExponential(4), `${(100 * (p.identified / p.start - 1)).toFixed(1)} %`, p.unit])),
+      ctx.h("p", { class: "note" }, `Residual R (eq. 5.56) ${f4(r.residual_before)} before, ${f4(r.residual_after)} after, ${r.iterations} Nelder-Mead iterations, on ${r.source === "given" ? "the load tests sent with the job" : "the eight load cases of Table 9-6"}. Load tests of another arm: the job's "cases" parameter or paracal stiffness identify --cases FILE.`));
   } else {
     const grid = ctx.h("div", { class: "grid2" });
     box.append(ctx.h("p", { class: "note" }, `${r.samples} random poses and loads of ${r.force_n} N per variant; each component alone compliant, its share of the TCP (or object) displacement.`), grid);

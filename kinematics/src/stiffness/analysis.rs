@@ -211,6 +211,29 @@ impl ArmParam {
         ArmParam::GripperParallel,
         ArmParam::GripperPerpendicular,
     ];
+    /// The name in requests and reports (`paracal stiffness identify --params`).
+    pub fn name(self) -> &'static str {
+        match self {
+            ArmParam::Drive1 => "drive1",
+            ArmParam::Drive4 => "drive4",
+            ArmParam::D0Tilt => "d0_tilt",
+            ArmParam::D0Main => "d0_main",
+            ArmParam::Link5 => "link5",
+            ArmParam::GripperTension => "gripper_tension",
+            ArmParam::GripperParallel => "gripper_parallel",
+            ArmParam::GripperPerpendicular => "gripper_perpendicular",
+        }
+    }
+    /// SI unit of the value.
+    pub fn unit(self) -> &'static str {
+        match self {
+            ArmParam::Drive1 | ArmParam::Drive4 | ArmParam::D0Tilt | ArmParam::D0Main => "N m/rad",
+            _ => "N/m",
+        }
+    }
+    pub fn from_name(name: &str) -> Option<ArmParam> {
+        ArmParam::ALL.into_iter().find(|p| p.name() == name)
+    }
     /// The gripper's curves are linear in the defaults, so their stiffness is the same at
     /// every load; it is read at 10 N.
     pub fn get(self, a: &ArmStiffness) -> f64 {

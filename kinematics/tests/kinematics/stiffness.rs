@@ -1377,3 +1377,108 @@ fn mm_list(v: &[f64]) -> String {
         .collect::<Vec<_>>()
         .join(", ")
 }
+
+/// Load tests of an arm whose drives 1 and 4 differ from the model: the identification
+/// recovers them (simulate, perturb, identify), and R drops from the model's to nearly 0.
+#[test]
+fn stiffness_identification_recovers_drives_from_load_tests() {
+    use kinematics::stiffness::analysis::ArmParam;
+    use kinematics::stiffness::arm::{model_load_case, ArmStiffness};
+    use kinematics::stiffness::studies::*;
+    let model = ArmStiffness::default();
+    let mut truth = model.clone();
+    ArmParam::Drive1.set(&mut truth, 1.3 * model.drive1_k);
+    ArmParam::Drive4.set(&mut truth, 0.7 * model.drive4_k);
+    // Table 9-5's tests plus two poses away from phi1 = 90 deg, "measured" on the truth.
+    let mut tests: Vec<LoadTest> = [
+        (
+            [0.0, 90.0, 0.0],
+            true,
+            true,
+            "joint_a",
+            [-98.1, 0.0, 0.0],
+            "x",
+        ),
+        (
+            [0.0, 90.0, 0.0],
+            true,
+            true,
+            "joint_b",
+            [0.0, 0.0, 98.1],
+            "z",
+        ),
+        ([0.0, 90.0, 0.0], false, true, "tcp", [0.0, 0.0, 46.66], "z"),
+        ([0.0, 90.0, 0.0], false, true, "tcp", [46.66, 0.0, 0.0], "x"),
+        (
+            [10.0, 110.0, 20.0],
+            false,
+            false,
+            "tcp",
+            [0.0, 0.0, -40.0],
+            "z",
+        ),
+        (
+            [-20.0, 70.0, 10.0],
+            false,
+            false,
+            "tcp",
+            [30.0, 0.0, 0.0],
+            "x",
+        ),
+    ]
+    .into_iter()
+    .map(|(q, no3, d0, at, f, axis)| LoadTest {
+        joints_deg: q,
+        without_link3: no3,
+        d0_fixed: d0,
+        at: at.into(),
+        force_n: f,
+        axis: axis.into(),
+        measured_mm: 0.0,
+    })
+    .collect();
+    let req = |tests: &[LoadTest]| StiffnessIdentifyRequest {
+        values: vec!["drive1".into(), "drive4".into()],
+        cases: Some(tests.to_vec()),
+        iterations: 400,
+    };
+    let err = req(&tests).validate().unwrap_err();
+    assert!(err.contains("cases[0].measured_mm"), "{err}");
+    // Any non-zero value passes validation; the cases then give the truth's displacements.
+    for t in tests.iter_mut() {
+        t.measured_mm = 1.0;
+    }
+    let (_, truth_cases) = req(&tests).validate().unwrap();
+    for (t, c) in tests.iter_mut().zip(&truth_cases) {
+        t.measured_mm = model_load_case(&truth, c).unwrap();
+    }
+    let r = identify_report(&model, &req(&tests)).unwrap();
+    assert_eq!(r.source, "given");
+    assert!(r.residual_before > 0.1, "R before {}", r.residual_before);
+    assert!(r.residual_after < 0.01, "R after {}", r.residual_after);
+    for (p, want) in r.values.iter().zip([truth.drive1_k, truth.drive4_k]) {
+        assert!(
+            (p.identified / want - 1.0).abs() < 0.01,
+            "{}: {} vs truth {}",
+            p.name,
+            p.identified,
+            want
+        );
+    }
+    // Bad requests name what is wrong.
+    let mut bad = req(&tests);
+    bad.values = vec!["drive9".into()];
+    assert!(identify_report(&model, &bad)
+        .unwrap_err()
+        .contains("values: unknown value 'drive9'"));
+    let mut bad = req(&tests);
+    bad.cases.as_mut().unwrap()[2].axis = "w".into();
+    assert!(identify_report(&model, &bad)
+        .unwrap_err()
+        .contains("cases[2].axis"));
+    let mut bad = req(&tests);
+    bad.cases.as_mut().unwrap().truncate(1);
+    assert!(identify_report(&model, &bad)
+        .unwrap_err()
+        .contains("cannot determine 2 values"));
+}

@@ -12,9 +12,9 @@ use nalgebra::Vector3;
 use kinematics::stiffness::arm::{self, ArmConfig, ArmStiffness};
 use kinematics::stiffness::spec::{LoadSpec, StructureSpec};
 use kinematics::stiffness::studies::{
-    gravity_map, influence_report, load_cases_report, no_progress, solve_report, GravityMapReport,
-    GravityMapRequest, InfluenceReport, InfluenceRequest, LoadCasesReport, SolveReport,
-    WorkspaceDeg,
+    gravity_map, identify_report, influence_report, load_cases_report, no_progress, solve_report,
+    GravityMapReport, GravityMapRequest, InfluenceReport, InfluenceRequest, LoadCasesReport,
+    SolveReport, StiffnessIdentifyRequest, WorkspaceDeg,
 };
 use kinematics::stiffness::NodeLoad;
 
@@ -39,6 +39,34 @@ pub enum StiffnessCommand {
     /// Each component's share of the TCP displacement (thesis 5.4.3, eq. 5.57, Figure 5-23),
     /// for the single arm and for three arms holding one object.
     Influence(InfluenceArgs),
+    /// Identify stiffness values from load tests (thesis 5.4.1: Nelder-Mead on R of eq. 5.56):
+    /// the eight of Table 9-6, or your own arm's.
+    Identify(IdentifyArgs),
+}
+
+#[derive(Debug, Args)]
+#[command(after_help = "\
+The load tests file is a JSON list, one object per test: {\"joints_deg\": [phi0, phi1, phi4], \
+\"without_link3\": false, \"d0_fixed\": false, \"at\": \"joint_a\" | \"joint_b\" | \"tcp\", \
+\"force_n\": [fx, fy, fz], \"axis\": \"x\" | \"y\" | \"z\", \"measured_mm\": d}. Values: drive1, \
+drive4, d0_tilt, d0_main, link5, gripper_tension, gripper_parallel, gripper_perpendicular; \
+the model starts from the built-in PARAGRIP arm (docs/stiffness.md).
+
+Examples:
+  paracal stiffness identify                      # Table 9-6, drives 1, 4, D0 and link 5
+  paracal stiffness identify --cases tests.json --values drive1,drive4 --json")]
+pub struct IdentifyArgs {
+    /// Load tests (JSON); default: the eight load cases of Table 9-6.
+    #[arg(long, value_name = "FILE")]
+    pub cases: Option<PathBuf>,
+    /// Values to identify, comma separated (default: drive1,drive4,d0_tilt,d0_main,link5).
+    #[arg(long, value_name = "NAMES")]
+    pub values: Option<String>,
+    /// Nelder-Mead iterations at most.
+    #[arg(long, default_value_t = 300)]
+    pub iterations: u64,
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Debug, Args)]
@@ -149,6 +177,7 @@ pub fn run(a: StiffnessArgs) -> Result<(), CliError> {
         StiffnessCommand::GravityMap(a) => map(a),
         StiffnessCommand::Loadcases(a) => loadcases(a),
         StiffnessCommand::Influence(a) => influence(a),
+        StiffnessCommand::Identify(a) => identify(a),
     }
 }
 
@@ -425,6 +454,69 @@ fn loadcases(a: LoadcasesArgs) -> Result<(), CliError> {
     } else {
         print!("{}", loadcases_text(&r));
     }
+    Ok(())
+}
+
+fn identify(a: IdentifyArgs) -> Result<(), CliError> {
+    let mut req = StiffnessIdentifyRequest {
+        iterations: a.iterations,
+        ..StiffnessIdentifyRequest::default()
+    };
+    if let Some(p) = &a.values {
+        req.values = p.split(',').map(|x| x.trim().to_string()).collect();
+    }
+    if let Some(path) = &a.cases {
+        let text = read_text(path)?;
+        req.cases = Some(
+            serde_json::from_str(&text)
+                .map_err(|e| CliError::input(format!("{}: {e}", path.display())))?,
+        );
+    }
+    req.validate().map_err(|e| {
+        let flag = e.split(':').next().unwrap_or("");
+        match flag {
+            "values" | "iterations" => CliError::input(format!("--{e}")),
+            _ => CliError::input(format!(
+                "{}: {e}",
+                a.cases
+                    .as_ref()
+                    .map_or("Table 9-6".into(), |p| p.display().to_string())
+            )),
+        }
+    })?;
+    let r = identify_report(&ArmStiffness::default(), &req).map_err(CliError::failed)?;
+    if a.json {
+        println!("{}", to_json(&r));
+        return Ok(());
+    }
+    println!("{:<22} {:>12} {:>12}  unit", "value", "start", "identified");
+    for p in &r.values {
+        println!(
+            "{:<22} {:>12.4e} {:>12.4e}  {}",
+            p.name, p.start, p.identified, p.unit
+        );
+    }
+    println!(
+        "\n{:>4} {:>10} {:>10} {:>10}",
+        "case", "measured", "before", "after"
+    );
+    for c in &r.cases {
+        println!(
+            "{:>4} {:>10.3} {:>10.3} {:>10.3}",
+            c.case, c.measured_mm, c.before_mm, c.after_mm
+        );
+    }
+    println!(
+        "\nR (eq. 5.56): {:.4} before, {:.4} after ({} iterations; {})",
+        r.residual_before,
+        r.residual_after,
+        r.iterations,
+        if r.source == "given" {
+            "your load tests"
+        } else {
+            "Table 9-6"
+        }
+    );
     Ok(())
 }
 

@@ -222,9 +222,17 @@ pub async fn submit(
         }
     };
     // The request may also nest the parameters: {"kind": .., "params": {..}}.
-    if let Some(Value::Object(nested)) = body.remove("params") {
-        for (k, v) in nested {
-            body.entry(k).or_insert(v);
+    match body.remove("params") {
+        Some(Value::Object(nested)) => {
+            for (k, v) in nested {
+                body.entry(k).or_insert(v);
+            }
+        }
+        None => {}
+        Some(_) => {
+            return Err(ApiError::unprocessable(
+                "params: must be an object of job parameters (or give them at the top level)",
+            ))
         }
     }
     let Some(kind) = kinds::kind(&kind_name) else {

@@ -78,6 +78,7 @@ pub static KINDS: &[&dyn JobKind] = &[
     &super::kinds_stiffness::GravityMap,
     &super::kinds_stiffness::Influence,
     &super::kinds_stiffness::LoadCases,
+    &super::kinds_stiffness::StiffnessIdentify,
 ];
 
 /// Kinds the API will take when the later issues land; submitting one is a 422 that says so.

@@ -1,4 +1,5 @@
-//! The stiffness job kinds (issue 3): `gravity_map`, `influence` and `loadcases`. They need no
+//! The stiffness job kinds (issue 3): `gravity_map`, `influence`, `loadcases` and
+//! `stiffness_identify` (its load tests come with the job, default Table 9-6). They need no
 //! measurements (the model is the PARAGRIP arm of thesis Table 9-4), so they run on any
 //! campaign; the result is exactly `paracal stiffness gravity-map --json` (`influence
 //! --json`, `loadcases --json`) for the same parameters, built by the same functions of
@@ -9,8 +10,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use kinematics::stiffness::arm::ArmStiffness;
 use kinematics::stiffness::studies::{
-    gravity_map, influence_report, load_cases_report, GravityMapRequest, InfluenceRequest,
-    WorkspaceDeg,
+    gravity_map, identify_report, influence_report, load_cases_report, GravityMapRequest,
+    InfluenceRequest, StiffnessIdentifyRequest, WorkspaceDeg,
 };
 use serde_json::value::RawValue;
 use serde_json::{Map, Value};
@@ -208,6 +209,65 @@ impl JobKind for LoadCases {
         ctx.progress.step(0.1, "solving the eight load cases")?;
         let report = load_cases_report(&ArmStiffness::default())
             .map_err(|e| JobError::Failed(e.to_string()))?;
+        ctx.progress.step(0.95, "storing the result")?;
+        to_raw(&report)
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// stiffness_identify
+// ---------------------------------------------------------------------------------------
+
+pub struct StiffnessIdentify;
+
+impl JobKind for StiffnessIdentify {
+    fn name(&self) -> &'static str {
+        "stiffness_identify"
+    }
+
+    fn description(&self) -> &'static str {
+        "stiffness values of the PARAGRIP arm identified from load tests (thesis 5.4.1, \
+         Nelder-Mead on R of eq. 5.56): the values before and after, each test's measured and \
+         modelled displacement (the result of `paracal stiffness identify --json`)"
+    }
+
+    fn parameters(&self) -> &'static [(&'static str, &'static str)] {
+        &[
+            (
+                "values",
+                "values to identify: drive1, drive4, d0_tilt, d0_main, link5, \
+                 gripper_tension, gripper_parallel, gripper_perpendicular; default the first \
+                 five",
+            ),
+            (
+                "cases",
+                "load tests, a list of {joints_deg, without_link3, d0_fixed, at, force_n, axis, \
+                 measured_mm}; default the eight of Table 9-6",
+            ),
+            (
+                "iterations",
+                "Nelder-Mead iterations at most, 1 to 100000; default 300",
+            ),
+        ]
+    }
+
+    fn prepare(&self, params: Map<String, Value>, _: &CampaignInfo) -> Result<Value, String> {
+        reject_unknown(&params, &["values", "cases", "iterations"])?;
+        let d = StiffnessIdentifyRequest::default();
+        let req = StiffnessIdentifyRequest {
+            values: get(&params, "values")?.unwrap_or(d.values),
+            cases: get(&params, "cases")?.or(d.cases),
+            iterations: get(&params, "iterations")?.unwrap_or(d.iterations),
+        };
+        req.validate()?;
+        serde_json::to_value(req).map_err(|e| e.to_string())
+    }
+
+    fn run(&self, params: &Value, ctx: &JobContext) -> Result<Box<RawValue>, JobError> {
+        let req: StiffnessIdentifyRequest = stored(params)?;
+        ctx.progress
+            .step(0.05, "identifying the stiffness values")?;
+        let report = identify_report(&ArmStiffness::default(), &req).map_err(JobError::Failed)?;
         ctx.progress.step(0.95, "storing the result")?;
         to_raw(&report)
     }

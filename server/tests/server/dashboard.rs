@@ -297,6 +297,19 @@ async fn a_lab_engineer_uploads_identifies_and_reads_every_view_in_chromium() {
     .await;
     assert_drawn(&c, "chart-gravity-map", 500).await;
     assert_drawn(&c, "chart-gravity-vertical", 500).await;
+    c.find(Locator::Css("#run-stiffness_identify"))
+        .await
+        .unwrap()
+        .click()
+        .await
+        .unwrap();
+    until(
+        &c,
+        "the stiffness identification",
+        "document.getElementById('chart-stiffness-identify')?.dataset.drawn > 0",
+    )
+    .await;
+    assert_drawn(&c, "chart-stiffness-identify", 24).await; // 8 cases x 3
     screenshot(&c, "09-stiffness").await;
 
     // Keyboard: the tabs are reachable and move with the arrow keys.

@@ -169,7 +169,8 @@ async fn root_lists_the_api_until_the_dashboard_exists() {
             "drift",
             "gravity_map",
             "influence",
-            "loadcases"
+            "loadcases",
+            "stiffness_identify"
         ]
     );
 }

@@ -90,6 +90,42 @@ async fn stiffness_jobs_equal_the_command_line() {
     assert_eq!(cases, cli(&["loadcases", "--json"]));
     assert_eq!(cases["cases"].as_array().unwrap().len(), 8);
     assert_eq!(cases["cases"][0]["measured_mm"], -1.9);
+
+    // The identification from load tests: Table 9-6 by default, or tests sent with the job.
+    let fit = run_job(
+        &s,
+        id,
+        json!({"kind": "stiffness_identify", "values": ["drive1", "drive4"], "iterations": 200}),
+    )
+    .await;
+    assert_eq!(
+        fit,
+        cli(&[
+            "identify",
+            "--values",
+            "drive1,drive4",
+            "--iterations",
+            "200",
+            "--json"
+        ])
+    );
+    assert_eq!(fit["source"], "table_9_6");
+    assert!(fit["residual_after"].as_f64().unwrap() < fit["residual_before"].as_f64().unwrap());
+    let tests = json!([
+        {"joints_deg": [0, 90, 0], "without_link3": true, "d0_fixed": true, "at": "joint_a",
+         "force_n": [-98.1, 0, 0], "axis": "x", "measured_mm": -2.0},
+        {"joints_deg": [0, 90, 0], "without_link3": true, "d0_fixed": true, "at": "joint_b",
+         "force_n": [0, 0, 98.1], "axis": "z", "measured_mm": 0.15},
+    ]);
+    let fit = run_job(
+        &s,
+        id,
+        json!({"kind": "stiffness_identify", "values": ["drive1", "drive4"], "cases": tests}),
+    )
+    .await;
+    assert_eq!(fit["source"], "given");
+    assert_eq!(fit["cases"].as_array().unwrap().len(), 2);
+    assert!(fit["residual_after"].as_f64().unwrap() < 0.05, "{fit}");
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -108,6 +144,23 @@ async fn stiffness_job_parameters_are_checked_at_submission() {
         (json!({"kind": "influence", "samples": 0}), "samples"),
         (json!({"kind": "influence", "force_n": -1}), "force_n"),
         (json!({"kind": "loadcases", "case": 1}), "case"),
+        (
+            json!({"kind": "loadcases", "params": [1]}),
+            "params: must be an object",
+        ),
+        (
+            json!({"kind": "stiffness_identify", "values": ["drive9"]}),
+            "unknown value 'drive9'",
+        ),
+        (
+            json!({"kind": "stiffness_identify", "cases": [{"joints_deg": [0, 90, 0],
+                "at": "elbow", "force_n": [1, 0, 0], "axis": "x", "measured_mm": 1}]}),
+            "cases[0].at",
+        ),
+        (
+            json!({"kind": "stiffness_identify", "iterations": 0}),
+            "iterations",
+        ),
     ] {
         let r = s.submit(id, body.clone()).await;
         assert_eq!(r.status(), 422, "{body}");
