@@ -3,8 +3,6 @@
 //! 3-arm system, the thesis' tolerances (grasp points 3 mm, wrist offsets 0.48 deg, encoder
 //! noise of Table 6-1, arm accuracy of Table 6-2, serial level 2), the 12 manual poses.
 
-use std::sync::atomic::{AtomicUsize, Ordering};
-
 use criterion::{criterion_group, criterion_main, Criterion};
 use kinematics::campaign::parse_selfcal;
 use kinematics::selfcal::identify::{identify, IdentifyOptions, Problem, Solver};
@@ -16,34 +14,14 @@ use kinematics::selfcal::{identify_report, simulate_report, write_poses_csv, Pos
 use rand::rngs::StdRng;
 use rand::SeedableRng;
 
-/// Scoped threads for the bench (the server's `parallel::Threads` does the same; the
-/// kinematics crate itself has no threads).
+mod common;
+
+/// Scoped threads for the bench (the server's `parallel::Threads` does the same).
 struct Scoped(usize);
 
 impl TrialRunner for Scoped {
     fn run(&self, n: usize, f: &(dyn Fn(usize) -> Trial + Sync)) -> Vec<Trial> {
-        let next = AtomicUsize::new(0);
-        let mut parts: Vec<Vec<(usize, Trial)>> = std::thread::scope(|s| {
-            let hs: Vec<_> = (0..self.0)
-                .map(|_| {
-                    s.spawn(|| {
-                        let mut out = Vec::new();
-                        loop {
-                            let i = next.fetch_add(1, Ordering::Relaxed);
-                            if i >= n {
-                                break;
-                            }
-                            out.push((i, f(i)));
-                        }
-                        out
-                    })
-                })
-                .collect();
-            hs.into_iter().map(|h| h.join().expect("worker")).collect()
-        });
-        let mut all: Vec<(usize, Trial)> = parts.iter_mut().flat_map(|p| p.drain(..)).collect();
-        all.sort_by_key(|(i, _)| *i);
-        all.into_iter().map(|(_, t)| t).collect()
+        common::map_indexed(self.0, n, f)
     }
 }
 

@@ -68,25 +68,14 @@ pub fn grid_frame(n: usize, levels: usize) -> StructureSpec {
     StructureSpec { nodes, elements }
 }
 
-/// The poses of a study on scoped threads, as the server's and the CLI's runner does (the
-/// crate itself has no threads: it builds for wasm32).
+mod common;
+
+/// The poses of a study on scoped threads, as the server's and the CLI's runner does.
 struct ScopedThreads(usize);
 
 impl PoseRunner for ScopedThreads {
     fn map(&self, n: usize, f: &(dyn Fn(usize) -> Vec<f64> + Sync)) -> Vec<Vec<f64>> {
-        let chunk = n.div_ceil(self.0.max(1)).max(1);
-        let mut out: Vec<Vec<f64>> = Vec::with_capacity(n);
-        std::thread::scope(|s| {
-            let parts: Vec<_> = (0..n)
-                .step_by(chunk)
-                .map(|start| s.spawn(move || (start..(start + chunk).min(n)).map(f).collect()))
-                .collect();
-            for p in parts {
-                let part: Vec<Vec<f64>> = p.join().expect("pose thread");
-                out.extend(part);
-            }
-        });
-        out
+        common::map_indexed(self.0, n, f)
     }
 }
 

@@ -186,6 +186,27 @@ pub struct DiagnoseReport {
     pub elapsed_ms: f64,
 }
 
+impl DiagnoseReport {
+    /// The calibration file of the diagnosed model (`paracal diagnose --out`): the effects
+    /// added, with their configuration, and every parameter; `base` is the model the diagnosis
+    /// ran on, so that a custom robot travels with the file.
+    pub fn calibration_file(&self, base: &dyn Model) -> crate::report::CalibrationFile {
+        crate::report::CalibrationFile {
+            model: self.model.clone(),
+            level: Some(2),
+            effects: self
+                .effect_specs
+                .iter()
+                .cloned()
+                .map(crate::report::EffectEntry::Spec)
+                .collect(),
+            effect_specs: vec![],
+            parameters: self.parameters.clone(),
+            robot: crate::report::custom_robot(base),
+        }
+    }
+}
+
 /// Evaluates the candidates of one step; the default runs them one after another.
 pub trait CandidateRunner: Sync {
     fn run(

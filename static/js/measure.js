@@ -2,6 +2,7 @@
 // that turn them into TCP positions (sphere_fit, register, reduce, drift; their results are
 // `paracal measure ... --json`), and their pictures. Every number shown is a job's result.
 import { barChart, lineChart, COLORS } from "./charts.js";
+import { runJobInto } from "./views.js";
 
 const RAW_KINDS = [
   ["leds", "LED paths (sphere fit)"],
@@ -31,24 +32,6 @@ function latest(ctx, kind) {
   return ctx.state.jobs.find((j) => j.kind === kind && j.status === "done" && j.result) || null;
 }
 
-function progress(ctx) {
-  const fill = ctx.h("div", { style: "width: 0%" });
-  const bar = ctx.h("div", { class: "progress", role: "progressbar", "aria-valuemin": "0", "aria-valuemax": "100", "aria-valuenow": "0" }, fill);
-  const label = ctx.h("span", { class: "note job-message" }, "queued");
-  const el = ctx.h("div", { class: "form-row job-live" }, bar, label);
-  return {
-    el,
-    update(job) {
-      const pct = Math.round((job.progress ?? 0) * 100);
-      fill.style.width = `${pct}%`;
-      bar.setAttribute("aria-valuenow", String(pct));
-      label.textContent = `${job.status}: ${job.message || ""}`;
-      label.className = `note job-message status-${job.status}`;
-      el.dataset.status = job.status;
-    },
-  };
-}
-
 // A select of the campaign's raw files of one kind, newest first.
 function fileSelect(ctx, files, kind, id) {
   const mine = files.filter((f) => f.kind === kind).reverse();
@@ -70,18 +53,7 @@ function jobRow(ctx, kind, label, inputs, body) {
       out.append(ctx.errorBox(e));
       return;
     }
-    btn.disabled = true;
-    const bar = progress(ctx);
-    out.append(bar.el);
-    try {
-      const job = await ctx.runJob({ kind, ...b }, bar.update);
-      if (job?.status === "done") await ctx.refresh();
-      else if (job) out.append(ctx.errorBox(new Error(job.error || `job ${job.status}`)));
-    } catch (e) {
-      out.append(ctx.errorBox(e));
-    } finally {
-      btn.disabled = false;
-    }
+    await runJobInto(ctx, out, btn, { kind, ...b });
   } }, label);
   return ctx.h("div", { class: "form-row" }, ...inputs, btn, out);
 }

@@ -41,25 +41,32 @@ function runButton(ctx, label, body) {
     id: `run-${body.kind}`,
     disabled: info && !info.available ? true : null,
     onclick: async () => {
-      btn.disabled = true;
       out.innerHTML = "";
-      const bar = progressBar(ctx);
-      out.append(bar.el);
-      try {
-        const job = await ctx.runJob(body, bar.update);
-        if (job?.status === "done") await ctx.refresh();
-        else if (job) out.append(ctx.errorBox(new Error(job.error || `job ${job.status}`)));
-      } catch (e) {
-        out.append(ctx.errorBox(e));
-      } finally {
-        btn.disabled = false;
-      }
+      await runJobInto(ctx, out, btn, body);
     },
   }, label);
   const note = info && !info.available ? ctx.h("span", { class: "note" }, ` ${info.description}`) : null;
   return ctx.h("div", { class: "form-row" }, btn, note, out);
 }
 
+// Runs a job from a button: its progress in `out`, the view drawn again when it is done, an
+// error shown in place (also used by measure.js).
+export async function runJobInto(ctx, out, btn, body) {
+  btn.disabled = true;
+  const bar = progressBar(ctx);
+  out.append(bar.el);
+  try {
+    const job = await ctx.runJob(body, bar.update);
+    if (job?.status === "done") await ctx.refresh();
+    else if (job) out.append(ctx.errorBox(new Error(job.error || `job ${job.status}`)));
+  } catch (e) {
+    out.append(ctx.errorBox(e));
+  } finally {
+    btn.disabled = false;
+  }
+}
+
+// A job's progress bar and message, updated from its events.
 function progressBar(ctx) {
   const fill = ctx.h("div", { style: "width: 0%" });
   const bar = ctx.h("div", { class: "progress", role: "progressbar", "aria-valuemin": "0", "aria-valuemax": "100", "aria-valuenow": "0" }, fill);

@@ -849,11 +849,6 @@ impl Reduction {
         }
         fr
     }
-
-    /// Full DOF `i` as a combination of independent DOFs `(j, coefficient)`.
-    pub fn row(&self, i: usize) -> &[(usize, f64)] {
-        self.rows.row(i)
-    }
 }
 
 /// The reduced structure matrix being assembled: dense column-major (its lower triangle only

@@ -46,29 +46,6 @@ fn scaling(diag: impl Iterator<Item = f64>) -> Vec<f64> {
         .collect()
 }
 
-/// Dense solve of a (symmetric or not) stiffness matrix.
-pub fn solve_dense(
-    k: &DMatrix<f64>,
-    f: &DVector<f64>,
-    symmetric: bool,
-    residual_tol: f64,
-) -> Result<LinearSolution, LinearError> {
-    let idx: Vec<usize> = (0..k.nrows()).collect();
-    let storage = if symmetric {
-        Storage::Symmetric
-    } else {
-        Storage::Full
-    };
-    solve_dense_indexed(
-        k.as_slice(),
-        k.nrows(),
-        &idx,
-        f.as_slice(),
-        storage,
-        residual_tol,
-    )
-}
-
 /// What a dense matrix buffer holds.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Storage {

@@ -297,28 +297,40 @@ impl StructureSpec {
 
     /// Resolves loads given by node name.
     pub fn loads(&self, loads: &[LoadSpec]) -> Result<Vec<NodeLoad>, StiffnessError> {
-        let index = self.node_index();
-        loads
-            .iter()
-            .map(|l| {
-                let node = *index.get(l.node.as_str()).ok_or_else(|| {
-                    StiffnessError::Invalid(format!("load: unknown node '{}'", l.node))
-                })?;
-                if !finite(&l.force) || !finite(&l.moment) {
-                    return Err(StiffnessError::Invalid(format!(
-                        "load on node '{}' is not finite",
-                        l.node
-                    )));
-                }
-                Ok(NodeLoad {
-                    node,
-                    force: Vector3::from(l.force),
-                    moment: Vector3::from(l.moment),
-                    point: l.point.map(Vector3::from),
-                })
-            })
-            .collect()
+        let names: Vec<&str> = self.nodes.iter().map(|n| n.name.as_str()).collect();
+        resolve_loads(&names, loads)
     }
+}
+
+/// Resolves loads given by node name against the names of a structure's nodes (in index
+/// order); an unknown name's message lists the nodes when there are few.
+pub fn resolve_loads(names: &[&str], loads: &[LoadSpec]) -> Result<Vec<NodeLoad>, StiffnessError> {
+    let index: HashMap<&str, usize> = names.iter().enumerate().map(|(i, &n)| (n, i)).collect();
+    loads
+        .iter()
+        .map(|l| {
+            let node = *index.get(l.node.as_str()).ok_or_else(|| {
+                let known = if names.len() <= 30 {
+                    format!("; the nodes are {}", names.join(", "))
+                } else {
+                    String::new()
+                };
+                StiffnessError::Invalid(format!("load: unknown node '{}'{known}", l.node))
+            })?;
+            if !finite(&l.force) || !finite(&l.moment) {
+                return Err(StiffnessError::Invalid(format!(
+                    "load on node '{}' is not finite",
+                    l.node
+                )));
+            }
+            Ok(NodeLoad {
+                node,
+                force: Vector3::from(l.force),
+                moment: Vector3::from(l.moment),
+                point: l.point.map(Vector3::from),
+            })
+        })
+        .collect()
 }
 
 /// Parses and builds a structure from JSON text.

@@ -579,7 +579,7 @@ fn wam_grid_and_landgraf_series_import() {
 fn a_robot_of_ones_own_is_diagnosed_and_its_calibration_rebuilds_it() {
     use kinematics::diagnose::{DiagnoseOptions, Sequential};
     use kinematics::effects::{Augmented, Effect};
-    use kinematics::report::{custom_robot, CalibrationFile, EffectEntry};
+    use kinematics::report::{custom_robot, CalibrationFile};
     use kinematics::workflow::{diagnose_campaign, model_from_calibration};
 
     let mut desc = ur5_description();
@@ -634,19 +634,7 @@ fn a_robot_of_ones_own_is_diagnosed_and_its_calibration_rebuilds_it() {
     );
 
     // The calibration file as `diagnose --out` writes it, through JSON, rebuilt.
-    let calib = CalibrationFile {
-        model: report.model.clone(),
-        level: Some(2),
-        effects: report
-            .effect_specs
-            .iter()
-            .cloned()
-            .map(EffectEntry::Spec)
-            .collect(),
-        effect_specs: vec![],
-        parameters: report.parameters.clone(),
-        robot: custom_robot(&m),
-    };
+    let calib = report.calibration_file(&m);
     let text = serde_json::to_string(&calib).unwrap();
     let back: CalibrationFile = serde_json::from_str(&text).unwrap();
     let rebuilt = model_from_calibration(&back).expect("rebuilt");

@@ -6,7 +6,6 @@ use std::time::Instant;
 use clap::Args;
 
 use kinematics::diagnose::{DiagnoseOptions, DiagnoseReport};
-use kinematics::report::{CalibrationFile, EffectEntry};
 use kinematics::workflow::diagnose_campaign;
 
 use super::{read_campaign, to_json, write_output, CliError, ModelArgs};
@@ -75,19 +74,7 @@ pub fn run(a: DiagnoseArgs) -> Result<(), CliError> {
     report.elapsed_ms = t.elapsed().as_secs_f64() * 1e3;
     let json = to_json(&report);
     if let Some(out) = &a.out {
-        let calib = CalibrationFile {
-            model: report.model.clone(),
-            level: Some(2),
-            effects: report
-                .effect_specs
-                .iter()
-                .cloned()
-                .map(EffectEntry::Spec)
-                .collect(),
-            effect_specs: vec![],
-            parameters: report.parameters.clone(),
-            robot: kinematics::report::custom_robot(model.as_ref()),
-        };
+        let calib = report.calibration_file(model.as_ref());
         write_output(out, &to_json(&calib))?;
     }
     if a.json {

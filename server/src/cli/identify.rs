@@ -12,7 +12,7 @@ use kinematics::stiffness::arm::ArmStiffness;
 use kinematics::stiffness::level3::WithGravity;
 use kinematics::workflow::{evaluate_campaign, identify_campaign, model_from_calibration};
 
-use super::{read_campaign, read_text, to_json, write_output, CliError, ModelArgs};
+use super::{emit, read_campaign, read_text, to_json, CliError, ModelArgs};
 
 #[derive(Debug, Args)]
 pub struct IdentifyArgs {
@@ -133,16 +133,7 @@ pub fn run_identify(a: IdentifyArgs) -> Result<(), CliError> {
     report.elapsed_ms = t.elapsed().as_secs_f64() * 1e3;
     report.effects = effect_specs;
     report.level = a.level;
-    let json = to_json(&report);
-    if let Some(out) = &a.out {
-        write_output(out, &json)?;
-    }
-    if a.json {
-        println!("{json}");
-    } else {
-        print!("{}", identify_text(&report));
-    }
-    Ok(())
+    emit(&report, a.out.as_ref(), a.json, identify_text)
 }
 
 fn identify_text(r: &IdentifyReport) -> String {

@@ -12,7 +12,7 @@ use kinematics::measure::{
     SphereFitReport,
 };
 
-use super::{read_text, to_json, write_output, CliError};
+use super::{emit, read_text, to_json, write_output, CliError};
 
 #[derive(Debug, Args)]
 pub struct MeasureArgs {
@@ -190,16 +190,7 @@ fn register(a: RegisterArgs) -> Result<(), CliError> {
     let nominal: NominalFrame = read_json(&a.nominal, "a nominal frame")?;
     let marks = read_text(&a.marks)?;
     let r = register_csv(&marks, &nominal).map_err(|e| measure_error(&a.marks, e))?;
-    let json = to_json(&r);
-    if let Some(out) = &a.out {
-        write_output(out, &json)?;
-    }
-    if a.json {
-        println!("{json}");
-    } else {
-        print!("{}", register_text(&r));
-    }
-    Ok(())
+    emit(&r, a.out.as_ref(), a.json, register_text)
 }
 
 fn register_text(r: &RegisterReport) -> String {

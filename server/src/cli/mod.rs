@@ -191,6 +191,26 @@ pub fn write_output(path: &PathBuf, text: &str) -> Result<(), CliError> {
         })
 }
 
+/// Gives a report out: its JSON to the `--out` file when one is given, and on stdout the JSON
+/// (`--json`) or the text for a person.
+pub fn emit<T: serde::Serialize>(
+    report: &T,
+    out: Option<&PathBuf>,
+    json: bool,
+    text: impl FnOnce(&T) -> String,
+) -> Result<(), CliError> {
+    let j = to_json(report);
+    if let Some(out) = out {
+        write_output(out, &(j.clone() + "\n"))?;
+    }
+    if json {
+        println!("{j}");
+    } else {
+        print!("{}", text(report));
+    }
+    Ok(())
+}
+
 pub fn to_json<T: serde::Serialize>(v: &T) -> String {
     serde_json::to_string_pretty(v).unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"))
 }

@@ -19,7 +19,7 @@ use kinematics::selfcal::{
 };
 use paracal::parallel::Threads;
 
-use super::{read_text, to_json, write_output, CliError};
+use super::{emit, read_text, to_json, write_output, CliError};
 
 #[derive(Debug, Args)]
 pub struct SelfcalArgs {
@@ -174,16 +174,7 @@ fn run_identify(a: IdentifyArgs) -> Result<(), CliError> {
     let csv = read_text(&a.poses)?;
     let report = identify_text(&system, &csv, solver)
         .map_err(|e| CliError::input(format!("{}: {e}", a.poses.display())))?;
-    let json = to_json(&report);
-    if let Some(out) = &a.out {
-        write_output(out, &(json.clone() + "\n"))?;
-    }
-    if a.json {
-        println!("{json}");
-    } else {
-        print!("{}", identify_summary(&report));
-    }
-    Ok(())
+    emit(&report, a.out.as_ref(), a.json, identify_summary)
 }
 
 fn identify_summary(r: &IdentifyReport) -> String {
@@ -306,16 +297,7 @@ fn run_simulate(a: SimulateArgs) -> Result<(), CliError> {
         None => Threads::default(),
     };
     let report = simulate_study(&system, &opts, pose_set, &threads).map_err(CliError::failed)?;
-    let json = to_json(&report);
-    if let Some(out) = &a.out {
-        write_output(out, &(json.clone() + "\n"))?;
-    }
-    if a.json {
-        println!("{json}");
-    } else {
-        print!("{}", simulate_summary(&report));
-    }
-    Ok(())
+    emit(&report, a.out.as_ref(), a.json, simulate_summary)
 }
 
 fn simulate_summary(r: &SimulationReport) -> String {

@@ -7,7 +7,6 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use clap::{Args, Subcommand};
-use nalgebra::Vector3;
 
 use kinematics::stiffness::arm::{self, ArmConfig, ArmStiffness};
 use kinematics::stiffness::spec::{LoadSpec, StructureSpec};
@@ -18,7 +17,7 @@ use kinematics::stiffness::studies::{
 };
 use kinematics::stiffness::NodeLoad;
 
-use super::{read_text, to_json, write_output, CliError};
+use super::{emit, read_text, to_json, CliError};
 
 #[derive(Debug, Args)]
 pub struct StiffnessArgs {
@@ -307,35 +306,11 @@ fn resolve_loads(
     s: &kinematics::stiffness::Structure,
     loads: &[LoadSpec],
 ) -> Result<Vec<NodeLoad>, CliError> {
-    loads
-        .iter()
-        .map(|l| {
-            let node = s
-                .nodes
-                .iter()
-                .position(|n| n.name == l.node)
-                .ok_or_else(|| {
-                    let names: Vec<&str> = s.nodes.iter().map(|n| n.name.as_str()).collect();
-                    CliError::input(format!(
-                        "load: unknown node '{}'; the arm's nodes are {}",
-                        l.node,
-                        names.join(", ")
-                    ))
-                })?;
-            if l.force.iter().chain(&l.moment).any(|v| !v.is_finite()) {
-                return Err(CliError::input(format!(
-                    "load on '{}' is not finite",
-                    l.node
-                )));
-            }
-            Ok(NodeLoad {
-                node,
-                force: Vector3::from(l.force),
-                moment: Vector3::from(l.moment),
-                point: l.point.map(Vector3::from),
-            })
-        })
-        .collect()
+    let names: Vec<&str> = s.nodes.iter().map(|n| n.name.as_str()).collect();
+    kinematics::stiffness::spec::resolve_loads(&names, loads).map_err(|e| match e {
+        kinematics::stiffness::StiffnessError::Invalid(m) => CliError::input(m),
+        other => CliError::input(other.to_string()),
+    })
 }
 
 fn solve_text(r: &SolveReport) -> String {
@@ -401,14 +376,8 @@ fn map(a: GravityMapArgs) -> Result<(), CliError> {
     let report = gravity_map(&ArmStiffness::default(), &req, &runner, &no_progress)
         .ok_or_else(|| CliError::failed("the gravity map did not finish"))?;
     let elapsed = t.elapsed().as_secs_f64();
-    let json = to_json(&report);
-    if let Some(out) = &a.out {
-        write_output(out, &json)?;
-    }
-    if a.json {
-        println!("{json}");
-    } else {
-        print!("{}", map_text(&report));
+    emit(&report, a.out.as_ref(), a.json, map_text)?;
+    if !a.json {
         eprintln!(
             "{} poses in {:.3} s on {} thread(s)",
             report.poses.len(),

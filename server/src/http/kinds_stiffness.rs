@@ -11,7 +11,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use kinematics::stiffness::arm::ArmStiffness;
 use kinematics::stiffness::studies::{
     gravity_map, identify_report, influence_report, load_cases_report, GravityMapRequest,
-    InfluenceRequest, StiffnessIdentifyRequest, WorkspaceDeg,
+    InfluenceRequest, Progress, StiffnessIdentifyRequest, WorkspaceDeg,
 };
 use serde_json::value::RawValue;
 use serde_json::{Map, Value};
@@ -49,6 +49,26 @@ impl Reporter<'_> {
             JobError::Failed(format!("the {} did not finish", self.what))
         }
     }
+}
+
+/// Runs a study on the machine's cores, its progress reported to the job (each report a
+/// cancellation point); the report is the job's result.
+fn run_study<T: serde::Serialize>(
+    ctx: &JobContext,
+    start: &str,
+    what: &'static str,
+    study: impl FnOnce(&crate::parallel::Threads, Progress) -> Option<T>,
+) -> Result<Box<RawValue>, JobError> {
+    ctx.progress.step(0.02, start)?;
+    let r = Reporter {
+        ctx,
+        cancelled: AtomicBool::new(false),
+        what,
+    };
+    let report = study(&crate::parallel::Threads::default(), &|d, t| r.step(d, t))
+        .ok_or_else(|| r.outcome())?;
+    ctx.progress.step(0.97, "storing the result")?;
+    to_raw(&report)
 }
 
 // ---------------------------------------------------------------------------------------
@@ -101,21 +121,12 @@ impl JobKind for GravityMap {
 
     fn run(&self, params: &Value, ctx: &JobContext) -> Result<Box<RawValue>, JobError> {
         let req: GravityMapRequest = stored(params)?;
-        ctx.progress.step(0.02, "computing the gravity sag map")?;
-        let r = Reporter {
+        run_study(
             ctx,
-            cancelled: AtomicBool::new(false),
-            what: "gravity map: pose",
-        };
-        let report = gravity_map(
-            &ArmStiffness::default(),
-            &req,
-            &crate::parallel::Threads::default(),
-            &|d, t| r.step(d, t),
+            "computing the gravity sag map",
+            "gravity map: pose",
+            |threads, p| gravity_map(&ArmStiffness::default(), &req, threads, p),
         )
-        .ok_or_else(|| r.outcome())?;
-        ctx.progress.step(0.97, "storing the result")?;
-        to_raw(&report)
     }
 }
 
@@ -161,21 +172,12 @@ impl JobKind for Influence {
 
     fn run(&self, params: &Value, ctx: &JobContext) -> Result<Box<RawValue>, JobError> {
         let req: InfluenceRequest = stored(params)?;
-        ctx.progress.step(0.02, "influence analysis")?;
-        let r = Reporter {
+        run_study(
             ctx,
-            cancelled: AtomicBool::new(false),
-            what: "influence analysis: sample",
-        };
-        let report = influence_report(
-            &ArmStiffness::default(),
-            &req,
-            &crate::parallel::Threads::default(),
-            &|d, t| r.step(d, t),
+            "influence analysis",
+            "influence analysis: sample",
+            |threads, p| influence_report(&ArmStiffness::default(), &req, threads, p),
         )
-        .ok_or_else(|| r.outcome())?;
-        ctx.progress.step(0.97, "storing the result")?;
-        to_raw(&report)
     }
 }
 

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use fantoccini::{Client, ClientBuilder};
+use fantoccini::{Client, ClientBuilder, Locator};
 use serde_json::{json, Value};
 
 pub fn workspace() -> PathBuf {
@@ -167,6 +167,33 @@ pub async fn chart_ink(c: &Client, id: &str) -> (i64, i64) {
     .await;
     let ink = js(c, &format!("return window.paracalInk('#{id}');")).await;
     (drawn.as_i64().unwrap_or(0), ink.as_i64().unwrap_or(0))
+}
+
+/// Opens the dashboard at `base` and waits until its first view is ready.
+pub async fn open_dashboard(c: &Client, base: &str) {
+    c.goto(base).await.expect("open the dashboard");
+    until(
+        c,
+        "the first view",
+        "document.body.dataset.ready === 'true'",
+    )
+    .await;
+}
+
+/// Clicks a view's run button (`#run-<kind>`) and waits until the chart `chart` is drawn.
+pub async fn run_from_view(c: &Client, kind: &str, what: &str, chart: &str) {
+    c.find(Locator::Css(&format!("#run-{kind}")))
+        .await
+        .unwrap()
+        .click()
+        .await
+        .unwrap();
+    until(
+        c,
+        what,
+        &format!("document.getElementById('{chart}')?.dataset.drawn > 0"),
+    )
+    .await;
 }
 
 pub async fn assert_drawn(c: &Client, id: &str, min_marks: i64) {

@@ -15,7 +15,10 @@ use std::time::Duration;
 use fantoccini::Locator;
 use serde_json::{json, Value};
 
-use super::browser::{self, assert_drawn, browser, js, open_tab, screenshot, until, workspace};
+use super::browser::{
+    self, assert_drawn, browser, js, open_dashboard, open_tab, run_from_view, screenshot, until,
+    workspace,
+};
 use super::common::{campaign_csv, TestServer};
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -29,13 +32,7 @@ async fn a_lab_engineer_uploads_identifies_and_reads_every_view_in_chromium() {
     let base = format!("{}/", server.base);
 
     // First view.
-    c.goto(&base).await.expect("open the dashboard");
-    until(
-        &c,
-        "the first view",
-        "document.body.dataset.ready === 'true'",
-    )
-    .await;
+    open_dashboard(&c, &base).await;
     let ready_ms = js(&c, "return window.paracalReadyMs;").await;
     let wasm_bytes = std::fs::metadata(workspace().join("static/pkg/paracal_web_bg.wasm"))
         .map(|m| m.len())
@@ -251,16 +248,11 @@ async fn a_lab_engineer_uploads_identifies_and_reads_every_view_in_chromium() {
 
     // Self-calibration: the verification study, run from its view, drawn as box plots.
     open_tab(&c, &base, campaign, "selfcal").await;
-    c.find(Locator::Css("#run-selfcal_simulate"))
-        .await
-        .unwrap()
-        .click()
-        .await
-        .unwrap();
-    until(
+    run_from_view(
         &c,
+        "selfcal_simulate",
         "the Monte Carlo study",
-        "document.getElementById('chart-selfcal-box-ap')?.dataset.drawn > 0",
+        "chart-selfcal-box-ap",
     )
     .await;
     assert_drawn(&c, "chart-selfcal-box-ap", 3).await; // nominal, before, after
@@ -270,43 +262,16 @@ async fn a_lab_engineer_uploads_identifies_and_reads_every_view_in_chromium() {
 
     // Stiffness: the gravity sag map and the load cases, run from their view.
     open_tab(&c, &base, campaign, "stiffness").await;
-    c.find(Locator::Css("#run-loadcases"))
-        .await
-        .unwrap()
-        .click()
-        .await
-        .unwrap();
-    until(
-        &c,
-        "the load cases",
-        "document.getElementById('chart-loadcases')?.dataset.drawn > 0",
-    )
-    .await;
+    run_from_view(&c, "loadcases", "the load cases", "chart-loadcases").await;
     assert_drawn(&c, "chart-loadcases", 16).await; // 8 cases x (measured, modelled)
-    c.find(Locator::Css("#run-gravity_map"))
-        .await
-        .unwrap()
-        .click()
-        .await
-        .unwrap();
-    until(
-        &c,
-        "the gravity map",
-        "document.getElementById('chart-gravity-map')?.dataset.drawn > 0",
-    )
-    .await;
+    run_from_view(&c, "gravity_map", "the gravity map", "chart-gravity-map").await;
     assert_drawn(&c, "chart-gravity-map", 500).await;
     assert_drawn(&c, "chart-gravity-vertical", 500).await;
-    c.find(Locator::Css("#run-stiffness_identify"))
-        .await
-        .unwrap()
-        .click()
-        .await
-        .unwrap();
-    until(
+    run_from_view(
         &c,
+        "stiffness_identify",
         "the stiffness identification",
-        "document.getElementById('chart-stiffness-identify')?.dataset.drawn > 0",
+        "chart-stiffness-identify",
     )
     .await;
     assert_drawn(&c, "chart-stiffness-identify", 24).await; // 8 cases x 3

@@ -14,7 +14,9 @@ use std::time::Duration;
 use fantoccini::{Client, Locator};
 use serde_json::json;
 
-use super::browser::{self, assert_drawn, browser, js, open_tab, screenshot, until, workspace};
+use super::browser::{
+    self, assert_drawn, browser, js, open_dashboard, open_tab, screenshot, until, workspace,
+};
 use super::common::TestServer;
 use super::measure_jobs::{leds_csv, marks_files, raw_bursts_csv, reference_csv, truth};
 
@@ -65,13 +67,7 @@ async fn a_lab_engineer_preprocesses_raw_cmm_files_in_chromium() {
     let profile = tempfile::tempdir().expect("profile dir");
     let (_driver, c) = browser(profile.path()).await;
     let base = format!("{}/", server.base);
-    c.goto(&base).await.expect("open the dashboard");
-    until(
-        &c,
-        "the first view",
-        "document.body.dataset.ready === 'true'",
-    )
-    .await;
+    open_dashboard(&c, &base).await;
     open_tab(&c, &base, campaign, "measure").await;
 
     let t = truth();
