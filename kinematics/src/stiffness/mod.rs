@@ -529,7 +529,8 @@ impl Structure {
             locals[i] = local(i, None)?;
             base_symmetric &= symmetric(&locals[i]);
         }
-        let mut base = Assembly::new(red.n, sparse, base_symmetric);
+        let profile = (!sparse).then(|| envelope(&maps, red.n));
+        let mut base = Assembly::new(red.n, sparse, base_symmetric, profile.as_ref());
         for i in (0..self.members.len()).filter(|&i| !load_dependent[i]) {
             base.add_member(&maps, i, &locals[i]);
         }
@@ -549,7 +550,7 @@ impl Structure {
             } else {
                 // A load dependent element turned non-symmetric: the lower triangle of the
                 // base no longer suffices, assemble everything in full.
-                let mut full = Assembly::new(red.n, sparse, false);
+                let mut full = Assembly::new(red.n, sparse, false, None);
                 for i in (0..self.members.len()).filter(|&i| !load_dependent[i]) {
                     full.add_member(&maps, i, &locals[i]);
                 }
@@ -563,12 +564,7 @@ impl Structure {
             stats = (lin.residual, lin.min_pivot, lin.free_modes, lin.method);
             // Cut loads (eq. 5.35, 5.36): K u with the relative displacement u = G y.
             let c: Vec<Vector6<f64>> = (0..self.members.len())
-                .map(|i| {
-                    let u = Vector6::from_fn(|d, _| {
-                        maps.row(6 * i + d).iter().map(|&(j, g)| g * y[j]).sum()
-                    });
-                    locals[i] * u
-                })
+                .map(|i| locals[i] * maps.relative_displacement(i, &y))
                 .collect();
             let x_full = red.expand(&y);
             if let Some(p) = &prev {
@@ -606,49 +602,51 @@ impl Structure {
         })
     }
 
-    /// For each member and local direction `d` that is not rigid, `g_d`: row `d` of
-    /// `[B_k, -B_l]` through the reduction, over independent DOFs (row `6 i + d`; rigid
-    /// directions have empty rows).
-    fn member_maps(&self, red: &Reduction, rigid: &[[bool; 6]]) -> SparseRows {
-        let mut rows = SparseRows::with_capacity(6 * self.members.len(), 60 * self.members.len());
-        let mut acc = vec![0.0; red.n];
+    /// For each member, the independent DOFs its relative displacement depends on and the
+    /// map `G` from them: row `d` of `G` is `g_d`, row `d` of `[B_k, -B_l]` through the
+    /// reduction (eq. 5.13, 5.22); rigid directions have zero rows.
+    fn member_maps(&self, red: &Reduction, rigid: &[[bool; 6]]) -> MemberMaps {
+        let mut maps = MemberMaps {
+            start: Vec::with_capacity(self.members.len() + 1),
+            dofs: Vec::with_capacity(12 * self.members.len()),
+            g: Vec::with_capacity(12 * self.members.len()),
+        };
+        maps.start.push(0);
+        // G's columns by independent DOF while one member is assembled, and those it touched.
+        let mut acc = vec![Vector6::<f64>::zeros(); red.n];
         let mut seen = vec![false; red.n];
-        let mut touched: Vec<usize> = Vec::with_capacity(24);
         for (i, m) in self.members.iter().enumerate() {
             let (k, l) = m.nodes;
-            let bk = m.b(&self.nodes[k].position);
-            let bl = m.b(&self.nodes[l].position);
-            for d in 0..6 {
-                if !rigid[i][d] {
-                    for (node, b, sign) in [(k, &bk, 1.0), (l, &bl, -1.0)] {
-                        for e in 0..6 {
-                            let v = sign * b[(d, e)];
-                            if v == 0.0 {
-                                continue;
+            let from = maps.dofs.len();
+            for (node, b, sign) in [
+                (k, m.b(&self.nodes[k].position), 1.0),
+                (l, m.b(&self.nodes[l].position), -1.0),
+            ] {
+                for d in (0..6).filter(|&d| !rigid[i][d]) {
+                    for e in 0..6 {
+                        let v = sign * b[(d, e)];
+                        if v == 0.0 {
+                            continue;
+                        }
+                        for &(j, t) in red.rows.row(6 * node + e) {
+                            if !seen[j] {
+                                seen[j] = true;
+                                maps.dofs.push(j);
                             }
-                            for &(j, t) in red.rows.row(6 * node + e) {
-                                if !seen[j] {
-                                    seen[j] = true;
-                                    touched.push(j);
-                                }
-                                acc[j] += v * t;
-                            }
+                            acc[j][d] += v * t;
                         }
                     }
-                    touched.sort_unstable();
-                    for &j in &touched {
-                        if acc[j] != 0.0 {
-                            rows.entries.push((j, acc[j]));
-                        }
-                        acc[j] = 0.0;
-                        seen[j] = false;
-                    }
-                    touched.clear();
                 }
-                rows.end_row();
             }
+            maps.dofs[from..].sort_unstable();
+            for &j in &maps.dofs[from..] {
+                maps.g.push(acc[j]);
+                acc[j] = Vector6::zeros();
+                seen[j] = false;
+            }
+            maps.start.push(maps.dofs.len());
         }
-        rows
+        maps
     }
 
     /// Generalised element stiffness matrix `0K_mi,0` (eq. 5.22) of member `i` for the first
@@ -712,31 +710,21 @@ impl Structure {
             };
             return Ok((DVector::zeros(0), lin));
         }
-        let (sparse, dense, triplets, storage) = match assembly {
-            Assembly::Dense { a, lower, .. } => {
-                let storage = match (lower, symmetric) {
-                    (true, _) => solver::Storage::Lower,
-                    (false, true) => solver::Storage::Symmetric,
-                    (false, false) => solver::Storage::Full,
-                };
-                (false, a, Vec::new(), storage)
-            }
-            Assembly::Triplets(t) => (true, Vec::new(), t, solver::Storage::Full),
-        };
         // DOFs without any stiffness: unloaded ones are free and pinned, loaded ones are a
         // mechanism.
-        let mut diag = vec![0.0; n];
-        if sparse {
-            for &(r, c, v) in &triplets {
-                if r == c {
-                    diag[r] += v;
+        let diag: Vec<f64> = match &assembly {
+            Assembly::Dense { a, .. } => (0..n).map(|i| a[i * n + i]).collect(),
+            Assembly::Skyline(a) => (0..n).map(|i| a.diagonal(i)).collect(),
+            Assembly::Triplets(t) => {
+                let mut diag = vec![0.0; n];
+                for &(r, c, v) in t {
+                    if r == c {
+                        diag[r] += v;
+                    }
                 }
+                diag
             }
-        } else {
-            for (i, d) in diag.iter_mut().enumerate() {
-                *d = dense[i * n + i];
-            }
-        }
+        };
         let dmax = diag.iter().cloned().fold(0.0, f64::max);
         let empty: Vec<bool> = diag.iter().map(|&d| d <= 1e-300 + 1e-15 * dmax).collect();
         let fmax = fr.amax();
@@ -744,36 +732,38 @@ impl Structure {
             let mode = DVector::from_fn(n, |i, _| if i == j { 1.0 } else { 0.0 });
             return Err(self.mechanism(red, &mode, "a loaded DOF has no stiffness"));
         }
-        let mut n_empty = empty.iter().filter(|&&e| e).count();
-        // Exactly empty DOFs (no element acts on them) of a symmetric matrix can stay: the
-        // factorisation pins them in place, which spares the copy of a compaction.
-        let in_place = !sparse
-            && storage != solver::Storage::Full
-            && (0..n).all(|j| !empty[j] || diag[j] == 0.0);
-        let keep: Vec<usize> = if in_place {
-            (0..n).collect()
-        } else {
-            (0..n).filter(|&j| !empty[j]).collect()
-        };
-        let result = if sparse {
-            let mut pos = vec![usize::MAX; n];
-            for (p, &j) in keep.iter().enumerate() {
-                pos[j] = p;
+        let mut n_empty = 0;
+        let mut keep: Vec<usize> = (0..n).collect();
+        let result = match assembly {
+            Assembly::Skyline(mut a) => {
+                // Nearly empty DOFs are removed by clearing their row and column; the
+                // factorisation pins them (and counts them) as it pins the exactly empty ones.
+                for j in (0..n).filter(|&j| empty[j] && diag[j] != 0.0) {
+                    a.clear(j);
+                }
+                solver::solve_skyline(&a, fr.as_slice(), opts.residual_tolerance)
             }
-            let fk = DVector::from_fn(keep.len(), |p, _| fr[keep[p]]);
-            let t: Vec<(usize, usize, f64)> = triplets
-                .into_iter()
-                .filter(|&(r, c, _)| !empty[r] && !empty[c])
-                .map(|(r, c, v)| (pos[r], pos[c], v))
-                .collect();
-            solver::solve_sparse(keep.len(), &t, &fk, symmetric, opts.residual_tolerance)
-        } else if in_place {
-            // The pinned empty DOFs are counted by the factorisation.
-            n_empty = 0;
-            solver::solve_dense_owned(dense, n, fr.as_slice(), storage, opts.residual_tolerance)
-        } else {
-            let fk: Vec<f64> = keep.iter().map(|&j| fr[j]).collect();
-            solver::solve_dense_indexed(&dense, n, &keep, &fk, storage, opts.residual_tolerance)
+            Assembly::Dense { a, .. } => {
+                keep.retain(|&j| !empty[j]);
+                n_empty = n - keep.len();
+                let fk: Vec<f64> = keep.iter().map(|&j| fr[j]).collect();
+                solver::solve_dense_indexed(&a, n, &keep, &fk, opts.residual_tolerance)
+            }
+            Assembly::Triplets(triplets) => {
+                keep.retain(|&j| !empty[j]);
+                n_empty = n - keep.len();
+                let mut pos = vec![usize::MAX; n];
+                for (p, &j) in keep.iter().enumerate() {
+                    pos[j] = p;
+                }
+                let fk = DVector::from_fn(keep.len(), |p, _| fr[keep[p]]);
+                let t: Vec<(usize, usize, f64)> = triplets
+                    .into_iter()
+                    .filter(|&(r, c, _)| !empty[r] && !empty[c])
+                    .map(|(r, c, v)| (pos[r], pos[c], v))
+                    .collect();
+                solver::solve_sparse(keep.len(), &t, &fk, symmetric, opts.residual_tolerance)
+            }
         };
         let mut lin = match result {
             Ok(l) => l,
@@ -851,64 +841,108 @@ impl Reduction {
     }
 }
 
-/// The reduced structure matrix being assembled: dense column-major (its lower triangle only
-/// while every element is symmetric), or triplets for the sparse solver (duplicates are
-/// summed by it).
+/// The reduced structure matrix being assembled: in skyline storage (the upper triangle
+/// within the profile of [`envelope`]) while every element is symmetric, dense column-major
+/// when one is not, or triplets for the sparse solver (duplicates are summed by it).
 #[derive(Debug, Clone)]
 enum Assembly {
-    Dense { a: Vec<f64>, n: usize, lower: bool },
+    Dense { a: Vec<f64>, n: usize },
+    Skyline(solver::Skyline),
     Triplets(Vec<(usize, usize, f64)>),
 }
 
-impl Assembly {
-    fn new(n: usize, sparse: bool, symmetric: bool) -> Self {
-        if sparse {
-            Assembly::Triplets(Vec::new())
-        } else {
-            Assembly::Dense {
-                a: vec![0.0; n * n],
-                n,
-                lower: symmetric,
+/// The profile of the structure matrix: for each independent DOF the lowest DOF coupled to it
+/// by a member, the first row of its column that can be non-zero (the factor does not fill
+/// beyond it).
+fn envelope(maps: &MemberMaps, n: usize) -> Vec<usize> {
+    let mut first: Vec<usize> = (0..n).collect();
+    for i in 0..maps.len() {
+        // The DOFs of member i, sorted: the first is the lowest.
+        let dofs = maps.dofs(i);
+        if let Some(&low) = dofs.first() {
+            for &j in dofs {
+                first[j] = first[j].min(low);
             }
         }
     }
+    first
+}
 
-    /// Adds member `i`'s `sum_de k_de g_d g_e^T` (eq. 5.22, 5.31 in independent DOFs).
-    fn add_member(&mut self, maps: &SparseRows, i: usize, k: &Matrix6<f64>) {
-        for e in 0..6 {
-            let ge = maps.row(6 * i + e);
-            if ge.is_empty() {
-                continue;
-            }
-            for d in 0..6 {
-                let kde = k[(d, e)];
-                if kde == 0.0 {
-                    continue;
-                }
-                let gd = maps.row(6 * i + d);
-                match self {
-                    Assembly::Dense { a, n, lower } => {
-                        for &(js, b) in ge {
-                            let col = &mut a[js * *n..(js + 1) * *n];
-                            let f = kde * b;
-                            if !*lower {
-                                for &(jr, g) in gd {
-                                    col[jr] += g * f;
-                                }
-                                continue;
-                            }
-                            // The rows of g are sorted by DOF: the lower triangle (jr >= js)
-                            // is their tail.
-                            let from = gd.partition_point(|&(jr, _)| jr < js);
-                            for &(jr, g) in &gd[from..] {
-                                col[jr] += g * f;
-                            }
-                        }
+/// What [`Structure::member_maps`] gives: member `i`'s independent DOFs `dofs(i)` (sorted)
+/// and its map `G`, one column per DOF.
+#[derive(Debug, Clone)]
+struct MemberMaps {
+    start: Vec<usize>,
+    dofs: Vec<usize>,
+    g: Vec<Vector6<f64>>,
+}
+
+impl MemberMaps {
+    fn len(&self) -> usize {
+        self.start.len() - 1
+    }
+
+    fn dofs(&self, i: usize) -> &[usize] {
+        &self.dofs[self.start[i]..self.start[i + 1]]
+    }
+
+    fn g(&self, i: usize) -> &[Vector6<f64>] {
+        &self.g[self.start[i]..self.start[i + 1]]
+    }
+
+    /// The member's relative displacement `G y` (eq. 5.35) from the independent ones.
+    fn relative_displacement(&self, i: usize, y: &DVector<f64>) -> Vector6<f64> {
+        self.g(i)
+            .iter()
+            .zip(self.dofs(i))
+            .fold(Vector6::zeros(), |u, (g, &j)| u + g * y[j])
+    }
+}
+
+impl Assembly {
+    fn new(n: usize, sparse: bool, symmetric: bool, profile: Option<&Vec<usize>>) -> Self {
+        match profile {
+            _ if sparse => Assembly::Triplets(Vec::new()),
+            Some(first) if symmetric => Assembly::Skyline(solver::Skyline::zeros(first.clone())),
+            _ => Assembly::Dense {
+                a: vec![0.0; n * n],
+                n,
+            },
+        }
+    }
+
+    /// Adds member `i`'s `G^T k G` (eq. 5.22, 5.31 in independent DOFs), over the member's
+    /// few DOFs: entry (a, b) is `g_a . (k g_b)` for the columns `g_a`, `g_b` of `G`.
+    fn add_member(&mut self, maps: &MemberMaps, i: usize, k: &Matrix6<f64>) {
+        let dofs = maps.dofs(i);
+        let g = maps.g(i);
+        match self {
+            Assembly::Skyline(sky) => {
+                // The upper triangle: dofs are sorted, so a <= b is row <= column.
+                for (b, (&c, gb)) in dofs.iter().zip(g).enumerate() {
+                    let kgb = k * gb;
+                    let (first, col) = sky.column_mut(c);
+                    for (&r, ga) in dofs[..=b].iter().zip(g) {
+                        col[r - first] += ga.dot(&kgb);
                     }
-                    Assembly::Triplets(t) => {
-                        for &(js, b) in ge {
-                            let f = kde * b;
-                            t.extend(gd.iter().map(|&(jr, g)| (jr, js, g * f)));
+                }
+            }
+            Assembly::Dense { a: dense, n } => {
+                for (&c, gb) in dofs.iter().zip(g) {
+                    let kgb = k * gb;
+                    let col = &mut dense[c * *n..(c + 1) * *n];
+                    for (&r, ga) in dofs.iter().zip(g) {
+                        col[r] += ga.dot(&kgb);
+                    }
+                }
+            }
+            Assembly::Triplets(t) => {
+                for (&c, gb) in dofs.iter().zip(g) {
+                    let kgb = k * gb;
+                    for (&r, ga) in dofs.iter().zip(g) {
+                        let v = ga.dot(&kgb);
+                        if v != 0.0 {
+                            t.push((r, c, v));
                         }
                     }
                 }

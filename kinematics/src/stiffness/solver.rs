@@ -1,10 +1,11 @@
 //! Linear solvers for the structure equation `K dx = f` (eq. 5.2).
 //!
-//! - Dense (below [`super::SolveOptions::sparse_from`] DOF): nalgebra's Cholesky of the Jacobi
-//!   scaled matrix. When a pivot is (nearly) zero, a semidefinite Cholesky finds each zero
-//!   energy mode, checks that the load does no work on it (then the mode is an unloaded free
-//!   motion, e.g. a two-force link spinning about its own axis, and it is pinned) or reports the
-//!   mechanism with its free motion. A non-symmetric matrix (a user element) goes to LU.
+//! - Dense (below [`super::SolveOptions::sparse_from`] DOF): a Cholesky of the Jacobi scaled
+//!   matrix in skyline (profile) storage. When a pivot is (nearly) zero, the semidefinite
+//!   factorisation finds each zero energy mode, checks that the load does no work on it (then
+//!   the mode is an unloaded free motion, e.g. a two-force link spinning about its own axis,
+//!   and it is pinned) or reports the mechanism with its free motion. An indefinite or
+//!   non-symmetric matrix (a user element) goes to nalgebra's LU.
 //! - Sparse: faer's supernodal Cholesky with its fill-reducing (AMD) ordering, sparse LU for a
 //!   non-symmetric matrix.
 //!
@@ -46,183 +47,206 @@ fn scaling(diag: impl Iterator<Item = f64>) -> Vec<f64> {
         .collect()
 }
 
-/// What a dense matrix buffer holds.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Storage {
-    /// A general (non-symmetric) matrix, solved by LU.
-    Full,
-    /// A symmetric matrix, both triangles filled.
-    Symmetric,
-    /// A symmetric matrix of which only the lower triangle (row >= column) is filled.
-    Lower,
+/// A symmetric matrix in skyline (profile) storage, the classic storage of structure
+/// matrices: column `c` keeps its upper-triangle rows `first[c]..=c` contiguously. A
+/// Cholesky factor `A = U^T U` has no entry outside this envelope, so the factorisation works
+/// in place of it, with contiguous dot products and without touching the zeros beyond the
+/// profile.
+#[derive(Debug, Clone)]
+pub struct Skyline {
+    first: Vec<usize>,
+    /// Column `c` is `data[start[c]..start[c + 1]]`, rows `first[c]..=c`.
+    start: Vec<usize>,
+    data: Vec<f64>,
 }
 
-/// Dense solve of the system `k[idx, idx] x = f` with the Jacobi scaling: `k` is column-major
-/// with leading dimension `ld`, `idx` (length n) picks and orders its rows and columns, so a
-/// caller passes a compaction without copying the matrix first. `f` and the solution are in
-/// the order of `idx`.
-pub fn solve_dense_indexed(
-    k: &[f64],
-    ld: usize,
-    idx: &[usize],
+impl Skyline {
+    /// A zero matrix with the envelope `first` (`first[c] <= c`: the first row of column `c`
+    /// that may be non-zero).
+    pub fn zeros(first: Vec<usize>) -> Self {
+        let mut start = Vec::with_capacity(first.len() + 1);
+        start.push(0);
+        for (c, &f) in first.iter().enumerate() {
+            debug_assert!(f <= c);
+            start.push(start[c] + c + 1 - f);
+        }
+        let data = vec![0.0; start[first.len()]];
+        Skyline { first, start, data }
+    }
+
+    pub fn n(&self) -> usize {
+        self.first.len()
+    }
+
+    /// Rows `first(c)..=c` of column `c`.
+    pub fn column_mut(&mut self, c: usize) -> (usize, &mut [f64]) {
+        (
+            self.first[c],
+            &mut self.data[self.start[c]..self.start[c + 1]],
+        )
+    }
+
+    fn column(&self, c: usize) -> &[f64] {
+        &self.data[self.start[c]..self.start[c + 1]]
+    }
+
+    pub fn diagonal(&self, c: usize) -> f64 {
+        self.data[self.start[c + 1] - 1]
+    }
+
+    /// Removes DOF `j`: its row and column become zero.
+    pub fn clear(&mut self, j: usize) {
+        let (f, col) = self.column_mut(j);
+        col.fill(0.0);
+        debug_assert!(f <= j);
+        for c in j + 1..self.n() {
+            if self.first[c] <= j {
+                let p = self.start[c] + j - self.first[c];
+                self.data[p] = 0.0;
+            }
+        }
+    }
+
+    /// `S A S` for the diagonal scaling `s`.
+    fn scaled(&self, s: &[f64]) -> Skyline {
+        let mut u = self.clone();
+        for c in 0..self.n() {
+            let (first, col) = u.column_mut(c);
+            let sc = s[c];
+            for (v, &sr) in col.iter_mut().zip(&s[first..=c]) {
+                *v *= sr * sc;
+            }
+        }
+        u
+    }
+
+    /// `A x`.
+    fn mul(&self, x: &[f64]) -> Vec<f64> {
+        let mut y = vec![0.0; self.n()];
+        for c in 0..self.n() {
+            let f = self.first[c];
+            let col = self.column(c);
+            let (upper, diag) = col.split_at(col.len() - 1);
+            let xc = x[c];
+            for (yr, &a) in y[f..c].iter_mut().zip(upper) {
+                *yr += a * xc;
+            }
+            y[c] += dot(upper, &x[f..c]) + diag[0] * xc;
+        }
+        y
+    }
+
+    /// The full matrix, column-major.
+    fn to_dense(&self) -> Vec<f64> {
+        let n = self.n();
+        let mut a = vec![0.0; n * n];
+        for c in 0..n {
+            for (r, &v) in (self.first[c]..=c).zip(self.column(c)) {
+                a[c * n + r] = v;
+                a[r * n + c] = v;
+            }
+        }
+        a
+    }
+}
+
+/// `sum a_i b_i` with four partial sums, so that the products pipeline (and vectorise)
+/// instead of waiting on one another.
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut acc = [0.0; 4];
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for k in 0..4 {
+            acc[k] += x[k] * y[k];
+        }
+    }
+    let mut tail = 0.0;
+    for (x, y) in ra.iter().zip(rb) {
+        tail += x * y;
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
+}
+
+/// Solve of the symmetric system `a x = f` (skyline storage) with the Jacobi scaling. DOFs
+/// without any stiffness (a zero row and column) need not be removed first: the
+/// factorisation pins them as free modes when the load does not act on them, and the
+/// residual check sees it when it does.
+pub fn solve_skyline(
+    a: &Skyline,
     f: &[f64],
-    storage: Storage,
     residual_tol: f64,
 ) -> Result<LinearSolution, LinearError> {
-    let symmetric = storage != Storage::Full;
-    let n = idx.len();
+    let n = a.n();
     if n == 0 {
-        // Nothing left to solve (every DOF was free and unloaded, and pinned).
-        return Ok(LinearSolution {
-            x: DVector::zeros(0),
-            residual: 0.0,
-            min_pivot: None,
-            free_modes: 0,
-            method: "none (no stiff DOF)",
-        });
+        return Ok(no_dof());
     }
-    let s = scaling(idx.iter().map(|&i| k[i * ld + i]));
-    // The scaled matrix ks[p, q] = s_p k[idx_p, idx_q] s_q (column-major).
-    let mut ks = vec![0.0; n * n];
-    // A contiguous `idx` (no DOF removed, natural order) is a plain strided copy.
-    let contiguous = idx.iter().enumerate().all(|(p, &i)| i == idx[0] + p);
-    for ((out, &j), &sq) in ks.chunks_exact_mut(n).zip(idx).zip(&s) {
-        let col = &k[j * ld..(j + 1) * ld];
-        if storage == Storage::Lower {
-            // Entry (i, j) of the upper triangle is stored at (j, i).
-            for ((o, &i), &sp) in out.iter_mut().zip(idx).zip(&s) {
-                let kij = if i >= j { col[i] } else { k[i * ld + j] };
-                *o = kij * sp * sq;
-            }
-        } else if contiguous {
-            let col = &col[idx[0]..idx[0] + n];
-            for ((o, &kij), &sp) in out.iter_mut().zip(col).zip(&s) {
-                *o = kij * sp * sq;
-            }
-        } else {
-            for ((o, &i), &sp) in out.iter_mut().zip(idx).zip(&s) {
-                *o = col[i] * sp * sq;
-            }
+    let s = scaling((0..n).map(|c| a.diagonal(c)));
+    let fs: Vec<f64> = f.iter().zip(&s).map(|(fi, si)| fi * si).collect();
+    // Zero pivots are pinned without looking at their modes first: a load that works on one
+    // cannot be balanced, which the residual check below sees; only then are the modes
+    // computed, to name the mechanism.
+    let mut u = a.scaled(&s);
+    let cholesky = skyline_cholesky(&mut u, &fs, false)?;
+    let (mut y, min_pivot, free_modes, method) = match &cholesky {
+        Some((pinned, min_pivot)) => {
+            let mut y = fs.clone();
+            forward(&u, pinned, &mut y);
+            backward(&u, pinned, &mut y, n);
+            let free = pinned.iter().filter(|&&p| p).count();
+            let method = if free == 0 {
+                "dense cholesky"
+            } else {
+                "dense semidefinite cholesky"
+            };
+            (y, Some(*min_pivot), free, method)
         }
-    }
-    solve_scaled(ks, n, &s, f, symmetric, residual_tol)
-}
-
-/// Dense solve of `a x = f` for an `n x n` column-major matrix the caller gives away: it is
-/// scaled and factorised in place, without a copy. DOFs without any stiffness (a zero row and
-/// column) need not be removed first: the factorisation pins them as free modes when the load
-/// does not act on them, and reports a mechanism when it does.
-pub fn solve_dense_owned(
-    mut a: Vec<f64>,
-    n: usize,
-    f: &[f64],
-    storage: Storage,
-    residual_tol: f64,
-) -> Result<LinearSolution, LinearError> {
-    if n == 0 {
-        return solve_dense_indexed(&a, 0, &[], f, storage, residual_tol);
-    }
-    let s = scaling((0..n).map(|i| a[i * n + i]));
-    if storage == Storage::Full {
-        for (col, &sq) in a.chunks_exact_mut(n).zip(&s) {
-            for (v, &sp) in col.iter_mut().zip(&s) {
-                *v *= sp * sq;
-            }
-        }
-    } else {
-        // Scale the lower triangle and copy it to the upper one (the residual reads that).
-        for j in 0..n {
-            let sj = s[j];
-            for i in j..n {
-                let v = a[j * n + i] * s[i] * sj;
-                a[j * n + i] = v;
-                a[i * n + j] = v;
-            }
-        }
-    }
-    solve_scaled(a, n, &s, f, storage != Storage::Full, residual_tol)
-}
-
-/// Factorises and solves the Jacobi scaled matrix `ks` (`s` the scaling, `f` unscaled), then
-/// checks the residual.
-fn solve_scaled(
-    ks: Vec<f64>,
-    n: usize,
-    s: &[f64],
-    f: &[f64],
-    symmetric: bool,
-    residual_tol: f64,
-) -> Result<LinearSolution, LinearError> {
-    let fs: Vec<f64> = f.iter().zip(s).map(|(fi, si)| fi * si).collect();
-    let (y, min_pivot, free_modes, method, ks) = if symmetric {
-        // The factorisation overwrites the lower triangle and keeps the upper one; the residual
-        // reads the upper triangle and this diagonal.
-        let diag: Vec<f64> = (0..n).map(|i| ks[i * n + i]).collect();
-        // Zero pivots are pinned without looking at their modes first: a load that works on
-        // one cannot be balanced, which the residual check below sees; only then are the
-        // modes computed, to name the mechanism.
-        match semidefinite_cholesky(ks, &fs, n, false)? {
-            Ok((y, mp, free, upper)) => {
-                let method = if free == 0 {
-                    "dense cholesky"
-                } else {
-                    "dense semidefinite cholesky"
-                };
-                (y, Some(mp), free, method, Scaled::Upper(upper, diag))
-            }
-            Err(ks) => {
-                // Indefinite: LU of the matrix rebuilt from the upper triangle it kept.
-                let ks = restore_from_upper(ks, &diag, n);
-                let (y, mp, free, method) = lu(&ks, &fs, n)?;
-                (y, mp, free, method, Scaled::Full(ks))
-            }
-        }
-    } else {
-        let (y, mp, free, method) = lu(&ks, &fs, n)?;
-        (y, mp, free, method, Scaled::Full(ks))
+        // Indefinite: LU of the full scaled matrix.
+        None => lu(&a.scaled(&s).to_dense(), &fs, n)?,
     };
-    // Relative residual ||Ks y - fs|| / ||fs||.
-    let mut r = fs.iter().map(|v| -v).collect::<Vec<f64>>();
-    match &ks {
-        Scaled::Full(ks) => {
-            for (col, &yj) in ks.chunks_exact(n).zip(&y) {
-                if yj != 0.0 {
-                    for (ri, &kij) in r.iter_mut().zip(col) {
-                        *ri += kij * yj;
-                    }
-                }
-            }
+    // Relative residual ||S (K x - f)|| / ||S f|| of x = S y, with rs = S (f - K x).
+    let residual_of = |y: &[f64]| {
+        let x: Vec<f64> = y.iter().zip(&s).map(|(yi, si)| yi * si).collect();
+        let mut rs = a.mul(&x);
+        for ((ri, fi), si) in rs.iter_mut().zip(f).zip(&s) {
+            *ri = (fi - *ri) * si;
         }
-        Scaled::Upper(u, diag) => {
-            for q in 0..n {
-                r[q] += diag[q] * y[q];
-                let col = &u[q * n..q * n + q];
-                let yq = y[q];
-                let mut acc = 0.0;
-                for ((rp, &a), &yp) in r[..q].iter_mut().zip(col).zip(&y[..q]) {
-                    *rp += a * yq;
-                    acc += a * yp;
-                }
-                r[q] += acc;
+        let residual = norm(&rs) / norm(&fs).max(f64::MIN_POSITIVE);
+        (residual, rs)
+    };
+    let (mut residual, mut rs) = residual_of(&y);
+    // A stiff element among soft ones (a gripper at 1e10 N/m) leaves the factorisation's
+    // rounding in the residual: up to two steps of iterative refinement with the same factor
+    // remove it. A pose that is ill-conditioned in fact keeps its residual and is reported.
+    if let Some((pinned, _)) = &cholesky {
+        for _ in 0..2 {
+            if residual <= residual_tol || !residual.is_finite() {
+                break;
             }
+            forward(&u, pinned, &mut rs);
+            backward(&u, pinned, &mut rs, n);
+            let refined: Vec<f64> = y.iter().zip(&rs).map(|(a, b)| a + b).collect();
+            let (r2, rs2) = residual_of(&refined);
+            if r2.is_nan() || r2 >= residual {
+                break;
+            }
+            (y, residual, rs) = (refined, r2, rs2);
         }
     }
-    let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
-    let residual = norm(&r) / norm(&fs).max(f64::MIN_POSITIVE);
     let x = DVector::from_fn(n, |i, _| y[i] * s[i]);
     if residual.is_nan() || residual > residual_tol || x.iter().any(|v| !v.is_finite()) {
-        if let Scaled::Upper(u, diag) = ks {
-            if free_modes > 0 {
-                // Was it a loaded free motion? Factorise again, now checking each mode.
-                let a = restore_from_upper(u, &diag, n);
-                if let Err(e) = semidefinite_cholesky(a, &fs, n, true) {
-                    return Err(match e {
-                        LinearError::Mechanism { mode: Some(v) } => LinearError::Mechanism {
-                            mode: Some(DVector::from_fn(n, |i, _| v[i] * s[i])),
-                        },
-                        other => other,
-                    });
-                }
+        if free_modes > 0 {
+            // Was it a loaded free motion? Factorise again, now checking each mode.
+            let mut u = a.scaled(&s);
+            if let Err(e) = skyline_cholesky(&mut u, &fs, true) {
+                return Err(match e {
+                    LinearError::Mechanism { mode: Some(v) } => LinearError::Mechanism {
+                        mode: Some(DVector::from_fn(n, |i, _| v[i] * s[i])),
+                    },
+                    other => other,
+                });
             }
         }
         return Err(LinearError::IllConditioned { residual });
@@ -236,23 +260,66 @@ fn solve_scaled(
     })
 }
 
-/// The symmetric matrix again from a factorised buffer: its strict upper triangle (which the
-/// factorisation keeps) mirrored into the lower one, and the saved diagonal.
-fn restore_from_upper(mut a: Vec<f64>, diag: &[f64], n: usize) -> Vec<f64> {
-    for j in 0..n {
-        a[j * n + j] = diag[j];
-        for i in j + 1..n {
-            a[j * n + i] = a[i * n + j];
-        }
+fn no_dof() -> LinearSolution {
+    // Nothing left to solve (every DOF was free and unloaded, and pinned).
+    LinearSolution {
+        x: DVector::zeros(0),
+        residual: 0.0,
+        min_pivot: None,
+        free_modes: 0,
+        method: "none (no stiff DOF)",
     }
-    a
 }
 
-/// The scaled matrix kept for the residual.
-enum Scaled {
-    Full(Vec<f64>),
-    /// The upper triangle (column-major n x n buffer) and the diagonal.
-    Upper(Vec<f64>, Vec<f64>),
+fn norm(v: &[f64]) -> f64 {
+    v.iter().map(|x| x * x).sum::<f64>().sqrt()
+}
+
+/// Dense LU solve of the general (non-symmetric) system `k[idx, idx] x = f` with the Jacobi
+/// scaling: `k` is column-major with leading dimension `ld`, `idx` (length n) picks and
+/// orders its rows and columns, so a caller passes a compaction without copying the matrix
+/// first. `f` and the solution are in the order of `idx`.
+pub fn solve_dense_indexed(
+    k: &[f64],
+    ld: usize,
+    idx: &[usize],
+    f: &[f64],
+    residual_tol: f64,
+) -> Result<LinearSolution, LinearError> {
+    let n = idx.len();
+    if n == 0 {
+        return Ok(no_dof());
+    }
+    let s = scaling(idx.iter().map(|&i| k[i * ld + i]));
+    // The scaled matrix ks[p, q] = s_p k[idx_p, idx_q] s_q (column-major).
+    let mut ks = vec![0.0; n * n];
+    for ((out, &j), &sq) in ks.chunks_exact_mut(n).zip(idx).zip(&s) {
+        let col = &k[j * ld..(j + 1) * ld];
+        for ((o, &i), &sp) in out.iter_mut().zip(idx).zip(&s) {
+            *o = col[i] * sp * sq;
+        }
+    }
+    let fs: Vec<f64> = f.iter().zip(&s).map(|(fi, si)| fi * si).collect();
+    let (y, min_pivot, free_modes, method) = lu(&ks, &fs, n)?;
+    // Relative residual ||Ks y - fs|| / ||fs||.
+    let mut r: Vec<f64> = fs.iter().map(|v| -v).collect();
+    for (col, &yj) in ks.chunks_exact(n).zip(&y) {
+        for (ri, &kij) in r.iter_mut().zip(col) {
+            *ri += kij * yj;
+        }
+    }
+    let residual = norm(&r) / norm(&fs).max(f64::MIN_POSITIVE);
+    let x = DVector::from_fn(n, |i, _| y[i] * s[i]);
+    if residual.is_nan() || residual > residual_tol || x.iter().any(|v| !v.is_finite()) {
+        return Err(LinearError::IllConditioned { residual });
+    }
+    Ok(LinearSolution {
+        x,
+        residual,
+        min_pivot,
+        free_modes,
+        method,
+    })
 }
 
 type Lu = (Vec<f64>, Option<f64>, usize, &'static str);
@@ -267,158 +334,115 @@ fn lu(ks: &[f64], fs: &[f64], n: usize) -> Result<Lu, LinearError> {
     Ok((y.as_slice().to_vec(), None, 0, "dense lu"))
 }
 
-/// Cholesky `A = L L^T` of a positive semidefinite scaled matrix (n x n, column-major) that
-/// pins zero pivots whose mode the load does not excite. `Ok(Err(matrix))` when the matrix is
-/// indefinite (then LU is used; the strict upper triangle is intact). The factor is computed in place of the lower triangle; the
-/// strict upper triangle is left as it was and returned with the solution.
-///
-/// Right-looking: after column j of L is known, it updates the trailing columns, skipping the
-/// zero entries of L. Every entry receives the same subtractions in the same order as the
-/// textbook left-looking form (`a_ij - sum_k l_ik l_jk`, k ascending), so the result is the
-/// same to the bit, but the inner loops run over contiguous memory without a dependency
-/// chain, and the sparsity of a structure matrix (a node couples to few others) is used.
-#[allow(clippy::type_complexity)]
-fn semidefinite_cholesky(
-    a: Vec<f64>,
+/// Cholesky `A = U^T U` in place of a positive semidefinite scaled matrix in skyline
+/// storage, column by column (for column c: `u_rc = (a_rc - sum_k u_kr u_kc) / u_rr` for the
+/// rows r of its profile, then `u_cc = sqrt(a_cc - sum_k u_kc^2)`). A (nearly) zero pivot is
+/// a zero energy mode: its DOF is pinned (held at zero, its entries in later columns zero)
+/// when the load does no work on it (`check_modes`; otherwise pinned unchecked, for the
+/// residual to judge), or reported as a mechanism with its free motion. `None` when the
+/// matrix is indefinite (then LU is used). Returns the pinned DOFs and the smallest pivot.
+fn skyline_cholesky(
+    u: &mut Skyline,
     f: &[f64],
-    n: usize,
     check_modes: bool,
-) -> Result<Result<(Vec<f64>, f64, usize, Vec<f64>), Vec<f64>>, LinearError> {
-    // Lower triangle of L, column-major: column j is l[j * n + j..(j + 1) * n]; `rows`
-    // lists the rows i > j where column j is non-zero. The strict upper triangle keeps A.
-    let mut l = a;
-    let mut rows = Rows {
-        start: vec![0; n + 1],
-        // Room for a full lower triangle: growing this buffer on the way costs more than it.
-        index: Vec::with_capacity(n * (n + 1) / 2),
-    };
+) -> Result<Option<(Vec<bool>, f64)>, LinearError> {
+    let n = u.n();
     let mut pinned = vec![false; n];
+    // 1 / u_rr: a multiplication is shorter than a division on the chain of dependent
+    // entries of a column.
+    let mut inverse = vec![0.0; n];
     let mut min_pivot = f64::INFINITY;
-    let fnorm = f
-        .iter()
-        .map(|v| v * v)
-        .sum::<f64>()
-        .sqrt()
-        .max(f64::MIN_POSITIVE);
-    for j in 0..n {
-        let d = l[j * n + j];
-        if d <= ZERO_PIVOT {
-            if d < -1e-6 {
-                return Ok(Err(l));
-            }
-            if !check_modes {
-                pinned[j] = true;
-                rows.start[j + 1] = rows.index.len();
+    let fnorm = norm(f).max(f64::MIN_POSITIVE);
+    for c in 0..n {
+        let fc = u.first[c];
+        // Columns r < c are final; split them off from column c.
+        let (done, rest) = u.data.split_at_mut(u.start[c]);
+        let col_c = &mut rest[..c + 1 - fc];
+        for r in fc..c {
+            if pinned[r] {
+                col_c[r - fc] = 0.0;
                 continue;
             }
-            // Zero energy mode: v_j = 1, v_i = 0 for i > j, and the leading block solves
-            // A11 v1 = -a1j over the DOFs that are not pinned.
-            let mut v: Vec<f64> = (0..n)
-                .map(|i| {
-                    if i < j && !pinned[i] {
-                        -l[j * n + i]
-                    } else {
-                        0.0
-                    }
-                })
-                .collect();
-            // A DOF without any coupling (no element acts on it) is its own mode.
-            if v.iter().any(|&x| x != 0.0) {
-                forward(&l, &rows, &pinned, n, &mut v, j);
-                backward(&l, &rows, &pinned, n, &mut v, j);
+            let fr = u.first[r];
+            let col_r = &done[u.start[r]..u.start[r + 1]];
+            let k0 = fc.max(fr);
+            // The last term apart: it needs the entry just computed, the dot product over the
+            // others does not, so the two overlap.
+            let (s, last) = if r > k0 {
+                (
+                    dot(&col_r[k0 - fr..r - 1 - fr], &col_c[k0 - fc..r - 1 - fc]),
+                    col_r[r - 1 - fr] * col_c[r - 1 - fc],
+                )
+            } else {
+                (0.0, 0.0)
+            };
+            col_c[r - fc] = ((col_c[r - fc] - s) - last) * inverse[r];
+        }
+        let (upper, diag) = col_c.split_at_mut(c - fc);
+        let d = diag[0] - dot(upper, upper);
+        if d <= ZERO_PIVOT {
+            if d < -1e-6 {
+                return Ok(None);
             }
-            v[j] = 1.0;
-            let vnorm = v.iter().map(|x| x * x).sum::<f64>().sqrt();
-            let work = v.iter().zip(f).map(|(a, b)| a * b).sum::<f64>().abs() / (vnorm * fnorm);
-            if work > 1e-9 {
-                return Err(LinearError::Mechanism {
-                    mode: Some(DVector::from_vec(v)),
-                });
+            if check_modes {
+                // Zero energy mode: v_c = 1, v_i = 0 for i > c, and the leading block
+                // solves A11 v1 = -a1c, i.e. U11 v1 = -z with U11^T z = a1c, which is the
+                // column just computed.
+                let mut v = vec![0.0; n];
+                for (vr, &z) in v[fc..c].iter_mut().zip(upper.iter()) {
+                    *vr = -z;
+                }
+                backward(u, &pinned, &mut v, c);
+                v[c] = 1.0;
+                let work =
+                    v.iter().zip(f).map(|(a, b)| a * b).sum::<f64>().abs() / (norm(&v) * fnorm);
+                if work > 1e-9 {
+                    return Err(LinearError::Mechanism {
+                        mode: Some(DVector::from_vec(v)),
+                    });
+                }
             }
-            pinned[j] = true;
-            rows.start[j + 1] = rows.index.len();
+            pinned[c] = true;
             continue;
         }
         min_pivot = min_pivot.min(d);
-        let ljj = d.sqrt();
-        l[j * n + j] = ljj;
-        let first = rows.index.len();
-        rows.index
-            .extend((j + 1..n).filter(|&i| l[j * n + i] != 0.0));
-        rows.start[j + 1] = rows.index.len();
-        let nz = &rows.index[first..];
-        for &i in nz {
-            l[j * n + i] /= ljj;
-        }
-        // Trailing update: column m (> j) loses l_ij l_mj for i >= m, over the non-zero
-        // entries of column j only (skipping a zero product leaves an entry unchanged).
-        let (head, tail) = l.split_at_mut((j + 1) * n);
-        let col_j = &head[j * n..];
-        for (p, &m) in nz.iter().enumerate() {
-            let lmj = col_j[m];
-            let col_m = &mut tail[(m - j - 1) * n..(m - j) * n];
-            for &i in &nz[p..] {
-                col_m[i] -= col_j[i] * lmj;
-            }
-        }
+        diag[0] = d.sqrt();
+        inverse[c] = 1.0 / diag[0];
     }
-    // Solve with pinned DOFs at zero.
-    let mut y = f.to_vec();
-    forward(&l, &rows, &pinned, n, &mut y, n);
-    backward(&l, &rows, &pinned, n, &mut y, n);
-    let free = pinned.iter().filter(|&&p| p).count();
-    Ok(Ok((y, min_pivot.min(1.0), free, l)))
+    Ok(Some((pinned, min_pivot.min(1.0))))
 }
 
-/// The rows of the non-zero entries below the diagonal of each column of L.
-struct Rows {
-    start: Vec<usize>,
-    index: Vec<usize>,
-}
-
-impl Rows {
-    fn of(&self, j: usize) -> &[usize] {
-        // Columns not factored yet (a zero-energy mode's partial solve) have no entries.
-        let end = self.start[j + 1].max(self.start[j]);
-        &self.index[self.start[j]..end]
-    }
-}
-
-/// Forward substitution `L y = b` over the leading `m` DOFs, by columns (each entry receives
-/// its subtractions in ascending column order); pinned DOFs are zero.
-fn forward(l: &[f64], rows: &Rows, pinned: &[bool], n: usize, y: &mut [f64], m: usize) {
-    for i in 0..m {
-        if pinned[i] {
-            y[i] = 0.0;
+/// Forward substitution `U^T z = b` in place; pinned DOFs are zero.
+fn forward(u: &Skyline, pinned: &[bool], y: &mut [f64]) {
+    for c in 0..u.n() {
+        if pinned[c] {
+            y[c] = 0.0;
             continue;
         }
-        y[i] /= l[i * n + i];
-        let yi = y[i];
-        if yi != 0.0 {
-            let col = &l[i * n..(i + 1) * n];
-            let below = rows.of(i);
-            let below = &below[..below.partition_point(|&k| k < m)];
-            for &k in below {
-                y[k] -= col[k] * yi;
-            }
-        }
+        let fc = u.first[c];
+        let col = u.column(c);
+        let (upper, diag) = col.split_at(col.len() - 1);
+        y[c] = (y[c] - dot(upper, &y[fc..c])) / diag[0];
     }
 }
 
-/// Backward substitution `L^T x = y` over the leading `m` DOFs; pinned DOFs are zero.
-fn backward(l: &[f64], rows: &Rows, pinned: &[bool], n: usize, y: &mut [f64], m: usize) {
-    for i in (0..m).rev() {
-        if pinned[i] {
-            y[i] = 0.0;
+/// Backward substitution `U x = z` in place over the leading `m` DOFs; pinned DOFs are zero.
+fn backward(u: &Skyline, pinned: &[bool], y: &mut [f64], m: usize) {
+    for c in (0..m).rev() {
+        if pinned[c] {
+            y[c] = 0.0;
             continue;
         }
-        let mut s = y[i];
-        let col = &l[i * n..(i + 1) * n];
-        let below = rows.of(i);
-        for &k in &below[..below.partition_point(|&k| k < m)] {
-            s -= col[k] * y[k];
+        let fc = u.first[c];
+        let col = u.column(c);
+        let (upper, diag) = col.split_at(col.len() - 1);
+        let xc = y[c] / diag[0];
+        y[c] = xc;
+        if xc != 0.0 {
+            for (yk, &a) in y[fc..c].iter_mut().zip(upper) {
+                *yk -= a * xc;
+            }
         }
-        y[i] = s / l[i * n + i];
     }
 }
 
