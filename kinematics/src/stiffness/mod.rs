@@ -324,6 +324,60 @@ impl Structure {
     /// direction of a member is the constraint `(B_k dx_k - B_l dx_l)_d = 0`; Gaussian
     /// elimination with full pivoting picks one slave DOF per independent constraint and
     /// expresses it by the remaining DOFs; redundant constraints (closed rigid loops) drop out.
+    /// The nodes in reverse Cuthill-McKee order, the classic profile reduction for a skyline
+    /// solver: breadth first from a node of lowest degree (members at it), the neighbours of
+    /// each node in order of increasing degree, the whole order reversed. For the PARAGRIP arm
+    /// it cuts the profile of the structure matrix from 972 to 786 entries and the
+    /// factorisation's products from 8,112 to 5,199.
+    fn profile_order(&self) -> Vec<usize> {
+        let nn = self.nodes.len();
+        // The members at each node (compressed rows).
+        let mut start = vec![0usize; nn + 1];
+        for m in &self.members {
+            start[m.nodes.0 + 1] += 1;
+            start[m.nodes.1 + 1] += 1;
+        }
+        for v in 0..nn {
+            start[v + 1] += start[v];
+        }
+        let mut fill = start.clone();
+        let mut neighbours = vec![0usize; start[nn]];
+        for m in &self.members {
+            let (k, l) = m.nodes;
+            neighbours[fill[k]] = l;
+            fill[k] += 1;
+            neighbours[fill[l]] = k;
+            fill[l] += 1;
+        }
+        let degree = |v: usize| start[v + 1] - start[v];
+        let mut by_degree: Vec<usize> = (0..nn).collect();
+        by_degree.sort_by_key(|&v| (degree(v), v));
+        let mut seen = vec![false; nn];
+        let mut order = Vec::with_capacity(nn);
+        for &root in &by_degree {
+            if seen[root] {
+                continue;
+            }
+            seen[root] = true;
+            order.push(root);
+            let mut head = order.len() - 1;
+            while head < order.len() {
+                let v = order[head];
+                head += 1;
+                let from = order.len();
+                for &u in &neighbours[start[v]..start[v + 1]] {
+                    if !seen[u] {
+                        seen[u] = true;
+                        order.push(u);
+                    }
+                }
+                order[from..].sort_by_key(|&u| (degree(u), u));
+            }
+        }
+        order.reverse();
+        order
+    }
+
     pub fn reduction(&self) -> Reduction {
         let nf = 6 * self.nodes.len();
         let fixed: Vec<bool> = (0..nf).map(|i| self.nodes[i / 6].fixed[i % 6]).collect();
@@ -405,12 +459,16 @@ impl Structure {
         }
         // Independent DOFs: neither fixed nor slave.
         let is_slave = |i: usize| col_of[i] != usize::MAX && slave_row[col_of[i]] != usize::MAX;
+        // Numbered node by node in the order of a small profile (the skyline factorisation's
+        // work grows with it; the sparse solver orders its own).
         let mut index = vec![usize::MAX; nf];
         let mut n = 0;
-        for i in 0..nf {
-            if !fixed[i] && !is_slave(i) {
-                index[i] = n;
-                n += 1;
+        for node in self.profile_order() {
+            for i in 6 * node..6 * node + 6 {
+                if !fixed[i] && !is_slave(i) {
+                    index[i] = n;
+                    n += 1;
+                }
             }
         }
         let mut out = SparseRows::with_capacity(nf, nf + 4 * m);

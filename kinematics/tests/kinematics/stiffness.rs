@@ -490,6 +490,63 @@ fn pynite_frame_peer() {
 }
 
 #[test]
+fn skyline_and_sparse_solvers_agree_in_any_node_order() {
+    // The dense path (skyline Cholesky over a reverse Cuthill-McKee numbering) against faer's
+    // sparse Cholesky with its own ordering, on the PyNite frame with its nodes listed in
+    // three orders: the displacements agree to 1e-9 of the largest one.
+    let text = include_str!("fixtures/frame_pynite.json");
+    let v: serde_json::Value = serde_json::from_str(text).unwrap();
+    let spec: kinematics::stiffness::spec::StructureSpec =
+        serde_json::from_value(v["structure"].clone()).unwrap();
+    let loads: Vec<kinematics::stiffness::spec::LoadSpec> =
+        serde_json::from_value(v["loads"].clone()).unwrap();
+    let by_name = |spec: &kinematics::stiffness::spec::StructureSpec, sparse_from: usize| {
+        let s = spec.build().unwrap();
+        let opts = SolveOptions {
+            sparse_from,
+            ..SolveOptions::default()
+        };
+        let sol = s.solve(&spec.loads(&loads).unwrap(), &opts).unwrap();
+        let mut d: Vec<(String, [f64; 6])> = s
+            .nodes
+            .iter()
+            .zip(&sol.displacements)
+            .map(|(n, x)| (n.name.clone(), std::array::from_fn(|i| x[i])))
+            .collect();
+        d.sort_by(|a, b| a.0.cmp(&b.0));
+        (d, sol.method)
+    };
+    let (reference, method) = by_name(&spec, 0);
+    assert!(method.starts_with("sparse cholesky"), "{method}");
+    let scale = reference
+        .iter()
+        .flat_map(|(_, x)| x.iter())
+        .fold(0.0f64, |a, v| a.max(v.abs()));
+    let mut reversed = spec.clone();
+    reversed.nodes.reverse();
+    let mut interleaved = spec.clone();
+    let n = interleaved.nodes.len();
+    interleaved.nodes = (0..n)
+        .map(|i| spec.nodes[(7 * i) % n].clone())
+        .collect::<Vec<_>>();
+    assert!(!n.is_multiple_of(7), "7 must permute the {n} nodes");
+    for variant in [&spec, &reversed, &interleaved] {
+        let (d, method) = by_name(variant, usize::MAX);
+        assert!(method.starts_with("dense"), "{method}");
+        for ((name, a), (_, b)) in d.iter().zip(&reference) {
+            for i in 0..6 {
+                assert!(
+                    (a[i] - b[i]).abs() <= 1e-9 * scale,
+                    "{name}[{i}]: {} against {}",
+                    a[i],
+                    b[i]
+                );
+            }
+        }
+    }
+}
+
+#[test]
 #[ignore = "prints the thesis comparison for docs/stiffness.md"]
 fn print_arm_comparison() {
     use kinematics::stiffness::arm::*;
