@@ -783,8 +783,12 @@ impl Structure {
                 diag
             }
         };
-        let dmax = diag.iter().cloned().fold(0.0, f64::max);
-        let empty: Vec<bool> = diag.iter().map(|&d| d <= 1e-300 + 1e-15 * dmax).collect();
+        // (A negative diagonal is not empty: an indefinite matrix, solved by LU.)
+        let dmax = diag.iter().fold(0.0f64, |a, d| a.max(d.abs()));
+        let empty: Vec<bool> = diag
+            .iter()
+            .map(|&d| d.abs() <= 1e-300 + 1e-15 * dmax)
+            .collect();
         let fmax = fr.amax();
         if let Some(j) = (0..n).find(|&j| empty[j] && fr[j].abs() > 1e-12 * fmax.max(1e-300)) {
             let mode = DVector::from_fn(n, |i, _| if i == j { 1.0 } else { 0.0 });

@@ -395,6 +395,81 @@ fn hinged_cantilever(hinge_free_ry: bool) -> Structure {
     }
 }
 
+/// A spring whose local matrix is not symmetric: `k` on the diagonal and `c` coupling a
+/// transverse load (y) into an axial displacement (x), as a user element might.
+#[derive(Debug)]
+struct CoupledSpring {
+    k: f64,
+    c: f64,
+}
+
+impl kinematics::stiffness::elements::Element for CoupledSpring {
+    fn kind(&self) -> &'static str {
+        "coupled spring"
+    }
+    fn local_stiffness(&self, _: Option<&nalgebra::Vector6<f64>>) -> nalgebra::Matrix6<f64> {
+        let mut k = nalgebra::Matrix6::identity() * self.k;
+        k[(0, 1)] = self.c;
+        k
+    }
+}
+
+#[test]
+fn indefinite_and_non_symmetric_systems_are_solved_by_lu() {
+    // Every node and member at the origin (as in the thesis' 1-DOF example), so each member
+    // is a 6-DOF spring between its nodes.
+    let node = |n: &str, fixed| Node {
+        name: n.into(),
+        position: Vector3::zeros(),
+        fixed: [fixed; 6],
+    };
+    let spring = |name: &str, nodes, element| {
+        Member::new(
+            name,
+            "",
+            nodes,
+            Vector3::zeros(),
+            Matrix3::identity(),
+            element,
+        )
+    };
+    let f = Vector3::new(0.0, 0.0, -10.0);
+    // Springs of 2 and -4 in series: indefinite (the pivot of the second node is negative),
+    // but regular; the tip moves f (1/2 - 1/4), the middle node f / 2.
+    let s = Structure {
+        nodes: vec![node("base", true), node("mid", false), node("tip", false)],
+        members: vec![
+            spring("a", (0, 1), diag_element([2.0; 6])),
+            spring("b", (1, 2), diag_element([-4.0; 6])),
+        ],
+    };
+    let sol = s
+        .solve(&[NodeLoad::force(2, f)], &SolveOptions::default())
+        .unwrap();
+    assert_eq!(sol.method, "dense lu");
+    assert!(rel(sol.displacements[2][2], -10.0 * (0.5 - 0.25)) < 1e-12);
+    assert!(rel(sol.displacements[1][2], -10.0 * 0.5) < 1e-12);
+    // A non-symmetric element: K = k, so x = k^-1 f: a transverse force F_y = 10 moves the
+    // node 10 / k in y and -c 10 / k^2 in x.
+    let s = Structure {
+        nodes: vec![node("base", true), node("end", false)],
+        members: vec![spring(
+            "c",
+            (0, 1),
+            Arc::new(CoupledSpring { k: 5.0, c: 2.0 }),
+        )],
+    };
+    let sol = s
+        .solve(
+            &[NodeLoad::force(1, Vector3::new(0.0, 10.0, 0.0))],
+            &SolveOptions::default(),
+        )
+        .unwrap();
+    assert_eq!(sol.method, "dense lu");
+    assert!(rel(sol.displacements[1][1], 10.0 / 5.0) < 1e-12);
+    assert!(rel(sol.displacements[1][0], -2.0 * 10.0 / 25.0) < 1e-12);
+}
+
 #[test]
 fn released_joint_is_a_mechanism() {
     let opts = SolveOptions::default();
