@@ -290,6 +290,32 @@ pub fn diagnose_campaign(
 }
 
 /// The model a calibration file describes: its base model and the effects it lists.
+/// The model of a calibration level: level 2 is the kinematic model itself; level 3 (thesis
+/// section 4.5, eq. 4.51) adds to each pose the gravity sag of the stiffness model, which
+/// exists for the PARAGRIP arm's models (serial, hybrid) only.
+pub fn model_at_level(model: Box<dyn Model>, level: u8) -> Result<Box<dyn Model>, String> {
+    match level {
+        2 => Ok(model),
+        3 => {
+            let arm_model = matches!(model.name(), "serial" | "hybrid")
+                && model.joint_names() == crate::paragrip::JOINTS;
+            if !arm_model {
+                return Err(format!(
+                    "level 3: the stiffness model exists for the PARAGRIP arm only, not for {}",
+                    model.name()
+                ));
+            }
+            Ok(Box::new(crate::stiffness::level3::WithGravity::new(
+                model,
+                crate::stiffness::arm::ArmStiffness::default(),
+            )))
+        }
+        other => Err(format!(
+            "level {other}: 2 (kinematic parameters) or 3 (with the gravity sag)"
+        )),
+    }
+}
+
 pub fn model_from_calibration(
     file: &crate::report::CalibrationFile,
 ) -> Result<Box<dyn Model>, String> {
@@ -312,16 +338,16 @@ pub fn model_from_calibration(
             )
         })?,
     };
-    if list.is_empty() {
-        return Ok(base);
-    }
-    let joints = base.joint_names();
-    let effects = list
-        .iter()
-        .map(|e| crate::effects::Effect::from_spec(e, &joints))
-        .collect::<Result<Vec<_>, _>>()?;
-    Ok(Box::new(crate::effects::Augmented::new_on(
-        base.as_ref(),
-        effects,
-    )?))
+    let model: Box<dyn Model> = if list.is_empty() {
+        base
+    } else {
+        let joints = base.joint_names();
+        let effects = list
+            .iter()
+            .map(|e| crate::effects::Effect::from_spec(e, &joints))
+            .collect::<Result<Vec<_>, _>>()?;
+        Box::new(crate::effects::Augmented::new_on(base.as_ref(), effects)?)
+    };
+    // A level-3 calibration's parameters hold with the gravity sag added (eq. 4.51).
+    model_at_level(model, file.level.unwrap_or(2))
 }

@@ -88,6 +88,48 @@ fn cantilever_timoshenko_closed_form() {
 }
 
 #[test]
+fn cut_loads_of_a_statically_determinate_chain_carry_the_load() {
+    // Every element of the cantilever (with the rigid joint between its halves) carries the
+    // whole tip load P; the beams' bending moment about y at their element origin is P times
+    // the lever arm from the origin to the tip. The rigid joint's loads are not computed.
+    let s = parse_structure(&cantilever_json(true)).unwrap();
+    let p = 10e3;
+    let tip = s.nodes.len() - 1;
+    let loads = [NodeLoad::force(tip, Vector3::new(0.0, 0.0, -p))];
+    let report =
+        kinematics::stiffness::studies::solve_report(&s, &loads, "cantilever", None).unwrap();
+    assert_eq!(report.elements.len(), 3);
+    assert_eq!(report.last_change, 0.0);
+    for (e, m) in report.elements.iter().zip(&s.members) {
+        if e.kind == "predefined" {
+            assert!(
+                e.force_n.iter().chain(&e.moment_nm).all(|v| v.is_none()),
+                "{e:?}"
+            );
+            continue;
+        }
+        let f = e.force_n.map(|v| v.unwrap());
+        assert!(rel(f[2].abs(), p) < 1e-9, "{}: {f:?}", e.name);
+        assert!(
+            f[0].abs() < 1e-6 * p && f[1].abs() < 1e-6 * p,
+            "{}: {f:?}",
+            e.name
+        );
+        let lever = 3.0 - m.position.x;
+        let my = e.moment_nm[1].unwrap();
+        assert!(
+            rel(my.abs(), p * lever) < 1e-9,
+            "{}: My {my}, lever {lever}",
+            e.name
+        );
+    }
+    assert_eq!(
+        report.elements[0].nodes,
+        ["base".to_string(), "m1".to_string()]
+    );
+}
+
+#[test]
 fn beam_section_constants() {
     // eq. 5.42-5.48
     let r = Section::Rectangular {
@@ -900,6 +942,70 @@ fn level_3_beats_level_2_when_the_truth_sags_under_gravity() {
         ap[1],
         ap[0]
     );
+}
+
+#[test]
+fn a_level_3_calibration_file_keeps_its_gravity_sag() {
+    use kinematics::identify::IdentifyOptions;
+    use kinematics::report::{parameters_from_file, CalibrationFile};
+    use kinematics::simulate::{simulate, thesis_arm1, SimulationSpec};
+    use kinematics::workflow::{
+        evaluate_campaign, identify_campaign, model_at_level, model_from_calibration,
+    };
+    use kinematics::ParameterSet;
+    let hybrid = || kinematics::model_by_name("hybrid").unwrap();
+    let sagging = model_at_level(hybrid(), 3).unwrap();
+    let truth = thesis_arm1("hybrid", hybrid().parameters()).unwrap();
+    let spec = SimulationSpec::paragrip(
+        kinematics::paragrip::boundary_poses_deg(15)
+            .iter()
+            .map(|q| q.to_vec())
+            .collect(),
+        4,
+    );
+    let c = simulate(sagging.as_ref(), &truth.si(), &spec).unwrap();
+    let start = ParameterSet::nominal(sagging.parameters());
+    let mut report = identify_campaign(
+        sagging.as_ref(),
+        &start,
+        &c,
+        None,
+        &IdentifyOptions::default(),
+    )
+    .unwrap();
+    report.level = 3;
+    // The identify JSON is itself a calibration file; rebuilt from it, the model sags again
+    // and reproduces the identification's errors.
+    let file: CalibrationFile =
+        serde_json::from_str(&serde_json::to_string(&report).unwrap()).unwrap();
+    assert_eq!(file.level, Some(3));
+    let evaluate = |file: &CalibrationFile| {
+        let model = model_from_calibration(file).unwrap();
+        let p = parameters_from_file(model.parameters(), &file.parameters).unwrap();
+        evaluate_campaign(model.as_ref(), &p, &c, None).unwrap()
+    };
+    let again = evaluate(&file);
+    approx::assert_relative_eq!(
+        again.identification.mean_mm,
+        report.identification.mean_mm,
+        max_relative = 1e-9
+    );
+    // Read as level 2, the same parameters miss the sag.
+    let flat = CalibrationFile {
+        level: Some(2),
+        ..file.clone()
+    };
+    assert!(evaluate(&flat).identification.mean_mm > 1.5 * report.identification.mean_mm);
+    // Level 3 exists for the PARAGRIP arm only, and levels are 2 or 3.
+    let ur5 = kinematics::model_by_name("ur5").unwrap();
+    assert!(model_at_level(ur5, 3)
+        .err()
+        .unwrap()
+        .contains("PARAGRIP arm only"));
+    assert!(model_at_level(hybrid(), 4)
+        .err()
+        .unwrap()
+        .contains("2 (kinematic"));
 }
 
 #[test]

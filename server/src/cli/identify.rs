@@ -8,9 +8,9 @@ use clap::Args;
 use kinematics::effects::{Augmented, Effect, EffectSpec};
 use kinematics::identify::{IdentifyOptions, Residual};
 use kinematics::report::{parameters_from_file, CalibrationFile, EvaluateReport, IdentifyReport};
-use kinematics::stiffness::arm::ArmStiffness;
-use kinematics::stiffness::level3::WithGravity;
-use kinematics::workflow::{evaluate_campaign, identify_campaign, model_from_calibration};
+use kinematics::workflow::{
+    evaluate_campaign, identify_campaign, model_at_level, model_from_calibration,
+};
 
 use super::{emit, read_campaign, read_text, to_json, CliError, ModelArgs};
 
@@ -18,7 +18,8 @@ use super::{emit, read_campaign, read_text, to_json, CliError, ModelArgs};
 pub struct IdentifyArgs {
     #[command(flatten)]
     pub model: ModelArgs,
-    /// Calibration level: 2 (kinematic parameters).
+    /// Calibration level: 2 (kinematic parameters) or 3 (the PARAGRIP arm's gravity sag from
+    /// the stiffness model added to each pose, thesis eq. 4.51).
     #[arg(long, default_value_t = 2)]
     pub level: u8,
     /// Residual to minimise: l2 (eq. 4.49, Levenberg-Marquardt) or linf (eq. 4.50, Nelder-Mead).
@@ -104,23 +105,7 @@ pub fn run_identify(a: IdentifyArgs) -> Result<(), CliError> {
     })?;
     // Level 3 (thesis eq. 4.51): the gravity sag of each pose from the stiffness model is
     // added to the kinematic model.
-    let model: Box<dyn kinematics::Model> = match a.level {
-        2 => model,
-        3 => {
-            if !matches!(model.name(), "serial" | "hybrid") {
-                return Err(CliError::input(format!(
-                    "--level 3: the stiffness model exists for the PARAGRIP arm only, not for {}",
-                    model.name()
-                )));
-            }
-            Box::new(WithGravity::new(model, ArmStiffness::default()))
-        }
-        other => {
-            return Err(CliError::input(format!(
-                "--level {other}: 2 (kinematic parameters) or 3 (with the gravity sag)"
-            )))
-        }
-    };
+    let model = model_at_level(model, a.level).map_err(|e| CliError::input(format!("--{e}")))?;
     let campaign = read_campaign(&a.campaign)?;
     let opts = IdentifyOptions {
         residual,

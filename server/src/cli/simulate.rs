@@ -73,6 +73,10 @@ pub struct SimulateArgs {
     /// Also write the truth as a calibration JSON file.
     #[arg(long)]
     pub truth_out: Option<PathBuf>,
+    /// The truth sags under its own weight: the stiffness model's gravity sag is added to
+    /// each pose (a level-3 truth, thesis eq. 4.51; also implied by a truth file of level 3).
+    #[arg(long)]
+    pub gravity: bool,
 }
 
 pub fn run(a: SimulateArgs) -> Result<(), CliError> {
@@ -123,6 +127,13 @@ pub fn run(a: SimulateArgs) -> Result<(), CliError> {
                 .map_err(|m| CliError::input(format!("--effects: {m}")))?,
         )
     };
+    let level = if a.gravity || file_truth.as_ref().and_then(|f| f.level) == Some(3) {
+        3
+    } else {
+        2
+    };
+    let truth_model = kinematics::workflow::model_at_level(truth_model, level)
+        .map_err(|e| CliError::input(format!("--gravity: {e}")))?;
     let specs = truth_model.parameters();
     let geometry: ParameterSet = match (a.truth.as_str(), &file_truth) {
         ("thesis", _) => thesis_arm1(model.name(), model.parameters())
@@ -229,7 +240,7 @@ pub fn run(a: SimulateArgs) -> Result<(), CliError> {
     if let Some(path) = &a.truth_out {
         let file = CalibrationFile {
             model: model.name().to_string(),
-            level: None,
+            level: (level == 3).then_some(3),
             effects: effect_specs
                 .iter()
                 .cloned()

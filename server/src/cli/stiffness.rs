@@ -315,8 +315,8 @@ fn resolve_loads(
 
 fn solve_text(r: &SolveReport) -> String {
     let mut s = format!(
-        "{}: {} DOF, {}, {} solve(s), residual {:.1e}, {} free mode(s) pinned\n",
-        r.structure, r.dofs, r.method, r.solves, r.residual, r.free_modes
+        "{}: {} DOF, {}, {} solve(s) (last change {:.1e}), residual {:.1e}, {} free mode(s) pinned\n",
+        r.structure, r.dofs, r.method, r.solves, r.last_change, r.residual, r.free_modes
     );
     s.push_str(&format!(
         "{:<14} {:>11} {:>11} {:>11}   {:>11} {:>11} {:>11}\n",
@@ -328,6 +328,23 @@ fn solve_text(r: &SolveReport) -> String {
         s.push_str(&format!(
             "{:<14} {:>11.5} {:>11.5} {:>11.5}   {:>11.6} {:>11.6} {:>11.6}\n",
             n.name, t[0], t[1], t[2], d[0], d[1], d[2]
+        ));
+    }
+    // Cut loads in the element frames; a rigid direction's load is not computed ("rigid").
+    s.push_str(&format!(
+        "\n{:<22} {:>10} {:>10} {:>10}   {:>10} {:>10} {:>10}\n",
+        "element cut load", "Fx N", "Fy N", "Fz N", "Mx N m", "My N m", "Mz N m"
+    ));
+    let value = |v: Option<f64>| match v {
+        Some(v) => format!("{v:>10.3}"),
+        None => format!("{:>10}", "rigid"),
+    };
+    for e in &r.elements {
+        let f: Vec<String> = e.force_n.iter().map(|&v| value(v)).collect();
+        let m: Vec<String> = e.moment_nm.iter().map(|&v| value(v)).collect();
+        s.push_str(&format!(
+            "{:<22} {} {} {}   {} {} {}\n",
+            e.name, f[0], f[1], f[2], m[0], m[1], m[2]
         ));
     }
     if let (Some(t), Some(p)) = (r.tcp_mm, r.tcp_position_mm) {

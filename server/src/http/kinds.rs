@@ -383,7 +383,10 @@ impl JobKind for Identify {
                 "model",
                 "serial or hybrid (default: the arm's model, else hybrid)",
             ),
-            ("level", "calibration level; 2 (kinematic parameters)"),
+            (
+                "level",
+                "calibration level; 2 (kinematic parameters) or 3 (the gravity sag of the stiffness model added, PARAGRIP arm)",
+            ),
             (
                 "residual",
                 "l2 (Levenberg-Marquardt) or linf (Nelder-Mead); default l2",
@@ -447,20 +450,8 @@ impl JobKind for Identify {
         let p: IdentifyParams = stored(params)?;
         let model = p.choice.model().map_err(JobError::Failed)?;
         // Level 3 (thesis eq. 4.51): the gravity sag from the stiffness model is added.
-        let model: Box<dyn Model> = if p.level == 3 {
-            if !matches!(model.name(), "serial" | "hybrid") {
-                return Err(JobError::Failed(format!(
-                    "level 3: the stiffness model exists for the PARAGRIP arm only, not for {}",
-                    model.name()
-                )));
-            }
-            Box::new(kinematics::stiffness::level3::WithGravity::new(
-                model,
-                kinematics::stiffness::arm::ArmStiffness::default(),
-            ))
-        } else {
-            model
-        };
+        let model =
+            kinematics::workflow::model_at_level(model, p.level).map_err(JobError::Failed)?;
         let start = p.choice.start(model.as_ref()).map_err(JobError::Failed)?;
         let residual = Residual::parse(&p.residual)
             .ok_or_else(|| JobError::Failed(format!("residual '{}'", p.residual)))?;
