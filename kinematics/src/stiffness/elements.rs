@@ -254,6 +254,7 @@ pub struct CombinedCurve {
 /// Ball bearing from characteristic curves (section 5.3.2, eq. 5.49). Local frame: y is the
 /// bearing axis (free rotation), x and z radial.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Bearing {
     pub radial: Curve,
     pub axial: Curve,
@@ -412,6 +413,7 @@ impl Element for Predefined {
 /// the arm (first node) to the object (second node), y lateral parallel to the wrist's S axis,
 /// z lateral perpendicular to it; rotations are free (the wrist joint).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct VacuumGripper {
     /// Normal load pressing the object onto the gripper.
     pub compression: Curve,

@@ -206,10 +206,15 @@ impl std::fmt::Display for StiffnessError {
                 }
                 Ok(())
             }
+            StiffnessError::IllConditioned { residual } if !residual.is_finite() => write!(
+                f,
+                "the solution is not finite (relative residual {residual}): the loads are too \
+                 large for double precision, or the structure is singular"
+            ),
             StiffnessError::IllConditioned { residual } => write!(
                 f,
-                "ill-conditioned system (relative residual {residual:.2e}); the pose is too \
-                 close to a singularity"
+                "ill-conditioned system (relative residual {residual:.2e}): the structure is \
+                 close to singular (for an arm: the pose is too close to a singularity)"
             ),
         }
     }
@@ -520,6 +525,13 @@ impl Structure {
                 f[6 * l.node + i] += l.force[i];
                 f[6 * l.node + 3 + i] += m[i];
             }
+            if f.rows(6 * l.node, 6).iter().any(|v: &f64| !v.is_finite()) {
+                return Err(StiffnessError::Invalid(format!(
+                    "load on node '{}' is too large: its resultant (or its moment about the \
+                     node) is not finite",
+                    self.nodes[l.node].name
+                )));
+            }
         }
         Ok(f)
     }
@@ -527,12 +539,11 @@ impl Structure {
     /// Solves the structure for the loads (fig. 5-9): local matrices, generalisation,
     /// assembly, solve, cut loads, and again for load dependent elements.
     ///
-    /// The generalisation and the reduction are combined once per solve: row `d` of a
-    /// member's `[B_k, -B_l]` (eq. 5.13, 5.19) taken through the reduction `T` gives `g_d`,
-    /// the member's relative displacement in direction `d` per independent DOF. The member's
-    /// share of the reduced structure matrix `T^T K T` (eq. 5.22, 5.31) is then
-    /// `sum_de k_de g_d g_e^T`, a few outer products of short sparse rows, and its cut load
-    /// (eq. 5.35) is `K (G y)`. Members whose stiffness does not depend on the load are
+    /// The generalisation and the reduction are combined once per solve: a member's
+    /// `[B_k, -B_l]` (eq. 5.13, 5.19) taken through the reduction `T` gives `G`, the member's
+    /// relative displacement per independent DOF it depends on. The member's share of the
+    /// reduced structure matrix `T^T K T` (eq. 5.22, 5.31) is then `G^T k G` over those few
+    /// DOFs, and its cut load (eq. 5.35) is `k (G y)`. Members whose stiffness does not depend on the load are
     /// assembled once; each iteration adds only the load dependent ones.
     pub fn solve(
         &self,

@@ -271,8 +271,17 @@ fn no_dof() -> LinearSolution {
     }
 }
 
+/// Euclidean norm, scaled by the largest entry so that loads of 1e200 do not overflow.
 fn norm(v: &[f64]) -> f64 {
-    v.iter().map(|x| x * x).sum::<f64>().sqrt()
+    let amax = v.iter().fold(0.0f64, |a, x| a.max(x.abs()));
+    if amax == 0.0 || !amax.is_finite() {
+        return amax;
+    }
+    amax * v
+        .iter()
+        .map(|x| (x / amax) * (x / amax))
+        .sum::<f64>()
+        .sqrt()
 }
 
 /// Dense LU solve of the general (non-symmetric) system `k[idx, idx] x = f` with the Jacobi

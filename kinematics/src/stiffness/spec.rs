@@ -55,7 +55,10 @@ impl Default for Fixed {
     }
 }
 
+/// An element of the structure JSON: the common fields and those of its `type`. Unknown
+/// fields are refused (a misspelt `kz` would otherwise leave the direction rigid).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "serde_json::Map<String, serde_json::Value>")]
 pub struct ElementSpec {
     pub name: String,
     #[serde(default)]
@@ -70,8 +73,52 @@ pub struct ElementSpec {
     pub kind: ElementKind,
 }
 
+impl TryFrom<serde_json::Map<String, serde_json::Value>> for ElementSpec {
+    type Error = String;
+
+    fn try_from(mut map: serde_json::Map<String, serde_json::Value>) -> Result<Self, String> {
+        // serde cannot refuse unknown fields through `flatten`: the common fields are taken
+        // out here and the rest must be exactly the fields of the element's type.
+        #[derive(Deserialize)]
+        #[serde(deny_unknown_fields)]
+        struct Common {
+            name: String,
+            #[serde(default)]
+            group: Option<String>,
+            nodes: [String; 2],
+            #[serde(default)]
+            position: Option<[f64; 3]>,
+            #[serde(default)]
+            rotation: Option<[[f64; 3]; 3]>,
+        }
+        let mut common = serde_json::Map::new();
+        for key in ["name", "group", "nodes", "position", "rotation"] {
+            if let Some(v) = map.remove(key) {
+                common.insert(key.to_string(), v);
+            }
+        }
+        let c: Common = serde_json::from_value(common.into()).map_err(|e| e.to_string())?;
+        let kind: ElementKind = serde_json::from_value(map.into()).map_err(|e| {
+            let also = if e.to_string().starts_with("unknown field") {
+                " (and name, group, nodes, position, rotation)"
+            } else {
+                ""
+            };
+            format!("element '{}': {e}{also}", c.name)
+        })?;
+        Ok(ElementSpec {
+            name: c.name,
+            group: c.group,
+            nodes: c.nodes,
+            position: c.position,
+            rotation: c.rotation,
+            kind,
+        })
+    }
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "type", rename_all = "snake_case")]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
 pub enum ElementKind {
     Beam {
         e: f64,

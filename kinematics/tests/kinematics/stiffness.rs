@@ -542,6 +542,24 @@ fn released_joint_is_a_mechanism() {
 
 #[test]
 fn structure_json_errors_name_the_element() {
+    // A misspelt field is refused, not dropped (it would leave the direction rigid).
+    let spring = |field: &str| {
+        format!(
+            r#"{{"nodes": [{{"name": "a", "fixed": true}}, {{"name": "b"}}],
+                "elements": [{{"name": "s", "type": "predefined", "nodes": ["a", "b"], "kx": 1e3,
+                               "ky": 1e3, "{field}": 1e3, "krx": 1, "kry": 1, "krz": 1}}]}}"#
+        )
+    };
+    assert!(parse_structure(&spring("kz")).is_ok());
+    for typo in ["kZ", "grop"] {
+        let e = parse_structure(&spring(typo)).unwrap_err().to_string();
+        assert!(
+            e.contains("element 's'") && e.contains(&format!("unknown field `{typo}`")),
+            "{e}"
+        );
+    }
+    let e = parse_structure(&spring("kZ")).unwrap_err().to_string();
+    assert!(e.contains("line 3"), "{e}");
     let e = parse_structure(r#"{"nodes": [{"name": "a"}], "elements": [{"name": "x", "type": "predefined", "nodes": ["a", "q"]}]}"#)
         .unwrap_err()
         .to_string();

@@ -78,9 +78,9 @@ pub fn run(a: DiagnoseArgs) -> Result<(), CliError> {
         write_output(out, &to_json(&calib))?;
     }
     if a.json {
-        println!("{json}");
+        outln!("{json}");
     } else {
-        print!("{}", text(&report));
+        out!("{}", text(&report));
     }
     Ok(())
 }

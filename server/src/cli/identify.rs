@@ -222,9 +222,9 @@ pub fn run_evaluate(a: EvaluateArgs) -> Result<(), CliError> {
     let report = evaluate_campaign(model.as_ref(), &params, &campaign, a.arm.as_deref())
         .map_err(CliError::input)?;
     if a.json {
-        println!("{}", to_json(&report));
+        outln!("{}", to_json(&report));
     } else {
-        print!("{}", evaluate_text(&report));
+        out!("{}", evaluate_text(&report));
     }
     Ok(())
 }

@@ -87,7 +87,7 @@ fn finish(
     match out {
         Some(out) => write_output(out, &csv),
         None => {
-            print!("{csv}");
+            out!("{csv}");
             Ok(())
         }
     }

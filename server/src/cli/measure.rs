@@ -150,9 +150,9 @@ fn sphere_fit(a: SphereFitArgs) -> Result<(), CliError> {
     };
     let r = sphere_fit_csv(&text, &opts).map_err(|e| measure_error(&a.leds, e))?;
     if a.json {
-        println!("{}", to_json(&r));
+        outln!("{}", to_json(&r));
     } else {
-        print!("{}", sphere_text(&r));
+        out!("{}", sphere_text(&r));
     }
     Ok(())
 }
@@ -244,12 +244,12 @@ fn reduce(a: ReduceArgs) -> Result<(), CliError> {
         write_output(out, csv)?;
     }
     if a.json {
-        println!("{}", to_json(&output));
+        outln!("{}", to_json(&output));
     } else if a.out.is_some() {
-        print!("{}", reduce_text(&reduced.report));
+        out!("{}", reduce_text(&reduced.report));
     } else {
         // The campaign on standard output (for a pipe); the summary beside it.
-        print!("{csv}");
+        out!("{csv}");
         eprint!("{}", reduce_text(&reduced.report));
     }
     Ok(())
@@ -278,9 +278,9 @@ fn drift(a: DriftArgs) -> Result<(), CliError> {
     let text = read_text(&a.reference)?;
     let r = drift_csv(&text, &opts).map_err(|e| measure_error(&a.reference, e))?;
     if a.json {
-        println!("{}", to_json(&r));
+        outln!("{}", to_json(&r));
     } else {
-        print!("{}", drift_text(&r));
+        out!("{}", drift_text(&r));
     }
     Ok(())
 }

@@ -10,6 +10,17 @@ use kinematics::mdh::{MdhModel, RobotDescription};
 use kinematics::params::parse_name_list;
 use kinematics::{Model, ParameterSet};
 
+/// `print!` to standard output, except that a closed pipe (`paracal ... | head`) ends the
+/// program quietly instead of panicking.
+macro_rules! out {
+    ($($t:tt)*) => { crate::cli::write_stdout(&format!($($t)*)) };
+}
+
+/// `println!` to standard output, with [`out!`]'s handling of a closed pipe.
+macro_rules! outln {
+    ($($t:tt)*) => { crate::cli::write_stdout(&format!("{}\n", format_args!($($t)*))) };
+}
+
 mod diagnose;
 mod identify;
 mod import;
@@ -204,11 +215,29 @@ pub fn emit<T: serde::Serialize>(
         write_output(out, &(j.clone() + "\n"))?;
     }
     if json {
-        println!("{j}");
+        outln!("{j}");
     } else {
-        print!("{}", text(report));
+        out!("{}", text(report));
     }
     Ok(())
+}
+
+/// Writes `text` to standard output. A reader that went away (a closed pipe) ends the
+/// program with success, as other command-line tools do; any other write error ends it with
+/// a message.
+pub fn write_stdout(text: &str) {
+    use std::io::Write;
+    let mut stdout = std::io::stdout().lock();
+    if let Err(e) = stdout
+        .write_all(text.as_bytes())
+        .and_then(|()| stdout.flush())
+    {
+        if e.kind() == std::io::ErrorKind::BrokenPipe {
+            std::process::exit(0);
+        }
+        eprintln!("error: writing to standard output: {e}");
+        std::process::exit(1);
+    }
 }
 
 pub fn to_json<T: serde::Serialize>(v: &T) -> String {

@@ -51,9 +51,9 @@ pub fn run(a: ObservabilityArgs) -> Result<(), CliError> {
     )
     .map_err(CliError::input)?;
     if a.json {
-        println!("{}", to_json(&report));
+        outln!("{}", to_json(&report));
     } else {
-        print!("{}", text(&report));
+        out!("{}", text(&report));
     }
     Ok(())
 }

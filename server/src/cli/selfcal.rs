@@ -144,7 +144,7 @@ fn run_system(a: SystemArgs) -> Result<(), CliError> {
     match &a.out {
         Some(path) => write_output(path, &text),
         None => {
-            print!("{text}");
+            out!("{text}");
             Ok(())
         }
     }

@@ -254,7 +254,7 @@ pub fn run(a: SimulateArgs) -> Result<(), CliError> {
     }
     match &a.out {
         Some(path) => write_output(path, &csv)?,
-        None => print!("{csv}"),
+        None => out!("{csv}"),
     }
     Ok(())
 }

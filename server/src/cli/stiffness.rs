@@ -246,6 +246,15 @@ fn solve(a: SolveArgs) -> Result<(), CliError> {
             .as_deref()
             .ok_or_else(|| CliError::input("--paragrip needs --pose PHI0,PHI1,PHI4"))?;
         let q = numbers(pose, "--pose", &[3])?;
+        if let Some((name, v)) = kinematics::paragrip::JOINTS
+            .iter()
+            .zip(&q)
+            .find(|(_, v)| v.abs() > 360.0)
+        {
+            return Err(CliError::input(format!(
+                "--pose: {name} {v:e} deg is not a joint angle (within -360..360 deg)"
+            )));
+        }
         let arm = ArmStiffness::default();
         let p = arm
             .pose(
@@ -287,16 +296,14 @@ fn solve(a: SolveArgs) -> Result<(), CliError> {
                 "no load: give --load NODE:FX,FY,FZ or --loads FILE",
             ));
         }
-        let node_loads = spec
-            .loads(&loads)
-            .map_err(|e| CliError::input(e.to_string()))?;
+        let node_loads = resolve_loads(&s, &loads)?;
         solve_report(&s, &node_loads, &path.display().to_string(), None)
             .map_err(|e| CliError::failed(e.to_string()))?
     };
     if a.json {
-        println!("{}", to_json(&report));
+        outln!("{}", to_json(&report));
     } else {
-        print!("{}", solve_text(&report));
+        out!("{}", solve_text(&report));
     }
     Ok(())
 }
@@ -436,9 +443,9 @@ fn loadcases(a: LoadcasesArgs) -> Result<(), CliError> {
     let r =
         load_cases_report(&ArmStiffness::default()).map_err(|e| CliError::failed(e.to_string()))?;
     if a.json {
-        println!("{}", to_json(&r));
+        outln!("{}", to_json(&r));
     } else {
-        print!("{}", loadcases_text(&r));
+        out!("{}", loadcases_text(&r));
     }
     Ok(())
 }
@@ -472,27 +479,36 @@ fn identify(a: IdentifyArgs) -> Result<(), CliError> {
     })?;
     let r = identify_report(&ArmStiffness::default(), &req).map_err(CliError::failed)?;
     if a.json {
-        println!("{}", to_json(&r));
+        outln!("{}", to_json(&r));
         return Ok(());
     }
-    println!("{:<22} {:>12} {:>12}  unit", "value", "start", "identified");
+    outln!("{:<22} {:>12} {:>12}  unit", "value", "start", "identified");
     for p in &r.values {
-        println!(
+        outln!(
             "{:<22} {:>12.4e} {:>12.4e}  {}",
-            p.name, p.start, p.identified, p.unit
+            p.name,
+            p.start,
+            p.identified,
+            p.unit
         );
     }
-    println!(
+    outln!(
         "\n{:>4} {:>10} {:>10} {:>10}",
-        "case", "measured", "before", "after"
+        "case",
+        "measured",
+        "before",
+        "after"
     );
     for c in &r.cases {
-        println!(
+        outln!(
             "{:>4} {:>10.3} {:>10.3} {:>10.3}",
-            c.case, c.measured_mm, c.before_mm, c.after_mm
+            c.case,
+            c.measured_mm,
+            c.before_mm,
+            c.after_mm
         );
     }
-    println!(
+    outln!(
         "\nR (eq. 5.56): {:.4} before, {:.4} after ({} iterations; {})",
         r.residual_before,
         r.residual_after,
@@ -537,9 +553,9 @@ fn influence(a: InfluenceArgs) -> Result<(), CliError> {
     let r = influence_report(&ArmStiffness::default(), &req, &runner, &no_progress)
         .ok_or_else(|| CliError::failed("the influence analysis did not finish"))?;
     if a.json {
-        println!("{}", to_json(&r));
+        outln!("{}", to_json(&r));
     } else {
-        print!("{}", influence_text(&r));
+        out!("{}", influence_text(&r));
         eprintln!(
             "{:.2} s on {} thread(s)",
             t.elapsed().as_secs_f64(),

@@ -168,3 +168,94 @@ async fn stiffness_job_parameters_are_checked_at_submission() {
         assert!(e["error"].as_str().unwrap().contains(says), "{body}: {e}");
     }
 }
+
+fn paracal(args: &[&str]) -> Value {
+    let out = Command::new(env!("CARGO_BIN_EXE_paracal"))
+        .args(args)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "paracal {args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+#[test]
+fn level_3_from_the_command_line_round_trip() {
+    // A truth that sags (simulate --gravity), identified at level 3, written as a calibration
+    // file and evaluated again: the sag comes back with the file.
+    let dir = std::env::temp_dir().join(format!("paracal-level3-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let campaign = dir.join("sag.csv");
+    let calibration = dir.join("cal3.json");
+    let (campaign, calibration) = (campaign.to_str().unwrap(), calibration.to_str().unwrap());
+    let out = Command::new(env!("CARGO_BIN_EXE_paracal"))
+        .args(["simulate", "--gravity", "--out", campaign])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let level2 = paracal(&["identify", campaign, "--json"]);
+    let level3 = paracal(&[
+        "identify",
+        campaign,
+        "--level",
+        "3",
+        "--out",
+        calibration,
+        "--json",
+    ]);
+    assert_eq!(level3["level"], 3);
+    let ap = |r: &Value| r["reference"]["ap_mean_mm"].as_f64().unwrap();
+    assert!(
+        ap(&level3) < 0.9 * ap(&level2),
+        "{} {}",
+        ap(&level3),
+        ap(&level2)
+    );
+    let again = paracal(&["evaluate", "--params", calibration, campaign, "--json"]);
+    // The file's parameters are the report's printed digits: equal to rounding.
+    let id = |r: &Value| r["identification"]["mean_mm"].as_f64().unwrap();
+    assert!((id(&again) - id(&level3)).abs() < 1e-9 * id(&level3));
+    assert!((ap(&again) - ap(&level3)).abs() < 1e-9 * ap(&level3));
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn solve_reports_cut_loads_and_a_closed_pipe_is_no_panic() {
+    let r = cli(&[
+        "solve",
+        "--paragrip",
+        "--pose",
+        "10,100,10",
+        "--gravity",
+        "--json",
+    ]);
+    let elements = r["elements"].as_array().unwrap();
+    let link5 = elements.iter().find(|e| e["name"] == "link 5").unwrap();
+    // Link 5 is a two-force member: an axial force, the rest rigid (null).
+    assert!(link5["force_n"][2].as_f64().unwrap().abs() > 1.0, "{link5}");
+    assert!(link5["moment_nm"][0].is_null(), "{link5}");
+    assert!(r["last_change"].as_f64().unwrap() < 0.1);
+    // `paracal simulate --poses 20000 | head -c 100`: the reader goes away early.
+    use std::io::Read;
+    let mut child = Command::new(env!("CARGO_BIN_EXE_paracal"))
+        .args(["simulate", "--poses", "20000"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut head = [0u8; 100];
+    child.stdout.take().unwrap().read_exact(&mut head).unwrap();
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        out.status.success() && !stderr.contains("panicked"),
+        "{stderr}"
+    );
+}
