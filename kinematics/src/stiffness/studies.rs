@@ -720,6 +720,23 @@ pub fn identify_report(
         .map(|c| arm::model_load_case(a, c))
         .collect::<Result<_, _>>()
         .map_err(|e| format!("the model cannot solve a load test before the fit: {e}"))?;
+    // A value that none of the tests sees cannot be identified from them: say so instead of
+    // returning its start value as if it were a result.
+    for p in &params {
+        let mut changed = a.clone();
+        p.set(&mut changed, 2.0 * p.get(a));
+        let moved = cases.iter().zip(&before).any(|(c, &b)| {
+            arm::model_load_case(&changed, c)
+                .is_ok_and(|m| (m - b).abs() > 1e-9 * b.abs().max(1e-6))
+        });
+        if !moved {
+            return Err(format!(
+                "values: '{}' does not change any of the load tests (doubled, every modelled \
+                 displacement stays the same); it cannot be identified from them",
+                p.name()
+            ));
+        }
+    }
     let fit = identify_arm_stiffness(a, &params, &cases, req.iterations)
         .map_err(|e| format!("identification failed: {e}"))?;
     let measured: Vec<f64> = cases.iter().map(|c| c.measured_mm).collect();
@@ -869,6 +886,18 @@ fn influence_ratios(
     point: &Vector3<f64>,
     sets: &[Vec<&str>],
 ) -> Result<Vec<f64>, StiffnessError> {
+    let masks: Vec<Vec<[bool; 6]>> = sets.iter().map(|set| keep_mask(s, set)).collect();
+    influence_ratios_of_masks(s, loads, node, point, &masks)
+}
+
+/// [`influence_ratios`] for sets given as the compliant directions of each member.
+fn influence_ratios_of_masks(
+    s: &Structure,
+    loads: &[NodeLoad],
+    node: usize,
+    point: &Vector3<f64>,
+    masks: &[Vec<[bool; 6]>],
+) -> Result<Vec<f64>, StiffnessError> {
     let opts = SolveOptions::default();
     let dx = s.solve(loads, &opts)?.translation_at(s, node, point).norm();
     let has_k: Vec<[bool; 6]> = s
@@ -880,9 +909,8 @@ fn influence_ratios(
         })
         .collect();
     let mut t = s.clone();
-    let mut out = Vec::with_capacity(sets.len());
-    for set in sets {
-        let keep = keep_mask(s, set);
+    let mut out = Vec::with_capacity(masks.len());
+    for keep in masks {
         for (i, m) in t.members.iter_mut().enumerate() {
             m.rigid_override = std::array::from_fn(|d| !keep[i][d] && has_k[i][d]);
         }
@@ -893,6 +921,99 @@ fn influence_ratios(
         out.push(d / dx.max(f64::MIN_POSITIVE));
     }
     Ok(out)
+}
+
+/// `paracal stiffness influence --structure S.json --load ...`: the influence analysis
+/// (eq. 5.57) of a structure of one's own for the given loads, at one node: each group of
+/// elements (the elements' `group`; the structure JSON's default is the element type) alone
+/// compliant, and each element alone.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StructureInfluenceReport {
+    pub structure: String,
+    /// The node whose translation is compared, and that translation with every element
+    /// compliant (mm).
+    pub at: String,
+    pub displacement_mm: [f64; 3],
+    pub groups: Vec<Share>,
+    pub elements: Vec<Share>,
+}
+
+/// The influence analysis of a structure for one load case at node `at` (its reference
+/// point). Shares are the ratios normalised to sum 1 over the groups, and over the elements.
+pub fn structure_influence(
+    s: &Structure,
+    loads: &[NodeLoad],
+    name: &str,
+    at: usize,
+) -> Result<StructureInfluenceReport, StiffnessError> {
+    let point = s.nodes[at].position;
+    let sol = s.solve(loads, &SolveOptions::default())?;
+    let dx = sol.translation_at(s, at, &point);
+    if dx.norm() == 0.0 {
+        return Err(StiffnessError::Invalid(format!(
+            "node '{}' does not move under the loads: no shares to compare",
+            s.nodes[at].name
+        )));
+    }
+    let group_of = |m: &super::Member| {
+        if m.group.is_empty() {
+            m.name.clone()
+        } else {
+            m.group.clone()
+        }
+    };
+    let mut groups: Vec<String> = Vec::new();
+    for m in &s.members {
+        let g = group_of(m);
+        if !groups.contains(&g) {
+            groups.push(g);
+        }
+    }
+    let mask = |pick: &dyn Fn(&super::Member) -> bool| -> Vec<[bool; 6]> {
+        s.members.iter().map(|m| [pick(m); 6]).collect()
+    };
+    let group_masks: Vec<Vec<[bool; 6]>> = groups
+        .iter()
+        .map(|g| mask(&|m| &group_of(m) == g))
+        .collect();
+    let element_masks: Vec<Vec<[bool; 6]>> = s
+        .members
+        .iter()
+        .map(|e| mask(&|m| std::ptr::eq(m, e)))
+        .collect();
+    let shares = |names: Vec<(String, String)>, ratios: Vec<f64>| -> Vec<Share> {
+        let sum: f64 = ratios.iter().sum::<f64>().max(f64::MIN_POSITIVE);
+        names
+            .into_iter()
+            .zip(ratios)
+            .map(|((name, group), ratio)| Share {
+                name,
+                group,
+                ratio,
+                share: ratio / sum,
+                share_in_group: 1.0,
+                thesis_share: None,
+            })
+            .collect()
+    };
+    let group_ratios = influence_ratios_of_masks(s, loads, at, &point, &group_masks)?;
+    let element_ratios = influence_ratios_of_masks(s, loads, at, &point, &element_masks)?;
+    Ok(StructureInfluenceReport {
+        structure: name.to_string(),
+        at: s.nodes[at].name.clone(),
+        displacement_mm: mm(&dx),
+        groups: shares(
+            groups.iter().map(|g| (g.clone(), g.clone())).collect(),
+            group_ratios,
+        ),
+        elements: shares(
+            s.members
+                .iter()
+                .map(|m| (m.name.clone(), group_of(m)))
+                .collect(),
+            element_ratios,
+        ),
+    })
 }
 
 /// A share of the TCP (or object) displacement.

@@ -130,6 +130,44 @@ fn cut_loads_of_a_statically_determinate_chain_carry_the_load() {
 }
 
 #[test]
+fn influence_of_a_structure_of_ones_own() {
+    // Two translational springs in series (rotations rigid), 1000 and 3000 N/m, and a third
+    // element without a group (the JSON's default group is the element type), parallel to
+    // the second and as stiff: the tip moves
+    // 10/1000 + 10/6000 m under 10 N; the first spring alone gives 6/7 of it.
+    let s = parse_structure(
+        r#"{"nodes": [{"name": "base", "fixed": true}, {"name": "mid", "position": [1, 0, 0]},
+                      {"name": "tip", "position": [2, 0, 0]}],
+            "elements": [
+              {"name": "a", "group": "soft", "type": "predefined", "nodes": ["base", "mid"],
+               "kx": 1000, "ky": 1000, "kz": 1000},
+              {"name": "b", "group": "springs", "type": "predefined", "nodes": ["mid", "tip"],
+               "kx": 3000, "ky": 3000, "kz": 3000},
+              {"name": "c", "type": "predefined", "nodes": ["mid", "tip"],
+               "kx": 3000, "ky": 3000, "kz": 3000}]}"#,
+    )
+    .unwrap();
+    let loads = [NodeLoad::force(2, Vector3::new(0.0, 0.0, -10.0))];
+    let r = kinematics::stiffness::studies::structure_influence(&s, &loads, "series", 2).unwrap();
+    assert_eq!(r.at, "tip");
+    let total = 10.0 / 1000.0 + 10.0 / 6000.0;
+    assert!(rel(-r.displacement_mm[2], 1e3 * total) < 1e-12);
+    let names: Vec<&str> = r.groups.iter().map(|g| g.name.as_str()).collect();
+    assert_eq!(names, ["soft", "springs", "predefined"]);
+    // One at a time, the rest rigid (eq. 5.57): a alone gives 10/1000 m, 6/7 of the total;
+    // b alone gives nothing, since c in parallel is then rigid, and so does c alone (the
+    // method's known blind spot for parallel load paths, docs/stiffness.md).
+    let ratios = [0.01 / total, 0.0, 0.0];
+    for (list, what) in [(&r.groups, "group"), (&r.elements, "element")] {
+        for (g, want) in list.iter().zip(ratios) {
+            assert!((g.ratio - want).abs() < 1e-12, "{what} {g:?}");
+            assert!((g.share - want / ratios[0]).abs() < 1e-12, "{what} {g:?}");
+        }
+    }
+    assert_eq!(r.elements[2].group, "predefined");
+}
+
+#[test]
 fn beam_section_constants() {
     // eq. 5.42-5.48
     let r = Section::Rectangular {
@@ -1636,6 +1674,33 @@ fn mm_list(v: &[f64]) -> String {
 
 /// Load tests of an arm whose drives 1 and 4 differ from the model: the identification
 /// recovers them (simulate, perturb, identify), and R drops from the model's to nearly 0.
+#[test]
+fn a_stiffness_value_no_load_test_sees_is_refused() {
+    use kinematics::stiffness::arm::ArmStiffness;
+    use kinematics::stiffness::studies::*;
+    // A force along x at the TCP of the stretched-up arm, measured along z: drive 1 does not
+    // enter it, so it cannot be identified from it.
+    let test = LoadTest {
+        joints_deg: [0.0, 90.0, 0.0],
+        without_link3: false,
+        d0_fixed: false,
+        at: "tcp".into(),
+        force_n: [10.0, 0.0, 0.0],
+        axis: "z".into(),
+        measured_mm: 0.1,
+    };
+    let req = |values: &[&str]| StiffnessIdentifyRequest {
+        values: values.iter().map(|v| v.to_string()).collect(),
+        cases: Some(vec![test.clone()]),
+        iterations: 50,
+    };
+    let e = identify_report(&ArmStiffness::default(), &req(&["drive1"])).unwrap_err();
+    assert!(
+        e.contains("'drive1' does not change any of the load tests"),
+        "{e}"
+    );
+}
+
 #[test]
 fn stiffness_identification_recovers_drives_from_load_tests() {
     use kinematics::stiffness::analysis::ArmParam;

@@ -3,7 +3,7 @@
 //! The numbers come from `kinematics::stiffness::studies`, the same functions the server's
 //! jobs call, so `--json` equals the job's result.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use clap::{Args, Subcommand};
@@ -12,8 +12,8 @@ use kinematics::stiffness::arm::{self, ArmConfig, ArmStiffness};
 use kinematics::stiffness::spec::{LoadSpec, StructureSpec};
 use kinematics::stiffness::studies::{
     gravity_map, identify_report, influence_report, load_cases_report, no_progress, solve_report,
-    GravityMapReport, GravityMapRequest, InfluenceReport, InfluenceRequest, LoadCasesReport,
-    SolveReport, StiffnessIdentifyRequest, WorkspaceDeg,
+    structure_influence, GravityMapReport, GravityMapRequest, InfluenceReport, InfluenceRequest,
+    LoadCasesReport, SolveReport, StiffnessIdentifyRequest, WorkspaceDeg,
 };
 use kinematics::stiffness::NodeLoad;
 
@@ -91,18 +91,8 @@ pub struct SolveArgs {
     /// Joint angles phi0,phi1,phi4 of the arm, deg.
     #[arg(long, value_name = "PHI0,PHI1,PHI4", allow_hyphen_values = true)]
     pub pose: Option<String>,
-    /// A load NODE:FX,FY,FZ[,MX,MY,MZ] (N, N m, global axes, at the node's reference point);
-    /// repeat for several.
-    #[arg(
-        long,
-        value_name = "NODE:FX,FY,FZ[,MX,MY,MZ]",
-        allow_hyphen_values = true
-    )]
-    pub load: Vec<String>,
-    /// A JSON file with a list of loads: [{"node": "tip", "force": [0, 0, -1000],
-    /// "moment": [0, 0, 0], "point": [3, 0, 0]}].
-    #[arg(long, value_name = "FILE")]
-    pub loads: Option<PathBuf>,
+    #[command(flatten)]
+    pub loads: LoadArgs,
     /// The arm's own weight (section 5.5), added to the other loads (--paragrip only).
     #[arg(long, requires = "paragrip")]
     pub gravity: bool,
@@ -140,6 +130,23 @@ pub struct GravityMapArgs {
     pub out: Option<PathBuf>,
 }
 
+/// Loads on a structure, by node name.
+#[derive(Debug, Args)]
+pub struct LoadArgs {
+    /// A load NODE:FX,FY,FZ[,MX,MY,MZ] (N, N m, global axes, at the node's reference point);
+    /// repeat for several.
+    #[arg(
+        long,
+        value_name = "NODE:FX,FY,FZ[,MX,MY,MZ]",
+        allow_hyphen_values = true
+    )]
+    pub load: Vec<String>,
+    /// A JSON file with a list of loads: [{"node": "tip", "force": [0, 0, -1000],
+    /// "moment": [0, 0, 0], "point": [3, 0, 0]}].
+    #[arg(long, value_name = "FILE")]
+    pub loads: Option<PathBuf>,
+}
+
 #[derive(Debug, Args)]
 pub struct LoadcasesArgs {
     #[arg(long)]
@@ -155,6 +162,16 @@ ratios normalised to sum 1 per sample, averaged. The handling system is three ar
 120 deg around a rigid object gripped at three points (the layout is assumed; see \
 docs/stiffness.md).")]
 pub struct InfluenceArgs {
+    /// A structure of one's own instead of the PARAGRIP arm: each element group (an
+    /// element's "group", by default its type) and each element alone compliant, for the given
+    /// loads, compared at the node --at.
+    #[arg(long, value_name = "FILE")]
+    pub structure: Option<PathBuf>,
+    #[command(flatten)]
+    pub loads: LoadArgs,
+    /// The node whose translation is compared (with --structure; default: the first load's).
+    #[arg(long, value_name = "NODE", requires = "structure")]
+    pub at: Option<String>,
     /// Random samples per variant (the thesis: 100).
     #[arg(long, default_value_t = 100)]
     pub samples: usize,
@@ -223,7 +240,7 @@ fn parse_load(text: &str) -> Result<LoadSpec, CliError> {
     })
 }
 
-fn read_loads(a: &SolveArgs) -> Result<Vec<LoadSpec>, CliError> {
+fn read_loads(a: &LoadArgs) -> Result<Vec<LoadSpec>, CliError> {
     let mut loads: Vec<LoadSpec> = a
         .load
         .iter()
@@ -239,7 +256,7 @@ fn read_loads(a: &SolveArgs) -> Result<Vec<LoadSpec>, CliError> {
 }
 
 fn solve(a: SolveArgs) -> Result<(), CliError> {
-    let loads = read_loads(&a)?;
+    let loads = read_loads(&a.loads)?;
     let report = if a.paragrip {
         let pose = a
             .pose
@@ -285,12 +302,7 @@ fn solve(a: SolveArgs) -> Result<(), CliError> {
         let path = a.structure.as_ref().ok_or_else(|| {
             CliError::input("give --structure FILE (a structure JSON) or --paragrip --pose ...")
         })?;
-        let text = read_text(path)?;
-        let spec = StructureSpec::from_json(&text)
-            .map_err(|e| CliError::input(format!("{}: {e}", path.display())))?;
-        let s = spec
-            .build()
-            .map_err(|e| CliError::input(format!("{}: {e}", path.display())))?;
+        let s = read_structure(path)?;
         if loads.is_empty() {
             return Err(CliError::input(
                 "no load: give --load NODE:FX,FY,FZ or --loads FILE",
@@ -308,7 +320,15 @@ fn solve(a: SolveArgs) -> Result<(), CliError> {
     Ok(())
 }
 
-/// Loads by node name on a built structure (the PARAGRIP arm).
+/// Reads and builds a structure JSON file; errors name the file.
+fn read_structure(path: &Path) -> Result<kinematics::stiffness::Structure, CliError> {
+    let text = read_text(path)?;
+    StructureSpec::from_json(&text)
+        .and_then(|spec| spec.build())
+        .map_err(|e| CliError::input(format!("{}: {e}", path.display())))
+}
+
+/// Loads by node name on a built structure.
 fn resolve_loads(
     s: &kinematics::stiffness::Structure,
     loads: &[LoadSpec],
@@ -541,6 +561,15 @@ fn loadcases_text(r: &LoadCasesReport) -> String {
 }
 
 fn influence(a: InfluenceArgs) -> Result<(), CliError> {
+    if let Some(path) = &a.structure {
+        return structure_influence_cli(path, &a);
+    }
+    if !a.loads.load.is_empty() || a.loads.loads.is_some() {
+        return Err(CliError::input(
+            "--load and --loads go with --structure; the PARAGRIP arm's analysis draws its own \
+             random forces",
+        ));
+    }
     let req = InfluenceRequest {
         samples: a.samples,
         force_n: a.force_n,
@@ -561,6 +590,46 @@ fn influence(a: InfluenceArgs) -> Result<(), CliError> {
             t.elapsed().as_secs_f64(),
             runner.threads
         );
+    }
+    Ok(())
+}
+
+fn structure_influence_cli(path: &Path, a: &InfluenceArgs) -> Result<(), CliError> {
+    let s = read_structure(path)?;
+    let loads = read_loads(&a.loads)?;
+    if loads.is_empty() {
+        return Err(CliError::input(
+            "no load: give --load NODE:FX,FY,FZ or --loads FILE",
+        ));
+    }
+    let node_loads = resolve_loads(&s, &loads)?;
+    let at = a.at.as_deref().unwrap_or(&loads[0].node);
+    let at = s
+        .nodes
+        .iter()
+        .position(|n| n.name == at)
+        .ok_or_else(|| CliError::input(format!("--at: unknown node '{at}'")))?;
+    let r = structure_influence(&s, &node_loads, &path.display().to_string(), at)
+        .map_err(|e| CliError::failed(e.to_string()))?;
+    if a.json {
+        outln!("{}", to_json(&r));
+        return Ok(());
+    }
+    let pct = |v: f64| format!("{:.1} %", 100.0 * v);
+    let d = r.displacement_mm;
+    out!(
+        "{}: node {} moves ({:.5}, {:.5}, {:.5}) mm; each alone compliant (eq. 5.57):\n",
+        r.structure,
+        r.at,
+        d[0],
+        d[1],
+        d[2]
+    );
+    for (title, list) in [("group", &r.groups), ("element", &r.elements)] {
+        out!("  {:<22} {:>8} {:>10}\n", title, "share", "|dx_i|/|dx|");
+        for g in list {
+            out!("  {:<22} {:>8} {:>10.4}\n", g.name, pct(g.share), g.ratio);
+        }
     }
     Ok(())
 }
