@@ -236,7 +236,7 @@ pub fn solve_skyline(
         }
     }
     let x = DVector::from_fn(n, |i, _| y[i] * s[i]);
-    if residual.is_nan() || residual > residual_tol || x.iter().any(|v| !v.is_finite()) {
+    if unacceptable(residual, residual_tol, &x) {
         if free_modes > 0 {
             // Was it a loaded free motion? Factorise again, now checking each mode.
             let mut u = a.scaled(&s);
@@ -269,6 +269,12 @@ fn no_dof() -> LinearSolution {
         free_modes: 0,
         method: "none (no stiff DOF)",
     }
+}
+
+/// Whether a solution fails its check: a residual above the tolerance (or NaN), or a
+/// displacement that is not finite.
+fn unacceptable(residual: f64, residual_tol: f64, x: &DVector<f64>) -> bool {
+    residual.is_nan() || residual > residual_tol || x.iter().any(|v| !v.is_finite())
 }
 
 /// Euclidean norm, scaled by the largest entry so that loads of 1e200 do not overflow.
@@ -319,7 +325,7 @@ pub fn solve_dense_indexed(
     }
     let residual = norm(&r) / norm(&fs).max(f64::MIN_POSITIVE);
     let x = DVector::from_fn(n, |i, _| y[i] * s[i]);
-    if residual.is_nan() || residual > residual_tol || x.iter().any(|v| !v.is_finite()) {
+    if unacceptable(residual, residual_tol, &x) {
         return Err(LinearError::IllConditioned { residual });
     }
     Ok(LinearSolution {
@@ -502,7 +508,7 @@ pub fn solve_sparse(
     }
     let residual = r.norm() / fs.norm().max(f64::MIN_POSITIVE);
     let x = DVector::from_fn(n, |i, _| y[i] * s[i]);
-    if residual.is_nan() || residual > residual_tol || x.iter().any(|v| !v.is_finite()) {
+    if unacceptable(residual, residual_tol, &x) {
         return Err(LinearError::IllConditioned { residual });
     }
     Ok(LinearSolution {

@@ -623,16 +623,25 @@ fn structure_json_errors_name_the_element() {
     assert!(parse_structure("{").is_err());
 }
 
+/// `fixtures/frame_pynite.json` (written by `tests/reference/frame_pynite.py`): the whole
+/// file, its structure and its loads.
+fn pynite_fixture() -> (
+    serde_json::Value,
+    kinematics::stiffness::spec::StructureSpec,
+    Vec<kinematics::stiffness::spec::LoadSpec>,
+) {
+    let v: serde_json::Value =
+        serde_json::from_str(include_str!("fixtures/frame_pynite.json")).unwrap();
+    let spec = serde_json::from_value(v["structure"].clone()).unwrap();
+    let loads = serde_json::from_value(v["loads"].clone()).unwrap();
+    (v, spec, loads)
+}
+
 #[test]
 fn pynite_frame_peer() {
     // tests/reference/frame_pynite.py: 13 nodes, 25 members in mixed orientations, 4 fixed
     // supports, forces and moments; PyNiteFEA's displacements as the reference.
-    let text = include_str!("fixtures/frame_pynite.json");
-    let v: serde_json::Value = serde_json::from_str(text).unwrap();
-    let spec: kinematics::stiffness::spec::StructureSpec =
-        serde_json::from_value(v["structure"].clone()).unwrap();
-    let loads: Vec<kinematics::stiffness::spec::LoadSpec> =
-        serde_json::from_value(v["loads"].clone()).unwrap();
+    let (v, spec, loads) = pynite_fixture();
     assert!(spec.elements.len() >= 10);
     let s = spec.build().unwrap();
     let sol = s
@@ -667,12 +676,7 @@ fn skyline_and_sparse_solvers_agree_in_any_node_order() {
     // The dense path (skyline Cholesky over a reverse Cuthill-McKee numbering) against faer's
     // sparse Cholesky with its own ordering, on the PyNite frame with its nodes listed in
     // three orders: the displacements agree to 1e-9 of the largest one.
-    let text = include_str!("fixtures/frame_pynite.json");
-    let v: serde_json::Value = serde_json::from_str(text).unwrap();
-    let spec: kinematics::stiffness::spec::StructureSpec =
-        serde_json::from_value(v["structure"].clone()).unwrap();
-    let loads: Vec<kinematics::stiffness::spec::LoadSpec> =
-        serde_json::from_value(v["loads"].clone()).unwrap();
+    let (_, spec, loads) = pynite_fixture();
     let by_name = |spec: &kinematics::stiffness::spec::StructureSpec, sparse_from: usize| {
         let s = spec.build().unwrap();
         let opts = SolveOptions {

@@ -242,3 +242,22 @@ pub fn temp_db() -> (tempfile::TempDir, PathBuf) {
     let path = dir.path().join("paracal.db");
     (dir, path)
 }
+
+/// Runs the `paracal` binary; asserts that it succeeded and returns its standard output.
+pub fn paracal(args: &[&str]) -> Vec<u8> {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_paracal"))
+        .args(args)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "paracal {args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out.stdout
+}
+
+/// [`paracal`] for a command that prints JSON.
+pub fn paracal_json(args: &[&str]) -> serde_json::Value {
+    serde_json::from_slice(&paracal(args)).unwrap()
+}

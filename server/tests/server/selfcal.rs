@@ -7,26 +7,13 @@ use std::time::Duration;
 
 use serde_json::{json, Value};
 
-use super::common::TestServer;
+use super::common::{paracal, TestServer};
 
 fn without_elapsed(mut v: Value) -> Value {
     if let Some(o) = v.as_object_mut() {
         o.remove("elapsed_ms");
     }
     v
-}
-
-fn paracal(args: &[&str]) -> Vec<u8> {
-    let out = Command::new(env!("CARGO_BIN_EXE_paracal"))
-        .args(args)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{args:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    out.stdout
 }
 
 async fn run_job(s: &TestServer, campaign: i64, body: Value) -> Value {

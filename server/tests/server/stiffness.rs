@@ -7,20 +7,10 @@ use std::time::Duration;
 
 use serde_json::{json, Value};
 
-use super::common::TestServer;
+use super::common::{paracal, paracal_json, TestServer};
 
 fn cli(args: &[&str]) -> Value {
-    let out = Command::new(env!("CARGO_BIN_EXE_paracal"))
-        .arg("stiffness")
-        .args(args)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "paracal stiffness {args:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).unwrap()
+    paracal_json(&[&["stiffness"], args].concat())
 }
 
 async fn run_job(s: &TestServer, campaign: i64, body: Value) -> Value {
@@ -169,39 +159,17 @@ async fn stiffness_job_parameters_are_checked_at_submission() {
     }
 }
 
-fn paracal(args: &[&str]) -> Value {
-    let out = Command::new(env!("CARGO_BIN_EXE_paracal"))
-        .args(args)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "paracal {args:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).unwrap()
-}
-
 #[test]
 fn level_3_from_the_command_line_round_trip() {
     // A truth that sags (simulate --gravity), identified at level 3, written as a calibration
     // file and evaluated again: the sag comes back with the file.
-    let dir = std::env::temp_dir().join(format!("paracal-level3-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let campaign = dir.join("sag.csv");
-    let calibration = dir.join("cal3.json");
+    let dir = tempfile::tempdir().unwrap();
+    let campaign = dir.path().join("sag.csv");
+    let calibration = dir.path().join("cal3.json");
     let (campaign, calibration) = (campaign.to_str().unwrap(), calibration.to_str().unwrap());
-    let out = Command::new(env!("CARGO_BIN_EXE_paracal"))
-        .args(["simulate", "--gravity", "--out", campaign])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let level2 = paracal(&["identify", campaign, "--json"]);
-    let level3 = paracal(&[
+    paracal(&["simulate", "--gravity", "--out", campaign]);
+    let level2 = paracal_json(&["identify", campaign, "--json"]);
+    let level3 = paracal_json(&[
         "identify",
         campaign,
         "--level",
@@ -218,12 +186,11 @@ fn level_3_from_the_command_line_round_trip() {
         ap(&level3),
         ap(&level2)
     );
-    let again = paracal(&["evaluate", "--params", calibration, campaign, "--json"]);
+    let again = paracal_json(&["evaluate", "--params", calibration, campaign, "--json"]);
     // The file's parameters are the report's printed digits: equal to rounding.
     let id = |r: &Value| r["identification"]["mean_mm"].as_f64().unwrap();
     assert!((id(&again) - id(&level3)).abs() < 1e-9 * id(&level3));
     assert!((ap(&again) - ap(&level3)).abs() < 1e-9 * ap(&level3));
-    std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]
