@@ -617,8 +617,8 @@ impl Structure {
             let mut assembly = if is_symmetric || !base_symmetric {
                 base.clone()
             } else {
-                // A load dependent element turned non-symmetric: the lower triangle of the
-                // base no longer suffices, assemble everything in full.
+                // A load dependent element turned non-symmetric: the base's skyline (its upper
+                // triangle) no longer suffices, assemble everything in full.
                 let mut full = Assembly::new(red.n, sparse, false, None);
                 for i in (0..self.members.len()).filter(|&i| !load_dependent[i]) {
                     full.add_member(&maps, i, &locals[i]);

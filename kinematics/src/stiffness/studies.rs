@@ -996,8 +996,10 @@ pub fn structure_influence(
             })
             .collect()
     };
-    let group_ratios = influence_ratios_of_masks(s, loads, at, &point, &group_masks)?;
-    let element_ratios = influence_ratios_of_masks(s, loads, at, &point, &element_masks)?;
+    // One call for both lists: it solves the whole structure once for |dx|.
+    let masks: Vec<Vec<[bool; 6]>> = group_masks.into_iter().chain(element_masks).collect();
+    let mut group_ratios = influence_ratios_of_masks(s, loads, at, &point, &masks)?;
+    let element_ratios = group_ratios.split_off(groups.len());
     Ok(StructureInfluenceReport {
         structure: name.to_string(),
         at: s.nodes[at].name.clone(),

@@ -230,18 +230,7 @@ async fn a_lab_engineer_uploads_identifies_and_reads_every_view_in_chromium() {
 
     // The diagnosis, run from its view.
     open_tab(&c, &base, campaign, "diagnosis").await;
-    c.find(Locator::Css("#panel button"))
-        .await
-        .unwrap()
-        .click()
-        .await
-        .unwrap();
-    until(
-        &c,
-        "the diagnosis",
-        "document.getElementById('chart-diag-bars')?.dataset.drawn > 0",
-    )
-    .await;
+    run_from_view(&c, "diagnose", "the diagnosis", "chart-diag-bars").await;
     assert_drawn(&c, "chart-diag-bars", 8).await;
     assert_drawn(&c, "chart-evidence-0", 15).await;
     screenshot(&c, "08-diagnosis").await;

@@ -6,7 +6,7 @@ use std::time::Duration;
 use futures_util::StreamExt;
 use serde_json::{json, Value};
 
-use super::common::{campaign_csv, read_listening, temp_db, TestServer};
+use super::common::{campaign_csv, paracal_json, read_listening, temp_db, TestServer};
 
 /// Every field of the CLI's `identify --json` except the timing.
 fn without_elapsed(mut v: Value) -> Value {
@@ -46,18 +46,19 @@ async fn whole_path_result_equals_the_command_line() {
     // The same file through the built binary's command line.
     let file = s.dir.path().join("campaign.csv");
     std::fs::write(&file, &csv).unwrap();
-    let out = Command::new(env!("CARGO_BIN_EXE_paracal"))
-        .args(["identify", "--json", "--model", "hybrid", "--level", "2"])
-        .args(["--residual", "l2", "--arm", "1"])
-        .arg(&file)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let cli: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let cli = paracal_json(&[
+        "identify",
+        "--json",
+        "--model",
+        "hybrid",
+        "--level",
+        "2",
+        "--residual",
+        "l2",
+        "--arm",
+        "1",
+        file.to_str().unwrap(),
+    ]);
     assert_eq!(
         without_elapsed(done["result"].clone()),
         without_elapsed(cli),
