@@ -88,27 +88,28 @@ pub fn group_by_pose(samples: &[Sample]) -> Vec<(String, Vec<&Sample>)> {
     groups
 }
 
-/// AP_p and RP_p for each reference pose (KINEMATICS.md "Errors and accuracy"): the model's
-/// point for the commanded pose (the mean of the joint readings over the cycles) against the
-/// mean of the measured positions over the n cycles.
+/// AP_p and RP_p for each reference pose (KINEMATICS.md "Errors and accuracy", thesis eq.
+/// 4.39-4.44): the model's point for the commanded pose against the mean of the measured
+/// positions over its n cycles.
+///
+/// The model's point is the mean over the cycles of the model's point for each cycle, at that
+/// cycle's joint readings and covariates (`dir_*`, `t_s`, `payload_kg`, `temp_c`). Without
+/// effects this equals the point at the mean joint readings to first order; with an effect
+/// that differs between cycles (backlash approached from both sides, drift over interleaved
+/// cycles, a varying payload) only the per-cycle mean is right: one cycle's covariates would
+/// charge the model with the others' effect.
 pub fn reference_accuracy(model: &dyn Model, p: &[f64], samples: &[Sample]) -> ReferenceAccuracy {
     let mut points = Vec::new();
     for (pose, group) in group_by_pose(samples) {
         let n = group.len();
         let mut mean_meas = Vector3::zeros();
-        let nj = group[0].obs.joints.len();
-        let mut mean_q = vec![0.0; nj];
+        let mut model_point = Vector3::zeros();
         for s in &group {
             mean_meas += s.measured;
-            for (m, q) in mean_q.iter_mut().zip(&s.obs.joints) {
-                *m += q;
-            }
+            model_point += model.position(p, &s.obs);
         }
         mean_meas /= n as f64;
-        mean_q.iter_mut().for_each(|m| *m /= n as f64);
-        let mut obs = group[0].obs.clone();
-        obs.joints = mean_q;
-        let model_point = model.position(p, &obs);
+        model_point /= n as f64;
         let dev = mean_meas - model_point;
         let ap = dev.norm() * 1e3;
         // RP: distances of the cycles from their mean (eq. 4.42-4.44).

@@ -1,21 +1,34 @@
 //! Diagnosis: find what the model lacks, add it, and report the error before and after.
 //!
-//! 1. The noise floor comes from the data: the scatter of repeated cycles of a pose (pure
-//!    error) plus the encoder noise carried through the joint Jacobian.
+//! 1. The noise floor comes from the data: the scatter of repeated cycles of a pose measured
+//!    in one condition (pure error: same approach directions and payload,
+//!    [`crate::identify::replicate_groups`]) plus the encoder noise carried through the joint
+//!    Jacobian; once effects are added it is estimated again from the residuals of the model
+//!    with them (`noise_floor_source`: `cycles`, `residual`, `option`, `neighbours`).
 //! 2. Forward selection over the effect library ([`crate::effects::library`]), one effect at a
 //!    time, refitting geometry and effects together after each addition. A candidate is
 //!    added only when all of these hold:
-//!    - the Bayesian information criterion drops by more than `bic_threshold`,
-//!    - the nested-model F test rejects "no effect" at `p_threshold`,
+//!    - the Bayesian information criterion drops by more than `bic_threshold` (G. Schwarz,
+//!      "Estimating the dimension of a model", Annals of Statistics 6, 1978),
+//!    - the nested-model F test rejects "no effect" at `p_threshold` (Draper and Smith,
+//!      Applied Regression Analysis, 3rd ed., section 6.1, the extra sum of squares),
 //!    - the cross-validated error (folds by pose: the cycles of a pose stay together) drops
 //!      by more than `min_relative_gain`,
 //!    - the improvement is broad: after dropping the tenth of the poses that gained most, at
 //!      least `min_breadth` of the held-out gain remains, and among the poses where the effect
-//!      moves the TCP by more than the noise, more improve than not (one-sided sign test at
-//!      `sign_threshold`). A local distortion that some regressor happens to fit at a few
-//!      poses fails this.
-//! 3. What remains is compared with the noise floor (chi-square), overall and per pose
-//!    (Bonferroni); structure no candidate explains is reported as `unexplained`.
+//!      changes the prediction (its displacement less what the model's parameters take up)
+//!      by more than the noise, more improve than not (one-sided sign test at
+//!      `sign_threshold`; W. J. Dixon, A. M. Mood, "The statistical sign test", JASA 41,
+//!      1946). A local distortion that some regressor happens to fit at a few poses fails
+//!      this.
+//!
+//!    Candidates within the cross-validation's scatter of the one kept are its `rivals`
+//!    (the step is `ambiguous`); a swap check after the selection adds what could replace an
+//!    effect kept.
+//! 3. What remains is compared with the noise floor, overall and per pose (Bonferroni): the
+//!    lack-of-fit F test against the pure error, or the chi-square for a stated noise; without
+//!    either, the nearest-neighbour test of [`crate::neighbours`]. Structure no candidate
+//!    explains is reported as `unexplained`.
 //!
 //! Selection runs sequentially here (the crate has no threads); the candidates of a step are
 //! independent, so a caller may evaluate them in parallel through [`CandidateRunner`].
@@ -27,6 +40,7 @@ use crate::accuracy::{group_by_pose, reference_accuracy, ErrorStats, ReferenceAc
 use crate::effects::{library, map_by_name, Augmented, Effect, EffectSpec};
 use crate::identify::{identify, replicate_noise, IdentifyOptions};
 use crate::model::Model;
+use crate::neighbours::{neighbour_test, NeighbourTest};
 use crate::params::ParameterSet;
 use crate::report::{parameter_reports, ParameterReport};
 use crate::stats::{chi2_sf, f_sf, sign_test_p};
@@ -60,13 +74,36 @@ impl Default for DiagnoseOptions {
             p_threshold: 1e-4,
             sign_threshold: 0.2,
             min_relative_gain: 0.05,
-            min_breadth: 0.3,
+            min_breadth: 0.15,
             unexplained_p: 1e-3,
             cmm_noise_mm: None,
             only: None,
             seed: 1,
         }
     }
+}
+
+/// Where a diagnosis' noise floor comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub enum NoiseFloorSource {
+    /// Pure error of cycles of a pose that agree in every discrete covariate, residuals of
+    /// the geometric model (no effect was added).
+    #[serde(rename = "cycles")]
+    Cycles,
+    /// The same cycles, residuals of the model with the effects added.
+    #[serde(rename = "residual")]
+    Residual,
+    /// `--cmm-noise-mm` (`cmm_noise_mm` of the job).
+    #[serde(rename = "option")]
+    Option,
+    /// No repeated cycles and no stated noise: the nearest-neighbour test decides on
+    /// structure ([`crate::neighbours`]).
+    #[serde(rename = "neighbours")]
+    Neighbours,
+    /// No repeated cycles and no stated noise: the noise floor is unknown.
+    #[default]
+    #[serde(rename = "unknown")]
+    Unknown,
 }
 
 /// Error blocks of one model state.
@@ -109,6 +146,24 @@ pub struct Step {
     /// neighbouring harmonics are nearly interchangeable, and this says so.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub alternatives: Vec<Alternative>,
+    /// Another effect predicted the held-out poses as well, within the cross-validation's
+    /// scatter: the data cannot tell the two apart here.
+    #[serde(default)]
+    pub ambiguous: bool,
+    /// Those other effects, best first after the one kept.
+    #[serde(default)]
+    pub rivals: Vec<Rival>,
+}
+
+/// An effect the step could not tell from the one it kept.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Rival {
+    pub effect: String,
+    /// Its cross-validated RMS error, mm.
+    pub heldout_rms_mm: f64,
+    /// Whether it passed every acceptance test of the step itself; false also for a rival
+    /// found by the swap check after the selection, which compares held-out errors only.
+    pub passes: bool,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -168,6 +223,13 @@ pub struct DiagnoseReport {
     /// CMM noise per axis used, mm, and where it came from.
     pub cmm_noise_mm: Option<f64>,
     pub noise_source: String,
+    /// Where the noise floor comes from, as a key (`noise_source` says it in words).
+    #[serde(default)]
+    pub noise_floor_source: NoiseFloorSource,
+    /// Whether neighbouring poses' held-out residuals agree ([`crate::neighbours`]); it
+    /// decides `unexplained` when there is no noise floor.
+    #[serde(default)]
+    pub neighbour_test: Option<NeighbourTest>,
     pub effects: Vec<String>,
     /// The effects with their configuration (harmonic orders, reference temperature).
     pub effect_specs: Vec<EffectSpec>,
@@ -429,15 +491,21 @@ pub fn diagnose(
         all.extend_from_slice(reference);
         replicate_noise(&current.model, &before_params, &all, &enc)
     };
-    let (sigma_c, noise_source) = match opts.cmm_noise_mm {
-        Some(s) => (Some(s * 1e-3), "given".to_string()),
+    let (mut sigma_c, mut noise_source, mut noise_floor_source) = match opts.cmm_noise_mm {
+        Some(s) => (
+            Some(s * 1e-3),
+            "given".to_string(),
+            NoiseFloorSource::Option,
+        ),
         None if rep_dof >= 6 => (
             Some((rep_ss.max(0.0) / rep_dof as f64).sqrt()),
-            format!("repeated cycles ({rep_dof} degrees of freedom)"),
+            format!("repeated cycles in one condition ({rep_dof} degrees of freedom)"),
+            NoiseFloorSource::Cycles,
         ),
         None => (
             None,
             "unknown: no pose was measured in several cycles".to_string(),
+            NoiseFloorSource::Unknown,
         ),
     };
     let enc_cov = |model: &dyn Model, p: &[f64], s: &Sample| -> Matrix3<f64> {
@@ -449,22 +517,18 @@ pub fn diagnose(
         }
         c
     };
-    let noise_floor_mm = sigma_c.map(|sc| {
+    let floor_of = |sc: f64, model: &dyn Model, p: &[f64]| -> f64 {
         let mean_tr: f64 = identification
             .iter()
-            .map(|s| 3.0 * sc * sc + enc_cov(&current.model, &before_params, s).trace())
+            .map(|s| 3.0 * sc * sc + enc_cov(model, p, s).trace())
             .sum::<f64>()
             / identification.len() as f64;
         mean_tr.sqrt() * 1e3
-    });
-    if sigma_c.is_none() {
-        warnings.push(
-            "no repeated cycles: the noise floor is unknown, so unexplained structure cannot be \
-             judged; measure some poses several times or give the CMM noise"
-                .into(),
-        );
-    }
-
+    };
+    // Degrees of freedom of an estimated noise (None: stated, taken as known).
+    let mut noise_dof = (noise_floor_source == NoiseFloorSource::Cycles).then_some(rep_dof);
+    // The floor of the geometric model: the selection's activity threshold.
+    let noise_floor_mm = sigma_c.map(|sc| floor_of(sc, &current.model, &before_params));
     // Candidates.
     let lib: Vec<Effect> = library(current.model.base())
         .into_iter()
@@ -602,7 +666,42 @@ pub fn diagnose(
                 best = Some((i, gain, ev));
             }
         }
-        let Some((i, _, ev)) = best else { break };
+        let Some((best_i, _, best_ev)) = best else {
+            break;
+        };
+        // Rivals: other effects whose held-out error the best one does not beat by more than
+        // the cross-validation's own scatter. Over a joint's range `scale_phi1`, `gravity` and
+        // a low harmonic of phi1 can have nearly the same shape; the report says so.
+        let chosen_name = added_effect_name(&cur_effects, &trials[best_i], &joints);
+        let best_cv = fits[best_i]
+            .as_ref()
+            .and_then(|f| f.cv_pose_sq.clone())
+            .ok_or("cross-validation failed")?;
+        let mut rivals: Vec<Rival> = Vec::new();
+        for (j, cf) in fits.iter().enumerate() {
+            let Some(cv) = cf.as_ref().and_then(|f| f.cv_pose_sq.as_ref()) else {
+                continue;
+            };
+            let name = added_effect_name(&cur_effects, &trials[j], &joints);
+            if j == best_i || name == chosen_name || rivals.iter().any(|r| r.effect == name) {
+                continue;
+            }
+            if within_cv_noise(cv, &best_cv) {
+                rivals.push(Rival {
+                    effect: name,
+                    heldout_rms_mm: (cv.iter().sum::<f64>() / identification.len() as f64).sqrt()
+                        * 1e3,
+                    passes: passing.iter().any(|(k, _, _)| *k == j),
+                });
+            }
+        }
+        // Which rival to keep is the data's choice: the best held-out error. Preferring the
+        // physically richer effect among rivals that pass (gravity over an encoder gain
+        // error of phi1) was tried on the matrix of docs/diagnosis-matrix.md (795 cases):
+        // dropping that preference turned 31 failing cases right (gravity kept where the
+        // truth was the simpler effect, the reference AP then above 1.3x the true
+        // structure's) and 14 right ones wrong. The rivals are reported either way.
+        let (i, ev) = (best_i, best_ev);
         let mut chosen = fits.into_iter().nth(i).flatten().expect("best exists");
         // The candidate passed, so its cross-validation was done during the evaluation.
         let cv_resid = chosen.cv_resid.take().ok_or("cross-validation failed")?;
@@ -641,13 +740,74 @@ pub fn diagnose(
             ident_rms_mm: (chosen.rss / identification.len() as f64).sqrt() * 1e3,
             evidence: ev,
             alternatives,
+            ambiguous: !rivals.is_empty(),
+            rivals,
         });
         current = chosen;
         current_cv_resid = cv_resid;
     }
+    swap_rivals(
+        &mut steps,
+        &current,
+        &applicable,
+        declared,
+        &base_free,
+        &data,
+        runner,
+    );
+
+    let p_final = current.params.si();
+    // Pure error again, from the residuals of the model with the effects added: what drift
+    // or heat moved between the cycles of a group is no longer counted as noise. The
+    // model's parameters for this are fitted to every sample, the reference cycles included:
+    // effect parameters fitted on the identification poses alone leave an error that grows
+    // over the later reference cycles (a drift rate extrapolated over hours), and that error
+    // is not noise either. This fit serves the noise estimate only.
+    if !steps.is_empty() && noise_floor_source == NoiseFloorSource::Cycles {
+        let mut all: Vec<Sample> = identification.to_vec();
+        all.extend_from_slice(reference);
+        let refit = fit(
+            current.model.rebuild(current.model.effects().to_vec())?,
+            (current.model.parameters(), &current.params.values),
+            &base_free,
+            &all,
+        );
+        let (ss, dof) = match &refit {
+            Some(f) => replicate_noise(&f.model, &f.params.si(), &all, &enc),
+            None => replicate_noise(&current.model, &p_final, &all, &enc),
+        };
+        if dof >= 6 {
+            sigma_c = Some((ss.max(0.0) / dof as f64).sqrt());
+            noise_dof = Some(dof);
+            noise_source = format!(
+                "repeated cycles in one condition, residuals of the model with the effects \
+                 added ({dof} degrees of freedom)"
+            );
+            noise_floor_source = NoiseFloorSource::Residual;
+        }
+    }
+    let noise_floor_mm = sigma_c.map(|sc| floor_of(sc, &current.model, &p_final));
+
+    // Replicate-free evidence: do neighbouring poses' held-out residuals agree?
+    let neighbour = {
+        let mut joints_of_pose: Vec<Vec<f64>> = vec![Vec::new(); poses.len()];
+        let mut mean_resid = vec![Vector3::zeros(); poses.len()];
+        let mut count = vec![0usize; poses.len()];
+        for (i, s) in identification.iter().enumerate() {
+            let k = data.pose_of[i];
+            if joints_of_pose[k].is_empty() {
+                joints_of_pose[k] = s.obs.joints.clone();
+            }
+            mean_resid[k] += current_cv_resid[i];
+            count[k] += 1;
+        }
+        for (r, c) in mean_resid.iter_mut().zip(&count) {
+            *r /= (*c).max(1) as f64;
+        }
+        neighbour_test(&joints_of_pose, &mean_resid, opts.seed)
+    };
 
     // Unexplained structure: chi-square of the final residual against the noise floor.
-    let p_final = current.params.si();
     let mut unexplained = false;
     let mut unexplained_poses = Vec::new();
     let mut residual_p_value = None;
@@ -668,12 +828,20 @@ pub fn diagnose(
             r_pose[k] += ecv.norm_squared();
         }
         let dof = m.saturating_sub(current.k).max(1) as f64;
-        let p_all = chi2_sf(t_all, dof);
+        // A noise estimated from the cycles is uncertain itself: the residual against pure
+        // error is then the lack-of-fit F test (N. R. Draper, H. Smith, Applied Regression
+        // Analysis, 3rd ed., section 2.1), with the pure error's degrees of freedom; a noise
+        // stated by the user is taken as known (chi-square).
+        let tail = |t: f64, d: f64| match noise_dof {
+            Some(pe) => f_sf(t / d, d, pe as f64),
+            None => chi2_sf(t, d),
+        };
+        let p_all = tail(t_all, dof);
         residual_p_value = Some(p_all);
         let bonferroni = opts.unexplained_p / poses.len() as f64;
         let mut flagged: Vec<PoseResidual> = (0..poses.len())
             .filter_map(|k| {
-                let p = chi2_sf(t_pose[k], 3.0 * n_pose[k] as f64);
+                let p = tail(t_pose[k], 3.0 * n_pose[k] as f64);
                 (p < bonferroni).then(|| PoseResidual {
                     pose: poses[k].clone(),
                     residual_mm: (r_pose[k] / n_pose[k].max(1) as f64).sqrt() * 1e3,
@@ -689,6 +857,32 @@ pub fn diagnose(
                 "the residual stays above the noise floor (p = {p_all:.1e}) and no candidate \
                  effect explains it; look at the listed poses"
             ));
+        }
+    }
+    if sigma_c.is_none() {
+        if let Some(t) = &neighbour {
+            // No noise floor: the neighbours decide, and the nugget bounds the noise.
+            noise_floor_source = NoiseFloorSource::Neighbours;
+            noise_source = format!(
+                "no repeated cycles and no stated noise: nearest neighbours in joint space \
+                 ({} poses, {:.1} deg apart on average) decide on structure; the noise per \
+                 axis is at most {:.4} mm",
+                t.poses, t.mean_distance_deg, t.noise_bound_mm
+            );
+            unexplained = t.p_value < opts.unexplained_p;
+            if unexplained {
+                warnings.push(format!(
+                    "neighbouring poses err alike (residual correlation {:.2}, p = {:.1e}): \
+                     structure remains that no candidate effect explains",
+                    t.correlation, t.p_value
+                ));
+            }
+        } else {
+            warnings.push(
+                "no repeated cycles: the noise floor is unknown, so unexplained structure \
+                 cannot be judged; measure some poses several times or give the CMM noise"
+                    .into(),
+            );
         }
     }
 
@@ -721,6 +915,8 @@ pub fn diagnose(
         noise_floor_mm,
         cmm_noise_mm: sigma_c.map(|s| s * 1e3),
         noise_source,
+        noise_floor_source,
+        neighbour_test: neighbour,
         effect_specs: current.model.effect_specs(),
         effects,
         steps,
@@ -754,6 +950,98 @@ pub fn diagnose(
         warnings,
         elapsed_ms: 0.0,
     })
+}
+
+/// The swap check after the forward selection: each effect kept is replaced in turn by each
+/// other applicable candidate, with every other effect kept. A replacement that predicts the
+/// held-out poses as well (within the cross-validation's scatter) is a rival the forward
+/// order could hide: an effect added early may have absorbed a confusable one added by the
+/// truth (gravity for an encoder gain error of phi1 when a transmission error of phi4 is
+/// there too). Such rivals are reported on the step of the effect they could replace; the
+/// model is not changed.
+#[allow(clippy::too_many_arguments)]
+fn swap_rivals(
+    steps: &mut [Step],
+    current: &CandidateFit,
+    applicable: &[Effect],
+    declared: &dyn Model,
+    base_free: &[(String, bool)],
+    data: &Data,
+    runner: &dyn CandidateRunner,
+) {
+    let Some(cur_cv) = current.cv_pose_sq.as_ref() else {
+        return;
+    };
+    let effects = current.model.effects().to_vec();
+    let joints = current.model.joint_names();
+    let m = 3 * data.samples.len();
+    let cur_bic = bic(current.rss, m, current.k);
+    let names: Vec<String> = effects.iter().map(|e| e.name(&joints)).collect();
+    let mut trials: Vec<(usize, String, Vec<Effect>)> = Vec::new();
+    for (si, step) in steps.iter().enumerate() {
+        let Some(pos) = names.iter().position(|n| *n == step.effect) else {
+            continue;
+        };
+        let mut without = effects.clone();
+        without.remove(pos);
+        for c in applicable {
+            let cname = c.name(&joints);
+            if names.contains(&cname) || step.rivals.iter().any(|r| r.effect == cname) {
+                continue;
+            }
+            if let Some(t) = extend(&without, c) {
+                if !trials.iter().any(|(s, n, _)| *s == si && *n == cname) {
+                    trials.push((si, cname, t));
+                }
+            }
+        }
+    }
+    let warm_specs = current.model.parameters().to_vec();
+    let warm_vals = current.params.values.clone();
+    let evaluate = |i: usize| -> Option<CandidateFit> {
+        let model = Augmented::new_on(declared, trials[i].2.clone()).ok()?;
+        let mut cf = fit(model, (&warm_specs, &warm_vals), base_free, data.samples)?;
+        // A replacement whose fit is clearly worse cannot predict as well: skip its
+        // cross-validation (BIC 20 above the current model's).
+        if bic(cf.rss, m, cf.k) - cur_bic < 20.0 {
+            let (per_pose, _) = cross_validate(&cf, base_free, data)?;
+            cf.cv_pose_sq = Some(per_pose);
+        }
+        Some(cf)
+    };
+    let fits = runner.run(trials.len(), &evaluate);
+    for (i, cf) in fits.iter().enumerate() {
+        let Some(cv) = cf.as_ref().and_then(|f| f.cv_pose_sq.as_ref()) else {
+            continue;
+        };
+        if within_cv_noise(cv, cur_cv) {
+            let (si, name, _) = &trials[i];
+            let step = &mut steps[*si];
+            step.rivals.push(Rival {
+                effect: name.clone(),
+                heldout_rms_mm: (cv.iter().sum::<f64>() / data.samples.len() as f64).sqrt() * 1e3,
+                passes: false,
+            });
+            step.ambiguous = true;
+        }
+    }
+}
+
+/// Whether two candidates' cross-validated squared errors per pose are within the scatter of
+/// their difference: the paired difference d_k over the n poses, its sum against two
+/// standard errors, sqrt(n) s_d (a paired z test at about 95 %, the usual one-standard-error
+/// reasoning of cross-validation; Hastie, Tibshirani, Friedman, The Elements of Statistical
+/// Learning, 2nd ed., section 7.10).
+fn within_cv_noise(a: &[f64], best: &[f64]) -> bool {
+    let n = a.len().min(best.len());
+    if n < 2 {
+        return false;
+    }
+    let d: Vec<f64> = a.iter().zip(best).map(|(x, y)| x - y).collect();
+    let sum: f64 = d.iter().sum();
+    let mean = sum / n as f64;
+    let var = d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
+    sum <= 2.0 * (n as f64 * var).sqrt()
 }
 
 /// The effect list with `cand` added, or `None` when it is already there. A transmission
@@ -839,11 +1127,44 @@ fn effect_activity(
             p0[i] = 0.0;
         }
     }
+    // The part of the displacement the parameters already in the model cannot take up:
+    // a drift's mean offset is the base frame's, an encoder gain's mean is a joint offset.
+    // Counting that part as activity would send the sign test to the poses where the effect
+    // is largest in absolute terms (the last ones of a drift) instead of where it changes
+    // the prediction.
+    let cols: Vec<usize> = specs
+        .iter()
+        .enumerate()
+        .filter(|(i, sp)| cf.params.free[*i] && cur_model_names.contains(&sp.name))
+        .map(|(i, _)| i)
+        .collect();
+    let n = samples.len();
+    let mut disp = nalgebra::DVector::<f64>::zeros(3 * n);
+    let mut x = nalgebra::DMatrix::<f64>::zeros(3 * n, cols.len());
+    for (i, s) in samples.iter().enumerate() {
+        let d = cf.model.position(&p, &s.obs) - cf.model.position(&p0, &s.obs);
+        disp.fixed_rows_mut::<3>(3 * i).copy_from(&d);
+        if !cols.is_empty() {
+            let (_, j) = cf.model.position_jacobian(&p0, &s.obs, &cols);
+            x.view_mut((3 * i, 0), (3, cols.len())).copy_from(&j);
+        }
+    }
+    if !cols.is_empty() {
+        // Columns scaled to unit norm so the SVD's tolerance is relative.
+        let norms: Vec<f64> = (0..cols.len())
+            .map(|c| x.column(c).norm().max(1e-300))
+            .collect();
+        for (c, nrm) in norms.iter().enumerate() {
+            x.column_mut(c).scale_mut(1.0 / nrm);
+        }
+        if let Ok(coef) = x.clone().svd(true, true).solve(&disp, 1e-10) {
+            disp -= &x * coef;
+        }
+    }
     let mut act = vec![0.0; data.poses.len()];
     let mut cnt = vec![0usize; data.poses.len()];
-    for (i, s) in samples.iter().enumerate() {
-        let d = (cf.model.position(&p, &s.obs) - cf.model.position(&p0, &s.obs)).norm();
-        act[data.pose_of[i]] += d;
+    for i in 0..n {
+        act[data.pose_of[i]] += disp.fixed_rows::<3>(3 * i).norm();
         cnt[data.pose_of[i]] += 1;
     }
     act.iter()

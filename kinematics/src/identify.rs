@@ -492,9 +492,36 @@ pub fn identify(
     identify_with_replicates(model, start, samples, samples, opts)
 }
 
-/// Pure-error estimate of the CMM noise from repeated cycles of a pose: the scatter of the
-/// residuals r_ij = r_measured - r_model(reading_ij) about their pose mean, less what the
-/// encoder noise explains. Returns (sum of squares left, degrees of freedom).
+/// Cycles that may be pooled for pure error: the same pose, measured in the same condition.
+///
+/// Cycles of one pose approached from other directions or carrying another payload differ by
+/// what backlash or compliance does between them, which is not noise (issue 15: backlash
+/// between the cycles of a pose had been counted as a 0.27 mm noise floor on a 0.02 mm CMM).
+/// So a group holds the cycles that agree in the pose and in every discrete covariate
+/// (`dir_*`, `payload_kg`). Time and temperature are continuous and never repeat;
+/// what drift or heat does between cycles is taken out by evaluating the residuals of a model
+/// that has those effects (the diagnosis re-estimates with its final model).
+pub(crate) fn replicate_groups(samples: &[Sample]) -> Vec<Vec<&Sample>> {
+    let mut groups: Vec<Vec<&Sample>> = Vec::new();
+    for s in samples {
+        let same = |g: &&mut Vec<&Sample>| {
+            let o = &g[0];
+            o.pose == s.pose
+                && o.obs.dir == s.obs.dir
+                && o.obs.payload_kg.map(f64::to_bits) == s.obs.payload_kg.map(f64::to_bits)
+        };
+        match groups.iter_mut().find(same) {
+            Some(g) => g.push(s),
+            None => groups.push(vec![s]),
+        }
+    }
+    groups
+}
+
+/// Pure-error estimate of the CMM noise from repeated cycles of a pose in one condition
+/// ([`replicate_groups`]): the scatter of the residuals r_ij = r_measured - r_model(reading_ij)
+/// about their group mean, less what the encoder noise explains. Returns (sum of squares
+/// left, degrees of freedom).
 pub(crate) fn replicate_noise(
     model: &dyn Model,
     p: &[f64],
@@ -503,7 +530,7 @@ pub(crate) fn replicate_noise(
 ) -> (f64, usize) {
     let mut ss = 0.0;
     let mut dof = 0usize;
-    for (_, group) in crate::accuracy::group_by_pose(replicates) {
+    for group in replicate_groups(replicates) {
         let n = group.len();
         if n < 2 {
             continue;

@@ -14,6 +14,7 @@ pub mod import;
 pub mod mdh;
 pub mod measure;
 pub mod model;
+pub mod neighbours;
 pub mod observability;
 pub mod paragrip;
 pub mod params;

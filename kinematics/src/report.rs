@@ -229,5 +229,20 @@ pub struct EvaluateReport {
     pub identification: ErrorStats,
     pub reference: ReferenceAccuracy,
     pub nominal: AccuracyBlock,
+    /// The base frame re-registered on this campaign (`evaluate --rebase`); `nominal` is
+    /// then the nominal model with its base frame re-registered the same way.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rebase: Option<RebaseReport>,
     pub warnings: Vec<String>,
+}
+
+/// The base frame of `evaluate --rebase`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RebaseReport {
+    /// Identification poses the frame was fitted to.
+    pub poses: usize,
+    /// The six base frame parameters with their standard deviation.
+    pub parameters: Vec<ParameterReport>,
+    /// RMS position error of the identification rows after the rebase, mm.
+    pub rms_mm: f64,
 }

@@ -9,7 +9,9 @@ use crate::model::{Model, Observation};
 use crate::observability::{observability, select_poses, Observability, SelectOptions};
 use crate::paragrip::{boundary_poses_deg, Workspace};
 use crate::params::ParameterSet;
-use crate::report::{accuracy_block, identify_report, EvaluateReport, IdentifyReport};
+use crate::report::{
+    accuracy_block, identify_report, EvaluateReport, IdentifyReport, RebaseReport,
+};
 
 /// Identifies one arm of a campaign at level 2. `elapsed_ms` of the result is 0; the caller
 /// times this call.
@@ -55,9 +57,91 @@ pub fn evaluate_campaign(
     campaign: &Campaign,
     arm: Option<&str>,
 ) -> Result<EvaluateReport, String> {
+    evaluate_campaign_rebased(model, params, campaign, arm, false)
+}
+
+/// The six parameters that place a model's base frame in the measuring instrument's frame:
+/// the base translation and rotation of a serial chain (`base.x` .. `base.rz`); for the
+/// PARAGRIP arm the offset `dx, dy, dz`, the tilts `dalpha, dbeta` and, about the vertical
+/// axis, `dphi0` (a turn of the base and an offset of joint D0 are the same motion).
+pub fn base_frame_parameters(model: &dyn Model) -> Result<Vec<String>, String> {
+    let names: Vec<&str> = model.parameters().iter().map(|s| s.name.as_str()).collect();
+    for set in [
+        &[
+            "base.x", "base.y", "base.z", "base.rx", "base.ry", "base.rz",
+        ][..],
+        &["dx", "dy", "dz", "dalpha", "dbeta", "dphi0"][..],
+    ] {
+        if set.iter().all(|n| names.contains(n)) {
+            return Ok(set.iter().map(|s| s.to_string()).collect());
+        }
+    }
+    Err(format!(
+        "model {}: no base frame parameters (base.x .. base.rz or dx, dy, dz, dalpha, dbeta, \
+         dphi0) to re-register",
+        model.name()
+    ))
+}
+
+/// `params` with only its base frame identified anew on `samples`: the robot's parameters
+/// kept, the instrument's setup re-registered.
+fn rebase(
+    model: &dyn Model,
+    params: &ParameterSet,
+    samples: &[crate::accuracy::Sample],
+) -> Result<(ParameterSet, RebaseReport), String> {
+    let base = base_frame_parameters(model)?;
+    let poses = group_by_pose(samples).len();
+    if poses < base.len() {
+        return Err(format!(
+            "--rebase: {poses} identification poses; re-registering the base frame ({} \
+             parameters) needs at least {}",
+            base.len(),
+            base.len()
+        ));
+    }
+    let mut start = params.clone();
+    start.free.iter_mut().for_each(|f| *f = false);
+    for n in &base {
+        start.set_free(n, true).map_err(|e| e.to_string())?;
+    }
+    let id = crate::identify::identify(model, &start, samples, &IdentifyOptions::default())
+        .map_err(|e| format!("--rebase: {e}"))?;
+    let rms = crate::accuracy::error_stats(model, &id.params.si(), samples).rms_mm;
+    let all = crate::report::parameter_reports(&id.params, Some(&id.std));
+    let parameters = all.into_iter().filter(|p| base.contains(&p.name)).collect();
+    Ok((
+        id.params.clone(),
+        RebaseReport {
+            poses,
+            parameters,
+            rms_mm: rms,
+        },
+    ))
+}
+
+/// As [`evaluate_campaign`]; with `rebase` the base frame is first re-registered on the
+/// campaign's identification rows (6 parameters, [`base_frame_parameters`]), for the
+/// calibration and for the nominal model alike, so that a campaign measured with the
+/// instrument set up elsewhere shows the robot's error and not the setup's.
+pub fn evaluate_campaign_rebased(
+    model: &dyn Model,
+    params: &ParameterSet,
+    campaign: &Campaign,
+    arm: Option<&str>,
+    rebase_frame: bool,
+) -> Result<EvaluateReport, String> {
     let data = arm_data(campaign, arm, model)?;
+    let mut params = params.clone();
+    let mut nominal = ParameterSet::nominal(model.parameters());
+    let mut rebase_report = None;
+    if rebase_frame {
+        let (p, r) = rebase(model, &params, &data.identification)?;
+        params = p;
+        rebase_report = Some(r);
+        nominal = rebase(model, &nominal, &data.identification)?.0;
+    }
     let after = accuracy_block(model, &params.si(), &data.identification, &data.reference);
-    let nominal = ParameterSet::nominal(model.parameters());
     let before = accuracy_block(model, &nominal.si(), &data.identification, &data.reference);
     let mut warnings = Vec::new();
     if data.reference.is_empty() {
@@ -72,6 +156,7 @@ pub fn evaluate_campaign(
         identification: after.identification,
         reference: after.reference,
         nominal: before,
+        rebase: rebase_report,
         warnings,
     })
 }

@@ -489,7 +489,7 @@ export async function diagnosisView(panel, ctx) {
   const kpi = ctx.h("div", { class: "kpi", id: "diag-kpi" },
     ctx.h("div", {}, "effects added", ctx.h("b", {}, r.effects.length ? r.effects.join(", ") : "none")),
     ctx.h("div", {}, "reference AP mean", ctx.h("b", {}, `${f4(r.before.reference.ap_mean_mm)} → ${f4(r.after.reference.ap_mean_mm)} mm`)),
-    ctx.h("div", {}, "CMM noise", ctx.h("b", {}, `${f4(r.cmm_noise_mm)} mm`), r.noise_source),
+    ctx.h("div", {}, "CMM noise", ctx.h("b", {}, `${f4(r.cmm_noise_mm)} mm`), `${r.noise_source} [${r.noise_floor_source ?? "cycles"}]`),
     ctx.h("div", {}, "unexplained structure", ctx.h("b", { class: r.unexplained ? "status-failed" : "ok" }, r.unexplained ? `yes (${r.unexplained_poses.length} poses)` : "none"), `residual p = ${f4(r.residual_p_value)}`));
   const bars = chartBox(ctx, "chart-diag-bars");
   panel.append(card(ctx, `Job #${j.id}: error before and after`, kpi, bars));
@@ -499,8 +499,12 @@ export async function diagnosisView(panel, ctx) {
     { label: "before: identified, no effects", values: vals(r.before), color: COLORS[4] },
     { label: `after: + ${r.effects.join(", ") || "nothing"}`, values: vals(r.after), color: COLORS[2] }] });
   if (r.steps.length) {
-    panel.append(card(ctx, "Effects added, in order", table(ctx, ["effect", "params", "ΔBIC", "F-test p", "sign-test p", "held-out gain", "improved poses", "held-out RMS (mm)"],
-      r.steps.map((s) => [s.effect, s.params, s.evidence.delta_bic.toFixed(1), s.evidence.p_value.toExponential(2), s.evidence.sign_p_value.toExponential(2), `${(100 * s.evidence.heldout_gain).toFixed(1)} %`, `${s.evidence.improved_poses} / ${s.evidence.active_poses}`, f4(s.heldout_rms_mm)]))));
+    const rivals = (s) => (s.ambiguous ? `ambiguous: ${s.rivals.map((v) => `${v.effect} (${f4(v.heldout_rms_mm)} mm${v.passes ? "" : ", fails a test"})`).join(", ")}` : "–");
+    const ambiguous = r.steps.filter((s) => s.ambiguous).length;
+    panel.append(card(ctx, "Effects added, in order",
+      table(ctx, ["effect", "params", "ΔBIC", "F-test p", "sign-test p", "held-out gain", "improved poses", "held-out RMS (mm)", "rivals within the CV scatter"],
+        r.steps.map((s) => [s.effect, s.params, s.evidence.delta_bic.toFixed(1), s.evidence.p_value.toExponential(2), s.evidence.sign_p_value.toExponential(2), `${(100 * s.evidence.heldout_gain).toFixed(1)} %`, `${s.evidence.improved_poses} / ${s.evidence.active_poses}`, f4(s.heldout_rms_mm), rivals(s)])),
+      ambiguous ? ctx.h("p", { class: "note", id: "diag-ambiguous" }, `${ambiguous} step(s) ambiguous: another effect predicts the held-out poses as well, within the cross-validation's scatter; the data cannot tell them apart, and the one with the lower held-out error was kept.`) : null));
   }
   // Residual against each candidate's regressor, before and after.
   const unexplained = new Set((r.unexplained_poses || []).map((p) => p.pose ?? p));

@@ -6,3 +6,5 @@ mod measure;
 mod robots;
 mod selfcal;
 mod stiffness;
+mod unseen;
+mod world;

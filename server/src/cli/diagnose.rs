@@ -142,6 +142,18 @@ fn text(r: &DiagnoseReport) -> String {
                     alt.join(", ")
                 ));
             }
+            if st.ambiguous {
+                let rivals: Vec<String> = st
+                    .rivals
+                    .iter()
+                    .map(|r| format!("{} ({:.4} mm)", r.effect, r.heldout_rms_mm))
+                    .collect();
+                s.push_str(&format!(
+                    "      ambiguous: {} predict the held-out poses as well, within the \
+                     cross-validation's scatter\n",
+                    rivals.join(", ")
+                ));
+            }
         }
     }
     s.push_str("\n                       nominal     before      after   (mm)\n");

@@ -9,7 +9,7 @@ use kinematics::effects::{Augmented, Effect, EffectSpec};
 use kinematics::identify::{IdentifyOptions, Residual};
 use kinematics::report::{parameters_from_file, CalibrationFile, EvaluateReport, IdentifyReport};
 use kinematics::workflow::{
-    evaluate_campaign, identify_campaign, model_at_level, model_from_calibration,
+    evaluate_campaign_rebased, identify_campaign, model_at_level, model_from_calibration,
 };
 
 use super::{emit, read_campaign, read_text, to_json, CliError, ModelArgs};
@@ -200,6 +200,10 @@ pub struct EvaluateArgs {
     pub arm: Option<String>,
     #[arg(long)]
     pub json: bool,
+    /// Re-register the base frame (6 parameters) on this campaign first: for a campaign
+    /// measured with the instrument set up elsewhere. The robot's parameters stay.
+    #[arg(long)]
+    pub rebase: bool,
     /// The campaign CSV to evaluate on.
     pub campaign: PathBuf,
 }
@@ -219,8 +223,14 @@ pub fn run_evaluate(a: EvaluateArgs) -> Result<(), CliError> {
     let params = parameters_from_file(model.parameters(), &calib.parameters)
         .map_err(|e| CliError::input(format!("{}: {e}", a.params.display())))?;
     let campaign = read_campaign(&a.campaign)?;
-    let report = evaluate_campaign(model.as_ref(), &params, &campaign, a.arm.as_deref())
-        .map_err(CliError::input)?;
+    let report = evaluate_campaign_rebased(
+        model.as_ref(),
+        &params,
+        &campaign,
+        a.arm.as_deref(),
+        a.rebase,
+    )
+    .map_err(|e| CliError::input(format!("{}: {e}", a.campaign.display())))?;
     if a.json {
         outln!("{}", to_json(&report));
     } else {
@@ -231,6 +241,16 @@ pub fn run_evaluate(a: EvaluateArgs) -> Result<(), CliError> {
 
 fn evaluate_text(r: &EvaluateReport) -> String {
     let mut s = format!("{} model on arm {}\n", r.model, r.arm);
+    if let Some(b) = &r.rebase {
+        s.push_str(&format!(
+            "base frame re-registered on {} poses (rms {:.4} mm):",
+            b.poses, b.rms_mm
+        ));
+        for p in &b.parameters {
+            s.push_str(&format!(" {} {:+.4}", p.name, p.value));
+        }
+        s.push_str(" (deg, mm); the nominal model re-registered the same way\n");
+    }
     s.push_str(&format!(
         "identification rows ({}): mean {:.4} mm, rms {:.4} mm, max {:.4} mm (nominal: mean {:.4}, max {:.4})\n",
         r.identification.n,

@@ -1,0 +1,555 @@
+//! The loop on campaigns it was not tuned to: campaigns of the independent simulator in
+//! `world.rs` (its own closure and effect physics, read through `parse_campaign`), in the
+//! ISO 9283 cycle order and shuffled with directions, payloads and times changing between the
+//! cycles of a pose.
+
+use kinematics::accuracy::reference_accuracy;
+use kinematics::campaign::{parse_campaign, Campaign};
+use kinematics::dataset::{arm_data, ArmData};
+use kinematics::effects::{Augmented, Effect, EffectSpec};
+use kinematics::identify::{identify, IdentifyOptions};
+use kinematics::paragrip::{reference_poses_deg, Workspace};
+use kinematics::{Model, ParameterSet};
+
+use super::world::{Design, TrueEffect, World};
+
+/// A 60-pose campaign of `world` as a lab's file.
+pub fn campaign_file(world: &World, design: Design, seed: u64) -> Campaign {
+    let poses = Workspace::default().random_deg(60, seed);
+    let csv = world.campaign_csv(&poses, &reference_poses_deg(), design, seed);
+    parse_campaign(&csv).expect("the world writes valid campaigns")
+}
+
+/// The same, read for the hybrid model.
+pub fn campaign(world: &World, design: Design, seed: u64) -> ArmData {
+    let hybrid = kinematics::model_by_name("hybrid").unwrap();
+    arm_data(&campaign_file(world, design, seed), None, hybrid.as_ref()).unwrap()
+}
+
+/// The hybrid model with these library effects, identified on the campaign's identification
+/// poses; returns the reference AP mean (mm) of the fit.
+pub fn declared_fit_ap(data: &ArmData, effects: &[&str]) -> f64 {
+    let joints: Vec<String> = ["phi0", "phi1", "phi4"].map(String::from).to_vec();
+    let effs: Vec<Effect> = effects
+        .iter()
+        .map(|n| {
+            Effect::from_spec(
+                &EffectSpec {
+                    name: n.to_string(),
+                    orders: None,
+                    t0_c: Some(22.0),
+                },
+                &joints,
+            )
+            .unwrap()
+        })
+        .collect();
+    let m = Augmented::new("hybrid", effs).unwrap();
+    let start = ParameterSet::nominal(m.parameters());
+    let id = identify(
+        &m,
+        &start,
+        &data.identification,
+        &IdentifyOptions::default(),
+    )
+    .unwrap();
+    reference_accuracy(&m, &id.params.si(), &data.reference).ap_mean_mm
+}
+
+/// KINEMATICS.md: with an effect that changes between the cycles of a reference pose, the
+/// model's point is the mean of the per-cycle points. Evaluated at one cycle's covariates the
+/// right effect made AP grow (issue 15: backlash 0.076 -> 0.179 mm, drift 0.039 -> 0.285 mm,
+/// payload 0.147 -> 0.437 mm). Bound: declaring the true effect must not raise AP above the
+/// geometry-alone fit, and must bring it to the order of the noise: 30 cycles of 0.02 mm CMM
+/// noise and Table 6-1 encoder noise average to a few micrometres, the identified
+/// parameters' own uncertainty (60 poses) to about 0.02 mm; 0.03 mm is that with room.
+#[test]
+fn declaring_an_effect_that_changes_between_cycles_lowers_the_reference_ap() {
+    let cases: [(&str, TrueEffect); 3] = [
+        (
+            "backlash_phi1",
+            TrueEffect::Backlash {
+                joint: 1,
+                b_deg: 0.03,
+            },
+        ),
+        (
+            "drift",
+            TrueEffect::Drift {
+                v_mm_per_h: [0.2, -0.1, 0.15],
+            },
+        ),
+        (
+            "payload",
+            TrueEffect::Payload {
+                c1_deg_per_nm: 0.002,
+                c4_deg_per_nm: 0.003,
+            },
+        ),
+    ];
+    for (name, effect) in cases {
+        let world = World::new(vec![effect]);
+        let data = campaign(&world, Design::Shuffled, 7);
+        let geometry = declared_fit_ap(&data, &[]);
+        let declared = declared_fit_ap(&data, &[name]);
+        eprintln!("{name}: reference AP geometry {geometry:.4} mm, declared {declared:.4} mm");
+        assert!(
+            declared < geometry,
+            "{name}: AP {declared} with the effect against {geometry} without"
+        );
+        assert!(
+            declared < 0.03,
+            "{name}: AP {declared} mm with the true effect"
+        );
+    }
+}
+
+/// The library effect a world effect should be found as, and the world effect at a size a
+/// lab would care about (tens of micrometres at the TCP, above 0.02 mm CMM noise).
+pub fn library_effects() -> Vec<(&'static str, TrueEffect)> {
+    vec![
+        (
+            "gravity",
+            TrueEffect::Gravity {
+                c1_deg_per_nm: 0.0015,
+                c4_deg_per_nm: 0.0015,
+                tilt_deg_per_nm: 3e-4,
+            },
+        ),
+        (
+            "payload",
+            TrueEffect::Payload {
+                c1_deg_per_nm: 0.002,
+                c4_deg_per_nm: 0.003,
+            },
+        ),
+        (
+            "transmission_phi0",
+            TrueEffect::Transmission {
+                joint: 0,
+                order: 2,
+                a_deg: 0.02,
+                b_deg: -0.015,
+            },
+        ),
+        (
+            "transmission_phi1",
+            TrueEffect::Transmission {
+                joint: 1,
+                order: 3,
+                a_deg: 0.02,
+                b_deg: 0.015,
+            },
+        ),
+        (
+            "transmission_phi4",
+            TrueEffect::Transmission {
+                joint: 2,
+                order: 3,
+                a_deg: 0.025,
+                b_deg: -0.015,
+            },
+        ),
+        ("scale_phi0", TrueEffect::Scale { joint: 0, s: 8e-4 }),
+        (
+            "scale_phi1",
+            TrueEffect::Scale {
+                joint: 1,
+                s: 1.5e-3,
+            },
+        ),
+        (
+            "scale_phi4",
+            TrueEffect::Scale {
+                joint: 2,
+                s: 1.5e-3,
+            },
+        ),
+        (
+            "backlash_phi0",
+            TrueEffect::Backlash {
+                joint: 0,
+                b_deg: 0.03,
+            },
+        ),
+        (
+            "backlash_phi1",
+            TrueEffect::Backlash {
+                joint: 1,
+                b_deg: 0.03,
+            },
+        ),
+        (
+            "backlash_phi4",
+            TrueEffect::Backlash {
+                joint: 2,
+                b_deg: 0.03,
+            },
+        ),
+        (
+            "drift",
+            TrueEffect::Drift {
+                v_mm_per_h: [0.2, -0.1, 0.15],
+            },
+        ),
+        (
+            "thermal",
+            TrueEffect::Thermal {
+                alpha_ppm_per_k: 30.0,
+            },
+        ),
+    ]
+}
+
+pub fn run_diagnosis(data: &ArmData) -> kinematics::diagnose::DiagnoseReport {
+    let hybrid = kinematics::model_by_name("hybrid").unwrap();
+    let start = ParameterSet::nominal(hybrid.parameters());
+    kinematics::diagnose::diagnose(
+        hybrid.as_ref(),
+        &start,
+        "1",
+        &data.identification,
+        &data.reference,
+        &kinematics::diagnose::DiagnoseOptions::default(),
+        &kinematics::diagnose::Sequential,
+    )
+    .unwrap()
+}
+
+/// Whether a design can show the effect at all: the ISO cycle design has no payload and a
+/// constant temperature.
+fn observable(effect: &str, design: Design) -> bool {
+    !(design == Design::IsoCycles && matches!(effect, "payload" | "thermal"))
+}
+
+/// One case of the matrix: a world with `truth` effects, diagnosed blind.
+#[derive(Debug, Clone)]
+pub struct CaseOutcome {
+    pub design: Design,
+    pub truth: Vec<&'static str>,
+    pub seed: u64,
+    pub found: Vec<String>,
+    /// True effects not found but reported as a rival of an ambiguous step.
+    pub as_rival: Vec<String>,
+    pub ap_before: f64,
+    pub ap_after: f64,
+    pub ap_declared: f64,
+    pub cmm_mm: Option<f64>,
+    pub unexplained: bool,
+}
+
+impl CaseOutcome {
+    /// Issue 15's acceptance of one case: the exact effects (a confusable one counts when the
+    /// step says it is ambiguous with the true one among its rivals), reference AP after
+    /// within 1.3x of the declared true structure and never above the AP before, nothing
+    /// unexplained.
+    pub fn right(&self) -> bool {
+        let mut want: Vec<String> = self.truth.iter().map(|s| s.to_string()).collect();
+        want.sort();
+        let extra = self.found.iter().filter(|f| !want.contains(f)).count();
+        let missing: Vec<&String> = want.iter().filter(|w| !self.found.contains(w)).collect();
+        // Each missing true effect must stand as a rival of one extra effect found instead.
+        let replaced = missing.iter().all(|m| self.as_rival.contains(m));
+        replaced
+            && extra <= missing.len()
+            && self.ap_after <= 1.3 * self.ap_declared.max(1e-9)
+            && self.ap_after <= self.ap_before + 1e-9
+            && !self.unexplained
+    }
+
+    /// The CMM noise the diagnosis reports against the world's 0.02 mm: within 30 %.
+    pub fn noise_right(&self) -> bool {
+        self.cmm_mm.is_some_and(|c| (c / 0.02 - 1.0).abs() <= 0.3)
+    }
+}
+
+pub fn run_case(truth: &[&'static str], design: Design, seed: u64) -> CaseOutcome {
+    let lib = library_effects();
+    let effects: Vec<TrueEffect> = truth
+        .iter()
+        .map(|n| {
+            lib.iter()
+                .find(|(m, _)| m == n)
+                .expect("a library effect")
+                .1
+                .clone()
+        })
+        .collect();
+    let world = World::new(effects);
+    let data = campaign(&world, design, seed);
+    let r = run_diagnosis(&data);
+    let as_rival: Vec<String> = r
+        .steps
+        .iter()
+        .filter(|s| s.ambiguous)
+        .flat_map(|s| s.rivals.iter().map(|v| v.effect.clone()))
+        .filter(|e| truth.contains(&e.as_str()))
+        .collect();
+    CaseOutcome {
+        design,
+        truth: truth.to_vec(),
+        seed,
+        found: r.effects.clone(),
+        as_rival,
+        ap_before: r.before.reference.ap_mean_mm,
+        ap_after: r.after.reference.ap_mean_mm,
+        ap_declared: declared_fit_ap(&data, truth),
+        cmm_mm: r.cmm_noise_mm,
+        unexplained: r.unexplained,
+    }
+}
+
+/// The matrix' cases: no effect, every effect alone, every pair, in both designs, where the
+/// design can show them; `seeds` seeds each.
+pub fn matrix_cases(seeds: u64, pairs: bool) -> Vec<(Vec<&'static str>, Design, u64)> {
+    let names: Vec<&'static str> = library_effects().iter().map(|(n, _)| *n).collect();
+    let mut sets: Vec<Vec<&'static str>> = vec![vec![]];
+    sets.extend(names.iter().map(|n| vec![*n]));
+    if pairs {
+        for i in 0..names.len() {
+            for j in i + 1..names.len() {
+                sets.push(vec![names[i], names[j]]);
+            }
+        }
+    }
+    let mut cases = Vec::new();
+    for design in [Design::IsoCycles, Design::Shuffled] {
+        for (k, set) in sets.iter().enumerate() {
+            if !set.iter().all(|e| observable(e, design)) {
+                continue;
+            }
+            for s in 0..seeds {
+                cases.push((set.clone(), design, 1000 + 17 * k as u64 + s));
+            }
+        }
+    }
+    cases
+}
+
+/// Runs cases on two threads (the suite's machine has two cores).
+pub fn run_cases(cases: &[(Vec<&'static str>, Design, u64)]) -> Vec<CaseOutcome> {
+    let half = cases.len().div_ceil(2);
+    std::thread::scope(|scope| {
+        let handles: Vec<_> = cases
+            .chunks(half.max(1))
+            .map(|chunk| {
+                scope.spawn(move || {
+                    chunk
+                        .iter()
+                        .map(|(t, d, s)| run_case(t, *d, *s))
+                        .collect::<Vec<_>>()
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .flat_map(|h| h.join().expect("a case panicked"))
+            .collect()
+    })
+}
+
+fn print_failures(outcomes: &[CaseOutcome]) {
+    for o in outcomes.iter().filter(|o| !o.right() || !o.noise_right()) {
+        eprintln!(
+            "{:?} {:?} seed {}: found {:?} (rivals {:?}), AP {:.4} -> {:.4} (declared {:.4}), CMM {:?}, unexplained {}",
+            o.design, o.truth, o.seed, o.found, o.as_rival, o.ap_before, o.ap_after, o.ap_declared, o.cmm_mm, o.unexplained
+        );
+    }
+}
+
+/// Issue 15's matrix, singles: no effect, every library effect alone, 5 seeds, both designs.
+/// Bounds from the issue: >= 95 % right, the noise within 30 % in every case.
+#[test]
+fn matrix_of_single_effects_on_an_independent_simulator() {
+    let outcomes = run_cases(&matrix_cases(5, false));
+    print_failures(&outcomes);
+    let right = outcomes.iter().filter(|o| o.right()).count();
+    let n = outcomes.len();
+    assert!(
+        right as f64 >= 0.95 * n as f64,
+        "{right} of {n} cases right"
+    );
+    let noise = outcomes.iter().filter(|o| o.noise_right()).count();
+    assert_eq!(noise, n, "noise floor off in {} of {n} cases", n - noise);
+}
+
+#[test]
+#[ignore = "the study of docs/diagnosis-matrix.md: cargo test --release -p kinematics --test kinematics matrix_study -- --ignored --nocapture"]
+fn matrix_study() {
+    let seeds = std::env::var("SEEDS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(5);
+    let outcomes = run_cases(&matrix_cases(seeds, true));
+    print_failures(&outcomes);
+    for design in [Design::IsoCycles, Design::Shuffled] {
+        let of: Vec<&CaseOutcome> = outcomes.iter().filter(|o| o.design == design).collect();
+        for size in 0..=2 {
+            let c: Vec<&&CaseOutcome> = of.iter().filter(|o| o.truth.len() == size).collect();
+            if c.is_empty() {
+                continue;
+            }
+            let right = c.iter().filter(|o| o.right()).count();
+            let noise = c.iter().filter(|o| o.noise_right()).count();
+            let ratio: Vec<f64> = c.iter().map(|o| o.ap_after / o.ap_declared).collect();
+            let worst = ratio.iter().cloned().fold(0.0, f64::max);
+            println!(
+                "| {design:?} | {size} | {} | {right} ({:.1} %) | {noise} | {worst:.2} |",
+                c.len(),
+                100.0 * right as f64 / c.len() as f64
+            );
+        }
+    }
+}
+
+/// `evaluate --rebase`: a calibration made with the tracker in one place, checked on a
+/// campaign measured with it elsewhere (the world's base frame moved by millimetres and
+/// tenths of a degree) in another region of the workspace. Without the rebase the setup's
+/// offset swamps the robot's error; with it the robot's error is back at the noise of the
+/// identification (CMM 0.02 mm per axis, 0.035 mm as a 3D RMS, plus the calibration's own
+/// uncertainty), and the rebase recovers the moved frame.
+#[test]
+fn evaluate_rebase_reregisters_only_the_base_frame() {
+    use kinematics::workflow::{evaluate_campaign, evaluate_campaign_rebased};
+    let world = World::new(vec![]);
+    let train = campaign(&world, Design::IsoCycles, 21);
+    let hybrid = kinematics::model_by_name("hybrid").unwrap();
+    let start = ParameterSet::nominal(hybrid.parameters());
+    let calib = identify(
+        hybrid.as_ref(),
+        &start,
+        &train.identification,
+        &IdentifyOptions::default(),
+    )
+    .unwrap()
+    .params;
+    let mut moved = world.clone();
+    moved.geometry.dxyz = [
+        moved.geometry.dxyz[0] + 4.0,
+        moved.geometry.dxyz[1] - 2.5,
+        moved.geometry.dxyz[2] + 1.5,
+    ];
+    moved.geometry.dalpha += 0.2;
+    moved.geometry.dbeta -= 0.15;
+    // Poses of the outer half of phi1's range only: another region than the training's.
+    let ws = Workspace::default();
+    let poses: Vec<[f64; 3]> = ws
+        .random_deg(400, 77)
+        .into_iter()
+        .filter(|q| q[1] > 110.0)
+        .take(40)
+        .collect();
+    assert!(poses.len() >= 30);
+    let other =
+        parse_campaign(&moved.campaign_csv(&poses, &reference_poses_deg(), Design::IsoCycles, 5))
+            .unwrap();
+    let plain = evaluate_campaign(hybrid.as_ref(), &calib, &other, None).unwrap();
+    let rebased = evaluate_campaign_rebased(hybrid.as_ref(), &calib, &other, None, true).unwrap();
+    eprintln!(
+        "plain mean {:.4} mm, rebased {:.4} mm, rebase rms {:.4}",
+        plain.identification.mean_mm,
+        rebased.identification.mean_mm,
+        rebased.rebase.as_ref().unwrap().rms_mm
+    );
+    assert!(plain.identification.mean_mm > 1.0);
+    assert!(
+        rebased.identification.rms_mm < 0.06,
+        "{:?}",
+        rebased.identification
+    );
+    let b = rebased.rebase.unwrap();
+    assert_eq!(b.parameters.len(), 6);
+    let value = |n: &str| b.parameters.iter().find(|p| p.name == n).unwrap().value;
+    let was = |n: &str| calib.values[calib.specs.iter().position(|s| s.name == n).unwrap()];
+    // The frame moved by (4, -2.5, 1.5) mm: recovered to 0.05 mm (40 poses, 0.02 mm noise).
+    for (n, d) in [("dx", 4.0), ("dy", -2.5), ("dz", 1.5)] {
+        assert!(
+            (value(n) - was(n) - d).abs() < 0.05,
+            "{n}: {} -> {}",
+            was(n),
+            value(n)
+        );
+    }
+    // Too few poses for six parameters: refused with the reason.
+    let few: Vec<[f64; 3]> = poses[..4].to_vec();
+    let small = parse_campaign(&moved.campaign_csv(&few, &[], Design::IsoCycles, 5)).unwrap();
+    let err = evaluate_campaign_rebased(hybrid.as_ref(), &calib, &small, None, true).unwrap_err();
+    assert!(
+        err.contains("4 identification poses") && err.contains("6"),
+        "{err}"
+    );
+}
+
+#[test]
+#[ignore = "exploration: EFFECTS=a,b SEED=n DESIGN=iso|shuffled"]
+fn explore_case() {
+    let names: Vec<&'static str> = std::env::var("EFFECTS")
+        .unwrap_or_default()
+        .split(',')
+        .filter(|s| !s.is_empty())
+        .map(|s| &*Box::leak(s.to_string().into_boxed_str()))
+        .collect();
+    let seed = std::env::var("SEED")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(1);
+    let design = if std::env::var("DESIGN").is_ok_and(|d| d == "shuffled") {
+        Design::Shuffled
+    } else {
+        Design::IsoCycles
+    };
+    let lib = library_effects();
+    let effects: Vec<TrueEffect> = names
+        .iter()
+        .map(|n| lib.iter().find(|(m, _)| m == n).unwrap().1.clone())
+        .collect();
+    let data = campaign(&World::new(effects), design, seed);
+    let r = run_diagnosis(&data);
+    eprintln!(
+        "noise {:?} {:?} {} floor {:?}",
+        r.cmm_noise_mm, r.noise_floor_source, r.noise_source, r.noise_floor_mm
+    );
+    eprintln!(
+        "effects {:?} unexplained {} p {:?} poses {:?}",
+        r.effects, r.unexplained, r.residual_p_value, r.unexplained_poses
+    );
+    for s in &r.steps {
+        eprintln!(
+            "step {} rivals {:?} ev {:?}",
+            s.effect, s.rivals, s.evidence
+        );
+    }
+    eprintln!("neighbour {:?}", r.neighbour_test);
+    for c in &r.candidates {
+        eprintln!(
+            "candidate {} {:?} {:?}",
+            c.effect, c.best_delta_bic, c.evidence
+        );
+    }
+}
+
+/// The dashboard's demo campaign (`server/src/http/demo.rs`: the thesis' arm-1 truth, 15
+/// boundary poses, 5 reference poses x 30, noise only) must show a newcomer a diagnosis that
+/// adds nothing and calls nothing unexplained (issue 15: it had flagged a pose).
+#[test]
+fn the_demo_campaigns_noise_is_not_called_structure() {
+    use kinematics::paragrip::boundary_poses_deg;
+    use kinematics::simulate::{simulate, thesis_arm1, SimulationSpec};
+    let model = kinematics::model_by_name("hybrid").unwrap();
+    let truth = thesis_arm1("hybrid", model.parameters()).unwrap();
+    let poses = boundary_poses_deg(15).iter().map(|q| q.to_vec()).collect();
+    let c = simulate(
+        model.as_ref(),
+        &truth.si(),
+        &SimulationSpec::paragrip(poses, 1),
+    )
+    .unwrap();
+    let data = arm_data(&c, None, model.as_ref()).unwrap();
+    let r = run_diagnosis(&data);
+    assert!(r.effects.is_empty(), "{:?}", r.effects);
+    assert!(
+        !r.unexplained,
+        "{:?} p {:?}",
+        r.unexplained_poses, r.residual_p_value
+    );
+}
