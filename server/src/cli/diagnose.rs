@@ -99,6 +99,18 @@ fn text(r: &DiagnoseReport) -> String {
         )),
         None => s.push_str(&format!("noise floor unknown ({})\n", r.noise_source)),
     }
+    if let Some(t) = &r.neighbour_test {
+        s.push_str(&format!(
+            "neighbouring poses' held-out residuals: correlation {:.2} (p = {:.1e}{})\n",
+            t.correlation,
+            t.p_value,
+            if r.noise_floor_mm.is_none() {
+                ", this decides on unexplained structure"
+            } else {
+                ""
+            }
+        ));
+    }
     if r.steps.is_empty() {
         s.push_str("\nno effect added: nothing improves the held-out error significantly\n");
     } else {
