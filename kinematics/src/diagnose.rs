@@ -150,7 +150,7 @@ pub struct Step {
     /// scatter: the data cannot tell the two apart here.
     #[serde(default)]
     pub ambiguous: bool,
-    /// Those other effects, best first after the one kept.
+    /// Those other effects, lowest held-out error first.
     #[serde(default)]
     pub rivals: Vec<Rival>,
 }
@@ -666,16 +666,14 @@ pub fn diagnose(
                 best = Some((i, gain, ev));
             }
         }
-        let Some((best_i, _, best_ev)) = best else {
-            break;
-        };
+        let Some((i, _, ev)) = best else { break };
         // Rivals: other effects whose held-out error the best one does not beat by more than
         // the cross-validation's own scatter. Over a joint's range `scale_phi1`, `gravity` and
         // a low harmonic of phi1 can have nearly the same shape; the report says so.
-        let chosen_name = added_effect_name(&cur_effects, &trials[best_i], &joints);
-        let best_cv = fits[best_i]
+        let chosen_name = added_effect_name(&cur_effects, &trials[i], &joints);
+        let best_cv = fits[i]
             .as_ref()
-            .and_then(|f| f.cv_pose_sq.clone())
+            .and_then(|f| f.cv_pose_sq.as_deref())
             .ok_or("cross-validation failed")?;
         let mut rivals: Vec<Rival> = Vec::new();
         for (j, cf) in fits.iter().enumerate() {
@@ -683,25 +681,24 @@ pub fn diagnose(
                 continue;
             };
             let name = added_effect_name(&cur_effects, &trials[j], &joints);
-            if j == best_i || name == chosen_name || rivals.iter().any(|r| r.effect == name) {
+            if j == i || name == chosen_name || rivals.iter().any(|r| r.effect == name) {
                 continue;
             }
-            if within_cv_noise(cv, &best_cv) {
+            if within_cv_noise(cv, best_cv) {
                 rivals.push(Rival {
                     effect: name,
-                    heldout_rms_mm: (cv.iter().sum::<f64>() / identification.len() as f64).sqrt()
-                        * 1e3,
+                    heldout_rms_mm: cv_rms_mm(cv.iter().sum(), identification.len()),
                     passes: passing.iter().any(|(k, _, _)| *k == j),
                 });
             }
         }
+        sort_rivals(&mut rivals);
         // Which rival to keep is the data's choice: the best held-out error. Preferring the
         // physically richer effect among rivals that pass (gravity over an encoder gain
         // error of phi1) was tried on the matrix of docs/diagnosis-matrix.md (795 cases):
         // dropping that preference turned 31 failing cases right (gravity kept where the
         // truth was the simpler effect, the reference AP then above 1.3x the true
         // structure's) and 14 right ones wrong. The rivals are reported either way.
-        let (i, ev) = (best_i, best_ev);
         let mut chosen = fits.into_iter().nth(i).flatten().expect("best exists");
         // The candidate passed, so its cross-validation was done during the evaluation.
         let cv_resid = chosen.cv_resid.take().ok_or("cross-validation failed")?;
@@ -730,13 +727,15 @@ pub fn diagnose(
         if let Some(r) = reports.iter_mut().find(|r| r.effect == added) {
             r.added = true;
         }
-        let heldout_rms =
-            (cv_resid.iter().map(|e| e.norm_squared()).sum::<f64>() / cv_resid.len() as f64).sqrt();
+        let heldout_rms_mm = cv_rms_mm(
+            cv_resid.iter().map(|e| e.norm_squared()).sum(),
+            cv_resid.len(),
+        );
         steps.push(Step {
             effect: added,
             orders,
             params: chosen.k.saturating_sub(current.k),
-            heldout_rms_mm: heldout_rms * 1e3,
+            heldout_rms_mm,
             ident_rms_mm: (chosen.rss / identification.len() as f64).sqrt() * 1e3,
             evidence: ev,
             alternatives,
@@ -807,7 +806,8 @@ pub fn diagnose(
         neighbour_test(&joints_of_pose, &mean_resid, opts.seed)
     };
 
-    // Unexplained structure: chi-square of the final residual against the noise floor.
+    // Unexplained structure: the final residual against the noise floor (lack-of-fit F test
+    // against an estimated noise, chi-square against a stated one).
     let mut unexplained = false;
     let mut unexplained_poses = Vec::new();
     let mut residual_p_value = None;
@@ -1019,12 +1019,25 @@ fn swap_rivals(
             let step = &mut steps[*si];
             step.rivals.push(Rival {
                 effect: name.clone(),
-                heldout_rms_mm: (cv.iter().sum::<f64>() / data.samples.len() as f64).sqrt() * 1e3,
+                heldout_rms_mm: cv_rms_mm(cv.iter().sum(), data.samples.len()),
                 passes: false,
             });
             step.ambiguous = true;
         }
     }
+    for step in steps.iter_mut() {
+        sort_rivals(&mut step.rivals);
+    }
+}
+
+/// RMS position error (mm) of `n` samples whose squared errors (m^2) sum to `sum_sq`.
+fn cv_rms_mm(sum_sq: f64, n: usize) -> f64 {
+    (sum_sq / n.max(1) as f64).sqrt() * 1e3
+}
+
+/// Rivals best first (lowest held-out error), as [`Step::rivals`] says.
+fn sort_rivals(rivals: &mut [Rival]) {
+    rivals.sort_by(|a, b| a.heldout_rms_mm.total_cmp(&b.heldout_rms_mm));
 }
 
 /// Whether two candidates' cross-validated squared errors per pose are within the scatter of

@@ -46,8 +46,7 @@ pub struct NeighbourTest {
 /// Draws of the permutation test.
 const DRAWS: usize = 199;
 
-/// Index of each point's nearest other point (Euclidean), by brute force: O(n^2 d), 0.1 s
-/// for 8,000 six-joint poses.
+/// Index of each point's nearest other point (Euclidean), by brute force: O(n^2 d).
 pub fn nearest_neighbours(points: &[Vec<f64>]) -> Vec<usize> {
     (0..points.len())
         .map(|k| {

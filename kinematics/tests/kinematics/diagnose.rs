@@ -135,14 +135,23 @@ fn scenario_with(
 }
 
 pub fn run(model: &str, s: &Scenario) -> DiagnoseReport {
+    diagnose_samples(model, &s.identification, &s.reference)
+}
+
+/// The diagnosis with default options, from the nominal model.
+pub fn diagnose_samples(
+    model: &str,
+    identification: &[Sample],
+    reference: &[Sample],
+) -> DiagnoseReport {
     let base = kinematics::model_by_name(model).unwrap();
     let start = ParameterSet::nominal(base.parameters());
     diagnose(
         base.as_ref(),
         &start,
         "1",
-        &s.identification,
-        &s.reference,
+        identification,
+        reference,
         &DiagnoseOptions::default(),
         &Sequential,
     )
@@ -152,9 +161,14 @@ pub fn run(model: &str, s: &Scenario) -> DiagnoseReport {
 /// Reference AP mean of a fit with the true structure declared up front.
 fn true_structure_ap(s: &Scenario) -> f64 {
     let m = Augmented::new(s.truth_model.name(), s.truth_model.effects().to_vec()).unwrap();
+    declared_ap(&m, &s.identification, &s.reference)
+}
+
+/// Reference AP mean (mm) of `m` identified from the nominal model on `identification`.
+pub fn declared_ap(m: &dyn Model, identification: &[Sample], reference: &[Sample]) -> f64 {
     let start = ParameterSet::nominal(m.parameters());
-    let id = identify(&m, &start, &s.identification, &IdentifyOptions::default()).unwrap();
-    reference_accuracy(&m, &id.params.si(), &s.reference).ap_mean_mm
+    let id = identify(m, &start, identification, &IdentifyOptions::default()).unwrap();
+    reference_accuracy(m, &id.params.si(), reference).ap_mean_mm
 }
 
 fn check_single(name: &str, orders: Option<Vec<u32>>, values: &[(&str, f64)], seed: u64) {

@@ -3,14 +3,14 @@
 //! ISO 9283 cycle order and shuffled with directions, payloads and times changing between the
 //! cycles of a pose.
 
-use kinematics::accuracy::reference_accuracy;
 use kinematics::campaign::{parse_campaign, Campaign};
 use kinematics::dataset::{arm_data, ArmData};
 use kinematics::effects::{Augmented, Effect, EffectSpec};
 use kinematics::identify::{identify, IdentifyOptions};
 use kinematics::paragrip::{reference_poses_deg, Workspace};
-use kinematics::{Model, ParameterSet};
+use kinematics::ParameterSet;
 
+use super::diagnose::{declared_ap, diagnose_samples};
 use super::world::{Design, TrueEffect, World};
 
 /// A 60-pose campaign of `world` as a lab's file.
@@ -33,27 +33,16 @@ pub fn declared_fit_ap(data: &ArmData, effects: &[&str]) -> f64 {
     let effs: Vec<Effect> = effects
         .iter()
         .map(|n| {
-            Effect::from_spec(
-                &EffectSpec {
-                    name: n.to_string(),
-                    orders: None,
-                    t0_c: Some(22.0),
-                },
-                &joints,
-            )
-            .unwrap()
+            let spec = EffectSpec {
+                name: n.to_string(),
+                orders: None,
+                t0_c: Some(22.0),
+            };
+            Effect::from_spec(&spec, &joints).unwrap()
         })
         .collect();
     let m = Augmented::new("hybrid", effs).unwrap();
-    let start = ParameterSet::nominal(m.parameters());
-    let id = identify(
-        &m,
-        &start,
-        &data.identification,
-        &IdentifyOptions::default(),
-    )
-    .unwrap();
-    reference_accuracy(&m, &id.params.si(), &data.reference).ap_mean_mm
+    declared_ap(&m, &data.identification, &data.reference)
 }
 
 /// KINEMATICS.md: with an effect that changes between the cycles of a reference pose, the
@@ -61,8 +50,9 @@ pub fn declared_fit_ap(data: &ArmData, effects: &[&str]) -> f64 {
 /// right effect made AP grow (issue 15: backlash 0.076 -> 0.179 mm, drift 0.039 -> 0.285 mm,
 /// payload 0.147 -> 0.437 mm). Bound: declaring the true effect must not raise AP above the
 /// geometry-alone fit, and must bring it to the order of the noise: 30 cycles of 0.02 mm CMM
-/// noise and Table 6-1 encoder noise average to a few micrometres, the identified
-/// parameters' own uncertainty (60 poses) to about 0.02 mm; 0.03 mm is that with room.
+/// noise and Table 6-1 encoder noise average to a few micrometres, and the fit of 60 poses
+/// adds its own uncertainty. 0.03 mm is a bound with room: the three cases gave 0.009 mm
+/// each (2026-12-17); with the old one-cycle evaluation backlash gave 0.090 mm.
 #[test]
 fn declaring_an_effect_that_changes_between_cycles_lowers_the_reference_ap() {
     let cases: [(&str, TrueEffect); 3] = [
@@ -202,18 +192,7 @@ pub fn library_effects() -> Vec<(&'static str, TrueEffect)> {
 }
 
 pub fn run_diagnosis(data: &ArmData) -> kinematics::diagnose::DiagnoseReport {
-    let hybrid = kinematics::model_by_name("hybrid").unwrap();
-    let start = ParameterSet::nominal(hybrid.parameters());
-    kinematics::diagnose::diagnose(
-        hybrid.as_ref(),
-        &start,
-        "1",
-        &data.identification,
-        &data.reference,
-        &kinematics::diagnose::DiagnoseOptions::default(),
-        &kinematics::diagnose::Sequential,
-    )
-    .unwrap()
+    diagnose_samples("hybrid", &data.identification, &data.reference)
 }
 
 /// Whether a design can show the effect at all: the ISO cycle design has no payload and a
@@ -478,54 +457,6 @@ fn evaluate_rebase_reregisters_only_the_base_frame() {
         err.contains("4 identification poses") && err.contains("6"),
         "{err}"
     );
-}
-
-#[test]
-#[ignore = "exploration: EFFECTS=a,b SEED=n DESIGN=iso|shuffled"]
-fn explore_case() {
-    let names: Vec<&'static str> = std::env::var("EFFECTS")
-        .unwrap_or_default()
-        .split(',')
-        .filter(|s| !s.is_empty())
-        .map(|s| &*Box::leak(s.to_string().into_boxed_str()))
-        .collect();
-    let seed = std::env::var("SEED")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(1);
-    let design = if std::env::var("DESIGN").is_ok_and(|d| d == "shuffled") {
-        Design::Shuffled
-    } else {
-        Design::IsoCycles
-    };
-    let lib = library_effects();
-    let effects: Vec<TrueEffect> = names
-        .iter()
-        .map(|n| lib.iter().find(|(m, _)| m == n).unwrap().1.clone())
-        .collect();
-    let data = campaign(&World::new(effects), design, seed);
-    let r = run_diagnosis(&data);
-    eprintln!(
-        "noise {:?} {:?} {} floor {:?}",
-        r.cmm_noise_mm, r.noise_floor_source, r.noise_source, r.noise_floor_mm
-    );
-    eprintln!(
-        "effects {:?} unexplained {} p {:?} poses {:?}",
-        r.effects, r.unexplained, r.residual_p_value, r.unexplained_poses
-    );
-    for s in &r.steps {
-        eprintln!(
-            "step {} rivals {:?} ev {:?}",
-            s.effect, s.rivals, s.evidence
-        );
-    }
-    eprintln!("neighbour {:?}", r.neighbour_test);
-    for c in &r.candidates {
-        eprintln!(
-            "candidate {} {:?} {:?}",
-            c.effect, c.best_delta_bic, c.evidence
-        );
-    }
 }
 
 /// The dashboard's demo campaign (`server/src/http/demo.rs`: the thesis' arm-1 truth, 15
