@@ -17,4 +17,5 @@ mod server {
     mod selfcal;
     mod stiffness;
     mod whole_path;
+    mod workflows;
 }

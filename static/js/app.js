@@ -6,6 +6,7 @@ import { api, followJob, setToken } from "./api.js";
 import { COLORS } from "./charts.js";
 import * as views from "./views.js";
 import { measureView } from "./measure.js";
+import { validateView } from "./validate.js";
 
 const $ = (sel, root = document) => root.querySelector(sel);
 
@@ -137,6 +138,7 @@ const TABS = [
   ["parameters", "Parameters"],
   ["observability", "Observability"],
   ["diagnosis", "Diagnosis"],
+  ["validate", "Validation"],
   ["stiffness", "Stiffness"],
   ["selfcal", "Self-calibration"],
   ["measure", "CMM preprocessing"],
@@ -191,6 +193,7 @@ export async function renderTab() {
       stiffness: views.stiffnessView,
       selfcal: views.selfcalView,
       measure: measureView,
+      validate: validateView,
     }[state.tab];
     await view(panel, ctx);
   } catch (e) {

@@ -3,6 +3,7 @@
 mod core;
 mod diagnose;
 mod measure;
+mod requests;
 mod robots;
 mod selfcal;
 mod stiffness;

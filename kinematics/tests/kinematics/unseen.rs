@@ -452,9 +452,11 @@ fn evaluate_rebase_reregisters_only_the_base_frame() {
     // Too few poses for six parameters: refused with the reason.
     let few: Vec<[f64; 3]> = poses[..4].to_vec();
     let small = parse_campaign(&moved.campaign_csv(&few, &[], Design::IsoCycles, 5)).unwrap();
-    let err = evaluate_campaign_rebased(hybrid.as_ref(), &calib, &small, None, true).unwrap_err();
+    let err = evaluate_campaign_rebased(hybrid.as_ref(), &calib, &small, None, true)
+        .unwrap_err()
+        .to_string();
     assert!(
-        err.contains("4 identification poses") && err.contains("6"),
+        err.starts_with("rebase: 4 identification poses") && err.contains("6"),
         "{err}"
     );
 }

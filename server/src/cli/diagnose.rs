@@ -1,14 +1,14 @@
 //! `paracal diagnose`: find what the model lacks, add it, report the error before and after.
 
 use std::path::PathBuf;
-use std::time::Instant;
 
 use clap::Args;
 
-use kinematics::diagnose::{DiagnoseOptions, DiagnoseReport};
-use kinematics::workflow::diagnose_campaign;
+use kinematics::diagnose::DiagnoseReport;
+use kinematics::workflow::request::split_list;
+use kinematics::workflow::{diagnose, DiagnoseRequest};
 
-use super::{read_campaign, to_json, write_output, CliError, ModelArgs};
+use super::{clock, read_campaign, to_json, workflow_error, write_output, CliError, ModelArgs};
 
 #[derive(Debug, Args)]
 pub struct DiagnoseArgs {
@@ -40,41 +40,30 @@ pub struct DiagnoseArgs {
 }
 
 pub fn run(a: DiagnoseArgs) -> Result<(), CliError> {
-    let model = a.model.model()?;
-    let start = a.model.start(model.as_ref())?;
-    if let Some(n) = a.cmm_noise_mm {
-        if !(n.is_finite() && n > 0.0) {
-            return Err(CliError::input("--cmm-noise-mm must be a positive number"));
-        }
-    }
-    let opts = DiagnoseOptions {
+    let req = DiagnoseRequest {
+        arm: a.arm.clone(),
+        model: a.model.model_name(),
+        robot: a.model.robot()?,
+        fix: a.model.fix(),
+        free: a.model.free(),
+        only: a.only.as_deref().map(split_list),
+        cmm_noise_mm: a.cmm_noise_mm,
         folds: a.folds,
         max_effects: a.max_effects,
-        cmm_noise_mm: a.cmm_noise_mm,
-        only: a.only.as_ref().map(|s| {
-            s.split(',')
-                .map(|x| x.trim().to_string())
-                .filter(|x| !x.is_empty())
-                .collect()
-        }),
         seed: a.seed,
-        ..Default::default()
     };
+    let (built, _) = req.check().map_err(|e| workflow_error(e, &a.campaign))?;
     let campaign = read_campaign(&a.campaign)?;
-    let t = Instant::now();
-    let mut report = diagnose_campaign(
-        model.as_ref(),
-        &start,
+    let report = diagnose(
+        &req,
         &campaign,
-        a.arm.as_deref(),
-        &opts,
         &paracal::parallel::Threads::default(),
+        &clock(),
     )
-    .map_err(CliError::failed)?;
-    report.elapsed_ms = t.elapsed().as_secs_f64() * 1e3;
+    .map_err(|e| workflow_error(e, &a.campaign))?;
     let json = to_json(&report);
     if let Some(out) = &a.out {
-        let calib = report.calibration_file(model.as_ref());
+        let calib = report.calibration_file(built.model.as_ref());
         write_output(out, &to_json(&calib))?;
     }
     if a.json {

@@ -1,18 +1,14 @@
 //! `paracal identify` and `paracal evaluate`.
 
 use std::path::PathBuf;
-use std::time::Instant;
 
 use clap::Args;
 
-use kinematics::effects::{Augmented, Effect, EffectSpec};
-use kinematics::identify::{IdentifyOptions, Residual};
-use kinematics::report::{parameters_from_file, CalibrationFile, EvaluateReport, IdentifyReport};
-use kinematics::workflow::{
-    evaluate_campaign_rebased, identify_campaign, model_at_level, model_from_calibration,
-};
+use kinematics::report::{CalibrationFile, EvaluateReport, IdentifyReport};
+use kinematics::workflow::request::{parse_residual, split_list};
+use kinematics::workflow::{evaluate, identify, EvaluateRequest, IdentifyRequest};
 
-use super::{emit, read_campaign, read_text, to_json, CliError, ModelArgs};
+use super::{clock, emit, read_campaign, read_text, to_json, workflow_error, CliError, ModelArgs};
 
 #[derive(Debug, Args)]
 pub struct IdentifyArgs {
@@ -45,79 +41,22 @@ pub struct IdentifyArgs {
     pub campaign: PathBuf,
 }
 
-/// Parses `--effects`.
-pub fn parse_effects(list: &str) -> Result<Vec<EffectSpec>, CliError> {
-    let mut out = Vec::new();
-    for item in list.split(',').map(str::trim).filter(|s| !s.is_empty()) {
-        let (name, orders) = match item.split_once(':') {
-            Some((n, o)) => {
-                let orders = o
-                    .split('+')
-                    .map(|h| {
-                        h.trim().parse::<u32>().map_err(|_| {
-                            CliError::input(format!(
-                                "--effects {item}: '{h}' is not a harmonic order"
-                            ))
-                        })
-                    })
-                    .collect::<Result<Vec<u32>, CliError>>()?;
-                (n.trim().to_string(), Some(orders))
-            }
-            None => (item.to_string(), None),
-        };
-        out.push(EffectSpec {
-            name,
-            orders,
-            t0_c: None,
-        });
-    }
-    Ok(out)
-}
-
 pub fn run_identify(a: IdentifyArgs) -> Result<(), CliError> {
-    let base = a.model.model()?;
-    let effect_specs = match &a.effects {
-        Some(list) => parse_effects(list)?,
-        None => vec![],
-    };
-    let model: Box<dyn kinematics::Model> = if effect_specs.is_empty() {
-        base
-    } else {
-        let joints = base.joint_names();
-        let effects = effect_specs
-            .iter()
-            .map(|e| {
-                Effect::from_spec(e, &joints)
-                    .map_err(|m| CliError::input(format!("--effects: {m}")))
-            })
-            .collect::<Result<Vec<_>, _>>()?;
-        Box::new(
-            Augmented::new(base.name(), effects)
-                .map_err(|m| CliError::input(format!("--effects: {m}")))?,
-        )
-    };
-    let start = a.model.start(model.as_ref())?;
-    let residual = Residual::parse(&a.residual).ok_or_else(|| {
-        CliError::input(format!(
-            "--residual: '{}' is not one of l2, linf",
-            a.residual
-        ))
-    })?;
-    // Level 3 (thesis eq. 4.51): the gravity sag of each pose from the stiffness model is
-    // added to the kinematic model.
-    let model = model_at_level(model, a.level).map_err(|e| CliError::input(format!("--{e}")))?;
-    let campaign = read_campaign(&a.campaign)?;
-    let opts = IdentifyOptions {
-        residual,
+    let req = IdentifyRequest {
+        arm: a.arm.clone(),
+        model: a.model.model_name(),
+        robot: a.model.robot()?,
+        fix: a.model.fix(),
+        free: a.model.free(),
+        effects: a.effects.as_deref().map(split_list).unwrap_or_default(),
+        level: a.level,
+        residual: parse_residual(&a.residual).map_err(|e| workflow_error(e, &a.campaign))?,
         seed: a.seed,
-        ..Default::default()
     };
-    let t = Instant::now();
-    let mut report = identify_campaign(model.as_ref(), &start, &campaign, a.arm.as_deref(), &opts)
-        .map_err(CliError::failed)?;
-    report.elapsed_ms = t.elapsed().as_secs_f64() * 1e3;
-    report.effects = effect_specs;
-    report.level = a.level;
+    // The request is checked before the campaign is read, as the job checks it at submission.
+    req.check().map_err(|e| workflow_error(e, &a.campaign))?;
+    let campaign = read_campaign(&a.campaign)?;
+    let report = identify(&req, &campaign, &clock()).map_err(|e| workflow_error(e, &a.campaign))?;
     emit(&report, a.out.as_ref(), a.json, identify_text)
 }
 
@@ -218,25 +157,29 @@ pub fn run_evaluate(a: EvaluateArgs) -> Result<(), CliError> {
             e.column()
         ))
     })?;
-    let model = model_from_calibration(&calib)
-        .map_err(|e| CliError::input(format!("{}: {e}", a.params.display())))?;
-    let params = parameters_from_file(model.parameters(), &calib.parameters)
-        .map_err(|e| CliError::input(format!("{}: {e}", a.params.display())))?;
+    let req = EvaluateRequest {
+        arm: a.arm.clone(),
+        rebase: a.rebase,
+    };
+    // The calibration is checked before the campaign is read.
+    kinematics::workflow::calibrated_model(&calib)
+        .map_err(|e| CliError::input(format!("{}: {}", a.params.display(), message_of(&e))))?;
     let campaign = read_campaign(&a.campaign)?;
-    let report = evaluate_campaign_rebased(
-        model.as_ref(),
-        &params,
-        &campaign,
-        a.arm.as_deref(),
-        a.rebase,
-    )
-    .map_err(|e| CliError::input(format!("{}: {e}", a.campaign.display())))?;
+    let report = evaluate(&calib, &campaign, &req).map_err(|e| workflow_error(e, &a.campaign))?;
     if a.json {
         outln!("{}", to_json(&report));
     } else {
         out!("{}", evaluate_text(&report));
     }
     Ok(())
+}
+
+/// A workflow error's message without its field name (the file names it instead).
+fn message_of(e: &kinematics::workflow::WorkflowError) -> String {
+    match e {
+        kinematics::workflow::WorkflowError::Field { message, .. } => message.clone(),
+        other => other.to_string(),
+    }
 }
 
 fn evaluate_text(r: &EvaluateReport) -> String {

@@ -7,7 +7,8 @@ use clap::{Args, Parser, Subcommand};
 
 use kinematics::campaign::{parse_campaign, Campaign};
 use kinematics::mdh::{MdhModel, RobotDescription};
-use kinematics::params::parse_name_list;
+use kinematics::workflow::request::{split_list, start_parameters};
+use kinematics::workflow::WorkflowError;
 use kinematics::{Model, ParameterSet};
 
 /// `print!` to standard output, except that a closed pipe (`paracal ... | head`) ends the
@@ -89,39 +90,54 @@ pub struct ModelArgs {
 
 impl ModelArgs {
     pub fn model(&self) -> Result<Box<dyn Model>, CliError> {
-        load_model(&self.model, self.model_file.as_deref())
+        match self.robot()? {
+            Some(desc) => {
+                let where_ = self
+                    .model_file
+                    .as_deref()
+                    .unwrap_or(Path::new(""))
+                    .display();
+                let model =
+                    MdhModel::new(desc).map_err(|e| CliError::input(format!("{where_}: {e}")))?;
+                Ok(Box::new(model))
+            }
+            None => kinematics::model_by_name(&self.model).ok_or_else(|| {
+                CliError::input(format!(
+                    "unknown model '{}'; known models: {} (or --model-file robot.json)",
+                    self.model,
+                    kinematics::MODEL_NAMES.join(", ")
+                ))
+            }),
+        }
+    }
+
+    /// The request's `model`: the name given, unless a robot file replaces it.
+    pub fn model_name(&self) -> Option<String> {
+        self.model_file.is_none().then(|| self.model.clone())
+    }
+
+    /// The request's `robot`: the description in `--model-file`, read and checked.
+    pub fn robot(&self) -> Result<Option<RobotDescription>, CliError> {
+        self.model_file.as_deref().map(load_robot).transpose()
+    }
+
+    pub fn fix(&self) -> Vec<String> {
+        self.fix.as_deref().map(split_list).unwrap_or_default()
+    }
+
+    pub fn free(&self) -> Vec<String> {
+        self.free.as_deref().map(split_list).unwrap_or_default()
     }
 
     /// Nominal parameters with the free/fixed choice applied.
     pub fn start(&self, model: &dyn Model) -> Result<ParameterSet, CliError> {
-        let mut set = ParameterSet::nominal(model.parameters());
-        let names = |list: &Option<String>, flag: &str| -> Result<Vec<String>, CliError> {
-            match list {
-                Some(l) => {
-                    parse_name_list(l, &set).map_err(|e| CliError::input(format!("--{flag}: {e}")))
-                }
-                None => Ok(vec![]),
-            }
-        };
-        let free = names(&self.free, "free")?;
-        let fix = names(&self.fix, "fix")?;
-        set.apply_free_fix(&free, &fix)
-            .map_err(|e| CliError::input(format!("--{e}")))?;
-        Ok(set)
+        start_parameters(model, &self.free(), &self.fix())
+            .map_err(|e| CliError::input(format!("--{e}")))
     }
 }
 
-/// The model named on the command line, or the robot described in `file` (JSON, or TOML
-/// when the name ends in `.toml`).
-pub fn load_model(name: &str, file: Option<&Path>) -> Result<Box<dyn Model>, CliError> {
-    let Some(path) = file else {
-        return kinematics::model_by_name(name).ok_or_else(|| {
-            CliError::input(format!(
-                "unknown model '{name}'; known models: {} (or --model-file robot.json)",
-                kinematics::MODEL_NAMES.join(", ")
-            ))
-        });
-    };
+/// A robot description file: JSON, or TOML when the name ends in `.toml`.
+pub fn load_robot(path: &Path) -> Result<RobotDescription, CliError> {
     let text = read_text(path)?;
     let where_ = path.display();
     let desc: RobotDescription = if path.extension().is_some_and(|e| e == "toml") {
@@ -129,8 +145,47 @@ pub fn load_model(name: &str, file: Option<&Path>) -> Result<Box<dyn Model>, Cli
     } else {
         RobotDescription::from_json(&text).map_err(|e| CliError::input(format!("{where_}: {e}")))?
     };
-    let model = MdhModel::new(desc).map_err(|e| CliError::input(format!("{where_}: {e}")))?;
-    Ok(Box::new(model))
+    desc.validate()
+        .map_err(|e| CliError::input(format!("{where_}: {e}")))?;
+    Ok(desc)
+}
+
+/// The model named on the command line, or the robot described in `file`.
+pub fn load_model(name: &str, file: Option<&Path>) -> Result<Box<dyn Model>, CliError> {
+    ModelArgs {
+        model: name.to_string(),
+        model_file: file.map(Path::to_path_buf),
+        fix: None,
+        free: None,
+    }
+    .model()
+}
+
+/// Milliseconds since the call, for the workflows' `now_ms`.
+pub fn clock() -> impl Fn() -> f64 {
+    let t0 = std::time::Instant::now();
+    move || t0.elapsed().as_secs_f64() * 1e3
+}
+
+/// A workflow's error as the command line says it: a request field by its flag, a
+/// campaign problem with the campaign's file name, a failure of the method as exit code 1.
+pub fn workflow_error(e: WorkflowError, campaign: &Path) -> CliError {
+    match e {
+        WorkflowError::Field { field, message } => {
+            CliError::input(format!("{}: {message}", flag_of(&field)))
+        }
+        WorkflowError::Campaign(m) => CliError::input(format!("{}: {m}", campaign.display())),
+        WorkflowError::Failed(m) => CliError::failed(m),
+    }
+}
+
+/// The command-line flag of a request field (`max_effects` is `--max-effects`).
+pub fn flag_of(field: &str) -> String {
+    match field {
+        "robot" => "--model-file".into(),
+        "calibration" => "--params".into(),
+        f => format!("--{}", f.replace('_', "-")),
+    }
 }
 
 /// An error for the user: bad input (exit code 2) or a failure of the method (exit code 1).
@@ -272,4 +327,80 @@ fn serve(args: paracal::http::ServeArgs) -> Result<(), CliError> {
     runtime
         .block_on(paracal::http::serve(config))
         .map_err(|e| CliError::failed(format!("{e:#}")))
+}
+
+#[cfg(test)]
+mod tests {
+    //! Every option of a workflow's command exists in its request and its job kind, and the
+    //! other way round.
+
+    use clap::CommandFactory;
+    use kinematics::workflow::{DiagnoseRequest, EvaluateRequest, IdentifyRequest, Request};
+
+    /// The request fields a subcommand's flags map onto (`flag_of` in reverse), less the
+    /// flags that only concern the command line's input and output.
+    fn cli_fields(sub: &str, cli_only: &[&str]) -> Vec<String> {
+        let cmd = super::Cli::command();
+        let sub = cmd.find_subcommand(sub).expect("subcommand");
+        let mut out: Vec<String> = sub
+            .get_arguments()
+            .filter(|a| !a.is_positional())
+            .filter_map(|a| a.get_long())
+            .filter(|l| !cli_only.contains(l))
+            .map(|l| match l {
+                "model-file" => "robot".to_string(),
+                "params" => "calibration".to_string(),
+                l => l.replace('-', "_"),
+            })
+            .collect();
+        out.sort();
+        out
+    }
+
+    fn sorted(list: impl IntoIterator<Item = impl ToString>) -> Vec<String> {
+        let mut v: Vec<String> = list.into_iter().map(|s| s.to_string()).collect();
+        v.sort();
+        v
+    }
+
+    fn job_fields(kind: &str) -> Vec<String> {
+        let k = paracal::http::kinds::kind(kind).expect("kind");
+        sorted(k.parameters().iter().map(|(n, _)| *n))
+    }
+
+    #[test]
+    fn every_option_of_identify_diagnose_and_evaluate_is_in_the_cli_and_the_api() {
+        for (sub, fields, extra) in [
+            ("identify", IdentifyRequest::FIELDS, &[][..]),
+            ("diagnose", DiagnoseRequest::FIELDS, &[][..]),
+            ("evaluate", EvaluateRequest::FIELDS, &["calibration"][..]),
+        ] {
+            let request = sorted(fields.iter().chain(extra));
+            assert_eq!(
+                cli_fields(sub, &["json", "out"]),
+                request,
+                "paracal {sub} flags and the request differ"
+            );
+            assert_eq!(
+                job_fields(sub),
+                request,
+                "the {sub} job's parameters and the request differ"
+            );
+        }
+    }
+
+    #[test]
+    fn every_flag_maps_back_to_its_field() {
+        for field in IdentifyRequest::FIELDS
+            .iter()
+            .chain(DiagnoseRequest::FIELDS)
+        {
+            let flag = super::flag_of(field);
+            let back = match flag.as_str() {
+                "--model-file" => "robot".to_string(),
+                f => f.trim_start_matches("--").replace('-', "_"),
+            };
+            assert_eq!(&back, field);
+        }
+    }
 }

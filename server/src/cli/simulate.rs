@@ -109,7 +109,12 @@ pub fn run(a: SimulateArgs) -> Result<(), CliError> {
         .map(|f| f.effect_list())
         .unwrap_or_default();
     if let Some(list) = &a.effects {
-        effect_specs.extend(super::identify::parse_effects(list)?);
+        effect_specs.extend(
+            kinematics::workflow::request::parse_effect_list(
+                &kinematics::workflow::request::split_list(list),
+            )
+            .map_err(|e| CliError::input(format!("--{e}")))?,
+        );
     }
     let joints = model.joint_names();
     let truth_model: Box<dyn kinematics::Model> = if effect_specs.is_empty() {

@@ -204,6 +204,28 @@ async fn campaign_info(db: &SqlitePool, id: i64) -> ApiResult<CampaignInfo> {
     })
 }
 
+/// A job whose result is a calibration: it exists, is done, and is of a kind that makes one.
+async fn check_calibration_job(db: &SqlitePool, id: i64) -> ApiResult<()> {
+    let row: Option<(String, String)> =
+        sqlx::query_as("SELECT kind, status FROM jobs WHERE id = $1")
+            .bind(id)
+            .fetch_optional(db)
+            .await?;
+    match row {
+        None => Err(ApiError::unprocessable(format!("calibration: no job {id}"))),
+        Some((kind, _)) if !kinds::CALIBRATION_KINDS.contains(&kind.as_str()) => {
+            Err(ApiError::unprocessable(format!(
+                "calibration: job {id} is of kind {kind}; a calibration comes from an {} job",
+                kinds::CALIBRATION_KINDS.join(" or ")
+            )))
+        }
+        Some((_, status)) if status != "done" => Err(ApiError::unprocessable(format!(
+            "calibration: job {id} is {status}; evaluate a finished job"
+        ))),
+        Some(_) => Ok(()),
+    }
+}
+
 /// Checks a job request and queues it; returns the new job's id.
 pub async fn submit(
     state: &AppState,
@@ -249,6 +271,9 @@ pub async fn submit(
     };
     let info = campaign_info(&state.db, campaign_id).await?;
     let params = kind.prepare(body, &info).map_err(ApiError::unprocessable)?;
+    if let Some(source) = kind.calibration_job(&params) {
+        check_calibration_job(&state.db, source).await?;
+    }
     let mut tx = state.db.begin().await?;
     let (id,): (i64,) = sqlx::query_as(
         "INSERT INTO jobs (campaign_id, kind, params, status, created_by, created_at)

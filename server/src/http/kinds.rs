@@ -10,9 +10,12 @@
 use std::time::Instant;
 
 use kinematics::campaign::{Campaign, JointLayout};
-use kinematics::identify::{IdentifyOptions, Residual};
 use kinematics::params::parse_name_list;
-use kinematics::workflow::{identify_campaign, observability_report, ObservabilityRequest};
+use kinematics::report::CalibrationFile;
+use kinematics::workflow::{
+    self, observability_report, DiagnoseRequest, EvaluateRequest, IdentifyRequest,
+    ObservabilityRequest, Request,
+};
 use kinematics::{Model, ParameterSet};
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
@@ -61,12 +64,19 @@ pub trait JobKind: Sync {
     fn raw_inputs(&self, _params: &Value) -> Vec<i64> {
         Vec::new()
     }
+    /// The job whose calibration the prepared parameters name (any campaign's), checked at
+    /// submission (it exists, is done, is of a [`CALIBRATION_KINDS`] kind) and given to
+    /// `run` in [`JobContext::calibration`].
+    fn calibration_job(&self, _params: &Value) -> Option<i64> {
+        None
+    }
 }
 
 /// The kinds this build runs.
 pub static KINDS: &[&dyn JobKind] = &[
     &Identify,
     &Diagnose,
+    &Evaluate,
     &ObservabilityKind,
     &SelectPoses,
     &super::kinds_selfcal::SelfcalIdentify,
@@ -204,16 +214,41 @@ impl ResolvedChoice {
     }
 }
 
-/// Picks the arm (the only one when none is named), then the model (the one named, else the
-/// arm's, else the PARAGRIP default `hybrid`), and checks the parameter names.
-fn resolve(
+/// Picks the arm (the only one when none is named), then the model name (the one named,
+/// else the arm's, else the PARAGRIP default `hybrid`).
+fn resolve_arm(
     choice: &ModelChoice,
     campaign: &CampaignInfo,
     needs_data: bool,
-) -> Result<ResolvedChoice, String> {
-    let arm = match &choice.arm {
+) -> Result<(Option<String>, String), String> {
+    let arm = pick_arm(choice.arm.as_deref(), campaign, needs_data)?;
+    let arm_info = arm
+        .as_ref()
+        .and_then(|a| campaign.arms.iter().find(|x| &x.label == a));
+    let model_name = match (&choice.model, arm_info) {
+        (Some(m), _) => m.clone(),
+        (None, Some(ArmSummary { model: Some(m), .. })) => m.clone(),
+        (None, Some(ArmSummary { layout, .. })) if layout != "paragrip" => {
+            return Err(format!(
+                "model: arm {} has {layout} joint columns; name its model",
+                arm.as_deref().unwrap_or("?")
+            ))
+        }
+        (None, _) => "hybrid".to_string(),
+    };
+    Ok((arm, model_name))
+}
+
+/// The arm named, or the campaign's only one; with `needs_data`, a campaign without
+/// measurements is refused.
+fn pick_arm(
+    arm: Option<&str>,
+    campaign: &CampaignInfo,
+    needs_data: bool,
+) -> Result<Option<String>, String> {
+    let arm = match arm {
         Some(a) => {
-            let a = a.clone();
+            let a = a.to_string();
             if !campaign.arms.iter().any(|x| x.label == a) {
                 let have: Vec<&str> = campaign.arms.iter().map(|x| x.label.as_str()).collect();
                 return Err(if have.is_empty() {
@@ -245,20 +280,19 @@ fn resolve(
             campaign.id
         ));
     }
+    Ok(arm)
+}
+
+/// [`resolve_arm`], then the model and the parameter names checked.
+fn resolve(
+    choice: &ModelChoice,
+    campaign: &CampaignInfo,
+    needs_data: bool,
+) -> Result<ResolvedChoice, String> {
+    let (arm, model_name) = resolve_arm(choice, campaign, needs_data)?;
     let arm_info = arm
         .as_ref()
         .and_then(|a| campaign.arms.iter().find(|x| &x.label == a));
-    let model_name = match (&choice.model, arm_info) {
-        (Some(m), _) => m.clone(),
-        (None, Some(ArmSummary { model: Some(m), .. })) => m.clone(),
-        (None, Some(ArmSummary { layout, .. })) if layout != "paragrip" => {
-            return Err(format!(
-                "model: arm {} has {layout} joint columns; name its model",
-                arm.as_deref().unwrap_or("?")
-            ))
-        }
-        (None, _) => "hybrid".to_string(),
-    };
     let m = model(&model_name)?;
     if let Some(a) = arm_info {
         if let Some(problem) = layout_mismatch(&a.layout, m.as_ref()) {
@@ -350,19 +384,59 @@ fn reject_unknown(params: &Map<String, Value>, own: &[&str]) -> Result<(), Strin
 }
 
 // ---------------------------------------------------------------------------------------
-// identify
+// identify, diagnose, evaluate: the requests of `kinematics::workflow`
 // ---------------------------------------------------------------------------------------
 
-struct Identify;
-
-#[derive(Debug, Serialize, Deserialize)]
-struct IdentifyParams {
-    #[serde(flatten)]
-    choice: ResolvedChoice,
-    level: u8,
-    residual: String,
-    seed: u64,
+/// Milliseconds since the call, for the workflows' `now_ms`.
+fn clock() -> impl Fn() -> f64 {
+    let t0 = Instant::now();
+    move || t0.elapsed().as_secs_f64() * 1e3
 }
+
+/// A workflow request from the client's parameters (unknown fields refused, each error
+/// naming its field).
+fn read_request<R: Request>(params: Map<String, Value>) -> Result<R, String> {
+    R::from_json(Value::Object(params)).map_err(|e| e.to_string())
+}
+
+/// Fills the arm (the only one when none is named) and the model (the robot's, else the
+/// arm's, else the PARAGRIP default `hybrid`) of a request from the campaign, and checks
+/// that the model reads the arm's joint columns.
+fn resolve_target(
+    arm: &mut Option<String>,
+    model_name: &mut Option<String>,
+    robot: Option<&kinematics::mdh::RobotDescription>,
+    campaign: &CampaignInfo,
+    needs_data: bool,
+) -> Result<(), String> {
+    let choice = ModelChoice {
+        arm: arm.clone(),
+        model: model_name.clone().or_else(|| robot.map(|r| r.name.clone())),
+        fix: None,
+        free: None,
+    };
+    let resolved = resolve_arm(&choice, campaign, needs_data)?;
+    *arm = resolved.0;
+    *model_name = Some(resolved.1);
+    Ok(())
+}
+
+/// Why the arm's joint columns do not fit `model`, if they do not.
+fn check_layout(
+    arm: Option<&str>,
+    model: &dyn Model,
+    campaign: &CampaignInfo,
+) -> Result<(), String> {
+    match campaign.arms.iter().find(|a| Some(a.label.as_str()) == arm) {
+        Some(a) => match layout_mismatch(&a.layout, model) {
+            Some(problem) => Err(problem),
+            None => Ok(()),
+        },
+        None => Ok(()),
+    }
+}
+
+struct Identify;
 
 impl JobKind for Identify {
     fn name(&self) -> &'static str {
@@ -381,15 +455,11 @@ impl JobKind for Identify {
             ),
             (
                 "model",
-                "serial or hybrid (default: the arm's model, else hybrid)",
+                "serial, hybrid, ur5, ur10 or wam (default: the arm's model, else hybrid)",
             ),
             (
-                "level",
-                "calibration level; 2 (kinematic parameters) or 3 (the gravity sag of the stiffness model added, PARAGRIP arm)",
-            ),
-            (
-                "residual",
-                "l2 (Levenberg-Marquardt) or linf (Nelder-Mead); default l2",
+                "robot",
+                "a serial robot of one's own: the robot description object that `--model-file` holds (replaces model)",
             ),
             (
                 "fix",
@@ -398,6 +468,18 @@ impl JobKind for Identify {
             (
                 "free",
                 "parameters identified that are fixed by default, e.g. \"dl4\"",
+            ),
+            (
+                "effects",
+                "effects added up front, e.g. [\"backlash_phi4\", \"transmission_phi4:3+5\"]",
+            ),
+            (
+                "level",
+                "calibration level; 2 (kinematic parameters) or 3 (the gravity sag of the stiffness model added, PARAGRIP arm)",
+            ),
+            (
+                "residual",
+                "l2 (Levenberg-Marquardt) or linf (Nelder-Mead); default l2",
             ),
             (
                 "seed",
@@ -411,24 +493,20 @@ impl JobKind for Identify {
         params: Map<String, Value>,
         campaign: &CampaignInfo,
     ) -> Result<Value, String> {
-        reject_unknown(&params, &["level", "residual", "seed"])?;
-        let p = Params(&params);
-        let choice = ModelChoice::read(&p)?;
-        let level: u8 = p.get("level")?.unwrap_or(2);
-        let residual_name: String = p.get("residual")?.unwrap_or_else(|| "l2".into());
-        let seed: u64 = p.get("seed")?.unwrap_or(1);
-        let residual = Residual::parse(&residual_name)
-            .ok_or_else(|| format!("residual: '{residual_name}' is not one of l2, linf"))?;
-        if level != 2 && level != 3 {
-            return Err(format!(
-                "level: {level}: 2 (kinematic parameters) or 3 (with the gravity sag)"
-            ));
-        }
-        let choice = resolve(&choice, campaign, true)?;
+        let mut req: IdentifyRequest = read_request(params)?;
+        resolve_target(
+            &mut req.arm,
+            &mut req.model,
+            req.robot.as_ref(),
+            campaign,
+            true,
+        )?;
+        let built = req.check().map_err(|e| e.to_string())?;
+        check_layout(req.arm.as_deref(), built.model.as_ref(), campaign)?;
         if let Some(a) = campaign
             .arms
             .iter()
-            .find(|a| Some(&a.label) == choice.arm.as_ref())
+            .find(|a| Some(&a.label) == req.arm.as_ref())
         {
             if a.identification_rows == 0 {
                 return Err(format!(
@@ -437,24 +515,11 @@ impl JobKind for Identify {
                 ));
             }
         }
-        serde_json::to_value(IdentifyParams {
-            choice,
-            level,
-            residual: residual.as_str().to_string(),
-            seed,
-        })
-        .map_err(|e| e.to_string())
+        serde_json::to_value(&req).map_err(|e| e.to_string())
     }
 
     fn run(&self, params: &Value, ctx: &JobContext) -> Result<Box<RawValue>, JobError> {
-        let p: IdentifyParams = stored(params)?;
-        let model = p.choice.model().map_err(JobError::Failed)?;
-        // Level 3 (thesis eq. 4.51): the gravity sag from the stiffness model is added.
-        let model =
-            kinematics::workflow::model_at_level(model, p.level).map_err(JobError::Failed)?;
-        let start = p.choice.start(model.as_ref()).map_err(JobError::Failed)?;
-        let residual = Residual::parse(&p.residual)
-            .ok_or_else(|| JobError::Failed(format!("residual '{}'", p.residual)))?;
+        let req: IdentifyRequest = stored(params)?;
         ctx.progress.step(0.05, "reading the measurements")?;
         let campaign = ctx
             .campaign()?
@@ -462,51 +527,20 @@ impl JobKind for Identify {
         ctx.progress.step(
             0.2,
             format!(
-                "identifying {} parameters of arm {} ({} model, {})",
-                start.free_indices().len(),
-                p.choice.arm.as_deref().unwrap_or("?"),
-                model.name(),
-                residual.as_str()
+                "identifying arm {} ({} model, {})",
+                req.arm.as_deref().unwrap_or("?"),
+                req.model.as_deref().unwrap_or("hybrid"),
+                req.residual.as_str()
             ),
         )?;
-        let opts = IdentifyOptions {
-            residual,
-            seed: p.seed,
-            ..Default::default()
-        };
-        // Timed like the command line: the identification itself, not reading the files.
-        let t = Instant::now();
-        let mut report = identify_campaign(
-            model.as_ref(),
-            &start,
-            &campaign,
-            p.choice.arm.as_deref(),
-            &opts,
-        )
-        .map_err(JobError::Failed)?;
-        report.elapsed_ms = t.elapsed().as_secs_f64() * 1e3;
-        report.level = p.level;
+        let report = workflow::identify(&req, &campaign, &clock())
+            .map_err(|e| JobError::Failed(e.to_string()))?;
         ctx.progress.step(0.95, "storing the result")?;
         to_raw(&report)
     }
 }
 
-// ---------------------------------------------------------------------------------------
-// diagnose
-// ---------------------------------------------------------------------------------------
-
 struct Diagnose;
-
-#[derive(Debug, Serialize, Deserialize)]
-struct DiagnoseParams {
-    #[serde(flatten)]
-    choice: ResolvedChoice,
-    only: Option<Vec<String>>,
-    cmm_noise_mm: Option<f64>,
-    folds: usize,
-    max_effects: usize,
-    seed: u64,
-}
 
 impl JobKind for Diagnose {
     fn name(&self) -> &'static str {
@@ -526,7 +560,11 @@ impl JobKind for Diagnose {
             ),
             (
                 "model",
-                "serial or hybrid (default: the arm's model, else hybrid)",
+                "serial, hybrid, ur5, ur10 or wam (default: the arm's model, else hybrid)",
+            ),
+            (
+                "robot",
+                "a serial robot of one's own: the robot description object that `--model-file` holds (replaces model)",
             ),
             ("fix", "parameters kept at nominal"),
             ("free", "parameters identified that are fixed by default"),
@@ -538,7 +576,7 @@ impl JobKind for Diagnose {
                 "cmm_noise_mm",
                 "CMM noise per axis when known (default: from repeated cycles)",
             ),
-            ("folds", "cross-validation folds by pose; default 5"),
+            ("folds", "cross-validation folds by pose, 2 to 20; default 5"),
             ("max_effects", "most effects to add; default 6"),
             ("seed", "seed of the fold assignment; default 1"),
         ]
@@ -549,71 +587,159 @@ impl JobKind for Diagnose {
         params: Map<String, Value>,
         campaign: &CampaignInfo,
     ) -> Result<Value, String> {
-        reject_unknown(
-            &params,
-            &["only", "cmm_noise_mm", "folds", "max_effects", "seed"],
+        let mut req: DiagnoseRequest = read_request(params)?;
+        resolve_target(
+            &mut req.arm,
+            &mut req.model,
+            req.robot.as_ref(),
+            campaign,
+            true,
         )?;
-        let p = Params(&params);
-        let choice = ModelChoice::read(&p)?;
-        let only: Option<Vec<String>> = p.names("only")?.map(|s| {
-            s.split(',')
-                .map(|x| x.trim().to_string())
-                .filter(|x| !x.is_empty())
-                .collect()
-        });
-        let cmm_noise_mm: Option<f64> = p.get("cmm_noise_mm")?;
-        if let Some(n) = cmm_noise_mm {
-            if !(n.is_finite() && n > 0.0) {
-                return Err("cmm_noise_mm: a positive number".into());
-            }
-        }
-        let folds: usize = p.get("folds")?.unwrap_or(5);
-        if !(2..=20).contains(&folds) {
-            return Err("folds: between 2 and 20".into());
-        }
-        let max_effects: usize = p.get("max_effects")?.unwrap_or(6);
-        let seed: u64 = p.get("seed")?.unwrap_or(1);
-        let choice = resolve(&choice, campaign, true)?;
-        serde_json::to_value(DiagnoseParams {
-            choice,
-            only,
-            cmm_noise_mm,
-            folds,
-            max_effects,
-            seed,
-        })
-        .map_err(|e| e.to_string())
+        let (built, _) = req.check().map_err(|e| e.to_string())?;
+        check_layout(req.arm.as_deref(), built.model.as_ref(), campaign)?;
+        serde_json::to_value(&req).map_err(|e| e.to_string())
     }
 
     fn run(&self, params: &Value, ctx: &JobContext) -> Result<Box<RawValue>, JobError> {
-        let p: DiagnoseParams = stored(params)?;
-        let model = p.choice.model().map_err(JobError::Failed)?;
-        let start = p.choice.start(model.as_ref()).map_err(JobError::Failed)?;
+        let req: DiagnoseRequest = stored(params)?;
         ctx.progress.step(0.05, "reading the measurements")?;
         let campaign = ctx
             .campaign()?
             .ok_or_else(|| JobError::Failed("the campaign has no measurements".into()))?;
         ctx.progress
             .step(0.1, "fitting the geometry and trying the candidate effects")?;
-        let opts = kinematics::diagnose::DiagnoseOptions {
-            folds: p.folds,
-            max_effects: p.max_effects,
-            cmm_noise_mm: p.cmm_noise_mm,
-            only: p.only.clone(),
-            seed: p.seed,
-            ..Default::default()
-        };
-        let t = Instant::now();
-        let mut report = kinematics::workflow::diagnose_campaign(
-            model.as_ref(),
-            &start,
+        let report = workflow::diagnose(
+            &req,
             &campaign,
-            p.choice.arm.as_deref(),
-            &opts,
             &crate::parallel::Threads::default(),
+            &clock(),
         )
-        .map_err(JobError::Failed)?;
-        report.elapsed_ms = t.elapsed().as_secs_f64() * 1e3;
+        .map_err(|e| JobError::Failed(e.to_string()))?;
+        ctx.progress.step(0.95, "storing the result")?;
+        to_raw(&report)
+    }
+}
+
+/// The kinds whose result is a calibration that `evaluate` can apply.
+pub const CALIBRATION_KINDS: &[&str] = &["identify", "diagnose"];
+
+/// The calibration a finished job made: the `identify` result is itself a calibration
+/// file; the `diagnose` result gives the geometry with the effects it found, on the base
+/// model of its request.
+pub fn calibration_of(kind: &str, params: &Value, result: &str) -> Result<CalibrationFile, String> {
+    match kind {
+        "identify" => serde_json::from_str(result).map_err(|e| format!("identify result: {e}")),
+        "diagnose" => {
+            let report: kinematics::diagnose::DiagnoseReport =
+                serde_json::from_str(result).map_err(|e| format!("diagnose result: {e}"))?;
+            let req: DiagnoseRequest = serde_json::from_value(params.clone())
+                .map_err(|e| format!("diagnose parameters: {e}"))?;
+            let base = req.model_choice().base_model().map_err(|e| e.to_string())?;
+            Ok(report.calibration_file(base.as_ref()))
+        }
+        other => Err(format!(
+            "a job of kind '{other}' makes no calibration; use an {} job",
+            CALIBRATION_KINDS.join(" or ")
+        )),
+    }
+}
+
+struct Evaluate;
+
+/// The `evaluate` job's stored parameters: the calibration's job id beside the request.
+fn evaluate_params(params: &Value) -> Result<(i64, EvaluateRequest), String> {
+    let mut map = match params {
+        Value::Object(m) => m.clone(),
+        _ => return Err("parameters: an object".into()),
+    };
+    let calibration = match map.remove("calibration") {
+        Some(Value::Number(n)) if n.as_i64().is_some_and(|i| i > 0) => n.as_i64().unwrap_or(0),
+        Some(_) => {
+            return Err(
+                "calibration: the id of a finished identify or diagnose job, e.g. 12".into(),
+            )
+        }
+        None => return Err(
+            "calibration: missing; the id of the identify or diagnose job whose result to evaluate"
+                .into(),
+        ),
+    };
+    Ok((calibration, read_request(map)?))
+}
+
+impl JobKind for Evaluate {
+    fn name(&self) -> &'static str {
+        "evaluate"
+    }
+
+    fn description(&self) -> &'static str {
+        "the errors of a calibration (the result of an identify or diagnose job, of any \
+         campaign) on this campaign's measurements, optionally with the base frame \
+         re-registered (the result of `paracal evaluate --json`)"
+    }
+
+    fn parameters(&self) -> &'static [(&'static str, &'static str)] {
+        &[
+            (
+                "calibration",
+                "id of the finished identify or diagnose job whose calibration to evaluate",
+            ),
+            (
+                "arm",
+                "arm label; may be left out when the campaign has one arm",
+            ),
+            (
+                "rebase",
+                "re-register the base frame (6 parameters) on this campaign first: true or false (default)",
+            ),
+        ]
+    }
+
+    fn prepare(
+        &self,
+        params: Map<String, Value>,
+        campaign: &CampaignInfo,
+    ) -> Result<Value, String> {
+        let (calibration, mut req) = evaluate_params(&Value::Object(params))?;
+        // The calibration's model is checked against the arm's joint columns when the job
+        // runs (its result is read then); here the arm is chosen.
+        req.arm = pick_arm(req.arm.as_deref(), campaign, true)?;
+        let mut v = serde_json::to_value(&req).map_err(|e| e.to_string())?;
+        if let Value::Object(m) = &mut v {
+            m.insert("calibration".into(), Value::from(calibration));
+        }
+        Ok(v)
+    }
+
+    fn calibration_job(&self, params: &Value) -> Option<i64> {
+        params.get("calibration").and_then(Value::as_i64)
+    }
+
+    fn run(&self, params: &Value, ctx: &JobContext) -> Result<Box<RawValue>, JobError> {
+        let (id, req) = evaluate_params(params).map_err(JobError::Failed)?;
+        let (kind, job_params, result) = ctx
+            .calibration
+            .as_ref()
+            .ok_or_else(|| JobError::Failed(format!("calibration job {id} no longer exists")))?;
+        let calib = calibration_of(kind, job_params, result)
+            .map_err(|e| JobError::Failed(format!("calibration job {id}: {e}")))?;
+        ctx.progress.step(0.1, "reading the measurements")?;
+        let campaign = ctx
+            .campaign()?
+            .ok_or_else(|| JobError::Failed("the campaign has no measurements".into()))?;
+        ctx.progress.step(
+            0.3,
+            format!(
+                "evaluating the calibration of job {id}{}",
+                if req.rebase {
+                    " with the base frame re-registered"
+                } else {
+                    ""
+                }
+            ),
+        )?;
+        let report = workflow::evaluate(&calib, &campaign, &req)
+            .map_err(|e| JobError::Failed(e.to_string()))?;
         ctx.progress.step(0.95, "storing the result")?;
         to_raw(&report)
     }

@@ -134,6 +134,8 @@ pub struct JobContext {
     pub sets: Vec<(i64, String)>,
     /// (raw file id, text) of the raw files the job was given (`JobKind::raw_inputs`).
     pub raw_files: Vec<(i64, String)>,
+    /// (kind, stored parameters, result) of the job named by `JobKind::calibration_job`.
+    pub calibration: Option<(String, Value, String)>,
     pub progress: Progress,
 }
 
@@ -350,6 +352,23 @@ async fn prepare_context(
     .fetch_all(&state.db)
     .await
     .map_err(internal)?;
+    let calibration = match calibration_job(job) {
+        Some(id) => {
+            let row: Option<(String, String, Option<String>)> = sqlx::query_as(
+                "SELECT j.kind, j.params, r.data FROM jobs j
+                 LEFT JOIN results r ON r.job_id = j.id
+                 WHERE j.id = $1 AND j.status = 'done'",
+            )
+            .bind(id)
+            .fetch_optional(&state.db)
+            .await
+            .map_err(internal)?;
+            row.and_then(|(kind, params, result)| {
+                Some((kind, serde_json::from_str(&params).ok()?, result?))
+            })
+        }
+        None => None,
+    };
     let (tx, rx) = mpsc::unbounded_channel();
     Ok((
         JobContext {
@@ -358,10 +377,18 @@ async fn prepare_context(
             campaign_name: name,
             sets,
             raw_files,
+            calibration,
             progress: Progress { tx, cancel },
         },
         rx,
     ))
+}
+
+/// The calibration job the claimed job's kind names in its parameters.
+fn calibration_job(job: &Claimed) -> Option<i64> {
+    let kind = super::kinds::kind(&job.kind)?;
+    let params: Value = serde_json::from_str(&job.params).ok()?;
+    kind.calibration_job(&params)
 }
 
 async fn execute(

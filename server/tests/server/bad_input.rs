@@ -344,7 +344,7 @@ async fn bad_job_requests_are_422() {
             || needle == "kind: missing"
         {
             assert!(
-                msg.contains("identify, diagnose, observability, select_poses"),
+                msg.contains("identify, diagnose, evaluate, observability, select_poses"),
                 "{msg}"
             );
         }

@@ -235,6 +235,23 @@ async fn a_lab_engineer_uploads_identifies_and_reads_every_view_in_chromium() {
     assert_drawn(&c, "chart-evidence-0", 15).await;
     screenshot(&c, "08-diagnosis").await;
 
+    // Validation: the newest calibration (the diagnosis') evaluated on the campaign with the
+    // base frame re-registered, run from its view.
+    open_tab(&c, &base, campaign, "validate").await;
+    run_from_view(&c, "evaluate", "the evaluation", "chart-evaluate").await;
+    assert_drawn(&c, "chart-evaluate", 10).await; // 5 statistics x (nominal, calibration)
+    let rebased = js(
+        &c,
+        "return document.querySelectorAll('#eval-rebase-params tr').length;",
+    )
+    .await;
+    assert_eq!(
+        rebased.as_i64(),
+        Some(7),
+        "a header and six base frame rows"
+    );
+    screenshot(&c, "08b-validation").await;
+
     // Self-calibration: the verification study, run from its view, drawn as box plots.
     open_tab(&c, &base, campaign, "selfcal").await;
     run_from_view(

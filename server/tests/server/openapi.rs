@@ -159,6 +159,7 @@ async fn root_lists_the_api_until_the_dashboard_exists() {
         [
             "identify",
             "diagnose",
+            "evaluate",
             "observability",
             "select_poses",
             "selfcal_identify",

@@ -142,8 +142,8 @@ async fn multipart_upload_and_defaults_give_the_same_result() {
     assert_eq!(done["status"], "done", "{done}");
     assert_eq!(
         done["params"],
-        json!({"arm": "7", "model": "hybrid", "level": 2, "residual": "l2", "fix": [],
-               "free": [], "seed": 1})
+        json!({"arm": "7", "model": "hybrid", "robot": null, "fix": [], "free": [],
+               "effects": [], "level": 2, "residual": "l2", "seed": 1})
     );
     assert_eq!(done["result"]["arm"], "7");
     assert_eq!(done["created_by"], "anonymous");
@@ -304,13 +304,22 @@ async fn demo_campaign_on_an_empty_database_only() {
     let url = format!("sqlite://{}", dir.path().join("demo.db").display());
     let s = TestServer::start_config(paracal::http::Config::new(url.clone()), dir).await;
     let (_, list) = s.get("/api/campaigns").await;
-    assert_eq!(list.as_array().unwrap().len(), 1);
-    assert_eq!(list[0]["name"], paracal::http::demo::DEMO_NAME);
-    assert_eq!(list[0]["row_count"], 165);
-    let (_, jobs) = s.get("/api/jobs").await;
-    let jobs = jobs.as_array().unwrap();
+    let list = list.as_array().unwrap().clone();
+    assert_eq!(list.len(), 2);
+    let named = |name: &str| {
+        list.iter()
+            .find(|c| c["name"] == name)
+            .unwrap_or_else(|| panic!("no campaign {name}"))
+            .clone()
+    };
+    let first = named(paracal::http::demo::DEMO_NAME);
+    let second = named(paracal::http::demo::DEMO_SECOND_SETUP);
+    assert_eq!(first["row_count"], 165);
+    assert_eq!(second["row_count"], 165);
+    let (_, jobs) = s.get(&format!("/api/jobs?campaign={}", first["id"])).await;
+    let jobs = jobs.as_array().unwrap().clone();
     assert_eq!(jobs.len(), paracal::http::demo::demo_jobs().len());
-    for job in jobs {
+    for job in &jobs {
         let done = s
             .wait_job(job["id"].as_i64().unwrap(), Duration::from_secs(120))
             .await;
@@ -319,6 +328,35 @@ async fn demo_campaign_on_an_empty_database_only() {
             assert!(done["result"]["reference"]["ap_mean_mm"].as_f64().unwrap() < 0.1);
         }
     }
+    // Once the first identification is done, the second setup's evaluation is queued and
+    // runs: the calibration with the base frame re-registered beats the nominal model there.
+    let t0 = std::time::Instant::now();
+    let evaluate = loop {
+        let (_, j) = s.get(&format!("/api/jobs?campaign={}", second["id"])).await;
+        if let Some(e) = j.as_array().unwrap().first() {
+            break e.clone();
+        }
+        assert!(t0.elapsed() < Duration::from_secs(30), "no evaluate job");
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    };
+    let done = s
+        .wait_job(evaluate["id"].as_i64().unwrap(), Duration::from_secs(60))
+        .await;
+    assert_eq!(done["status"], "done", "{done}");
+    assert_eq!(done["kind"], "evaluate");
+    assert_eq!(done["params"]["calibration"], jobs.last().unwrap()["id"]);
+    let r = &done["result"];
+    assert_eq!(r["rebase"]["parameters"].as_array().unwrap().len(), 6);
+    let after = r["reference"]["ap_mean_mm"].as_f64().unwrap();
+    let before = r["nominal"]["reference"]["ap_mean_mm"].as_f64().unwrap();
+    eprintln!(
+        "demo, second setup: reference AP mean {before:.4} mm nominal, {after:.4} mm \
+         calibrated (base frame re-registered on both)"
+    );
+    assert!(
+        after < 0.1 && after < before / 5.0,
+        "AP {before} -> {after}"
+    );
     // A second start on the same database adds nothing.
     let again = paracal::http::AppState::new(paracal::http::Config::new(url))
         .await
@@ -327,7 +365,7 @@ async fn demo_campaign_on_an_empty_database_only() {
         .fetch_one(&again.db)
         .await
         .unwrap();
-    assert_eq!(n, 1);
+    assert_eq!(n, 2);
 }
 
 /// `paracal` with no subcommand serves, configured by the environment, and creates the
@@ -354,7 +392,13 @@ fn no_subcommand_serves_with_the_environment() {
     let _ = child.kill();
     let _ = child.wait();
     assert_eq!(status, 200);
-    assert_eq!(list[0]["name"], paracal::http::demo::DEMO_NAME);
+    assert!(
+        list.as_array()
+            .unwrap()
+            .iter()
+            .any(|c| c["name"] == paracal::http::demo::DEMO_NAME),
+        "{list}"
+    );
     assert!(path.exists());
 }
 

@@ -1,0 +1,394 @@
+//! The end-to-end workflows behind the CLI commands and the server's jobs, so both give the
+//! same result for the same request. Each workflow has one serde request type, with its
+//! defaults and checks, and one function that returns the full report or a
+//! [`WorkflowError`]; the CLI maps its flags onto the request, a job stores the request as its
+//! parameters.
+//!
+//! - [`request`]: the error type, the shared model choice (model or robot description,
+//!   effects, level, free/fixed parameters) and the JSON field readers.
+//! - [`identify`] with [`IdentifyRequest`]: level 2 or 3 identification (thesis 4.4-4.5).
+//! - [`diagnose`] with [`DiagnoseRequest`]: the loop that adds missing effects
+//!   ([`crate::diagnose`]).
+//! - [`evaluate`] with [`EvaluateRequest`] (module `evaluate`): a saved calibration on
+//!   another campaign, optionally with the base frame re-registered.
+//! - [`observability_report`] with [`ObservabilityRequest`] (module `observability`):
+//!   thesis 4.6.
+//!
+//! Time is measured through a `now_ms` function the caller passes (there is no clock on
+//! wasm32): milliseconds from any fixed origin.
+
+mod evaluate;
+mod observability;
+pub mod request;
+
+use serde::{Deserialize, Serialize};
+
+pub use evaluate::{
+    base_frame_parameters, calibrated_model, evaluate, evaluate_campaign,
+    evaluate_campaign_rebased, EvaluateRequest,
+};
+pub use observability::{
+    observability_report, ObservabilityReport, ObservabilityRequest, PoseSetReport,
+};
+pub use request::{Request, WorkflowError};
+
+use crate::campaign::Campaign;
+use crate::dataset::arm_data;
+use crate::diagnose::{CandidateRunner, DiagnoseOptions, DiagnoseReport};
+use crate::identify::{identify_with_replicates, IdentifyOptions, Residual};
+use crate::mdh::RobotDescription;
+use crate::model::Model;
+use crate::params::ParameterSet;
+use crate::report::{identify_report, IdentifyReport};
+use request::ModelChoice;
+
+/// `paracal identify` and the `identify` job.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct IdentifyRequest {
+    /// Arm label; may be left out when the campaign has one arm.
+    #[serde(deserialize_with = "request::label")]
+    pub arm: Option<String>,
+    /// A built-in model: serial, hybrid (the default), ur5, ur10, wam.
+    pub model: Option<String>,
+    /// A serial robot of one's own (what `--model-file` holds); replaces `model`.
+    pub robot: Option<RobotDescription>,
+    /// Parameters kept at nominal, as `"dl1,dxaxis"` or a list.
+    #[serde(deserialize_with = "request::names")]
+    pub fix: Vec<String>,
+    /// Parameters identified that are fixed by default.
+    #[serde(deserialize_with = "request::names")]
+    pub free: Vec<String>,
+    /// Effects added up front, in the CLI's syntax: `["backlash_phi4",
+    /// "transmission_phi4:3+5"]`.
+    #[serde(deserialize_with = "request::names")]
+    pub effects: Vec<String>,
+    /// 2 (kinematic parameters) or 3 (the gravity sag added, eq. 4.51).
+    pub level: u8,
+    /// l2 (eq. 4.49) or linf (eq. 4.50).
+    #[serde(deserialize_with = "request::residual")]
+    pub residual: Residual,
+    /// Seed of the multi-start used when the first fit is poor.
+    pub seed: u64,
+}
+
+impl Default for IdentifyRequest {
+    fn default() -> Self {
+        IdentifyRequest {
+            arm: None,
+            model: None,
+            robot: None,
+            fix: vec![],
+            free: vec![],
+            effects: vec![],
+            level: 2,
+            residual: Residual::L2,
+            seed: 1,
+        }
+    }
+}
+
+impl Request for IdentifyRequest {
+    const FIELDS: &'static [&'static str] = &[
+        "arm", "model", "robot", "fix", "free", "effects", "level", "residual", "seed",
+    ];
+}
+
+impl IdentifyRequest {
+    pub fn model_choice(&self) -> ModelChoice<'_> {
+        ModelChoice {
+            model: self.model.as_deref(),
+            robot: self.robot.as_ref(),
+            fix: &self.fix,
+            free: &self.free,
+            effects: &self.effects,
+            level: self.level,
+        }
+    }
+
+    /// Checks the request against its model, before any data is read.
+    pub fn check(&self) -> Result<request::BuiltModel, WorkflowError> {
+        self.model_choice().build()
+    }
+}
+
+/// Identifies one arm of a campaign ([`IdentifyRequest`]); `elapsed_ms` is the time of the
+/// identification itself (solver and statistics), not of reading the campaign.
+pub fn identify(
+    req: &IdentifyRequest,
+    campaign: &Campaign,
+    now_ms: &dyn Fn() -> f64,
+) -> Result<IdentifyReport, WorkflowError> {
+    let built = req.check()?;
+    let opts = IdentifyOptions {
+        residual: req.residual,
+        seed: req.seed,
+        ..Default::default()
+    };
+    let t0 = now_ms();
+    let mut report = identify_campaign(
+        built.model.as_ref(),
+        &built.start,
+        campaign,
+        req.arm.as_deref(),
+        &opts,
+    )?;
+    report.elapsed_ms = now_ms() - t0;
+    report.level = req.level;
+    report.effects = built.effects;
+    Ok(report)
+}
+
+/// Identifies one arm of a campaign with a model already built; the report's `level` is 2
+/// and `elapsed_ms` 0 ([`identify`] fills both).
+pub fn identify_campaign(
+    model: &dyn Model,
+    start: &ParameterSet,
+    campaign: &Campaign,
+    arm: Option<&str>,
+    opts: &IdentifyOptions,
+) -> Result<IdentifyReport, WorkflowError> {
+    let data = arm_data(campaign, arm, model).map_err(WorkflowError::Campaign)?;
+    if data.identification.is_empty() {
+        return Err(WorkflowError::Campaign(format!(
+            "arm {}: no rows with role 'identification' to identify from",
+            data.arm
+        )));
+    }
+    let replicates: Vec<_> = data
+        .identification
+        .iter()
+        .chain(&data.reference)
+        .cloned()
+        .collect();
+    let id = identify_with_replicates(model, start, &data.identification, &replicates, opts)
+        .map_err(|e| WorkflowError::Failed(e.to_string()))?;
+    Ok(identify_report(
+        model,
+        2,
+        opts.residual,
+        &data.arm,
+        start,
+        &id,
+        &data.identification,
+        &data.reference,
+        0.0,
+    ))
+}
+
+/// `paracal diagnose` and the `diagnose` job.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DiagnoseRequest {
+    /// Arm label; may be left out when the campaign has one arm.
+    #[serde(deserialize_with = "request::label")]
+    pub arm: Option<String>,
+    /// A built-in model: serial, hybrid (the default), ur5, ur10, wam.
+    pub model: Option<String>,
+    /// A serial robot of one's own (what `--model-file` holds); replaces `model`.
+    pub robot: Option<RobotDescription>,
+    #[serde(deserialize_with = "request::names")]
+    pub fix: Vec<String>,
+    #[serde(deserialize_with = "request::names")]
+    pub free: Vec<String>,
+    /// Candidate effects to try (`transmission_phi1` covers all orders); none: the whole
+    /// library.
+    #[serde(deserialize_with = "request::optional_names")]
+    pub only: Option<Vec<String>>,
+    /// CMM noise per axis (mm) when known; otherwise estimated from the campaign.
+    pub cmm_noise_mm: Option<f64>,
+    /// Cross-validation folds (by pose), 2 to 20.
+    pub folds: usize,
+    /// Most effects to add.
+    pub max_effects: usize,
+    /// Seed of the fold assignment.
+    pub seed: u64,
+}
+
+impl Default for DiagnoseRequest {
+    fn default() -> Self {
+        let o = DiagnoseOptions::default();
+        DiagnoseRequest {
+            arm: None,
+            model: None,
+            robot: None,
+            fix: vec![],
+            free: vec![],
+            only: None,
+            cmm_noise_mm: None,
+            folds: o.folds,
+            max_effects: o.max_effects,
+            seed: o.seed,
+        }
+    }
+}
+
+impl Request for DiagnoseRequest {
+    const FIELDS: &'static [&'static str] = &[
+        "arm",
+        "model",
+        "robot",
+        "fix",
+        "free",
+        "only",
+        "cmm_noise_mm",
+        "folds",
+        "max_effects",
+        "seed",
+    ];
+}
+
+impl DiagnoseRequest {
+    pub fn model_choice(&self) -> ModelChoice<'_> {
+        ModelChoice {
+            model: self.model.as_deref(),
+            robot: self.robot.as_ref(),
+            fix: &self.fix,
+            free: &self.free,
+            effects: &[],
+            level: 2,
+        }
+    }
+
+    /// Checks the request against its model, before any data is read; gives the model and
+    /// the diagnosis options.
+    pub fn check(&self) -> Result<(request::BuiltModel, DiagnoseOptions), WorkflowError> {
+        if let Some(n) = self.cmm_noise_mm {
+            if !(n.is_finite() && n > 0.0) {
+                return Err(WorkflowError::field("cmm_noise_mm", "a positive number"));
+            }
+        }
+        if !(2..=20).contains(&self.folds) {
+            return Err(WorkflowError::field("folds", "between 2 and 20"));
+        }
+        if self.max_effects == 0 {
+            return Err(WorkflowError::field("max_effects", "at least 1"));
+        }
+        let built = self.model_choice().build()?;
+        if let Some(only) = &self.only {
+            if only.is_empty() {
+                return Err(WorkflowError::field(
+                    "only",
+                    "an empty list; leave it out to try the whole library",
+                ));
+            }
+        }
+        let opts = DiagnoseOptions {
+            folds: self.folds,
+            max_effects: self.max_effects,
+            cmm_noise_mm: self.cmm_noise_mm,
+            only: self.only.clone(),
+            seed: self.seed,
+            ..Default::default()
+        };
+        Ok((built, opts))
+    }
+}
+
+/// Diagnoses one arm of a campaign ([`crate::diagnose`]); `runner` evaluates the candidate
+/// effects of a step (the server and the CLI pass their threads).
+pub fn diagnose(
+    req: &DiagnoseRequest,
+    campaign: &Campaign,
+    runner: &dyn CandidateRunner,
+    now_ms: &dyn Fn() -> f64,
+) -> Result<DiagnoseReport, WorkflowError> {
+    let (built, opts) = req.check()?;
+    let t0 = now_ms();
+    let mut report = diagnose_campaign(
+        built.model.as_ref(),
+        &built.start,
+        campaign,
+        req.arm.as_deref(),
+        &opts,
+        runner,
+    )?;
+    report.elapsed_ms = now_ms() - t0;
+    Ok(report)
+}
+
+/// Diagnoses one arm with a model already built; `elapsed_ms` is 0 ([`diagnose`] fills it).
+pub fn diagnose_campaign(
+    model: &dyn Model,
+    start: &ParameterSet,
+    campaign: &Campaign,
+    arm: Option<&str>,
+    opts: &DiagnoseOptions,
+    runner: &dyn CandidateRunner,
+) -> Result<DiagnoseReport, WorkflowError> {
+    let data = arm_data(campaign, arm, model).map_err(WorkflowError::Campaign)?;
+    crate::diagnose::diagnose(
+        model,
+        start,
+        &data.arm,
+        &data.identification,
+        &data.reference,
+        opts,
+        runner,
+    )
+    .map_err(WorkflowError::Failed)
+}
+
+/// The model of a calibration level: level 2 is the kinematic model itself; level 3 (thesis
+/// section 4.5, eq. 4.51) adds to each pose the gravity sag of the stiffness model, which
+/// exists for the PARAGRIP arm's models (serial, hybrid) only.
+pub fn model_at_level(model: Box<dyn Model>, level: u8) -> Result<Box<dyn Model>, String> {
+    match level {
+        2 => Ok(model),
+        3 => {
+            let arm_model = matches!(model.name(), "serial" | "hybrid")
+                && model.joint_names() == crate::paragrip::JOINTS;
+            if !arm_model {
+                return Err(format!(
+                    "3: the stiffness model exists for the PARAGRIP arm only, not for {}",
+                    model.name()
+                ));
+            }
+            Ok(Box::new(crate::stiffness::level3::WithGravity::new(
+                model,
+                crate::stiffness::arm::ArmStiffness::default(),
+            )))
+        }
+        other => Err(format!(
+            "{other}: 2 (kinematic parameters) or 3 (with the gravity sag)"
+        )),
+    }
+}
+
+/// The model a calibration file describes: its base model (built in, or the robot it
+/// carries), the effects it lists, at its level.
+pub fn model_from_calibration(
+    file: &crate::report::CalibrationFile,
+) -> Result<Box<dyn Model>, String> {
+    let list = file.effect_list();
+    // A robot read from a file travels with its calibration.
+    let base: Box<dyn Model> = match &file.robot {
+        Some(desc) => {
+            if desc.name != file.model {
+                return Err(format!(
+                    "the calibration is of model '{}' but carries the robot '{}'",
+                    file.model, desc.name
+                ));
+            }
+            Box::new(crate::mdh::MdhModel::new(desc.clone()).map_err(|e| format!("robot: {e}"))?)
+        }
+        None => crate::model_by_name(&file.model).ok_or_else(|| {
+            format!(
+                "unknown model '{}' (a robot of your own needs its description in the file's \"robot\" field, as `identify --model-file` writes it)",
+                file.model
+            )
+        })?,
+    };
+    let model: Box<dyn Model> = if list.is_empty() {
+        base
+    } else {
+        let joints = base.joint_names();
+        let effects = list
+            .iter()
+            .map(|e| crate::effects::Effect::from_spec(e, &joints))
+            .collect::<Result<Vec<_>, _>>()?;
+        Box::new(crate::effects::Augmented::new_on(base.as_ref(), effects)?)
+    };
+    // A level-3 calibration's parameters hold with the gravity sag added (eq. 4.51).
+    model_at_level(model, file.level.unwrap_or(2))
+}

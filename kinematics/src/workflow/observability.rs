@@ -1,0 +1,202 @@
+//! `observability`: the observability indices of a pose set (thesis 4.6) and a better set
+//! proposed from the workspace.
+
+use crate::accuracy::group_by_pose;
+use crate::campaign::Campaign;
+use crate::dataset::arm_data;
+use crate::model::{Model, Observation};
+use crate::observability::{observability, select_poses, Observability, SelectOptions};
+use crate::paragrip::{boundary_poses_deg, Workspace};
+use crate::params::ParameterSet;
+
+/// One pose set with its observability.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct PoseSetReport {
+    pub poses_deg: Vec<Vec<f64>>,
+    #[serde(flatten)]
+    pub observability: Observability,
+}
+
+/// Result of `paracal observability --json` and of the `observability` / `select_poses` jobs.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ObservabilityReport {
+    pub model: String,
+    /// Where the analysed poses come from (a campaign, or the built-in boundary set).
+    pub source: String,
+    pub current: PoseSetReport,
+    /// The set chosen from the workspace grid that maximises O1.
+    pub proposed: PoseSetReport,
+    pub proposed_exchanges: usize,
+    /// The thesis-style manual boundary set, for comparison (PARAGRIP arms; a serial robot
+    /// has none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub boundary: Option<PoseSetReport>,
+    pub candidates: usize,
+    pub min_distance_mm: f64,
+}
+
+/// What to analyse and what to propose.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ObservabilityRequest {
+    /// Number of poses to propose; `None`: as many as analysed.
+    pub select: Option<usize>,
+    /// Workspace grid candidates to choose from.
+    pub candidates: usize,
+    /// Minimum distance between proposed TCP positions, mm.
+    pub min_distance_mm: f64,
+}
+
+impl Default for ObservabilityRequest {
+    fn default() -> Self {
+        ObservabilityRequest {
+            select: None,
+            candidates: 2000,
+            min_distance_mm: 50.0,
+        }
+    }
+}
+
+fn obs_deg(q: &[f64]) -> Observation {
+    Observation::from_joints(q.iter().map(|d| d.to_radians()).collect())
+}
+
+fn deg(o: &Observation) -> Vec<f64> {
+    o.joints.iter().map(|q| q.to_degrees()).collect()
+}
+
+/// Observability of a campaign's identification poses (one per pose label; cycles add no
+/// information) or, without a campaign, of the built-in boundary set; and a proposed set from
+/// the workspace grid that maximises O1 (thesis 4.6).
+pub fn observability_report(
+    model: &dyn Model,
+    start: &ParameterSet,
+    campaign: Option<(&Campaign, Option<&str>, &str)>,
+    req: &ObservabilityRequest,
+) -> Result<ObservabilityReport, String> {
+    let p = start.si();
+    let columns = start.free_indices();
+    if columns.is_empty() {
+        return Err("all parameters are fixed".into());
+    }
+    if !(req.min_distance_mm.is_finite() && req.min_distance_mm >= 0.0) {
+        return Err("min_distance_mm must be a non-negative number".into());
+    }
+    if req.candidates == 0 || req.candidates > 200_000 {
+        return Err("candidates: between 1 and 200000".into());
+    }
+    let paragrip = model.joint_names() == crate::paragrip::JOINTS;
+    if !paragrip {
+        return serial_observability_report(model, &p, &columns, campaign, req);
+    }
+    let default_count = if model.name() == "serial" { 12 } else { 15 };
+    let boundary: Vec<Observation> = boundary_poses_deg(default_count)
+        .iter()
+        .map(|q| obs_deg(q))
+        .collect();
+    let (source, current) = match campaign {
+        Some((c, arm, name)) => {
+            let data = arm_data(c, arm, model)?;
+            let poses: Vec<Observation> = group_by_pose(&data.identification)
+                .into_iter()
+                .map(|(_, g)| g[0].obs.clone())
+                .collect();
+            if poses.is_empty() {
+                return Err(format!("{name}: no identification poses"));
+            }
+            (name.to_string(), poses)
+        }
+        None => ("built-in boundary set".to_string(), boundary.clone()),
+    };
+    let count = req.select.unwrap_or(current.len());
+    let grid: Vec<Observation> = Workspace::default()
+        .grid_deg(req.candidates)
+        .iter()
+        .map(|q| obs_deg(q))
+        .collect();
+    let sel = select_poses(
+        model,
+        &p,
+        &grid,
+        &columns,
+        &SelectOptions {
+            count,
+            min_distance_m: req.min_distance_mm * 1e-3,
+            max_passes: 20,
+        },
+    )?;
+    Ok(ObservabilityReport {
+        model: model.name().to_string(),
+        source,
+        current: PoseSetReport {
+            poses_deg: current.iter().map(deg).collect(),
+            observability: observability(model, &p, &current, &columns),
+        },
+        proposed: PoseSetReport {
+            poses_deg: sel.chosen.iter().map(|&i| deg(&grid[i])).collect(),
+            observability: sel.observability,
+        },
+        proposed_exchanges: sel.exchanges,
+        boundary: Some(PoseSetReport {
+            poses_deg: boundary.iter().map(deg).collect(),
+            observability: observability(model, &p, &boundary, &columns),
+        }),
+        candidates: grid.len(),
+        min_distance_mm: req.min_distance_mm,
+    })
+}
+
+/// A serial robot has no workspace model here, so the candidates are the campaign's own
+/// identification poses (one per label): the proposal says which of the poses measured are
+/// worth measuring again, or which few to keep when a campaign must be short. Default size:
+/// twice the free parameters (at most all poses).
+fn serial_observability_report(
+    model: &dyn Model,
+    p: &[f64],
+    columns: &[usize],
+    campaign: Option<(&Campaign, Option<&str>, &str)>,
+    req: &ObservabilityRequest,
+) -> Result<ObservabilityReport, String> {
+    let Some((c, arm, name)) = campaign else {
+        return Err(format!(
+            "the {} model has no workspace to propose poses from: give a campaign, whose \
+             poses are then the candidates",
+            model.name()
+        ));
+    };
+    let data = arm_data(c, arm, model)?;
+    let poses: Vec<Observation> = group_by_pose(&data.identification)
+        .into_iter()
+        .map(|(_, g)| g[0].obs.clone())
+        .collect();
+    if poses.is_empty() {
+        return Err(format!("{name}: no identification poses"));
+    }
+    let count = req.select.unwrap_or(2 * columns.len()).min(poses.len());
+    let sel = select_poses(
+        model,
+        p,
+        &poses,
+        columns,
+        &SelectOptions {
+            count,
+            min_distance_m: req.min_distance_mm * 1e-3,
+            max_passes: 20,
+        },
+    )?;
+    Ok(ObservabilityReport {
+        model: model.name().to_string(),
+        source: name.to_string(),
+        current: PoseSetReport {
+            poses_deg: poses.iter().map(deg).collect(),
+            observability: observability(model, p, &poses, columns),
+        },
+        proposed: PoseSetReport {
+            poses_deg: sel.chosen.iter().map(|&i| deg(&poses[i])).collect(),
+            observability: sel.observability,
+        },
+        proposed_exchanges: sel.exchanges,
+        boundary: None,
+        candidates: poses.len(),
+        min_distance_mm: req.min_distance_mm,
+    })
+}

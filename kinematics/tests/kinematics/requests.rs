@@ -1,0 +1,164 @@
+//! The workflow requests (`kinematics::workflow`): their fields, defaults, JSON forms and
+//! errors, and that the request functions give what the lower-level steps give.
+
+use kinematics::identify::{IdentifyOptions, Residual};
+use kinematics::paragrip::boundary_poses_deg;
+use kinematics::simulate::{simulate, thesis_arm1, SimulationSpec};
+use kinematics::workflow::{
+    identify, identify_campaign, DiagnoseRequest, EvaluateRequest, IdentifyRequest, Request,
+    WorkflowError,
+};
+use serde_json::{json, Value};
+
+/// The keys of a request's serialized default are its declared fields, all of them.
+fn fields_match<R: Request>() {
+    let v = serde_json::to_value(R::default()).unwrap();
+    let mut keys: Vec<&str> = v.as_object().unwrap().keys().map(String::as_str).collect();
+    let mut fields = R::FIELDS.to_vec();
+    keys.sort_unstable();
+    fields.sort_unstable();
+    assert_eq!(keys, fields);
+    // And the default reads back as itself, as does an empty object.
+    let back: R = R::from_json(v.clone()).unwrap();
+    assert_eq!(serde_json::to_value(back).unwrap(), v);
+    let empty: R = R::from_json(json!({})).unwrap();
+    assert_eq!(serde_json::to_value(empty).unwrap(), v);
+}
+
+#[test]
+fn every_request_declares_exactly_its_serialized_fields() {
+    fields_match::<IdentifyRequest>();
+    fields_match::<DiagnoseRequest>();
+    fields_match::<EvaluateRequest>();
+}
+
+fn field_error<R: Request + std::fmt::Debug>(v: Value) -> (String, String) {
+    match R::from_json(v.clone()) {
+        Err(WorkflowError::Field { field, message }) => (field, message),
+        other => panic!("{v}: expected a field error, got {other:?}"),
+    }
+}
+
+#[test]
+fn a_wrong_value_names_its_field() {
+    let (f, m) = field_error::<IdentifyRequest>(json!({"level": "two"}));
+    assert_eq!(f, "level");
+    assert!(m.contains("expected u8"), "{m}");
+    let (f, m) = field_error::<IdentifyRequest>(json!({"residual": "l3"}));
+    assert_eq!(f, "residual");
+    assert!(m.contains("'l3' is not one of l2, linf"), "{m}");
+    let (_, m) = field_error::<IdentifyRequest>(json!({"modle": "hybrid"}));
+    assert!(m.starts_with("unknown parameter(s) modle"), "{m}");
+    let (f, _) = field_error::<DiagnoseRequest>(json!({"folds": -1}));
+    assert_eq!(f, "folds");
+    let (f, m) = field_error::<IdentifyRequest>(json!({"fix": 3}));
+    assert_eq!(f, "fix");
+    assert!(m.contains("list of names"), "{m}");
+    // A nested robot description: the path inside it is in the message.
+    let mut robot =
+        serde_json::to_value(kinematics::mdh::builtin("ur5").unwrap().description()).unwrap();
+    robot["joints"][2]["a"] = json!("far");
+    let (f, m) = field_error::<IdentifyRequest>(json!({ "robot": robot }));
+    assert_eq!(f, "robot");
+    assert!(m.starts_with("robot.joints[2].a:"), "{m}");
+}
+
+#[test]
+fn lists_labels_and_norms_take_the_forms_people_type() {
+    let a: IdentifyRequest =
+        IdentifyRequest::from_json(json!({"arm": 2, "fix": "dl1, dxaxis", "residual": "max"}))
+            .unwrap();
+    let b: IdentifyRequest = IdentifyRequest::from_json(
+        json!({"arm": "2", "fix": ["dl1", "dxaxis"], "residual": "linf"}),
+    )
+    .unwrap();
+    assert_eq!(a, b);
+    assert_eq!(a.arm.as_deref(), Some("2"));
+    assert_eq!(a.fix, ["dl1", "dxaxis"]);
+    assert_eq!(a.residual, Residual::Linf);
+    // `only` absent is the whole library; given, the names listed.
+    let d = DiagnoseRequest::from_json(json!({"only": "drift,backlash_phi1"})).unwrap();
+    assert_eq!(
+        d.only,
+        Some(vec!["drift".to_string(), "backlash_phi1".to_string()])
+    );
+    assert_eq!(DiagnoseRequest::default().only, None);
+}
+
+#[test]
+fn checks_against_the_model_name_the_field() {
+    let check = |v: Value| match IdentifyRequest::from_json(v).unwrap().check() {
+        Err(WorkflowError::Field { field, message }) => format!("{field}: {message}"),
+        Err(e) => panic!("not a field error: {e}"),
+        Ok(_) => "ok".into(),
+    };
+    assert!(check(json!({"fix": "dl1,nope"})).starts_with("fix: "));
+    assert!(check(json!({"fix": "dl1,nope"})).contains("nope"));
+    assert!(check(json!({"model": "abb99"})).contains("unknown model 'abb99'"));
+    assert!(check(json!({"level": 4})).starts_with("level: 4"));
+    assert!(check(json!({"model": "ur5", "level": 3})).starts_with("level: 3"));
+    assert!(check(json!({"effects": ["transmission_phi4:x"]})).starts_with("effects: "));
+    assert!(check(json!({"effects": ["backlash_q9"]})).starts_with("effects: "));
+    assert_eq!(check(json!({"effects": ["transmission_phi4:3+5"]})), "ok");
+    let robot =
+        serde_json::to_value(kinematics::mdh::builtin("ur5").unwrap().description()).unwrap();
+    assert!(check(json!({"model": "wam", "robot": robot})).starts_with("model: "));
+    assert_eq!(check(json!({"model": "ur5", "robot": robot})), "ok");
+    let diag = |v: Value| DiagnoseRequest::from_json(v).unwrap().check().err();
+    assert!(
+        matches!(diag(json!({"folds": 1})), Some(WorkflowError::Field { field, .. }) if field == "folds")
+    );
+    assert!(
+        matches!(diag(json!({"cmm_noise_mm": 0.0})), Some(WorkflowError::Field { field, .. }) if field == "cmm_noise_mm")
+    );
+    assert!(
+        matches!(diag(json!({"only": []})), Some(WorkflowError::Field { field, .. }) if field == "only")
+    );
+    assert!(diag(json!({})).is_none());
+}
+
+fn campaign(seed: u64) -> kinematics::campaign::Campaign {
+    let model = kinematics::model_by_name("hybrid").unwrap();
+    let truth = thesis_arm1("hybrid", model.parameters()).unwrap();
+    let poses = boundary_poses_deg(15).iter().map(|q| q.to_vec()).collect();
+    let spec = SimulationSpec::paragrip(poses, seed);
+    simulate(model.as_ref(), &truth.si(), &spec).unwrap()
+}
+
+#[test]
+fn the_identify_request_gives_the_report_of_the_steps_it_stands_for() {
+    let c = campaign(4);
+    let req = IdentifyRequest::from_json(json!({"model": "hybrid", "seed": 2})).unwrap();
+    let zero = || 0.0;
+    let from_request = identify(&req, &c, &zero).unwrap();
+    let model = kinematics::model_by_name("hybrid").unwrap();
+    let start = kinematics::ParameterSet::nominal(model.parameters());
+    let by_steps = identify_campaign(
+        model.as_ref(),
+        &start,
+        &c,
+        None,
+        &IdentifyOptions {
+            seed: 2,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(from_request, by_steps);
+    // The effects and the level reach the report without patching by the caller.
+    let req = IdentifyRequest::from_json(json!({"effects": "backlash_phi1", "level": 3})).unwrap();
+    let r = identify(&req, &c, &zero).unwrap();
+    assert_eq!(r.level, 3);
+    assert_eq!(r.effects.len(), 1);
+    assert_eq!(r.effects[0].name, "backlash_phi1");
+    assert!(r
+        .parameters
+        .iter()
+        .any(|p| p.name.starts_with("backlash_phi1")));
+    // A campaign problem is the campaign's, not a field's.
+    let req = IdentifyRequest::from_json(json!({"arm": "9"})).unwrap();
+    assert!(matches!(
+        identify(&req, &c, &zero),
+        Err(WorkflowError::Campaign(m)) if m.contains("no arm '9'")
+    ));
+}

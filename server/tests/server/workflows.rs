@@ -1,0 +1,343 @@
+//! The workflow jobs take every option of their command (`kinematics::workflow`'s requests)
+//! and give the command line's JSON for it: identify with effects, level, free/fixed
+//! parameters, residual, seed and a robot description of one's own; diagnose with all its
+//! settings; evaluate of a calibration made by a job of another campaign.
+
+use std::process::Command;
+use std::time::Duration;
+
+use kinematics::campaign::write_campaign;
+use kinematics::simulate::{simulate, SimulationSpec};
+use serde_json::{json, Value};
+
+use super::common::{campaign_csv, paracal_json, TestServer};
+
+fn without_elapsed(mut v: Value) -> Value {
+    if let Some(o) = v.as_object_mut() {
+        o.remove("elapsed_ms");
+    }
+    v
+}
+
+async fn run(s: &TestServer, campaign: i64, body: Value) -> Value {
+    let r = s.submit(campaign, body.clone()).await;
+    let status = r.status();
+    let text = r.text().await.unwrap();
+    assert_eq!(status, 202, "{body}: {text}");
+    let id = serde_json::from_str::<Value>(&text).unwrap()["id"]
+        .as_i64()
+        .unwrap();
+    let done = s.wait_job(id, Duration::from_secs(180)).await;
+    assert_eq!(done["status"], "done", "{body}: {done}");
+    done
+}
+
+/// A UR5 campaign from the kinematics crate's simulator: 30 random identification poses and
+/// three reference poses of 5 cycles.
+fn ur5_campaign_csv() -> String {
+    let model = kinematics::model_by_name("ur5").unwrap();
+    let mut truth = kinematics::ParameterSet::nominal(model.parameters());
+    truth.set("j2.a", truth.get("j2.a").unwrap() + 0.4).unwrap();
+    let poses: Vec<Vec<f64>> = (0..30)
+        .map(|i| {
+            let f = i as f64;
+            (0..6)
+                .map(|j| ((f * 37.0 + j as f64 * 53.0) % 240.0) - 120.0)
+                .collect()
+        })
+        .collect();
+    let mut spec = SimulationSpec::paragrip(poses.clone(), 5);
+    spec.arm = "ur".into();
+    spec.encoder_noise_deg = vec![0.0; 6];
+    spec.reference_poses_deg = poses[..3].to_vec();
+    spec.reference_cycles = 5;
+    let c = simulate(model.as_ref(), &truth.si(), &spec).unwrap();
+    write_campaign(&c)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn identify_job_equals_the_command_line_for_every_option() {
+    let s = TestServer::start().await;
+    let id = s.create_campaign("options").await;
+    let csv = campaign_csv("1", 11, 5);
+    assert_eq!(s.upload(id, &csv).await.status(), 201);
+    let file = s.dir.path().join("c.csv");
+    std::fs::write(&file, &csv).unwrap();
+    let f = file.to_str().unwrap();
+
+    // Effects, level 3, a parameter fixed and one freed, the seed.
+    let done = run(
+        &s,
+        id,
+        json!({"kind": "identify", "effects": ["backlash_phi1", "transmission_phi4:2"],
+               "level": 3, "fix": "dl1", "free": ["dl4"], "seed": 4}),
+    )
+    .await;
+    let cli = paracal_json(&[
+        "identify",
+        "--json",
+        "--effects",
+        "backlash_phi1,transmission_phi4:2",
+        "--level",
+        "3",
+        "--fix",
+        "dl1",
+        "--free",
+        "dl4",
+        "--seed",
+        "4",
+        f,
+    ]);
+    assert_eq!(
+        without_elapsed(done["result"].clone()),
+        without_elapsed(cli)
+    );
+    assert_eq!(done["result"]["level"], 3);
+    assert_eq!(
+        done["result"]["effects"],
+        json!([{"name": "backlash_phi1"}, {"name": "transmission_phi4", "orders": [2]}])
+    );
+    assert_eq!(
+        done["params"]["effects"],
+        json!(["backlash_phi1", "transmission_phi4:2"])
+    );
+
+    // The other residual.
+    let done = run(
+        &s,
+        id,
+        json!({"kind": "identify", "residual": "linf", "model": "serial"}),
+    )
+    .await;
+    let cli = paracal_json(&[
+        "identify",
+        "--json",
+        "--residual",
+        "linf",
+        "--model",
+        "serial",
+        f,
+    ]);
+    assert_eq!(
+        without_elapsed(done["result"].clone()),
+        without_elapsed(cli)
+    );
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn identify_job_takes_a_robot_description_as_the_model_file_does() {
+    let s = TestServer::start().await;
+    let id = s.create_campaign("own robot").await;
+    let csv = ur5_campaign_csv();
+    assert_eq!(s.upload(id, &csv).await.status(), 201);
+    // The UR5's table under another name: a robot of one's own.
+    let mut robot =
+        serde_json::to_value(kinematics::mdh::builtin("ur5").unwrap().description()).unwrap();
+    robot["name"] = json!("lab_arm");
+    let file = s.dir.path().join("ur.csv");
+    std::fs::write(&file, &csv).unwrap();
+    let robot_file = s.dir.path().join("lab_arm.json");
+    std::fs::write(&robot_file, robot.to_string()).unwrap();
+
+    let done = run(&s, id, json!({"kind": "identify", "robot": robot})).await;
+    assert_eq!(done["params"]["model"], "lab_arm");
+    let cli = paracal_json(&[
+        "identify",
+        "--json",
+        "--model-file",
+        robot_file.to_str().unwrap(),
+        file.to_str().unwrap(),
+    ]);
+    let api = without_elapsed(done["result"].clone());
+    assert_eq!(api, without_elapsed(cli));
+    assert_eq!(api["model"], "lab_arm");
+    assert_eq!(api["robot"]["name"], "lab_arm");
+    // The simulated error of joint 2's length is found.
+    let j2a = api["parameters"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|p| p["name"] == "j2.a")
+        .unwrap()["value"]
+        .as_f64()
+        .unwrap();
+    let ur5 = kinematics::model_by_name("ur5").unwrap();
+    let nominal = kinematics::ParameterSet::nominal(ur5.parameters())
+        .get("j2.a")
+        .unwrap();
+    assert!(
+        (j2a - nominal - 0.4).abs() < 0.02,
+        "j2.a {j2a} vs {nominal} + 0.4"
+    );
+
+    // A robot that does not read the arm's joint columns, and a broken one: 422.
+    let mut broken = robot.clone();
+    broken["joints"][0]["a"] = json!("long");
+    let r = s
+        .submit(id, json!({"kind": "identify", "robot": broken}))
+        .await;
+    assert_eq!(r.status(), 422);
+    let e: Value = r.json().await.unwrap();
+    assert!(
+        e["error"]
+            .as_str()
+            .unwrap()
+            .starts_with("robot: robot.joints[0].a"),
+        "{e}"
+    );
+    let r = s
+        .submit(id, json!({"kind": "identify", "model": "hybrid"}))
+        .await;
+    assert_eq!(r.status(), 422);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn diagnose_job_equals_the_command_line_for_every_option() {
+    let s = TestServer::start().await;
+    let id = s.create_campaign("diagnose options").await;
+    let csv = campaign_csv("1", 12, 3);
+    assert_eq!(s.upload(id, &csv).await.status(), 201);
+    let file = s.dir.path().join("c.csv");
+    std::fs::write(&file, &csv).unwrap();
+    let done = run(
+        &s,
+        id,
+        json!({"kind": "diagnose", "only": "drift,backlash_phi1", "cmm_noise_mm": 0.02,
+               "folds": 4, "max_effects": 2, "seed": 3, "fix": "dl1", "free": "dl4",
+               "model": "hybrid"}),
+    )
+    .await;
+    let cli = paracal_json(&[
+        "diagnose",
+        "--json",
+        "--only",
+        "drift,backlash_phi1",
+        "--cmm-noise-mm",
+        "0.02",
+        "--folds",
+        "4",
+        "--max-effects",
+        "2",
+        "--seed",
+        "3",
+        "--fix",
+        "dl1",
+        "--free",
+        "dl4",
+        file.to_str().unwrap(),
+    ]);
+    assert_eq!(
+        without_elapsed(done["result"].clone()),
+        without_elapsed(cli)
+    );
+    assert_eq!(done["result"]["noise_floor_source"], "option");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn evaluate_job_applies_a_calibration_made_in_another_campaign() {
+    let s = TestServer::start().await;
+    let train = s.create_campaign("train").await;
+    let other = s.create_campaign("other setup").await;
+    let train_csv = campaign_csv("1", 21, 3);
+    let other_csv = campaign_csv("1", 22, 3);
+    assert_eq!(s.upload(train, &train_csv).await.status(), 201);
+    assert_eq!(s.upload(other, &other_csv).await.status(), 201);
+    let calib = run(&s, train, json!({"kind": "identify"})).await;
+    let calib_id = calib["id"].as_i64().unwrap();
+
+    let done = run(
+        &s,
+        other,
+        json!({"kind": "evaluate", "calibration": calib_id, "rebase": true}),
+    )
+    .await;
+    assert_eq!(
+        done["params"],
+        json!({"calibration": calib_id, "arm": "1", "rebase": true})
+    );
+    // The command line on the same files: the identify result saved, then evaluated.
+    let dir = &s.dir;
+    let calib_file = dir.path().join("calib.json");
+    std::fs::write(&calib_file, calib["result"].to_string()).unwrap();
+    let other_file = dir.path().join("other.csv");
+    std::fs::write(&other_file, &other_csv).unwrap();
+    let cli = paracal_json(&[
+        "evaluate",
+        "--json",
+        "--rebase",
+        "--params",
+        calib_file.to_str().unwrap(),
+        other_file.to_str().unwrap(),
+    ]);
+    assert_eq!(done["result"], cli);
+    assert_eq!(
+        done["result"]["rebase"]["parameters"]
+            .as_array()
+            .unwrap()
+            .len(),
+        6
+    );
+
+    // A diagnosis' calibration too: the geometry with the effects it found.
+    let diag = run(&s, train, json!({"kind": "diagnose", "only": ["drift"]})).await;
+    let done = run(
+        &s,
+        other,
+        json!({"kind": "evaluate", "calibration": diag["id"]}),
+    )
+    .await;
+    let out = dir.path().join("diag-calib.json");
+    let campaign_file = dir.path().join("train.csv");
+    std::fs::write(&campaign_file, &train_csv).unwrap();
+    let st = Command::new(env!("CARGO_BIN_EXE_paracal"))
+        .args(["diagnose", "--only", "drift", "--out"])
+        .arg(&out)
+        .arg(&campaign_file)
+        .output()
+        .unwrap();
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    let cli = paracal_json(&[
+        "evaluate",
+        "--json",
+        "--params",
+        out.to_str().unwrap(),
+        other_file.to_str().unwrap(),
+    ]);
+    assert_eq!(done["result"], cli);
+
+    // What is not a calibration is refused at submission, naming the field.
+    let obs = run(
+        &s,
+        train,
+        json!({"kind": "observability", "candidates": 50}),
+    )
+    .await;
+    for (body, needle) in [
+        (json!({"kind": "evaluate"}), "calibration: missing"),
+        (
+            json!({"kind": "evaluate", "calibration": 999_999}),
+            "calibration: no job 999999",
+        ),
+        (
+            json!({"kind": "evaluate", "calibration": obs["id"]}),
+            "is of kind observability",
+        ),
+        (
+            json!({"kind": "evaluate", "calibration": "last"}),
+            "calibration: the id",
+        ),
+        (
+            json!({"kind": "evaluate", "calibration": calib_id, "rebase": "yes"}),
+            "rebase:",
+        ),
+    ] {
+        let r = s.submit(other, body.clone()).await;
+        assert_eq!(r.status(), 422, "{body}");
+        let e: Value = r.json().await.unwrap();
+        assert!(e["error"].as_str().unwrap().contains(needle), "{body}: {e}");
+    }
+}
