@@ -94,6 +94,12 @@ pub struct Measurement {
     /// column is absent or the cell empty; same length as joints_deg
     pub dir: Vec<Option<i8>>,
     pub temp_c: Option<f64>,
+    /// Label of the instrument setup (`setup` column, trimmed); empty when the file has
+    /// none or the cell is empty: the default setup.
+    pub setup: String,
+    /// Standard uncertainty of the measured position per axis (`sx_mm`, `sy_mm`, `sz_mm`),
+    /// mm; None where unknown.
+    pub std_mm: [Option<f64>; 3],
     /// Values of the extra columns, same order as [`Campaign::extra_columns`], as read.
     pub extra: Vec<String>,
 }
@@ -124,6 +130,45 @@ impl Campaign {
     /// "phi0_deg", "phi1_deg", "phi4_deg" or "q1_deg", ..., "qN_deg".
     pub fn joint_column_names(&self) -> Vec<String> {
         self.layout.joint_names()
+    }
+
+    /// Appends the rows of `other`. Columns become the union (a row that lacks an extra
+    /// column gets an empty value). Files of another joint layout are refused; repeated
+    /// (arm, pose, cycle) rows are the caller's to prevent (the readers refuse them).
+    pub fn append(&mut self, other: Campaign) -> Result<(), String> {
+        if self.layout != other.layout {
+            return Err("the campaign's files have different joint columns".into());
+        }
+        for col in &other.columns {
+            if !self.columns.contains(col) {
+                self.columns.push(col.clone());
+            }
+        }
+        for col in &other.extra_columns {
+            if !self.extra_columns.contains(col) {
+                self.extra_columns.push(col.clone());
+                for r in &mut self.rows {
+                    r.extra.push(String::new());
+                }
+            }
+        }
+        for mut row in other.rows {
+            let extra = self
+                .extra_columns
+                .iter()
+                .map(|col| {
+                    other
+                        .extra_columns
+                        .iter()
+                        .position(|c| c == col)
+                        .and_then(|i| row.extra.get(i).cloned())
+                        .unwrap_or_default()
+                })
+                .collect();
+            row.extra = extra;
+            self.rows.push(row);
+        }
+        Ok(())
     }
 }
 
@@ -185,7 +230,7 @@ const PARAGRIP_DIRS: [&str; 3] = ["dir_phi0", "dir_phi1", "dir_phi4"];
 const POSITION: [&str; 3] = ["x_mm", "y_mm", "z_mm"];
 const ORIENTATION: [&str; 3] = ["rx_deg", "ry_deg", "rz_deg"];
 /// Columns every arm table may have, whatever its joints.
-const COMMON: [&str; 10] = [
+const COMMON: [&str; 14] = [
     "arm",
     "pose",
     "cycle",
@@ -196,7 +241,12 @@ const COMMON: [&str; 10] = [
     "t_s",
     "payload_kg",
     "temp_c",
+    "setup",
+    "sx_mm",
+    "sy_mm",
+    "sz_mm",
 ];
+const STD: [&str; 3] = ["sx_mm", "sy_mm", "sz_mm"];
 
 // ---------------------------------------------------------------------------------------
 // Error collection
@@ -595,6 +645,8 @@ struct CampaignPlan {
     t_s: Option<Col>,
     payload_kg: Option<Col>,
     temp_c: Option<Col>,
+    setup: Option<Col>,
+    std: [Option<Col>; 3],
     dirs: Vec<Option<Col>>,
     extras: Vec<Col>,
 }
@@ -728,6 +780,8 @@ fn plan_campaign(table: &Table, errors: &mut Errors) -> CampaignPlan {
         t_s: table.col("t_s"),
         payload_kg: table.col("payload_kg"),
         temp_c: table.col("temp_c"),
+        setup: table.col("setup"),
+        std: STD.map(|name| table.col(name)),
         dirs,
         extras,
     }
@@ -994,6 +1048,24 @@ fn parse_measurement(
     }
     let dir: Vec<Option<i8>> = plan.dirs.iter().map(|col| row.dir(col.as_ref())).collect();
     let temp_c = row.optional_number(plan.temp_c.as_ref());
+    let setup = plan
+        .setup
+        .as_ref()
+        .map(|col| row.raw(col).trim().to_string())
+        .unwrap_or_default();
+    let std_mm = [0, 1, 2].map(|k| {
+        let col = plan.std[k].as_ref()?;
+        let v = row.optional_number(Some(col))?;
+        if v > 0.0 {
+            Some(v)
+        } else {
+            row.fail(
+                col,
+                format!("uncertainty {v} mm: must be > 0 (leave the cell empty when unknown)"),
+            );
+            None
+        }
+    });
     let extra: Vec<String> = plan
         .extras
         .iter()
@@ -1028,6 +1100,8 @@ fn parse_measurement(
         payload_kg,
         dir,
         temp_c,
+        setup,
+        std_mm,
         extra,
     };
     (key, Some(measurement))
@@ -1183,6 +1257,8 @@ enum OutCol {
     Payload,
     Dir(usize),
     Temp,
+    Setup,
+    Std(usize),
     Extra(usize),
 }
 
@@ -1239,6 +1315,15 @@ fn output_columns(c: &Campaign) -> Vec<(String, OutCol)> {
         OutCol::Temp,
         c.rows.iter().any(|r| r.temp_c.is_some()),
     ));
+    all.push((
+        "setup".into(),
+        OutCol::Setup,
+        c.rows.iter().any(|r| !r.setup.is_empty()),
+    ));
+    for (k, name) in STD.iter().enumerate() {
+        let needed = c.rows.iter().any(|r| r.std_mm[k].is_some());
+        all.push((name.to_string(), OutCol::Std(k), needed));
+    }
     for (i, name) in c.extra_columns.iter().enumerate() {
         all.push((name.clone(), OutCol::Extra(i), true));
     }
@@ -1285,6 +1370,8 @@ fn cell(row: &Measurement, col: OutCol) -> String {
             Some(d) => d.to_string(),
         },
         OutCol::Temp => number_text(row.temp_c),
+        OutCol::Setup => row.setup.clone(),
+        OutCol::Std(k) => number_text(row.std_mm[k]),
         OutCol::Extra(i) => row.extra.get(i).cloned().unwrap_or_default(),
     }
 }

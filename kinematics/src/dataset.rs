@@ -14,6 +14,7 @@ pub fn observation(m: &Measurement) -> Observation {
         payload_kg: m.payload_kg,
         dir: m.dir.clone(),
         temp_c: m.temp_c,
+        setup: 0,
     }
 }
 
@@ -32,6 +33,9 @@ pub struct ArmData {
     pub arm: String,
     pub identification: Vec<Sample>,
     pub reference: Vec<Sample>,
+    /// The arm's instrument setups (`setup` column) in order of first appearance; one
+    /// empty label when the file has none. Each sample's `obs.setup` indexes this list.
+    pub setups: Vec<String>,
 }
 
 /// Picks the arm (the only one when `arm` is `None`) and checks that the file's joints fit the
@@ -81,15 +85,38 @@ pub fn arm_data(
     let rows = campaign.rows.iter().filter(|r| r.arm == arm);
     let mut identification = Vec::new();
     let mut reference = Vec::new();
+    let mut setups: Vec<String> = Vec::new();
     for r in rows {
+        let k = match setups.iter().position(|s| *s == r.setup) {
+            Some(k) => k,
+            None => {
+                setups.push(r.setup.clone());
+                setups.len() - 1
+            }
+        };
+        let mut s = sample(r);
+        s.obs.setup = k;
         match r.role {
-            Role::Identification => identification.push(sample(r)),
-            Role::Reference => reference.push(sample(r)),
+            Role::Identification => identification.push(s),
+            Role::Reference => reference.push(s),
         }
+    }
+    if setups.len() > 1 && setups.iter().any(String::is_empty) {
+        let named: Vec<&str> = setups
+            .iter()
+            .filter(|s| !s.is_empty())
+            .map(String::as_str)
+            .collect();
+        return Err(format!(
+            "arm {arm}: rows without a setup label beside rows with one ({}); label every \
+             row's setup or none",
+            named.join(", ")
+        ));
     }
     Ok(ArmData {
         arm,
         identification,
         reference,
+        setups,
     })
 }

@@ -63,6 +63,36 @@ pub struct DiagnoseOptions {
     /// Restrict the candidates to these effect names (`transmission_phi1` covers all orders).
     pub only: Option<Vec<String>>,
     pub seed: u64,
+    /// The instrument setups of the samples (`obs.setup` indexes them), when there are two
+    /// or more: the cross-validation then holds out whole setups, and each held-out setup's
+    /// base frame is re-registered on its own rows before its error counts, so an effect is
+    /// kept only when it predicts a setup it was not fitted on.
+    pub setups: Option<Vec<String>>,
+    /// Another campaign an effect must also improve (`diagnose --validate`).
+    pub validation: Option<Validation>,
+}
+
+/// Another campaign of the same robot, measured elsewhere: an effect is kept only when the
+/// model with it, fitted here, also lowers the error there with only the base frame
+/// re-registered (one frame per setup of that campaign).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Validation {
+    /// What the report calls it (a file name, a campaign).
+    pub name: String,
+    /// Its identification samples, one group per setup, each with `obs.setup` 0 so that
+    /// its frame is the model's base frame, re-registered on that group alone.
+    pub setups: Vec<Vec<Sample>>,
+}
+
+/// The validation campaign's errors before and after the effects (`validation` in JSON).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ValidationReport {
+    pub file: String,
+    pub poses: usize,
+    /// The geometric model fitted here, base frame re-registered there.
+    pub before: ErrorStats,
+    /// The same with the effects kept.
+    pub after: ErrorStats,
 }
 
 impl Default for DiagnoseOptions {
@@ -79,6 +109,8 @@ impl Default for DiagnoseOptions {
             cmm_noise_mm: None,
             only: None,
             seed: 1,
+            setups: None,
+            validation: None,
         }
     }
 }
@@ -153,6 +185,10 @@ pub struct Step {
     /// Those other effects, lowest held-out error first.
     #[serde(default)]
     pub rivals: Vec<Rival>,
+    /// RMS error on the validation campaign with this step's effects, base frame
+    /// re-registered, mm (`--validate`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub validation_rms_mm: Option<f64>,
 }
 
 /// An effect the step could not tell from the one it kept.
@@ -244,6 +280,9 @@ pub struct DiagnoseReport {
     pub after: DiagnoseBlock,
     pub parameters: Vec<ParameterReport>,
     pub evidence: Vec<EvidenceSeries>,
+    /// The validation campaign's errors (`--validate`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub validation: Option<ValidationReport>,
     pub warnings: Vec<String>,
     pub elapsed_ms: f64,
 }
@@ -363,6 +402,9 @@ struct Data<'a> {
     pose_of: Vec<usize>,
     fold_of_pose: Vec<usize>,
     folds: usize,
+    /// With folds by setup: the frame parameters of each fold's setup, re-registered on
+    /// the held-out rows ([`crate::setups::frames_of`]).
+    frames: Option<Vec<Vec<String>>>,
 }
 
 /// Cross-validated squared error per pose and the held-out residual vectors per sample.
@@ -388,7 +430,19 @@ fn cross_validate(
         }
         let model = fitted.model.rebuild(fitted.model.effects().to_vec()).ok()?;
         let cf = fit(model, (&warm_specs, &warm_vals), base_free, &train)?;
-        let p = cf.params.si();
+        let p = match &data.frames {
+            Some(frames) => {
+                let heldout: Vec<Sample> = data
+                    .samples
+                    .iter()
+                    .enumerate()
+                    .filter(|(i, _)| data.fold_of_pose[data.pose_of[*i]] == f)
+                    .map(|(_, s)| s.clone())
+                    .collect();
+                reregister(&cf, &frames[f], &heldout)?
+            }
+            None => cf.params.si(),
+        };
         for (i, s) in data.samples.iter().enumerate() {
             if data.fold_of_pose[data.pose_of[i]] == f {
                 let e = s.measured - cf.model.position(&p, &s.obs);
@@ -398,6 +452,37 @@ fn cross_validate(
         }
     }
     Some((per_pose, resid))
+}
+
+/// The fitted parameters with only one setup's frame identified anew on that setup's rows
+/// (SI values).
+fn reregister(cf: &CandidateFit, frame: &[String], rows: &[Sample]) -> Option<Vec<f64>> {
+    let mut start = cf.params.clone();
+    start.free.iter_mut().for_each(|f| *f = false);
+    for n in frame {
+        start.set_free(n, true).ok()?;
+    }
+    let id = identify(&cf.model, &start, rows, &fit_options()).ok()?;
+    Some(id.params.si())
+}
+
+/// Errors (m) on the validation campaign of a fitted model, each setup's base frame
+/// re-registered on its own rows first.
+fn validation_errors(cf: &CandidateFit, v: &Validation) -> Option<Vec<f64>> {
+    let frame = crate::setups::base_frame_parameters(&cf.model).ok()?;
+    let mut out = Vec::new();
+    for rows in &v.setups {
+        let p = reregister(cf, &frame, rows)?;
+        out.extend(
+            rows.iter()
+                .map(|s| (cf.model.position(&p, &s.obs) - s.measured).norm()),
+        );
+    }
+    Some(out)
+}
+
+fn rms_of(e: &[f64]) -> f64 {
+    (e.iter().map(|x| x * x).sum::<f64>() / e.len().max(1) as f64).sqrt()
 }
 
 fn bic(rss: f64, m: usize, k: usize) -> f64 {
@@ -450,7 +535,15 @@ pub fn diagnose(
         .iter()
         .map(|s| poses.iter().position(|p| *p == s.pose).unwrap_or(0))
         .collect();
-    let folds = opts.folds.clamp(2, poses.len().max(2));
+    // Folds by setup when there are several: each pose's setup is its fold.
+    let setup_frames = match &opts.setups {
+        Some(labels) if labels.len() > 1 => Some(crate::setups::frames_of(&base_model, labels)?),
+        _ => None,
+    };
+    let folds = match &setup_frames {
+        Some(f) => f.len(),
+        None => opts.folds.clamp(2, poses.len().max(2)),
+    };
     if poses.len() < 2 * folds || poses.len() < 6 {
         return Err(format!(
             "{} identification poses: the diagnosis needs at least {} (cross-validation by pose)",
@@ -462,8 +555,12 @@ pub fn diagnose(
         samples: identification,
         poses: poses.clone(),
         pose_of,
-        fold_of_pose: pose_folds(&poses, folds, opts.seed),
+        fold_of_pose: match &setup_frames {
+            Some(_) => groups.iter().map(|(_, g)| g[0].obs.setup).collect(),
+            None => pose_folds(&poses, folds, opts.seed),
+        },
         folds,
+        frames: setup_frames,
     };
     let m = 3 * identification.len();
     let mut warnings = Vec::new();
@@ -480,6 +577,14 @@ pub fn diagnose(
         .ok_or("cross-validation of the geometric model failed")?;
     current.cv_pose_sq = Some(cv0);
     let before_params = current.params.si();
+    let validation_before = match &opts.validation {
+        Some(v) => Some(
+            validation_errors(&current, v)
+                .ok_or_else(|| format!("{}: the base frame could not be re-registered", v.name))?,
+        ),
+        None => None,
+    };
+    let mut current_validation = validation_before.as_ref().map(|e| rms_of(e));
     let before_model = Augmented::new_on(declared, vec![])?;
     let before_cv_resid = cv_resid0.clone();
     let mut current_cv_resid = cv_resid0;
@@ -606,6 +711,8 @@ pub fn diagnose(
         let fits = runner.run(trials.len(), &evaluate);
         let mut best: Option<(usize, f64, StepEvidence)> = None;
         let mut passing: Vec<(usize, f64, f64)> = Vec::new();
+        let mut passing_evidence: Vec<(usize, StepEvidence)> = Vec::new();
+        let mut validation_of: Vec<(usize, Option<f64>)> = Vec::new();
         for (i, cf) in fits.iter().enumerate() {
             let Some(cf) = cf else { continue };
             let added = added_effect_name(&cur_effects, &trials[i], &joints);
@@ -654,19 +761,27 @@ pub fn diagnose(
                     r.evidence = Some(ev.clone());
                 }
             }
-            let passes = dbic < opts.bic_threshold
+            let mut passes = dbic < opts.bic_threshold
                 && p_value < opts.p_threshold
                 && gain > opts.min_relative_gain
                 && breadth > opts.min_breadth
                 && sign_p < opts.sign_threshold;
+            // With a validation campaign the effect must also lower the error there.
+            if let (true, Some(v), Some(now)) = (passes, &opts.validation, current_validation) {
+                let there = validation_errors(cf, v).map(|e| rms_of(&e));
+                validation_of.push((i, there));
+                passes = there.is_some_and(|t| t < now);
+            }
             if passes {
                 passing.push((i, gain, dbic));
+                passing_evidence.push((i, ev.clone()));
             }
             if passes && best.as_ref().is_none_or(|(_, g, _)| gain > *g) {
                 best = Some((i, gain, ev));
             }
         }
         let Some((i, _, ev)) = best else { break };
+        let best_index = i;
         // Rivals: other effects whose held-out error the best one does not beat by more than
         // the cross-validation's own scatter. Over a joint's range `scale_phi1`, `gravity` and
         // a low harmonic of phi1 can have nearly the same shape; the report says so.
@@ -693,12 +808,43 @@ pub fn diagnose(
             }
         }
         sort_rivals(&mut rivals);
-        // Which rival to keep is the data's choice: the best held-out error. Preferring the
-        // physically richer effect among rivals that pass (gravity over an encoder gain
-        // error of phi1) was tried on the matrix of docs/diagnosis-matrix.md (795 cases):
-        // dropping that preference turned 31 failing cases right (gravity kept where the
-        // truth was the simpler effect, the reference AP then above 1.3x the true
-        // structure's) and 14 right ones wrong. The rivals are reported either way.
+        // Which rival to keep is the data's choice. The cross-validation cannot tell them
+        // apart, so the fit to all the data decides: among the best and the rivals that pass
+        // every test, the lowest BIC. Preferring the physically richer effect instead
+        // (gravity over an encoder gain error of phi1) was tried on the matrix of
+        // docs/diagnosis-matrix.md (795 cases) and measured worse: 31 failing cases turned
+        // right without it, 14 right ones wrong. The rivals are reported either way.
+        let i = passing
+            .iter()
+            .filter(|(j, _, _)| {
+                *j == i
+                    || fits[*j]
+                        .as_ref()
+                        .and_then(|f| f.cv_pose_sq.as_ref())
+                        .is_some_and(|cv| within_cv_noise(cv, best_cv))
+            })
+            .min_by(|a, b| a.2.total_cmp(&b.2))
+            .map_or(i, |(j, _, _)| *j);
+        let ev = match passing_evidence.iter().find(|(j, _)| *j == i) {
+            Some((_, e)) => e.clone(),
+            None => ev,
+        };
+        if i != best_index {
+            // The effect kept is no longer a rival; the one with the best held-out error is.
+            let kept = added_effect_name(&cur_effects, &trials[i], &joints);
+            rivals.retain(|r| r.effect != kept);
+            if let Some(cv) = fits[best_index]
+                .as_ref()
+                .and_then(|f| f.cv_pose_sq.as_ref())
+            {
+                rivals.push(Rival {
+                    effect: chosen_name.clone(),
+                    heldout_rms_mm: cv_rms_mm(cv.iter().sum(), identification.len()),
+                    passes: true,
+                });
+            }
+            sort_rivals(&mut rivals);
+        }
         let mut chosen = fits.into_iter().nth(i).flatten().expect("best exists");
         // The candidate passed, so its cross-validation was done during the evaluation.
         let cv_resid = chosen.cv_resid.take().ok_or("cross-validation failed")?;
@@ -741,7 +887,15 @@ pub fn diagnose(
             alternatives,
             ambiguous: !rivals.is_empty(),
             rivals,
+            validation_rms_mm: validation_of
+                .iter()
+                .find(|(j, _)| *j == i)
+                .and_then(|(_, v)| *v)
+                .map(|v| v * 1e3),
         });
+        if let Some((_, Some(v))) = validation_of.iter().find(|(j, _)| *j == i) {
+            current_validation = Some(*v);
+        }
         current = chosen;
         current_cv_resid = cv_resid;
     }
@@ -947,6 +1101,19 @@ pub fn diagnose(
         ),
         parameters: parameter_reports(&current.params, None),
         evidence,
+        validation: match (&opts.validation, validation_before) {
+            (Some(v), Some(before)) => {
+                let after = validation_errors(&current, v).unwrap_or_else(|| before.clone());
+                let mm = |e: &[f64]| e.iter().map(|x| x * 1e3).collect::<Vec<f64>>();
+                Some(ValidationReport {
+                    file: v.name.clone(),
+                    poses: v.setups.iter().map(|g| group_by_pose(g).len()).sum(),
+                    before: ErrorStats::from_errors_mm(&mm(&before)),
+                    after: ErrorStats::from_errors_mm(&mm(&after)),
+                })
+            }
+            _ => None,
+        },
         warnings,
         elapsed_ms: 0.0,
     })
@@ -1205,7 +1372,7 @@ fn regressor(e: &Effect, joints: &[String], s: &Sample) -> (String, f64) {
         Effect::Drift => ("t_s".into(), s.obs.t_s.unwrap_or(0.0)),
         Effect::Thermal { .. } => ("temp_c".into(), s.obs.temp_c.unwrap_or(0.0)),
         // The shoulder's share of the gravity torque, the largest for an upright arm.
-        Effect::JointGravity => (
+        Effect::JointGravity | Effect::JointGravityMasses => (
             format!(
                 "cos({}) (shoulder gravity torque shape)",
                 joints.get(1).map(String::as_str).unwrap_or("q2")

@@ -53,6 +53,13 @@ pub enum Effect {
     /// downstream joints and the TCP, gravity along -z of the base frame. The link masses are
     /// unknown, so c_k absorbs them: it is the deflection per N m of that lumped torque.
     JointGravity,
+    /// Joint compliance under the chain's own gravity torques with the masses unknown: joint
+    /// k deflects by sum_j a_kj tau_kj(q), where tau_kj is the gravity torque about axis k of
+    /// a 1 kg mass at point j downstream (each later joint origin and the TCP) and a_kj =
+    /// c_k m_j the product of the joint's compliance and that point's mass, identified. A
+    /// vertical axis feels no torque and points on one spot give one column: the
+    /// identification's rank analysis fixes those parameters.
+    JointGravityMasses,
 }
 
 /// How an effect is written in files and JSON.
@@ -84,6 +91,7 @@ impl Effect {
             Effect::Drift => "drift".into(),
             Effect::Thermal { .. } => "thermal".into(),
             Effect::JointGravity => "joint_gravity".into(),
+            Effect::JointGravityMasses => "joint_gravity_masses".into(),
         }
     }
 
@@ -120,6 +128,7 @@ impl Effect {
             "parallelogram" => Effect::Parallelogram,
             "drift" => Effect::Drift,
             "joint_gravity" => Effect::JointGravity,
+            "joint_gravity_masses" => Effect::JointGravityMasses,
             "thermal" => Effect::Thermal {
                 t0_c: spec.t0_c.unwrap_or(20.0),
             },
@@ -231,6 +240,26 @@ impl Effect {
                     )
                 })
                 .collect(),
+            Effect::JointGravityMasses => {
+                let point = |j: usize| {
+                    joints
+                        .get(j)
+                        .map(|n| format!("at_{n}"))
+                        .unwrap_or_else(|| "at_tcp".into())
+                };
+                let mut out = Vec::new();
+                for (k, jk) in joints.iter().enumerate() {
+                    for j in k + 1..=joints.len() {
+                        out.push(p(
+                            &format!("a_{jk}_{}", point(j)),
+                            Unit::DegPerKnm,
+                            2.0,
+                            "deflection of this joint per N m of gravity torque of a 1 kg mass at that point, times the point's mass",
+                        ));
+                    }
+                }
+                out
+            }
         }
     }
 
@@ -254,7 +283,7 @@ impl Effect {
             Effect::Gravity if !paragrip => {
                 Err("PARAGRIP-specific torque model (serial chains: joint_gravity)".into())
             }
-            Effect::JointGravity if paragrip => {
+            Effect::JointGravity | Effect::JointGravityMasses if paragrip => {
                 Err("for serial chains (the PARAGRIP arm has gravity)".into())
             }
             Effect::Payload if !paragrip => Err("PARAGRIP-specific torque model".into()),
@@ -305,6 +334,22 @@ impl Effect {
             let mut rows = vec![vec![0.0; nj]; nj];
             for (k, t) in tau.iter().enumerate() {
                 rows[k][k] = *t;
+            }
+            return Some(rows);
+        }
+        if let Effect::JointGravityMasses = self {
+            let tau = gravity_torque_terms(base, q);
+            if tau.len() != nj {
+                return None;
+            }
+            let np: usize = tau.iter().map(Vec::len).sum();
+            let mut rows = vec![vec![0.0; np]; nj];
+            let mut c = 0;
+            for (k, terms) in tau.iter().enumerate() {
+                for t in terms {
+                    rows[k][c] = *t;
+                    c += 1;
+                }
             }
             return Some(rows);
         }
@@ -692,6 +737,31 @@ pub fn gravity_torque_shapes(base: &dyn Model, q: &[f64]) -> Vec<f64> {
         .collect()
 }
 
+/// Gravity torque about each joint axis (N m) of a 1 kg mass at each point downstream of
+/// it (every later joint origin, then the TCP), nominal geometry, gravity along -z: the
+/// terms of [`Effect::JointGravityMasses`], joint by joint. Empty when the model exposes no
+/// joint axes.
+pub fn gravity_torque_terms(base: &dyn Model, q: &[f64]) -> Vec<Vec<f64>> {
+    let p0 = vec![0.0; base.parameters().len()];
+    let axes = base.joint_axes(&p0, q);
+    if axes.is_empty() {
+        return Vec::new();
+    }
+    let tcp = base.position(&p0, &Observation::from_joints(q.to_vec()));
+    let weight = Vector3::new(0.0, 0.0, -G);
+    (0..axes.len())
+        .map(|k| {
+            let (axis, origin) = axes[k];
+            axes[k + 1..]
+                .iter()
+                .map(|(_, o)| *o)
+                .chain(std::iter::once(tcp))
+                .map(|r| axis.dot(&(r - origin).cross(&weight)))
+                .collect()
+        })
+        .collect()
+}
+
 /// Maps parameter values by name from one registry to another (for warm starts: the
 /// serial model's values into the hybrid one, a fit without an effect into one with it).
 pub fn map_by_name(from_specs: &[ParamSpec], from: &[f64], to_specs: &[ParamSpec]) -> Vec<f64> {
@@ -729,5 +799,6 @@ pub fn library(base: &dyn Model) -> Vec<Effect> {
     out.push(Effect::Drift);
     out.push(Effect::Thermal { t0_c: 20.0 });
     out.push(Effect::JointGravity);
+    out.push(Effect::JointGravityMasses);
     out
 }

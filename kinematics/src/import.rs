@@ -146,6 +146,8 @@ fn row(line: usize, pose: String, joints_deg: Vec<f64>, position: Vector3<f64>) 
         payload_kg: None,
         dir: vec![None; n],
         temp_c: None,
+        setup: String::new(),
+        std_mm: [None; 3],
         extra: vec![],
     }
 }
@@ -464,6 +466,14 @@ pub fn landgraf(text: &str, model: &dyn Model) -> Result<Imported, Vec<CsvError>
         return Err(errors.0);
     }
     let temp = find(&header, "measurement_temperature");
+    let std_cols: Vec<usize> = [
+        "measurement_std_x",
+        "measurement_std_y",
+        "measurement_std_z",
+    ]
+    .iter()
+    .filter_map(|n| find(&header, n))
+    .collect();
     let extras: Vec<(usize, &str, &str)> = LANDGRAF_EXTRAS
         .iter()
         .filter_map(|(src, dst)| find(&header, src).map(|i| (i, *src, *dst)))
@@ -476,6 +486,8 @@ pub fn landgraf(text: &str, model: &dyn Model) -> Result<Imported, Vec<CsvError>
         tracker: Vector3<f64>,
         stamp: Option<f64>,
         temp_c: Option<f64>,
+        /// The tracker's standard deviation per axis (tracker frame, mm), when the file has it.
+        std: Option<Vector3<f64>>,
         extra: Vec<String>,
     }
     let mut raws = Vec::new();
@@ -551,12 +563,26 @@ pub fn landgraf(text: &str, model: &dyn Model) -> Result<Imported, Vec<CsvError>
         }
         let joints_deg: Vec<f64> = v[1..7].iter().map(|r| r.to_degrees()).collect();
         check_limits(&mut errors, line, &joints_deg, &names, 0.0);
+        // A blank or non-positive std is unknown, as DATA.md's sx_mm..sz_mm allow.
+        let std = if std_cols.len() == 3 {
+            let s: Vec<Option<f64>> = std_cols
+                .iter()
+                .map(|&c| number(cells[c], true).filter(|x| *x > 0.0))
+                .collect();
+            match s[..] {
+                [Some(x), Some(y), Some(z)] => Some(Vector3::new(x, y, z)),
+                _ => None,
+            }
+        } else {
+            None
+        };
         raws.push(Raw {
             line,
             joints_deg,
             tracker: Vector3::new(v[7], v[8], v[9]),
             stamp,
             temp_c,
+            std,
             extra,
         });
     }
@@ -602,6 +628,15 @@ pub fn landgraf(text: &str, model: &dyn Model) -> Result<Imported, Vec<CsvError>
         let mut m = row(r.line, (k + 1).to_string(), r.joints_deg, base);
         m.t_s = if times { r.stamp.map(|s| s - t0) } else { None };
         m.temp_c = r.temp_c;
+        // Independent per-axis errors in the tracker frame, rotated into the base frame:
+        // the variance of base axis i is sum_j R_ij^2 s_j^2 (the diagonal of R S R^T).
+        if let Some(sd) = r.std {
+            let var = sd.component_mul(&sd);
+            m.std_mm = [0, 1, 2].map(|i| {
+                let v: f64 = (0..3).map(|j| reg.rotation[(i, j)].powi(2) * var[j]).sum();
+                Some(v.sqrt())
+            });
+        }
         m.extra = r.extra;
         rows.push(m);
     }
@@ -615,6 +650,9 @@ pub fn landgraf(text: &str, model: &dyn Model) -> Result<Imported, Vec<CsvError>
     }
     if rows.iter().any(|r| r.temp_c.is_some()) {
         more.push("temp_c");
+    }
+    if rows.iter().any(|r| r.std_mm.iter().any(Option::is_some)) {
+        more.extend(["sx_mm", "sy_mm", "sz_mm"]);
     }
     let extra_columns: Vec<String> = extras.iter().map(|(_, _, d)| d.to_string()).collect();
     let mut columns = spec_columns(n, &more);
@@ -663,5 +701,75 @@ pub fn landgraf(text: &str, model: &dyn Model) -> Result<Imported, Vec<CsvError>
         uncalibrated_mean_mm: mean,
         uncalibrated_max_mm: max,
         registration: Some(reg),
+    })
+}
+
+/// Several Landgraf files of one robot as one campaign of several instrument setups: each
+/// file is read and registered on its own ([`landgraf`]), its rows get the file's `setup`
+/// label and pose labels prefixed with it (`Series_A:17`), so the robot's parameters are
+/// shared while each setup keeps its own base frame. Errors name the file by its index.
+pub fn landgraf_setups(
+    files: &[(String, &str)],
+    model: &dyn Model,
+) -> Result<Imported, (usize, Vec<CsvError>)> {
+    let mut merged: Option<Imported> = None;
+    for (k, (label, text)) in files.iter().enumerate() {
+        if files[..k].iter().any(|(l, _)| l == label) {
+            return Err((
+                k,
+                vec![CsvError {
+                    line: 0,
+                    column: None,
+                    message: format!("setup label '{label}' is given to two files"),
+                }],
+            ));
+        }
+        let mut one = landgraf(text, model).map_err(|e| (k, e))?;
+        for r in &mut one.campaign.rows {
+            r.setup = label.clone();
+            r.pose = format!("{label}:{}", r.pose);
+        }
+        if !one.campaign.columns.iter().any(|c| c == "setup") {
+            one.campaign.columns.push("setup".into());
+        }
+        one.notes = one
+            .notes
+            .iter()
+            .map(|n| format!("setup {label}: {n}"))
+            .collect();
+        merged = Some(match merged {
+            None => one,
+            Some(mut all) => {
+                let n_all = all.campaign.rows.len() as f64;
+                let n_one = one.campaign.rows.len() as f64;
+                all.uncalibrated_mean_mm = (all.uncalibrated_mean_mm * n_all
+                    + one.uncalibrated_mean_mm * n_one)
+                    / (n_all + n_one);
+                all.uncalibrated_max_mm = all.uncalibrated_max_mm.max(one.uncalibrated_max_mm);
+                all.campaign.append(one.campaign).map_err(|m| {
+                    (
+                        k,
+                        vec![CsvError {
+                            line: 0,
+                            column: None,
+                            message: m,
+                        }],
+                    )
+                })?;
+                all.notes.extend(one.notes);
+                // One registration per setup: the first stays as the campaign's.
+                all
+            }
+        });
+    }
+    merged.ok_or_else(|| {
+        (
+            0,
+            vec![CsvError {
+                line: 0,
+                column: None,
+                message: "no files".into(),
+            }],
+        )
     })
 }

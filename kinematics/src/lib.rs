@@ -20,6 +20,7 @@ pub mod paragrip;
 pub mod params;
 pub mod report;
 pub mod selfcal;
+pub mod setups;
 pub mod simulate;
 pub mod stats;
 pub mod stiffness;

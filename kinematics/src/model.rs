@@ -21,6 +21,9 @@ pub struct Observation {
     /// Sign of each joint's last motion (+1/-1), when recorded.
     pub dir: Vec<Option<i8>>,
     pub temp_c: Option<f64>,
+    /// Index of the instrument setup the row was measured from (`setup` column, in order of
+    /// first appearance; 0 for the first or only one), [`crate::setups`].
+    pub setup: usize,
 }
 
 impl Observation {

@@ -185,6 +185,8 @@ pub fn simulate(
                     payload_kg: obs.payload_kg,
                     dir: obs.dir.clone(),
                     temp_c: obs.temp_c,
+                    setup: String::new(),
+                    std_mm: [None; 3],
                     extra: vec![],
                 });
                 t += spec.seconds_per_measurement;

@@ -481,8 +481,14 @@ function proposedBox(ctx, job) {
 
 export async function diagnosisView(panel, ctx) {
   const jobs = doneJobs(ctx, "diagnose");
-  panel.append(card(ctx, "Diagnosis", ctx.h("p", { class: "note" }, "Finds structure in the residual, traces it to an effect the model lacks (gravity, transmission error, backlash, drift, …), adds it only when it predicts held-out poses better, and reports the error before and after."),
-    runButton(ctx, jobs.length ? "Run the diagnosis again" : "Run the diagnosis", { kind: "diagnose", arm: ctx.state.arm ?? undefined })));
+  // Another campaign an effect must also improve (its base frame re-registered).
+  const others = (ctx.state.campaigns || []).filter((c) => c.id !== ctx.state.campaign.id && c.row_count > 0);
+  const validateSel = ctx.h("select", { id: "diag-validate" }, ctx.h("option", { value: "" }, "none"), others.map((c) => ctx.h("option", { value: c.id }, c.name)));
+  const body = { kind: "diagnose", arm: ctx.state.arm ?? undefined };
+  validateSel.addEventListener("change", () => { body.validate = validateSel.value ? Number(validateSel.value) : undefined; });
+  panel.append(card(ctx, "Diagnosis", ctx.h("p", { class: "note" }, "Finds structure in the residual, traces it to an effect the model lacks (gravity, transmission error, backlash, drift, …), adds it only when it predicts held-out poses better, and reports the error before and after. With a validation campaign (the robot measured elsewhere), an effect is kept only when it also lowers the error there."),
+    ctx.h("div", { class: "form-row" }, ctx.h("label", {}, "Validate on ", validateSel)),
+    runButton(ctx, jobs.length ? "Run the diagnosis again" : "Run the diagnosis", body)));
   if (!jobs.length) return;
   const j = jobs[0];
   const r = j.result;
@@ -492,7 +498,9 @@ export async function diagnosisView(panel, ctx) {
     ctx.h("div", {}, "CMM noise", ctx.h("b", {}, `${f4(r.cmm_noise_mm)} mm`), `${r.noise_source} [${r.noise_floor_source ?? "cycles"}]`),
     ctx.h("div", {}, "unexplained structure", ctx.h("b", { class: r.unexplained ? "status-failed" : "ok" }, r.unexplained ? `yes (${r.unexplained_poses.length} poses)` : "none"), `residual p = ${f4(r.residual_p_value)}`));
   const bars = chartBox(ctx, "chart-diag-bars");
-  panel.append(card(ctx, `Job #${j.id}: error before and after`, kpi, bars));
+  const v = r.validation;
+  const validation = v ? ctx.h("p", { class: "note", id: "diag-validation" }, `Validation on ${v.file} (${v.poses} poses, base frame re-registered): mean ${f4(v.before.mean_mm)} → ${f4(v.after.mean_mm)} mm, RMS ${f4(v.before.rms_mm)} → ${f4(v.after.rms_mm)} mm; an effect was kept only when it lowered it.`) : null;
+  panel.append(card(ctx, `Job #${j.id}: error before and after`, kpi, validation, bars));
   const cats = ["identification RMS", "held-out RMS (CV by pose)", "reference AP mean", "reference AP max"];
   const vals = (b) => [b.identification.rms_mm, b.heldout?.rms_mm, b.reference.ap_mean_mm, b.reference.ap_max_mm];
   barChart(bars, { title: "error of the model without and with the added effects", categories: cats, yLabel: "mm", groups: [

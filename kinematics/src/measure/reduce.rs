@@ -450,6 +450,8 @@ pub fn reduce(raw: &RawBursts, opts: &ReduceOptions) -> Result<Reduced, MeasureE
             payload_kg: mean_of(used().map(|r| r.payload_kg)).map(|v| round(v, 6)),
             dir: first.dir.clone(),
             temp_c: mean_of(used().map(|r| r.temp_c)).map(|v| round(v, 4)),
+            setup: first.setup.clone(),
+            std_mm: [None; 3],
             extra,
         });
         poses.push(BurstSummary {

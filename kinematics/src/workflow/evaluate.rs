@@ -4,15 +4,19 @@
 use serde::{Deserialize, Serialize};
 
 use super::request::{self, WorkflowError};
-use crate::accuracy::group_by_pose;
+use crate::accuracy::{group_by_pose, Sample};
 use crate::campaign::Campaign;
-use crate::dataset::arm_data;
+use crate::dataset::{arm_data, ArmData};
+use crate::effects::map_by_name;
 use crate::identify::IdentifyOptions;
 use crate::model::Model;
 use crate::params::ParameterSet;
 use crate::report::{
-    accuracy_block, parameters_from_file, CalibrationFile, EvaluateReport, RebaseReport,
+    accuracy_block, parameters_from_file, CalibrationFile, EvaluateReport, ParameterReport,
+    RebaseReport,
 };
+pub use crate::setups::base_frame_parameters;
+use crate::setups::{frames_of, is_setup_parameter, setup_parameter_names, SetupFrames};
 
 /// What `paracal evaluate` and the `evaluate` job take besides the calibration and the
 /// campaign.
@@ -31,32 +35,108 @@ impl request::Request for EvaluateRequest {
     const FIELDS: &'static [&'static str] = &["arm", "rebase"];
 }
 
-/// The model a calibration file describes and its parameter values.
+/// The model a calibration file describes and its parameter values. Setup frames
+/// (`setup.<label>.*`) belong to the campaign the calibration was made on and are left out.
 pub fn calibrated_model(
     file: &CalibrationFile,
 ) -> Result<(Box<dyn Model>, ParameterSet), WorkflowError> {
     let model =
         super::model_from_calibration(file).map_err(|m| WorkflowError::field("calibration", m))?;
-    let params = parameters_from_file(model.parameters(), &file.parameters)
+    let robot_params: Vec<ParameterReport> = file
+        .parameters
+        .iter()
+        .filter(|p| !is_setup_parameter(&p.name))
+        .cloned()
+        .collect();
+    let params = parameters_from_file(model.parameters(), &robot_params)
         .map_err(|m| WorkflowError::field("calibration", m))?;
     Ok((model, params))
 }
 
+/// `model` as measured from the arm's setups: itself for one setup, else with a frame per
+/// further setup ([`SetupFrames`]); `params` mapped onto it by name (new frames at zero).
+pub fn with_setup_frames(
+    model: Box<dyn Model>,
+    params: &ParameterSet,
+    setups: &[String],
+) -> Result<(Box<dyn Model>, ParameterSet), WorkflowError> {
+    if setups.len() < 2 {
+        return Ok((model, params.clone()));
+    }
+    let wrapped = SetupFrames::new(model, setups.to_vec()).map_err(WorkflowError::Campaign)?;
+    let specs = wrapped.parameters().to_vec();
+    let mut set = ParameterSet::nominal(&specs);
+    set.values = map_by_name(&params.specs, &params.values, &specs);
+    for (i, s) in specs.iter().enumerate() {
+        if let Some(j) = params.index_of(&s.name) {
+            set.free[i] = params.free[j];
+        }
+    }
+    Ok((Box::new(wrapped), set))
+}
+
+/// Each setup needs as many identification poses as its frame has parameters.
+pub fn check_setup_poses(samples: &[Sample], setups: &[String]) -> Result<(), WorkflowError> {
+    if setups.len() < 2 {
+        return Ok(());
+    }
+    for (k, label) in setups.iter().enumerate() {
+        let of_setup: Vec<Sample> = samples
+            .iter()
+            .filter(|s| s.obs.setup == k)
+            .cloned()
+            .collect();
+        let poses = group_by_pose(&of_setup).len();
+        if poses < 6 {
+            return Err(WorkflowError::Campaign(format!(
+                "setup {label}: {poses} identification poses; its base frame (6 parameters) \
+                 needs at least 6"
+            )));
+        }
+    }
+    Ok(())
+}
+
 /// `paracal evaluate`: the calibration's errors on the campaign (all its rows; reference
-/// poses by ISO 9283), beside the nominal model's.
+/// poses by ISO 9283), beside the nominal model's. A campaign of several setups needs the
+/// calibration's frames of them (a calibration made on that campaign) or `rebase`.
 pub fn evaluate(
     calibration: &CalibrationFile,
     campaign: &Campaign,
     req: &EvaluateRequest,
 ) -> Result<EvaluateReport, WorkflowError> {
     let (model, params) = calibrated_model(calibration)?;
-    evaluate_campaign_rebased(
-        model.as_ref(),
-        &params,
-        campaign,
-        req.arm.as_deref(),
-        req.rebase,
-    )
+    let data =
+        arm_data(campaign, req.arm.as_deref(), model.as_ref()).map_err(WorkflowError::Campaign)?;
+    let (model, mut params) = with_setup_frames(model, &params, &data.setups)?;
+    if data.setups.len() > 1 {
+        let mut missing = Vec::new();
+        for label in &data.setups[1..] {
+            for name in setup_parameter_names(label) {
+                match calibration.parameters.iter().find(|p| p.name == name) {
+                    Some(p) => params
+                        .set(&name, p.value)
+                        .map_err(|e| WorkflowError::field("calibration", e.to_string()))?,
+                    None => {
+                        if !missing.contains(label) {
+                            missing.push(label.clone());
+                        }
+                    }
+                }
+            }
+        }
+        if !missing.is_empty() && !req.rebase {
+            return Err(WorkflowError::field(
+                "rebase",
+                format!(
+                    "the campaign's setups {} have no base frame in the calibration; \
+                     re-register them with rebase",
+                    missing.join(", ")
+                ),
+            ));
+        }
+    }
+    evaluate_data(model.as_ref(), &params, data, req.rebase)
 }
 
 /// Errors of a saved parameter set on a campaign (all its rows; reference poses by ISO 9283).
@@ -69,49 +149,28 @@ pub fn evaluate_campaign(
     evaluate_campaign_rebased(model, params, campaign, arm, false)
 }
 
-/// The six parameters that place a model's base frame in the measuring instrument's frame:
-/// the base translation and rotation of a serial chain (`base.x` .. `base.rz`); for the
-/// PARAGRIP arm the offset `dx, dy, dz`, the tilts `dalpha, dbeta` and, about the vertical
-/// axis, `dphi0` (a turn of the base and an offset of joint D0 are the same motion).
-pub fn base_frame_parameters(model: &dyn Model) -> Result<Vec<String>, String> {
-    let names: Vec<&str> = model.parameters().iter().map(|s| s.name.as_str()).collect();
-    for set in [
-        &[
-            "base.x", "base.y", "base.z", "base.rx", "base.ry", "base.rz",
-        ][..],
-        &["dx", "dy", "dz", "dalpha", "dbeta", "dphi0"][..],
-    ] {
-        if set.iter().all(|n| names.contains(n)) {
-            return Ok(set.iter().map(|s| s.to_string()).collect());
-        }
-    }
-    Err(format!(
-        "model {}: no base frame parameters (base.x .. base.rz or dx, dy, dz, dalpha, dbeta, \
-         dphi0) to re-register",
-        model.name()
-    ))
-}
-
-/// `params` with only its base frame identified anew on `samples`: the robot's parameters
-/// kept, the instrument's setup re-registered.
+/// `params` with only the setups' frames identified anew on `samples`: the robot's
+/// parameters kept, the instrument's setups re-registered.
 fn rebase(
     model: &dyn Model,
     params: &ParameterSet,
-    samples: &[crate::accuracy::Sample],
+    samples: &[Sample],
+    setups: &[String],
 ) -> Result<(ParameterSet, RebaseReport), WorkflowError> {
-    let base = base_frame_parameters(model).map_err(|m| WorkflowError::field("rebase", m))?;
+    let frames = frames_of(model, setups).map_err(|m| WorkflowError::field("rebase", m))?;
+    let base: Vec<String> = frames.concat();
     let poses = group_by_pose(samples).len();
-    if poses < base.len() {
+    if poses < 6 {
         return Err(WorkflowError::field(
             "rebase",
             format!(
-                "{poses} identification poses; re-registering the base frame ({} \
-                 parameters) needs at least {}",
-                base.len(),
-                base.len()
+                "{poses} identification poses; re-registering the base frame (6 parameters) \
+                 needs at least 6"
             ),
         ));
     }
+    check_setup_poses(samples, setups)
+        .map_err(|e| WorkflowError::field("rebase", e.to_string()))?;
     let mut start = params.clone();
     start.free.iter_mut().for_each(|f| *f = false);
     for n in &base {
@@ -135,9 +194,11 @@ fn rebase(
 }
 
 /// As [`evaluate_campaign`]; with `rebase` the base frame is first re-registered on the
-/// campaign's identification rows (6 parameters, [`base_frame_parameters`]), for the
-/// calibration and for the nominal model alike, so that a campaign measured with the
-/// instrument set up elsewhere shows the robot's error and not the setup's.
+/// campaign's identification rows (6 parameters, [`base_frame_parameters`]; 6 more per
+/// further setup), for the calibration and for the nominal model alike, so that a campaign
+/// measured with the instrument set up elsewhere shows the robot's error and not the
+/// setup's. A campaign of several setups needs `rebase` here (`params` has no frames of its
+/// setups).
 pub fn evaluate_campaign_rebased(
     model: &dyn Model,
     params: &ParameterSet,
@@ -146,14 +207,40 @@ pub fn evaluate_campaign_rebased(
     rebase_frame: bool,
 ) -> Result<EvaluateReport, WorkflowError> {
     let data = arm_data(campaign, arm, model).map_err(WorkflowError::Campaign)?;
+    if data.setups.len() > 1 {
+        if !rebase_frame {
+            return Err(WorkflowError::field(
+                "rebase",
+                format!(
+                    "the campaign has {} setups; their base frames are re-registered with rebase",
+                    data.setups.len()
+                ),
+            ));
+        }
+        let own = model
+            .boxed_clone()
+            .or_else(|| crate::model_by_name(model.name()))
+            .ok_or_else(|| WorkflowError::Failed(format!("cannot copy model {}", model.name())))?;
+        let (wrapped, p) = with_setup_frames(own, params, &data.setups)?;
+        return evaluate_data(wrapped.as_ref(), &p, data, true);
+    }
+    evaluate_data(model, params, data, rebase_frame)
+}
+
+fn evaluate_data(
+    model: &dyn Model,
+    params: &ParameterSet,
+    data: ArmData,
+    rebase_frame: bool,
+) -> Result<EvaluateReport, WorkflowError> {
     let mut params = params.clone();
     let mut nominal = ParameterSet::nominal(model.parameters());
     let mut rebase_report = None;
     if rebase_frame {
-        let (p, r) = rebase(model, &params, &data.identification)?;
+        let (p, r) = rebase(model, &params, &data.identification, &data.setups)?;
         params = p;
         rebase_report = Some(r);
-        nominal = rebase(model, &nominal, &data.identification)?.0;
+        nominal = rebase(model, &nominal, &data.identification, &data.setups)?.0;
     }
     let after = accuracy_block(model, &params.si(), &data.identification, &data.reference);
     let before = accuracy_block(model, &nominal.si(), &data.identification, &data.reference);

@@ -24,8 +24,8 @@ pub mod request;
 use serde::{Deserialize, Serialize};
 
 pub use evaluate::{
-    base_frame_parameters, calibrated_model, evaluate, evaluate_campaign,
-    evaluate_campaign_rebased, EvaluateRequest,
+    base_frame_parameters, calibrated_model, check_setup_poses, evaluate, evaluate_campaign,
+    evaluate_campaign_rebased, with_setup_frames, EvaluateRequest,
 };
 pub use observability::{
     observability_report, ObservabilityReport, ObservabilityRequest, PoseSetReport,
@@ -33,7 +33,7 @@ pub use observability::{
 pub use request::{Request, WorkflowError};
 
 use crate::campaign::Campaign;
-use crate::dataset::arm_data;
+use crate::dataset::{arm_data, ArmData};
 use crate::diagnose::{CandidateRunner, DiagnoseOptions, DiagnoseReport};
 use crate::identify::{identify_with_replicates, IdentifyOptions, Residual};
 use crate::mdh::RobotDescription;
@@ -125,14 +125,11 @@ pub fn identify(
         seed: req.seed,
         ..Default::default()
     };
+    let data = arm_data(campaign, req.arm.as_deref(), built.model.as_ref())
+        .map_err(WorkflowError::Campaign)?;
+    let (model, start) = with_setup_frames(built.model, &built.start, &data.setups)?;
     let t0 = now_ms();
-    let mut report = identify_campaign(
-        built.model.as_ref(),
-        &built.start,
-        campaign,
-        req.arm.as_deref(),
-        &opts,
-    )?;
+    let mut report = identify_data(model.as_ref(), &start, &data, &opts)?;
     report.elapsed_ms = now_ms() - t0;
     report.level = req.level;
     report.effects = built.effects;
@@ -149,12 +146,30 @@ pub fn identify_campaign(
     opts: &IdentifyOptions,
 ) -> Result<IdentifyReport, WorkflowError> {
     let data = arm_data(campaign, arm, model).map_err(WorkflowError::Campaign)?;
+    if data.setups.len() > 1 {
+        let own = model
+            .boxed_clone()
+            .ok_or_else(|| WorkflowError::Failed(format!("cannot copy model {}", model.name())))?;
+        let (model, start) = with_setup_frames(own, start, &data.setups)?;
+        return identify_data(model.as_ref(), &start, &data, opts);
+    }
+    identify_data(model, start, &data, opts)
+}
+
+/// Identifies the samples of one arm, every setup's frame included in `model`.
+fn identify_data(
+    model: &dyn Model,
+    start: &ParameterSet,
+    data: &ArmData,
+    opts: &IdentifyOptions,
+) -> Result<IdentifyReport, WorkflowError> {
     if data.identification.is_empty() {
         return Err(WorkflowError::Campaign(format!(
             "arm {}: no rows with role 'identification' to identify from",
             data.arm
         )));
     }
+    check_setup_poses(&data.identification, &data.setups)?;
     let replicates: Vec<_> = data
         .identification
         .iter()
@@ -285,24 +300,79 @@ impl DiagnoseRequest {
     }
 }
 
+/// Another campaign an effect must also improve (`diagnose --validate`): its name in the
+/// report and its measurements.
+pub struct ValidationCampaign<'a> {
+    pub name: &'a str,
+    pub campaign: &'a Campaign,
+}
+
+/// The validation samples of the arm diagnosed (the same label, else the campaign's only
+/// arm), one group per setup, each group's setup index reset to the base frame's.
+fn validation_set(
+    v: &ValidationCampaign,
+    arm: &str,
+    model: &dyn Model,
+) -> Result<crate::diagnose::Validation, WorkflowError> {
+    let arms = v.campaign.arms();
+    let label = arms.iter().any(|a| a == arm).then_some(arm);
+    let data = arm_data(v.campaign, label, model)
+        .map_err(|m| WorkflowError::field("validate", format!("{}: {m}", v.name)))?;
+    let mut setups = Vec::new();
+    for (k, label) in data.setups.iter().enumerate() {
+        let rows: Vec<crate::accuracy::Sample> = data
+            .identification
+            .iter()
+            .filter(|s| s.obs.setup == k)
+            .cloned()
+            .map(|mut s| {
+                s.obs.setup = 0;
+                s
+            })
+            .collect();
+        let poses = crate::accuracy::group_by_pose(&rows).len();
+        if poses < 6 {
+            let which = if label.is_empty() {
+                String::new()
+            } else {
+                format!(" setup {label}:")
+            };
+            return Err(WorkflowError::field(
+                "validate",
+                format!(
+                    "{}:{which} {poses} identification poses; re-registering its base frame \
+                     (6 parameters) needs at least 6",
+                    v.name
+                ),
+            ));
+        }
+        setups.push(rows);
+    }
+    Ok(crate::diagnose::Validation {
+        name: v.name.to_string(),
+        setups,
+    })
+}
+
 /// Diagnoses one arm of a campaign ([`crate::diagnose`]); `runner` evaluates the candidate
-/// effects of a step (the server and the CLI pass their threads).
+/// effects of a step (the server and the CLI pass their threads). With a validation
+/// campaign, an effect is kept only when it also improves that campaign.
 pub fn diagnose(
     req: &DiagnoseRequest,
     campaign: &Campaign,
+    validation: Option<ValidationCampaign>,
     runner: &dyn CandidateRunner,
     now_ms: &dyn Fn() -> f64,
 ) -> Result<DiagnoseReport, WorkflowError> {
-    let (built, opts) = req.check()?;
+    let (built, mut opts) = req.check()?;
+    let data = arm_data(campaign, req.arm.as_deref(), built.model.as_ref())
+        .map_err(WorkflowError::Campaign)?;
+    if let Some(v) = &validation {
+        opts.validation = Some(validation_set(v, &data.arm, built.model.as_ref())?);
+    }
+    let (model, start) = with_setup_frames(built.model, &built.start, &data.setups)?;
     let t0 = now_ms();
-    let mut report = diagnose_campaign(
-        built.model.as_ref(),
-        &built.start,
-        campaign,
-        req.arm.as_deref(),
-        &opts,
-        runner,
-    )?;
+    let mut report = diagnose_data(model.as_ref(), &start, &data, &opts, runner)?;
     report.elapsed_ms = now_ms() - t0;
     Ok(report)
 }
@@ -317,13 +387,37 @@ pub fn diagnose_campaign(
     runner: &dyn CandidateRunner,
 ) -> Result<DiagnoseReport, WorkflowError> {
     let data = arm_data(campaign, arm, model).map_err(WorkflowError::Campaign)?;
+    if data.setups.len() > 1 {
+        let own = model
+            .boxed_clone()
+            .ok_or_else(|| WorkflowError::Failed(format!("cannot copy model {}", model.name())))?;
+        let (model, start) = with_setup_frames(own, start, &data.setups)?;
+        return diagnose_data(model.as_ref(), &start, &data, opts, runner);
+    }
+    diagnose_data(model, start, &data, opts, runner)
+}
+
+/// Diagnoses the samples of one arm; with several setups the cross-validation holds out
+/// whole setups ([`crate::diagnose`]).
+fn diagnose_data(
+    model: &dyn Model,
+    start: &ParameterSet,
+    data: &ArmData,
+    opts: &DiagnoseOptions,
+    runner: &dyn CandidateRunner,
+) -> Result<DiagnoseReport, WorkflowError> {
+    check_setup_poses(&data.identification, &data.setups)?;
+    let mut opts = opts.clone();
+    if data.setups.len() > 1 {
+        opts.setups = Some(data.setups.clone());
+    }
     crate::diagnose::diagnose(
         model,
         start,
         &data.arm,
         &data.identification,
         &data.reference,
-        opts,
+        &opts,
         runner,
     )
     .map_err(WorkflowError::Failed)

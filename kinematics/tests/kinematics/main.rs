@@ -6,6 +6,7 @@ mod measure;
 mod requests;
 mod robots;
 mod selfcal;
+mod setups;
 mod stiffness;
 mod unseen;
 mod world;

@@ -486,3 +486,56 @@ fn the_demo_campaigns_noise_is_not_called_structure() {
         r.unexplained_poses, r.residual_p_value
     );
 }
+
+/// `diagnose --validate`: an effect the other campaign also has is kept and lowers the
+/// error there; when the other campaign's robot lacks it (another robot's transmission,
+/// say), the gate refuses it although the training campaign alone would keep it.
+#[test]
+fn validation_keeps_only_effects_that_improve_the_other_campaign() {
+    use kinematics::workflow::{diagnose, DiagnoseRequest, Request, ValidationCampaign};
+    let (_, transmission) = library_effects()
+        .into_iter()
+        .find(|(n, _)| *n == "transmission_phi1")
+        .unwrap();
+    let with = World::new(vec![transmission]);
+    let without = World::new(vec![]);
+    let train = campaign_file(&with, Design::IsoCycles, 41);
+    let req =
+        DiagnoseRequest::from_json(serde_json::json!({"only": ["transmission_phi1", "drift"]}))
+            .unwrap();
+    let run = |other: &Campaign| {
+        diagnose(
+            &req,
+            &train,
+            Some(ValidationCampaign {
+                name: "other.csv",
+                campaign: other,
+            }),
+            &kinematics::diagnose::Sequential,
+            &|| 0.0,
+        )
+        .unwrap()
+    };
+    let alone = diagnose(
+        &req,
+        &train,
+        None,
+        &kinematics::diagnose::Sequential,
+        &|| 0.0,
+    )
+    .unwrap();
+    assert_eq!(alone.effects, ["transmission_phi1"]);
+    assert!(alone.validation.is_none());
+
+    let same = run(&campaign_file(&with, Design::Shuffled, 42));
+    assert_eq!(same.effects, ["transmission_phi1"]);
+    let v = same.validation.as_ref().unwrap();
+    assert_eq!(v.file, "other.csv");
+    assert!(v.after.rms_mm < 0.8 * v.before.rms_mm, "{v:?}");
+    assert!(same.steps[0].validation_rms_mm.is_some());
+
+    let other = run(&campaign_file(&without, Design::Shuffled, 43));
+    assert!(other.effects.is_empty(), "{:?}", other.effects);
+    let v = other.validation.as_ref().unwrap();
+    assert_eq!(v.before, v.after);
+}

@@ -6,7 +6,7 @@ use clap::Args;
 
 use kinematics::diagnose::DiagnoseReport;
 use kinematics::workflow::request::split_list;
-use kinematics::workflow::{diagnose, DiagnoseRequest};
+use kinematics::workflow::{diagnose, DiagnoseRequest, ValidationCampaign};
 
 use super::{clock, read_campaign, to_json, workflow_error, write_output, CliError, ModelArgs};
 
@@ -36,6 +36,10 @@ pub struct DiagnoseArgs {
     /// Save the calibration (geometry plus the effects found) for `paracal evaluate`.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Another campaign of the robot, measured elsewhere: an effect is kept only when it also
+    /// lowers the error there, with its base frame re-registered; the report gives both.
+    #[arg(long, value_name = "FILE")]
+    pub validate: Option<PathBuf>,
     pub campaign: PathBuf,
 }
 
@@ -54,9 +58,18 @@ pub fn run(a: DiagnoseArgs) -> Result<(), CliError> {
     };
     let (built, _) = req.check().map_err(|e| workflow_error(e, &a.campaign))?;
     let campaign = read_campaign(&a.campaign)?;
+    let other = match &a.validate {
+        Some(path) => Some((path.display().to_string(), read_campaign(path)?)),
+        None => None,
+    };
+    let validation = other.as_ref().map(|(name, c)| ValidationCampaign {
+        name: name.as_str(),
+        campaign: c,
+    });
     let report = diagnose(
         &req,
         &campaign,
+        validation,
         &paracal::parallel::Threads::default(),
         &clock(),
     )
@@ -98,6 +111,13 @@ fn text(r: &DiagnoseReport) -> String {
             } else {
                 ""
             }
+        ));
+    }
+    if let Some(v) = &r.validation {
+        s.push_str(&format!(
+            "validation on {} ({} poses, base frame re-registered): mean {:.4} -> {:.4} mm, rms \
+             {:.4} -> {:.4} mm\n",
+            v.file, v.poses, v.before.mean_mm, v.after.mean_mm, v.before.rms_mm, v.after.rms_mm
         ));
     }
     if r.steps.is_empty() {

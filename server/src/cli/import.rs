@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use clap::{Args, Subcommand};
 
 use kinematics::campaign::write_campaign;
-use kinematics::import::{jacobi, landgraf, DifSign, Imported};
+use kinematics::import::{jacobi, landgraf, landgraf_setups, DifSign, Imported};
 
 use super::{read_text, write_output, CliError};
 
@@ -49,8 +49,31 @@ pub struct LandgrafArgs {
     /// Write the campaign here instead of standard output.
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// The measurements_*.csv file.
-    pub file: PathBuf,
+    /// The measurements_*.csv file, or several: one campaign with a `setup` per file (each
+    /// registered on its own, the robot's parameters shared). A setup is named after its
+    /// file's folder (`Series_A`), or the file name when folders repeat.
+    #[arg(required = true, num_args = 1..)]
+    pub files: Vec<PathBuf>,
+}
+
+/// Setup labels of the files: their folders' names when those differ, else their names.
+fn setup_labels(files: &[PathBuf]) -> Vec<String> {
+    let name = |p: Option<&std::ffi::OsStr>| p.map(|s| s.to_string_lossy().to_string());
+    let folders: Vec<Option<String>> = files
+        .iter()
+        .map(|f| name(f.parent().and_then(|d| d.file_name())))
+        .collect();
+    let distinct = |l: &[Option<String>]| {
+        l.iter().all(Option::is_some) && l.iter().enumerate().all(|(i, x)| !l[..i].contains(x))
+    };
+    if distinct(&folders) {
+        return folders.into_iter().flatten().collect();
+    }
+    let stems: Vec<Option<String>> = files.iter().map(|f| name(f.file_stem())).collect();
+    if distinct(&stems) {
+        return stems.into_iter().flatten().collect();
+    }
+    (1..=files.len()).map(|k| k.to_string()).collect()
 }
 
 fn robot(name: &str, allowed: &[&str]) -> Result<kinematics::mdh::MdhModel, CliError> {
@@ -112,8 +135,24 @@ pub fn run(a: ImportArgs) -> Result<(), CliError> {
         }
         ImportFormat::Landgraf(a) => {
             let model = robot(&a.robot, &["ur10", "ur5"])?;
-            let text = read_text(&a.file)?;
-            finish(&a.file, landgraf(&text, &model), a.out.as_ref())
+            if let [file] = &a.files[..] {
+                let text = read_text(file)?;
+                return finish(file, landgraf(&text, &model), a.out.as_ref());
+            }
+            let texts = a
+                .files
+                .iter()
+                .map(|f| read_text(f))
+                .collect::<Result<Vec<_>, _>>()?;
+            let labels = setup_labels(&a.files);
+            let files: Vec<(String, &str)> = labels
+                .into_iter()
+                .zip(texts.iter().map(String::as_str))
+                .collect();
+            match landgraf_setups(&files, &model) {
+                Ok(imported) => finish(&a.files[0], Ok(imported), a.out.as_ref()),
+                Err((k, errors)) => finish(&a.files[k], Err(errors), a.out.as_ref()),
+            }
         }
     }
 }

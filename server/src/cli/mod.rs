@@ -372,7 +372,7 @@ mod tests {
     fn every_option_of_identify_diagnose_and_evaluate_is_in_the_cli_and_the_api() {
         for (sub, fields, extra) in [
             ("identify", IdentifyRequest::FIELDS, &[][..]),
-            ("diagnose", DiagnoseRequest::FIELDS, &[][..]),
+            ("diagnose", DiagnoseRequest::FIELDS, &["validate"][..]),
             ("evaluate", EvaluateRequest::FIELDS, &["calibration"][..]),
         ] {
             let request = sorted(fields.iter().chain(extra));

@@ -274,6 +274,19 @@ pub async fn submit(
     if let Some(source) = kind.calibration_job(&params) {
         check_calibration_job(&state.db, source).await?;
     }
+    if let Some(other) = kind.validation_campaign(&params) {
+        let found: Option<(i64,)> = sqlx::query_as(
+            "SELECT COUNT(*) FROM measurement_sets WHERE campaign_id = $1 HAVING COUNT(*) > 0",
+        )
+        .bind(other)
+        .fetch_optional(&state.db)
+        .await?;
+        if found.is_none() {
+            return Err(ApiError::unprocessable(format!(
+                "validate: campaign {other} does not exist or has no measurements"
+            )));
+        }
+    }
     let mut tx = state.db.begin().await?;
     let (id,): (i64,) = sqlx::query_as(
         "INSERT INTO jobs (campaign_id, kind, params, status, created_by, created_at)

@@ -70,6 +70,11 @@ pub trait JobKind: Sync {
     fn calibration_job(&self, _params: &Value) -> Option<i64> {
         None
     }
+    /// Another campaign the prepared parameters name (`diagnose`'s `validate`), checked at
+    /// submission and given to `run` in [`JobContext::validation`].
+    fn validation_campaign(&self, _params: &Value) -> Option<i64> {
+        None
+    }
 }
 
 /// The kinds this build runs.
@@ -579,14 +584,32 @@ impl JobKind for Diagnose {
             ("folds", "cross-validation folds by pose, 2 to 20; default 5"),
             ("max_effects", "most effects to add; default 6"),
             ("seed", "seed of the fold assignment; default 1"),
+            (
+                "validate",
+                "id of another campaign of the robot: an effect is kept only when it also improves it, base frame re-registered",
+            ),
         ]
     }
 
     fn prepare(
         &self,
-        params: Map<String, Value>,
+        mut params: Map<String, Value>,
         campaign: &CampaignInfo,
     ) -> Result<Value, String> {
+        let validate = match params.remove("validate") {
+            None | Some(Value::Null) => None,
+            Some(Value::Number(n)) if n.as_i64().is_some_and(|i| i > 0) => n.as_i64(),
+            Some(_) => {
+                return Err("validate: the id of another campaign of the robot, e.g. 3".into())
+            }
+        };
+        if validate == Some(campaign.id) {
+            return Err(
+                "validate: the campaign diagnosed itself; validate on a campaign measured \
+                 elsewhere"
+                    .into(),
+            );
+        }
         let mut req: DiagnoseRequest = read_request(params)?;
         resolve_target(
             &mut req.arm,
@@ -597,20 +620,41 @@ impl JobKind for Diagnose {
         )?;
         let (built, _) = req.check().map_err(|e| e.to_string())?;
         check_layout(req.arm.as_deref(), built.model.as_ref(), campaign)?;
-        serde_json::to_value(&req).map_err(|e| e.to_string())
+        let mut v = serde_json::to_value(&req).map_err(|e| e.to_string())?;
+        if let (Some(id), Value::Object(m)) = (validate, &mut v) {
+            m.insert("validate".into(), Value::from(id));
+        }
+        Ok(v)
+    }
+
+    fn validation_campaign(&self, params: &Value) -> Option<i64> {
+        params.get("validate").and_then(Value::as_i64)
     }
 
     fn run(&self, params: &Value, ctx: &JobContext) -> Result<Box<RawValue>, JobError> {
-        let req: DiagnoseRequest = stored(params)?;
+        let mut map = match params {
+            Value::Object(m) => m.clone(),
+            _ => return Err(JobError::Failed("stored parameters: not an object".into())),
+        };
+        map.remove("validate");
+        let req: DiagnoseRequest = stored(&Value::Object(map))?;
         ctx.progress.step(0.05, "reading the measurements")?;
         let campaign = ctx
             .campaign()?
             .ok_or_else(|| JobError::Failed("the campaign has no measurements".into()))?;
+        let other = ctx.validation_campaign()?;
+        let validation = other
+            .as_ref()
+            .map(|(name, c)| workflow::ValidationCampaign {
+                name: name.as_str(),
+                campaign: c,
+            });
         ctx.progress
             .step(0.1, "fitting the geometry and trying the candidate effects")?;
         let report = workflow::diagnose(
             &req,
             &campaign,
+            validation,
             &crate::parallel::Threads::default(),
             &clock(),
         )

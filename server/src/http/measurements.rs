@@ -419,6 +419,14 @@ pub fn row_json(layout: &JointLayout, extra_columns: &[String], m: &Measurement)
             o.insert(name.clone(), (*d).into());
         }
     }
+    if !m.setup.is_empty() {
+        o.insert("setup".into(), m.setup.clone().into());
+    }
+    for (name, v) in ["sx_mm", "sy_mm", "sz_mm"].iter().zip(m.std_mm) {
+        if let Some(v) = v {
+            o.insert((*name).into(), v.into());
+        }
+    }
     if !extra_columns.is_empty() {
         let extra: Map<String, Value> = extra_columns
             .iter()
@@ -548,6 +556,8 @@ enum Col {
     DirPhi(usize),
     DirQ,
     Temp,
+    Setup,
+    Std(usize),
     Extra,
 }
 
@@ -569,6 +579,8 @@ impl Col {
             Col::DirPhi(k) => ["dir_phi0", "dir_phi1", "dir_phi4"][k.min(2)],
             Col::DirQ => "dir_q",
             Col::Temp => "temp_c",
+            Col::Setup => "setup",
+            Col::Std(k) => ["sx_mm", "sy_mm", "sz_mm"][k.min(2)],
             Col::Extra => "extra",
         }
     }
@@ -618,6 +630,14 @@ fn columns_for(c: &Campaign) -> Vec<Col> {
     }
     if any(&|m| m.temp_c.is_some()) {
         cols.push(Col::Temp);
+    }
+    if any(&|m| !m.setup.is_empty()) {
+        cols.push(Col::Setup);
+    }
+    for k in 0..3 {
+        if any(&|m| m.std_mm[k].is_some()) {
+            cols.push(Col::Std(k));
+        }
     }
     if !c.extra_columns.is_empty() {
         cols.push(Col::Extra);
@@ -729,6 +749,8 @@ pub async fn store(
                             .then(|| serde_json::to_string(&m.dir).unwrap_or_default()),
                     ),
                     Col::Temp => b.push_bind(m.temp_c),
+                    Col::Setup => b.push_bind((!m.setup.is_empty()).then_some(m.setup.as_str())),
+                    Col::Std(k) => b.push_bind(m.std_mm[k]),
                     Col::Extra => {
                         let extra: Map<String, Value> = c
                             .extra_columns
@@ -920,6 +942,10 @@ type MeasurementRowRest = (
     Option<String>,
     Option<f64>,
     Option<String>,
+    Option<String>,
+    Option<f64>,
+    Option<f64>,
+    Option<f64>,
 );
 
 /// One measurement set with its rows (paged), as stored.
@@ -957,7 +983,8 @@ async fn get_measurement_set(
     .fetch_all(&state.db)
     .await?;
     let rest: Vec<MeasurementRowRest> = sqlx::query_as(
-        "SELECT m.payload_kg, m.dir_phi0, m.dir_phi1, m.dir_phi4, m.dir_q, m.temp_c, m.extra
+        "SELECT m.payload_kg, m.dir_phi0, m.dir_phi1, m.dir_phi4, m.dir_q, m.temp_c, m.extra,
+            m.setup, m.sx_mm, m.sy_mm, m.sz_mm
          FROM measurements m WHERE m.set_id = $1 ORDER BY m.line LIMIT $2 OFFSET $3",
     )
     .bind(id)
@@ -1032,6 +1059,8 @@ fn stored_measurement(
         payload_kg: r.0,
         dir,
         temp_c: r.5,
+        setup: r.7.clone().unwrap_or_default(),
+        std_mm: [r.8, r.9, r.10],
         extra: extra_columns
             .iter()
             .map(|k| {

@@ -136,6 +136,8 @@ pub struct JobContext {
     pub raw_files: Vec<(i64, String)>,
     /// (kind, stored parameters, result) of the job named by `JobKind::calibration_job`.
     pub calibration: Option<(String, Value, String)>,
+    /// (name, measurement sets) of the campaign named by `JobKind::validation_campaign`.
+    pub validation: Option<(String, Vec<(i64, String)>)>,
     pub progress: Progress,
 }
 
@@ -144,26 +146,20 @@ impl JobContext {
     /// The stored raw files are read with the same reader as at upload, so the job sees
     /// exactly what the command line would see in those files.
     pub fn campaign(&self) -> Result<Option<Campaign>, JobError> {
-        let mut merged: Option<Campaign> = None;
-        // Self-calibration tables are read by their own job kind.
-        let arm_sets = self
-            .sets
-            .iter()
-            .filter(|(_, text)| !super::measurements::is_selfcal_table(text));
-        for (id, text) in arm_sets {
-            let c = parse_campaign(text).map_err(|e| {
-                JobError::Failed(format!(
-                    "measurement set {id} no longer reads ({} problems, first: {})",
-                    e.len(),
-                    e.first().map(|e| e.to_string()).unwrap_or_default()
-                ))
-            })?;
-            merged = Some(match merged {
-                None => c,
-                Some(m) => merge(m, c).map_err(JobError::Failed)?,
-            });
+        read_sets(&self.sets)
+    }
+
+    /// The validation campaign's measurement files as one campaign, with its name.
+    pub fn validation_campaign(&self) -> Result<Option<(String, Campaign)>, JobError> {
+        let Some((name, sets)) = &self.validation else {
+            return Ok(None);
+        };
+        match read_sets(sets)? {
+            Some(c) => Ok(Some((name.clone(), c))),
+            None => Err(JobError::Failed(format!(
+                "validate: campaign {name} has no measurements"
+            ))),
         }
-        Ok(merged)
     }
 
     /// The job's self-calibration tables (id, raw file), in upload order.
@@ -176,40 +172,34 @@ impl JobContext {
     }
 }
 
-/// Appends the rows of `b` to `a`. Extra columns become the union (a row that lacks one gets
-/// an empty value). The upload checks already refused other layouts and repeated rows.
+/// Measurement files read back into one campaign (None when there are none). The stored
+/// raw files are read with the same reader as at upload, so the job sees exactly what the
+/// command line would see in those files.
+fn read_sets(sets: &[(i64, String)]) -> Result<Option<Campaign>, JobError> {
+    let mut merged: Option<Campaign> = None;
+    // Self-calibration tables are read by their own job kind.
+    let arm_sets = sets
+        .iter()
+        .filter(|(_, text)| !super::measurements::is_selfcal_table(text));
+    for (id, text) in arm_sets {
+        let c = parse_campaign(text).map_err(|e| {
+            JobError::Failed(format!(
+                "measurement set {id} no longer reads ({} problems, first: {})",
+                e.len(),
+                e.first().map(|e| e.to_string()).unwrap_or_default()
+            ))
+        })?;
+        merged = Some(match merged {
+            None => c,
+            Some(m) => merge(m, c).map_err(JobError::Failed)?,
+        });
+    }
+    Ok(merged)
+}
+
+/// Appends the rows of `b` to `a` ([`Campaign::append`]).
 pub fn merge(mut a: Campaign, b: Campaign) -> Result<Campaign, String> {
-    if a.layout != b.layout {
-        return Err("the campaign's files have different joint columns".into());
-    }
-    for col in &b.columns {
-        if !a.columns.contains(col) {
-            a.columns.push(col.clone());
-        }
-    }
-    for col in &b.extra_columns {
-        if !a.extra_columns.contains(col) {
-            a.extra_columns.push(col.clone());
-            for r in &mut a.rows {
-                r.extra.push(String::new());
-            }
-        }
-    }
-    for mut row in b.rows {
-        let extra = a
-            .extra_columns
-            .iter()
-            .map(|col| {
-                b.extra_columns
-                    .iter()
-                    .position(|c| c == col)
-                    .and_then(|i| row.extra.get(i).cloned())
-                    .unwrap_or_default()
-            })
-            .collect();
-        row.extra = extra;
-        a.rows.push(row);
-    }
+    a.append(b)?;
     Ok(a)
 }
 
@@ -369,6 +359,25 @@ async fn prepare_context(
         }
         None => None,
     };
+    let validation = match validation_campaign(job) {
+        Some(id) => {
+            let name: Option<(String,)> =
+                sqlx::query_as("SELECT name FROM campaigns WHERE id = $1")
+                    .bind(id)
+                    .fetch_optional(&state.db)
+                    .await
+                    .map_err(internal)?;
+            let sets: Vec<(i64, String)> = sqlx::query_as(
+                "SELECT id, raw FROM measurement_sets WHERE campaign_id = $1 ORDER BY id",
+            )
+            .bind(id)
+            .fetch_all(&state.db)
+            .await
+            .map_err(internal)?;
+            name.map(|(n,)| (format!("campaign {id} ({n})"), sets))
+        }
+        None => None,
+    };
     let (tx, rx) = mpsc::unbounded_channel();
     Ok((
         JobContext {
@@ -378,10 +387,18 @@ async fn prepare_context(
             sets,
             raw_files,
             calibration,
+            validation,
             progress: Progress { tx, cancel },
         },
         rx,
     ))
+}
+
+/// The validation campaign the claimed job's kind names in its parameters.
+fn validation_campaign(job: &Claimed) -> Option<i64> {
+    let kind = super::kinds::kind(&job.kind)?;
+    let params: Value = serde_json::from_str(&job.params).ok()?;
+    kind.validation_campaign(&params)
 }
 
 /// The calibration job the claimed job's kind names in its parameters.

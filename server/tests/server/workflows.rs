@@ -341,3 +341,149 @@ async fn evaluate_job_applies_a_calibration_made_in_another_campaign() {
         assert!(e["error"].as_str().unwrap().contains(needle), "{body}: {e}");
     }
 }
+
+/// A PARAGRIP campaign measured from two setups, the second with the instrument moved (its
+/// positions shifted by a rigid motion here, outside any model), with per-row
+/// uncertainties on the second.
+fn two_setup_csv() -> String {
+    use kinematics::paragrip::{boundary_poses_deg, Workspace};
+    let model = kinematics::model_by_name("hybrid").unwrap();
+    let truth = kinematics::simulate::thesis_arm1("hybrid", model.parameters()).unwrap();
+    let west: Vec<Vec<f64>> = boundary_poses_deg(15).iter().map(|q| q.to_vec()).collect();
+    let grid = Workspace::default().grid_deg(200);
+    let east: Vec<Vec<f64>> = grid
+        .iter()
+        .step_by(grid.len() / 12)
+        .take(12)
+        .map(|q| q.to_vec())
+        .collect();
+    let mut a = simulate(
+        model.as_ref(),
+        &truth.si(),
+        &SimulationSpec::paragrip(west, 8),
+    )
+    .unwrap();
+    let mut spec = SimulationSpec::paragrip(east, 9);
+    spec.reference_cycles = 0;
+    let mut b = simulate(model.as_ref(), &truth.si(), &spec).unwrap();
+    let rot = nalgebra::Rotation3::from_euler_angles(0.002, 0.001, -0.03);
+    for r in &mut a.rows {
+        r.setup = "west".into();
+        r.pose = format!("W{}", r.pose);
+    }
+    for r in &mut b.rows {
+        r.setup = "east".into();
+        r.pose = format!("E{}", r.pose);
+        let x =
+            rot * nalgebra::Vector3::from(r.position_mm) + nalgebra::Vector3::new(5.0, 2.0, -1.0);
+        r.position_mm = [x.x, x.y, x.z];
+        r.std_mm = [Some(0.02), Some(0.02), Some(0.03)];
+    }
+    a.append(b).unwrap();
+    write_campaign(&a)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_campaign_of_two_setups_is_stored_identified_and_diagnosed_as_on_the_command_line() {
+    let s = TestServer::start().await;
+    let id = s.create_campaign("two setups").await;
+    let csv = two_setup_csv();
+    let r = s.upload(id, &csv).await;
+    assert_eq!(r.status(), 201);
+    let set = r.json::<Value>().await.unwrap()["measurement_set"]
+        .as_i64()
+        .unwrap();
+    // The rows keep their setup and uncertainty.
+    let (_, rows) = s
+        .get(&format!("/api/measurement_sets/{set}?limit=1000"))
+        .await;
+    let rows = rows["measurements"].as_array().unwrap();
+    let east = rows.iter().find(|r| r["setup"] == "east").unwrap();
+    assert_eq!(east["sz_mm"], 0.03);
+    assert!(rows
+        .iter()
+        .any(|r| r["setup"] == "west" && r.get("sx_mm").is_none()));
+
+    let file = s.dir.path().join("two.csv");
+    std::fs::write(&file, &csv).unwrap();
+    let f = file.to_str().unwrap();
+    let done = run(&s, id, json!({"kind": "identify"})).await;
+    let cli = paracal_json(&["identify", "--json", f]);
+    assert_eq!(
+        without_elapsed(done["result"].clone()),
+        without_elapsed(cli)
+    );
+    let names: Vec<&str> = done["result"]["parameters"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["name"].as_str().unwrap())
+        .collect();
+    assert!(names.contains(&"setup.east.rz"), "{names:?}");
+    assert!(done["result"]["identification"]["rms_mm"].as_f64().unwrap() < 0.06);
+
+    let done = run(&s, id, json!({"kind": "diagnose", "only": ["drift"]})).await;
+    let cli = paracal_json(&["diagnose", "--json", "--only", "drift", f]);
+    assert_eq!(
+        without_elapsed(done["result"].clone()),
+        without_elapsed(cli)
+    );
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn diagnose_job_validates_on_another_campaign_as_the_command_line_does() {
+    let s = TestServer::start().await;
+    let train = s.create_campaign("train").await;
+    let other = s.create_campaign("validation").await;
+    let train_csv = campaign_csv("1", 31, 3);
+    let other_csv = campaign_csv("1", 32, 3);
+    assert_eq!(s.upload(train, &train_csv).await.status(), 201);
+    assert_eq!(s.upload(other, &other_csv).await.status(), 201);
+    let done = run(
+        &s,
+        train,
+        json!({"kind": "diagnose", "only": ["drift"], "validate": other}),
+    )
+    .await;
+    assert_eq!(done["params"]["validate"], other);
+    let mut api = without_elapsed(done["result"].clone());
+    assert_eq!(
+        api["validation"]["file"],
+        format!("campaign {other} (validation)")
+    );
+    let t = s.dir.path().join("train.csv");
+    let o = s.dir.path().join("other.csv");
+    std::fs::write(&t, &train_csv).unwrap();
+    std::fs::write(&o, &other_csv).unwrap();
+    let mut cli = without_elapsed(paracal_json(&[
+        "diagnose",
+        "--json",
+        "--only",
+        "drift",
+        "--validate",
+        o.to_str().unwrap(),
+        t.to_str().unwrap(),
+    ]));
+    assert_eq!(cli["validation"]["file"], o.to_str().unwrap());
+    api["validation"]["file"] = json!("");
+    cli["validation"]["file"] = json!("");
+    assert_eq!(api, cli);
+    assert_eq!(api["validation"]["poses"], 15);
+
+    for (body, needle) in [
+        (
+            json!({"kind": "diagnose", "validate": 999_999}),
+            "validate: campaign 999999",
+        ),
+        (json!({"kind": "diagnose", "validate": train}), "itself"),
+        (
+            json!({"kind": "diagnose", "validate": "x"}),
+            "validate: the id",
+        ),
+    ] {
+        let r = s.submit(train, body.clone()).await;
+        assert_eq!(r.status(), 422, "{body}");
+        let e: Value = r.json().await.unwrap();
+        assert!(e["error"].as_str().unwrap().contains(needle), "{body}: {e}");
+    }
+}
