@@ -315,7 +315,16 @@ pub trait CandidateRunner: Sync {
         n: usize,
         f: &(dyn Fn(usize) -> Option<CandidateFit> + Sync),
     ) -> Vec<Option<CandidateFit>>;
+
+    /// Whether the caller cancelled the work: the diagnosis then skips the candidates not
+    /// yet fitted and ends with [`CANCELLED`].
+    fn cancelled(&self) -> bool {
+        false
+    }
 }
+
+/// The error of a diagnosis whose runner was cancelled.
+pub const CANCELLED: &str = "the diagnosis was cancelled";
 
 pub struct Sequential;
 
@@ -697,6 +706,9 @@ pub fn diagnose(
         let warm_specs = current.model.parameters().to_vec();
         let warm_vals = current.params.values.clone();
         let evaluate = |i: usize| -> Option<CandidateFit> {
+            if runner.cancelled() {
+                return None;
+            }
             let model = Augmented::new_on(declared, trials[i].clone()).ok()?;
             let mut cf = fit(model, (&warm_specs, &warm_vals), &base_free, identification)?;
             // Screen by BIC before paying for the cross-validation.
@@ -709,6 +721,9 @@ pub fn diagnose(
             Some(cf)
         };
         let fits = runner.run(trials.len(), &evaluate);
+        if runner.cancelled() {
+            return Err(CANCELLED.into());
+        }
         let mut best: Option<(usize, f64, StepEvidence)> = None;
         let mut passing: Vec<(usize, f64, f64)> = Vec::new();
         let mut passing_evidence: Vec<(usize, StepEvidence)> = Vec::new();

@@ -1,24 +1,42 @@
 //! Parallel evaluation for the kinematics crate's pluggable runners (the crate itself has no
 //! threads, so it builds for wasm32): scoped threads, one per core by default.
 
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::Arc;
 
 use kinematics::diagnose::{CandidateFit, CandidateRunner};
 use kinematics::selfcal::montecarlo::{Trial, TrialRunner};
 use kinematics::stiffness::studies::PoseRunner;
 
-/// Runs independent candidate fits on `threads` scoped threads.
+/// Runs independent candidate fits on `threads` scoped threads; with a cancel flag, the
+/// diagnosis stops at its next candidate once the flag is set.
 pub struct Threads {
     pub threads: usize,
+    pub cancel: Option<Arc<AtomicBool>>,
 }
 
 impl Default for Threads {
     fn default() -> Self {
-        Threads {
-            threads: std::thread::available_parallelism()
+        Threads::new(
+            std::thread::available_parallelism()
                 .map(|n| n.get())
                 .unwrap_or(1),
+        )
+    }
+}
+
+impl Threads {
+    pub fn new(threads: usize) -> Self {
+        Threads {
+            threads,
+            cancel: None,
         }
+    }
+
+    /// The same threads, stopping when `flag` is set (a job's cancel request).
+    pub fn with_cancel(mut self, flag: Arc<AtomicBool>) -> Self {
+        self.cancel = Some(flag);
+        self
     }
 }
 
@@ -32,6 +50,12 @@ impl CandidateRunner for Threads {
             .into_iter()
             .map(Option::flatten)
             .collect()
+    }
+
+    fn cancelled(&self) -> bool {
+        self.cancel
+            .as_ref()
+            .is_some_and(|c| c.load(Ordering::SeqCst))
     }
 }
 

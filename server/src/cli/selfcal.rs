@@ -293,7 +293,7 @@ fn run_simulate(a: SimulateArgs) -> Result<(), CliError> {
         return Ok(());
     }
     let threads = match a.threads {
-        Some(n) => Threads { threads: n.max(1) },
+        Some(n) => Threads::new(n.max(1)),
         None => Threads::default(),
     };
     let report = simulate_study(&system, &opts, pose_set, &threads).map_err(CliError::failed)?;

@@ -396,7 +396,7 @@ fn range(text: &Option<String>, flag: &str, default: [f64; 2]) -> Result<[f64; 2
 fn threads(n: Option<usize>) -> Result<paracal::parallel::Threads, CliError> {
     match n {
         Some(0) => Err(CliError::input("--threads: at least 1")),
-        Some(t) => Ok(paracal::parallel::Threads { threads: t }),
+        Some(t) => Ok(paracal::parallel::Threads::new(t)),
         None => Ok(paracal::parallel::Threads::default()),
     }
 }

@@ -14,7 +14,7 @@ use kinematics::params::parse_name_list;
 use kinematics::report::CalibrationFile;
 use kinematics::workflow::{
     self, observability_report, DiagnoseRequest, EvaluateRequest, IdentifyRequest,
-    ObservabilityRequest, Request,
+    ObservabilityRequest, Request, WorkflowError,
 };
 use kinematics::{Model, ParameterSet};
 use serde::de::DeserializeOwned;
@@ -651,14 +651,16 @@ impl JobKind for Diagnose {
             });
         ctx.progress
             .step(0.1, "fitting the geometry and trying the candidate effects")?;
-        let report = workflow::diagnose(
-            &req,
-            &campaign,
-            validation,
-            &crate::parallel::Threads::default(),
-            &clock(),
-        )
-        .map_err(|e| JobError::Failed(e.to_string()))?;
+        // Cancelled between any two candidate fits, not only at the progress points.
+        let threads = crate::parallel::Threads::default().with_cancel(ctx.progress.cancel_flag());
+        let report = workflow::diagnose(&req, &campaign, validation, &threads, &clock()).map_err(
+            |e| match e {
+                WorkflowError::Failed(m) if m == kinematics::diagnose::CANCELLED => {
+                    JobError::Cancelled
+                }
+                other => JobError::Failed(other.to_string()),
+            },
+        )?;
         ctx.progress.step(0.95, "storing the result")?;
         to_raw(&report)
     }

@@ -7,7 +7,8 @@
 //! worker, which writes it to the database and tells the event streams.
 //!
 //! Cancelling a queued job is immediate. A running job is cancelled at its next progress
-//! point (the kind's `progress.step`), and a result that arrives after the cancel is thrown
+//! point (the kind's `progress.step`; the diagnosis also between any two candidate fits,
+//! through `Progress::cancel_flag`), and a result that arrives after the cancel is thrown
 //! away. A job still `running` when the server starts was interrupted by a crash or a kill:
 //! it is marked `failed` with the reason; queued jobs simply run.
 
@@ -110,6 +111,12 @@ pub struct Progress {
 }
 
 impl Progress {
+    /// The job's cancel flag, for work that checks it between its own units (the
+    /// diagnosis' candidate fits).
+    pub fn cancel_flag(&self) -> Arc<AtomicBool> {
+        self.cancel.clone()
+    }
+
     /// Reports `fraction` (0 to 1) done with a message, or stops the job if it was cancelled.
     pub fn step(&self, fraction: f64, message: impl Into<String>) -> Result<(), JobError> {
         if self.cancel.load(Ordering::SeqCst) {

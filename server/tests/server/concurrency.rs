@@ -144,3 +144,72 @@ async fn cancel_a_queued_job_and_a_running_one() {
     );
     assert!(q["started_at"].is_null());
 }
+
+/// A diagnosis is cancelled between any two candidate fits, not only at its progress
+/// points: cancelled while its candidates are being fitted, it stops within a second.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_diagnosis_cancelled_while_fitting_candidates_stops_within_a_second() {
+    use kinematics::campaign::write_campaign;
+    use kinematics::paragrip::Workspace;
+    use kinematics::simulate::{simulate, thesis_arm1, SimulationSpec};
+    let s = TestServer::start().await;
+    let id = s.create_campaign("long diagnosis").await;
+    // 1000 poses with directions: a diagnosis of about 3.6 s (debug build, measured).
+    let model = kinematics::model_by_name("hybrid").unwrap();
+    let truth = thesis_arm1("hybrid", model.parameters()).unwrap();
+    let poses = Workspace::default()
+        .random_deg(1000, 7)
+        .iter()
+        .map(|q| q.to_vec())
+        .collect();
+    let mut spec = SimulationSpec::paragrip(poses, 7);
+    spec.random_directions = true;
+    spec.reference_cycles = 3;
+    let csv = write_campaign(&simulate(model.as_ref(), &truth.si(), &spec).unwrap());
+    assert_eq!(s.upload(id, &csv).await.status(), 201);
+    let r = s.submit(id, json!({"kind": "diagnose"})).await;
+    assert_eq!(r.status(), 202);
+    let job = r.json::<Value>().await.unwrap()["id"].as_i64().unwrap();
+    // Wait until the candidates are being fitted (the job's last progress point before
+    // the end).
+    let t0 = Instant::now();
+    loop {
+        let (_, j) = s.get(&format!("/api/jobs/{job}")).await;
+        if j["message"]
+            .as_str()
+            .is_some_and(|m| m.contains("candidate effects"))
+        {
+            break;
+        }
+        assert_ne!(
+            j["status"], "done",
+            "the diagnosis ended before it could be cancelled"
+        );
+        assert!(t0.elapsed() < Duration::from_secs(60), "{j}");
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let asked = Instant::now();
+    let r = s
+        .client
+        .post(s.url(&format!("/api/jobs/{job}/cancel")))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 202);
+    let end = wait_status(
+        &s.client,
+        &s.base,
+        job,
+        "cancelled",
+        Duration::from_secs(30),
+    )
+    .await;
+    let took = asked.elapsed();
+    eprintln!("diagnosis stopped {took:?} after the cancel");
+    assert_eq!(end["status"], "cancelled", "{end}");
+    assert!(
+        took < Duration::from_secs(1),
+        "the diagnosis took {took:?} to stop after the cancel"
+    );
+}
