@@ -13,6 +13,9 @@ pub struct Sample {
     pub obs: Observation,
     /// Measured TCP position in metres, arm base frame.
     pub measured: Vector3<f64>,
+    /// Standard uncertainty of `measured` per axis, metres (`sx_mm`..`sz_mm`), when the
+    /// file gives all three.
+    pub std_m: Option<Vector3<f64>>,
 }
 
 /// Summary of position errors ||r_model - r_measured|| over a set of measurements.

@@ -24,6 +24,10 @@ pub fn sample(m: &Measurement) -> Sample {
         cycle: m.cycle,
         obs: observation(m),
         measured: Vector3::new(m.position_mm[0], m.position_mm[1], m.position_mm[2]) * 1e-3,
+        std_m: match m.std_mm {
+            [Some(x), Some(y), Some(z)] => Some(Vector3::new(x, y, z) * 1e-3),
+            _ => None,
+        },
     }
 }
 

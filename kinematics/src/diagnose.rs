@@ -128,6 +128,10 @@ pub enum NoiseFloorSource {
     /// `--cmm-noise-mm` (`cmm_noise_mm` of the job).
     #[serde(rename = "option")]
     Option,
+    /// The rows' own uncertainties (`sx_mm`..`sz_mm`, e.g. a laser tracker's per-point
+    /// std), when every identification row has them and no pose repeats.
+    #[serde(rename = "file std")]
+    FileStd,
     /// No repeated cycles and no stated noise: the nearest-neighbour test decides on
     /// structure ([`crate::neighbours`]).
     #[serde(rename = "neighbours")]
@@ -616,6 +620,23 @@ pub fn diagnose(
             format!("repeated cycles in one condition ({rep_dof} degrees of freedom)"),
             NoiseFloorSource::Cycles,
         ),
+        // The file's per-row uncertainty: the RMS over rows and axes of the stated std.
+        None if identification.iter().all(|s| s.std_m.is_some()) => {
+            let ms: f64 = identification
+                .iter()
+                .filter_map(|s| s.std_m)
+                .map(|v| v.norm_squared() / 3.0)
+                .sum::<f64>()
+                / identification.len() as f64;
+            (
+                Some(ms.sqrt()),
+                format!(
+                    "the rows' stated uncertainty (sx_mm..sz_mm of {} rows)",
+                    identification.len()
+                ),
+                NoiseFloorSource::FileStd,
+            )
+        }
         None => (
             None,
             "unknown: no pose was measured in several cycles".to_string(),

@@ -76,6 +76,7 @@ pub fn observability(
             cycle: 1,
             obs: o.clone(),
             measured: Vector3::zeros(),
+            std_m: None,
         })
         .collect();
     let x = stacked_jacobian(model, p, &samples, columns);

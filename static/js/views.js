@@ -510,8 +510,8 @@ export async function diagnosisView(panel, ctx) {
     const rivals = (s) => (s.ambiguous ? `ambiguous: ${s.rivals.map((v) => `${v.effect} (${f4(v.heldout_rms_mm)} mm${v.passes ? "" : ", fails a test"})`).join(", ")}` : "–");
     const ambiguous = r.steps.filter((s) => s.ambiguous).length;
     panel.append(card(ctx, "Effects added, in order",
-      table(ctx, ["effect", "params", "ΔBIC", "F-test p", "sign-test p", "held-out gain", "improved poses", "held-out RMS (mm)", "rivals within the CV scatter"],
-        r.steps.map((s) => [s.effect, s.params, s.evidence.delta_bic.toFixed(1), s.evidence.p_value.toExponential(2), s.evidence.sign_p_value.toExponential(2), `${(100 * s.evidence.heldout_gain).toFixed(1)} %`, `${s.evidence.improved_poses} / ${s.evidence.active_poses}`, f4(s.heldout_rms_mm), rivals(s)])),
+      table(ctx, ["effect", "params", "ΔBIC", "F-test p", "sign-test p", "held-out gain", "improved poses", "held-out RMS (mm)", ...(r.validation ? ["validation RMS (mm)"] : []), "rivals within the CV scatter"],
+        r.steps.map((s) => [s.effect, s.params, s.evidence.delta_bic.toFixed(1), s.evidence.p_value.toExponential(2), s.evidence.sign_p_value.toExponential(2), `${(100 * s.evidence.heldout_gain).toFixed(1)} %`, `${s.evidence.improved_poses} / ${s.evidence.active_poses}`, f4(s.heldout_rms_mm), ...(r.validation ? [f4(s.validation_rms_mm)] : []), rivals(s)])),
       ambiguous ? ctx.h("p", { class: "note", id: "diag-ambiguous" }, `${ambiguous} step(s) ambiguous: another effect predicts the held-out poses as well, within the cross-validation's scatter; the data cannot tell them apart, and the one with the lower held-out error was kept.`) : null));
   }
   // Residual against each candidate's regressor, before and after.

@@ -409,6 +409,7 @@ fn rank_analysis_flags_parameters_the_poses_cannot_separate() {
         cycle: 1,
         obs: obs_deg(q),
         measured: Vector3::zeros(),
+        std_m: None,
     })
     .collect();
     let cols: Vec<usize> = (0..m.parameters().len()).collect();
@@ -497,6 +498,7 @@ fn iso_9283_ap_and_rp_on_a_hand_computed_example() {
             cycle: i as u32 + 1,
             obs: obs_deg(&q),
             measured: base + d,
+            std_m: None,
         })
         .collect();
     let acc = reference_accuracy(&m, &p, &samples);

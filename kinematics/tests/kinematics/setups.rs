@@ -198,3 +198,44 @@ fn the_diagnosis_holds_out_whole_setups() {
     assert!(heldout < 0.1, "held-out rms {heldout}");
     assert!(r.parameters.iter().any(|p| p.name == "setup.east.x"));
 }
+
+#[test]
+fn the_rows_stated_uncertainty_is_the_noise_floor_without_repeated_cycles() {
+    let model = kinematics::model_by_name("hybrid").unwrap();
+    let truth = thesis_arm1("hybrid", model.parameters()).unwrap();
+    let poses = Workspace::default()
+        .random_deg(60, 9)
+        .iter()
+        .map(|q| q.to_vec())
+        .collect();
+    let mut spec = SimulationSpec::paragrip(poses, 9);
+    spec.reference_cycles = 0;
+    let mut c = simulate(model.as_ref(), &truth.si(), &spec).unwrap();
+    // The simulated CMM noise is 0.02 mm per axis; the file says so.
+    for r in &mut c.rows {
+        r.std_mm = [Some(0.02); 3];
+    }
+    let c = parse_campaign(&write_campaign(&c)).unwrap();
+    let req = DiagnoseRequest::from_json(json!({"only": ["drift"]})).unwrap();
+    let r = diagnose(&req, &c, None, &kinematics::diagnose::Sequential, &|| 0.0).unwrap();
+    assert_eq!(
+        serde_json::to_value(r.noise_floor_source).unwrap(),
+        json!("file std")
+    );
+    assert_abs_diff_eq!(r.cmm_noise_mm.unwrap(), 0.02, epsilon = 1e-12);
+    assert!(!r.unexplained, "{:?}", r.warnings);
+    // Stated ten times too small, the same residual is structure.
+    let mut small = c.clone();
+    for r in &mut small.rows {
+        r.std_mm = [Some(0.002); 3];
+    }
+    let r = diagnose(
+        &req,
+        &small,
+        None,
+        &kinematics::diagnose::Sequential,
+        &|| 0.0,
+    )
+    .unwrap();
+    assert!(r.unexplained);
+}
