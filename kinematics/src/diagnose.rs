@@ -270,6 +270,13 @@ pub struct DiagnoseReport {
     /// decides `unexplained` when there is no noise floor.
     #[serde(default)]
     pub neighbour_test: Option<NeighbourTest>,
+    /// How the held-out errors were made: `"pose"` folds, or `"setup"` (each setup held out
+    /// in turn, its base frame re-registered on its own rows).
+    #[serde(default)]
+    pub folds_by: String,
+    /// Number of folds.
+    #[serde(default)]
+    pub folds: usize,
     pub effects: Vec<String>,
     /// The effects with their configuration (harmonic orders, reference temperature).
     pub effect_specs: Vec<EffectSpec>,
@@ -597,7 +604,8 @@ pub fn diagnose(
         ),
         None => None,
     };
-    let mut current_validation = validation_before.as_ref().map(|e| rms_of(e));
+    // The validation errors of the model as it stands, replaced by a step's when it is kept.
+    let mut current_validation = validation_before.clone();
     let before_model = Augmented::new_on(declared, vec![])?;
     let before_cv_resid = cv_resid0.clone();
     let mut current_cv_resid = cv_resid0;
@@ -748,7 +756,7 @@ pub fn diagnose(
         let mut best: Option<(usize, f64, StepEvidence)> = None;
         let mut passing: Vec<(usize, f64, f64)> = Vec::new();
         let mut passing_evidence: Vec<(usize, StepEvidence)> = Vec::new();
-        let mut validation_of: Vec<(usize, Option<f64>)> = Vec::new();
+        let mut validation_of: Vec<(usize, Vec<f64>)> = Vec::new();
         for (i, cf) in fits.iter().enumerate() {
             let Some(cf) = cf else { continue };
             let added = added_effect_name(&cur_effects, &trials[i], &joints);
@@ -803,10 +811,15 @@ pub fn diagnose(
                 && breadth > opts.min_breadth
                 && sign_p < opts.sign_threshold;
             // With a validation campaign the effect must also lower the error there.
-            if let (true, Some(v), Some(now)) = (passes, &opts.validation, current_validation) {
-                let there = validation_errors(cf, v).map(|e| rms_of(&e));
-                validation_of.push((i, there));
-                passes = there.is_some_and(|t| t < now);
+            if let (true, Some(v), Some(now)) = (passes, &opts.validation, &current_validation) {
+                passes = match validation_errors(cf, v) {
+                    Some(there) => {
+                        let better = rms_of(&there) < rms_of(now);
+                        validation_of.push((i, there));
+                        better
+                    }
+                    None => false,
+                };
             }
             if passes {
                 passing.push((i, gain, dbic));
@@ -926,11 +939,10 @@ pub fn diagnose(
             validation_rms_mm: validation_of
                 .iter()
                 .find(|(j, _)| *j == i)
-                .and_then(|(_, v)| *v)
-                .map(|v| v * 1e3),
+                .map(|(_, e)| rms_of(e) * 1e3),
         });
-        if let Some((_, Some(v))) = validation_of.iter().find(|(j, _)| *j == i) {
-            current_validation = Some(*v);
+        if let Some(pos) = validation_of.iter().position(|(j, _)| *j == i) {
+            current_validation = Some(validation_of.swap_remove(pos).1);
         }
         current = chosen;
         current_cv_resid = cv_resid;
@@ -1107,6 +1119,13 @@ pub fn diagnose(
         noise_source,
         noise_floor_source,
         neighbour_test: neighbour,
+        folds_by: if data.frames.is_some() {
+            "setup"
+        } else {
+            "pose"
+        }
+        .into(),
+        folds: data.folds,
         effect_specs: current.model.effect_specs(),
         effects,
         steps,
@@ -1139,7 +1158,7 @@ pub fn diagnose(
         evidence,
         validation: match (&opts.validation, validation_before) {
             (Some(v), Some(before)) => {
-                let after = validation_errors(&current, v).unwrap_or_else(|| before.clone());
+                let after = current_validation.unwrap_or_else(|| before.clone());
                 let mm = |e: &[f64]| e.iter().map(|x| x * 1e3).collect::<Vec<f64>>();
                 Some(ValidationReport {
                     file: v.name.clone(),

@@ -716,24 +716,9 @@ pub fn msa_sag(joints: &[f64]) -> Vector3<f64> {
 /// downstream of it and at the TCP, nominal geometry, gravity along -z: the shape of
 /// [`Effect::JointGravity`]. Empty when the model exposes no joint axes.
 pub fn gravity_torque_shapes(base: &dyn Model, q: &[f64]) -> Vec<f64> {
-    let p0 = vec![0.0; base.parameters().len()];
-    let axes = base.joint_axes(&p0, q);
-    if axes.is_empty() {
-        return Vec::new();
-    }
-    let tcp = base.position(&p0, &Observation::from_joints(q.to_vec()));
-    let weight = Vector3::new(0.0, 0.0, -G);
-    (0..axes.len())
-        .map(|k| {
-            let (axis, origin) = axes[k];
-            let masses = axes[k + 1..]
-                .iter()
-                .map(|(_, o)| *o)
-                .chain(std::iter::once(tcp));
-            masses
-                .map(|r| axis.dot(&(r - origin).cross(&weight)))
-                .sum::<f64>()
-        })
+    gravity_torque_terms(base, q)
+        .iter()
+        .map(|terms| terms.iter().sum())
         .collect()
 }
 

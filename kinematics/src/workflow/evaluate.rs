@@ -59,7 +59,7 @@ pub fn with_setup_frames(
     model: Box<dyn Model>,
     params: &ParameterSet,
     setups: &[String],
-) -> Result<(Box<dyn Model>, ParameterSet), WorkflowError> {
+) -> Result<ModelWithStart, WorkflowError> {
     if setups.len() < 2 {
         return Ok((model, params.clone()));
     }
@@ -73,6 +73,29 @@ pub fn with_setup_frames(
         }
     }
     Ok((Box::new(wrapped), set))
+}
+
+/// A model and its parameters.
+pub type ModelWithStart = (Box<dyn Model>, ParameterSet);
+
+/// [`with_setup_frames`] for a borrowed model, for the functions that take one: None for a
+/// single setup, else its copy wrapped. A model that cannot copy itself (one with effects
+/// added) is refused rather than rebuilt by name without them.
+pub(crate) fn copy_with_setup_frames(
+    model: &dyn Model,
+    params: &ParameterSet,
+    setups: &[String],
+) -> Result<Option<ModelWithStart>, WorkflowError> {
+    if setups.len() < 2 {
+        return Ok(None);
+    }
+    let own = model.boxed_clone().ok_or_else(|| {
+        WorkflowError::Failed(format!(
+            "model {} cannot be copied to add the setups' frames; use the request functions",
+            model.name()
+        ))
+    })?;
+    with_setup_frames(own, params, setups).map(Some)
 }
 
 /// Each setup needs as many identification poses as its frame has parameters.
@@ -217,12 +240,9 @@ pub fn evaluate_campaign_rebased(
                 ),
             ));
         }
-        let own = model
-            .boxed_clone()
-            .or_else(|| crate::model_by_name(model.name()))
-            .ok_or_else(|| WorkflowError::Failed(format!("cannot copy model {}", model.name())))?;
-        let (wrapped, p) = with_setup_frames(own, params, &data.setups)?;
-        return evaluate_data(wrapped.as_ref(), &p, data, true);
+        if let Some((wrapped, p)) = copy_with_setup_frames(model, params, &data.setups)? {
+            return evaluate_data(wrapped.as_ref(), &p, data, true);
+        }
     }
     evaluate_data(model, params, data, rebase_frame)
 }

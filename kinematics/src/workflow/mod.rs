@@ -23,6 +23,7 @@ pub mod request;
 
 use serde::{Deserialize, Serialize};
 
+use evaluate::copy_with_setup_frames;
 pub use evaluate::{
     base_frame_parameters, calibrated_model, check_setup_poses, evaluate, evaluate_campaign,
     evaluate_campaign_rebased, with_setup_frames, EvaluateRequest,
@@ -146,11 +147,7 @@ pub fn identify_campaign(
     opts: &IdentifyOptions,
 ) -> Result<IdentifyReport, WorkflowError> {
     let data = arm_data(campaign, arm, model).map_err(WorkflowError::Campaign)?;
-    if data.setups.len() > 1 {
-        let own = model
-            .boxed_clone()
-            .ok_or_else(|| WorkflowError::Failed(format!("cannot copy model {}", model.name())))?;
-        let (model, start) = with_setup_frames(own, start, &data.setups)?;
+    if let Some((model, start)) = copy_with_setup_frames(model, start, &data.setups)? {
         return identify_data(model.as_ref(), &start, &data, opts);
     }
     identify_data(model, start, &data, opts)
@@ -387,11 +384,7 @@ pub fn diagnose_campaign(
     runner: &dyn CandidateRunner,
 ) -> Result<DiagnoseReport, WorkflowError> {
     let data = arm_data(campaign, arm, model).map_err(WorkflowError::Campaign)?;
-    if data.setups.len() > 1 {
-        let own = model
-            .boxed_clone()
-            .ok_or_else(|| WorkflowError::Failed(format!("cannot copy model {}", model.name())))?;
-        let (model, start) = with_setup_frames(own, start, &data.setups)?;
+    if let Some((model, start)) = copy_with_setup_frames(model, start, &data.setups)? {
         return diagnose_data(model.as_ref(), &start, &data, opts, runner);
     }
     diagnose_data(model, start, &data, opts, runner)

@@ -274,20 +274,7 @@ pub fn split_list(s: &str) -> Vec<String> {
 
 /// A list of names, as `"dl1,dxaxis"` or `["dl1", "dxaxis"]`.
 pub(crate) fn names<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<String>, D::Error> {
-    #[derive(Deserialize)]
-    #[serde(untagged)]
-    enum Names {
-        Text(String),
-        List(Vec<String>),
-    }
-    match Option::<Names>::deserialize(d) {
-        Ok(None) => Ok(Vec::new()),
-        Ok(Some(Names::Text(s))) => Ok(split_list(&s)),
-        Ok(Some(Names::List(l))) => Ok(l.iter().flat_map(|s| split_list(s)).collect()),
-        Err(_) => Err(de::Error::custom(
-            "a list of names, as \"a,b\" or [\"a\", \"b\"]",
-        )),
-    }
+    Ok(optional_names(d)?.unwrap_or_default())
 }
 
 /// [`names`] where absent and null differ from an empty list (`only`: all candidates).

@@ -194,6 +194,7 @@ fn the_diagnosis_holds_out_whole_setups() {
     // Geometry and frames suffice: nothing added; each held-out setup, with only its
     // frame re-registered, is predicted within a few CMM noise levels.
     assert!(r.effects.is_empty(), "{:?}", r.effects);
+    assert_eq!((r.folds_by.as_str(), r.folds), ("setup", 2));
     let heldout = r.before.heldout.rms_mm;
     assert!(heldout < 0.1, "held-out rms {heldout}");
     assert!(r.parameters.iter().any(|p| p.name == "setup.east.x"));
@@ -238,4 +239,63 @@ fn the_rows_stated_uncertainty_is_the_noise_floor_without_repeated_cycles() {
     )
     .unwrap();
     assert!(r.unexplained);
+}
+
+/// Two setups of 40 poses each from the independent simulator (`world.rs`), the second
+/// setup's positions moved by a rigid motion; each setup's robot with or without a
+/// transmission error of phi1 (0.03 / 0.02 deg, third order).
+fn setups_from_the_world(west_has: bool, east_has: bool, seed: u64) -> Campaign {
+    use super::world::{Design, TrueEffect, World};
+    let world = |has: bool| {
+        World::new(if has {
+            vec![TrueEffect::Transmission {
+                joint: 1,
+                order: 3,
+                a_deg: 0.03,
+                b_deg: 0.02,
+            }]
+        } else {
+            vec![]
+        })
+    };
+    let read = |has: bool, seed: u64| {
+        let poses = Workspace::default().random_deg(40, seed);
+        parse_campaign(&world(has).campaign_csv(&poses, &[], Design::IsoCycles, seed)).unwrap()
+    };
+    let mut a = read(west_has, seed);
+    let mut b = read(east_has, seed + 1);
+    let rot = nalgebra::Rotation3::from_euler_angles(0.004, -0.003, 0.02);
+    for r in &mut a.rows {
+        r.setup = "west".into();
+        r.pose = format!("W{}", r.pose);
+    }
+    for r in &mut b.rows {
+        r.setup = "east".into();
+        r.pose = format!("E{}", r.pose);
+        let x = rot * Vector3::from(r.position_mm) + Vector3::new(12.0, -7.0, 3.0);
+        r.position_mm = [x.x, x.y, x.z];
+    }
+    a.append(b).unwrap();
+    parse_campaign(&write_campaign(&a)).unwrap()
+}
+
+/// An effect one setup's rows show is kept when the other setup's robot has it too, and
+/// refused when it fits one setup only, although that setup alone keeps it. (Folds by pose
+/// refuse the one-setup case as well, through the breadth and sign tests: this test does
+/// not tell the two fold schemes apart; `folds_by` in the test above does.)
+#[test]
+fn an_effect_is_kept_only_when_it_predicts_the_other_setup() {
+    let req = DiagnoseRequest::from_json(json!({"only": ["transmission_phi1"]})).unwrap();
+    let run = |c: &Campaign| {
+        diagnose(&req, c, None, &kinematics::diagnose::Sequential, &|| 0.0)
+            .unwrap()
+            .effects
+    };
+    let both = setups_from_the_world(true, true, 51);
+    assert_eq!(run(&both), ["transmission_phi1"]);
+    let one = setups_from_the_world(false, true, 51);
+    assert!(run(&one).is_empty(), "{:?}", run(&one));
+    let mut east_alone = one.clone();
+    east_alone.rows.retain(|r| r.setup == "east");
+    assert_eq!(run(&east_alone), ["transmission_phi1"]);
 }

@@ -10,8 +10,8 @@
 use std::time::Instant;
 
 use kinematics::campaign::{Campaign, JointLayout};
-use kinematics::params::parse_name_list;
 use kinematics::report::CalibrationFile;
+use kinematics::workflow::request::{split_list, start_parameters};
 use kinematics::workflow::{
     self, observability_report, DiagnoseRequest, EvaluateRequest, IdentifyRequest,
     ObservabilityRequest, Request, WorkflowError,
@@ -210,12 +210,9 @@ impl ResolvedChoice {
         model(&self.model)
     }
 
-    /// Nominal parameters with `free` then `fix` applied, as the command line does.
+    /// Nominal parameters with `free` then `fix` applied, as the workflows do.
     fn start(&self, model: &dyn Model) -> Result<ParameterSet, String> {
-        let mut set = ParameterSet::nominal(model.parameters());
-        set.apply_free_fix(&self.free, &self.fix)
-            .map_err(|e| e.to_string())?;
-        Ok(set)
+        start_parameters(model, &self.free, &self.fix).map_err(|e| e.to_string())
     }
 }
 
@@ -304,29 +301,15 @@ fn resolve(
             return Err(problem);
         }
     }
-    let nominal = ParameterSet::nominal(m.parameters());
-    let names = |list: &Option<String>, what: &str| -> Result<Vec<String>, String> {
-        match list {
-            Some(l) => parse_name_list(l, &nominal).map_err(|e| {
-                format!(
-                    "{what}: {e} (the {} model has {})",
-                    m.name(),
-                    nominal.names().join(", ")
-                )
-            }),
-            None => Ok(Vec::new()),
-        }
-    };
+    let list = |l: &Option<String>| l.as_deref().map(split_list).unwrap_or_default();
     let resolved = ResolvedChoice {
         arm,
-        model: model_name.clone(),
-        fix: names(&choice.fix, "fix")?,
-        free: names(&choice.free, "free")?,
+        model: model_name,
+        fix: list(&choice.fix),
+        free: list(&choice.free),
     };
-    let start = resolved.start(m.as_ref())?;
-    if start.free_indices().is_empty() {
-        return Err("fix: all parameters are fixed; nothing to identify".into());
-    }
+    // The names, and that something stays free, checked as the workflows check them.
+    resolved.start(m.as_ref())?;
     Ok(resolved)
 }
 

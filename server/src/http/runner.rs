@@ -196,18 +196,12 @@ fn read_sets(sets: &[(i64, String)]) -> Result<Option<Campaign>, JobError> {
                 e.first().map(|e| e.to_string()).unwrap_or_default()
             ))
         })?;
-        merged = Some(match merged {
-            None => c,
-            Some(m) => merge(m, c).map_err(JobError::Failed)?,
-        });
+        match &mut merged {
+            None => merged = Some(c),
+            Some(m) => m.append(c).map_err(JobError::Failed)?,
+        }
     }
     Ok(merged)
-}
-
-/// Appends the rows of `b` to `a` ([`Campaign::append`]).
-pub fn merge(mut a: Campaign, b: Campaign) -> Result<Campaign, String> {
-    a.append(b)?;
-    Ok(a)
 }
 
 /// Marks the jobs left `running` by a server that died as failed; returns how many.
