@@ -9,6 +9,7 @@ pub mod campaign;
 pub mod dataset;
 pub mod diagnose;
 pub mod effects;
+pub mod export;
 pub mod identify;
 pub mod import;
 pub mod mdh;

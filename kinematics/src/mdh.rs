@@ -441,6 +441,46 @@ impl MdhModel {
         org + rot * tool
     }
 
+    /// The chain's fixed frames for parameters `p` (SI, model order), for exports: the base
+    /// frame in the measurement frame, then per joint k the transform from frame k-1 to
+    /// frame k at q_k = 0, `Rx(alpha) Tx(a) Ry(beta) Rz(theta) Tz(d)` (Tz(d) commutes with
+    /// the joint's own Rz(q), so the joint turns about the z axis of this frame), each as
+    /// (rotation, translation in m); and the TCP in the last frame (m).
+    ///
+    /// `T_base (prod_k F_k Rz(q_k)) [tool; 1]` is [`MdhModel::tcp`].
+    pub fn frames(&self, p: &[f64]) -> Option<ChainFrames> {
+        if p.len() != self.specs.len() {
+            return None;
+        }
+        let b = &self.nominal_base;
+        let mut base_rot = Matrix3::identity();
+        for (axis, k) in [(0usize, 3usize), (1, 4), (2, 5)] {
+            base_rot *= elementary(axis, b[axis + 3] + p[k]);
+        }
+        let base = (
+            base_rot,
+            Vector3::new(b[0] + p[0], b[1] + p[1], b[2] + p[2]),
+        );
+        let joints = (0..self.joint_count())
+            .map(|k| {
+                let nom = &self.nominal_joints[k];
+                let i = 6 + PER_JOINT * k;
+                let v = |o: usize| nom[o] + p[i + o];
+                let rx = elementary(0, v(ALPHA));
+                let rot = rx * elementary(1, v(BETA)) * elementary(2, v(THETA));
+                let origin = rx * Vector3::new(v(A), 0.0, 0.0) + rot * Vector3::new(0.0, 0.0, v(D));
+                (rot, origin)
+            })
+            .collect();
+        let t = self.tool_index();
+        let tool = Vector3::new(
+            self.nominal_tool[0] + p[t],
+            self.nominal_tool[1] + p[t + 1],
+            self.nominal_tool[2] + p[t + 2],
+        );
+        Some(ChainFrames { base, joints, tool })
+    }
+
     /// The TCP (m) for the full parameter vector `p` (SI, model order) and joints `q` (rad);
     /// [`Model::position`] with a plain joint slice.
     pub fn tcp(&self, p: &[f64], q: &[f64]) -> Vector3<f64> {
@@ -449,6 +489,20 @@ impl MdhModel {
         }
         self.walk(p, q, None, None)
     }
+}
+
+/// A rigid transform as (rotation, translation in m).
+pub type Frame = (Matrix3<f64>, Vector3<f64>);
+
+/// The fixed frames of a calibrated chain ([`MdhModel::frames`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ChainFrames {
+    /// The robot's base frame in the measurement frame.
+    pub base: Frame,
+    /// Per joint, frame k in frame k-1 at joint reading 0; the joint turns about its z axis.
+    pub joints: Vec<Frame>,
+    /// The TCP in the last joint frame, m.
+    pub tool: Vector3<f64>,
 }
 
 /// An elementary motion of the chain in world coordinates: rotation about `axis` through

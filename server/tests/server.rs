@@ -11,6 +11,7 @@ mod server {
     mod concurrency;
     mod dashboard;
     mod dashboard_measure;
+    mod exports;
     mod measure_jobs;
     mod openapi;
     mod restart;

@@ -378,7 +378,22 @@ export async function parametersView(panel, ctx) {
   });
   const last = runs[runs.length - 1].result;
   panel.append(card(ctx, `Run #${runs[runs.length - 1].id}`, table(ctx, ["parameter", "unit", "value", "std", "free"], last.parameters.map((p) => [p.name, p.unit, f4(p.value), f4(p.std), p.free ? "free" : "fixed"])),
-    last.redundant?.length ? ctx.h("p", { class: "note" }, `Fixed as redundant: ${last.redundant.map((r) => r.parameter || JSON.stringify(r)).join(", ")}`) : null));
+    last.redundant?.length ? ctx.h("p", { class: "note" }, `Fixed as redundant: ${last.redundant.map((r) => r.parameter || JSON.stringify(r)).join(", ")}`) : null,
+    exportLinks(ctx, runs[runs.length - 1].id, last.parameters)));
+}
+
+// The formats of GET /api/jobs/{id}/export/{format} that fit the calibration: a URDF for a
+// serial (modified DH) robot, Universal Robots' kinematics file for a 6-joint one, the
+// parameter table for every model.
+function exportLinks(ctx, jobId, parameters) {
+  const names = new Set(parameters.map((p) => p.name));
+  const joints = [...names].filter((n) => /^j\d+\.a$/.test(n)).length;
+  const formats = [];
+  if (names.has("base.x") && joints > 0) formats.push(["urdf", "URDF"]);
+  if (names.has("base.x") && joints === 6) formats.push(["ur-kinematics", "UR kinematics YAML"]);
+  formats.push(["table-csv", "parameter table (CSV)"], ["table-json", "parameter table (JSON)"]);
+  return ctx.h("p", { class: "exports" }, "Export: ",
+    ...formats.flatMap(([f, label], k) => [k ? " · " : "", ctx.h("a", { href: `/api/jobs/${jobId}/export/${f}`, download: "", class: "export-link", "data-format": f }, label)]));
 }
 
 // ------------------------------------------------------------------------------------

@@ -2,6 +2,7 @@
 
 mod core;
 mod diagnose;
+mod export;
 mod measure;
 mod requests;
 mod robots;

@@ -23,6 +23,7 @@ macro_rules! outln {
 }
 
 mod diagnose;
+mod export;
 mod identify;
 mod import;
 mod measure;
@@ -58,6 +59,9 @@ pub enum Command {
     Simulate(simulate::SimulateArgs),
     /// Self-calibration of the handling system: grasp points and wrist offsets (thesis 6).
     Selfcal(selfcal::SelfcalArgs),
+    /// Write a calibration where it is used: a URDF, Universal Robots' kinematics YAML, or
+    /// the parameter table (CSV or JSON).
+    Export(export::ExportArgs),
     /// Convert a public tracker campaign (jacobi, landgraf) into a campaign CSV.
     Import(import::ImportArgs),
     /// From raw CMM data to TCP positions: sphere fit, registration, burst reduction, drift.
@@ -308,6 +312,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
         Some(Command::Simulate(a)) => simulate::run(a),
         Some(Command::Selfcal(a)) => selfcal::run(a),
         Some(Command::Import(a)) => import::run(a),
+        Some(Command::Export(a)) => export::run(a),
         Some(Command::Measure(a)) => measure::run(a),
         Some(Command::Stiffness(a)) => stiffness::run(a),
         Some(Command::Serve(a)) => serve(a),

@@ -28,6 +28,7 @@ pub mod config;
 pub mod db;
 pub mod demo;
 pub mod error;
+pub mod exports;
 pub mod jobs;
 pub mod kinds;
 pub mod kinds_measure;
@@ -130,6 +131,7 @@ pub fn api(config: &Config) -> (Router<AppState>, utoipa::openapi::OpenApi) {
         .merge(campaigns::router())
         .merge(measurements::router(config.max_body_bytes))
         .merge(jobs::router())
+        .merge(exports::router())
         .merge(models::router())
         .merge(raw_files::router(config.max_body_bytes))
         .split_for_parts()

@@ -180,6 +180,25 @@ async fn a_lab_engineer_uploads_identifies_and_reads_every_view_in_chromium() {
     open_tab(&c, &base, campaign, "parameters").await;
     assert_drawn(&c, "chart-params-0", 5).await;
     assert_drawn(&c, "chart-params-1", 5).await;
+    // The PARAGRIP arm is no serial chain: the parameter table is its export, and the link
+    // gives the file.
+    let formats = js(
+        &c,
+        "return [...document.querySelectorAll('a.export-link')].map(a => a.dataset.format).join(',');",
+    )
+    .await;
+    assert_eq!(formats, "table-csv,table-json");
+    c.execute(
+        "fetch(document.querySelector('a.export-link').href).then(r => r.text()).then(t => { window.exported = t; });",
+        vec![],
+    )
+    .await
+    .unwrap();
+    let exported = until(&c, "the exported table", "window.exported || null").await;
+    assert!(
+        exported.as_str().unwrap_or("").contains("\ndphi0,deg,"),
+        "the table export: {exported}"
+    );
     screenshot(&c, "06-parameters").await;
 
     // Observability: edit the poses, the indices follow (computed in wasm).

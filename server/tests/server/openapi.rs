@@ -29,6 +29,7 @@ const ROUTES: &[(&str, &str)] = &[
     ("get", "/api/jobs/{id}"),
     ("post", "/api/jobs/{id}/cancel"),
     ("get", "/api/jobs/{id}/events"),
+    ("get", "/api/jobs/{id}/export/{format}"),
     ("get", "/api/job_kinds"),
     ("get", "/api/models"),
     ("get", "/api/health"),

@@ -34,7 +34,7 @@ async fn run(s: &TestServer, campaign: i64, body: Value) -> Value {
 
 /// A UR5 campaign from the kinematics crate's simulator: 30 random identification poses and
 /// three reference poses of 5 cycles.
-fn ur5_campaign_csv() -> String {
+pub fn ur5_campaign_csv() -> String {
     let model = kinematics::model_by_name("ur5").unwrap();
     let mut truth = kinematics::ParameterSet::nominal(model.parameters());
     truth.set("j2.a", truth.get("j2.a").unwrap() + 0.4).unwrap();

@@ -1,0 +1,105 @@
+//! `/api/jobs/{id}/export/{format}`: the calibration a finished identify or diagnose job
+//! made, in a file a controller, ROS or a quality record reads (`kinematics::export`), the
+//! same text as `paracal export` on that job's calibration.
+
+use axum::extract::State;
+use axum::http::header;
+use axum::response::IntoResponse;
+use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
+
+use kinematics::export::{export, ExportFormat, FORMAT_NAMES};
+
+use super::error::{ApiPath, ApiResult, ErrorBody};
+use super::{ApiError, AppState};
+
+/// kind, status, parameters, result, campaign name, finished at.
+type JobCalibrationRow = (
+    String,
+    String,
+    String,
+    Option<String>,
+    String,
+    Option<String>,
+);
+
+pub fn router() -> OpenApiRouter<AppState> {
+    OpenApiRouter::new().routes(routes!(export_job))
+}
+
+/// Export a job's calibration: `urdf`, `ur-kinematics` (Universal Robots' kinematics
+/// YAML), `table-csv` (`table`) or `table-json`. The file names the job it came from; what
+/// the format cannot express is written into it as comments and counted in the
+/// `X-Paracal-Warnings` header.
+#[utoipa::path(get, path = "/api/jobs/{id}/export/{format}", tag = "jobs",
+    params(("id" = i64, Path, description = "job id"),
+        ("format" = String, Path, description = "urdf, ur-kinematics, table-csv or table-json")),
+    responses((status = 200, description = "the exported file", content_type = "text/plain"),
+        (status = 404, body = ErrorBody), (status = 409, body = ErrorBody),
+        (status = 422, body = ErrorBody)))]
+async fn export_job(
+    State(state): State<AppState>,
+    ApiPath((id, format)): ApiPath<(i64, String)>,
+) -> ApiResult<impl IntoResponse> {
+    let format = ExportFormat::from_name(&format).map_err(|_| {
+        ApiError::not_found(format!(
+            "no export format '{format}': {}",
+            FORMAT_NAMES.join(", ")
+        ))
+    })?;
+    let row: Option<JobCalibrationRow> = sqlx::query_as(
+        "SELECT j.kind, j.status, j.params, r.data, c.name, j.finished_at
+             FROM jobs j JOIN campaigns c ON c.id = j.campaign_id
+             LEFT JOIN results r ON r.job_id = j.id WHERE j.id = $1",
+    )
+    .bind(id)
+    .fetch_optional(&state.db)
+    .await?;
+    let Some((kind, status, params, result, campaign, finished)) = row else {
+        return Err(ApiError::not_found(format!("no job {id}")));
+    };
+    if !super::kinds::CALIBRATION_KINDS.contains(&kind.as_str()) {
+        return Err(ApiError::unprocessable(format!(
+            "job {id} is of kind {kind}; a calibration comes from an {} job",
+            super::kinds::CALIBRATION_KINDS.join(" or ")
+        )));
+    }
+    let (Some(result), "done") = (result, status.as_str()) else {
+        return Err(ApiError::conflict(format!(
+            "job {id} is {status}; only a finished job has a calibration"
+        )));
+    };
+    let params: serde_json::Value = serde_json::from_str(&params)
+        .map_err(|e| ApiError::internal(format!("job {id} parameters: {e}")))?;
+    let calib = super::kinds::calibration_of(&kind, &params, &result)
+        .map_err(|e| ApiError::internal(format!("job {id}: {e}")))?;
+    let source = format!(
+        "job {id} ({kind}) of campaign '{campaign}'{}",
+        finished
+            .map(|f| format!(", finished {f}"))
+            .unwrap_or_default()
+    );
+    let out = export(&calib, format, &source)
+        .map_err(|e| ApiError::unprocessable(format!("job {id}: {e}")))?;
+    let file_name = format!("paracal-job-{id}-{}.{}", calib.model, format.extension()).replace(
+        |c: char| !(c.is_ascii_alphanumeric() || "-_.".contains(c)),
+        "_",
+    );
+    Ok((
+        [
+            (
+                header::CONTENT_TYPE,
+                format!("{}; charset=utf-8", format.content_type()),
+            ),
+            (
+                header::CONTENT_DISPOSITION,
+                format!("attachment; filename=\"{file_name}\""),
+            ),
+            (
+                header::HeaderName::from_static("x-paracal-warnings"),
+                out.warnings.len().to_string(),
+            ),
+        ],
+        out.text,
+    ))
+}
