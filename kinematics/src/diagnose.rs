@@ -947,6 +947,15 @@ pub fn diagnose(
         current = chosen;
         current_cv_resid = cv_resid;
     }
+    transmission_gain_rivals(
+        &mut steps,
+        &current,
+        &applicable,
+        declared,
+        &base_free,
+        &data,
+        runner,
+    );
     swap_rivals(
         &mut steps,
         &current,
@@ -1172,6 +1181,113 @@ pub fn diagnose(
         warnings,
         elapsed_ms: 0.0,
     })
+}
+
+/// A joint's transmission error against that joint's encoder gain error. Over a joint's
+/// working range a harmonic of low order is nearly a straight line in q plus an offset,
+/// which is what `scale_*` is, so a harmonic can take up a gain error together with the
+/// real transmission error of another order: the forward selection, adding what helps most
+/// at each step, then keeps `transmission_phi1` of order 2 where the arm has a gain error
+/// and a third-order error, and neither the gain error nor order 3 passes on top of it
+/// (docs/diagnosis-matrix.md: the largest group of failing pairs). After the selection,
+/// each transmission of a joint without a gain error is tried again with the gain error
+/// beside it and each single order 1 to 8 (and its own orders without order 1). When one
+/// of these predicts the held-out poses as well (within the cross-validation's scatter,
+/// [`within_cv_noise`]), the transmission's step is `ambiguous` with the gain error among
+/// its rivals. The model is not changed: adopting the replacement whenever its BIC was
+/// lower was tried on the matrix and added a gain error to 30 cases that have none.
+#[allow(clippy::too_many_arguments)]
+fn transmission_gain_rivals(
+    steps: &mut [Step],
+    current: &CandidateFit,
+    applicable: &[Effect],
+    declared: &dyn Model,
+    base_free: &[(String, bool)],
+    data: &Data,
+    runner: &dyn CandidateRunner,
+) {
+    let joints = current.model.joint_names();
+    let effects = current.model.effects().to_vec();
+    let mut trials: Vec<(usize, Vec<Effect>)> = Vec::new();
+    for e in &effects {
+        let Effect::Transmission { joint, orders } = e else {
+            continue;
+        };
+        let scale = Effect::Scale { joint: *joint };
+        if !applicable.contains(&scale) || effects.contains(&scale) {
+            continue;
+        }
+        let mut order_sets: Vec<Vec<u32>> = (1..=8).map(|h| vec![h]).collect();
+        let without_first: Vec<u32> = orders.iter().copied().filter(|h| *h != 1).collect();
+        if !without_first.is_empty() && !order_sets.contains(&without_first) {
+            order_sets.push(without_first);
+        }
+        for set in order_sets {
+            let cand = Effect::Transmission {
+                joint: *joint,
+                orders: set,
+            };
+            let mut t: Vec<Effect> = effects
+                .iter()
+                .map(|x| if x == e { cand.clone() } else { x.clone() })
+                .collect();
+            t.push(scale.clone());
+            trials.push((*joint, t));
+        }
+    }
+    let Some(cur_cv) = current.cv_pose_sq.as_ref() else {
+        return;
+    };
+    if trials.is_empty() {
+        return;
+    }
+    let m = 3 * data.samples.len();
+    let cur_bic = bic(current.rss, m, current.k);
+    let warm_specs = current.model.parameters().to_vec();
+    let warm_vals = current.params.values.clone();
+    let evaluate = |i: usize| -> Option<CandidateFit> {
+        if runner.cancelled() {
+            return None;
+        }
+        let model = Augmented::new_on(declared, trials[i].1.clone()).ok()?;
+        let mut cf = fit(model, (&warm_specs, &warm_vals), base_free, data.samples)?;
+        // As in the swap check: a replacement whose fit is clearly worse (BIC 20 above)
+        // cannot predict as well.
+        if bic(cf.rss, m, cf.k) - cur_bic < 20.0 {
+            cf.cv_pose_sq = cross_validate(&cf, base_free, data).map(|(per_pose, _)| per_pose);
+        }
+        Some(cf)
+    };
+    let fits = runner.run(trials.len(), &evaluate);
+    for (i, cf) in fits.iter().enumerate() {
+        let Some(cv) = cf
+            .as_ref()
+            .and_then(|f| f.cv_pose_sq.as_deref())
+            .filter(|cv| within_cv_noise(cv, cur_cv))
+        else {
+            continue;
+        };
+        let joint = trials[i].0;
+        let tname = Effect::Transmission {
+            joint,
+            orders: vec![],
+        }
+        .name(&joints);
+        let sname = Effect::Scale { joint }.name(&joints);
+        let heldout = cv_rms_mm(cv.iter().sum(), data.samples.len());
+        if let Some(step) = steps.iter_mut().find(|st| st.effect == tname) {
+            match step.rivals.iter_mut().find(|r| r.effect == sname) {
+                Some(r) => r.heldout_rms_mm = r.heldout_rms_mm.min(heldout),
+                None => step.rivals.push(Rival {
+                    effect: sname,
+                    heldout_rms_mm: heldout,
+                    passes: false,
+                }),
+            }
+            step.ambiguous = true;
+            sort_rivals(&mut step.rivals);
+        }
+    }
 }
 
 /// The swap check after the forward selection: each effect kept is replaced in turn by each

@@ -359,7 +359,20 @@ fn matrix_study() {
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(5);
-    let outcomes = run_cases(&matrix_cases(seeds, true));
+    // MATRIX_ONLY=scale,transmission: only the cases with an effect whose name contains one
+    // of these (a quick look at one group).
+    let only: Vec<String> = std::env::var("MATRIX_ONLY")
+        .map(|s| s.split(',').map(str::to_string).collect())
+        .unwrap_or_default();
+    let cases: Vec<_> = matrix_cases(seeds, true)
+        .into_iter()
+        .filter(|(t, _, _)| {
+            only.is_empty()
+                || t.iter()
+                    .any(|e| only.iter().any(|o| e.contains(o.as_str())))
+        })
+        .collect();
+    let outcomes = run_cases(&cases);
     print_failures(&outcomes);
     for design in [Design::IsoCycles, Design::Shuffled] {
         let of: Vec<&CaseOutcome> = outcomes.iter().filter(|o| o.design == design).collect();
