@@ -3,3 +3,5 @@
 
 pub mod http;
 pub mod parallel;
+pub mod report;
+pub mod robots;

@@ -14,7 +14,9 @@ mod server {
     mod exports;
     mod measure_jobs;
     mod openapi;
+    mod report;
     mod restart;
+    mod robots;
     mod selfcal;
     mod stiffness;
     mod whole_path;

@@ -128,7 +128,43 @@ function home() {
     t.append(h("tr", {}, h("td", {}, h("a", { href: `#/campaigns/${c.id}` }, c.name)), h("td", {}, c.arms.join(", ")), h("td", {}, c.row_count), h("td", {}, c.job_count), h("td", {}, c.updated_at?.replace("T", " ").slice(0, 16))));
   }
   card.append(h("div", { class: "scroll" }, t));
-  main.append(card);
+  main.append(card, robotsCard());
+}
+
+// Serial robots of one's own (POST /api/robots): the --model-file JSON or TOML, checked by
+// the server as the command line checks it; an arm then names the robot as its model.
+function robotsCard() {
+  const card = h("div", { class: "card", id: "robots" }, h("h2", {}, "Robots of your own"),
+    h("p", { class: "note" }, "A serial robot's modified DH table as JSON or TOML (docs/real-robots.md). Once stored, an arm can use it as its model."));
+  const list = h("div", { id: "robot-list" }, "loading…");
+  const msg = h("div", { id: "robot-message" });
+  const input = h("input", { type: "file", id: "robot-file", accept: ".json,.toml,application/json,application/toml" });
+  const show = async () => {
+    try {
+      const robots = await api("/api/robots");
+      list.innerHTML = "";
+      if (!robots.length) { list.append(h("p", { class: "note" }, "None yet.")); return; }
+      const t = h("table", {}, h("tr", {}, h("th", {}, "name"), h("th", {}, "joints"), h("th", {}, "source"), h("th", {}, "added by"), h("th", {}, "added")));
+      for (const r of robots) t.append(h("tr", { "data-robot": r.name }, h("td", {}, r.name), h("td", {}, r.joints), h("td", {}, r.description.source || ""), h("td", {}, r.created_by), h("td", {}, r.created_at.replace("T", " ").slice(0, 16))));
+      list.append(t);
+    } catch (e) { list.innerHTML = ""; list.append(errorBox(e)); }
+  };
+  input.addEventListener("change", async () => {
+    const file = input.files[0];
+    if (!file) return;
+    msg.innerHTML = "";
+    try {
+      const text = await file.text();
+      const toml = file.name.toLowerCase().endsWith(".toml");
+      const r = await api("/api/robots", { method: "POST", body: text, contentType: toml ? "application/toml" : "application/json" });
+      msg.append(h("p", { class: "ok" }, `stored robot ${r.name} (${r.joints} joints)`));
+      await show();
+    } catch (e) { msg.append(errorBox(e)); }
+    input.value = "";
+  });
+  card.append(list, h("div", { class: "form-row" }, h("label", { for: "robot-file" }, "Add a robot file "), input), msg);
+  show();
+  return card;
 }
 
 const TABS = [

@@ -393,7 +393,15 @@ function exportLinks(ctx, jobId, parameters) {
   if (names.has("base.x") && joints === 6) formats.push(["ur-kinematics", "UR kinematics YAML"]);
   formats.push(["table-csv", "parameter table (CSV)"], ["table-json", "parameter table (JSON)"]);
   return ctx.h("p", { class: "exports" }, "Export: ",
-    ...formats.flatMap(([f, label], k) => [k ? " · " : "", ctx.h("a", { href: `/api/jobs/${jobId}/export/${f}`, download: "", class: "export-link", "data-format": f }, label)]));
+    ...formats.flatMap(([f, label], k) => [k ? " · " : "", ctx.h("a", { href: `/api/jobs/${jobId}/export/${f}`, download: "", class: "export-link", "data-format": f }, label)]),
+    " — ", reportLinks(ctx, jobId));
+}
+
+// The run's report (GET /api/jobs/{id}/report): a self-contained page a lab files.
+function reportLinks(ctx, jobId) {
+  return ctx.h("span", { class: "report-links" }, "Report: ",
+    ctx.h("a", { href: `/api/jobs/${jobId}/report`, target: "_blank", rel: "noopener", class: "report-link", "data-format": "html" }, "HTML"), " · ",
+    ctx.h("a", { href: `/api/jobs/${jobId}/report?format=pdf`, download: "", class: "report-link", "data-format": "pdf" }, "PDF"));
 }
 
 // ------------------------------------------------------------------------------------
@@ -515,7 +523,7 @@ export async function diagnosisView(panel, ctx) {
   const bars = chartBox(ctx, "chart-diag-bars");
   const v = r.validation;
   const validation = v ? ctx.h("p", { class: "note", id: "diag-validation" }, `Validation on ${v.file} (${v.poses} poses, base frame re-registered): mean ${f4(v.before.mean_mm)} → ${f4(v.after.mean_mm)} mm, RMS ${f4(v.before.rms_mm)} → ${f4(v.after.rms_mm)} mm; an effect was kept only when it lowered it.`) : null;
-  panel.append(card(ctx, `Job #${j.id}: error before and after`, kpi, validation, bars));
+  panel.append(card(ctx, `Job #${j.id}: error before and after`, kpi, validation, bars, exportLinks(ctx, j.id, r.parameters)));
   const cats = ["identification RMS", "held-out RMS (CV by pose)", "reference AP mean", "reference AP max"];
   const vals = (b) => [b.identification.rms_mm, b.heldout?.rms_mm, b.reference.ap_mean_mm, b.reference.ap_max_mm];
   barChart(bars, { title: "error of the model without and with the added effects", categories: cats, yLabel: "mm", groups: [
@@ -527,7 +535,7 @@ export async function diagnosisView(panel, ctx) {
     panel.append(card(ctx, "Effects added, in order",
       table(ctx, ["effect", "params", "ΔBIC", "F-test p", "sign-test p", "held-out gain", "improved poses", "held-out RMS (mm)", ...(r.validation ? ["validation RMS (mm)"] : []), "rivals within the CV scatter"],
         r.steps.map((s) => [s.effect, s.params, s.evidence.delta_bic.toFixed(1), s.evidence.p_value.toExponential(2), s.evidence.sign_p_value.toExponential(2), `${(100 * s.evidence.heldout_gain).toFixed(1)} %`, `${s.evidence.improved_poses} / ${s.evidence.active_poses}`, f4(s.heldout_rms_mm), ...(r.validation ? [f4(s.validation_rms_mm)] : []), rivals(s)])),
-      ambiguous ? ctx.h("p", { class: "note", id: "diag-ambiguous" }, `${ambiguous} step(s) ambiguous: another effect predicts the held-out poses as well, within the cross-validation's scatter; the data cannot tell them apart, and the one with the lower held-out error was kept.`) : null));
+      ambiguous ? ctx.h("p", { class: "note", id: "diag-ambiguous" }, `${ambiguous} step(s) ambiguous: another effect predicts the held-out poses as well, within the cross-validation's scatter; the data cannot tell them apart, and among those that pass every test the one with the lowest BIC was kept.`) : null));
   }
   // Residual against each candidate's regressor, before and after.
   const unexplained = new Set((r.unexplained_poses || []).map((p) => p.pose ?? p));

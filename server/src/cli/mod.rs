@@ -28,6 +28,7 @@ mod identify;
 mod import;
 mod measure;
 mod observability;
+mod report;
 mod selfcal;
 mod simulate;
 mod stiffness;
@@ -62,6 +63,8 @@ pub enum Command {
     /// Write a calibration where it is used: a URDF, Universal Robots' kinematics YAML, or
     /// the parameter table (CSV or JSON).
     Export(export::ExportArgs),
+    /// The report of a run a lab files: one self-contained HTML page (or PDF).
+    Report(report::ReportArgs),
     /// Convert a public tracker campaign (jacobi, landgraf) into a campaign CSV.
     Import(import::ImportArgs),
     /// From raw CMM data to TCP positions: sphere fit, registration, burst reduction, drift.
@@ -144,14 +147,13 @@ impl ModelArgs {
 pub fn load_robot(path: &Path) -> Result<RobotDescription, CliError> {
     let text = read_text(path)?;
     let where_ = path.display();
-    let desc: RobotDescription = if path.extension().is_some_and(|e| e == "toml") {
-        toml::from_str(&text).map_err(|e| CliError::input(format!("{where_}: {e}")))?
+    let format = if path.extension().is_some_and(|e| e == "toml") {
+        paracal::robots::RobotFormat::Toml
     } else {
-        RobotDescription::from_json(&text).map_err(|e| CliError::input(format!("{where_}: {e}")))?
+        paracal::robots::RobotFormat::Json
     };
-    desc.validate()
-        .map_err(|e| CliError::input(format!("{where_}: {e}")))?;
-    Ok(desc)
+    paracal::robots::parse_robot(&text, format)
+        .map_err(|e| CliError::input(format!("{where_}: {e}")))
 }
 
 /// The model named on the command line, or the robot described in `file`.
@@ -313,6 +315,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
         Some(Command::Selfcal(a)) => selfcal::run(a),
         Some(Command::Import(a)) => import::run(a),
         Some(Command::Export(a)) => export::run(a),
+        Some(Command::Report(a)) => report::run(a),
         Some(Command::Measure(a)) => measure::run(a),
         Some(Command::Stiffness(a)) => stiffness::run(a),
         Some(Command::Serve(a)) => serve(a),

@@ -487,7 +487,20 @@ async fn set_arm_model(
         )));
     };
     if let Some(name) = &body.model {
-        let model = super::kinds::model(name).map_err(ApiError::unprocessable)?;
+        let model: Box<dyn kinematics::Model> = match super::kinds::model(name) {
+            Ok(m) => m,
+            Err(e) => match super::robots::stored_robot(&state.db, name).await? {
+                Some(desc) => Box::new(
+                    kinematics::mdh::MdhModel::new(desc)
+                        .map_err(|e| ApiError::internal(e.to_string()))?,
+                ),
+                None => {
+                    return Err(ApiError::unprocessable(format!(
+                        "{e}, or a robot stored with POST /api/robots"
+                    )))
+                }
+            },
+        };
         if let Some(problem) = super::kinds::layout_mismatch(&layout, model.as_ref()) {
             return Err(ApiError::unprocessable(problem));
         }

@@ -1,4 +1,4 @@
-//! `/api/jobs/{id}/export/{format}`: the calibration a finished identify or diagnose job
+//! `/api/jobs/{id}/export/{format}` and `/api/jobs/{id}/report`: the calibration a finished identify or diagnose job
 //! made, in a file a controller, ROS or a quality record reads (`kinematics::export`), the
 //! same text as `paracal export` on that job's calibration.
 
@@ -10,7 +10,7 @@ use utoipa_axum::routes;
 
 use kinematics::export::{export, ExportFormat, FORMAT_NAMES};
 
-use super::error::{ApiPath, ApiResult, ErrorBody};
+use super::error::{ApiPath, ApiQuery, ApiResult, ErrorBody};
 use super::{ApiError, AppState};
 
 /// kind, status, parameters, result, campaign name, finished at.
@@ -24,7 +24,9 @@ type JobCalibrationRow = (
 );
 
 pub fn router() -> OpenApiRouter<AppState> {
-    OpenApiRouter::new().routes(routes!(export_job))
+    OpenApiRouter::new()
+        .routes(routes!(export_job))
+        .routes(routes!(job_report))
 }
 
 /// Export a job's calibration: `urdf`, `ur-kinematics` (Universal Robots' kinematics
@@ -102,4 +104,80 @@ async fn export_job(
         ],
         out.text,
     ))
+}
+
+#[derive(Debug, serde::Deserialize, utoipa::IntoParams)]
+pub struct ReportQuery {
+    /// `html` (the default) or `pdf` (printed by headless Chromium on the server).
+    pub format: Option<String>,
+}
+
+/// The report of a finished identify, diagnose or evaluate job: one self-contained HTML
+/// page (no script, no network), or `?format=pdf` printed by headless Chromium. The same
+/// page as `paracal report` on the job's JSON.
+#[utoipa::path(get, path = "/api/jobs/{id}/report", tag = "jobs",
+    params(("id" = i64, Path, description = "job id"), ReportQuery),
+    responses((status = 200, description = "the report", content_type = "text/html"),
+        (status = 404, body = ErrorBody), (status = 409, body = ErrorBody),
+        (status = 422, body = ErrorBody), (status = 503, body = ErrorBody)))]
+async fn job_report(
+    State(state): State<AppState>,
+    ApiPath(id): ApiPath<i64>,
+    ApiQuery(q): ApiQuery<ReportQuery>,
+) -> ApiResult<axum::response::Response> {
+    let pdf = match q.format.as_deref() {
+        None | Some("html") => false,
+        Some("pdf") => true,
+        Some(other) => {
+            return Err(ApiError::unprocessable(format!(
+                "format: '{other}'; html or pdf"
+            )))
+        }
+    };
+    let job = super::jobs::require_job(&state.db, id).await?;
+    if !["identify", "diagnose", "evaluate"].contains(&job.kind.as_str()) {
+        return Err(ApiError::unprocessable(format!(
+            "job {id} is of kind {}; a run report is made for identify, diagnose and evaluate jobs",
+            job.kind
+        )));
+    }
+    if job.status != "done" || job.result.is_none() {
+        return Err(ApiError::conflict(format!(
+            "job {id} is {}; only a finished job has a report",
+            job.status
+        )));
+    }
+    let campaign: Option<(String,)> = sqlx::query_as("SELECT name FROM campaigns WHERE id = $1")
+        .bind(job.campaign_id)
+        .fetch_optional(&state.db)
+        .await?;
+    let mut v = serde_json::to_value(&job).map_err(ApiError::internal)?;
+    if let (Some(o), Some((name,))) = (v.as_object_mut(), campaign) {
+        o.insert("campaign".into(), serde_json::Value::String(name));
+    }
+    let run =
+        crate::report::Run::from_json(&v, &format!("job {id}")).map_err(ApiError::internal)?;
+    let page = crate::report::html(&run, &super::db::now());
+    if !pdf {
+        return Ok((
+            [(header::CONTENT_TYPE, "text/html; charset=utf-8".to_string())],
+            page,
+        )
+            .into_response());
+    }
+    let bytes = tokio::task::spawn_blocking(move || crate::report::pdf(&page))
+        .await
+        .map_err(ApiError::internal)?
+        .map_err(|e| ApiError::new(axum::http::StatusCode::SERVICE_UNAVAILABLE, e))?;
+    Ok((
+        [
+            (header::CONTENT_TYPE, "application/pdf".to_string()),
+            (
+                header::CONTENT_DISPOSITION,
+                format!("attachment; filename=\"paracal-job-{id}-report.pdf\""),
+            ),
+        ],
+        bytes,
+    )
+        .into_response())
 }

@@ -128,7 +128,7 @@ pub async fn fetch_job(db: &SqlitePool, id: i64) -> ApiResult<Option<JobView>> {
     Ok(Some(view(row, sets.into_iter().map(|(s,)| s).collect())?))
 }
 
-async fn require_job(db: &SqlitePool, id: i64) -> ApiResult<JobView> {
+pub async fn require_job(db: &SqlitePool, id: i64) -> ApiResult<JobView> {
     fetch_job(db, id)
         .await?
         .ok_or_else(|| ApiError::not_found(format!("no job {id}")))
@@ -270,6 +270,15 @@ pub async fn submit(
         ));
     };
     let info = campaign_info(&state.db, campaign_id).await?;
+    // A stored robot named by the request or by its arm travels in the job's parameters.
+    let arm_model = body
+        .get("arm")
+        .and_then(Value::as_str)
+        .map(str::to_string)
+        .or_else(|| (info.arms.len() == 1).then(|| info.arms[0].label.clone()))
+        .and_then(|a| info.arms.iter().find(|x| x.label == a))
+        .and_then(|x| x.model.clone());
+    super::robots::resolve_stored_robot(&state.db, kind, &mut body, arm_model.as_deref()).await?;
     let params = kind.prepare(body, &info).map_err(ApiError::unprocessable)?;
     if let Some(source) = kind.calibration_job(&params) {
         check_calibration_job(&state.db, source).await?;

@@ -37,6 +37,7 @@ pub mod kinds_stiffness;
 pub mod measurements;
 pub mod models;
 pub mod raw_files;
+pub mod robots;
 pub mod runner;
 pub mod site;
 
@@ -119,6 +120,7 @@ impl AppState {
         (name = "campaigns", description = "Measurement campaigns and their history"),
         (name = "measurements", description = "Uploading and reading measurement files"),
         (name = "jobs", description = "Identification, observability and pose-selection jobs"),
+        (name = "robots", description = "Serial robots of one's own, by name"),
         (name = "meta", description = "Models, job kinds, health, this document"),
     )
 )]
@@ -133,6 +135,7 @@ pub fn api(config: &Config) -> (Router<AppState>, utoipa::openapi::OpenApi) {
         .merge(jobs::router())
         .merge(exports::router())
         .merge(models::router())
+        .merge(robots::router())
         .merge(raw_files::router(config.max_body_bytes))
         .split_for_parts()
 }

@@ -188,6 +188,15 @@ async fn a_lab_engineer_uploads_identifies_and_reads_every_view_in_chromium() {
     )
     .await;
     assert_eq!(formats, "table-csv,table-json");
+    let report = js(
+        &c,
+        "return [...document.querySelectorAll('a.report-link')].map(a => a.getAttribute('href')).join(',');",
+    )
+    .await;
+    assert!(
+        report.as_str().unwrap_or("").contains("/report"),
+        "the parameters view links the run's report: {report}"
+    );
     c.execute(
         "fetch(document.querySelector('a.export-link').href).then(r => r.text()).then(t => { window.exported = t; });",
         vec![],
