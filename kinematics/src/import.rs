@@ -46,6 +46,45 @@ pub enum DifSign {
     MeasuredMinusTarget,
 }
 
+impl DifSign {
+    /// By the names the CLI (`--dif`) and the upload (`?dif=`) take.
+    pub fn from_name(name: &str) -> Result<DifSign, String> {
+        match name {
+            "target-minus-measured" => Ok(DifSign::TargetMinusMeasured),
+            "measured-minus-target" => Ok(DifSign::MeasuredMinusTarget),
+            other => Err(format!(
+                "'{other}' is not one of target-minus-measured, measured-minus-target"
+            )),
+        }
+    }
+}
+
+/// The public formats and the robots each can hold (the first is the default).
+pub const FORMATS: &[(&str, &[&str])] =
+    &[("jacobi", &["ur5", "wam"]), ("landgraf", &["ur10", "ur5"])];
+
+/// The built-in robot a file of `format` is read with: `robot`, or the format's default.
+pub fn robot_for(format: &str, robot: Option<&str>) -> Result<crate::mdh::MdhModel, String> {
+    let Some((_, robots)) = FORMATS.iter().find(|(f, _)| *f == format) else {
+        return Err(format!(
+            "'{format}' is not one of {}",
+            FORMATS
+                .iter()
+                .map(|(f, _)| *f)
+                .collect::<Vec<_>>()
+                .join(", ")
+        ));
+    };
+    let name = robot.unwrap_or(robots[0]);
+    if !robots.contains(&name) {
+        return Err(format!(
+            "robot '{name}': a {format} file holds {}",
+            robots.join(" or ")
+        ));
+    }
+    crate::mdh::builtin(name).ok_or_else(|| format!("unknown robot '{name}'"))
+}
+
 /// A converted file and what the conversion found (registration, uncalibrated error).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Imported {

@@ -19,6 +19,7 @@ mod server {
     mod robots;
     mod selfcal;
     mod stiffness;
+    mod uploads;
     mod whole_path;
     mod workflows;
 }

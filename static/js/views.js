@@ -127,12 +127,17 @@ export async function dataView(panel, ctx) {
   const fileInput = ctx.h("input", { type: "file", id: "upload-file", accept: ".csv,text/csv", "aria-label": "choose a CSV file" });
   const drop = ctx.h("div", { class: "drop", id: "drop-zone", tabindex: "0" },
     "Drop a measurement CSV here (spec/DATA.md columns), or ", ctx.h("label", { for: "upload-file" }, "choose a file"), " ", fileInput);
+  // The layouts labs have (GET ...?format=...), converted on the server as `paracal import` does.
+  const formats = [["campaign", "campaign CSV (DATA.md)"], ["jacobi&robot=ur5", "Jacobi grid.csv, UR5"], ["jacobi&robot=wam", "Jacobi grid.csv, WAM"],
+    ["landgraf&robot=ur10", "Landgraf measurements, UR10"]];
+  const formatSel = ctx.h("select", { id: "upload-format" }, formats.map(([v, label]) => ctx.h("option", { value: v }, label)));
+  const query = () => (formatSel.value === "campaign" ? "" : `?format=${formatSel.value}`);
   const handle = async (file) => {
     preview.innerHTML = "";
     const text = await file.text();
     let v;
     try {
-      v = await ctx.api("/api/validate", { method: "POST", body: text, contentType: "text/csv" });
+      v = await ctx.api(`/api/validate${query()}`, { method: "POST", body: text, contentType: "text/csv" });
     } catch (e) {
       preview.append(ctx.h("p", {}, ctx.h("b", {}, file.name), ": not stored."), ctx.errorBox(e));
       preview.dataset.result = "invalid";
@@ -145,7 +150,7 @@ export async function dataView(panel, ctx) {
       try {
         const form = new FormData();
         form.append("file", new File([text], file.name, { type: "text/csv" }));
-        await ctx.api(`/api/campaigns/${c.id}/measurements`, { method: "POST", body: form });
+        await ctx.api(`/api/campaigns/${c.id}/measurements${query()}`, { method: "POST", body: form });
         await ctx.refresh();
       } catch (e) {
         preview.append(ctx.errorBox(e));
@@ -166,12 +171,14 @@ export async function dataView(panel, ctx) {
   drop.addEventListener("dragleave", () => drop.classList.remove("over"));
   drop.addEventListener("drop", (e) => { e.preventDefault(); drop.classList.remove("over"); if (e.dataTransfer.files[0]) handle(e.dataTransfer.files[0]); });
   drop.addEventListener("keydown", (e) => { if (e.key === "Enter" || e.key === " ") { e.preventDefault(); fileInput.click(); } });
-  panel.append(card(ctx, "Add measurements", drop, preview));
+  panel.append(card(ctx, "Add measurements", ctx.h("div", { class: "form-row" }, ctx.h("label", {}, "File layout ", formatSel)), drop, preview));
 
   // Run a job.
   const available = ctx.state.kinds.filter((k) => k.available);
   const kindSel = ctx.h("select", { id: "job-kind" }, available.map((k) => ctx.h("option", { value: k.name }, k.name)));
   const modelSel = ctx.h("select", { id: "job-model" }, ctx.h("option", { value: "" }, "default"), ctx.state.models.map((m) => ctx.h("option", { value: m.name }, m.name)));
+  // Robots of one's own stored on the server (POST /api/robots) are models too.
+  ctx.api("/api/robots").then((robots) => robots.forEach((r) => modelSel.append(ctx.h("option", { value: r.name }, `${r.name} (robot file)`)))).catch(() => {});
   const levelSel = ctx.h("select", { id: "job-level" }, ctx.h("option", { value: "2" }, "2 (kinematic)"), ctx.h("option", { value: "3" }, "3 (+ gravity sag)"));
   const extra = ctx.h("input", { id: "job-extra", size: "40", placeholder: '{"residual": "linf"}' });
   const desc = ctx.h("p", { class: "note", id: "job-kind-description" });

@@ -76,15 +76,9 @@ fn setup_labels(files: &[PathBuf]) -> Vec<String> {
     (1..=files.len()).map(|k| k.to_string()).collect()
 }
 
-fn robot(name: &str, allowed: &[&str]) -> Result<kinematics::mdh::MdhModel, CliError> {
-    if !allowed.contains(&name) {
-        return Err(CliError::input(format!(
-            "--robot: '{name}' is not one of {}",
-            allowed.join(", ")
-        )));
-    }
-    kinematics::mdh::builtin(name)
-        .ok_or_else(|| CliError::input(format!("--robot: unknown robot '{name}'")))
+fn robot(format: &str, name: &str) -> Result<kinematics::mdh::MdhModel, CliError> {
+    kinematics::import::robot_for(format, Some(name))
+        .map_err(|e| CliError::input(format!("--robot: {e}")))
 }
 
 fn finish(
@@ -119,22 +113,14 @@ fn finish(
 pub fn run(a: ImportArgs) -> Result<(), CliError> {
     match a.format {
         ImportFormat::Jacobi(a) => {
-            let model = robot(&a.robot, &["ur5", "wam"])?;
-            let sign = match a.dif.as_str() {
-                "target-minus-measured" => DifSign::TargetMinusMeasured,
-                "measured-minus-target" => DifSign::MeasuredMinusTarget,
-                other => {
-                    return Err(CliError::input(format!(
-                        "--dif: '{other}' is not one of target-minus-measured, \
-                         measured-minus-target"
-                    )))
-                }
-            };
+            let model = robot("jacobi", &a.robot)?;
+            let sign =
+                DifSign::from_name(&a.dif).map_err(|e| CliError::input(format!("--dif: {e}")))?;
             let text = read_text(&a.file)?;
             finish(&a.file, jacobi(&text, &model, sign), a.out.as_ref())
         }
         ImportFormat::Landgraf(a) => {
-            let model = robot(&a.robot, &["ur10", "ur5"])?;
+            let model = robot("landgraf", &a.robot)?;
             if let [file] = &a.files[..] {
                 let text = read_text(file)?;
                 return finish(file, landgraf(&text, &model), a.out.as_ref());

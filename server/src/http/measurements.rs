@@ -799,6 +799,24 @@ pub struct UploadQuery {
     pub dry_run: bool,
     /// File name to record (multipart uploads bring their own).
     pub filename: Option<String>,
+    /// The file's layout: `campaign` (the default, DATA.md), `jacobi` (the Jacobi
+    /// `grid.csv`) or `landgraf` (a Landgraf measurement file), converted as
+    /// `paracal import` converts it.
+    pub format: Option<String>,
+    /// The robot of a jacobi (ur5, wam) or landgraf (ur10, ur5) file; default ur5 / ur10.
+    pub robot: Option<String>,
+    /// jacobi: target-minus-measured (the default) or measured-minus-target.
+    pub dif: Option<String>,
+}
+
+impl UploadQuery {
+    fn format_choice(&self) -> super::upload_formats::FormatChoice<'_> {
+        super::upload_formats::FormatChoice {
+            format: self.format.as_deref(),
+            robot: self.robot.as_deref(),
+            dif: self.dif.as_deref(),
+        }
+    }
 }
 
 /// Upload a measurement file (DATA.md) to a campaign: `text/csv` body, or a multipart form
@@ -826,7 +844,9 @@ async fn upload_measurements(
 ) -> ApiResult<Response> {
     require_campaign(&state.db, id).await?;
     let t = std::time::Instant::now();
-    let upload = read_upload(req, state.config.max_body_bytes, q.filename).await?;
+    let choice = q.format_choice();
+    let upload = read_upload(req, state.config.max_body_bytes, q.filename.clone()).await?;
+    let upload = super::upload_formats::to_campaign(upload, choice).await?;
     let size = upload.size_bytes;
     let read_ms = t.elapsed().as_millis();
     if is_selfcal_table(&upload.text) {
@@ -888,7 +908,9 @@ async fn validate_file(
     ApiQuery(q): ApiQuery<UploadQuery>,
     req: Request,
 ) -> ApiResult<Json<Preview>> {
-    let upload = read_upload(req, state.config.max_body_bytes, q.filename).await?;
+    let choice = q.format_choice();
+    let upload = read_upload(req, state.config.max_body_bytes, q.filename.clone()).await?;
+    let upload = super::upload_formats::to_campaign(upload, choice).await?;
     let size = upload.size_bytes;
     if is_selfcal_table(&upload.text) {
         let (text, rows) = validate_selfcal(upload.text, state.config.max_rows).await?;

@@ -40,6 +40,7 @@ pub mod raw_files;
 pub mod robots;
 pub mod runner;
 pub mod site;
+pub mod upload_formats;
 
 pub use config::{Config, ServeArgs, Token};
 pub use error::ApiError;
