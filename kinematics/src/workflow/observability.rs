@@ -35,9 +35,24 @@ pub struct ObservabilityReport {
     pub min_distance_mm: f64,
 }
 
-/// What to analyse and what to propose.
-#[derive(Debug, Clone, PartialEq)]
+/// `paracal observability` and the `observability` / `select_poses` jobs: what to analyse
+/// and what to propose. (The `select_poses` job calls `select` `count`.)
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct ObservabilityRequest {
+    /// Arm label; may be left out when the campaign has one arm.
+    #[serde(deserialize_with = "super::request::label")]
+    pub arm: Option<String>,
+    /// A built-in model: serial, hybrid (the default), ur5, ur10, wam.
+    pub model: Option<String>,
+    /// A serial robot of one's own (what `--model-file` holds); replaces `model`.
+    pub robot: Option<crate::mdh::RobotDescription>,
+    /// Parameters kept at nominal.
+    #[serde(deserialize_with = "super::request::names")]
+    pub fix: Vec<String>,
+    /// Parameters identified that are fixed by default.
+    #[serde(deserialize_with = "super::request::names")]
+    pub free: Vec<String>,
     /// Number of poses to propose; `None`: as many as analysed.
     pub select: Option<usize>,
     /// Workspace grid candidates to choose from.
@@ -49,10 +64,59 @@ pub struct ObservabilityRequest {
 impl Default for ObservabilityRequest {
     fn default() -> Self {
         ObservabilityRequest {
+            arm: None,
+            model: None,
+            robot: None,
+            fix: vec![],
+            free: vec![],
             select: None,
             candidates: 2000,
             min_distance_mm: 50.0,
         }
+    }
+}
+
+impl super::request::Request for ObservabilityRequest {
+    const FIELDS: &'static [&'static str] = &[
+        "arm",
+        "model",
+        "robot",
+        "fix",
+        "free",
+        "select",
+        "candidates",
+        "min_distance_mm",
+    ];
+}
+
+impl ObservabilityRequest {
+    pub fn model_choice(&self) -> super::request::ModelChoice<'_> {
+        super::request::ModelChoice {
+            model: self.model.as_deref(),
+            robot: self.robot.as_ref(),
+            fix: &self.fix,
+            free: &self.free,
+            effects: &[],
+            level: 2,
+        }
+    }
+
+    /// Checks the request before any data is read; gives the model and its start.
+    pub fn check(&self) -> Result<super::request::BuiltModel, super::WorkflowError> {
+        use super::WorkflowError;
+        if self.select == Some(0) {
+            return Err(WorkflowError::field("select", "at least 1 pose"));
+        }
+        if self.candidates == 0 || self.candidates > 200_000 {
+            return Err(WorkflowError::field("candidates", "between 1 and 200000"));
+        }
+        if !(self.min_distance_mm.is_finite() && self.min_distance_mm >= 0.0) {
+            return Err(WorkflowError::field(
+                "min_distance_mm",
+                "a non-negative number",
+            ));
+        }
+        self.model_choice().build()
     }
 }
 

@@ -5,8 +5,8 @@ use kinematics::identify::{IdentifyOptions, Residual};
 use kinematics::paragrip::boundary_poses_deg;
 use kinematics::simulate::{simulate, thesis_arm1, SimulationSpec};
 use kinematics::workflow::{
-    identify, identify_campaign, DiagnoseRequest, EvaluateRequest, IdentifyRequest, Request,
-    WorkflowError,
+    identify, identify_campaign, DiagnoseRequest, EvaluateRequest, IdentifyRequest,
+    ObservabilityRequest, Request, WorkflowError,
 };
 use serde_json::{json, Value};
 
@@ -30,6 +30,29 @@ fn every_request_declares_exactly_its_serialized_fields() {
     fields_match::<IdentifyRequest>();
     fields_match::<DiagnoseRequest>();
     fields_match::<EvaluateRequest>();
+    fields_match::<ObservabilityRequest>();
+}
+
+#[test]
+fn the_observability_request_checks_its_numbers_and_its_model() {
+    let bad = |v: Value| -> (String, String) {
+        let req = ObservabilityRequest::from_json(v.clone()).unwrap();
+        match req.check() {
+            Err(WorkflowError::Field { field, message }) => (field, message),
+            other => panic!(
+                "{v}: expected a field error, got {:?}",
+                other.map(|b| b.start)
+            ),
+        }
+    };
+    assert_eq!(bad(json!({"select": 0})).0, "select");
+    assert_eq!(bad(json!({"candidates": 0})).0, "candidates");
+    assert_eq!(bad(json!({"min_distance_mm": -1.0})).0, "min_distance_mm");
+    assert_eq!(bad(json!({"model": "ur6"})).0, "model");
+    assert_eq!(bad(json!({"fix": "dl9"})).0, "fix");
+    let ok = ObservabilityRequest::from_json(json!({"model": "ur5", "select": 12})).unwrap();
+    let built = ok.check().unwrap();
+    assert_eq!(built.model.name(), "ur5");
 }
 
 fn field_error<R: Request + std::fmt::Debug>(v: Value) -> (String, String) {

@@ -7,9 +7,9 @@ use clap::{Args, Parser, Subcommand};
 
 use kinematics::campaign::{parse_campaign, Campaign};
 use kinematics::mdh::{MdhModel, RobotDescription};
-use kinematics::workflow::request::{split_list, start_parameters};
+use kinematics::workflow::request::split_list;
 use kinematics::workflow::WorkflowError;
-use kinematics::{Model, ParameterSet};
+use kinematics::Model;
 
 /// `print!` to standard output, except that a closed pipe (`paracal ... | head`) ends the
 /// program quietly instead of panicking.
@@ -134,12 +134,6 @@ impl ModelArgs {
 
     pub fn free(&self) -> Vec<String> {
         self.free.as_deref().map(split_list).unwrap_or_default()
-    }
-
-    /// Nominal parameters with the free/fixed choice applied.
-    pub fn start(&self, model: &dyn Model) -> Result<ParameterSet, CliError> {
-        start_parameters(model, &self.free(), &self.fix())
-            .map_err(|e| CliError::input(format!("--{e}")))
     }
 }
 
@@ -343,7 +337,9 @@ mod tests {
     //! other way round.
 
     use clap::CommandFactory;
-    use kinematics::workflow::{DiagnoseRequest, EvaluateRequest, IdentifyRequest, Request};
+    use kinematics::workflow::{
+        DiagnoseRequest, EvaluateRequest, IdentifyRequest, ObservabilityRequest, Request,
+    };
 
     /// The request fields a subcommand's flags map onto (`flag_of` in reverse), less the
     /// flags that only concern the command line's input and output.
@@ -395,6 +391,23 @@ mod tests {
                 "the {sub} job's parameters and the request differ"
             );
         }
+    }
+
+    /// `observability` and the two jobs on its request (`select_poses` calls `select`
+    /// `count`).
+    #[test]
+    fn every_option_of_observability_is_in_the_cli_and_both_jobs() {
+        let request = sorted(ObservabilityRequest::FIELDS.iter());
+        assert_eq!(cli_fields("observability", &["json"]), request);
+        assert_eq!(job_fields("observability"), request);
+        let renamed: Vec<String> = sorted(ObservabilityRequest::FIELDS.iter().map(|f| {
+            if *f == "select" {
+                "count"
+            } else {
+                f
+            }
+        }));
+        assert_eq!(job_fields("select_poses"), renamed);
     }
 
     #[test]

@@ -1,6 +1,6 @@
 //! `paracal observability`: how good a pose set is, and a better one.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use clap::Args;
 
@@ -30,20 +30,27 @@ pub struct ObservabilityArgs {
 }
 
 pub fn run(a: ObservabilityArgs) -> Result<(), CliError> {
-    let model = a.model.model()?;
-    let start = a.model.start(model.as_ref())?;
-    let campaign = match &a.campaign {
-        Some(path) => Some((read_campaign(path)?, path.display().to_string())),
-        None => None,
-    };
     let req = ObservabilityRequest {
+        arm: a.arm.clone(),
+        model: a.model.model_name(),
+        robot: a.model.robot()?,
+        fix: a.model.fix(),
+        free: a.model.free(),
         select: a.select,
         candidates: a.candidates,
         min_distance_mm: a.min_distance_mm,
     };
+    // The request is checked before the campaign is read, as the job checks it.
+    let built = req
+        .check()
+        .map_err(|e| super::workflow_error(e, a.campaign.as_deref().unwrap_or(Path::new(""))))?;
+    let campaign = match &a.campaign {
+        Some(path) => Some((read_campaign(path)?, path.display().to_string())),
+        None => None,
+    };
     let report = observability_report(
-        model.as_ref(),
-        &start,
+        built.model.as_ref(),
+        &built.start,
         campaign
             .as_ref()
             .map(|(c, name)| (c, a.arm.as_deref(), name.as_str())),

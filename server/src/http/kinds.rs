@@ -11,14 +11,13 @@ use std::time::Instant;
 
 use kinematics::campaign::{Campaign, JointLayout};
 use kinematics::report::CalibrationFile;
-use kinematics::workflow::request::{split_list, start_parameters};
 use kinematics::workflow::{
     self, observability_report, DiagnoseRequest, EvaluateRequest, IdentifyRequest,
     ObservabilityRequest, Request, WorkflowError,
 };
-use kinematics::{Model, ParameterSet};
+use kinematics::Model;
 use serde::de::DeserializeOwned;
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 use serde_json::value::RawValue;
 use serde_json::{Map, Value};
 
@@ -138,97 +137,20 @@ pub fn layout_mismatch(layout: &str, model: &dyn Model) -> Option<String> {
 // Shared parameters
 // ---------------------------------------------------------------------------------------
 
-/// The client's parameters of a job, read field by field so that every error names its
-/// field (`level: invalid type: string "two", expected u8`).
-struct Params<'a>(&'a Map<String, Value>);
-
-impl Params<'_> {
-    /// The value of `key` (absent or null: None).
-    fn get<T: DeserializeOwned>(&self, key: &str) -> Result<Option<T>, String> {
-        param(self.0, key)
-    }
-
-    /// A list of parameter names, as `"dl1,dxaxis"` or `["dl1", "dxaxis"]`.
-    fn names(&self, key: &str) -> Result<Option<String>, String> {
-        match self.0.get(key) {
-            None | Some(Value::Null) => Ok(None),
-            Some(Value::String(s)) => Ok(Some(s.clone())),
-            Some(Value::Array(items)) => items
-                .iter()
-                .map(|v| v.as_str().map(str::to_string))
-                .collect::<Option<Vec<String>>>()
-                .map(|l| Some(l.join(",")))
-                .ok_or_else(|| format!("{key}: a list of parameter names")),
-            Some(_) => Err(format!(
-                "{key}: parameter names, as \"dl1,dxaxis\" or [\"dl1\", \"dxaxis\"]"
-            )),
-        }
-    }
-
-    /// An arm label, as `"1"` or `1`.
-    fn label(&self, key: &str) -> Result<Option<String>, String> {
-        match self.0.get(key) {
-            None | Some(Value::Null) => Ok(None),
-            Some(Value::String(s)) => Ok(Some(s.clone())),
-            Some(Value::Number(n)) => Ok(Some(n.to_string())),
-            Some(_) => Err(format!("{key}: an arm label such as \"1\"")),
-        }
-    }
-}
-
-/// Model, free/fixed parameters and arm, as sent by the client.
-#[derive(Debug, Clone)]
-struct ModelChoice {
-    arm: Option<String>,
-    model: Option<String>,
-    fix: Option<String>,
-    free: Option<String>,
-}
-
-impl ModelChoice {
-    fn read(p: &Params) -> Result<ModelChoice, String> {
-        Ok(ModelChoice {
-            arm: p.label("arm")?,
-            model: p.get("model")?,
-            fix: p.names("fix")?,
-            free: p.names("free")?,
-        })
-    }
-}
-
-/// The same, resolved and checked: what is stored with the job.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-struct ResolvedChoice {
-    arm: Option<String>,
-    model: String,
-    fix: Vec<String>,
-    free: Vec<String>,
-}
-
-impl ResolvedChoice {
-    fn model(&self) -> Result<Box<dyn Model>, String> {
-        model(&self.model)
-    }
-
-    /// Nominal parameters with `free` then `fix` applied, as the workflows do.
-    fn start(&self, model: &dyn Model) -> Result<ParameterSet, String> {
-        start_parameters(model, &self.free, &self.fix).map_err(|e| e.to_string())
-    }
-}
-
 /// Picks the arm (the only one when none is named), then the model name (the one named,
 /// else the arm's, else the PARAGRIP default `hybrid`).
 fn resolve_arm(
-    choice: &ModelChoice,
+    arm: Option<&str>,
+    model: Option<&str>,
     campaign: &CampaignInfo,
     needs_data: bool,
 ) -> Result<(Option<String>, String), String> {
-    let arm = pick_arm(choice.arm.as_deref(), campaign, needs_data)?;
+    let arm = pick_arm(arm, campaign, needs_data)?;
     let arm_info = arm
         .as_ref()
         .and_then(|a| campaign.arms.iter().find(|x| &x.label == a));
-    let model_name = match (&choice.model, arm_info) {
-        (Some(m), _) => m.clone(),
+    let model_name = match (model, arm_info) {
+        (Some(m), _) => m.to_string(),
         (None, Some(ArmSummary { model: Some(m), .. })) => m.clone(),
         (None, Some(ArmSummary { layout, .. })) if layout != "paragrip" => {
             return Err(format!(
@@ -285,34 +207,6 @@ fn pick_arm(
     Ok(arm)
 }
 
-/// [`resolve_arm`], then the model and the parameter names checked.
-fn resolve(
-    choice: &ModelChoice,
-    campaign: &CampaignInfo,
-    needs_data: bool,
-) -> Result<ResolvedChoice, String> {
-    let (arm, model_name) = resolve_arm(choice, campaign, needs_data)?;
-    let arm_info = arm
-        .as_ref()
-        .and_then(|a| campaign.arms.iter().find(|x| &x.label == a));
-    let m = model(&model_name)?;
-    if let Some(a) = arm_info {
-        if let Some(problem) = layout_mismatch(&a.layout, m.as_ref()) {
-            return Err(problem);
-        }
-    }
-    let list = |l: &Option<String>| l.as_deref().map(split_list).unwrap_or_default();
-    let resolved = ResolvedChoice {
-        arm,
-        model: model_name,
-        fix: list(&choice.fix),
-        free: list(&choice.free),
-    };
-    // The names, and that something stays free, checked as the workflows check them.
-    resolved.start(m.as_ref())?;
-    Ok(resolved)
-}
-
 // Helpers shared by every kind module (`kinds_*.rs`).
 
 /// The value of `key` in a client's parameters (absent or null: None); an error names the
@@ -363,14 +257,6 @@ pub(super) fn stored<T: DeserializeOwned>(params: &Value) -> Result<T, JobError>
         .map_err(|e| JobError::Failed(format!("stored parameters: {e}")))
 }
 
-/// Keys the model choice reads; each kind adds its own.
-const CHOICE_KEYS: &[&str] = &["arm", "model", "fix", "free"];
-
-/// The model choice's keys and the kind's own; anything else is refused.
-fn reject_unknown(params: &Map<String, Value>, own: &[&str]) -> Result<(), String> {
-    only_keys(params, &[CHOICE_KEYS, own].concat())
-}
-
 // ---------------------------------------------------------------------------------------
 // identify, diagnose, evaluate: the requests of `kinematics::workflow`
 // ---------------------------------------------------------------------------------------
@@ -397,13 +283,8 @@ fn resolve_target(
     campaign: &CampaignInfo,
     needs_data: bool,
 ) -> Result<(), String> {
-    let choice = ModelChoice {
-        arm: arm.clone(),
-        model: model_name.clone().or_else(|| robot.map(|r| r.name.clone())),
-        fix: None,
-        free: None,
-    };
-    let resolved = resolve_arm(&choice, campaign, needs_data)?;
+    let named = model_name.clone().or_else(|| robot.map(|r| r.name.clone()));
+    let resolved = resolve_arm(arm.as_deref(), named.as_deref(), campaign, needs_data)?;
     *arm = resolved.0;
     *model_name = Some(resolved.1);
     Ok(())
@@ -778,59 +659,42 @@ impl JobKind for Evaluate {
 // observability and select_poses
 // ---------------------------------------------------------------------------------------
 
-#[derive(Debug, Serialize, Deserialize)]
-struct ObservabilityParams {
-    #[serde(flatten)]
-    choice: ResolvedChoice,
-    /// Poses to propose; None: as many as analysed.
-    select: Option<usize>,
-    candidates: usize,
-    min_distance_mm: f64,
-}
-
 /// Checks shared by `observability` and `select_poses`; `count_key` is how the kind names
-/// the number of poses to propose.
+/// the number of poses to propose (`select`, `count`). The job stores the request.
 fn prepare_observability(
-    params: Map<String, Value>,
+    mut params: Map<String, Value>,
     campaign: &CampaignInfo,
     count_key: &str,
 ) -> Result<Value, String> {
-    reject_unknown(&params, &[count_key, "candidates", "min_distance_mm"])?;
-    let p = Params(&params);
-    let choice = ModelChoice::read(&p)?;
-    let select: Option<usize> = p.get(count_key)?;
-    let defaults = ObservabilityRequest::default();
-    let candidates: usize = p.get("candidates")?.unwrap_or(defaults.candidates);
-    let min_distance_mm: f64 = p
-        .get("min_distance_mm")?
-        .unwrap_or(defaults.min_distance_mm);
-    if select == Some(0) {
-        return Err(format!("{count_key}: at least 1 pose"));
+    if count_key != "select" {
+        if params.contains_key("select") {
+            return Err(format!("select: this kind calls it {count_key}"));
+        }
+        if let Some(v) = params.remove(count_key) {
+            params.insert("select".into(), v);
+        }
     }
-    if candidates == 0 || candidates > 200_000 {
-        return Err("candidates: between 1 and 200000".into());
-    }
-    if !(min_distance_mm.is_finite() && min_distance_mm >= 0.0) {
-        return Err("min_distance_mm: a non-negative number".into());
-    }
-    // Which models have a workspace to propose poses from is the kinematics crate's to say:
-    // a model without one fails the job with its message.
-    let choice = resolve(&choice, campaign, false)?;
-    serde_json::to_value(ObservabilityParams {
-        choice,
-        select,
-        candidates,
-        min_distance_mm,
-    })
-    .map_err(|e| e.to_string())
+    let mut req: ObservabilityRequest =
+        read_request(params).map_err(|e| e.replace("select", count_key))?;
+    resolve_target(
+        &mut req.arm,
+        &mut req.model,
+        req.robot.as_ref(),
+        campaign,
+        false,
+    )?;
+    let built = req
+        .check()
+        .map_err(|e| e.to_string().replace("select", count_key))?;
+    check_layout(req.arm.as_deref(), built.model.as_ref(), campaign)?;
+    serde_json::to_value(&req).map_err(|e| e.to_string())
 }
 
 fn run_observability(params: &Value, ctx: &JobContext) -> Result<Box<RawValue>, JobError> {
-    let p: ObservabilityParams = stored(params)?;
-    let model = p.choice.model().map_err(JobError::Failed)?;
-    let start = p.choice.start(model.as_ref()).map_err(JobError::Failed)?;
+    let req: ObservabilityRequest = stored(params)?;
+    let built = req.check().map_err(|e| JobError::Failed(e.to_string()))?;
     ctx.progress.step(0.05, "reading the measurements")?;
-    let campaign: Option<Campaign> = if p.choice.arm.is_some() {
+    let campaign: Option<Campaign> = if req.arm.is_some() {
         ctx.campaign()?
     } else {
         None
@@ -840,23 +704,19 @@ fn run_observability(params: &Value, ctx: &JobContext) -> Result<Box<RawValue>, 
         0.1,
         format!(
             "choosing {} poses from {} candidates",
-            p.select
+            req.select
                 .map(|n| n.to_string())
                 .unwrap_or_else(|| "as many".into()),
-            p.candidates
+            req.candidates
         ),
     )?;
     let report = observability_report(
-        model.as_ref(),
-        &start,
+        built.model.as_ref(),
+        &built.start,
         campaign
             .as_ref()
-            .map(|c| (c, p.choice.arm.as_deref(), source.as_str())),
-        &ObservabilityRequest {
-            select: p.select,
-            candidates: p.candidates,
-            min_distance_mm: p.min_distance_mm,
-        },
+            .map(|c| (c, req.arm.as_deref(), source.as_str())),
+        &req,
     )
     .map_err(JobError::Failed)?;
     ctx.progress.step(0.95, "storing the result")?;
@@ -884,7 +744,11 @@ impl JobKind for ObservabilityKind {
             ),
             (
                 "model",
-                "serial or hybrid (default: the arm's model, else hybrid)",
+                "serial, hybrid, ur5, ur10 or wam (default: the arm's model, else hybrid); a serial robot proposes from the campaign's own poses",
+            ),
+            (
+                "robot",
+                "a serial robot of one's own: the robot description object that `--model-file` holds (replaces model)",
             ),
             ("fix", "parameters kept at nominal"),
             ("free", "parameters identified that are fixed by default"),
@@ -946,7 +810,11 @@ impl JobKind for SelectPoses {
             ),
             (
                 "model",
-                "serial or hybrid (default: the arm's model, else hybrid)",
+                "serial, hybrid, ur5, ur10 or wam (default: the arm's model, else hybrid); a serial robot chooses from the campaign's own poses",
+            ),
+            (
+                "robot",
+                "a serial robot of one's own: the robot description object that `--model-file` holds (replaces model)",
             ),
             ("fix", "parameters kept at nominal"),
             ("free", "parameters identified that are fixed by default"),

@@ -206,10 +206,13 @@ pub async fn resolve_stored_robot(
     if body.contains_key("robot") {
         return Ok(());
     }
+    let takes_robot = kind.parameters().iter().any(|(p, _)| *p == "robot");
     let named = match body.get("model") {
         Some(Value::String(m)) => Some(m.clone()),
         Some(_) => return Ok(()),
-        None => arm_model.map(str::to_string),
+        // The arm's model matters only to kinds that fit a model.
+        None if takes_robot => arm_model.map(str::to_string),
+        None => return Ok(()),
     };
     let Some(name) = named.filter(|n| kinematics::model_by_name(n).is_none()) else {
         return Ok(());
@@ -217,7 +220,7 @@ pub async fn resolve_stored_robot(
     let Some(desc) = stored_robot(db, &name).await? else {
         return Ok(());
     };
-    if !kind.parameters().iter().any(|(p, _)| *p == "robot") {
+    if !takes_robot {
         return Err(ApiError::unprocessable(format!(
             "model: '{name}' is a stored robot; the {} job takes the built-in models only",
             kind.name()

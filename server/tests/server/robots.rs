@@ -118,16 +118,33 @@ async fn a_posted_robot_is_used_by_an_arm_and_identifies_as_the_model_file_does(
         "the API's identification differs from --model-file's"
     );
 
-    // A kind that takes built-in models only says so.
+    // The observability job on the stored robot: the command line's result on the file.
     let r = s
-        .submit(id, json!({"kind": "observability", "model": "lab_arm"}))
+        .submit(
+            id,
+            json!({"kind": "observability", "model": "lab_arm", "select": 12}),
+        )
         .await;
-    let status = r.status();
-    let text = r.text().await.unwrap();
-    assert_eq!(status, 422, "{text}");
-    assert!(
-        text.contains("lab_arm") && text.contains("built-in models"),
-        "{text}"
+    assert_eq!(r.status(), 202);
+    let job = r.json::<Value>().await.unwrap()["id"].as_i64().unwrap();
+    let done = s.wait_job(job, Duration::from_secs(120)).await;
+    assert_eq!(done["status"], "done", "{done}");
+    let mut cli = paracal_json(&[
+        "observability",
+        "--json",
+        "--model-file",
+        robot_file.to_str().unwrap(),
+        "--select",
+        "12",
+        campaign.to_str().unwrap(),
+    ]);
+    let mut api = done["result"].clone();
+    for v in [&mut cli, &mut api] {
+        v.as_object_mut().unwrap().remove("source");
+    }
+    assert_eq!(
+        api, cli,
+        "the observability job differs from --model-file's"
     );
 }
 
