@@ -22,6 +22,7 @@ macro_rules! outln {
     ($($t:tt)*) => { crate::cli::write_stdout(&format!("{}\n", format_args!($($t)*))) };
 }
 
+mod backup;
 mod diagnose;
 mod export;
 mod identify;
@@ -72,6 +73,10 @@ pub enum Command {
     /// The stiffness model (thesis section 5): solve a structure, the gravity sag map, the
     /// identification load cases, the influence analysis.
     Stiffness(stiffness::StiffnessArgs),
+    /// A consistent copy of the database, also while the server runs.
+    Backup(backup::BackupArgs),
+    /// Bring the database back from a backup (the server stopped).
+    Restore(backup::RestoreArgs),
     /// Serve the workbench: REST API, job runner and dashboard (the default).
     Serve(paracal::http::ServeArgs),
 }
@@ -312,6 +317,8 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
         Some(Command::Report(a)) => report::run(a),
         Some(Command::Measure(a)) => measure::run(a),
         Some(Command::Stiffness(a)) => stiffness::run(a),
+        Some(Command::Backup(a)) => backup::run_backup(a),
+        Some(Command::Restore(a)) => backup::run_restore(a),
         Some(Command::Serve(a)) => serve(a),
         None => serve(paracal::http::ServeArgs::from_env()),
     }

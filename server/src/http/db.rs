@@ -99,6 +99,7 @@ pub async fn table_counts(db: &SqlitePool) -> Result<Vec<(String, i64)>, sqlx::E
         "results",
         "raw_files",
         "job_raw_inputs",
+        "robots",
     ] {
         let (n,): (i64,) = sqlx::query_as(&format!("SELECT COUNT(*) FROM {table}"))
             .fetch_one(db)
