@@ -949,13 +949,26 @@ pub fn diagnose(
     }
     transmission_gain_rivals(
         &mut steps,
-        &current,
+        &mut current,
+        &mut current_cv_resid,
+        &mut current_validation,
         &applicable,
         declared,
         &base_free,
         &data,
+        opts,
         runner,
     );
+    // A gain error adopted there is an effect added.
+    let kept: Vec<String> = current
+        .model
+        .effects()
+        .iter()
+        .map(|e| e.name(&joints))
+        .collect();
+    for r in reports.iter_mut() {
+        r.added = kept.contains(&r.effect);
+    }
     swap_rivals(
         &mut steps,
         &current,
@@ -1183,6 +1196,78 @@ pub fn diagnose(
     })
 }
 
+/// The steps after a transmission error of `joint` is replaced by the gain error beside
+/// the harmonic `orders`: the transmission's first step takes the orders (steps that only
+/// added orders to it are gone with them), and the gain error is one more step, with its
+/// evidence against the model before it.
+#[allow(clippy::too_many_arguments)]
+fn adopt_gain_error(
+    steps: &mut Vec<Step>,
+    before: &CandidateFit,
+    chosen: &mut CandidateFit,
+    joint: usize,
+    orders: Vec<u32>,
+    joints: &[String],
+    data: &Data,
+    cur_bic: f64,
+    m: usize,
+) {
+    let tname = Effect::Transmission {
+        joint,
+        orders: vec![],
+    }
+    .name(joints);
+    let mut first = true;
+    steps.retain_mut(|st| {
+        if st.effect != tname {
+            return true;
+        }
+        if first {
+            first = false;
+            st.params = 2 * orders.len();
+            st.orders = Some(orders.clone());
+            true
+        } else {
+            false
+        }
+    });
+    let (Some(cv), Some(cur_cv)) = (chosen.cv_pose_sq.as_ref(), before.cv_pose_sq.as_ref()) else {
+        return;
+    };
+    let n = data.poses.len();
+    let cur_sum: f64 = cur_cv.iter().sum();
+    let sum: f64 = cv.iter().sum();
+    let dk = chosen.k.saturating_sub(before.k).max(1);
+    let dof = m.saturating_sub(chosen.k).max(1);
+    let fstat =
+        ((before.rss - chosen.rss).max(0.0) / dk as f64) / (chosen.rss / dof as f64).max(1e-300);
+    let improved = (0..n).filter(|&k| cv[k] < cur_cv[k]).count();
+    let mut gains: Vec<f64> = (0..n).map(|k| cur_cv[k] - cv[k]).collect();
+    gains.sort_by(|a, b| b.total_cmp(a));
+    let total: f64 = gains.iter().sum();
+    let rest: f64 = gains[(n / 10).max(1).min(n)..].iter().sum();
+    steps.push(Step {
+        effect: Effect::Scale { joint }.name(joints),
+        orders: None,
+        params: chosen.k.saturating_sub(before.k),
+        heldout_rms_mm: cv_rms_mm(sum, data.samples.len()),
+        ident_rms_mm: (chosen.rss / data.samples.len() as f64).sqrt() * 1e3,
+        evidence: StepEvidence {
+            delta_bic: bic(chosen.rss, m, chosen.k) - cur_bic,
+            p_value: f_sf(fstat, dk as f64, dof as f64),
+            sign_p_value: sign_test_p(improved, n),
+            improved_poses: improved,
+            active_poses: n,
+            heldout_gain: 1.0 - (sum / cur_sum).sqrt(),
+            breadth: if total > 0.0 { rest / total } else { 0.0 },
+        },
+        alternatives: vec![],
+        ambiguous: false,
+        rivals: vec![],
+        validation_rms_mm: None,
+    });
+}
+
 /// A joint's transmission error against that joint's encoder gain error. Over a joint's
 /// working range a harmonic of low order is nearly a straight line in q plus an offset,
 /// which is what `scale_*` is, so a harmonic can take up a gain error together with the
@@ -1191,24 +1276,31 @@ pub fn diagnose(
 /// and a third-order error, and neither the gain error nor order 3 passes on top of it
 /// (docs/diagnosis-matrix.md: the largest group of failing pairs). After the selection,
 /// each transmission of a joint without a gain error is tried again with the gain error
-/// beside it and each single order 1 to 8 (and its own orders without order 1). When one
-/// of these predicts the held-out poses as well (within the cross-validation's scatter,
-/// [`within_cv_noise`]), the transmission's step is `ambiguous` with the gain error among
-/// its rivals. The model is not changed: adopting the replacement whenever its BIC was
-/// lower was tried on the matrix and added a gain error to 30 cases that have none.
+/// beside it and each single order 1 to 8 (and its own orders without order 1). The best
+/// of these (lowest BIC) replaces the transmission error when it passes the forward
+/// steps' bar: a BIC lower by more than `bic_threshold` and a lower held-out error (and no
+/// worse on a validation campaign); it then appears as one more step
+/// ([`adopt_gain_error`]). Otherwise, when one of them predicts the held-out poses as well
+/// (within the cross-validation's scatter, [`within_cv_noise`]), the transmission's step
+/// is `ambiguous` with the gain error among its rivals. Adopting on any lower BIC was tried
+/// on the matrix and added a gain error to about 30 cases that have none.
 #[allow(clippy::too_many_arguments)]
 fn transmission_gain_rivals(
-    steps: &mut [Step],
-    current: &CandidateFit,
+    steps: &mut Vec<Step>,
+    current: &mut CandidateFit,
+    current_cv_resid: &mut Vec<Vector3<f64>>,
+    current_validation: &mut Option<Vec<f64>>,
     applicable: &[Effect],
     declared: &dyn Model,
     base_free: &[(String, bool)],
     data: &Data,
+    opts: &DiagnoseOptions,
     runner: &dyn CandidateRunner,
 ) {
     let joints = current.model.joint_names();
     let effects = current.model.effects().to_vec();
     let mut trials: Vec<(usize, Vec<Effect>)> = Vec::new();
+    let mut trial_orders: Vec<Vec<u32>> = Vec::new();
     for e in &effects {
         let Effect::Transmission { joint, orders } = e else {
             continue;
@@ -1223,6 +1315,7 @@ fn transmission_gain_rivals(
             order_sets.push(without_first);
         }
         for set in order_sets {
+            trial_orders.push(set.clone());
             let cand = Effect::Transmission {
                 joint: *joint,
                 orders: set,
@@ -1254,11 +1347,64 @@ fn transmission_gain_rivals(
         // As in the swap check: a replacement whose fit is clearly worse (BIC 20 above)
         // cannot predict as well.
         if bic(cf.rss, m, cf.k) - cur_bic < 20.0 {
-            cf.cv_pose_sq = cross_validate(&cf, base_free, data).map(|(per_pose, _)| per_pose);
+            if let Some((per_pose, resid)) = cross_validate(&cf, base_free, data) {
+                cf.cv_pose_sq = Some(per_pose);
+                cf.cv_resid = Some(resid);
+            }
         }
         Some(cf)
     };
     let fits = runner.run(trials.len(), &evaluate);
+    // Adopted when it passes the forward steps' bar: a BIC lower by more than the step
+    // threshold and a lower held-out error (and, with a validation campaign, no worse
+    // there). Any lower BIC was tried on the matrix: it added a gain error to 30 cases
+    // that have none.
+    let cur_sum: f64 = cur_cv.iter().sum();
+    let adopt = fits
+        .iter()
+        .enumerate()
+        .filter_map(|(i, f)| f.as_ref().map(|f| (i, f)))
+        .filter(|(_, f)| {
+            bic(f.rss, m, f.k) - cur_bic < opts.bic_threshold
+                && f.cv_pose_sq
+                    .as_ref()
+                    .is_some_and(|cv| cv.iter().sum::<f64>() < cur_sum)
+        })
+        .min_by(|a, b| bic(a.1.rss, m, a.1.k).total_cmp(&bic(b.1.rss, m, b.1.k)))
+        .map(|(i, _)| i);
+    if let Some(i) = adopt {
+        let there = match (&opts.validation, current_validation.as_ref()) {
+            (Some(v), Some(now)) => match fits[i].as_ref().and_then(|f| validation_errors(f, v)) {
+                Some(e) if rms_of(&e) <= rms_of(now) => Some(Some(e)),
+                _ => None,
+            },
+            _ => Some(None),
+        };
+        if let Some(there) = there {
+            let joint = trials[i].0;
+            let orders = trial_orders[i].clone();
+            let mut chosen = fits.into_iter().nth(i).flatten().expect("adopted fit");
+            adopt_gain_error(
+                steps,
+                current,
+                &mut chosen,
+                joint,
+                orders,
+                &joints,
+                data,
+                cur_bic,
+                m,
+            );
+            if let Some(cv_resid) = chosen.cv_resid.take() {
+                *current_cv_resid = cv_resid;
+            }
+            if let Some(e) = there {
+                *current_validation = Some(e);
+            }
+            *current = chosen;
+            return;
+        }
+    }
     for (i, cf) in fits.iter().enumerate() {
         let Some(cv) = cf
             .as_ref()
