@@ -668,7 +668,14 @@ fn prepare_observability(
 ) -> Result<Value, String> {
     if count_key != "select" {
         if params.contains_key("select") {
-            return Err(format!("select: this kind calls it {count_key}"));
+            let takes: Vec<&str> = ObservabilityRequest::FIELDS
+                .iter()
+                .map(|f| if *f == "select" { count_key } else { f })
+                .collect();
+            return Err(format!(
+                "unknown parameter(s) select; this kind takes {}",
+                takes.join(", ")
+            ));
         }
         if let Some(v) = params.remove(count_key) {
             params.insert("select".into(), v);
