@@ -80,6 +80,12 @@ fn json_list(text: &str) -> Vec<String> {
     serde_json::from_str(text).unwrap_or_default()
 }
 
+/// A value as the JSON text a column stores; a failure is the server's (500), never an
+/// empty string in the database.
+fn json_text(v: &impl Serialize) -> ApiResult<String> {
+    serde_json::to_string(v).map_err(ApiError::internal)
+}
+
 fn set_info(r: SetRow) -> MeasurementSetInfo {
     MeasurementSetInfo {
         id: r.0,
@@ -681,9 +687,9 @@ pub async fn store(
     .bind(campaign_id)
     .bind(filename)
     .bind(&layout)
-    .bind(serde_json::to_string(&c.columns).unwrap_or_default())
-    .bind(serde_json::to_string(&c.extra_columns).unwrap_or_default())
-    .bind(serde_json::to_string(&arms).unwrap_or_default())
+    .bind(json_text(&c.columns)?)
+    .bind(json_text(&c.extra_columns)?)
+    .bind(json_text(&arms)?)
     .bind(c.rows.len() as i64)
     .bind(text.len() as i64)
     .bind(by)
@@ -746,7 +752,8 @@ pub async fn store(
                         m.dir
                             .iter()
                             .any(Option::is_some)
-                            .then(|| serde_json::to_string(&m.dir).unwrap_or_default()),
+                            .then(|| serde_json::to_string(&m.dir).ok())
+                            .flatten(),
                     ),
                     Col::Temp => b.push_bind(m.temp_c),
                     Col::Setup => b.push_bind((!m.setup.is_empty()).then_some(m.setup.as_str())),
@@ -1296,8 +1303,8 @@ async fn store_selfcal(
     .bind(campaign_id)
     .bind(filename)
     .bind(SELFCAL_LAYOUT)
-    .bind(serde_json::to_string(&columns).unwrap_or_default())
-    .bind(serde_json::to_string(&arms).unwrap_or_default())
+    .bind(json_text(&columns)?)
+    .bind(json_text(&arms)?)
     .bind(rows.len() as i64)
     .bind(text.len() as i64)
     .bind(by)
