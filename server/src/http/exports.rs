@@ -155,8 +155,23 @@ async fn job_report(
     if let (Some(o), Some((name,))) = (v.as_object_mut(), campaign) {
         o.insert("campaign".into(), serde_json::Value::String(name));
     }
-    let run =
+    let mut run =
         crate::report::Run::from_json(&v, &format!("job {id}")).map_err(ApiError::internal)?;
+    // O1..O5 of the poses: the latest observability job on the same campaign and arm.
+    let arm = v["params"].get("arm").cloned();
+    let obs: Vec<(i64, String, Option<String>)> = sqlx::query_as(
+        "SELECT j.id, j.params, r.data FROM jobs j LEFT JOIN results r ON r.job_id = j.id
+         WHERE j.campaign_id = $1 AND j.kind = 'observability' AND j.status = 'done'
+         ORDER BY j.id DESC",
+    )
+    .bind(job.campaign_id)
+    .fetch_all(&state.db)
+    .await?;
+    run.provenance.observability = obs.into_iter().find_map(|(oid, params, data)| {
+        let params: serde_json::Value = serde_json::from_str(&params).ok()?;
+        (params.get("arm").cloned() == arm).then_some(())?;
+        Some((oid, serde_json::from_str(&data?).ok()?))
+    });
     let page = crate::report::html(&run, &super::db::now());
     if !pdf {
         return Ok((

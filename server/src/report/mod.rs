@@ -31,6 +31,9 @@ pub struct Provenance {
     pub options: Option<Value>,
     /// Where the report was read from (a file name), when not a job.
     pub source: Option<String>,
+    /// The latest observability job of the same campaign and arm (its id and result):
+    /// O1..O5 of the campaign's poses, when one was run.
+    pub observability: Option<(i64, kinematics::workflow::ObservabilityReport)>,
 }
 
 /// The result the report shows.
@@ -74,6 +77,7 @@ impl Run {
                     finished_at: text("finished_at"),
                     options: v.get("params").cloned(),
                     source: None,
+                    observability: None,
                 },
                 outcome,
             });
@@ -431,10 +435,50 @@ fn diagnosis_section(d: &DiagnoseReport) -> String {
     s
 }
 
-fn observability_section(singular: &[f64]) -> String {
+/// O1..O5 (thesis eq. 4.57 and section 4.6) of an observability job's pose sets.
+fn indices_table(id: i64, o: &kinematics::workflow::ObservabilityReport) -> String {
+    let mut t = format!(
+        "<p>Observability indices from job {id} ({} model, parameters {}):</p><table><tr><th>pose set</th><th>poses</th><th>rank</th><th>O1</th><th>O2</th><th>O3</th><th>O4</th><th>O5</th></tr>",
+        esc(&o.model),
+        esc(&o.current.observability.parameters.join(", "))
+    );
+    let mut sets = vec![
+        (o.source.as_str(), &o.current),
+        ("proposed (max O1)", &o.proposed),
+    ];
+    if let Some(b) = &o.boundary {
+        sets.push(("boundary set (manual)", b));
+    }
+    for (name, set) in sets {
+        let i = &set.observability.indices;
+        t.push_str(&format!(
+            "<tr><td>{}</td><td class=\"num\">{}</td><td class=\"num\">{}</td>",
+            esc(name),
+            set.observability.poses,
+            set.observability.rank
+        ));
+        for v in [i.o1, i.o2, i.o3, i.o4, i.o5] {
+            t.push_str(&format!(
+                "<td class=\"num\" data-obs-value=\"{v}\">{v:.4e}</td>"
+            ));
+        }
+        t.push_str("</tr>");
+    }
+    t.push_str("</table>");
+    t
+}
+
+fn observability_section(
+    singular: &[f64],
+    job: Option<&(i64, kinematics::workflow::ObservabilityReport)>,
+) -> String {
     if singular.is_empty() {
         return String::new();
     }
+    let indices = match job {
+        Some((id, o)) => indices_table(*id, o),
+        None => "<p class=\"note\">No observability job on this campaign's arm: run one for the indices O1..O5 of its poses.</p>".into(),
+    };
     let max = singular.iter().cloned().fold(0.0, f64::max);
     let min = singular.iter().cloned().fold(f64::INFINITY, f64::min);
     let n = singular.len() as f64;
@@ -447,7 +491,7 @@ fn observability_section(singular: &[f64]) -> String {
         .map(|s| Some(s.max(1e-300).log10()))
         .collect();
     format!(
-        "<h2>Observability</h2><p>Singular values of the scaled identification Jacobian: largest {max:.4e}, smallest {min:.4e}, condition number {:.1}, geometric mean {geo:.4e}.</p><div class=\"figs\">{}</div>",
+        "<h2>Observability</h2>{indices}<p>Singular values of the identification Jacobian with unit columns: largest {max:.4e}, smallest {min:.4e}, condition number {:.1}, geometric mean {geo:.4e}.</p><div class=\"figs\">{}</div>",
         max / min.max(1e-300),
         svg::bars("fig-singular", "log10 of the singular values", &labels, &[svg::Series { label: "log10 σ", values: &values, errors: None }])
     )
@@ -555,7 +599,10 @@ pub fn html(run: &Run, generated_at: &str) -> String {
             ));
             body.push_str("<h2>Parameters</h2>");
             body.push_str(&parameter_section(&r.parameters, "parameters"));
-            body.push_str(&observability_section(&r.singular_values));
+            body.push_str(&observability_section(
+                &r.singular_values,
+                run.provenance.observability.as_ref(),
+            ));
             body.push_str("<h2>Warnings</h2>");
             body.push_str(&list(&r.warnings));
         }

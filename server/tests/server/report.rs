@@ -101,6 +101,17 @@ async fn the_report_shows_the_jobs_numbers_and_opens_in_chromium() {
     )
     .await;
     assert_eq!(status, 422, "{text}");
+    // With an observability job on the arm, the identify report shows its O1..O5.
+    let (_, html) = page(&s, &format!("/api/jobs/{}/report", identify["id"])).await;
+    assert!(
+        html.contains(&format!("Observability indices from job {}", obs["id"])),
+        "the report names the observability job"
+    );
+    let o1 = obs["result"]["current"]["indices"]["o1"].as_f64().unwrap();
+    assert!(
+        html.contains(&format!("data-obs-value=\"{o1}\"")),
+        "O1 {o1} of the campaign's poses is shown"
+    );
 
     if browser::skip() {
         return;
