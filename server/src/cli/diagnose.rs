@@ -77,7 +77,7 @@ pub fn run(a: DiagnoseArgs) -> Result<(), CliError> {
     let json = to_json(&report);
     if let Some(out) = &a.out {
         let calib = report.calibration_file(built.model.as_ref());
-        write_output(out, &to_json(&calib))?;
+        write_output(out, to_json(&calib))?;
     }
     if a.json {
         outln!("{json}");

@@ -2,14 +2,13 @@
 //! `identify`, or the `--out` file of `identify` or `diagnose`) in a file a controller, ROS
 //! or a quality record reads. The conversion is `kinematics::export`; this reads and writes.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use clap::{Args, Subcommand};
 
 use kinematics::export::{export, ExportFormat};
-use kinematics::report::CalibrationFile;
 
-use super::{read_text, write_output, CliError};
+use super::{read_calibration, write_output, CliError};
 
 #[derive(Debug, Args)]
 pub struct ExportArgs {
@@ -74,17 +73,4 @@ pub fn run(a: ExportArgs) -> Result<(), CliError> {
             Ok(())
         }
     }
-}
-
-/// Reads a calibration file, naming line and column when it is not one.
-pub fn read_calibration(path: &Path) -> Result<CalibrationFile, CliError> {
-    let text = read_text(path)?;
-    serde_json::from_str(&text).map_err(|e| {
-        CliError::input(format!(
-            "{}: not a calibration file (line {}, column {}: {e})",
-            path.display(),
-            e.line(),
-            e.column()
-        ))
-    })
 }

@@ -4,11 +4,11 @@ use std::path::PathBuf;
 
 use clap::Args;
 
-use kinematics::report::{CalibrationFile, EvaluateReport, IdentifyReport};
+use kinematics::report::{EvaluateReport, IdentifyReport};
 use kinematics::workflow::request::{parse_residual, split_list};
 use kinematics::workflow::{evaluate, identify, EvaluateRequest, IdentifyRequest};
 
-use super::{clock, emit, read_campaign, read_text, to_json, workflow_error, CliError, ModelArgs};
+use super::{clock, emit, read_campaign, to_json, workflow_error, CliError, ModelArgs};
 
 #[derive(Debug, Args)]
 pub struct IdentifyArgs {
@@ -148,15 +148,7 @@ pub struct EvaluateArgs {
 }
 
 pub fn run_evaluate(a: EvaluateArgs) -> Result<(), CliError> {
-    let text = read_text(&a.params)?;
-    let calib: CalibrationFile = serde_json::from_str(&text).map_err(|e| {
-        CliError::input(format!(
-            "{}: not a calibration file (line {}, column {}: {e})",
-            a.params.display(),
-            e.line(),
-            e.column()
-        ))
-    })?;
+    let calib = super::read_calibration(&a.params)?;
     let req = EvaluateRequest {
         arm: a.arm.clone(),
         rebase: a.rebase,

@@ -236,6 +236,20 @@ pub fn read_text(path: &Path) -> Result<String, CliError> {
     })
 }
 
+/// Reads a calibration file (the JSON of `identify`, or the `--out` file of `identify` or
+/// `diagnose`), naming line and column when it is not one.
+pub fn read_calibration(path: &Path) -> Result<kinematics::report::CalibrationFile, CliError> {
+    let text = read_text(path)?;
+    serde_json::from_str(&text).map_err(|e| {
+        CliError::input(format!(
+            "{}: not a calibration file (line {}, column {}: {e})",
+            path.display(),
+            e.line(),
+            e.column()
+        ))
+    })
+}
+
 /// Reads and validates a campaign file; every error of the file is listed.
 pub fn read_campaign(path: &Path) -> Result<Campaign, CliError> {
     let text = read_text(path)?;
@@ -251,7 +265,7 @@ pub fn read_campaign(path: &Path) -> Result<Campaign, CliError> {
     })
 }
 
-pub fn write_output(path: &PathBuf, text: &str) -> Result<(), CliError> {
+pub fn write_output(path: &PathBuf, text: impl AsRef<[u8]>) -> Result<(), CliError> {
     // Write to a temporary file first and rename, so a failed write leaves no half file.
     let tmp = path.with_extension("tmp-paracal");
     std::fs::write(&tmp, text)

@@ -39,7 +39,7 @@ pub fn run(a: ReportArgs) -> Result<(), CliError> {
             return Err(CliError::input("--pdf writes a file: give --out run.pdf"));
         };
         let bytes = pdf(&page).map_err(CliError::failed)?;
-        return write_bytes(out, &bytes);
+        return super::write_output(out, &bytes);
     }
     match &a.out {
         Some(out) => super::write_output(out, &page),
@@ -48,14 +48,4 @@ pub fn run(a: ReportArgs) -> Result<(), CliError> {
             Ok(())
         }
     }
-}
-
-fn write_bytes(path: &PathBuf, bytes: &[u8]) -> Result<(), CliError> {
-    let tmp = path.with_extension("tmp-paracal");
-    std::fs::write(&tmp, bytes)
-        .and_then(|_| std::fs::rename(&tmp, path))
-        .map_err(|e| {
-            let _ = std::fs::remove_file(&tmp);
-            CliError::input(format!("cannot write {}: {e}", path.display()))
-        })
 }

@@ -283,7 +283,7 @@ fn run_simulate(a: SimulateArgs) -> Result<(), CliError> {
         let (truth, readings) = simulate_measurement_set(&system, &opts, pose_set)
             .map_err(|e| CliError::failed(e.to_string()))?;
         if let Some(p) = &a.poses_out {
-            write_output(p, &write_poses_csv(&system, &readings))?;
+            write_output(p, write_poses_csv(&system, &readings))?;
         }
         if let Some(p) = &a.truth_out {
             write_output(p, &(to_json(&truth) + "\n"))?;

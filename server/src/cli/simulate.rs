@@ -255,7 +255,7 @@ pub fn run(a: SimulateArgs) -> Result<(), CliError> {
             parameters: parameter_reports(&truth, None),
             robot: kinematics::report::custom_robot(model.as_ref()),
         };
-        write_output(path, &to_json(&file))?;
+        write_output(path, to_json(&file))?;
     }
     match &a.out {
         Some(path) => write_output(path, &csv)?,

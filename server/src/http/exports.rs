@@ -13,16 +13,6 @@ use kinematics::export::{export, ExportFormat, FORMAT_NAMES};
 use super::error::{ApiPath, ApiQuery, ApiResult, ErrorBody};
 use super::{ApiError, AppState};
 
-/// kind, status, parameters, result, campaign name, finished at.
-type JobCalibrationRow = (
-    String,
-    String,
-    String,
-    Option<String>,
-    String,
-    Option<String>,
-);
-
 pub fn router() -> OpenApiRouter<AppState> {
     OpenApiRouter::new()
         .routes(routes!(export_job))
@@ -49,32 +39,22 @@ async fn export_job(
             FORMAT_NAMES.join(", ")
         ))
     })?;
-    let row: Option<JobCalibrationRow> = sqlx::query_as(
-        "SELECT j.kind, j.status, j.params, r.data, c.name, j.finished_at
-             FROM jobs j JOIN campaigns c ON c.id = j.campaign_id
-             LEFT JOIN results r ON r.job_id = j.id WHERE j.id = $1",
-    )
-    .bind(id)
-    .fetch_optional(&state.db)
-    .await?;
-    let Some((kind, status, params, result, campaign, finished)) = row else {
-        return Err(ApiError::not_found(format!("no job {id}")));
-    };
-    if !super::kinds::CALIBRATION_KINDS.contains(&kind.as_str()) {
-        return Err(ApiError::unprocessable(format!(
-            "job {id} is of kind {kind}; a calibration comes from an {} job",
+    let (job, campaign) = finished_job(
+        &state,
+        id,
+        super::kinds::CALIBRATION_KINDS,
+        &format!(
+            "a calibration comes from an {} job",
             super::kinds::CALIBRATION_KINDS.join(" or ")
-        )));
-    }
-    let (Some(result), "done") = (result, status.as_str()) else {
-        return Err(ApiError::conflict(format!(
-            "job {id} is {status}; only a finished job has a calibration"
-        )));
-    };
-    let params: serde_json::Value = serde_json::from_str(&params)
+        ),
+    )
+    .await?;
+    let params: serde_json::Value = serde_json::from_str(job.params.get())
         .map_err(|e| ApiError::internal(format!("job {id} parameters: {e}")))?;
-    let calib = super::kinds::calibration_of(&kind, &params, &result)
+    let result = job.result.as_ref().map(|r| r.get()).unwrap_or("null");
+    let calib = super::kinds::calibration_of(&job.kind, &params, result)
         .map_err(|e| ApiError::internal(format!("job {id}: {e}")))?;
+    let (kind, finished) = (&job.kind, job.finished_at.clone());
     let source = format!(
         "job {id} ({kind}) of campaign '{campaign}'{}",
         finished
@@ -134,26 +114,16 @@ async fn job_report(
             )))
         }
     };
-    let job = super::jobs::require_job(&state.db, id).await?;
-    if !["identify", "diagnose", "evaluate"].contains(&job.kind.as_str()) {
-        return Err(ApiError::unprocessable(format!(
-            "job {id} is of kind {}; a run report is made for identify, diagnose and evaluate jobs",
-            job.kind
-        )));
-    }
-    if job.status != "done" || job.result.is_none() {
-        return Err(ApiError::conflict(format!(
-            "job {id} is {}; only a finished job has a report",
-            job.status
-        )));
-    }
-    let campaign: Option<(String,)> = sqlx::query_as("SELECT name FROM campaigns WHERE id = $1")
-        .bind(job.campaign_id)
-        .fetch_optional(&state.db)
-        .await?;
+    let (job, campaign) = finished_job(
+        &state,
+        id,
+        &["identify", "diagnose", "evaluate"],
+        "a run report is made for identify, diagnose and evaluate jobs",
+    )
+    .await?;
     let mut v = serde_json::to_value(&job).map_err(ApiError::internal)?;
-    if let (Some(o), Some((name,))) = (v.as_object_mut(), campaign) {
-        o.insert("campaign".into(), serde_json::Value::String(name));
+    if let Some(o) = v.as_object_mut() {
+        o.insert("campaign".into(), serde_json::Value::String(campaign));
     }
     let mut run =
         crate::report::Run::from_json(&v, &format!("job {id}")).map_err(ApiError::internal)?;
@@ -195,4 +165,32 @@ async fn job_report(
         bytes,
     )
         .into_response())
+}
+
+/// A finished job of one of `kinds` and its campaign's name: 404 when there is no such
+/// job, 422 for another kind (`why` says which kinds it takes), 409 while unfinished.
+async fn finished_job(
+    state: &AppState,
+    id: i64,
+    kinds: &[&str],
+    why: &str,
+) -> ApiResult<(super::jobs::JobView, String)> {
+    let job = super::jobs::require_job(&state.db, id).await?;
+    if !kinds.contains(&job.kind.as_str()) {
+        return Err(ApiError::unprocessable(format!(
+            "job {id} is of kind {}; {why}",
+            job.kind
+        )));
+    }
+    if job.status != "done" || job.result.is_none() {
+        return Err(ApiError::conflict(format!(
+            "job {id} is {}; only a finished job has one",
+            job.status
+        )));
+    }
+    let (campaign,): (String,) = sqlx::query_as("SELECT name FROM campaigns WHERE id = $1")
+        .bind(job.campaign_id)
+        .fetch_one(&state.db)
+        .await?;
+    Ok((job, campaign))
 }

@@ -169,6 +169,28 @@ struct Accuracy<'a> {
     ref_after: &'a ReferenceAccuracy,
 }
 
+impl<'a> Accuracy<'a> {
+    /// A calibrated model against the nominal one (the `identify` and `evaluate` results:
+    /// `nominal` beside the top-level identification and reference figures).
+    fn against_nominal(
+        after_label: &'a str,
+        nominal: &'a kinematics::report::AccuracyBlock,
+        identification: &'a ErrorStats,
+        reference: &'a ReferenceAccuracy,
+    ) -> Self {
+        Accuracy {
+            before_label: "nominal",
+            after_label,
+            before_path: "nominal",
+            after_path: "",
+            ident_before: &nominal.identification,
+            ident_after: identification,
+            ref_before: &nominal.reference,
+            ref_after: reference,
+        }
+    }
+}
+
 fn summary_table(a: &Accuracy) -> String {
     let mut t = format!(
         "<table class=\"summary\"><tr><th></th><th>{}</th><th>{}</th></tr>",
@@ -582,16 +604,12 @@ pub fn html(run: &Run, generated_at: &str) -> String {
     }
     match &run.outcome {
         Outcome::Identify(r) => {
-            let a = Accuracy {
-                before_label: "nominal",
-                after_label: "identified",
-                before_path: "nominal",
-                after_path: "",
-                ident_before: &r.nominal.identification,
-                ident_after: &r.identification,
-                ref_before: &r.nominal.reference,
-                ref_after: &r.reference,
-            };
+            let a = Accuracy::against_nominal(
+                "identified",
+                &r.nominal,
+                &r.identification,
+                &r.reference,
+            );
             push_accuracy(&mut body, &a);
             body.push_str(&format!(
                 "<p>Identification residual: R2 {:.4} mm (eq. 4.49), R∞ {:.4} mm (eq. 4.50), σ {:.4} mm per coordinate; solver {}.</p>",
@@ -626,16 +644,12 @@ pub fn html(run: &Run, generated_at: &str) -> String {
             body.push_str(&list(&r.warnings));
         }
         Outcome::Evaluate(r) => {
-            let a = Accuracy {
-                before_label: "nominal",
-                after_label: "calibrated",
-                before_path: "nominal",
-                after_path: "",
-                ident_before: &r.nominal.identification,
-                ident_after: &r.identification,
-                ref_before: &r.nominal.reference,
-                ref_after: &r.reference,
-            };
+            let a = Accuracy::against_nominal(
+                "calibrated",
+                &r.nominal,
+                &r.identification,
+                &r.reference,
+            );
             push_accuracy(&mut body, &a);
             body.push_str("<h2>Warnings</h2>");
             body.push_str(&list(&r.warnings));

@@ -113,6 +113,20 @@ impl TestServer {
         get_json(&self.client, &self.url(path)).await
     }
 
+    /// Submits a job and waits until it is done (failing the test otherwise); its view.
+    pub async fn run_job(&self, campaign: i64, body: Value) -> Value {
+        let r = self.submit(campaign, body.clone()).await;
+        let status = r.status();
+        let text = r.text().await.expect("body");
+        assert_eq!(status, 202, "{body}: {text}");
+        let id = serde_json::from_str::<Value>(&text).expect("json")["id"]
+            .as_i64()
+            .expect("id");
+        let done = self.wait_job(id, Duration::from_secs(180)).await;
+        assert_eq!(done["status"], "done", "{body}: {done}");
+        done
+    }
+
     pub async fn wait_job(&self, id: i64, timeout: Duration) -> Value {
         wait_job(&self.client, &self.base, id, timeout).await
     }

@@ -1,21 +1,10 @@
 //! `GET /api/jobs/{id}/export/{format}` gives what `paracal export` gives on the job's
 //! calibration, and refuses what has no calibration or no such format.
 
-use std::time::Duration;
-
 use serde_json::{json, Value};
 
 use super::common::{campaign_csv, paracal, TestServer};
 use super::workflows::ur5_campaign_csv;
-
-async fn done_job(s: &TestServer, campaign: i64, body: Value) -> Value {
-    let r = s.submit(campaign, body.clone()).await;
-    assert_eq!(r.status(), 202, "{body}");
-    let id = r.json::<Value>().await.unwrap()["id"].as_i64().unwrap();
-    let done = s.wait_job(id, Duration::from_secs(180)).await;
-    assert_eq!(done["status"], "done", "{done}");
-    done
-}
 
 async fn get_text(s: &TestServer, path: &str) -> (u16, String, reqwest::header::HeaderMap) {
     let r = s.client.get(s.url(path)).send().await.unwrap();
@@ -37,7 +26,9 @@ async fn a_jobs_exports_equal_the_command_lines() {
     let s = TestServer::start().await;
     let id = s.create_campaign("ur5 export").await;
     assert_eq!(s.upload(id, &ur5_campaign_csv()).await.status(), 201);
-    let job = done_job(&s, id, json!({"kind": "identify", "model": "ur5"})).await;
+    let job = s
+        .run_job(id, json!({"kind": "identify", "model": "ur5"}))
+        .await;
     let job_id = job["id"].as_i64().unwrap();
     let calib = s.dir.path().join("calib.json");
     std::fs::write(&calib, job["result"].to_string()).unwrap();
@@ -87,7 +78,9 @@ async fn a_paragrip_calibration_exports_as_a_table_and_observability_not_at_all(
     let s = TestServer::start().await;
     let id = s.create_campaign("arm").await;
     assert_eq!(s.upload(id, &campaign_csv("1", 11, 5)).await.status(), 201);
-    let job = done_job(&s, id, json!({"kind": "identify", "model": "hybrid"})).await;
+    let job = s
+        .run_job(id, json!({"kind": "identify", "model": "hybrid"}))
+        .await;
     let job_id = job["id"].as_i64().unwrap();
     let (status, text, _) = get_text(&s, &format!("/api/jobs/{job_id}/export/urdf")).await;
     assert_eq!(status, 422, "{text}");
@@ -96,7 +89,7 @@ async fn a_paragrip_calibration_exports_as_a_table_and_observability_not_at_all(
     assert_eq!(status, 200, "{text}");
     assert!(text.contains("\ndphi0,deg,"), "{text}");
 
-    let obs = done_job(&s, id, json!({"kind": "observability"})).await;
+    let obs = s.run_job(id, json!({"kind": "observability"})).await;
     let (status, text, _) = get_text(
         &s,
         &format!("/api/jobs/{}/export/urdf", obs["id"].as_i64().unwrap()),

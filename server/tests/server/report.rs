@@ -2,22 +2,11 @@
 //! job's JSON, the API's page and the command line's agree, and in headless Chromium it
 //! opens without page errors or network requests with its figures drawn.
 
-use std::collections::BTreeMap;
-use std::time::Duration;
-
 use serde_json::{json, Value};
+use std::collections::BTreeMap;
 
 use super::browser::{self, browser, js, workspace};
 use super::common::{campaign_csv, paracal, TestServer};
-
-async fn done_job(s: &TestServer, campaign: i64, body: Value) -> Value {
-    let r = s.submit(campaign, body.clone()).await;
-    assert_eq!(r.status(), 202, "{body}");
-    let id = r.json::<Value>().await.unwrap()["id"].as_i64().unwrap();
-    let done = s.wait_job(id, Duration::from_secs(180)).await;
-    assert_eq!(done["status"], "done", "{done}");
-    done
-}
 
 async fn page(s: &TestServer, path: &str) -> (u16, String) {
     let r = s.client.get(s.url(path)).send().await.unwrap();
@@ -59,8 +48,10 @@ async fn the_report_shows_the_jobs_numbers_and_opens_in_chromium() {
     let s = TestServer::start().await;
     let id = s.create_campaign("report arm").await;
     assert_eq!(s.upload(id, &campaign_csv("1", 11, 5)).await.status(), 201);
-    let identify = done_job(&s, id, json!({"kind": "identify", "model": "hybrid"})).await;
-    let diagnose = done_job(&s, id, json!({"kind": "diagnose"})).await;
+    let identify = s
+        .run_job(id, json!({"kind": "identify", "model": "hybrid"}))
+        .await;
+    let diagnose = s.run_job(id, json!({"kind": "diagnose"})).await;
 
     for job in [&identify, &diagnose] {
         let job_id = job["id"].as_i64().unwrap();
@@ -92,7 +83,7 @@ async fn the_report_shows_the_jobs_numbers_and_opens_in_chromium() {
     }
 
     // Refusals: an observability job has no run report; an unknown format.
-    let obs = done_job(&s, id, json!({"kind": "observability"})).await;
+    let obs = s.run_job(id, json!({"kind": "observability"})).await;
     let (status, text) = page(&s, &format!("/api/jobs/{}/report", obs["id"])).await;
     assert_eq!(status, 422, "{text}");
     let (status, text) = page(

@@ -4,7 +4,6 @@
 //! settings; evaluate of a calibration made by a job of another campaign.
 
 use std::process::Command;
-use std::time::Duration;
 
 use kinematics::campaign::write_campaign;
 use kinematics::simulate::{simulate, SimulationSpec};
@@ -17,19 +16,6 @@ fn without_elapsed(mut v: Value) -> Value {
         o.remove("elapsed_ms");
     }
     v
-}
-
-async fn run(s: &TestServer, campaign: i64, body: Value) -> Value {
-    let r = s.submit(campaign, body.clone()).await;
-    let status = r.status();
-    let text = r.text().await.unwrap();
-    assert_eq!(status, 202, "{body}: {text}");
-    let id = serde_json::from_str::<Value>(&text).unwrap()["id"]
-        .as_i64()
-        .unwrap();
-    let done = s.wait_job(id, Duration::from_secs(180)).await;
-    assert_eq!(done["status"], "done", "{body}: {done}");
-    done
 }
 
 /// A UR5 campaign from the kinematics crate's simulator: 30 random identification poses and
@@ -66,13 +52,13 @@ async fn identify_job_equals_the_command_line_for_every_option() {
     let f = file.to_str().unwrap();
 
     // Effects, level 3, a parameter fixed and one freed, the seed.
-    let done = run(
-        &s,
-        id,
-        json!({"kind": "identify", "effects": ["backlash_phi1", "transmission_phi4:2"],
+    let done = s
+        .run_job(
+            id,
+            json!({"kind": "identify", "effects": ["backlash_phi1", "transmission_phi4:2"],
                "level": 3, "fix": "dl1", "free": ["dl4"], "seed": 4}),
-    )
-    .await;
+        )
+        .await;
     let cli = paracal_json(&[
         "identify",
         "--json",
@@ -103,12 +89,12 @@ async fn identify_job_equals_the_command_line_for_every_option() {
     );
 
     // The other residual.
-    let done = run(
-        &s,
-        id,
-        json!({"kind": "identify", "residual": "linf", "model": "serial"}),
-    )
-    .await;
+    let done = s
+        .run_job(
+            id,
+            json!({"kind": "identify", "residual": "linf", "model": "serial"}),
+        )
+        .await;
     let cli = paracal_json(&[
         "identify",
         "--json",
@@ -139,7 +125,9 @@ async fn identify_job_takes_a_robot_description_as_the_model_file_does() {
     let robot_file = s.dir.path().join("lab_arm.json");
     std::fs::write(&robot_file, robot.to_string()).unwrap();
 
-    let done = run(&s, id, json!({"kind": "identify", "robot": robot})).await;
+    let done = s
+        .run_job(id, json!({"kind": "identify", "robot": robot}))
+        .await;
     assert_eq!(done["params"]["model"], "lab_arm");
     let cli = paracal_json(&[
         "identify",
@@ -199,14 +187,14 @@ async fn diagnose_job_equals_the_command_line_for_every_option() {
     assert_eq!(s.upload(id, &csv).await.status(), 201);
     let file = s.dir.path().join("c.csv");
     std::fs::write(&file, &csv).unwrap();
-    let done = run(
-        &s,
-        id,
-        json!({"kind": "diagnose", "only": "drift,backlash_phi1", "cmm_noise_mm": 0.02,
+    let done = s
+        .run_job(
+            id,
+            json!({"kind": "diagnose", "only": "drift,backlash_phi1", "cmm_noise_mm": 0.02,
                "folds": 4, "max_effects": 2, "seed": 3, "fix": "dl1", "free": "dl4",
                "model": "hybrid"}),
-    )
-    .await;
+        )
+        .await;
     let cli = paracal_json(&[
         "diagnose",
         "--json",
@@ -242,15 +230,15 @@ async fn evaluate_job_applies_a_calibration_made_in_another_campaign() {
     let other_csv = campaign_csv("1", 22, 3);
     assert_eq!(s.upload(train, &train_csv).await.status(), 201);
     assert_eq!(s.upload(other, &other_csv).await.status(), 201);
-    let calib = run(&s, train, json!({"kind": "identify"})).await;
+    let calib = s.run_job(train, json!({"kind": "identify"})).await;
     let calib_id = calib["id"].as_i64().unwrap();
 
-    let done = run(
-        &s,
-        other,
-        json!({"kind": "evaluate", "calibration": calib_id, "rebase": true}),
-    )
-    .await;
+    let done = s
+        .run_job(
+            other,
+            json!({"kind": "evaluate", "calibration": calib_id, "rebase": true}),
+        )
+        .await;
     assert_eq!(
         done["params"],
         json!({"calibration": calib_id, "arm": "1", "rebase": true})
@@ -279,13 +267,15 @@ async fn evaluate_job_applies_a_calibration_made_in_another_campaign() {
     );
 
     // A diagnosis' calibration too: the geometry with the effects it found.
-    let diag = run(&s, train, json!({"kind": "diagnose", "only": ["drift"]})).await;
-    let done = run(
-        &s,
-        other,
-        json!({"kind": "evaluate", "calibration": diag["id"]}),
-    )
-    .await;
+    let diag = s
+        .run_job(train, json!({"kind": "diagnose", "only": ["drift"]}))
+        .await;
+    let done = s
+        .run_job(
+            other,
+            json!({"kind": "evaluate", "calibration": diag["id"]}),
+        )
+        .await;
     let out = dir.path().join("diag-calib.json");
     let campaign_file = dir.path().join("train.csv");
     std::fs::write(&campaign_file, &train_csv).unwrap();
@@ -310,12 +300,9 @@ async fn evaluate_job_applies_a_calibration_made_in_another_campaign() {
     assert_eq!(done["result"], cli);
 
     // What is not a calibration is refused at submission, naming the field.
-    let obs = run(
-        &s,
-        train,
-        json!({"kind": "observability", "candidates": 50}),
-    )
-    .await;
+    let obs = s
+        .run_job(train, json!({"kind": "observability", "candidates": 50}))
+        .await;
     for (body, needle) in [
         (json!({"kind": "evaluate"}), "calibration: missing"),
         (
@@ -407,7 +394,7 @@ async fn a_campaign_of_two_setups_is_stored_identified_and_diagnosed_as_on_the_c
     let file = s.dir.path().join("two.csv");
     std::fs::write(&file, &csv).unwrap();
     let f = file.to_str().unwrap();
-    let done = run(&s, id, json!({"kind": "identify"})).await;
+    let done = s.run_job(id, json!({"kind": "identify"})).await;
     let cli = paracal_json(&["identify", "--json", f]);
     assert_eq!(
         without_elapsed(done["result"].clone()),
@@ -422,7 +409,9 @@ async fn a_campaign_of_two_setups_is_stored_identified_and_diagnosed_as_on_the_c
     assert!(names.contains(&"setup.east.rz"), "{names:?}");
     assert!(done["result"]["identification"]["rms_mm"].as_f64().unwrap() < 0.06);
 
-    let done = run(&s, id, json!({"kind": "diagnose", "only": ["drift"]})).await;
+    let done = s
+        .run_job(id, json!({"kind": "diagnose", "only": ["drift"]}))
+        .await;
     let cli = paracal_json(&["diagnose", "--json", "--only", "drift", f]);
     assert_eq!(
         without_elapsed(done["result"].clone()),
@@ -439,12 +428,12 @@ async fn diagnose_job_validates_on_another_campaign_as_the_command_line_does() {
     let other_csv = campaign_csv("1", 32, 3);
     assert_eq!(s.upload(train, &train_csv).await.status(), 201);
     assert_eq!(s.upload(other, &other_csv).await.status(), 201);
-    let done = run(
-        &s,
-        train,
-        json!({"kind": "diagnose", "only": ["drift"], "validate": other}),
-    )
-    .await;
+    let done = s
+        .run_job(
+            train,
+            json!({"kind": "diagnose", "only": ["drift"], "validate": other}),
+        )
+        .await;
     assert_eq!(done["params"]["validate"], other);
     let mut api = without_elapsed(done["result"].clone());
     assert_eq!(
