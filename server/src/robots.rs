@@ -11,31 +11,68 @@ pub enum RobotFormat {
     Toml,
 }
 
+/// Why a robot file was refused: where (1-based line and column, when the text itself
+/// could not be read) and what.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RobotFileError {
+    pub line: Option<usize>,
+    pub column: Option<usize>,
+    pub message: String,
+}
+
+impl std::fmt::Display for RobotFileError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match (self.line, self.column) {
+            (Some(l), Some(c)) => write!(
+                f,
+                "robot description, line {l}, column {c}: {}",
+                self.message
+            ),
+            _ => write!(f, "robot description: {}", self.message),
+        }
+    }
+}
+
+/// Line and column (1-based) of a byte offset.
+fn line_column(text: &str, offset: usize) -> (usize, usize) {
+    let before = &text[..offset.min(text.len())];
+    let line = before.matches('\n').count() + 1;
+    let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+    (line, column)
+}
+
 /// Reads and checks a robot description; the error names line and column when the text
 /// cannot be read, the field or parameter when a value is wrong.
-pub fn parse_robot(text: &str, format: RobotFormat) -> Result<RobotDescription, String> {
+pub fn parse_robot(text: &str, format: RobotFormat) -> Result<RobotDescription, RobotFileError> {
     let desc: RobotDescription = match format {
-        RobotFormat::Json => RobotDescription::from_json(text).map_err(|e| e.to_string())?,
+        RobotFormat::Json => serde_json::from_str(text).map_err(|e| RobotFileError {
+            line: Some(e.line()),
+            column: Some(e.column()),
+            message: e.to_string(),
+        })?,
         RobotFormat::Toml => toml::from_str(text).map_err(|e| {
-            // The toml crate's message: "TOML parse error at line L, column C", the line
-            // with a caret, then what is wrong; kept as one line without the picture.
-            let text = e.to_string();
-            let lines: Vec<&str> = text
-                .lines()
-                .map(str::trim)
-                .filter(|l| !l.is_empty())
-                .collect();
-            match (lines.first(), lines.last()) {
-                (Some(head), Some(what)) if lines.len() > 1 => {
-                    format!("robot description, {head}: {what}")
+            let (line, column) = match e.span() {
+                Some(span) => {
+                    let (l, c) = line_column(text, span.start);
+                    (Some(l), Some(c))
                 }
-                _ => format!("robot description: {}", text.trim()),
+                None => (None, None),
+            };
+            RobotFileError {
+                line,
+                column,
+                message: e.message().to_string(),
             }
         })?,
     };
-    desc.validate().map_err(|e| e.to_string())?;
+    let checked = |e: kinematics::mdh::RobotError| RobotFileError {
+        line: None,
+        column: None,
+        message: e.to_string(),
+    };
+    desc.validate().map_err(checked)?;
     // The model must build (its fixed/free names exist).
-    kinematics::mdh::MdhModel::new(desc.clone()).map_err(|e| e.to_string())?;
+    kinematics::mdh::MdhModel::new(desc.clone()).map_err(checked)?;
     Ok(desc)
 }
 

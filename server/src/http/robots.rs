@@ -59,24 +59,6 @@ fn view(row: RobotRow) -> ApiResult<RobotView> {
     })
 }
 
-/// Line and column of a reader's message ("line 3, column 7").
-fn position(message: &str) -> (Option<usize>, Option<String>) {
-    let number_after = |key: &str| {
-        message.find(key).and_then(|i| {
-            message[i + key.len()..]
-                .chars()
-                .take_while(char::is_ascii_digit)
-                .collect::<String>()
-                .parse::<usize>()
-                .ok()
-        })
-    };
-    (
-        number_after("line "),
-        number_after("column ").map(|c| c.to_string()),
-    )
-}
-
 /// Store a robot: its description as JSON (`application/json`) or TOML
 /// (`application/toml`, `text/toml`; `text/plain` is read as JSON when it starts with `{`).
 /// The same checks as `--model-file`; a malformed file is a 422 naming line and column,
@@ -117,12 +99,11 @@ async fn create_robot(
         )))
         }
     };
-    let desc = parse_robot(text, format).map_err(|m| {
-        let (line, column) = position(&m);
-        ApiError::unprocessable(format!("robot file: {m}")).with_details(vec![ErrorDetail {
-            line,
-            column,
-            message: m,
+    let desc = parse_robot(text, format).map_err(|e| {
+        ApiError::unprocessable(format!("robot file: {e}")).with_details(vec![ErrorDetail {
+            line: e.line,
+            column: e.column.map(|c| c.to_string()),
+            message: e.message,
         }])
     })?;
     check_stored_name(&desc).map_err(ApiError::unprocessable)?;
