@@ -782,12 +782,7 @@ pub fn diagnose(
             let active: Vec<usize> = (0..poses.len()).filter(|&k| act[k] > threshold).collect();
             let improved = active.iter().filter(|&&k| cv[k] < cur_pose[k]).count();
             let sign_p = sign_test_p(improved, active.len());
-            let mut gains: Vec<f64> = (0..poses.len()).map(|k| cur_pose[k] - cv[k]).collect();
-            gains.sort_by(|a, b| b.total_cmp(a));
-            let total: f64 = gains.iter().sum();
-            let drop = (poses.len() / 10).max(1);
-            let rest: f64 = gains[drop..].iter().sum();
-            let breadth = if total > 0.0 { rest / total } else { 0.0 };
+            let breadth = breadth(cur_pose, cv);
             let ev = StepEvidence {
                 delta_bic: dbic,
                 p_value,
@@ -1242,10 +1237,6 @@ fn adopt_gain_error(
     let fstat =
         ((before.rss - chosen.rss).max(0.0) / dk as f64) / (chosen.rss / dof as f64).max(1e-300);
     let improved = (0..n).filter(|&k| cv[k] < cur_cv[k]).count();
-    let mut gains: Vec<f64> = (0..n).map(|k| cur_cv[k] - cv[k]).collect();
-    gains.sort_by(|a, b| b.total_cmp(a));
-    let total: f64 = gains.iter().sum();
-    let rest: f64 = gains[(n / 10).max(1).min(n)..].iter().sum();
     steps.push(Step {
         effect: Effect::Scale { joint }.name(joints),
         orders: None,
@@ -1259,7 +1250,7 @@ fn adopt_gain_error(
             improved_poses: improved,
             active_poses: n,
             heldout_gain: 1.0 - (sum / cur_sum).sqrt(),
-            breadth: if total > 0.0 { rest / total } else { 0.0 },
+            breadth: breadth(cur_cv, cv),
         },
         alternatives: vec![],
         ambiguous: false,
@@ -1511,6 +1502,21 @@ fn swap_rivals(
     }
     for step in steps.iter_mut() {
         sort_rivals(&mut step.rivals);
+    }
+}
+
+/// The breadth test's share (`StepEvidence::breadth`): the held-out improvement from `cur`
+/// to `new` (squared errors per pose) left after dropping the 10 % of poses that gained most.
+fn breadth(cur: &[f64], new: &[f64]) -> f64 {
+    let n = cur.len().min(new.len());
+    let mut gains: Vec<f64> = (0..n).map(|k| cur[k] - new[k]).collect();
+    gains.sort_by(|a, b| b.total_cmp(a));
+    let total: f64 = gains.iter().sum();
+    let rest: f64 = gains[(n / 10).max(1).min(n)..].iter().sum();
+    if total > 0.0 {
+        rest / total
+    } else {
+        0.0
     }
 }
 
