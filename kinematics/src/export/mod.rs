@@ -56,15 +56,6 @@ impl ExportFormat {
         }
     }
 
-    pub fn name(self) -> &'static str {
-        match self {
-            ExportFormat::Urdf => "urdf",
-            ExportFormat::UrKinematics => "ur-kinematics",
-            ExportFormat::TableCsv => "table-csv",
-            ExportFormat::TableJson => "table-json",
-        }
-    }
-
     /// File name extension.
     pub fn extension(self) -> &'static str {
         match self {
