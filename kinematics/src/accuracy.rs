@@ -81,11 +81,16 @@ pub struct ReferenceAccuracy {
 
 /// Groups samples by pose label, in order of first appearance.
 pub fn group_by_pose(samples: &[Sample]) -> Vec<(String, Vec<&Sample>)> {
+    // An index by label keeps this linear: campaigns of real robots have thousands of poses.
+    let mut index: std::collections::HashMap<&str, usize> = std::collections::HashMap::new();
     let mut groups: Vec<(String, Vec<&Sample>)> = Vec::new();
     for s in samples {
-        match groups.iter_mut().find(|(p, _)| *p == s.pose) {
-            Some((_, v)) => v.push(s),
-            None => groups.push((s.pose.clone(), vec![s])),
+        match index.get(s.pose.as_str()) {
+            Some(&g) => groups[g].1.push(s),
+            None => {
+                index.insert(s.pose.as_str(), groups.len());
+                groups.push((s.pose.clone(), vec![s]));
+            }
         }
     }
     groups

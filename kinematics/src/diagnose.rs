@@ -365,6 +365,10 @@ pub struct CandidateFit {
 fn fit_options() -> IdentifyOptions {
     IdentifyOptions {
         multistart: 0,
+        uncertainty: false,
+        // The selection compares sums of squares through the BIC, m ln(RSS): a relative
+        // 1e-10 in RSS moves it by 1e-6 at 10,000 residuals.
+        tolerance: 1e-10,
         ..Default::default()
     }
 }
@@ -551,9 +555,14 @@ pub fn diagnose(
         .collect();
     let groups = group_by_pose(identification);
     let poses: Vec<String> = groups.iter().map(|(p, _)| p.clone()).collect();
+    let pose_index: std::collections::HashMap<&str, usize> = poses
+        .iter()
+        .enumerate()
+        .map(|(k, p)| (p.as_str(), k))
+        .collect();
     let pose_of: Vec<usize> = identification
         .iter()
-        .map(|s| poses.iter().position(|p| *p == s.pose).unwrap_or(0))
+        .map(|s| pose_index.get(s.pose.as_str()).copied().unwrap_or(0))
         .collect();
     // Folds by setup when there are several: each pose's setup is its fold.
     let setup_frames = match &opts.setups {

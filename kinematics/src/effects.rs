@@ -322,36 +322,44 @@ impl Effect {
         }
     }
 
-    /// Joint correction G(q, obs) p: returns, per joint, the row of G (len = n params), or
-    /// `None` when the effect does not act on joints.
-    fn joint_rows(&self, base: &dyn Model, obs: &Observation, nj: usize) -> Option<Vec<Vec<f64>>> {
+    /// Joint correction G(q, obs) p: the matrix G (a row per joint, a column per effect
+    /// parameter), or `None` when the effect does not act on joints.
+    ///
+    /// `torques` are [`gravity_torque_terms`] at the observation's joints, needed by the
+    /// joint gravity effects only (computed once per pose by [`Augmented`]).
+    fn joint_rows(
+        &self,
+        torques: Option<&[Vec<f64>]>,
+        obs: &Observation,
+        nj: usize,
+    ) -> Option<JointMap> {
         let q = &obs.joints;
         if let Effect::JointGravity = self {
-            let tau = gravity_torque_shapes(base, q);
+            let tau = torques?;
             if tau.len() != nj {
                 return None;
             }
-            let mut rows = vec![vec![0.0; nj]; nj];
+            let mut g = JointMap::zeros(nj, nj);
             for (k, t) in tau.iter().enumerate() {
-                rows[k][k] = *t;
+                *g.at(k, k) = t.iter().sum();
             }
-            return Some(rows);
+            return Some(g);
         }
         if let Effect::JointGravityMasses = self {
-            let tau = gravity_torque_terms(base, q);
+            let tau = torques?;
             if tau.len() != nj {
                 return None;
             }
             let np: usize = tau.iter().map(Vec::len).sum();
-            let mut rows = vec![vec![0.0; np]; nj];
+            let mut g = JointMap::zeros(nj, np);
             let mut c = 0;
             for (k, terms) in tau.iter().enumerate() {
                 for t in terms {
-                    rows[k][c] = *t;
+                    *g.at(k, c) = *t;
                     c += 1;
                 }
             }
-            return Some(rows);
+            return Some(g);
         }
         let np = match self {
             Effect::Gravity => 3,
@@ -360,31 +368,31 @@ impl Effect {
             Effect::Scale { .. } | Effect::Backlash { .. } => 1,
             _ => return None,
         };
-        let mut rows = vec![vec![0.0; np]; nj];
+        let mut g = JointMap::zeros(nj, np);
         match self {
             Effect::Gravity if nj >= 3 => {
-                rows[1][1] = q[1].cos();
-                rows[2][2] = q[2].cos();
+                *g.at(1, 1) = q[1].cos();
+                *g.at(2, 2) = q[2].cos();
             }
             Effect::Payload if nj >= 3 => {
                 let m = obs.payload_kg.unwrap_or(0.0);
-                rows[1][0] = m * G * crate::paragrip::L1 * q[1].cos();
-                rows[2][1] = m * G * crate::paragrip::LK * q[2].cos();
+                *g.at(1, 0) = m * G * crate::paragrip::L1 * q[1].cos();
+                *g.at(2, 1) = m * G * crate::paragrip::LK * q[2].cos();
             }
             Effect::Transmission { joint, orders } => {
                 for (k, h) in orders.iter().enumerate() {
-                    let x = *h as f64 * q[*joint];
-                    rows[*joint][2 * k] = x.cos();
-                    rows[*joint][2 * k + 1] = x.sin();
+                    let (sn, cs) = (*h as f64 * q[*joint]).sin_cos();
+                    *g.at(*joint, 2 * k) = cs;
+                    *g.at(*joint, 2 * k + 1) = sn;
                 }
             }
-            Effect::Scale { joint } => rows[*joint][0] = q[*joint],
+            Effect::Scale { joint } => *g.at(*joint, 0) = q[*joint],
             Effect::Backlash { joint } => {
-                rows[*joint][0] = 0.5 * obs.dir.get(*joint).cloned().flatten().unwrap_or(0) as f64;
+                *g.at(*joint, 0) = 0.5 * obs.dir.get(*joint).cloned().flatten().unwrap_or(0) as f64;
             }
             _ => {}
         }
-        Some(rows)
+        Some(g)
     }
 
     /// d(G p)/dq for the joint Jacobian (diagonal terms only: every joint effect here depends
@@ -416,6 +424,35 @@ impl Effect {
     }
 }
 
+/// The matrix G(q, obs) of an effect acting on the joints: row j, column c is the shift of
+/// joint j per unit of the effect's parameter c.
+struct JointMap {
+    columns: usize,
+    g: Vec<f64>,
+}
+
+impl JointMap {
+    fn zeros(rows: usize, columns: usize) -> JointMap {
+        JointMap {
+            columns,
+            g: vec![0.0; rows * columns],
+        }
+    }
+
+    fn at(&mut self, row: usize, column: usize) -> &mut f64 {
+        &mut self.g[row * self.columns + column]
+    }
+
+    fn get(&self, row: usize, column: usize) -> f64 {
+        self.g[row * self.columns + column]
+    }
+
+    /// The joint shifts G p.
+    fn rows(&self) -> impl Iterator<Item = &[f64]> {
+        self.g.chunks(self.columns.max(1))
+    }
+}
+
 /// A base model with effects. Parameters: the base model's, then each effect's in order.
 pub struct Augmented {
     /// The model named by the user (serial, hybrid, ur5, ...).
@@ -430,7 +467,11 @@ pub struct Augmented {
     /// The user's base model when it is not a built-in one (a robot from a file), so that
     /// [`Augmented::rebuild`] can add other effects to the same base.
     declared_model: Option<Box<dyn Model>>,
+    /// [`Augmented::gravity_torques`] per pose (joint readings' bits).
+    torque_cache: std::sync::Mutex<TorqueCache>,
 }
+
+type TorqueCache = std::collections::HashMap<Vec<u64>, std::sync::Arc<Vec<Vec<f64>>>>;
 
 impl Augmented {
     /// Builds `declared` (a model name) extended by `effects`.
@@ -511,6 +552,7 @@ impl Augmented {
             offsets,
             joints,
             declared_model: None,
+            torque_cache: Default::default(),
         })
     }
 
@@ -537,18 +579,76 @@ impl Augmented {
     }
 
     /// Effective joints and the per-effect joint rows.
-    fn effective_obs(&self, p: &[f64], obs: &Observation) -> Observation {
+    fn effective_obs<'o>(
+        &self,
+        p: &[f64],
+        obs: &'o Observation,
+    ) -> std::borrow::Cow<'o, Observation> {
+        self.effective_obs_with(p, obs, &self.all_joint_rows(obs))
+    }
+
+    /// Each effect's joint rows G(q, obs) at one observation ([`Effect::joint_rows`]),
+    /// computed once per evaluation: the gravity shapes cost a chain walk each.
+    fn all_joint_rows(&self, obs: &Observation) -> Vec<Option<JointMap>> {
         let nj = obs.joints.len();
+        let torques = self.gravity_torques(&obs.joints);
+        self.effects
+            .iter()
+            .map(|e| e.joint_rows(torques.as_deref().map(Vec::as_slice), obs, nj))
+            .collect()
+    }
+
+    /// [`gravity_torque_terms`] of the base model at joints `q`, when a joint gravity effect
+    /// is in the model. They depend on the joints alone (nominal geometry), and a fit
+    /// evaluates every pose dozens of times: each model keeps them per pose.
+    fn gravity_torques(&self, q: &[f64]) -> Option<std::sync::Arc<Vec<Vec<f64>>>> {
+        use std::sync::Arc;
+        if !self
+            .effects
+            .iter()
+            .any(|e| matches!(e, Effect::JointGravity | Effect::JointGravityMasses))
+        {
+            return None;
+        }
+        let key: Vec<u64> = q.iter().map(|x| x.to_bits()).collect();
+        if let Some(t) = self
+            .torque_cache
+            .lock()
+            .ok()
+            .and_then(|c| c.get(&key).cloned())
+        {
+            return Some(t);
+        }
+        let t = Arc::new(gravity_torque_terms(self.base.as_ref(), q));
+        if let Ok(mut c) = self.torque_cache.lock() {
+            // Bounded: a model of a long-running server sees many poses.
+            if c.len() > 200_000 {
+                c.clear();
+            }
+            c.insert(key, t.clone());
+        }
+        Some(t)
+    }
+
+    fn effective_obs_with<'o>(
+        &self,
+        p: &[f64],
+        obs: &'o Observation,
+        maps: &[Option<JointMap>],
+    ) -> std::borrow::Cow<'o, Observation> {
+        if maps.iter().all(Option::is_none) {
+            return std::borrow::Cow::Borrowed(obs);
+        }
         let mut eff = obs.clone();
-        for (k, e) in self.effects.iter().enumerate() {
-            if let Some(rows) = e.joint_rows(self.base.as_ref(), obs, nj) {
+        for (k, map) in maps.iter().enumerate() {
+            if let Some(map) = map {
                 let pe = self.effect_params(p, k);
-                for (j, row) in rows.iter().enumerate() {
+                for (j, row) in map.rows().enumerate() {
                     eff.joints[j] += row.iter().zip(pe).map(|(g, x)| g * x).sum::<f64>();
                 }
             }
         }
-        eff
+        std::borrow::Cow::Owned(eff)
     }
 
     /// Factor (1 + alpha dT) and additive drift.
@@ -607,7 +707,8 @@ impl Model for Augmented {
     ) -> (Vector3<f64>, Matrix3xX<f64>) {
         let nb = self.base_parameter_count();
         let nj = obs.joints.len();
-        let eff = self.effective_obs(p, obs);
+        let joint_rows = self.all_joint_rows(obs);
+        let eff = self.effective_obs_with(p, obs, &joint_rows);
         let base_cols: Vec<usize> = columns.iter().cloned().filter(|&c| c < nb).collect();
         let (r, jb) = self.base.position_jacobian(&p[..nb], &eff, &base_cols);
         let (scale, add) = self.position_terms(p, obs);
@@ -637,9 +738,9 @@ impl Model for Augmented {
                     v
                 }
                 Effect::Thermal { t0_c } => r * obs.temp_c.map(|t| t - t0_c).unwrap_or(0.0),
-                _ => match e.joint_rows(self.base.as_ref(), obs, nj) {
-                    Some(rows) => {
-                        let g: Vec<f64> = rows.iter().map(|row| row[local]).collect();
+                _ => match &joint_rows[e_idx] {
+                    Some(map) => {
+                        let g: Vec<f64> = (0..nj).map(|j| map.get(j, local)).collect();
                         (&jq * nalgebra::DVector::from_vec(g)) * scale
                     }
                     None => Vector3::zeros(),

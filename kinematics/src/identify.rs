@@ -2,8 +2,8 @@
 //! over the identification poses.
 //!
 //! - R2 (eq. 4.49, the Euclidean norm of the error vector) by Levenberg-Marquardt on the
-//!   3n position components, parameters in rad and m (the 1 m characteristic length of
-//!   section 4.6).
+//!   3n position components ([`crate::least_squares`]), parameters in rad and m (the 1 m
+//!   characteristic length of section 4.6).
 //! - R_inf (eq. 4.50, the maximum norm) by Nelder-Mead (argmin) as in the thesis, started from
 //!   the R2 solution and restarted until it stops improving.
 //!
@@ -12,12 +12,9 @@
 //! silently fitted (e.g. `dl2` and `dl4`, eq. 4.34). After solving, the parameter covariance
 //! comes from the Jacobian at the solution and the residual variance.
 
-use std::cell::Cell;
-
 use argmin::core::{CostFunction, Executor};
 use argmin::solver::neldermead::NelderMead;
-use levenberg_marquardt::{LeastSquaresProblem, LevenbergMarquardt};
-use nalgebra::{DMatrix, DVector, Dyn, Owned};
+use nalgebra::{DMatrix, DVector};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
@@ -69,6 +66,13 @@ pub struct IdentifyOptions {
     /// Encoder noise per joint (rad) for the uncertainty; `None`: the model's default
     /// (thesis Table 6-1 for the PARAGRIP arm).
     pub encoder_noise_rad: Option<Vec<f64>>,
+    /// Compute the parameters' uncertainty, correlations and singular values. Off, the
+    /// result has the parameters and the residual only (the diagnosis' trial fits).
+    pub uncertainty: bool,
+    /// Levenberg-Marquardt's relative tolerances (reduction, step, gradient cosine;
+    /// [`crate::least_squares::Settings`]). Near machine precision by default, so that
+    /// noise-free data come back to far below a micrometre.
+    pub tolerance: f64,
 }
 
 impl Default for IdentifyOptions {
@@ -81,6 +85,8 @@ impl Default for IdentifyOptions {
             rank_tolerance: 1e-6,
             max_nelder_mead_iterations: 20_000,
             encoder_noise_rad: None,
+            uncertainty: true,
+            tolerance: 1e-15,
         }
     }
 }
@@ -273,34 +279,22 @@ struct PositionProblem<'a> {
     samples: &'a [Sample],
     full: Vec<f64>,
     free: &'a [usize],
-    jacobian_calls: Cell<usize>,
-    /// The lowest sum of squares seen and its parameters: when a trial step leaves the
-    /// model's domain (an open four-bar closure), the solver stops, and this is the answer.
-    best: std::cell::RefCell<(f64, Vec<f64>)>,
+    /// The Jacobian at the start, when the caller has it already (the rank analysis): the
+    /// solver's first request is served from it.
+    first_jacobian: Option<DMatrix<f64>>,
 }
 
 impl PositionProblem<'_> {
-    fn set_free(&mut self, x: &[f64]) {
-        for (&i, &v) in self.free.iter().zip(x) {
+    fn set_free(&mut self, x: &DVector<f64>) {
+        for (&i, &v) in self.free.iter().zip(x.iter()) {
             self.full[i] = v;
         }
     }
 }
 
-impl LeastSquaresProblem<f64, Dyn, Dyn> for PositionProblem<'_> {
-    type ResidualStorage = Owned<f64, Dyn>;
-    type JacobianStorage = Owned<f64, Dyn, Dyn>;
-    type ParameterStorage = Owned<f64, Dyn>;
-
-    fn set_params(&mut self, x: &DVector<f64>) {
-        self.set_free(x.as_slice());
-    }
-
-    fn params(&self) -> DVector<f64> {
-        DVector::from_iterator(self.free.len(), self.free.iter().map(|&i| self.full[i]))
-    }
-
-    fn residuals(&self) -> Option<DVector<f64>> {
+impl crate::least_squares::Problem for PositionProblem<'_> {
+    fn residuals(&mut self, x: &DVector<f64>) -> Option<DVector<f64>> {
+        self.set_free(x);
         let mut r = DVector::zeros(3 * self.samples.len());
         for (i, s) in self.samples.iter().enumerate() {
             let d = self.model.position(&self.full, &s.obs) - s.measured;
@@ -309,22 +303,16 @@ impl LeastSquaresProblem<f64, Dyn, Dyn> for PositionProblem<'_> {
             }
             r.fixed_rows_mut::<3>(3 * i).copy_from(&d);
         }
-        let ss = r.norm_squared();
-        let mut best = self.best.borrow_mut();
-        if ss < best.0 {
-            *best = (ss, self.full.clone());
-        }
         Some(r)
     }
 
-    fn jacobian(&self) -> Option<DMatrix<f64>> {
-        self.jacobian_calls.set(self.jacobian_calls.get() + 1);
-        let j = stacked_jacobian(self.model, &self.full, self.samples, self.free);
-        if j.iter().all(|v| v.is_finite()) {
-            Some(j)
-        } else {
-            None
+    fn jacobian(&mut self, x: &DVector<f64>) -> Option<DMatrix<f64>> {
+        if let Some(j) = self.first_jacobian.take() {
+            return Some(j);
         }
+        self.set_free(x);
+        let j = stacked_jacobian(self.model, &self.full, self.samples, self.free);
+        j.iter().all(|v| v.is_finite()).then_some(j)
     }
 }
 
@@ -342,28 +330,28 @@ fn run_lm(
     samples: &[Sample],
     start: &[f64],
     free: &[usize],
+    tolerance: f64,
+    first_jacobian: Option<DMatrix<f64>>,
 ) -> Option<LmOutcome> {
-    let problem = PositionProblem {
+    let mut problem = PositionProblem {
         model,
         samples,
         full: start.to_vec(),
         free,
-        jacobian_calls: Cell::new(0),
-        best: std::cell::RefCell::new((f64::INFINITY, start.to_vec())),
+        first_jacobian,
     };
-    // Tolerances near machine precision: the residuals are in metres, so noise-free data must
-    // come back to far below a micrometre.
-    let (problem, report) = LevenbergMarquardt::new()
-        .with_ftol(1e-15)
-        .with_xtol(1e-15)
-        .with_gtol(1e-15)
-        .with_patience(200)
-        .minimize(problem);
-    let (best_ss, best_params) = problem.best.borrow().clone();
-    if !best_ss.is_finite() {
-        return None;
+    let x0 = DVector::from_iterator(free.len(), free.iter().map(|&i| start[i]));
+    let settings = crate::least_squares::Settings {
+        ftol: tolerance,
+        xtol: tolerance,
+        gtol: tolerance,
+        ..Default::default()
+    };
+    let out = crate::least_squares::minimize(&mut problem, x0, &settings)?;
+    let mut params = start.to_vec();
+    for (&i, &v) in free.iter().zip(out.x.iter()) {
+        params[i] = v;
     }
-    let params = best_params;
     let rms = error_stats(model, &params, samples).rms_mm;
     if !rms.is_finite() {
         return None;
@@ -371,14 +359,10 @@ fn run_lm(
     Some(LmOutcome {
         params,
         rms_mm: rms,
-        converged: report.termination.was_successful()
-            || matches!(
-                report.termination,
-                levenberg_marquardt::TerminationReason::NoImprovementPossible(_)
-            ),
-        iterations: problem.jacobian_calls.get(),
-        evaluations: report.number_of_evaluations,
-        termination: format!("{:?}", report.termination),
+        converged: out.termination.converged(),
+        iterations: out.iterations,
+        evaluations: out.evaluations,
+        termination: format!("{:?}", out.termination),
     })
 }
 
@@ -502,17 +486,21 @@ pub fn identify(
 /// what drift or heat does between cycles is taken out by evaluating the residuals of a model
 /// that has those effects (the diagnosis re-estimates with its final model).
 pub(crate) fn replicate_groups(samples: &[Sample]) -> Vec<Vec<&Sample>> {
+    type Condition<'a> = (&'a str, &'a [Option<i8>], Option<u64>);
+    let mut index: std::collections::HashMap<Condition, usize> = std::collections::HashMap::new();
     let mut groups: Vec<Vec<&Sample>> = Vec::new();
     for s in samples {
-        let same = |g: &&mut Vec<&Sample>| {
-            let o = &g[0];
-            o.pose == s.pose
-                && o.obs.dir == s.obs.dir
-                && o.obs.payload_kg.map(f64::to_bits) == s.obs.payload_kg.map(f64::to_bits)
-        };
-        match groups.iter_mut().find(same) {
-            Some(g) => g.push(s),
-            None => groups.push(vec![s]),
+        let key = (
+            s.pose.as_str(),
+            s.obs.dir.as_slice(),
+            s.obs.payload_kg.map(f64::to_bits),
+        );
+        match index.get(&key) {
+            Some(&g) => groups[g].push(s),
+            None => {
+                index.insert(key, groups.len());
+                groups.push(vec![s]);
+            }
         }
     }
     groups
@@ -613,7 +601,13 @@ pub fn identify_with_replicates(
     // Levenberg-Marquardt from the given start (the nominal model unless told otherwise).
     let mut rng = StdRng::seed_from_u64(opts.seed);
     let mut starts = 1;
-    let mut best = run_lm(model, samples, &p0, &free);
+    // The rank analysis' Jacobian, restricted to the kept columns, is LM's first one.
+    let kept_columns: Vec<usize> = free
+        .iter()
+        .filter_map(|c| requested.iter().position(|r| r == c))
+        .collect();
+    let first = (x0.iter().all(|v| v.is_finite())).then(|| x0.select_columns(&kept_columns));
+    let mut best = run_lm(model, samples, &p0, &free, opts.tolerance, first);
     let poor = |o: &Option<LmOutcome>| match o {
         None => true,
         Some(o) => !o.converged || o.rms_mm > opts.poor_fit_rms_mm,
@@ -628,7 +622,7 @@ pub fn identify_with_replicates(
                 s[i] += rng.random_range(-span..=span);
             }
             starts += 1;
-            let o = run_lm(model, samples, &s, &free);
+            let o = run_lm(model, samples, &s, &free, opts.tolerance, None);
             let better = match (&o, &best) {
                 (Some(a), Some(b)) => a.rms_mm < b.rms_mm,
                 (Some(_), None) => true,
@@ -705,18 +699,109 @@ pub fn identify_with_replicates(
         }
     }
 
-    // Statistics at the solution.
     let errors = crate::accuracy::position_errors_mm(model, &params, samples);
     let r2 = errors.iter().map(|e| e * e).sum::<f64>().sqrt();
     let rinf = errors.iter().cloned().fold(0.0, f64::max);
-    let dof = data.saturating_sub(free.len());
+    let enc = opts
+        .encoder_noise_rad
+        .clone()
+        .unwrap_or_else(|| model.encoder_noise());
+    let free_names: Vec<String> = free.iter().map(|&i| names[i].clone()).collect();
+    let stats = if opts.uncertainty {
+        let u = uncertainty(model, start, &params, samples, replicates, &free, &enc);
+        for (a, b, r) in u.strong_correlations() {
+            warnings.push(format!(
+                "parameters {} and {} are strongly correlated ({:.4}); their values are \
+                 uncertain individually",
+                free_names[a], free_names[b], r
+            ));
+        }
+        u
+    } else {
+        Uncertainty::skipped(start.len(), free.len())
+    };
+
+    let mut out = start.clone();
+    out.set_si(&params);
+    for i in 0..out.len() {
+        out.free[i] = free.contains(&i);
+    }
+    Ok(Identification {
+        params: out,
+        std: stats.std,
+        free_names,
+        correlation: stats.correlation,
+        redundant,
+        singular_values: stats.singular_values,
+        r2_mm: r2,
+        rinf_mm: rinf,
+        sigma_mm: stats.sigma2.sqrt() * 1e3,
+        encoder_noise_deg: enc.iter().map(|s| s.to_degrees()).collect(),
+        solver,
+        warnings,
+    })
+}
+
+/// Parameter uncertainty at a least-squares solution: the SVD (eq. 4.56) of the
+/// column-normalised error propagation matrix X (eq. 4.54) gives the normal matrix's inverse,
+/// and the covariance is the least-squares sandwich with the encoder noise carried through
+/// the joint Jacobian.
+struct Uncertainty {
+    /// Standard deviation per parameter of the set (interface units), `None` for fixed ones.
+    std: Vec<Option<f64>>,
+    /// Correlation of the free parameters (their order).
+    correlation: DMatrix<f64>,
+    /// Singular values of the column-normalised error propagation matrix, descending.
+    singular_values: Vec<f64>,
+    /// CMM noise variance per coordinate (m^2).
+    sigma2: f64,
+}
+
+impl Uncertainty {
+    /// No uncertainty computed (`IdentifyOptions::uncertainty` off: the diagnosis' many
+    /// trial fits need only the parameters).
+    fn skipped(parameters: usize, free: usize) -> Uncertainty {
+        Uncertainty {
+            std: vec![None; parameters],
+            correlation: DMatrix::zeros(free, free),
+            singular_values: Vec::new(),
+            sigma2: 0.0,
+        }
+    }
+
+    /// Pairs of free parameters (indices into the free list) correlated above 0.995.
+    fn strong_correlations(&self) -> Vec<(usize, usize, f64)> {
+        let k = self.correlation.nrows();
+        let mut out = Vec::new();
+        for a in 0..k {
+            for b in (a + 1)..k {
+                let r = self.correlation[(a, b)];
+                if r.abs() > 0.995 {
+                    out.push((a, b, r));
+                }
+            }
+        }
+        out
+    }
+}
+
+fn uncertainty(
+    model: &dyn Model,
+    start: &ParameterSet,
+    params: &[f64],
+    samples: &[Sample],
+    replicates: &[Sample],
+    free: &[usize],
+    enc: &[f64],
+) -> Uncertainty {
+    let dof = (3 * samples.len()).saturating_sub(free.len());
     let rss_m2: f64 = samples
         .iter()
-        .map(|s| (model.position(&params, &s.obs) - s.measured).norm_squared())
+        .map(|s| (model.position(params, &s.obs) - s.measured).norm_squared())
         .sum();
-    let j = stacked_jacobian(model, &params, samples, &free);
+    let j = stacked_jacobian(model, params, samples, free);
     let norms: Vec<f64> = j.column_iter().map(|c| c.norm().max(1e-300)).collect();
-    let mut jn = j.clone();
+    let mut jn = j;
     for (k, n) in norms.iter().enumerate() {
         jn.column_mut(k).scale_mut(1.0 / n);
     }
@@ -743,15 +828,11 @@ pub fn identify_with_replicates(
     // positions then have covariance s_c^2 I + S_i; the parameter covariance is the sandwich
     // A^-1 (s_c^2 A + sum J_i^T S_i J_i) A^-1 = s_c^2 A^-1 + A^-1 B A^-1, and s_c^2 is the
     // part of the residual the encoders do not explain: E[RSS] = s_c^2 (m - k) + tr((I-H) S).
-    let enc = opts
-        .encoder_noise_rad
-        .clone()
-        .unwrap_or_else(|| model.encoder_noise());
     let mut b = DMatrix::zeros(k, k);
     let mut tr_s = 0.0;
     if enc.iter().any(|s| *s > 0.0) {
         for (i, smp) in samples.iter().enumerate() {
-            let jq = model.joint_jacobian(&params, &smp.obs);
+            let jq = model.joint_jacobian(params, &smp.obs);
             let mut s_i = nalgebra::Matrix3::zeros();
             for (c, sq) in enc.iter().enumerate().take(jq.ncols()) {
                 let col = jq.column(c);
@@ -764,7 +845,7 @@ pub fn identify_with_replicates(
     }
     let tr_hs = (&a_inv * &b).trace();
     let resid_ss = (rss_m2 - (tr_s - tr_hs)).max(0.0);
-    let (rep_ss, rep_dof) = replicate_noise(model, &params, replicates, &enc);
+    let (rep_ss, rep_dof) = replicate_noise(model, params, replicates, enc);
     let sigma2_resid = if dof > 0 { resid_ss / dof as f64 } else { 0.0 };
     let sigma2 = if dof + rep_dof > 0 {
         let pooled = (resid_ss + rep_ss.max(0.0)) / (dof + rep_dof) as f64;
@@ -789,38 +870,10 @@ pub fn identify_with_replicates(
             correlation[(a, b)] = if d > 0.0 { cov[(a, b)] / d } else { 0.0 };
         }
     }
-    let free_names: Vec<String> = free.iter().map(|&i| names[i].clone()).collect();
-    for a in 0..k {
-        for b in (a + 1)..k {
-            if correlation[(a, b)].abs() > 0.995 {
-                warnings.push(format!(
-                    "parameters {} and {} are strongly correlated ({:.4}); their values are \
-                     uncertain individually",
-                    free_names[a],
-                    free_names[b],
-                    correlation[(a, b)]
-                ));
-            }
-        }
-    }
-
-    let mut out = start.clone();
-    out.set_si(&params);
-    for i in 0..out.len() {
-        out.free[i] = free.contains(&i);
-    }
-    Ok(Identification {
-        params: out,
+    Uncertainty {
         std,
-        free_names,
         correlation,
-        redundant,
         singular_values,
-        r2_mm: r2,
-        rinf_mm: rinf,
-        sigma_mm: sigma2.sqrt() * 1e3,
-        encoder_noise_deg: enc.iter().map(|s| s.to_degrees()).collect(),
-        solver,
-        warnings,
-    })
+        sigma2,
+    }
 }

@@ -12,6 +12,7 @@ pub mod effects;
 pub mod export;
 pub mod identify;
 pub mod import;
+pub mod least_squares;
 pub mod mdh;
 pub mod measure;
 pub mod model;

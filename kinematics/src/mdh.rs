@@ -390,43 +390,54 @@ impl MdhModel {
             r.push(Axis::trans(Vector3::y()));
             r.push(Axis::trans(Vector3::z()));
         }
-        for (axis, k) in [(0usize, 3usize), (1, 4), (2, 5)] {
-            let angle = b[axis + 3] + p[k];
-            if let Some(r) = record.as_deref_mut() {
-                r.push(Axis::rot(rot.column(axis).into_owned(), org));
+        FIXED_TRIG.with_borrow_mut(|trig| {
+            trig.resize(3 + 3 * n, (f64::NAN, 0.0, 1.0));
+            for (axis, k) in [(0usize, 3usize), (1, 4), (2, 5)] {
+                let (sn, cs) = memo_sin_cos(&mut trig[axis], b[axis + 3] + p[k]);
+                if let Some(r) = record.as_deref_mut() {
+                    r.push(Axis::rot(rot.column(axis).into_owned(), org));
+                }
+                turn_sc(&mut rot, axis, sn, cs);
             }
-            rot *= elementary(axis, angle);
-        }
-        for k in 0..n {
-            let nom = &self.nominal_joints[k];
-            let i = 6 + PER_JOINT * k;
-            let a = nom[A] + p[i + A];
-            let alpha = nom[ALPHA] + p[i + ALPHA];
-            let beta = nom[BETA] + p[i + BETA];
-            let theta = nom[THETA] + p[i + THETA] + q.get(k).copied().unwrap_or(0.0);
-            let d = nom[D] + p[i + D];
-            // Rx(alpha)
-            let rec_alpha = Axis::rot(rot.column(0).into_owned(), org);
-            rot *= elementary(0, alpha);
-            // Tx(a)
-            let rec_a = Axis::trans(rot.column(0).into_owned());
-            org += rot.column(0) * a;
-            // Ry(beta)
-            let rec_beta = Axis::rot(rot.column(1).into_owned(), org);
-            rot *= elementary(1, beta);
-            // Rz(theta + q)
-            let rec_theta = Axis::rot(rot.column(2).into_owned(), org);
-            rot *= elementary(2, theta);
-            // Tz(d)
-            let rec_d = Axis::trans(rot.column(2).into_owned());
-            org += rot.column(2) * d;
-            if let Some(r) = record.as_deref_mut() {
-                r.extend([rec_a, rec_alpha, rec_beta, rec_theta, rec_d]);
+            for k in 0..n {
+                let nom = &self.nominal_joints[k];
+                let i = 6 + PER_JOINT * k;
+                let a = nom[A] + p[i + A];
+                let d = nom[D] + p[i + D];
+                let (sa, ca) = memo_sin_cos(&mut trig[3 + 3 * k], nom[ALPHA] + p[i + ALPHA]);
+                let (sb, cb) = memo_sin_cos(&mut trig[4 + 3 * k], nom[BETA] + p[i + BETA]);
+                let (st, ct) = memo_sin_cos(&mut trig[5 + 3 * k], nom[THETA] + p[i + THETA]);
+                // theta + q by the addition theorem: only the joint reading's sine is new.
+                let qk = q.get(k).copied().unwrap_or(0.0);
+                let (sth, cth) = if qk == 0.0 {
+                    (st, ct)
+                } else {
+                    let (sq, cq) = qk.sin_cos();
+                    (st * cq + ct * sq, ct * cq - st * sq)
+                };
+                // Rx(alpha)
+                let rec_alpha = Axis::rot(rot.column(0).into_owned(), org);
+                turn_sc(&mut rot, 0, sa, ca);
+                // Tx(a)
+                let rec_a = Axis::trans(rot.column(0).into_owned());
+                org += rot.column(0) * a;
+                // Ry(beta)
+                let rec_beta = Axis::rot(rot.column(1).into_owned(), org);
+                turn_sc(&mut rot, 1, sb, cb);
+                // Rz(theta + q)
+                let rec_theta = Axis::rot(rot.column(2).into_owned(), org);
+                turn_sc(&mut rot, 2, sth, cth);
+                // Tz(d)
+                let rec_d = Axis::trans(rot.column(2).into_owned());
+                org += rot.column(2) * d;
+                if let Some(r) = record.as_deref_mut() {
+                    r.extend([rec_a, rec_alpha, rec_beta, rec_theta, rec_d]);
+                }
+                if let Some(j) = joint_axes.as_deref_mut() {
+                    j.push(rec_theta);
+                }
             }
-            if let Some(j) = joint_axes.as_deref_mut() {
-                j.push(rec_theta);
-            }
-        }
+        });
         let t = self.tool_index();
         let tool = Vector3::new(
             self.nominal_tool[0] + p[t],
@@ -529,6 +540,52 @@ impl Axis {
             None => self.axis,
             Some(o) => self.axis.cross(&(r - o)),
         }
+    }
+}
+
+std::thread_local! {
+    /// Per thread, (angle, sine, cosine) of each fixed angle of the last chain walked: base
+    /// rx, ry, rz, then per joint alpha, beta, theta. A fit walks the chain at every pose with
+    /// the same parameters, so only the joint readings' sines are new from pose to pose.
+    /// Keyed by the angle itself, so any model and any parameters are served correctly.
+    static FIXED_TRIG: std::cell::RefCell<Vec<(f64, f64, f64)>> =
+        const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// (sin, cos) of `angle`, reusing `slot` when it holds the same angle.
+fn memo_sin_cos(slot: &mut (f64, f64, f64), angle: f64) -> (f64, f64) {
+    if slot.0.to_bits() != angle.to_bits() {
+        let (s, c) = angle.sin_cos();
+        *slot = (angle, s, c);
+    }
+    (slot.1, slot.2)
+}
+
+/// `rot *= elementary(axis, angle)`, by [`turn_sc`].
+#[cfg(test)]
+fn turn(rot: &mut Matrix3<f64>, axis: usize, angle: f64) {
+    let (s, c) = angle.sin_cos();
+    turn_sc(rot, axis, s, c);
+}
+
+/// `rot *= elementary(axis, angle)` for the angle whose sine and cosine are `s`, `c`, on the
+/// two columns it changes (the chain walk is the identification's inner loop); a zero angle
+/// (a nominal beta left fixed) costs nothing.
+fn turn_sc(rot: &mut Matrix3<f64>, axis: usize, s: f64, c: f64) {
+    if s == 0.0 && c == 1.0 {
+        return;
+    }
+    // Columns (i, j) mixed as (c_i c + c_j s, c_j c - c_i s), i.e. rot * R about the third.
+    let (i, j) = match axis {
+        0 => (1, 2),
+        1 => (2, 0),
+        _ => (0, 1),
+    };
+    for r in 0..3 {
+        let a = rot[(r, i)];
+        let b = rot[(r, j)];
+        rot[(r, i)] = a * c + b * s;
+        rot[(r, j)] = b * c - a * s;
     }
 }
 
@@ -785,3 +842,21 @@ pub fn builtin(name: &str) -> Option<MdhModel> {
 
 /// Names accepted by [`builtin`].
 pub const BUILTIN_ROBOTS: &[&str] = &["ur5", "ur10", "wam"];
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+
+    #[test]
+    fn turning_in_place_equals_multiplying_by_the_elementary_rotation() {
+        let start = elementary(0, 0.3) * elementary(1, -1.1) * elementary(2, 2.0);
+        for axis in 0..3 {
+            for angle in [0.0, 0.7, -2.9, 1e-9] {
+                let mut turned = start;
+                turn(&mut turned, axis, angle);
+                assert_relative_eq!(turned, start * elementary(axis, angle), epsilon = 1e-15);
+            }
+        }
+    }
+}

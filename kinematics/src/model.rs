@@ -5,8 +5,8 @@
 //! The solver, the accuracy report and the observability analysis only see `dyn Model`, so a
 //! new model plugs in without touching them.
 
-use nalgebra::{Matrix3xX, Vector3};
-use num_dual::{Dual64, DualNum};
+use nalgebra::{Const, Matrix3xX, Vector3, U1};
+use num_dual::{Dual64, DualNum, DualSVec64};
 
 use crate::params::ParamSpec;
 
@@ -122,28 +122,57 @@ pub fn ad_position<M: Differentiable + ?Sized>(
     Vector3::new(r[0], r[1], r[2])
 }
 
-/// Position and parameter Jacobian by forward-mode AD, one dual pass per requested column.
+/// Position and parameter Jacobian by forward-mode AD: vector duals carry up to 16
+/// derivatives through one pass, so the trigonometry of the model is evaluated once per
+/// chunk of columns rather than once per column (the identification's inner loop).
 pub fn ad_position_jacobian<M: Differentiable + ?Sized>(
     m: &M,
     p: &[f64],
     obs: &Observation,
     columns: &[usize],
 ) -> (Vector3<f64>, Matrix3xX<f64>) {
-    let q: Vec<Dual64> = obs.joints.iter().map(|&x| Dual64::from_re(x)).collect();
-    let mut pd: Vec<Dual64> = p.iter().map(|&x| Dual64::from_re(x)).collect();
     let mut jac = Matrix3xX::zeros(columns.len());
-    let mut value = None;
-    for (k, &c) in columns.iter().enumerate() {
-        pd[c] = pd[c].derivative();
-        let r = m.eval(&pd, &q, obs);
-        pd[c] = Dual64::from_re(p[c]);
-        for i in 0..3 {
-            jac[(i, k)] = r[i].eps;
-        }
-        value.get_or_insert(Vector3::new(r[0].re, r[1].re, r[2].re));
+    if columns.is_empty() {
+        return (ad_position(m, p, obs), jac);
     }
-    let value = value.unwrap_or_else(|| ad_position(m, p, obs));
+    let mut value = Vector3::zeros();
+    let mut offset = 0;
+    for chunk in columns.chunks(16) {
+        value = if chunk.len() <= 4 {
+            ad_columns::<4, M>(m, p, obs, chunk, &mut jac, offset)
+        } else if chunk.len() <= 8 {
+            ad_columns::<8, M>(m, p, obs, chunk, &mut jac, offset)
+        } else {
+            ad_columns::<16, M>(m, p, obs, chunk, &mut jac, offset)
+        };
+        offset += chunk.len();
+    }
     (value, jac)
+}
+
+/// One pass of [`ad_position_jacobian`] with `N`-vector duals: the derivatives with respect
+/// to the parameters `chunk` (at most `N`) into `jac`'s columns from `offset`.
+fn ad_columns<const N: usize, M: Differentiable + ?Sized>(
+    m: &M,
+    p: &[f64],
+    obs: &Observation,
+    chunk: &[usize],
+    jac: &mut Matrix3xX<f64>,
+    offset: usize,
+) -> Vector3<f64> {
+    let q: Vec<DualSVec64<N>> = obs.joints.iter().map(|&x| DualSVec64::from_re(x)).collect();
+    let mut pd: Vec<DualSVec64<N>> = p.iter().map(|&x| DualSVec64::from_re(x)).collect();
+    for (k, &c) in chunk.iter().enumerate() {
+        pd[c] = pd[c].derivative(k);
+    }
+    let r = m.eval(&pd, &q, obs);
+    for (i, ri) in r.iter().enumerate() {
+        let eps = ri.eps.unwrap_generic(Const::<N>, U1);
+        for k in 0..chunk.len() {
+            jac[(i, offset + k)] = eps[k];
+        }
+    }
+    Vector3::new(r[0].re, r[1].re, r[2].re)
 }
 
 /// Joint Jacobian by forward-mode AD.
@@ -152,15 +181,45 @@ pub fn ad_joint_jacobian<M: Differentiable + ?Sized>(
     p: &[f64],
     obs: &Observation,
 ) -> Matrix3xX<f64> {
+    let n = obs.joints.len();
+    if n <= 4 {
+        return ad_joint_columns::<4, M>(m, p, obs);
+    }
     let pd: Vec<Dual64> = p.iter().map(|&x| Dual64::from_re(x)).collect();
     let mut q: Vec<Dual64> = obs.joints.iter().map(|&x| Dual64::from_re(x)).collect();
-    let mut jac = Matrix3xX::zeros(q.len());
-    for k in 0..q.len() {
+    let mut jac = Matrix3xX::zeros(n);
+    for k in 0..n {
         q[k] = q[k].derivative();
         let r = m.eval(&pd, &q, obs);
         q[k] = Dual64::from_re(obs.joints[k]);
         for i in 0..3 {
             jac[(i, k)] = r[i].eps;
+        }
+    }
+    jac
+}
+
+/// [`ad_joint_jacobian`] in one pass of `N`-vector duals (at most `N` joints: the PARAGRIP
+/// arm has three).
+fn ad_joint_columns<const N: usize, M: Differentiable + ?Sized>(
+    m: &M,
+    p: &[f64],
+    obs: &Observation,
+) -> Matrix3xX<f64> {
+    let n = obs.joints.len();
+    let pd: Vec<DualSVec64<N>> = p.iter().map(|&x| DualSVec64::from_re(x)).collect();
+    let q: Vec<DualSVec64<N>> = obs
+        .joints
+        .iter()
+        .enumerate()
+        .map(|(k, &x)| DualSVec64::from_re(x).derivative(k))
+        .collect();
+    let r = m.eval(&pd, &q, obs);
+    let mut jac = Matrix3xX::zeros(n);
+    for (i, ri) in r.iter().enumerate() {
+        let eps = ri.eps.unwrap_generic(Const::<N>, U1);
+        for k in 0..n {
+            jac[(i, k)] = eps[k];
         }
     }
     jac
