@@ -5,6 +5,7 @@
 
 mod server {
     mod access;
+    mod archive;
     mod backup;
     mod bad_input;
     mod browser;

@@ -127,8 +127,42 @@ function home() {
   for (const c of state.campaigns) {
     t.append(h("tr", {}, h("td", {}, h("a", { href: `#/campaigns/${c.id}` }, c.name)), h("td", {}, c.arms.join(", ")), h("td", {}, c.row_count), h("td", {}, c.job_count), h("td", {}, c.updated_at?.replace("T", " ").slice(0, 16))));
   }
-  card.append(h("div", { class: "scroll" }, t));
+  card.append(h("div", { class: "scroll" }, t), archivedCampaigns());
   main.append(card, robotsCard());
+}
+
+// Archived campaigns (a deleted campaign is archived, issue 18): listed on demand, restorable.
+function archivedCampaigns() {
+  const box = h("div", { id: "archived-campaigns" });
+  const show = h("button", { class: "secondary", id: "show-archived-campaigns", onclick: async () => {
+    box.innerHTML = "";
+    try {
+      const list = await api("/api/campaigns?archived=true");
+      if (!list.length) { box.append(h("p", { class: "note" }, "No archived campaigns.")); return; }
+      const t = h("table", {}, h("tr", {}, h("th", {}, "name"), h("th", {}, "rows"), h("th", {}, "archived"), h("th", {}, "")));
+      for (const c of list) {
+        t.append(h("tr", {}, h("td", {}, h("a", { href: `#/campaigns/${c.id}` }, c.name)), h("td", {}, c.row_count),
+          h("td", {}, `${c.archived_at.replace("T", " ").slice(0, 16)} by ${c.archived_by}`),
+          h("td", {}, h("button", { "data-restore-campaign": String(c.id), onclick: async () => {
+            try { await api(`/api/campaigns/${c.id}/restore`, { method: "POST" }); await loadCampaigns(); home(); } catch (e) { box.append(errorBox(e)); }
+          } }, "Restore"))));
+      }
+      box.append(h("div", { class: "scroll" }, t));
+    } catch (e) { box.append(errorBox(e)); }
+  } }, "Archived campaigns");
+  return h("div", {}, h("div", { class: "form-row" }, show), box);
+}
+
+// Archive the campaign shown (restorable from the home page's "Archived campaigns").
+function archiveCampaignButton(c) {
+  if (c.archived) {
+    return h("p", { class: "note", id: "campaign-archived" }, `Archived ${c.archived.archived_at.replace("T", " ").slice(0, 16)} by ${c.archived.archived_by}: read only until restored (home page, Archived campaigns).`);
+  }
+  const msg = h("span");
+  return h("div", { class: "form-row" }, h("button", { class: "secondary", id: "archive-campaign", onclick: async () => {
+    if (!confirm(`Archive campaign "${c.name}"? It leaves the list and takes no uploads or jobs until restored; nothing is deleted.`)) return;
+    try { await api(`/api/campaigns/${c.id}`, { method: "DELETE" }); await loadCampaigns(); location.hash = "#/"; } catch (e) { msg.append(errorBox(e)); }
+  } }, "Archive campaign"), msg);
 }
 
 // Serial robots of one's own (POST /api/robots): the --model-file JSON or TOML, checked by
@@ -194,6 +228,7 @@ async function campaignPage(id, tab) {
   main.append(
     h("h1", {}, c.name),
     h("p", { class: "desc" }, c.description || ""),
+    archiveCampaignButton(c),
     h("div", { class: "form-row" }, c.arms.length ? h("label", {}, "Arm", armSelect)
       : h("span", { class: "note" }, c.measurement_sets.length ? "No single-arm measurements (self-calibration sets only)." : "No measurements yet: drop a CSV file below.")),
   );

@@ -118,9 +118,31 @@ function armModelName(ctx) {
 
 export async function dataView(panel, ctx) {
   const c = ctx.state.campaign;
-  const sets = table(ctx, ["file", "layout", "rows", "arms", "uploaded"],
-    c.measurement_sets.map((s) => [s.filename || `set ${s.id}`, s.layout, s.rows, s.arms.join(", "), `${s.created_at.replace("T", " ").slice(0, 16)} by ${s.uploaded_by}`]));
-  panel.append(card(ctx, "Measurement sets", c.measurement_sets.length ? sets : ctx.h("p", { class: "note" }, "None yet.")));
+  const setMessage = ctx.h("div", { id: "set-message" });
+  // Deleting archives (issue 18): new jobs no longer read the set, the jobs that used it keep
+  // their results, and "Archived sets" below brings it back.
+  const archiveSet = (s) => ctx.h("button", { class: "secondary", "data-archive-set": String(s.id), onclick: async () => {
+    if (!confirm(`Archive ${s.filename || `set ${s.id}`}? New jobs will not read it; it can be restored.`)) return;
+    try { await ctx.api(`/api/measurement_sets/${s.id}`, { method: "DELETE" }); await ctx.refresh(); } catch (e) { setMessage.append(ctx.errorBox(e)); }
+  } }, "Archive");
+  const sets = table(ctx, ["file", "layout", "rows", "arms", "uploaded", ""],
+    c.measurement_sets.map((s) => [s.filename || `set ${s.id}`, s.layout, s.rows, s.arms.join(", "), `${s.created_at.replace("T", " ").slice(0, 16)} by ${s.uploaded_by}`, archiveSet(s)]));
+  const archivedBox = ctx.h("div", { id: "archived-sets" });
+  const showArchived = ctx.h("button", { class: "secondary", id: "show-archived-sets", onclick: async () => {
+    archivedBox.innerHTML = "";
+    try {
+      const all = await ctx.api(`/api/campaigns/${c.id}?archived=true`);
+      const gone = all.measurement_sets.filter((s) => s.archived);
+      if (!gone.length) { archivedBox.append(ctx.h("p", { class: "note" }, "No archived sets.")); return; }
+      archivedBox.append(table(ctx, ["file", "rows", "archived", ""], gone.map((s) => [s.filename || `set ${s.id}`, s.rows,
+        `${s.archived.archived_at.replace("T", " ").slice(0, 16)} by ${s.archived.archived_by}`,
+        ctx.h("button", { "data-restore-set": String(s.id), onclick: async () => {
+          try { await ctx.api(`/api/measurement_sets/${s.id}/restore`, { method: "POST" }); await ctx.refresh(); } catch (e) { archivedBox.append(ctx.errorBox(e)); }
+        } }, "Restore")])));
+    } catch (e) { archivedBox.append(ctx.errorBox(e)); }
+  } }, "Archived sets");
+  panel.append(card(ctx, "Measurement sets", c.measurement_sets.length ? sets : ctx.h("p", { class: "note" }, "None yet."),
+    ctx.h("div", { class: "form-row" }, showArchived), archivedBox, setMessage));
 
   // Upload: validate first (nothing stored), show the preview or every error, then store.
   const preview = ctx.h("div", { id: "upload-preview" });

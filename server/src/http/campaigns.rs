@@ -16,6 +16,7 @@ use utoipa::ToSchema;
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
+use super::archive::{self, ArchiveMark, ArchivedQuery, AuditEntry, DeleteQuery};
 use super::auth::Actor;
 use super::error::{ApiJson, ApiPath, ApiQuery, ApiResult, ErrorBody};
 use super::jobs::{self, JobView};
@@ -43,6 +44,11 @@ pub struct CampaignSummary {
     pub job_count: i64,
     /// Newest upload or job, or the creation time.
     pub updated_at: String,
+    /// When and by whom it was archived (only in `?archived=true`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub archived_at: Option<String>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub archived_by: Option<String>,
     #[sqlx(skip)]
     pub arms: Vec<String>,
 }
@@ -80,8 +86,11 @@ pub struct CampaignDetail {
     pub created_at: String,
     pub row_count: i64,
     pub arms: Vec<ArmInfo>,
+    /// The sets that are not archived (the history lists all).
     pub measurement_sets: Vec<MeasurementSetInfo>,
     pub job_counts: JobCounts,
+    /// Set when the campaign is archived: it takes no uploads or jobs until restored.
+    pub archived: Option<ArchiveMark>,
 }
 
 #[derive(Debug, Deserialize, ToSchema)]
@@ -171,14 +180,22 @@ impl ListCache {
 }
 
 /// List the campaigns, newest first.
-#[utoipa::path(get, path = "/api/campaigns", tag = "campaigns",
+#[utoipa::path(get, path = "/api/campaigns", tag = "campaigns", params(ArchivedQuery),
     responses((status = 200, body = Vec<CampaignSummary>)))]
-async fn list_campaigns(State(state): State<AppState>) -> ApiResult<Response> {
+async fn list_campaigns(
+    State(state): State<AppState>,
+    ApiQuery(q): ApiQuery<ArchivedQuery>,
+) -> ApiResult<Response> {
+    if q.archived.unwrap_or(false) {
+        // Rarely asked for: built each time, never cached.
+        let list = build_campaign_list(&state.db, true).await?;
+        return Ok(Json(list).into_response());
+    }
     let (generation, hit) = state.campaign_list.get();
     let bytes = match hit {
         Some(b) => b,
         None => {
-            let list = build_campaign_list(&state.db).await?;
+            let list = build_campaign_list(&state.db, false).await?;
             let bytes = Bytes::from(serde_json::to_vec(&list).map_err(ApiError::internal)?);
             state.campaign_list.put(generation, bytes.clone());
             bytes
@@ -187,25 +204,41 @@ async fn list_campaigns(State(state): State<AppState>) -> ApiResult<Response> {
     Ok(([(header::CONTENT_TYPE, "application/json")], bytes).into_response())
 }
 
-async fn build_campaign_list(db: &SqlitePool) -> Result<Vec<CampaignSummary>, sqlx::Error> {
-    let mut list: Vec<CampaignSummary> = sqlx::query_as(
+/// The campaigns that are not archived (or, with `archived`, those that are).
+async fn build_campaign_list(
+    db: &SqlitePool,
+    archived: bool,
+) -> Result<Vec<CampaignSummary>, sqlx::Error> {
+    let mut list: Vec<CampaignSummary> = sqlx::query_as(&format!(
         "SELECT c.id, c.name, c.description, c.created_by, c.created_at,
-            (SELECT COUNT(*) FROM measurement_sets s WHERE s.campaign_id = c.id)
+            (SELECT COUNT(*) FROM measurement_sets s WHERE s.campaign_id = c.id
+                AND s.id NOT IN (SELECT set_id FROM archived_sets))
                 AS measurement_set_count,
             (SELECT COALESCE(SUM(s.row_count), 0) FROM measurement_sets s
-                WHERE s.campaign_id = c.id) AS row_count,
+                WHERE s.campaign_id = c.id AND s.id NOT IN (SELECT set_id FROM archived_sets))
+                AS row_count,
             (SELECT COUNT(*) FROM jobs j WHERE j.campaign_id = c.id) AS job_count,
             COALESCE((SELECT MAX(x.at) FROM (
                 SELECT s.created_at AS at FROM measurement_sets s WHERE s.campaign_id = c.id
                 UNION ALL
                 SELECT j.created_at AS at FROM jobs j WHERE j.campaign_id = c.id) x),
-                c.created_at) AS updated_at
-         FROM campaigns c ORDER BY c.id DESC",
-    )
+                c.created_at) AS updated_at,
+            ac.archived_at, ac.archived_by
+         FROM campaigns c LEFT JOIN archived_campaigns ac ON ac.campaign_id = c.id
+         WHERE ac.campaign_id IS {} NULL ORDER BY c.id DESC",
+        if archived { "NOT" } else { "" }
+    ))
     .fetch_all(db)
     .await?;
     let arms: Vec<(i64, String)> =
-        sqlx::query_as("SELECT campaign_id, label FROM arms ORDER BY id")
+        // An arm whose rows are all in archived sets is not listed (its sets are hidden).
+        sqlx::query_as(
+            "SELECT a.campaign_id, a.label FROM arms a WHERE EXISTS (
+                SELECT 1 FROM measurement_sets s, json_each(s.arms) j
+                WHERE s.campaign_id = a.campaign_id AND j.value = a.label
+                AND s.id NOT IN (SELECT set_id FROM archived_sets))
+             ORDER BY a.id",
+        )
             .fetch_all(db)
             .await?;
     for (campaign, label) in arms {
@@ -251,12 +284,14 @@ pub async fn insert_campaign(
 }
 
 /// One campaign: its arms, measurement sets (without the raw files) and job counts.
+/// With `?archived=true` the archived measurement sets are listed too, each with its mark.
 #[utoipa::path(get, path = "/api/campaigns/{id}", tag = "campaigns",
-    params(("id" = i64, Path, description = "campaign id")),
+    params(("id" = i64, Path, description = "campaign id"), ArchivedQuery),
     responses((status = 200, body = CampaignDetail), (status = 404, body = ErrorBody)))]
 async fn get_campaign(
     State(state): State<AppState>,
     ApiPath(id): ApiPath<i64>,
+    ApiQuery(q): ApiQuery<ArchivedQuery>,
 ) -> ApiResult<Json<CampaignDetail>> {
     let row: Option<(String, String, String, String)> = sqlx::query_as(
         "SELECT name, description, created_by, created_at FROM campaigns WHERE id = $1",
@@ -276,12 +311,15 @@ async fn get_campaign(
                 AS reference_rows,
             COUNT(DISTINCT m.pose) AS poses
          FROM arms a LEFT JOIN measurements m ON m.arm_id = a.id
-         WHERE a.campaign_id = $1 GROUP BY a.id, a.label, a.layout, a.model ORDER BY a.id",
+            AND m.set_id NOT IN (SELECT set_id FROM archived_sets)
+         WHERE a.campaign_id = $1 GROUP BY a.id, a.label, a.layout, a.model
+         HAVING COUNT(m.id) > 0 ORDER BY a.id",
     )
     .bind(id)
     .fetch_all(&state.db)
     .await?;
-    let sets = measurements::list_sets(&state.db, id).await?;
+    let sets = measurements::list_sets(&state.db, id, q.archived.unwrap_or(false)).await?;
+    let archived = archive::campaign_mark(&state.db, id).await?;
     let counts: Vec<(String, i64)> =
         sqlx::query_as("SELECT status, COUNT(*) FROM jobs WHERE campaign_id = $1 GROUP BY status")
             .bind(id)
@@ -303,10 +341,15 @@ async fn get_campaign(
         description,
         created_by,
         created_at,
-        row_count: sets.iter().map(|s| s.rows).sum(),
+        row_count: sets
+            .iter()
+            .filter(|s| s.archived.is_none())
+            .map(|s| s.rows)
+            .sum(),
         arms,
         measurement_sets: sets,
         job_counts,
+        archived,
     }))
 }
 
@@ -320,7 +363,7 @@ async fn update_campaign(
     ApiPath(id): ApiPath<i64>,
     ApiJson(body): ApiJson<CampaignUpdate>,
 ) -> ApiResult<Json<Created>> {
-    require_campaign(&state.db, id).await?;
+    archive::require_active_campaign(&state.db, id).await?;
     let name = body.name.as_deref().map(check_name).transpose()?;
     let description = body
         .description
@@ -340,16 +383,25 @@ async fn update_campaign(
     Ok(Json(Created { id }))
 }
 
-/// Delete a campaign with its files, jobs and results. Refused (409) while a job of the
-/// campaign is queued or running: cancel it first.
+/// Delete a campaign: it is archived (hidden from the list, restorable with `POST
+/// /api/campaigns/{id}/restore`); with `?purge=true` an admin deletes it for good with its
+/// files, jobs and results. Both are refused (409) while a job of the campaign is queued or
+/// running: cancel it first.
 #[utoipa::path(delete, path = "/api/campaigns/{id}", tag = "campaigns",
-    params(("id" = i64, Path, description = "campaign id")),
-    responses((status = 204), (status = 404, body = ErrorBody), (status = 409, body = ErrorBody)))]
+    params(("id" = i64, Path, description = "campaign id"), DeleteQuery),
+    responses((status = 204), (status = 403, body = ErrorBody), (status = 404, body = ErrorBody),
+        (status = 409, body = ErrorBody)))]
 async fn delete_campaign(
     State(state): State<AppState>,
+    actor: Actor,
     ApiPath(id): ApiPath<i64>,
+    ApiQuery(q): ApiQuery<DeleteQuery>,
 ) -> ApiResult<StatusCode> {
-    require_campaign(&state.db, id).await?;
+    let name = require_campaign(&state.db, id).await?;
+    let purge = q.purge.unwrap_or(false);
+    if purge {
+        archive::require_purge_right(&state)?;
+    }
     let (active,): (i64,) = sqlx::query_as(
         "SELECT COUNT(*) FROM jobs WHERE campaign_id = $1 AND status IN ('queued', 'running')",
     )
@@ -361,10 +413,17 @@ async fn delete_campaign(
             "campaign {id} has {active} queued or running job(s); cancel them first"
         )));
     }
-    sqlx::query("DELETE FROM campaigns WHERE id = $1")
-        .bind(id)
-        .execute(&state.db)
-        .await?;
+    if purge {
+        let mut tx = state.db.begin().await?;
+        sqlx::query("DELETE FROM campaigns WHERE id = $1")
+            .bind(id)
+            .execute(&mut *tx)
+            .await?;
+        archive::record(&mut tx, &actor.0, "purge", "campaign", id, id, &name).await?;
+        tx.commit().await?;
+    } else {
+        archive::archive_campaign(&state.db, id, &name, &actor.0).await?;
+    }
     state.campaigns_changed();
     Ok(StatusCode::NO_CONTENT)
 }
@@ -372,7 +431,7 @@ async fn delete_campaign(
 /// One entry of a campaign's history.
 #[derive(Debug, Serialize, ToSchema)]
 pub struct HistoryItem {
-    /// `measurement_set` or `job`
+    /// `measurement_set`, `job`, `archive`, `restore` or `purge`
     #[serde(rename = "type")]
     pub kind: String,
     /// When it was uploaded or submitted.
@@ -384,6 +443,9 @@ pub struct HistoryItem {
     /// The job with its parameters and, when done, its result.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub job: Option<JobView>,
+    /// An archive, restore or purge (of the campaign or one of its sets).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub event: Option<AuditEntry>,
 }
 
 #[derive(Debug, Serialize, ToSchema)]
@@ -409,7 +471,7 @@ async fn campaign_history(
     ApiQuery(q): ApiQuery<HistoryQuery>,
 ) -> ApiResult<Json<History>> {
     let name = require_campaign(&state.db, id).await?;
-    let mut items: Vec<HistoryItem> = measurements::list_sets(&state.db, id)
+    let mut items: Vec<HistoryItem> = measurements::list_sets(&state.db, id, true)
         .await?
         .into_iter()
         .map(|s| HistoryItem {
@@ -418,8 +480,22 @@ async fn campaign_history(
             by: s.uploaded_by.clone(),
             measurement_set: Some(s),
             job: None,
+            event: None,
         })
         .collect();
+    items.extend(
+        archive::campaign_audit(&state.db, id)
+            .await?
+            .into_iter()
+            .map(|e| HistoryItem {
+                kind: e.action.clone(),
+                at: e.at.clone(),
+                by: e.actor.clone(),
+                measurement_set: None,
+                job: None,
+                event: Some(e),
+            }),
+    );
     items.extend(
         jobs::list_jobs(&state.db, Some(id), None, usize::MAX)
             .await?
@@ -430,6 +506,7 @@ async fn campaign_history(
                 by: j.created_by.clone(),
                 measurement_set: None,
                 job: Some(j),
+                event: None,
             }),
     );
     // Newest first; at equal times a job before the upload it was run on ("job" sorts
@@ -452,6 +529,7 @@ fn item_id(i: &HistoryItem) -> i64 {
         .as_ref()
         .map(|j| j.id)
         .or(i.measurement_set.as_ref().map(|s| s.id))
+        .or(i.event.as_ref().map(|e| e.id))
         .unwrap_or(0)
 }
 
@@ -474,7 +552,7 @@ async fn set_arm_model(
     ApiPath((id, arm)): ApiPath<(i64, String)>,
     ApiJson(body): ApiJson<ArmModel>,
 ) -> ApiResult<Json<ArmInfo>> {
-    require_campaign(&state.db, id).await?;
+    archive::require_active_campaign(&state.db, id).await?;
     let layout: Option<(String,)> =
         sqlx::query_as("SELECT layout FROM arms WHERE campaign_id = $1 AND label = $2")
             .bind(id)

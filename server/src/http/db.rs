@@ -100,6 +100,9 @@ pub async fn table_counts(db: &SqlitePool) -> Result<Vec<(String, i64)>, sqlx::E
         "raw_files",
         "job_raw_inputs",
         "robots",
+        "archived_campaigns",
+        "archived_sets",
+        "audit_log",
     ] {
         let (n,): (i64,) = sqlx::query_as(&format!("SELECT COUNT(*) FROM {table}"))
             .fetch_one(db)

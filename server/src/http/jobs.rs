@@ -19,7 +19,6 @@ use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
 use super::auth::Actor;
-use super::campaigns::require_campaign;
 use super::error::{ApiJson, ApiPath, ApiQuery, ApiResult, ErrorBody};
 use super::kinds::{self, ArmSummary, CampaignInfo};
 use super::{db, ApiError, AppState};
@@ -171,22 +170,26 @@ pub async fn list_jobs(
         .collect()
 }
 
+/// What a job submission needs of its campaign; 409 when the campaign is archived.
 async fn campaign_info(db: &SqlitePool, id: i64) -> ApiResult<CampaignInfo> {
-    let name = require_campaign(db, id).await?;
+    let name = super::archive::require_active_campaign(db, id).await?;
     let arms: Vec<(String, String, Option<String>, i64)> = sqlx::query_as(
         "SELECT a.label, a.layout, a.model,
             (SELECT COUNT(*) FROM measurements m
-             WHERE m.arm_id = a.id AND m.role = 'identification')
+             WHERE m.arm_id = a.id AND m.role = 'identification'
+             AND m.set_id NOT IN (SELECT set_id FROM archived_sets))
          FROM arms a WHERE a.campaign_id = $1 ORDER BY a.id",
     )
     .bind(id)
     .fetch_all(db)
     .await?;
-    let sets: Vec<(i64,)> =
-        sqlx::query_as("SELECT id FROM measurement_sets WHERE campaign_id = $1 ORDER BY id")
-            .bind(id)
-            .fetch_all(db)
-            .await?;
+    let sets: Vec<(i64,)> = sqlx::query_as(
+        "SELECT id FROM measurement_sets WHERE campaign_id = $1
+             AND id NOT IN (SELECT set_id FROM archived_sets) ORDER BY id",
+    )
+    .bind(id)
+    .fetch_all(db)
+    .await?;
     Ok(CampaignInfo {
         id,
         name,
@@ -285,7 +288,8 @@ pub async fn submit(
     }
     if let Some(other) = kind.validation_campaign(&params) {
         let found: Option<(i64,)> = sqlx::query_as(
-            "SELECT COUNT(*) FROM measurement_sets WHERE campaign_id = $1 HAVING COUNT(*) > 0",
+            "SELECT COUNT(*) FROM measurement_sets WHERE campaign_id = $1
+             AND id NOT IN (SELECT set_id FROM archived_sets) HAVING COUNT(*) > 0",
         )
         .bind(other)
         .fetch_optional(&state.db)

@@ -24,7 +24,6 @@ use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
 use super::auth::Actor;
-use super::campaigns::require_campaign;
 use super::error::{ApiPath, ApiQuery, ApiResult, ErrorBody, ErrorDetail};
 use super::{db, ApiError, AppState};
 
@@ -57,6 +56,9 @@ pub struct MeasurementSetInfo {
     pub size_bytes: i64,
     pub uploaded_by: String,
     pub created_at: String,
+    /// Set when the set is archived (new jobs do not read it; restorable).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub archived: Option<super::archive::ArchiveMark>,
 }
 
 type SetRow = (
@@ -71,10 +73,15 @@ type SetRow = (
     i64,
     String,
     String,
+    Option<String>,
+    Option<String>,
 );
 
-const SET_COLUMNS: &str = "id, campaign_id, filename, layout, row_count, arms, columns, \
-                           extra_columns, size_bytes, uploaded_by, created_at";
+/// The columns of [`SetRow`] from `measurement_sets s LEFT JOIN archived_sets a`.
+const SET_COLUMNS: &str = "s.id, s.campaign_id, s.filename, s.layout, s.row_count, s.arms, \
+                           s.columns, s.extra_columns, s.size_bytes, s.uploaded_by, \
+                           s.created_at, a.archived_at, a.archived_by";
+const SET_FROM: &str = "measurement_sets s LEFT JOIN archived_sets a ON a.set_id = s.id";
 
 fn json_list(text: &str) -> Vec<String> {
     serde_json::from_str(text).unwrap_or_default()
@@ -99,15 +106,29 @@ fn set_info(r: SetRow) -> MeasurementSetInfo {
         size_bytes: r.8,
         uploaded_by: r.9,
         created_at: r.10,
+        archived: match (r.11, r.12) {
+            (Some(archived_at), Some(archived_by)) => Some(super::archive::ArchiveMark {
+                archived_at,
+                archived_by,
+            }),
+            _ => None,
+        },
     }
 }
 
+/// The measurement sets of a campaign; the archived ones only `with_archived`.
 pub async fn list_sets(
     db: &SqlitePool,
     campaign_id: i64,
+    with_archived: bool,
 ) -> Result<Vec<MeasurementSetInfo>, sqlx::Error> {
     let rows: Vec<SetRow> = sqlx::query_as(&format!(
-        "SELECT {SET_COLUMNS} FROM measurement_sets WHERE campaign_id = $1 ORDER BY id"
+        "SELECT {SET_COLUMNS} FROM {SET_FROM} WHERE s.campaign_id = $1{} ORDER BY s.id",
+        if with_archived {
+            ""
+        } else {
+            " AND a.set_id IS NULL"
+        }
     ))
     .bind(campaign_id)
     .fetch_all(db)
@@ -117,7 +138,7 @@ pub async fn list_sets(
 
 async fn find_set(db: &SqlitePool, id: i64) -> ApiResult<MeasurementSetInfo> {
     let row: Option<SetRow> = sqlx::query_as(&format!(
-        "SELECT {SET_COLUMNS} FROM measurement_sets WHERE id = $1"
+        "SELECT {SET_COLUMNS} FROM {SET_FROM} WHERE s.id = $1"
     ))
     .bind(id)
     .fetch_optional(db)
@@ -849,7 +870,7 @@ async fn upload_measurements(
     actor: Actor,
     req: Request,
 ) -> ApiResult<Response> {
-    require_campaign(&state.db, id).await?;
+    super::archive::require_active_campaign(&state.db, id).await?;
     let t = std::time::Instant::now();
     let choice = q.format_choice();
     let upload = read_upload(req, state.config.max_body_bytes, q.filename.clone()).await?;
@@ -1138,16 +1159,29 @@ async fn get_measurement_set_raw(
         .into_response())
 }
 
-/// Delete a measurement set that no job has used (a used one is part of a result's history:
-/// 409; delete the campaign to remove everything).
+/// Delete a measurement set: it is archived (new jobs do not read it, jobs that used it keep
+/// their results; restorable with `POST /api/measurement_sets/{id}/restore`). With
+/// `?purge=true` an admin deletes it for good, which is refused (409) when a job used it:
+/// its result keeps it (purge the campaign to remove everything).
 #[utoipa::path(delete, path = "/api/measurement_sets/{id}", tag = "measurements",
-    params(("id" = i64, Path, description = "measurement set id")),
-    responses((status = 204), (status = 404, body = ErrorBody), (status = 409, body = ErrorBody)))]
+    params(("id" = i64, Path, description = "measurement set id"), super::archive::DeleteQuery),
+    responses((status = 204), (status = 403, body = ErrorBody), (status = 404, body = ErrorBody),
+        (status = 409, body = ErrorBody)))]
 async fn delete_measurement_set(
     State(state): State<AppState>,
+    actor: Actor,
     ApiPath(id): ApiPath<i64>,
+    ApiQuery(q): ApiQuery<super::archive::DeleteQuery>,
 ) -> ApiResult<StatusCode> {
     let set = find_set(&state.db, id).await?;
+    let label = set.filename.clone().unwrap_or_else(|| format!("set {id}"));
+    if !q.purge.unwrap_or(false) {
+        super::archive::require_active_campaign(&state.db, set.campaign_id).await?;
+        super::archive::archive_set(&state.db, id, set.campaign_id, &label, &actor.0).await?;
+        state.campaigns_changed();
+        return Ok(StatusCode::NO_CONTENT);
+    }
+    super::archive::require_purge_right(&state)?;
     let mut tx = state.db.begin().await?;
     // Write first (see `store`): the arms clean-up below must see a stable campaign.
     let used: Result<_, sqlx::Error> = sqlx::query("DELETE FROM measurement_sets WHERE id = $1")
@@ -1178,6 +1212,16 @@ async fn delete_measurement_set(
     )
     .bind(set.campaign_id)
     .execute(&mut *tx)
+    .await?;
+    super::archive::record(
+        &mut tx,
+        &actor.0,
+        "purge",
+        "measurement_set",
+        id,
+        set.campaign_id,
+        &label,
+    )
     .await?;
     tx.commit().await?;
     state.campaigns_changed();

@@ -22,6 +22,7 @@ use tower_http::trace::TraceLayer;
 use utoipa::OpenApi;
 use utoipa_axum::router::OpenApiRouter;
 
+pub mod archive;
 pub mod auth;
 pub mod campaigns;
 pub mod config;
@@ -132,6 +133,7 @@ pub struct ApiDoc;
 pub fn api(config: &Config) -> (Router<AppState>, utoipa::openapi::OpenApi) {
     OpenApiRouter::with_openapi(ApiDoc::openapi())
         .merge(campaigns::router())
+        .merge(archive::router())
         .merge(measurements::router(config.max_body_bytes))
         .merge(jobs::router())
         .merge(exports::router())

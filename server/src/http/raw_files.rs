@@ -205,7 +205,7 @@ async fn upload_raw_file(
             ApiError::unprocessable(format!("kind: '{k}' is not one of {}", names.join(", ")))
         })?,
     };
-    require_campaign(&state.db, id).await?;
+    super::archive::require_active_campaign(&state.db, id).await?;
     // A nominal frame is JSON: accept it as such (the upload reader takes text types).
     let is_json = req
         .headers()

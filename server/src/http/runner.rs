@@ -369,7 +369,8 @@ async fn prepare_context(
                     .await
                     .map_err(internal)?;
             let sets: Vec<(i64, String)> = sqlx::query_as(
-                "SELECT id, raw FROM measurement_sets WHERE campaign_id = $1 ORDER BY id",
+                "SELECT id, raw FROM measurement_sets WHERE campaign_id = $1
+                 AND id NOT IN (SELECT set_id FROM archived_sets) ORDER BY id",
             )
             .bind(id)
             .fetch_all(&state.db)

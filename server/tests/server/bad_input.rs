@@ -444,11 +444,11 @@ async fn conflicts_with_stored_data_are_409() {
     let before = s.counts().await;
     let r = s
         .client
-        .delete(s.url(&format!("/api/measurement_sets/{set1}")))
+        .delete(s.url(&format!("/api/measurement_sets/{set1}?purge=true")))
         .send()
         .await
         .unwrap();
-    let e = expect_error(r, 409, "delete a used set").await;
+    let e = expect_error(r, 409, "purge a used set").await;
     assert!(e["error"].as_str().unwrap().contains(&job.to_string()));
     let r = s
         .client
@@ -459,7 +459,8 @@ async fn conflicts_with_stored_data_are_409() {
     expect_error(r, 409, "cancel a finished job").await;
     assert_eq!(s.counts().await, before);
 
-    // An unused set can go; deleting the campaign removes everything.
+    // An unused set can be purged; purging the campaign removes everything but the audit
+    // log's entries.
     let other = s.create_campaign("scratch").await;
     let r = s.upload(other, &first).await;
     let scratch = r.json::<Value>().await.unwrap()["measurement_set"]
@@ -467,19 +468,20 @@ async fn conflicts_with_stored_data_are_409() {
         .unwrap();
     let r = s
         .client
-        .delete(s.url(&format!("/api/measurement_sets/{scratch}")))
+        .delete(s.url(&format!("/api/measurement_sets/{scratch}?purge=true")))
         .send()
         .await
         .unwrap();
     assert_eq!(r.status(), 204);
     let r = s
         .client
-        .delete(s.url(&format!("/api/campaigns/{id}")))
+        .delete(s.url(&format!("/api/campaigns/{id}?purge=true")))
         .send()
         .await
         .unwrap();
     assert_eq!(r.status(), 204);
     let after = s.counts().await;
+    assert_eq!(after["audit_log"], 2);
     assert_eq!(after["campaigns"], 1);
     assert_eq!(after["measurements"], 0);
     assert_eq!(after["jobs"], 0);

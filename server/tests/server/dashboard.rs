@@ -341,3 +341,110 @@ async fn a_lab_engineer_uploads_identifies_and_reads_every_view_in_chromium() {
     assert_eq!(errors, json!([]), "page errors");
     c.close().await.unwrap();
 }
+
+/// Nothing lost, as a person does it: archive a set and restore it from the data view,
+/// archive the campaign and restore it from the home page.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn archiving_and_restoring_in_chromium() {
+    if browser::skip() {
+        return;
+    }
+    let server = TestServer::start_with(|c| c.static_dir = workspace().join("static")).await;
+    let id = server.create_campaign("archive me").await;
+    assert_eq!(
+        server.upload(id, &campaign_csv("1", 3, 2)).await.status(),
+        201
+    );
+    assert_eq!(
+        server.upload(id, &campaign_csv("2", 4, 0)).await.status(),
+        201
+    );
+    let profile = tempfile::tempdir().expect("profile dir");
+    let (_driver, c) = browser(profile.path()).await;
+    let base = format!("{}/", server.base);
+    open_dashboard(&c, &base).await;
+    open_tab(&c, &base, id, "data").await;
+    // The confirmation dialogs are the browser's own; accept them.
+    js(&c, "window.confirm = () => true; return true;").await;
+    let set_buttons = "document.querySelectorAll('[data-archive-set]').length";
+    assert_eq!(until(&c, "two sets", set_buttons).await, 2);
+    c.find(Locator::Css("[data-archive-set]"))
+        .await
+        .unwrap()
+        .click()
+        .await
+        .unwrap();
+    until(&c, "one set left", &format!("{set_buttons} === 1")).await;
+    c.find(Locator::Css("#show-archived-sets"))
+        .await
+        .unwrap()
+        .click()
+        .await
+        .unwrap();
+    until(
+        &c,
+        "the archived set",
+        "document.querySelector('[data-restore-set]')",
+    )
+    .await;
+    screenshot(&c, "archived-sets").await;
+    c.find(Locator::Css("[data-restore-set]"))
+        .await
+        .unwrap()
+        .click()
+        .await
+        .unwrap();
+    until(&c, "two sets again", &format!("{set_buttons} === 2")).await;
+
+    js(&c, "window.confirm = () => true; return true;").await;
+    c.find(Locator::Css("#archive-campaign"))
+        .await
+        .unwrap()
+        .click()
+        .await
+        .unwrap();
+    until(
+        &c,
+        "the home page",
+        "document.querySelector('#show-archived-campaigns')",
+    )
+    .await;
+    let (_, list) = server.get("/api/campaigns").await;
+    assert!(list.as_array().unwrap().iter().all(|x| x["id"] != id));
+    c.find(Locator::Css("#show-archived-campaigns"))
+        .await
+        .unwrap()
+        .click()
+        .await
+        .unwrap();
+    until(
+        &c,
+        "the archived campaign",
+        "document.querySelector('[data-restore-campaign]')",
+    )
+    .await;
+    screenshot(&c, "archived-campaigns").await;
+    c.find(Locator::Css("[data-restore-campaign]"))
+        .await
+        .unwrap()
+        .click()
+        .await
+        .unwrap();
+    until(
+        &c,
+        "the campaign listed again",
+        &format!("document.querySelector('#campaign-list a[href=\"#/campaigns/{id}\"]')"),
+    )
+    .await;
+    let (_, c2) = server.get(&format!("/api/campaigns/{id}")).await;
+    assert!(c2["archived"].is_null(), "{c2}");
+    assert_eq!(c2["measurement_sets"].as_array().unwrap().len(), 2);
+    let (_, h) = server.get(&format!("/api/campaigns/{id}/history")).await;
+    let events = h["items"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|i| i.get("event").is_some())
+        .count();
+    assert_eq!(events, 4);
+}

@@ -385,10 +385,10 @@ async fn raw_files_are_stored_listed_read_and_deleted_and_a_bad_file_stores_noth
     let counts = s.counts().await;
     assert_eq!(counts["job_raw_inputs"], 2);
     assert_eq!(counts["job_inputs"], 0);
-    // The campaign goes with everything.
+    // Purged, the campaign goes with everything.
     let r = s
         .client
-        .delete(s.url(&format!("/api/campaigns/{c}")))
+        .delete(s.url(&format!("/api/campaigns/{c}?purge=true")))
         .send()
         .await
         .unwrap();

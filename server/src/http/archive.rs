@@ -1,0 +1,270 @@
+//! Nothing lost (issue 18): `DELETE /api/campaigns/{id}` and `DELETE
+//! /api/measurement_sets/{id}` archive; `POST .../restore` brings the object back;
+//! `DELETE ...?purge=true` deletes for good and is only for an admin. Every archive, restore
+//! and purge goes into the audit log, which the campaign's history shows and which outlives
+//! a purge.
+//!
+//! An archived campaign is hidden from the list (`?archived=true` lists the archived ones),
+//! stays readable by id, and takes no uploads, jobs or changes until restored. An archived
+//! measurement set is hidden from its campaign's sets and its rows from the arms' counts,
+//! and new jobs do not read it; jobs that used it keep their results. The archive marks sit
+//! in their own tables: a stored measurement set never changes.
+//!
+//! Who may purge: on a server without tokens (the README's loopback run) every caller has
+//! every right, as before. A `--token` holder is an engineer (issue 18), who archives and
+//! restores but does not purge.
+
+use axum::extract::State;
+use axum::http::StatusCode;
+use serde::{Deserialize, Serialize};
+use sqlx::{Sqlite, SqlitePool};
+use utoipa::ToSchema;
+use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
+
+use super::auth::Actor;
+use super::error::{ApiPath, ApiResult, ErrorBody};
+use super::{db, ApiError, AppState};
+
+pub fn router() -> OpenApiRouter<AppState> {
+    OpenApiRouter::new()
+        .routes(routes!(restore_campaign))
+        .routes(routes!(restore_measurement_set))
+}
+
+/// `?purge=true` on a delete.
+#[derive(Debug, Default, Deserialize, utoipa::IntoParams)]
+pub struct DeleteQuery {
+    /// Delete for good instead of archiving (admins only); recorded in the audit log.
+    pub purge: Option<bool>,
+}
+
+/// `?archived=true` on a list.
+#[derive(Debug, Default, Deserialize, utoipa::IntoParams)]
+pub struct ArchivedQuery {
+    /// List the archived entries instead of the others.
+    pub archived: Option<bool>,
+}
+
+/// When and by whom an object was archived.
+#[derive(Debug, Clone, Serialize, ToSchema, sqlx::FromRow)]
+pub struct ArchiveMark {
+    pub archived_at: String,
+    pub archived_by: String,
+}
+
+/// One entry of the audit log.
+#[derive(Debug, Clone, Serialize, ToSchema, sqlx::FromRow)]
+pub struct AuditEntry {
+    pub id: i64,
+    pub at: String,
+    pub actor: String,
+    /// `archive`, `restore` or `purge`
+    pub action: String,
+    /// `campaign` or `measurement_set`
+    pub object: String,
+    pub object_id: i64,
+    pub campaign_id: i64,
+    /// What the object was (a campaign's name, a set's file name).
+    pub detail: String,
+}
+
+/// The archive mark of a campaign, if it is archived.
+pub async fn campaign_mark(db: &SqlitePool, id: i64) -> Result<Option<ArchiveMark>, sqlx::Error> {
+    sqlx::query_as("SELECT archived_at, archived_by FROM archived_campaigns WHERE campaign_id = $1")
+        .bind(id)
+        .fetch_optional(db)
+        .await
+}
+
+/// The archive mark of a measurement set, if it is archived.
+pub async fn set_mark(db: &SqlitePool, id: i64) -> Result<Option<ArchiveMark>, sqlx::Error> {
+    sqlx::query_as("SELECT archived_at, archived_by FROM archived_sets WHERE set_id = $1")
+        .bind(id)
+        .fetch_optional(db)
+        .await
+}
+
+/// 404 unless the campaign exists, 409 when it is archived: what every write to a campaign
+/// checks first. Returns its name.
+pub async fn require_active_campaign(db: &SqlitePool, id: i64) -> ApiResult<String> {
+    let name = super::campaigns::require_campaign(db, id).await?;
+    if let Some(m) = campaign_mark(db, id).await? {
+        return Err(ApiError::conflict(format!(
+            "campaign {id} was archived by {} at {}; restore it first (POST \
+             /api/campaigns/{id}/restore)",
+            m.archived_by, m.archived_at
+        )));
+    }
+    Ok(name)
+}
+
+/// 403 unless the caller may purge ([module docs](self)).
+pub fn require_purge_right(state: &AppState) -> ApiResult<()> {
+    if state.config.tokens.is_empty() {
+        return Ok(());
+    }
+    Err(ApiError::new(
+        StatusCode::FORBIDDEN,
+        "purging deletes for good and needs an admin; a token holder is an engineer, who \
+         archives (DELETE without purge) and restores",
+    ))
+}
+
+/// Appends to the audit log inside the caller's transaction.
+pub async fn record(
+    tx: &mut sqlx::Transaction<'_, Sqlite>,
+    actor: &str,
+    action: &str,
+    object: &str,
+    object_id: i64,
+    campaign_id: i64,
+    detail: &str,
+) -> Result<(), sqlx::Error> {
+    sqlx::query(
+        "INSERT INTO audit_log (at, actor, action, object, object_id, campaign_id, detail)
+         VALUES ($1, $2, $3, $4, $5, $6, $7)",
+    )
+    .bind(db::now())
+    .bind(actor)
+    .bind(action)
+    .bind(object)
+    .bind(object_id)
+    .bind(campaign_id)
+    .bind(detail)
+    .execute(&mut **tx)
+    .await?;
+    Ok(())
+}
+
+/// The audit log of one campaign, oldest first.
+pub async fn campaign_audit(db: &SqlitePool, id: i64) -> Result<Vec<AuditEntry>, sqlx::Error> {
+    sqlx::query_as(
+        "SELECT id, at, actor, action, object, object_id, campaign_id, detail
+         FROM audit_log WHERE campaign_id = $1 ORDER BY id",
+    )
+    .bind(id)
+    .fetch_all(db)
+    .await
+}
+
+/// Archives a campaign (idempotent: archiving an archived one changes nothing).
+pub async fn archive_campaign(db: &SqlitePool, id: i64, name: &str, actor: &str) -> ApiResult<()> {
+    let mut tx = db.begin().await?;
+    let done = sqlx::query(
+        "INSERT INTO archived_campaigns (campaign_id, archived_by, archived_at)
+         VALUES ($1, $2, $3) ON CONFLICT (campaign_id) DO NOTHING",
+    )
+    .bind(id)
+    .bind(actor)
+    .bind(db::now())
+    .execute(&mut *tx)
+    .await?;
+    if done.rows_affected() > 0 {
+        record(&mut tx, actor, "archive", "campaign", id, id, name).await?;
+    }
+    tx.commit().await?;
+    Ok(())
+}
+
+/// Archives a measurement set (idempotent).
+pub async fn archive_set(
+    db: &SqlitePool,
+    id: i64,
+    campaign_id: i64,
+    label: &str,
+    actor: &str,
+) -> ApiResult<()> {
+    let mut tx = db.begin().await?;
+    let done = sqlx::query(
+        "INSERT INTO archived_sets (set_id, archived_by, archived_at)
+         VALUES ($1, $2, $3) ON CONFLICT (set_id) DO NOTHING",
+    )
+    .bind(id)
+    .bind(actor)
+    .bind(db::now())
+    .execute(&mut *tx)
+    .await?;
+    if done.rows_affected() > 0 {
+        record(
+            &mut tx,
+            actor,
+            "archive",
+            "measurement_set",
+            id,
+            campaign_id,
+            label,
+        )
+        .await?;
+    }
+    tx.commit().await?;
+    Ok(())
+}
+
+/// Restore an archived campaign: it is listed again and takes uploads and jobs.
+#[utoipa::path(post, path = "/api/campaigns/{id}/restore", tag = "campaigns",
+    params(("id" = i64, Path, description = "campaign id")),
+    responses((status = 204), (status = 404, body = ErrorBody), (status = 409, body = ErrorBody)))]
+async fn restore_campaign(
+    State(state): State<AppState>,
+    actor: Actor,
+    ApiPath(id): ApiPath<i64>,
+) -> ApiResult<StatusCode> {
+    let name = super::campaigns::require_campaign(&state.db, id).await?;
+    let mut tx = state.db.begin().await?;
+    let done = sqlx::query("DELETE FROM archived_campaigns WHERE campaign_id = $1")
+        .bind(id)
+        .execute(&mut *tx)
+        .await?;
+    if done.rows_affected() == 0 {
+        return Err(ApiError::conflict(format!("campaign {id} is not archived")));
+    }
+    record(&mut tx, &actor.0, "restore", "campaign", id, id, &name).await?;
+    tx.commit().await?;
+    state.campaigns_changed();
+    Ok(StatusCode::NO_CONTENT)
+}
+
+/// Restore an archived measurement set: new jobs read it again.
+#[utoipa::path(post, path = "/api/measurement_sets/{id}/restore", tag = "measurements",
+    params(("id" = i64, Path, description = "measurement set id")),
+    responses((status = 204), (status = 404, body = ErrorBody), (status = 409, body = ErrorBody)))]
+async fn restore_measurement_set(
+    State(state): State<AppState>,
+    actor: Actor,
+    ApiPath(id): ApiPath<i64>,
+) -> ApiResult<StatusCode> {
+    let set: Option<(i64, Option<String>)> =
+        sqlx::query_as("SELECT campaign_id, filename FROM measurement_sets WHERE id = $1")
+            .bind(id)
+            .fetch_optional(&state.db)
+            .await?;
+    let Some((campaign_id, filename)) = set else {
+        return Err(ApiError::not_found(format!("no measurement set {id}")));
+    };
+    require_active_campaign(&state.db, campaign_id).await?;
+    let mut tx = state.db.begin().await?;
+    let done = sqlx::query("DELETE FROM archived_sets WHERE set_id = $1")
+        .bind(id)
+        .execute(&mut *tx)
+        .await?;
+    if done.rows_affected() == 0 {
+        return Err(ApiError::conflict(format!(
+            "measurement set {id} is not archived"
+        )));
+    }
+    let label = filename.unwrap_or_else(|| format!("set {id}"));
+    record(
+        &mut tx,
+        &actor.0,
+        "restore",
+        "measurement_set",
+        id,
+        campaign_id,
+        &label,
+    )
+    .await?;
+    tx.commit().await?;
+    state.campaigns_changed();
+    Ok(StatusCode::NO_CONTENT)
+}
