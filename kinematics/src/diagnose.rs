@@ -204,6 +204,11 @@ pub struct Rival {
     /// Whether it passed every acceptance test of the step itself; false also for a rival
     /// found by the swap check after the selection, which compares held-out errors only.
     pub passes: bool,
+    /// A rival beside the effect kept rather than instead of it: added to the final model it
+    /// predicts the held-out poses better, by less than the cross-validation's scatter, and
+    /// it acts on a joint the kept effect moves, so the data cannot say whether it is there.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub alongside: bool,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -833,7 +838,12 @@ pub fn diagnose(
                 best = Some((i, gain, ev));
             }
         }
-        let Some((i, _, ev)) = best else { break };
+        let Some((i, _, ev)) = best else {
+            if let Some(cur_pose) = current.cv_pose_sq.as_deref() {
+                alongside_rivals(&mut steps, &fits, &trials, &cur_effects, cur_pose, &joints);
+            }
+            break;
+        };
         let best_index = i;
         // Rivals: other effects whose held-out error the best one does not beat by more than
         // the cross-validation's own scatter. Over a joint's range `scale_phi1`, `gravity` and
@@ -857,6 +867,7 @@ pub fn diagnose(
                     effect: name,
                     heldout_rms_mm: cv_rms_mm(cv.iter().sum(), identification.len()),
                     passes: passing.iter().any(|(k, _, _)| *k == j),
+                    alongside: false,
                 });
             }
         }
@@ -894,6 +905,7 @@ pub fn diagnose(
                     effect: chosen_name.clone(),
                     heldout_rms_mm: cv_rms_mm(cv.iter().sum(), identification.len()),
                     passes: true,
+                    alongside: false,
                 });
             }
             sort_rivals(&mut rivals);
@@ -1428,6 +1440,7 @@ fn transmission_gain_rivals(
                     effect: sname,
                     heldout_rms_mm: heldout,
                     passes: false,
+                    alongside: true,
                 }),
             }
             step.ambiguous = true;
@@ -1505,12 +1518,68 @@ fn swap_rivals(
                 effect: name.clone(),
                 heldout_rms_mm: cv_rms_mm(cv.iter().sum(), data.samples.len()),
                 passes: false,
+                alongside: false,
             });
             step.ambiguous = true;
         }
     }
     for step in steps.iter_mut() {
         sort_rivals(&mut step.rivals);
+    }
+}
+
+/// After the last step: candidates that, added to the final model, predict the held-out
+/// poses better but within the cross-validation's scatter (so they were not added), and act
+/// on a joint an effect already kept moves. Over a joint's range a gain error and the
+/// gravity term of the same joint have nearly the same shape: the data cannot tell whether
+/// the gain error is there beside gravity, and the kept step says so.
+fn alongside_rivals(
+    steps: &mut [Step],
+    fits: &[Option<CandidateFit>],
+    trials: &[Vec<Effect>],
+    current: &[Effect],
+    cur_pose: &[f64],
+    joints: &[String],
+) {
+    let n: usize = fits
+        .iter()
+        .flatten()
+        .find_map(|f| f.cv_resid.as_ref().map(Vec::len))
+        .unwrap_or(0);
+    for (j, cf) in fits.iter().enumerate() {
+        let Some(cv) = cf.as_ref().and_then(|f| f.cv_pose_sq.as_deref()) else {
+            continue;
+        };
+        let cv_sum: f64 = cv.iter().sum();
+        if cv_sum >= cur_pose.iter().sum::<f64>() || !within_cv_noise(cur_pose, cv) {
+            continue;
+        }
+        let name = added_effect_name(current, &trials[j], joints);
+        let Some(cand) = trials[j].iter().find(|e| e.name(joints) == name) else {
+            continue;
+        };
+        let moved = cand.joints_moved(joints.len());
+        if moved.is_empty() {
+            continue;
+        }
+        for step in steps.iter_mut() {
+            let Some(kept) = current.iter().find(|e| e.name(joints) == step.effect) else {
+                continue;
+            };
+            let shares = kept
+                .joints_moved(joints.len())
+                .iter()
+                .any(|k| moved.contains(k));
+            if shares && step.effect != name && !step.rivals.iter().any(|r| r.effect == name) {
+                step.rivals.push(Rival {
+                    effect: name.clone(),
+                    heldout_rms_mm: cv_rms_mm(cv_sum, n),
+                    passes: false,
+                    alongside: true,
+                });
+                step.ambiguous = true;
+            }
+        }
     }
 }
 

@@ -322,6 +322,18 @@ impl Effect {
         }
     }
 
+    /// The joints (indices) this effect shifts: its rows of G that can be nonzero.
+    pub fn joints_moved(&self, nj: usize) -> Vec<usize> {
+        match self {
+            Effect::Gravity | Effect::Payload if nj >= 3 => vec![1, 2],
+            Effect::Transmission { joint, .. }
+            | Effect::Scale { joint }
+            | Effect::Backlash { joint } => vec![*joint],
+            Effect::JointGravity | Effect::JointGravityMasses => (0..nj).collect(),
+            _ => Vec::new(),
+        }
+    }
+
     /// Joint correction G(q, obs) p: the matrix G (a row per joint, a column per effect
     /// parameter), or `None` when the effect does not act on joints.
     ///

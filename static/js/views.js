@@ -559,7 +559,7 @@ export async function diagnosisView(panel, ctx) {
     { label: "before: identified, no effects", values: vals(r.before), color: COLORS[4] },
     { label: `after: + ${r.effects.join(", ") || "nothing"}`, values: vals(r.after), color: COLORS[2] }] });
   if (r.steps.length) {
-    const rivals = (s) => (s.ambiguous ? `ambiguous: ${s.rivals.map((v) => `${v.effect} (${f4(v.heldout_rms_mm)} mm${v.passes ? "" : ", fails a test"})`).join(", ")}` : "–");
+    const rivals = (s) => (s.ambiguous ? `ambiguous: ${s.rivals.map((v) => `${v.effect}${v.alongside ? " beside it" : ""} (${f4(v.heldout_rms_mm)} mm${v.passes ? "" : ", fails a test"})`).join(", ")}` : "–");
     const ambiguous = r.steps.filter((s) => s.ambiguous).length;
     panel.append(card(ctx, "Effects added, in order",
       table(ctx, ["effect", "params", "ΔBIC", "F-test p", "sign-test p", "held-out gain", "improved poses", "held-out RMS (mm)", ...(r.validation ? ["validation RMS (mm)"] : []), "rivals within the CV scatter"],

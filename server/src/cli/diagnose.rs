@@ -167,7 +167,14 @@ fn text(r: &DiagnoseReport) -> String {
                 let rivals: Vec<String> = st
                     .rivals
                     .iter()
-                    .map(|r| format!("{} ({:.4} mm)", r.effect, r.heldout_rms_mm))
+                    .map(|r| {
+                        format!(
+                            "{}{} ({:.4} mm)",
+                            r.effect,
+                            if r.alongside { ", beside it" } else { "" },
+                            r.heldout_rms_mm
+                        )
+                    })
                     .collect();
                 s.push_str(&format!(
                     "      ambiguous: {} predict the held-out poses as well, within the \

@@ -407,7 +407,14 @@ fn diagnosis_section(d: &DiagnoseReport) -> String {
         let rivals: Vec<String> = st
             .rivals
             .iter()
-            .map(|r| format!("{} ({:.4} mm)", r.effect, r.heldout_rms_mm))
+            .map(|r| {
+                format!(
+                    "{}{} ({:.4} mm)",
+                    r.effect,
+                    if r.alongside { ", beside it" } else { "" },
+                    r.heldout_rms_mm
+                )
+            })
             .collect();
         s.push_str(&format!(
             "<tr><td class=\"num\">{}</td><td>{}{}</td><td class=\"num\">{}</td>{}{}{}{}{}<td>{}{}</td></tr>",
