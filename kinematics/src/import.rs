@@ -366,33 +366,13 @@ pub fn jacobi(text: &str, model: &dyn Model, sign: DifSign) -> Result<Imported, 
     })
 }
 
-/// Least-squares rigid transform taking `from` onto `to` (Kabsch): `to ~ R from + t`.
-/// None for fewer than three points or a degenerate (collinear) set.
+/// Least-squares rigid transform taking `from` onto `to` ([`crate::rigid::fit`]):
+/// `to ~ R from + t`. None for fewer than three points or a degenerate (collinear) set.
 pub fn rigid_fit(from: &[Vector3<f64>], to: &[Vector3<f64>]) -> Option<Registration> {
-    if from.len() != to.len() || from.len() < 3 {
-        return None;
-    }
-    let k = from.len() as f64;
-    let cf = from.iter().sum::<Vector3<f64>>() / k;
-    let ct = to.iter().sum::<Vector3<f64>>() / k;
-    let mut h = Matrix3::zeros();
-    for (a, b) in from.iter().zip(to) {
-        h += (a - cf) * (b - ct).transpose();
-    }
-    let svd = h.svd(true, true);
-    let (u, vt) = (svd.u?, svd.v_t?);
-    let s = svd.singular_values;
-    if s[1] <= 1e-9 * s[0].max(1e-300) {
-        return None;
-    }
-    let v = vt.transpose();
-    let det = (v * u.transpose()).determinant();
-    let fix = Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, det.signum()));
-    let rotation = v * fix * u.transpose();
-    let translation_mm = ct - rotation * cf;
+    let f = crate::rigid::fit(from, to, crate::rigid::Handedness::Rotation)?;
     Some(Registration {
-        rotation,
-        translation_mm,
+        rotation: f.rotation,
+        translation_mm: f.translation,
     })
 }
 

@@ -21,6 +21,7 @@ pub mod observability;
 pub mod paragrip;
 pub mod params;
 pub mod report;
+pub mod rigid;
 pub mod selfcal;
 pub mod setups;
 pub mod simulate;

@@ -252,34 +252,19 @@ pub fn register_csv(marks: &str, nominal: &NominalFrame) -> Result<RegisterRepor
     register(&measured, nominal)
 }
 
-/// Kabsch fit; `d` = +1 for the best rotation, -1 for the best reflection.
+/// Kabsch fit ([`crate::rigid::fit`]); `d` = +1 for the best rotation, -1 for the best
+/// reflection. The callers have checked that the marks are not collinear; a set the fit
+/// still refuses counts as fitting nothing (infinite sum of squares).
 fn kabsch(a: &[Vector3<f64>], b: &[Vector3<f64>], d: f64) -> (Matrix3<f64>, Vector3<f64>, f64) {
-    let n = a.len() as f64;
-    let am = a.iter().fold(Vector3::zeros(), |s, p| s + p) / n;
-    let bm = b.iter().fold(Vector3::zeros(), |s, p| s + p) / n;
-    let mut h = Matrix3::zeros();
-    for (p, q) in a.iter().zip(b) {
-        h += (p - am) * (q - bm).transpose();
-    }
-    let svd = h.svd(true, true);
-    let (Some(u), Some(v_t)) = (svd.u, svd.v_t) else {
-        return (Matrix3::identity(), bm - am, f64::INFINITY);
+    let handedness = if d < 0.0 {
+        crate::rigid::Handedness::Reflection
+    } else {
+        crate::rigid::Handedness::Rotation
     };
-    let v = v_t.transpose();
-    let det = (v * u.transpose()).determinant();
-    let s = svd.singular_values;
-    let imin = (0..3).min_by(|&i, &j| s[i].total_cmp(&s[j])).unwrap_or(2);
-    let mut dm = Matrix3::identity();
-    // The sign of the weakest direction makes det(R) = d.
-    dm[(imin, imin)] = if det * d < 0.0 { -1.0 } else { 1.0 };
-    let r = v * dm * u.transpose();
-    let t = bm - r * am;
-    let ss: f64 = a
-        .iter()
-        .zip(b)
-        .map(|(p, q)| (r * p + t - q).norm_squared())
-        .sum();
-    (r, t, ss)
+    match crate::rigid::fit(a, b, handedness) {
+        Some(f) => (f.rotation, f.translation, f.sum_of_squares),
+        None => (Matrix3::identity(), Vector3::zeros(), f64::INFINITY),
+    }
 }
 
 /// Registers the probed marks (camera frame) on the nominal frame (robot frame).
