@@ -658,7 +658,8 @@ pub fn gravity_sag(arm: &ArmStiffness, q: &[f64]) -> Result<Vector3<f64>, Stiffn
     pose.tcp_displacement(&pose.gravity_loads(), &SolveOptions::default())
 }
 
-/// One identification load case (Annex 9.6, Table 9-5) and its measurement (Table 9-7).
+/// One identification load case (Annex 9.6, Table 9-5) and its measurement (Annex 9.7,
+/// Table 9-6).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LoadCase {
     pub case: u32,
