@@ -526,29 +526,38 @@ async fn check_against_campaign(
     if layouts.is_empty() {
         return Ok(());
     }
-    let existing: Vec<(String, String, i64, i64, i64)> = sqlx::query_as(
-        "SELECT a.label, m.pose, m.cycle, m.set_id, m.line
+    let existing: Vec<(String, String, i64, i64, i64, bool)> = sqlx::query_as(
+        "SELECT a.label, m.pose, m.cycle, m.set_id, m.line,
+            m.set_id IN (SELECT set_id FROM archived_sets)
          FROM measurements m JOIN arms a ON a.id = m.arm_id WHERE a.campaign_id = $1",
     )
     .bind(campaign_id)
     .fetch_all(&mut *conn)
     .await?;
-    let mut seen: HashMap<(&str, &str, i64), (i64, i64)> = HashMap::new();
-    for (arm, pose, cycle, set, line) in &existing {
-        seen.insert((arm, pose, *cycle), (*set, *line));
+    let mut seen: HashMap<(&str, &str, i64), (i64, i64, bool)> = HashMap::new();
+    for (arm, pose, cycle, set, line, archived) in &existing {
+        seen.insert((arm, pose, *cycle), (*set, *line, *archived));
     }
     let clashes: Vec<ErrorDetail> = c
         .rows
         .iter()
         .filter_map(|m| {
             seen.get(&(m.arm.as_str(), m.pose.as_str(), i64::from(m.cycle)))
-                .map(|(set, line)| ErrorDetail {
+                .map(|(set, line, archived)| ErrorDetail {
                     line: Some(m.line),
                     column: Some("pose".into()),
                     message: format!(
                         "arm {:?}, pose {:?}, cycle {} is already in measurement set {set} \
-                         (line {line})",
-                        m.arm, m.pose, m.cycle
+                         (line {line}){}",
+                        m.arm,
+                        m.pose,
+                        m.cycle,
+                        if *archived {
+                            "; that set is archived, and its rows still hold their poses \
+                             until it is purged: number the new cycles on, or purge it"
+                        } else {
+                            ""
+                        }
                     ),
                 })
         })

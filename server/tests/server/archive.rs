@@ -61,6 +61,18 @@ async fn archive_and_restore_round_trip_loses_nothing() {
     assert_eq!(old["status"], "done");
     assert_eq!(old["measurement_sets"], json!([set1, set2]));
 
+    // Its rows still hold their poses: a file repeating them is refused, and says why.
+    let r = s.upload(id, &campaign_csv("2", 4, 0)).await;
+    assert_eq!(r.status(), 409);
+    let e: Value = r.json().await.unwrap();
+    assert!(
+        e["details"][0]["message"]
+            .as_str()
+            .unwrap()
+            .contains("that set is archived"),
+        "{e}"
+    );
+
     // Restored: read again; restoring twice is a conflict.
     let restore = |path: String| {
         let c = s.client.clone();
