@@ -38,7 +38,7 @@ function runButton(ctx, label, body) {
   const info = kindInfo(ctx, body.kind);
   const btn = ctx.h("button", {
     type: "button",
-    id: `run-${body.kind}`,
+    id: body.verification ? `run-${body.kind}-verification` : `run-${body.kind}`,
     disabled: info && !info.available ? true : null,
     onclick: async () => {
       out.innerHTML = "";
@@ -598,16 +598,20 @@ export async function stiffnessView(panel, ctx) {
     loadcases: "Load cases of Table 9-6: measured, modelled here and in the thesis",
     influence: "Stiffness contributions of the components (thesis Figure 5-23, eq. 5.57)",
     stiffness_identify: "Stiffness values identified from the load tests (thesis 5.4.1, eq. 5.56)",
+    verification: "Verification cases of Table 9-7 (section 5.4.2): the displacement to measure at each position and load",
   };
-  for (const kind of ["gravity_map", "loadcases", "influence", "stiffness_identify"]) {
+  // The verification cases are `loadcases` jobs with `verification: true`.
+  const cards = [["gravity_map", "gravity_map", {}], ["loadcases", "loadcases", {}], ["verification", "loadcases", { verification: true }],
+    ["influence", "influence", {}], ["stiffness_identify", "stiffness_identify", {}]];
+  for (const [key, kind, extra] of cards) {
     const info = kindInfo(ctx, kind);
-    const jobs = doneJobs(ctx, kind);
-    const body = card(ctx, titles[kind], runButton(ctx, jobs.length ? "Run again" : "Run", { kind }));
+    const jobs = doneJobs(ctx, kind).filter((j) => kind !== "loadcases" || Boolean(j.params?.verification) === Boolean(extra.verification));
+    const body = card(ctx, titles[key], runButton(ctx, jobs.length ? "Run again" : "Run", { kind, ...extra }));
     if (!info?.available) body.append(ctx.h("p", { class: "note" }, `This server does not run ${kind} jobs: ${info?.description ?? "unknown kind"}.`));
     panel.append(body);
     if (jobs.length) {
       try {
-        drawStiffness(ctx, body, kind, jobs[0]);
+        drawStiffness(ctx, body, key, jobs[0]);
       } catch (e) {
         body.append(ctx.errorBox(e));
       }
@@ -674,6 +678,14 @@ function drawStiffness(ctx, box, kind, job) {
     box.append(table(ctx, ["case", "joints (deg)", "load (N)", "axis", "measured (mm)", "modelled (mm)", "thesis model (mm)"],
       r.cases.map((c) => [c.case, c.joints_deg.map((v) => v.toFixed(0)).join(", "), c.force_n.map((v) => v.toFixed(0)).join(", "), c.axis, f3(c.measured_mm), f3(c.modelled_mm), f3(c.thesis_modelled_mm)])),
       ctx.h("p", { class: "note" }, `Residual ${f4(r.residual)} here, ${f4(r.thesis_residual)} for the thesis' model.`));
+  } else if (kind === "verification") {
+    const el = chartBox(ctx, "chart-verification");
+    box.append(el);
+    barChart(el, { title: "modelled TCP displacement along the load (mm)", categories: r.cases.map((c) => `${c.position}${c.axis}`), yLabel: "mm", groups: [
+      { label: "modelled here", values: r.cases.map((c) => c.along_load_mm), color: COLORS[0] }] });
+    box.append(table(ctx, ["case", "position", "joints (deg)", "load", "displacement x, y, z (mm)", "along the load (mm)"],
+      r.cases.map((c) => [c.case, c.position, c.joints_deg.map((v) => v.toFixed(2)).join(", "), `${c.axis} ${c.force_n.reduce((a, b) => a + b, 0).toFixed(2)} N`, c.displacement_mm.map((v) => f3(v)).join(", "), f3(c.along_load_mm)])),
+      ...r.notes.map((n) => ctx.h("p", { class: "note" }, n)));
   } else if (kind === "stiffness_identify") {
     const el = chartBox(ctx, "chart-stiffness-identify");
     box.append(el);

@@ -1807,3 +1807,49 @@ fn stiffness_identification_recovers_drives_from_load_tests() {
         .unwrap_err()
         .contains("cannot determine 2 values"));
 }
+
+/// Table 9-7's verification positions read right. The nominal hybrid model's TCP at each
+/// position's joints differs from the table's TCP by a shift along link k alone (the
+/// direction of phi4 in the arm plane turned by phi0), the same length at all eight
+/// positions: the table's point lies that far short of the kinematic TCP, as a measured
+/// target would. A misread angle or frame would not leave a shift of one length along one
+/// link. Every case gives a displacement with a positive component along its load (the
+/// stiffness matrix is positive definite).
+#[test]
+fn table_9_7_positions_and_their_modelled_displacements() {
+    use kinematics::stiffness::arm::ArmStiffness;
+    use kinematics::stiffness::studies::verification_report;
+    let r = verification_report(&ArmStiffness::default()).expect("report");
+    assert_eq!(r.cases.len(), 24);
+    let mut shifts = Vec::new();
+    for c in r.cases.iter().filter(|c| c.axis == "x") {
+        let [q0, _, q4] = c.joints_deg.map(f64::to_radians);
+        let u = [q4.cos() * q0.cos(), q4.cos() * q0.sin(), q4.sin()];
+        let o: Vec<f64> = (0..3)
+            .map(|i| c.model_tcp_mm[i] - c.thesis_tcp_mm[i])
+            .collect();
+        let along: f64 = (0..3).map(|i| o[i] * u[i]).sum();
+        let across = (0..3)
+            .map(|i| (o[i] - along * u[i]).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        eprintln!(
+            "position {}: shift along link k {along:.2} mm, across {across:.2} mm",
+            c.position
+        );
+        // The table rounds to 0.1 mm.
+        assert!(across < 0.5, "position {}: {o:?}", c.position);
+        shifts.push(along);
+    }
+    let lo = shifts.iter().cloned().fold(f64::INFINITY, f64::min);
+    let hi = shifts.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+    assert!(hi - lo < 0.3, "shifts {shifts:?}");
+    for c in &r.cases {
+        assert!(
+            c.along_load_mm > 0.0,
+            "case {}: {:?}",
+            c.case,
+            c.displacement_mm
+        );
+    }
+}

@@ -149,6 +149,10 @@ pub struct LoadArgs {
 
 #[derive(Debug, Args)]
 pub struct LoadcasesArgs {
+    /// The verification cases of Table 9-7 (8 positions x 3 load directions) with the
+    /// modelled TCP displacement of each, instead of the identification cases.
+    #[arg(long)]
+    pub verification: bool,
     #[arg(long)]
     pub json: bool,
 }
@@ -460,6 +464,16 @@ fn map_text(r: &GravityMapReport) -> String {
 }
 
 fn loadcases(a: LoadcasesArgs) -> Result<(), CliError> {
+    if a.verification {
+        let r = kinematics::stiffness::studies::verification_report(&ArmStiffness::default())
+            .map_err(|e| CliError::failed(e.to_string()))?;
+        if a.json {
+            outln!("{}", to_json(&r));
+        } else {
+            out!("{}", verification_text(&r));
+        }
+        return Ok(());
+    }
     let r =
         load_cases_report(&ArmStiffness::default()).map_err(|e| CliError::failed(e.to_string()))?;
     if a.json {
@@ -540,6 +554,35 @@ fn identify(a: IdentifyArgs) -> Result<(), CliError> {
         }
     );
     Ok(())
+}
+
+fn verification_text(r: &kinematics::stiffness::studies::VerificationReport) -> String {
+    let mut s = format!(
+        "{:>4} {:>3}  {:>24}  {:>4} {:>8}  {:>26}  {:>8}\n",
+        "case", "pos", "phi0 phi1 phi4 (deg)", "load", "F (N)", "displacement x y z (mm)", "along"
+    );
+    for c in &r.cases {
+        let j = c.joints_deg;
+        let d = c.displacement_mm;
+        s.push_str(&format!(
+            "{:>4} {:>3}  {:>7.2} {:>7.2} {:>7.2}  {:>4} {:>8.2}  {:>8.4} {:>8.4} {:>8.4}  {:>8.4}\n",
+            c.case,
+            c.position,
+            j[0],
+            j[1],
+            j[2],
+            c.axis,
+            c.force_n.iter().sum::<f64>(),
+            d[0],
+            d[1],
+            d[2],
+            c.along_load_mm
+        ));
+    }
+    for n in &r.notes {
+        s.push_str(&format!("note: {n}\n"));
+    }
+    s
 }
 
 fn loadcases_text(r: &LoadCasesReport) -> String {

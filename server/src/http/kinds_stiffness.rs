@@ -199,15 +199,36 @@ impl JobKind for LoadCases {
     }
 
     fn parameters(&self) -> &'static [(&'static str, &'static str)] {
-        &[]
+        &[(
+            "verification",
+            "true: the 24 verification cases of Table 9-7 instead (`--verification`)",
+        )]
     }
 
     fn prepare(&self, params: Map<String, Value>, _: &CampaignInfo) -> Result<Value, String> {
-        reject_unknown(&params, &[])?;
-        Ok(Value::Object(Map::new()))
+        reject_unknown(&params, &["verification"])?;
+        let verification = match params.get("verification") {
+            None | Some(Value::Null) => false,
+            Some(Value::Bool(b)) => *b,
+            Some(other) => {
+                return Err(format!("verification: expected true or false, got {other}"))
+            }
+        };
+        let mut out = Map::new();
+        out.insert("verification".into(), Value::Bool(verification));
+        Ok(Value::Object(out))
     }
 
-    fn run(&self, _: &Value, ctx: &JobContext) -> Result<Box<RawValue>, JobError> {
+    fn run(&self, params: &Value, ctx: &JobContext) -> Result<Box<RawValue>, JobError> {
+        if params["verification"].as_bool().unwrap_or(false) {
+            ctx.progress
+                .step(0.1, "solving the 24 verification cases")?;
+            let report =
+                kinematics::stiffness::studies::verification_report(&ArmStiffness::default())
+                    .map_err(|e| JobError::Failed(e.to_string()))?;
+            ctx.progress.step(0.95, "storing the result")?;
+            return to_raw(&report);
+        }
         ctx.progress.step(0.1, "solving the eight load cases")?;
         let report = load_cases_report(&ArmStiffness::default())
             .map_err(|e| JobError::Failed(e.to_string()))?;

@@ -298,6 +298,16 @@ async fn a_lab_engineer_uploads_identifies_and_reads_every_view_in_chromium() {
     open_tab(&c, &base, campaign, "stiffness").await;
     run_from_view(&c, "loadcases", "the load cases", "chart-loadcases").await;
     assert_drawn(&c, "chart-loadcases", 16).await; // 8 cases x (measured, modelled)
+                                                   // The verification cases are loadcases jobs too; each card keeps its own result.
+    run_from_view(
+        &c,
+        "loadcases-verification",
+        "the verification cases",
+        "chart-verification",
+    )
+    .await;
+    assert_drawn(&c, "chart-verification", 24).await; // 8 positions x 3 loads
+    assert_drawn(&c, "chart-loadcases", 16).await;
     run_from_view(&c, "gravity_map", "the gravity map", "chart-gravity-map").await;
     assert_drawn(&c, "chart-gravity-map", 500).await;
     assert_drawn(&c, "chart-gravity-vertical", 500).await;

@@ -80,6 +80,13 @@ async fn stiffness_jobs_equal_the_command_line() {
     assert_eq!(cases, cli(&["loadcases", "--json"]));
     assert_eq!(cases["cases"].as_array().unwrap().len(), 8);
     assert_eq!(cases["cases"][0]["measured_mm"], -1.9);
+    // The verification cases of Table 9-7, the same as `--verification --json`.
+    let verification = run_job(&s, id, json!({"kind": "loadcases", "verification": true})).await;
+    assert_eq!(
+        verification,
+        cli(&["loadcases", "--verification", "--json"])
+    );
+    assert_eq!(verification["cases"].as_array().unwrap().len(), 24);
 
     // The identification from load tests: Table 9-6 by default, or tests sent with the job.
     let fit = run_job(
@@ -134,6 +141,10 @@ async fn stiffness_job_parameters_are_checked_at_submission() {
         (json!({"kind": "influence", "samples": 0}), "samples"),
         (json!({"kind": "influence", "force_n": -1}), "force_n"),
         (json!({"kind": "loadcases", "case": 1}), "case"),
+        (
+            json!({"kind": "loadcases", "verification": "yes"}),
+            "verification",
+        ),
         (
             json!({"kind": "loadcases", "params": [1]}),
             "params: must be an object",
