@@ -211,6 +211,19 @@ pub struct Rival {
     pub alongside: bool,
 }
 
+impl Rival {
+    /// How the text report, the CLI and the run report name it: `scale_phi1, beside it
+    /// (0.0139 mm)`.
+    pub fn label(&self) -> String {
+        format!(
+            "{}{} ({:.4} mm)",
+            self.effect,
+            if self.alongside { ", beside it" } else { "" },
+            self.heldout_rms_mm
+        )
+    }
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Alternative {
     pub orders: Vec<u32>,
@@ -840,7 +853,15 @@ pub fn diagnose(
         }
         let Some((i, _, ev)) = best else {
             if let Some(cur_pose) = current.cv_pose_sq.as_deref() {
-                alongside_rivals(&mut steps, &fits, &trials, &cur_effects, cur_pose, &joints);
+                alongside_rivals(
+                    &mut steps,
+                    &fits,
+                    &trials,
+                    &cur_effects,
+                    cur_pose,
+                    &joints,
+                    identification.len(),
+                );
             }
             break;
         };
@@ -1540,12 +1561,8 @@ fn alongside_rivals(
     current: &[Effect],
     cur_pose: &[f64],
     joints: &[String],
+    n: usize,
 ) {
-    let n: usize = fits
-        .iter()
-        .flatten()
-        .find_map(|f| f.cv_resid.as_ref().map(Vec::len))
-        .unwrap_or(0);
     for (j, cf) in fits.iter().enumerate() {
         let Some(cv) = cf.as_ref().and_then(|f| f.cv_pose_sq.as_deref()) else {
             continue;

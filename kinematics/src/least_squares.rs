@@ -175,9 +175,7 @@ pub fn minimize(
                 m[(i, i)] += mu;
             }
             let Some(chol) = m.cholesky() else {
-                mu *= nu;
-                nu *= 2.0;
-                if !mu.is_finite() || mu > 1e30 {
+                if !raise_damping(&mut mu, &mut nu) {
                     return done(
                         x,
                         f,
@@ -215,7 +213,8 @@ pub fn minimize(
                 _ => f64::INFINITY,
             };
             let actual = f - f_new;
-            if f_new.is_finite() && actual > 0.0 && predicted > 0.0 {
+            // `predicted` is positive here (checked above).
+            if f_new.is_finite() && actual > 0.0 {
                 let rho = actual / predicted;
                 x = x_new;
                 r = trial.expect("finite trial residuals");
@@ -234,9 +233,7 @@ pub fn minimize(
                 }
                 continue 'outer;
             }
-            mu *= nu;
-            nu *= 2.0;
-            if !mu.is_finite() || mu > 1e30 {
+            if !raise_damping(&mut mu, &mut nu) {
                 return done(
                     x,
                     f,
@@ -247,6 +244,14 @@ pub fn minimize(
             }
         }
     }
+}
+
+/// After a failed step: mu *= nu, nu *= 2 (Madsen et al., Algorithm 3.16). False when the
+/// damping has grown past any useful step.
+fn raise_damping(mu: &mut f64, nu: &mut f64) -> bool {
+    *mu *= *nu;
+    *nu *= 2.0;
+    mu.is_finite() && *mu <= 1e30
 }
 
 #[cfg(test)]

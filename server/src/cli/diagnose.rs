@@ -164,18 +164,7 @@ fn text(r: &DiagnoseReport) -> String {
                 ));
             }
             if st.ambiguous {
-                let rivals: Vec<String> = st
-                    .rivals
-                    .iter()
-                    .map(|r| {
-                        format!(
-                            "{}{} ({:.4} mm)",
-                            r.effect,
-                            if r.alongside { ", beside it" } else { "" },
-                            r.heldout_rms_mm
-                        )
-                    })
-                    .collect();
+                let rivals: Vec<String> = st.rivals.iter().map(|r| r.label()).collect();
                 s.push_str(&format!(
                     "      ambiguous: {} predict the held-out poses as well, within the \
                      cross-validation's scatter\n",

@@ -148,38 +148,45 @@ pub async fn campaign_audit(db: &SqlitePool, id: i64) -> Result<Vec<AuditEntry>,
     .await
 }
 
-/// Archives a campaign (idempotent: archiving an archived one changes nothing).
-pub async fn archive_campaign(db: &SqlitePool, id: i64, name: &str, actor: &str) -> ApiResult<()> {
-    let mut tx = db.begin().await?;
-    let done = sqlx::query(
-        "INSERT INTO archived_campaigns (campaign_id, archived_by, archived_at)
-         VALUES ($1, $2, $3) ON CONFLICT (campaign_id) DO NOTHING",
-    )
-    .bind(id)
-    .bind(actor)
-    .bind(db::now())
-    .execute(&mut *tx)
-    .await?;
-    if done.rows_affected() > 0 {
-        record(&mut tx, actor, "archive", "campaign", id, id, name).await?;
-    }
-    tx.commit().await?;
-    Ok(())
+/// What can be archived: its mark table and key column, and its name in the audit log.
+#[derive(Clone, Copy)]
+enum Archivable {
+    Campaign,
+    MeasurementSet,
 }
 
-/// Archives a measurement set (idempotent).
-pub async fn archive_set(
+impl Archivable {
+    fn table_and_key(self) -> (&'static str, &'static str) {
+        match self {
+            Archivable::Campaign => ("archived_campaigns", "campaign_id"),
+            Archivable::MeasurementSet => ("archived_sets", "set_id"),
+        }
+    }
+
+    fn object(self) -> &'static str {
+        match self {
+            Archivable::Campaign => "campaign",
+            Archivable::MeasurementSet => "measurement_set",
+        }
+    }
+}
+
+/// Marks an object archived and logs it, in one transaction; idempotent (archiving an
+/// archived one changes nothing and logs nothing).
+async fn archive(
     db: &SqlitePool,
+    what: Archivable,
     id: i64,
     campaign_id: i64,
     label: &str,
     actor: &str,
 ) -> ApiResult<()> {
+    let (table, key) = what.table_and_key();
     let mut tx = db.begin().await?;
-    let done = sqlx::query(
-        "INSERT INTO archived_sets (set_id, archived_by, archived_at)
-         VALUES ($1, $2, $3) ON CONFLICT (set_id) DO NOTHING",
-    )
+    let done = sqlx::query(&format!(
+        "INSERT INTO {table} ({key}, archived_by, archived_at)
+         VALUES ($1, $2, $3) ON CONFLICT ({key}) DO NOTHING"
+    ))
     .bind(id)
     .bind(actor)
     .bind(db::now())
@@ -190,7 +197,7 @@ pub async fn archive_set(
             &mut tx,
             actor,
             "archive",
-            "measurement_set",
+            what.object(),
             id,
             campaign_id,
             label,
@@ -199,6 +206,66 @@ pub async fn archive_set(
     }
     tx.commit().await?;
     Ok(())
+}
+
+/// Removes an archive mark and logs the restore, in one transaction; 409 when the object is
+/// not archived.
+async fn unarchive(
+    db: &SqlitePool,
+    what: Archivable,
+    id: i64,
+    campaign_id: i64,
+    label: &str,
+    actor: &str,
+) -> ApiResult<()> {
+    let (table, key) = what.table_and_key();
+    let mut tx = db.begin().await?;
+    let done = sqlx::query(&format!("DELETE FROM {table} WHERE {key} = $1"))
+        .bind(id)
+        .execute(&mut *tx)
+        .await?;
+    if done.rows_affected() == 0 {
+        return Err(ApiError::conflict(format!(
+            "{} {id} is not archived",
+            what.object().replace('_', " ")
+        )));
+    }
+    record(
+        &mut tx,
+        actor,
+        "restore",
+        what.object(),
+        id,
+        campaign_id,
+        label,
+    )
+    .await?;
+    tx.commit().await?;
+    Ok(())
+}
+
+/// Archives a campaign.
+pub async fn archive_campaign(db: &SqlitePool, id: i64, name: &str, actor: &str) -> ApiResult<()> {
+    archive(db, Archivable::Campaign, id, id, name, actor).await
+}
+
+/// Archives a measurement set.
+pub async fn archive_set(
+    db: &SqlitePool,
+    id: i64,
+    campaign_id: i64,
+    label: &str,
+    actor: &str,
+) -> ApiResult<()> {
+    archive(
+        db,
+        Archivable::MeasurementSet,
+        id,
+        campaign_id,
+        label,
+        actor,
+    )
+    .await
 }
 
 /// Restore an archived campaign: it is listed again and takes uploads and jobs.
@@ -211,16 +278,7 @@ async fn restore_campaign(
     ApiPath(id): ApiPath<i64>,
 ) -> ApiResult<StatusCode> {
     let name = super::campaigns::require_campaign(&state.db, id).await?;
-    let mut tx = state.db.begin().await?;
-    let done = sqlx::query("DELETE FROM archived_campaigns WHERE campaign_id = $1")
-        .bind(id)
-        .execute(&mut *tx)
-        .await?;
-    if done.rows_affected() == 0 {
-        return Err(ApiError::conflict(format!("campaign {id} is not archived")));
-    }
-    record(&mut tx, &actor.0, "restore", "campaign", id, id, &name).await?;
-    tx.commit().await?;
+    unarchive(&state.db, Archivable::Campaign, id, id, &name, &actor.0).await?;
     state.campaigns_changed();
     Ok(StatusCode::NO_CONTENT)
 }
@@ -243,28 +301,9 @@ async fn restore_measurement_set(
         return Err(ApiError::not_found(format!("no measurement set {id}")));
     };
     require_active_campaign(&state.db, campaign_id).await?;
-    let mut tx = state.db.begin().await?;
-    let done = sqlx::query("DELETE FROM archived_sets WHERE set_id = $1")
-        .bind(id)
-        .execute(&mut *tx)
-        .await?;
-    if done.rows_affected() == 0 {
-        return Err(ApiError::conflict(format!(
-            "measurement set {id} is not archived"
-        )));
-    }
     let label = filename.unwrap_or_else(|| format!("set {id}"));
-    record(
-        &mut tx,
-        &actor.0,
-        "restore",
-        "measurement_set",
-        id,
-        campaign_id,
-        &label,
-    )
-    .await?;
-    tx.commit().await?;
+    let set = Archivable::MeasurementSet;
+    unarchive(&state.db, set, id, campaign_id, &label, &actor.0).await?;
     state.campaigns_changed();
     Ok(StatusCode::NO_CONTENT)
 }

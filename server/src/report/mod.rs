@@ -404,18 +404,7 @@ fn diagnosis_section(d: &DiagnoseReport) -> String {
     );
     s.push_str("<table><tr><th>step</th><th>effect</th><th>parameters</th><th>held-out RMS, mm</th><th>ΔBIC</th><th>p (F)</th><th>p (sign)</th><th>breadth</th><th>rivals</th></tr>");
     for (k, st) in d.steps.iter().enumerate() {
-        let rivals: Vec<String> = st
-            .rivals
-            .iter()
-            .map(|r| {
-                format!(
-                    "{}{} ({:.4} mm)",
-                    r.effect,
-                    if r.alongside { ", beside it" } else { "" },
-                    r.heldout_rms_mm
-                )
-            })
-            .collect();
+        let rivals: Vec<String> = st.rivals.iter().map(|r| r.label()).collect();
         s.push_str(&format!(
             "<tr><td class=\"num\">{}</td><td>{}{}</td><td class=\"num\">{}</td>{}{}{}{}{}<td>{}{}</td></tr>",
             k + 1,

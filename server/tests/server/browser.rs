@@ -180,14 +180,19 @@ pub async fn open_dashboard(c: &Client, base: &str) {
     .await;
 }
 
-/// Clicks a view's run button (`#run-<kind>`) and waits until the chart `chart` is drawn.
-pub async fn run_from_view(c: &Client, kind: &str, what: &str, chart: &str) {
-    c.find(Locator::Css(&format!("#run-{kind}")))
+/// Clicks the first element matching `css`.
+pub async fn click(c: &Client, css: &str) {
+    c.find(Locator::Css(css))
         .await
-        .unwrap()
+        .unwrap_or_else(|e| panic!("{css}: {e}"))
         .click()
         .await
-        .unwrap();
+        .unwrap_or_else(|e| panic!("click {css}: {e}"));
+}
+
+/// Clicks a view's run button (`#run-<kind>`) and waits until the chart `chart` is drawn.
+pub async fn run_from_view(c: &Client, kind: &str, what: &str, chart: &str) {
+    click(c, &format!("#run-{kind}")).await;
     until(
         c,
         what,

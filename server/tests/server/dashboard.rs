@@ -378,19 +378,9 @@ async fn archiving_and_restoring_in_chromium() {
     js(&c, "window.confirm = () => true; return true;").await;
     let set_buttons = "document.querySelectorAll('[data-archive-set]').length";
     assert_eq!(until(&c, "two sets", set_buttons).await, 2);
-    c.find(Locator::Css("[data-archive-set]"))
-        .await
-        .unwrap()
-        .click()
-        .await
-        .unwrap();
+    browser::click(&c, "[data-archive-set]").await;
     until(&c, "one set left", &format!("{set_buttons} === 1")).await;
-    c.find(Locator::Css("#show-archived-sets"))
-        .await
-        .unwrap()
-        .click()
-        .await
-        .unwrap();
+    browser::click(&c, "#show-archived-sets").await;
     until(
         &c,
         "the archived set",
@@ -398,21 +388,11 @@ async fn archiving_and_restoring_in_chromium() {
     )
     .await;
     screenshot(&c, "archived-sets").await;
-    c.find(Locator::Css("[data-restore-set]"))
-        .await
-        .unwrap()
-        .click()
-        .await
-        .unwrap();
+    browser::click(&c, "[data-restore-set]").await;
     until(&c, "two sets again", &format!("{set_buttons} === 2")).await;
 
     js(&c, "window.confirm = () => true; return true;").await;
-    c.find(Locator::Css("#archive-campaign"))
-        .await
-        .unwrap()
-        .click()
-        .await
-        .unwrap();
+    browser::click(&c, "#archive-campaign").await;
     until(
         &c,
         "the home page",
@@ -421,12 +401,7 @@ async fn archiving_and_restoring_in_chromium() {
     .await;
     let (_, list) = server.get("/api/campaigns").await;
     assert!(list.as_array().unwrap().iter().all(|x| x["id"] != id));
-    c.find(Locator::Css("#show-archived-campaigns"))
-        .await
-        .unwrap()
-        .click()
-        .await
-        .unwrap();
+    browser::click(&c, "#show-archived-campaigns").await;
     until(
         &c,
         "the archived campaign",
@@ -434,12 +409,7 @@ async fn archiving_and_restoring_in_chromium() {
     )
     .await;
     screenshot(&c, "archived-campaigns").await;
-    c.find(Locator::Css("[data-restore-campaign]"))
-        .await
-        .unwrap()
-        .click()
-        .await
-        .unwrap();
+    browser::click(&c, "[data-restore-campaign]").await;
     until(
         &c,
         "the campaign listed again",

@@ -15,19 +15,10 @@ use fantoccini::{Client, Locator};
 use serde_json::json;
 
 use super::browser::{
-    self, assert_drawn, browser, js, open_dashboard, open_tab, screenshot, until, workspace,
+    self, assert_drawn, browser, click, js, open_dashboard, open_tab, screenshot, until, workspace,
 };
 use super::common::TestServer;
 use super::measure_jobs::{leds_csv, marks_files, raw_bursts_csv, reference_csv, truth};
-
-async fn click(c: &Client, css: &str) {
-    c.find(Locator::Css(css))
-        .await
-        .unwrap_or_else(|e| panic!("{css}: {e}"))
-        .click()
-        .await
-        .unwrap_or_else(|e| panic!("click {css}: {e}"));
-}
 
 /// Chooses the kind and the file in the upload form of the view.
 async fn choose_file(c: &Client, kind: &str, path: &Path) {
