@@ -6,3 +6,4 @@ pub mod http;
 pub mod parallel;
 pub mod report;
 pub mod robots;
+pub mod users;

@@ -9,18 +9,10 @@ export class ApiError extends Error {
   }
 }
 
-function token() {
-  return localStorage.getItem("paracal-token") || "";
-}
-
-export function setToken(t) {
-  if (t) localStorage.setItem("paracal-token", t);
-  else localStorage.removeItem("paracal-token");
-}
-
+// Signing in sets an HttpOnly session cookie (POST /api/session), which the browser sends
+// with every request, event stream and report link: no token is kept where scripts read it.
 export async function api(path, { method = "GET", json, body, contentType } = {}) {
   const headers = {};
-  if (token()) headers.Authorization = `Bearer ${token()}`;
   if (json !== undefined) {
     headers["Content-Type"] = "application/json";
     body = JSON.stringify(json);
@@ -42,7 +34,7 @@ export async function api(path, { method = "GET", json, body, contentType } = {}
   }
   if (!res.ok) {
     const msg = data?.error || text || res.statusText;
-    const hint = res.status === 401 ? " (this server needs an API token: set it under Campaigns)" : "";
+    const hint = res.status === 401 && !path.startsWith("/api/session") ? " (sign in at the top right)" : "";
     throw new ApiError(res.status, msg + hint, data?.details);
   }
   return data;

@@ -2,7 +2,7 @@
 // progress, and the result views. Kinematics (forward kinematics, deviations, stick figures,
 // observability) is computed by the wasm module built from the same `kinematics` crate as the
 // server (web/, static/pkg/); this file only fetches, arranges and draws.
-import { api, followJob, setToken } from "./api.js";
+import { api, followJob } from "./api.js";
 import { COLORS } from "./charts.js";
 import * as views from "./views.js";
 import { measureView } from "./measure.js";
@@ -307,6 +307,42 @@ async function route() {
   }
 }
 
+// Who is signed in, top right: the name and role with a sign-out, or a sign-in on a closed
+// server, or nothing on an open one.
+function showWho(session) {
+  const who = $("#who");
+  who.innerHTML = "";
+  state.session = session;
+  document.body.dataset.role = session?.user?.role || (session?.open ? "open" : "");
+  if (!session || session.open) return;
+  // Viewers and visitors cannot create campaigns; the server would refuse anyway.
+  $("#new-campaign").hidden = !session.user || session.user.role === "viewer";
+  if (session.user) {
+    who.append(h("span", { id: "signed-in-as" }, `${session.user.name} (${session.user.role})`), " ",
+      h("button", { type: "button", id: "sign-out", class: "link", onclick: async () => {
+        await api("/api/session", { method: "DELETE" }).catch(() => null);
+        location.reload();
+      } }, "Sign out"));
+  } else {
+    who.append(h("details", { class: "sign-in" }, h("summary", {}, "Sign in"), signInForm("sign-in")));
+  }
+}
+
+function signInForm(id) {
+  const input = h("input", { id: `${id}-token`, type: "password", required: true, autocomplete: "current-password", placeholder: "pc_…" });
+  const form = h("form", { id, class: "sign-in-form", onsubmit: async (e) => {
+    e.preventDefault();
+    form.querySelector(".error")?.remove();
+    try {
+      await api("/api/session", { method: "POST", json: { token: input.value.trim() } });
+      location.reload();
+    } catch (err) {
+      form.append(errorBox(err));
+    }
+  } }, h("label", { for: `${id}-token` }, "Token"), input, h("button", { type: "submit" }, "Sign in"));
+  return form;
+}
+
 async function start() {
   $("#new-campaign").addEventListener("submit", async (e) => {
     e.preventDefault();
@@ -319,10 +355,19 @@ async function start() {
       $("#new-campaign").append(errorBox(err));
     }
   });
-  const tokenInput = h("input", { id: "api-token", type: "password", placeholder: "only if the server has --token", value: localStorage.getItem("paracal-token") || "",
-    onchange: (e) => setToken(e.target.value.trim()) });
-  $("#sidebar").append(h("details", { class: "note" }, h("summary", {}, "API token"),
-    h("form", { onsubmit: (e) => e.preventDefault() }, h("label", { for: "api-token" }, "Bearer token for writes"), tokenInput)));
+  const session = await api("/api/session").catch(() => null);
+  showWho(session);
+  if (session?.reads_need_token && !session.user) {
+    // A closed server shows nothing before the sign-in.
+    $("#main").innerHTML = "";
+    $("#main").append(h("h1", {}, "Sign in"),
+      h("p", {}, "This Paracal server keeps its campaigns for its users. Paste the token you were given " +
+        "(an admin prints it with ", h("code", {}, "paracal user add NAME --role engineer"), ")."),
+      signInForm("sign-in-main"));
+    status("");
+    document.body.dataset.ready = "true";
+    return;
+  }
   status("loading the wasm module…");
   try {
     let pkg;

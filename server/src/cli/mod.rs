@@ -33,6 +33,7 @@ mod report;
 mod selfcal;
 mod simulate;
 mod stiffness;
+mod user;
 
 #[derive(Debug, Parser)]
 #[command(
@@ -77,6 +78,8 @@ pub enum Command {
     Backup(backup::BackupArgs),
     /// Bring the database back from a backup (the server stopped).
     Restore(backup::RestoreArgs),
+    /// The users of a server and their roles: add (prints the token once), list, revoke.
+    User(user::UserArgs),
     /// Serve the workbench: REST API, job runner and dashboard (the default).
     Serve(paracal::http::ServeArgs),
 }
@@ -333,6 +336,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
         Some(Command::Stiffness(a)) => stiffness::run(a),
         Some(Command::Backup(a)) => backup::run_backup(a),
         Some(Command::Restore(a)) => backup::run_restore(a),
+        Some(Command::User(a)) => user::run(a),
         Some(Command::Serve(a)) => serve(a),
         None => serve(paracal::http::ServeArgs::from_env()),
     }

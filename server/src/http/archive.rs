@@ -10,9 +10,9 @@
 //! and new jobs do not read it; jobs that used it keep their results. The archive marks sit
 //! in their own tables: a stored measurement set never changes.
 //!
-//! Who may purge: on a server without tokens (the README's loopback run) every caller has
-//! every right, as before. A `--token` holder is an engineer (issue 18), who archives and
-//! restores but does not purge.
+//! Who may purge: an admin ([`crate::users::Role`]); on an open server (no users, no
+//! `--token`: the README's loopback run) every caller has every right, as before. Engineers
+//! (and a `--token` holder) archive and restore.
 
 use axum::extract::State;
 use axum::http::StatusCode;
@@ -22,9 +22,10 @@ use utoipa::ToSchema;
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
-use super::auth::Actor;
+use super::auth::{Actor, Caller};
 use super::error::{ApiPath, ApiResult, ErrorBody};
 use super::{db, ApiError, AppState};
+use crate::users::Role;
 
 pub fn router() -> OpenApiRouter<AppState> {
     OpenApiRouter::new()
@@ -100,15 +101,11 @@ pub async fn require_active_campaign(db: &SqlitePool, id: i64) -> ApiResult<Stri
 }
 
 /// 403 unless the caller may purge ([module docs](self)).
-pub fn require_purge_right(state: &AppState) -> ApiResult<()> {
-    if state.config.tokens.is_empty() {
-        return Ok(());
-    }
-    Err(ApiError::new(
-        StatusCode::FORBIDDEN,
-        "purging deletes for good and needs an admin; a token holder is an engineer, who \
-         archives (DELETE without purge) and restores",
-    ))
+pub fn require_purge_right(caller: &Caller) -> ApiResult<()> {
+    caller.require(
+        Role::Admin,
+        "purging (deleting for good; DELETE without purge archives)",
+    )
 }
 
 /// Appends to the audit log inside the caller's transaction.

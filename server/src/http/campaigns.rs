@@ -17,7 +17,7 @@ use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
 use super::archive::{self, ArchiveMark, ArchivedQuery, AuditEntry, DeleteQuery};
-use super::auth::Actor;
+use super::auth::{Actor, Caller};
 use super::error::{ApiJson, ApiPath, ApiQuery, ApiResult, ErrorBody};
 use super::jobs::{self, JobView};
 use super::measurements::{self, MeasurementSetInfo};
@@ -393,15 +393,16 @@ async fn update_campaign(
         (status = 409, body = ErrorBody)))]
 async fn delete_campaign(
     State(state): State<AppState>,
+    caller: Caller,
     actor: Actor,
     ApiPath(id): ApiPath<i64>,
     ApiQuery(q): ApiQuery<DeleteQuery>,
 ) -> ApiResult<StatusCode> {
-    let name = require_campaign(&state.db, id).await?;
     let purge = q.purge.unwrap_or(false);
     if purge {
-        archive::require_purge_right(&state)?;
+        archive::require_purge_right(&caller)?;
     }
+    let name = require_campaign(&state.db, id).await?;
     let (active,): (i64,) = sqlx::query_as(
         "SELECT COUNT(*) FROM jobs WHERE campaign_id = $1 AND status IN ('queued', 'running')",
     )

@@ -11,7 +11,8 @@ use clap::Parser;
 #[command(name = "paracal serve")]
 pub struct ServeArgs {
     /// Address to listen on. The default accepts connections from this machine only; give
-    /// e.g. 0.0.0.0:8080 (with --token) to open it to the lab. Port 0 picks a free port.
+    /// e.g. 0.0.0.0:8080 to serve the lab, once users exist (`paracal user add`) or with
+    /// --token (else --open). Port 0 picks a free port.
     #[arg(long, env = "PARACAL_BIND", default_value = "127.0.0.1:8080")]
     pub bind: String,
     /// Database URL; the file is created when missing.
@@ -21,11 +22,30 @@ pub struct ServeArgs {
         default_value = "sqlite://paracal.db"
     )]
     pub database: String,
-    /// Token every write (POST, PUT, DELETE) must bring as `Authorization: Bearer <token>`.
-    /// `name:secret` gives the token a name, recorded as the author of uploads and jobs;
-    /// several tokens are separated by commas. Reads stay open.
+    /// A token of an engineer, beside the users of the database (`paracal user add`): sent as
+    /// `Authorization: Bearer <token>`. `name:secret` names the engineer, recorded as the
+    /// author of uploads and jobs; several tokens are separated by commas. Closes the server
+    /// like a user does: reads need a token too unless --public-read.
     #[arg(long, env = "PARACAL_TOKEN", hide_env_values = true)]
     pub token: Option<String>,
+    /// On a server with users (or --token), let reads through without a token; changes still
+    /// need one.
+    #[arg(
+        long,
+        env = "PARACAL_PUBLIC_READ",
+        action = clap::ArgAction::SetTrue,
+        value_parser = clap::builder::BoolishValueParser::new()
+    )]
+    pub public_read: bool,
+    /// Serve with no users and no token on an address other than loopback: anyone who reaches
+    /// it may change and purge everything. Refused without this flag.
+    #[arg(
+        long,
+        env = "PARACAL_OPEN",
+        action = clap::ArgAction::SetTrue,
+        value_parser = clap::builder::BoolishValueParser::new()
+    )]
+    pub open: bool,
     /// Jobs run at the same time (default: one per core).
     #[arg(long, env = "PARACAL_WORKERS")]
     pub workers: Option<usize>,
@@ -70,6 +90,8 @@ impl ServeArgs {
             bind: self.bind,
             database_url: self.database,
             tokens,
+            public_read: self.public_read,
+            open: self.open,
             workers: self.workers.unwrap_or_else(default_workers),
             static_dir: self.static_dir.unwrap_or_else(super::default_static_dir),
             max_body_bytes: self.max_upload_mb.saturating_mul(1 << 20),
@@ -86,7 +108,7 @@ fn default_workers() -> usize {
         .unwrap_or(1)
 }
 
-/// A write token and the name recorded for what is done with it.
+/// An engineer's `--token` and the name recorded for what is done with it.
 #[derive(Clone, PartialEq, Eq)]
 pub struct Token {
     pub name: String,
@@ -126,8 +148,12 @@ impl Token {
 pub struct Config {
     pub bind: String,
     pub database_url: String,
-    /// Empty: writes are open (the default bind is loopback only).
+    /// Engineers' tokens from `--token`; with none and no users, the server is open.
     pub tokens: Vec<Token>,
+    /// Reads need no token on a closed server.
+    pub public_read: bool,
+    /// Serve open on an address other than loopback.
+    pub open: bool,
     pub workers: usize,
     pub static_dir: PathBuf,
     pub max_body_bytes: usize,
@@ -145,6 +171,8 @@ impl Config {
             bind: "127.0.0.1:0".into(),
             database_url: database_url.into(),
             tokens: Vec::new(),
+            public_read: false,
+            open: false,
             workers: default_workers(),
             static_dir: super::default_static_dir(),
             max_body_bytes: 20 << 20,

@@ -103,6 +103,7 @@ pub async fn table_counts(db: &SqlitePool) -> Result<Vec<(String, i64)>, sqlx::E
         "archived_campaigns",
         "archived_sets",
         "audit_log",
+        "users",
     ] {
         let (n,): (i64,) = sqlx::query_as(&format!("SELECT COUNT(*) FROM {table}"))
             .fetch_one(db)

@@ -1178,10 +1178,14 @@ async fn get_measurement_set_raw(
         (status = 409, body = ErrorBody)))]
 async fn delete_measurement_set(
     State(state): State<AppState>,
+    caller: super::auth::Caller,
     actor: Actor,
     ApiPath(id): ApiPath<i64>,
     ApiQuery(q): ApiQuery<super::archive::DeleteQuery>,
 ) -> ApiResult<StatusCode> {
+    if q.purge.unwrap_or(false) {
+        super::archive::require_purge_right(&caller)?;
+    }
     let set = find_set(&state.db, id).await?;
     let label = set.filename.clone().unwrap_or_else(|| format!("set {id}"));
     if !q.purge.unwrap_or(false) {
@@ -1190,7 +1194,6 @@ async fn delete_measurement_set(
         state.campaigns_changed();
         return Ok(StatusCode::NO_CONTENT);
     }
-    super::archive::require_purge_right(&state)?;
     let mut tx = state.db.begin().await?;
     // Write first (see `store`): the arms clean-up below must see a stable campaign.
     let used: Result<_, sqlx::Error> = sqlx::query("DELETE FROM measurement_sets WHERE id = $1")

@@ -40,8 +40,10 @@ pub mod models;
 pub mod raw_files;
 pub mod robots;
 pub mod runner;
+pub mod session;
 pub mod site;
 pub mod upload_formats;
+pub mod users;
 
 pub use config::{Config, ServeArgs, Token};
 pub use error::ApiError;
@@ -56,6 +58,8 @@ pub struct AppState {
     pub db: SqlitePool,
     pub config: Arc<Config>,
     pub jobs: Arc<runner::JobQueue>,
+    /// Users known, tokens verified, failed sign-ins ([`auth`]).
+    pub access: Arc<auth::Access>,
     /// The campaign list as last served; every write that changes it calls
     /// [`AppState::campaigns_changed`].
     pub campaign_list: Arc<campaigns::ListCache>,
@@ -84,6 +88,7 @@ impl AppState {
             db,
             config: Arc::new(config),
             jobs: Arc::new(runner::JobQueue::new()),
+            access: Arc::new(auth::Access::default()),
             campaign_list: Arc::new(campaigns::ListCache::default()),
             shutdown,
             shutdown_tx: Arc::new(shutdown_tx),
@@ -115,8 +120,10 @@ impl AppState {
     info(
         title = "Paracal",
         description = "Robot-arm calibration workbench: campaigns, measurement files, \
-                       identification and observability jobs. Writes need \
-                       `Authorization: Bearer <token>` when the server has a token."
+                       identification and observability jobs. Once the server has users \
+                       (or `--token`), requests bring `Authorization: Bearer <token>`: \
+                       viewers read, engineers also write, admins also purge and manage \
+                       users (`/api/session` tells who is signed in)."
     ),
     tags(
         (name = "campaigns", description = "Measurement campaigns and their history"),
@@ -124,6 +131,7 @@ impl AppState {
         (name = "jobs", description = "Identification, observability and pose-selection jobs"),
         (name = "robots", description = "Serial robots of one's own, by name"),
         (name = "meta", description = "Models, job kinds, health, this document"),
+        (name = "access", description = "Signing in, and the users of the server (admins)"),
     )
 )]
 pub struct ApiDoc;
@@ -140,6 +148,8 @@ pub fn api(config: &Config) -> (Router<AppState>, utoipa::openapi::OpenApi) {
         .merge(models::router())
         .merge(robots::router())
         .merge(raw_files::router(config.max_body_bytes))
+        .merge(session::router())
+        .merge(users::router())
         .split_for_parts()
 }
 
@@ -153,7 +163,7 @@ pub fn app(state: AppState) -> Router {
         .layer(Extension(models::OpenApiJson(Arc::new(doc_json))))
         .layer(axum::middleware::from_fn_with_state(
             state.clone(),
-            auth::require_token_for_writes,
+            auth::authenticate,
         ))
         // JSON bodies are small; the upload routes set the file limit themselves.
         .layer(DefaultBodyLimit::max(JSON_BODY_LIMIT))
@@ -170,7 +180,21 @@ pub async fn serve(config: Config) -> anyhow::Result<()> {
         .with_context(|| format!("cannot listen on {bind}"))?;
     let addr: SocketAddr = listener.local_addr()?;
     let state = AppState::new(config).await?;
-    let router = app(state.clone());
+    if !addr.ip().is_loopback()
+        && !state.config.open
+        && !auth::closed(&state)
+            .await
+            .map_err(|e| anyhow::anyhow!("{e}"))?
+    {
+        state.begin_shutdown();
+        anyhow::bail!(
+            "refusing to serve {addr} open: this server has no users and no --token, so anyone \
+             who can reach it could change or purge the lab's history. Add a user first \
+             (paracal user add NAME --role admin --database ...), or give --token, or pass \
+             --open to serve it open anyway"
+        );
+    }
+    let router = app(state.clone()).into_make_service_with_connect_info::<SocketAddr>();
     // Printed on stdout (logs go to stderr), exactly this, for scripts and tests to read.
     println!("listening on http://{addr}");
     tracing::info!(%addr, "serving");

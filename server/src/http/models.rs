@@ -74,20 +74,24 @@ pub struct Health {
     pub workers: usize,
     /// Rows in each table.
     pub counts: std::collections::BTreeMap<String, i64>,
-    /// Whether writes need a token.
+    /// Whether writes need a token (the server has users or `--token`).
     pub token_required: bool,
+    /// Whether reads need a token too (no `--public-read`).
+    pub reads_need_token: bool,
 }
 
 /// Liveness, version and table sizes.
 #[utoipa::path(get, path = "/api/health", tag = "meta",
     responses((status = 200, body = Health)))]
 async fn health(State(state): State<AppState>) -> ApiResult<Json<Health>> {
+    let closed = super::auth::closed(&state).await?;
     Ok(Json(Health {
         status: "ok".into(),
         version: env!("CARGO_PKG_VERSION").into(),
         workers: state.config.workers,
         counts: db::table_counts(&state.db).await?.into_iter().collect(),
-        token_required: !state.config.tokens.is_empty(),
+        token_required: closed,
+        reads_need_token: closed && !state.config.public_read,
     }))
 }
 

@@ -339,15 +339,22 @@ async fn get_raw_file(
     }))
 }
 
-/// Delete a raw file that no job has read (a used one is part of a result's history: 409;
-/// delete the campaign to remove everything).
+/// Delete a raw file that no job has read, for good: an admin's purge, like `?purge=true` on
+/// a measurement set (a used one is part of a result's history: 409; purge the campaign to
+/// remove everything).
 #[utoipa::path(delete, path = "/api/raw_files/{id}", tag = "measurements",
     params(("id" = i64, Path, description = "raw file id")),
-    responses((status = 204), (status = 404, body = ErrorBody), (status = 409, body = ErrorBody)))]
+    responses((status = 204), (status = 401, body = ErrorBody), (status = 403, body = ErrorBody),
+        (status = 404, body = ErrorBody), (status = 409, body = ErrorBody)))]
 async fn delete_raw_file(
     State(state): State<AppState>,
+    caller: super::auth::Caller,
     ApiPath(id): ApiPath<i64>,
 ) -> ApiResult<impl IntoResponse> {
+    caller.require(
+        crate::users::Role::Admin,
+        "deleting a raw file (it is deleted for good)",
+    )?;
     let r = sqlx::query("DELETE FROM raw_files WHERE id = $1")
         .bind(id)
         .execute(&state.db)

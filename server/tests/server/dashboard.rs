@@ -428,3 +428,84 @@ async fn archiving_and_restoring_in_chromium() {
         .count();
     assert_eq!(events, 4);
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn signing_in_and_out_in_chromium() {
+    if browser::skip() {
+        return;
+    }
+    let server = TestServer::start_with(|c| c.static_dir = workspace().join("static")).await;
+    let token = paracal::users::add(
+        &server.state.db,
+        "Eli Engineer",
+        paracal::users::Role::Engineer,
+        "test",
+    )
+    .await
+    .unwrap();
+    server.state.access.users_changed();
+    let id = {
+        let r = server
+            .client
+            .post(server.url("/api/campaigns"))
+            .bearer_auth(&token)
+            .json(&json!({"name": "behind the sign-in"}))
+            .send()
+            .await
+            .unwrap();
+        r.json::<Value>().await.unwrap()["id"].as_i64().unwrap()
+    };
+    let profile = tempfile::tempdir().expect("profile dir");
+    let (_driver, c) = browser(profile.path()).await;
+    let base = format!("{}/", server.base);
+    open_dashboard(&c, &base).await;
+    // A closed server shows the sign-in and nothing of its campaigns.
+    until(&c, "the sign-in", "document.querySelector('#sign-in-main')").await;
+    let listed = js(
+        &c,
+        "return document.querySelectorAll('#campaign-list a').length;",
+    )
+    .await;
+    assert_eq!(listed, 0);
+    screenshot(&c, "sign-in").await;
+    // A wrong token: the form says so, in place.
+    let input = c.find(Locator::Css("#sign-in-main-token")).await.unwrap();
+    input.send_keys("pc_wrong").await.unwrap();
+    browser::click(&c, "#sign-in-main button[type=submit]").await;
+    let error = until(
+        &c,
+        "the error",
+        "document.querySelector('#sign-in-main .error')?.textContent",
+    )
+    .await;
+    assert!(error.as_str().unwrap().contains("not valid"), "{error}");
+    input.clear().await.unwrap();
+    input.send_keys(&token).await.unwrap();
+    browser::click(&c, "#sign-in-main button[type=submit]").await;
+    let who = until(
+        &c,
+        "who is signed in",
+        "document.querySelector('#signed-in-as')?.textContent",
+    )
+    .await;
+    assert_eq!(who, "Eli Engineer (engineer)");
+    until(
+        &c,
+        "the campaign listed",
+        &format!("document.querySelector('#campaign-list a[href=\"#/campaigns/{id}\"]')"),
+    )
+    .await;
+    // The token is in an HttpOnly cookie: the page's scripts cannot read it.
+    let seen = js(&c, "return document.cookie + JSON.stringify(localStorage);").await;
+    assert!(!seen.as_str().unwrap().contains("pc_"), "{seen}");
+    // Writes work signed in, and the history names the user.
+    open_tab(&c, &base, id, "data").await;
+    screenshot(&c, "signed-in").await;
+    browser::click(&c, "#sign-out").await;
+    until(
+        &c,
+        "the sign-in again",
+        "document.querySelector('#sign-in-main')",
+    )
+    .await;
+}

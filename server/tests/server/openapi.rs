@@ -40,6 +40,12 @@ const ROUTES: &[(&str, &str)] = &[
     ("get", "/api/models"),
     ("get", "/api/health"),
     ("get", "/api/openapi.json"),
+    ("get", "/api/session"),
+    ("post", "/api/session"),
+    ("delete", "/api/session"),
+    ("get", "/api/users"),
+    ("post", "/api/users"),
+    ("delete", "/api/users/{name}"),
 ];
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -67,7 +73,12 @@ async fn openapi_lists_exactly_the_served_routes() {
 
     // Every documented operation reaches a handler: no "no API route" 404, no 405.
     for (method, path) in &documented {
-        let url = s.url(&path.replace("{id}", "424242").replace("{arm}", "x"));
+        let url = s.url(
+            &path
+                .replace("{id}", "424242")
+                .replace("{arm}", "x")
+                .replace("{name}", "x"),
+        );
         let req = match method.as_str() {
             "get" => s.client.get(&url),
             "post" => s.client.post(&url),
