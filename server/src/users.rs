@@ -246,7 +246,8 @@ pub async fn list(db: &SqlitePool) -> Result<Vec<UserRow>, sqlx::Error> {
 /// Revokes a user's token at once (also for a server that is running: every request reads
 /// the user's row). The row stays, so the history still names the user.
 pub async fn revoke(db: &SqlitePool, name: &str, by: &str) -> Result<(), UserError> {
-    let name = check_name(name).map_err(UserError::Input)?;
+    // Not checked as a new name would be: a name no user can have is simply not found.
+    let name = name.trim();
     let done = sqlx::query(
         "UPDATE users SET revoked_by = $1, revoked_at = $2 WHERE name = $3 AND revoked_at IS NULL",
     )

@@ -81,7 +81,7 @@ async function loadCampaigns() {
 }
 
 async function loadCampaign(id) {
-  const [detail, jobs] = await Promise.all([api(`/api/campaigns/${id}`), api(`/api/jobs?campaign=${id}&limit=200`)]);
+  const [detail, jobs] = await Promise.all([campaignDetail(id), api(`/api/jobs?campaign=${id}&limit=200`)]);
   state.campaign = detail;
   state.jobs = jobs; // newest first
   if (!state.arm || !detail.arms.some((a) => a.label === state.arm)) state.arm = detail.arms[0]?.label ?? null;
@@ -341,6 +341,19 @@ function signInForm(id) {
     }
   } }, h("label", { for: `${id}-token` }, "Token"), input, h("button", { type: "submit" }, "Sign in"));
   return form;
+}
+
+// A campaign by id; an archived one is read with ?archived=true (its sets then include the
+// archived ones, which the views list apart).
+async function campaignDetail(id) {
+  try {
+    return await api(`/api/campaigns/${id}`);
+  } catch (e) {
+    if (e.status !== 404 || !e.message.includes("archived")) throw e;
+    const c = await api(`/api/campaigns/${id}?archived=true`);
+    c.measurement_sets = c.measurement_sets.filter((s) => !s.archived);
+    return c;
+  }
 }
 
 async function start() {

@@ -35,6 +35,7 @@ pub fn router() -> OpenApiRouter<AppState> {
 
 /// `?purge=true` on a delete.
 #[derive(Debug, Default, Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
 pub struct DeleteQuery {
     /// Delete for good instead of archiving (admins only); recorded in the audit log.
     pub purge: Option<bool>,
@@ -42,6 +43,7 @@ pub struct DeleteQuery {
 
 /// `?archived=true` on a list.
 #[derive(Debug, Default, Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
 pub struct ArchivedQuery {
     /// List the archived entries instead of the others.
     pub archived: Option<bool>,

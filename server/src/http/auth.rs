@@ -259,7 +259,7 @@ fn too_many(left: Duration) -> ApiError {
 
 /// Routes that need no token on a closed server: the dashboard's files, liveness, the API
 /// document and the sign-in itself.
-fn is_public(path: &str) -> bool {
+pub fn is_public(path: &str) -> bool {
     !path.starts_with("/api/")
         || matches!(path, "/api/health" | "/api/openapi.json" | "/api/session")
 }

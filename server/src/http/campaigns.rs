@@ -284,7 +284,8 @@ pub async fn insert_campaign(
 }
 
 /// One campaign: its arms, measurement sets (without the raw files) and job counts.
-/// With `?archived=true` the archived measurement sets are listed too, each with its mark.
+/// An archived campaign is not found (404, as after a delete) unless `?archived=true`, which
+/// also lists the archived measurement sets, each with its mark.
 #[utoipa::path(get, path = "/api/campaigns/{id}", tag = "campaigns",
     params(("id" = i64, Path, description = "campaign id"), ArchivedQuery),
     responses((status = 200, body = CampaignDetail), (status = 404, body = ErrorBody)))]
@@ -302,6 +303,14 @@ async fn get_campaign(
     let Some((name, description, created_by, created_at)) = row else {
         return Err(ApiError::not_found(format!("no campaign {id}")));
     };
+    let archived = archive::campaign_mark(&state.db, id).await?;
+    if let (Some(m), false) = (&archived, q.archived.unwrap_or(false)) {
+        return Err(ApiError::not_found(format!(
+            "campaign {id} was archived by {} at {}: GET /api/campaigns/{id}?archived=true \
+             reads it, POST /api/campaigns/{id}/restore brings it back",
+            m.archived_by, m.archived_at
+        )));
+    }
     let arms: Vec<ArmInfo> = sqlx::query_as(
         "SELECT a.label, a.layout, a.model,
             COUNT(m.id) AS rows,
@@ -319,7 +328,6 @@ async fn get_campaign(
     .fetch_all(&state.db)
     .await?;
     let sets = measurements::list_sets(&state.db, id, q.archived.unwrap_or(false)).await?;
-    let archived = archive::campaign_mark(&state.db, id).await?;
     let counts: Vec<(String, i64)> =
         sqlx::query_as("SELECT status, COUNT(*) FROM jobs WHERE campaign_id = $1 GROUP BY status")
             .bind(id)
@@ -457,8 +465,10 @@ pub struct History {
 }
 
 #[derive(Debug, Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
 pub struct HistoryQuery {
-    /// Most entries returned (default 500).
+    /// Most entries returned (default 500, at most 100000).
+    #[param(maximum = 100_000)]
     pub limit: Option<usize>,
 }
 
@@ -471,6 +481,7 @@ async fn campaign_history(
     ApiPath(id): ApiPath<i64>,
     ApiQuery(q): ApiQuery<HistoryQuery>,
 ) -> ApiResult<Json<History>> {
+    jobs::check_limit(q.limit)?;
     let name = require_campaign(&state.db, id).await?;
     let mut items: Vec<HistoryItem> = measurements::list_sets(&state.db, id, true)
         .await?

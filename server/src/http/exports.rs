@@ -87,6 +87,7 @@ async fn export_job(
 }
 
 #[derive(Debug, serde::Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
 pub struct ReportQuery {
     /// `html` (the default) or `pdf` (printed by headless Chromium on the server).
     pub format: Option<String>,
@@ -177,7 +178,8 @@ async fn finished_job(
 ) -> ApiResult<(super::jobs::JobView, String)> {
     let job = super::jobs::require_job(&state.db, id).await?;
     if !kinds.contains(&job.kind.as_str()) {
-        return Err(ApiError::unprocessable(format!(
+        // No such thing exists for this job: 404, as for a job that does not exist.
+        return Err(ApiError::not_found(format!(
             "job {id} is of kind {}; {why}",
             job.kind
         )));

@@ -372,9 +372,61 @@ pub struct Submitted {
 /// Submit a job on the campaign's measurements: `{"kind": "identify", "arm": "1", "model":
 /// "hybrid", "level": 2, "residual": "l2"}`. `/api/job_kinds` lists the kinds and their
 /// parameters; a kind that is unknown or not available yet is a 422.
+/// A job request as documented; the handler reads it as a JSON object (`kind`, and the
+/// kind's parameters at the top level or under `params`).
+#[derive(Serialize, ToSchema)]
+pub struct JobRequest {
+    /// The job kind (`GET /api/job_kinds` lists each with its parameters).
+    pub kind: JobKindName,
+    /// The kind's parameters; they may also be given at the top level.
+    #[schema(value_type = Option<Object>)]
+    pub params: Option<Value>,
+}
+
+/// The registered job kinds ([`kinds::available_names`]; a test keeps the two equal).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum JobKindName {
+    Identify,
+    Diagnose,
+    Evaluate,
+    Observability,
+    SelectPoses,
+    SelfcalIdentify,
+    SelfcalSimulate,
+    SphereFit,
+    Register,
+    Reduce,
+    Drift,
+    GravityMap,
+    Influence,
+    Loadcases,
+    StiffnessIdentify,
+}
+
+impl JobKindName {
+    pub const ALL: [JobKindName; 15] = [
+        JobKindName::Identify,
+        JobKindName::Diagnose,
+        JobKindName::Evaluate,
+        JobKindName::Observability,
+        JobKindName::SelectPoses,
+        JobKindName::SelfcalIdentify,
+        JobKindName::SelfcalSimulate,
+        JobKindName::SphereFit,
+        JobKindName::Register,
+        JobKindName::Reduce,
+        JobKindName::Drift,
+        JobKindName::GravityMap,
+        JobKindName::Influence,
+        JobKindName::Loadcases,
+        JobKindName::StiffnessIdentify,
+    ];
+}
+
 #[utoipa::path(post, path = "/api/campaigns/{id}/jobs", tag = "jobs",
     params(("id" = i64, Path, description = "campaign id")),
-    request_body(content = Object, description = "kind and its parameters"),
+    request_body(content = JobRequest, description = "kind and its parameters"),
     responses((status = 202, body = Submitted), (status = 404, body = ErrorBody),
         (status = 422, body = ErrorBody)))]
 async fn create_job(
@@ -394,13 +446,40 @@ async fn create_job(
 }
 
 #[derive(Debug, Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
 pub struct JobsQuery {
     /// Only the jobs of this campaign.
     pub campaign: Option<i64>,
     /// Only jobs with this status.
+    #[param(value_type = Option<JobStatusName>)]
     pub status: Option<String>,
-    /// Most jobs returned (default 100).
+    /// Most jobs returned (default 100, at most 100000).
+    #[param(maximum = 100_000)]
     pub limit: Option<usize>,
+}
+
+/// The states of a job (documentation of `?status=`).
+#[derive(Debug, Clone, Copy, Serialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum JobStatusName {
+    Queued,
+    Running,
+    Done,
+    Failed,
+    Cancelled,
+}
+
+/// The largest `?limit=` of the lists (jobs, history).
+pub const MAX_LIMIT: usize = 100_000;
+
+/// 400 for a `?limit=` above [`MAX_LIMIT`].
+pub fn check_limit(limit: Option<usize>) -> ApiResult<()> {
+    match limit {
+        Some(n) if n > MAX_LIMIT => Err(ApiError::bad_request(format!(
+            "limit: {n} is more than {MAX_LIMIT}"
+        ))),
+        _ => Ok(()),
+    }
 }
 
 /// Jobs, newest first (the queue: `?status=queued`).
@@ -410,6 +489,7 @@ async fn list_jobs_route(
     State(state): State<AppState>,
     ApiQuery(q): ApiQuery<JobsQuery>,
 ) -> ApiResult<Json<Vec<JobView>>> {
+    check_limit(q.limit)?;
     if let Some(s) = &q.status {
         if !matches!(
             s.as_str(),
@@ -596,4 +676,22 @@ async fn job_kinds() -> Json<Vec<KindInfo>> {
         parameters: Vec::new(),
     }));
     Json(out)
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn the_documented_kinds_are_the_registered_ones() {
+        let documented: Vec<String> = super::JobKindName::ALL
+            .iter()
+            .map(|k| {
+                serde_json::to_value(k)
+                    .unwrap()
+                    .as_str()
+                    .unwrap()
+                    .to_string()
+            })
+            .collect();
+        assert_eq!(documented, super::kinds::available_names());
+    }
 }

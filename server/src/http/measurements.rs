@@ -830,6 +830,7 @@ pub async fn store(
 // ---------------------------------------------------------------------------------------
 
 #[derive(Debug, Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
 pub struct UploadQuery {
     /// Validate and preview only: nothing is stored.
     #[serde(default)]
@@ -958,6 +959,7 @@ async fn validate_file(
 }
 
 #[derive(Debug, Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
 pub struct RowsQuery {
     /// First row (0-based, in file order).
     pub offset: Option<i64>,

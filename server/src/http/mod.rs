@@ -26,6 +26,7 @@ pub mod archive;
 pub mod auth;
 pub mod campaigns;
 pub mod config;
+pub mod contract;
 pub mod db;
 pub mod demo;
 pub mod error;
@@ -125,6 +126,7 @@ impl AppState {
                        viewers read, engineers also write, admins also purge and manage \
                        users (`/api/session` tells who is signed in)."
     ),
+    components(schemas(jobs::JobStatusName)),
     tags(
         (name = "campaigns", description = "Measurement campaigns and their history"),
         (name = "measurements", description = "Uploading and reading measurement files"),
@@ -139,7 +141,7 @@ pub struct ApiDoc;
 /// The API routes with their OpenAPI document (the document is built from the same handler
 /// attributes that register the routes, so the two cannot drift apart).
 pub fn api(config: &Config) -> (Router<AppState>, utoipa::openapi::OpenApi) {
-    OpenApiRouter::with_openapi(ApiDoc::openapi())
+    let (router, doc) = OpenApiRouter::with_openapi(ApiDoc::openapi())
         .merge(campaigns::router())
         .merge(archive::router())
         .merge(measurements::router(config.max_body_bytes))
@@ -150,7 +152,8 @@ pub fn api(config: &Config) -> (Router<AppState>, utoipa::openapi::OpenApi) {
         .merge(raw_files::router(config.max_body_bytes))
         .merge(session::router())
         .merge(users::router())
-        .split_for_parts()
+        .split_for_parts();
+    (router, contract::completed(doc))
 }
 
 /// The whole application: API, OpenAPI document, static files and the JSON fallbacks. Tests

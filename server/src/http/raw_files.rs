@@ -164,6 +164,7 @@ pub async fn kinds_of(
 }
 
 #[derive(Debug, Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
 pub struct RawUploadQuery {
     /// leds, marks, raw, reference or frame.
     pub kind: Option<String>,

@@ -64,7 +64,8 @@ fn view(row: RobotRow) -> ApiResult<RobotView> {
 /// The same checks as `--model-file`; a malformed file is a 422 naming line and column,
 /// and nothing is stored. A name already taken is a 409.
 #[utoipa::path(post, path = "/api/robots", tag = "robots",
-    request_body(content = String, description = "the robot description file", content_type = "application/json"),
+    request_body(description = "the robot description file (the `--model-file` fields)",
+        content((Object = "application/json"), (String = "application/toml"))),
     responses((status = 201, body = RobotView), (status = 409, body = ErrorBody),
         (status = 415, body = ErrorBody), (status = 422, body = ErrorBody)))]
 async fn create_robot(

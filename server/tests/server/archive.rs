@@ -104,7 +104,14 @@ async fn archive_and_restore_round_trip_loses_nothing() {
     let (_, archived) = s.get("/api/campaigns?archived=true").await;
     assert_eq!(archived[0]["id"], id);
     assert_eq!(archived[0]["archived_by"], "ada");
-    let (code, c) = s.get(&format!("/api/campaigns/{id}")).await;
+    // Gone for a plain read, as after a delete; `?archived=true` reads it.
+    let (code, e) = s.get(&format!("/api/campaigns/{id}")).await;
+    assert_eq!(code, 404);
+    assert!(
+        e["error"].as_str().unwrap().contains("?archived=true"),
+        "{e}"
+    );
+    let (code, c) = s.get(&format!("/api/campaigns/{id}?archived=true")).await;
     assert_eq!(code, 200);
     assert_eq!(c["archived"]["archived_by"], "ada");
     let r = s.upload(id, &campaign_csv("1", 5, 0)).await;

@@ -95,6 +95,6 @@ async fn a_paragrip_calibration_exports_as_a_table_and_observability_not_at_all(
         &format!("/api/jobs/{}/export/urdf", obs["id"].as_i64().unwrap()),
     )
     .await;
-    assert_eq!(status, 422, "{text}");
+    assert_eq!(status, 404, "{text}");
     assert!(text.contains("identify or diagnose"), "{text}");
 }

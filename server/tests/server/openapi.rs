@@ -193,3 +193,54 @@ async fn root_lists_the_api_until_the_dashboard_exists() {
         ]
     );
 }
+
+/// What schemathesis checks (tests/reference/api_contract.sh), kept by a Rust test: a path
+/// parameter is in its path (query parameters were once documented as path ones), and every
+/// operation documents the refusals any request may get.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn every_operation_documents_its_parameters_where_they_are_and_its_refusals() {
+    let s = TestServer::start().await;
+    let (_, doc) = s.get("/api/openapi.json").await;
+    let mut operations = 0;
+    for (path, item) in doc["paths"].as_object().unwrap() {
+        let public = matches!(
+            path.as_str(),
+            "/api/health" | "/api/openapi.json" | "/api/session"
+        );
+        for (method, op) in item.as_object().unwrap() {
+            operations += 1;
+            for p in op["parameters"].as_array().into_iter().flatten() {
+                let name = p["name"].as_str().unwrap();
+                let in_path = path.contains(&format!("{{{name}}}"));
+                assert_eq!(
+                    p["in"] == "path",
+                    in_path,
+                    "{method} {path}: parameter {name} is documented in {}",
+                    p["in"]
+                );
+            }
+            let responses = op["responses"].as_object().unwrap();
+            let mut needed = vec!["400"];
+            if !public {
+                needed.extend(["401", "403", "429"]);
+            }
+            if op.get("requestBody").is_some() {
+                needed.extend(["413", "415"]);
+            }
+            for code in needed {
+                assert!(
+                    responses.contains_key(code),
+                    "{method} {path} does not document {code}"
+                );
+            }
+        }
+    }
+    assert!(operations > 35);
+    // The job kinds of the request schema are the registered ones.
+    let kinds = &doc["components"]["schemas"]["JobKindName"]["enum"];
+    let (_, listed) = s.get("/api/job_kinds").await;
+    assert_eq!(
+        kinds.as_array().unwrap().len(),
+        listed.as_array().unwrap().len()
+    );
+}

@@ -85,7 +85,7 @@ async fn the_report_shows_the_jobs_numbers_and_opens_in_chromium() {
     // Refusals: an observability job has no run report; an unknown format.
     let obs = s.run_job(id, json!({"kind": "observability"})).await;
     let (status, text) = page(&s, &format!("/api/jobs/{}/report", obs["id"])).await;
-    assert_eq!(status, 422, "{text}");
+    assert_eq!(status, 404, "{text}");
     let (status, text) = page(
         &s,
         &format!("/api/jobs/{}/report?format=doc", identify["id"]),
