@@ -57,6 +57,8 @@ if [ -z "$base" ]; then
 fi
 echo "== schemathesis against $base (max $examples examples per operation, seed $seed)"
 status=0
+# From the scratch folder: schemathesis keeps its state in ./.schemathesis.
+cd "$work"
 "$venv/bin/schemathesis" --config-file "$here/schemathesis.toml" run "$base/api/openapi.json" \
     --checks all --max-examples "$examples" --seed "$seed" \
     -H "Authorization: Bearer $token" || status=$?

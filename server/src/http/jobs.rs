@@ -52,6 +52,9 @@ pub struct JobView {
     pub result: Option<Box<RawValue>>,
     pub error: Option<String>,
     pub cancel_requested: bool,
+    /// Times the job was started: more than 1 when the server stopped while it ran and it
+    /// was queued again.
+    pub attempts: i64,
     /// The measurement sets the job read.
     pub measurement_sets: Vec<i64>,
     pub created_by: String,
@@ -77,6 +80,7 @@ struct JobRow {
     message: String,
     error: Option<String>,
     cancel_requested: bool,
+    attempts: i64,
     created_by: String,
     created_at: String,
     started_at: Option<String>,
@@ -85,7 +89,7 @@ struct JobRow {
 }
 
 const JOB_SELECT: &str = "SELECT j.id, j.campaign_id, j.kind, j.params, j.status, j.progress,
-    j.message, j.error, j.cancel_requested, j.created_by, j.created_at, j.started_at,
+    j.message, j.error, j.cancel_requested, j.attempts, j.created_by, j.created_at, j.started_at,
     j.finished_at, r.data AS result
     FROM jobs j LEFT JOIN results r ON r.job_id = j.id";
 
@@ -105,6 +109,7 @@ fn view(row: JobRow, measurement_sets: Vec<i64>) -> ApiResult<JobView> {
         result: row.result.map(raw).transpose()?,
         error: row.error,
         cancel_requested: row.cancel_requested,
+        attempts: row.attempts,
         measurement_sets,
         created_by: row.created_by,
         created_at: row.created_at,

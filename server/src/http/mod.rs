@@ -71,17 +71,19 @@ pub struct AppState {
 }
 
 impl AppState {
-    /// Opens (creating if needed) and migrates the database, marks the jobs a dead server left
-    /// `running` as failed, starts the job workers and, on an empty database, adds the demo
+    /// Opens (creating if needed) and migrates the database, queues again the jobs a stopped
+    /// server left `running` ([`runner::requeue_interrupted`]), starts the job workers and, on an empty database, adds the demo
     /// campaign. Needs a running tokio runtime.
     pub async fn new(config: Config) -> anyhow::Result<AppState> {
         let db = db::connect(&config.database_url, config.db_connections).await?;
         db::migrate(&db).await?;
-        let failed = runner::fail_interrupted(&db).await?;
-        if failed > 0 {
+        let r = runner::requeue_interrupted(&db, false).await?;
+        if r != runner::Recovered::default() {
             tracing::warn!(
-                jobs = failed,
-                "marked jobs that were running when the server stopped as failed"
+                requeued = r.requeued,
+                cancelled = r.cancelled,
+                failed = r.failed,
+                "jobs were running when the server stopped"
             );
         }
         let (shutdown_tx, shutdown) = watch::channel(false);
@@ -210,14 +212,14 @@ pub async fn serve(config: Config) -> anyhow::Result<()> {
     shutdown_signal().await;
     tracing::info!("shutting down");
     state.begin_shutdown();
-    // Requests in flight get a few seconds; running jobs are marked failed, as on a restart.
+    // Requests in flight get a few seconds; running jobs are queued again for the next start.
     match tokio::time::timeout(Duration::from_secs(5), server).await {
         Ok(Ok(Ok(()))) => {}
         Ok(Ok(Err(e))) => tracing::error!(error = %e, "server error"),
         Ok(Err(e)) => tracing::error!(error = %e, "server task failed"),
         Err(_) => tracing::warn!("connections still open after 5 s; closing them"),
     }
-    runner::fail_interrupted(&state.db).await?;
+    runner::requeue_interrupted(&state.db, true).await?;
     state.db.close().await;
     Ok(())
 }

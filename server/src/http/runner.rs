@@ -9,8 +9,11 @@
 //! Cancelling a queued job is immediate. A running job is cancelled at its next progress
 //! point (the kind's `progress.step`; the diagnosis also between any two candidate fits,
 //! through `Progress::cancel_flag`), and a result that arrives after the cancel is thrown
-//! away. A job still `running` when the server starts was interrupted by a crash or a kill:
-//! it is marked `failed` with the reason; queued jobs simply run.
+//! away. A job still `running` when the server starts was interrupted by a crash, a kill or a
+//! shutdown: it is queued again and runs from the start ([`requeue_interrupted`]), unless it
+//! was cancelled (then it is `cancelled`) or has already been started [`MAX_ATTEMPTS`] times
+//! (then it is `failed` with the reason: a job that brings the server down must not do so
+//! forever).
 
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -25,8 +28,11 @@ use tokio::sync::{broadcast, mpsc, Notify};
 
 use super::{db, AppState};
 
-/// The reason given to jobs found `running` when the server starts.
+/// The reason given to a job found `running` when the server starts, after its last attempt.
 pub const INTERRUPTED: &str = "server stopped while the job was running";
+
+/// Starts of one job before an interruption fails it instead of queueing it again.
+pub const MAX_ATTEMPTS: i64 = 3;
 
 /// Shared between the request handlers and the workers.
 pub struct JobQueue {
@@ -204,18 +210,61 @@ fn read_sets(sets: &[(i64, String)]) -> Result<Option<Campaign>, JobError> {
     Ok(merged)
 }
 
-/// Marks the jobs left `running` by a server that died as failed; returns how many.
-pub async fn fail_interrupted(db: &SqlitePool) -> Result<u64, sqlx::Error> {
-    let r = sqlx::query(
-        "UPDATE jobs SET status = 'failed', error = $1, finished_at = $2,
-            message = 'interrupted'
+/// What [`requeue_interrupted`] did with the jobs it found `running`.
+#[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
+pub struct Recovered {
+    pub requeued: u64,
+    pub cancelled: u64,
+    pub failed: u64,
+}
+
+/// The jobs left `running` by a server that stopped (crash, kill, shutdown): queued again,
+/// or `cancelled` when a cancel was asked, or `failed` after [`MAX_ATTEMPTS`] starts. In one
+/// transaction, so a job is never both queued and failed. `graceful`: the stop was a
+/// shutdown, not the job's doing, so that start is not counted.
+pub async fn requeue_interrupted(
+    db: &SqlitePool,
+    graceful: bool,
+) -> Result<Recovered, sqlx::Error> {
+    let mut tx = db.begin().await?;
+    let now = db::now();
+    let cancelled = sqlx::query(
+        "UPDATE jobs SET status = 'cancelled', message = 'cancelled', finished_at = $1
+         WHERE status = 'running' AND cancel_requested = 1",
+    )
+    .bind(&now)
+    .execute(&mut *tx)
+    .await?
+    .rows_affected();
+    let failed = sqlx::query(
+        "UPDATE jobs SET status = 'failed', error = $1, finished_at = $2, message = 'interrupted'
+         WHERE status = 'running' AND attempts >= $3 AND NOT $4",
+    )
+    .bind(format!(
+        "{INTERRUPTED}, at each of its {MAX_ATTEMPTS} starts; not run again"
+    ))
+    .bind(&now)
+    .bind(MAX_ATTEMPTS)
+    .bind(graceful)
+    .execute(&mut *tx)
+    .await?
+    .rows_affected();
+    let requeued = sqlx::query(
+        "UPDATE jobs SET status = 'queued', progress = 0, started_at = NULL,
+            attempts = CASE WHEN $1 THEN MAX(attempts - 1, 0) ELSE attempts END,
+            message = 'queued again: the server stopped while the job was running'
          WHERE status = 'running'",
     )
-    .bind(INTERRUPTED)
-    .bind(db::now())
-    .execute(db)
-    .await?;
-    Ok(r.rows_affected())
+    .bind(graceful)
+    .execute(&mut *tx)
+    .await?
+    .rows_affected();
+    tx.commit().await?;
+    Ok(Recovered {
+        requeued,
+        cancelled,
+        failed,
+    })
 }
 
 pub fn start_workers(state: &AppState) {
@@ -236,7 +285,7 @@ struct Claimed {
 async fn claim(db: &SqlitePool) -> Result<Option<Claimed>, sqlx::Error> {
     let row: Option<(i64, i64, String, String)> = sqlx::query_as(
         "UPDATE jobs SET status = 'running', started_at = $1, progress = 0,
-            message = 'starting'
+            message = 'starting', attempts = attempts + 1
          WHERE id = (SELECT id FROM jobs WHERE status = 'queued' ORDER BY id LIMIT 1)
            AND status = 'queued'
          RETURNING id, campaign_id, kind, params",

@@ -1,5 +1,7 @@
-//! Kill the server process during a job: after a restart the job is failed with the reason,
-//! the queued job behind it runs, and every campaign and measurement is intact.
+//! Kill the server process during a job: after a restart the job is queued again and
+//! finishes, the queued job behind it runs, and every campaign and measurement is intact. A
+//! job interrupted at each of its starts is failed instead, and a cancelled one stays
+//! cancelled.
 
 use std::time::Duration;
 
@@ -35,10 +37,10 @@ async fn killed_during_a_job_then_restarted() {
         .unwrap();
     let (_, before) = get_json(&http, &format!("{base}/api/measurement_sets/{set}")).await;
 
-    // Minutes of work for a debug build: certainly running when the process dies.
+    // Seconds of work: running when the process dies, and done soon after the restart.
     let r = http
         .post(format!("{base}/api/campaigns/{id}/jobs"))
-        .json(&json!({"kind": "select_poses", "count": 15, "candidates": 100000}))
+        .json(&json!({"kind": "select_poses", "count": 15, "candidates": 20000}))
         .send()
         .await
         .unwrap();
@@ -57,12 +59,15 @@ async fn killed_during_a_job_then_restarted() {
     let server = ChildServer::spawn(&db, &["--workers", "1"]);
     let base = server.base.clone();
     assert_ne!(base, "");
-    let (_, job) = get_json(&http, &format!("{base}/api/jobs/{slow}")).await;
-    assert_eq!(job["status"], "failed", "{job}");
-    assert_eq!(job["error"], paracal::http::runner::INTERRUPTED);
-    assert!(job["finished_at"].is_string());
-    // The job that was waiting is not lost: it runs now.
-    let done = wait_job(&http, &base, queued, Duration::from_secs(60)).await;
+    // The interrupted job runs again from the start and finishes; the one behind it too.
+    let again = wait_job(&http, &base, slow, Duration::from_secs(300)).await;
+    assert_eq!(again["status"], "done", "{again}");
+    assert!(again["result"].is_object(), "{again}");
+    assert_eq!(
+        again["attempts"], 2,
+        "started once before the kill, once after"
+    );
+    let done = wait_job(&http, &base, queued, Duration::from_secs(120)).await;
     assert_eq!(done["status"], "done", "{done}");
 
     // Nothing else was lost, and the demo was not added to a database that has campaigns.
@@ -80,5 +85,40 @@ async fn killed_during_a_job_then_restarted() {
         .await
         .unwrap();
     assert_eq!(raw, csv);
+    drop(server);
+
+    // A job found running after its third start is failed, not run a fourth time; one whose
+    // cancel was asked is cancelled. (Set up in the database as a dying server leaves it.)
+    {
+        let pool = paracal::http::db::connect(&format!("sqlite://{}", db.display()), 2)
+            .await
+            .unwrap();
+        for (job, attempts, cancel) in [(slow, 3, 0), (queued, 1, 1)] {
+            sqlx::query(
+                "UPDATE jobs SET status = 'running', attempts = $1, cancel_requested = $2
+                 WHERE id = $3",
+            )
+            .bind(attempts)
+            .bind(cancel)
+            .bind(job)
+            .execute(&pool)
+            .await
+            .unwrap();
+        }
+        pool.close().await;
+    }
+    let server = ChildServer::spawn(&db, &["--workers", "1"]);
+    let base = server.base.clone();
+    let (_, job) = get_json(&http, &format!("{base}/api/jobs/{slow}")).await;
+    assert_eq!(job["status"], "failed", "{job}");
+    assert!(
+        job["error"]
+            .as_str()
+            .unwrap()
+            .starts_with(paracal::http::runner::INTERRUPTED),
+        "{job}"
+    );
+    let (_, job) = get_json(&http, &format!("{base}/api/jobs/{queued}")).await;
+    assert_eq!(job["status"], "cancelled", "{job}");
     drop(server);
 }
