@@ -383,13 +383,26 @@ fn matrix_study() {
             }
             let right = c.iter().filter(|o| o.right()).count();
             let noise = c.iter().filter(|o| o.noise_right()).count();
-            let ratio: Vec<f64> = c.iter().map(|o| o.ap_after / o.ap_declared).collect();
-            let worst = ratio.iter().cloned().fold(0.0, f64::max);
+            let ratio = |o: &&&CaseOutcome| o.ap_after / o.ap_declared;
+            let worst = c.iter().map(ratio).fold(0.0, f64::max);
+            let worst_right = c
+                .iter()
+                .filter(|o| o.right())
+                .map(ratio)
+                .fold(0.0, f64::max);
+            let over = c.iter().filter(|o| ratio(o) > 1.3).count();
+            let worse = c.iter().filter(|o| o.ap_after > o.ap_before).count();
             println!(
-                "| {design:?} | {size} | {} | {right} ({:.1} %) | {noise} | {worst:.2} |",
+                "| {design:?} | {size} | {} | {right} ({:.1} %) | {noise} | {worst:.2} | {worst_right:.2} | {over} | {worse} |",
                 c.len(),
                 100.0 * right as f64 / c.len() as f64
             );
+            for o in c.iter().filter(|o| ratio(o) > 1.3) {
+                eprintln!(
+                    "AP over 1.3x: {:?} {:?} seed {}: found {:?}, right {}, AP {:.4} -> {:.4} (declared {:.4})",
+                    o.design, o.truth, o.seed, o.found, o.right(), o.ap_before, o.ap_after, o.ap_declared
+                );
+            }
         }
     }
 }

@@ -11,6 +11,7 @@
 //! - `svg.rs`: the figures (bars with whiskers, deviation vectors, residual against
 //!   regressor); each drawn mark has `data-mark`.
 
+mod fonts;
 mod svg;
 
 use serde_json::Value;
@@ -515,7 +516,7 @@ fn observability_section(
     )
 }
 
-const STYLE: &str = "body{font:14px/1.45 system-ui,-apple-system,'Segoe UI',sans-serif;color:#1d2530;max-width:1100px;margin:24px auto;padding:0 16px}\
+const STYLE: &str = "body{font:14px/1.45 'Paracal Report Sans',system-ui,-apple-system,'Segoe UI',sans-serif;color:#1d2530;max-width:1100px;margin:24px auto;padding:0 16px}\
 h1{font-size:22px;margin:0 0 4px}h2{font-size:17px;margin:28px 0 8px;border-bottom:1px solid #d5dbe3;padding-bottom:4px}\
 table{border-collapse:collapse;margin:8px 0}td,th{border:1px solid #d5dbe3;padding:3px 8px;text-align:left;vertical-align:top}\
 th{background:#f1f4f8;font-weight:600}td.num{text-align:right;font-variant-numeric:tabular-nums}\
@@ -657,9 +658,10 @@ pub fn html(run: &Run, generated_at: &str) -> String {
     }
     format!(
         "<!DOCTYPE html><html lang=\"en\"><head><meta charset=\"utf-8\">\
-<meta http-equiv=\"Content-Security-Policy\" content=\"default-src 'none'; style-src 'unsafe-inline'; img-src data:\">\
-<title>{}</title><style>{STYLE}</style></head><body>{body}</body></html>\n",
-        esc(&title)
+<meta http-equiv=\"Content-Security-Policy\" content=\"default-src 'none'; style-src 'unsafe-inline'; img-src data:; font-src data:\">\
+<title>{}</title><style>{}{STYLE}</style></head><body>{body}</body></html>\n",
+        esc(&title),
+        fonts::faces()
     )
 }
 

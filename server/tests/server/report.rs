@@ -123,6 +123,14 @@ async fn the_report_shows_the_jobs_numbers_and_opens_in_chromium() {
         )
         .await;
         assert_eq!(requests, 0, "{name}: the report fetched something");
+        // The embedded typeface loads (CSP font-src data:) and is the one the text uses.
+        let font = js(
+            &c,
+            "return document.fonts.ready.then(() => [...document.fonts]\
+               .filter(f => f.family.includes('Paracal Report Sans') && f.status === 'loaded').length);",
+        )
+        .await;
+        assert_eq!(font, 2, "{name}: the report's two font faces did not load");
         for fig in ["fig-ap", "fig-deviations", "fig-params-0"] {
             let drawn = js(
                 &c,
