@@ -146,22 +146,33 @@ export async function dataView(panel, ctx) {
 
   // Upload: validate first (nothing stored), show the preview or every error, then store.
   const preview = ctx.h("div", { id: "upload-preview" });
-  const fileInput = ctx.h("input", { type: "file", id: "upload-file", accept: ".csv,text/csv", "aria-label": "choose a CSV file" });
+  const fileInput = ctx.h("input", { type: "file", id: "upload-file", multiple: true, accept: ".csv,text/csv", "aria-label": "choose CSV files" });
   const drop = ctx.h("div", { class: "drop", id: "drop-zone", tabindex: "0" },
-    "Drop a measurement CSV here (spec/DATA.md columns), or ", ctx.h("label", { for: "upload-file" }, "choose a file"), " ", fileInput);
+    "Drop a measurement CSV here (spec/DATA.md columns; Landgraf: several files, one instrument setup each), or ",
+    ctx.h("label", { for: "upload-file" }, "choose files"), " ", fileInput);
   // The layouts labs have (GET ...?format=...), converted on the server as `paracal import` does.
   const formats = [["campaign", "campaign CSV (DATA.md)"], ["jacobi&robot=ur5", "Jacobi grid.csv, UR5"], ["jacobi&robot=wam", "Jacobi grid.csv, WAM"],
     ["landgraf&robot=ur10", "Landgraf measurements, UR10"]];
   const formatSel = ctx.h("select", { id: "upload-format" }, formats.map(([v, label]) => ctx.h("option", { value: v }, label)));
   const query = () => (formatSel.value === "campaign" ? "" : `?format=${formatSel.value}`);
-  const handle = async (file) => {
+  // One file goes as the body; several as one form (the server merges Landgraf files).
+  const bodyOf = (files, texts) => {
+    if (files.length === 1) return { body: texts[0], contentType: "text/csv" };
+    const form = new FormData();
+    files.forEach((f, i) => form.append("file", new File([texts[i]], f.name, { type: "text/csv" })));
+    return { body: form };
+  };
+  const handle = async (list) => {
+    const files = [...list];
+    if (!files.length) return;
     preview.innerHTML = "";
-    const text = await file.text();
+    const texts = await Promise.all(files.map((f) => f.text()));
+    const names = files.map((f) => f.name).join(" + ");
     let v;
     try {
-      v = await ctx.api(`/api/validate${query()}`, { method: "POST", body: text, contentType: "text/csv" });
+      v = await ctx.api(`/api/validate${query()}`, { method: "POST", ...bodyOf(files, texts) });
     } catch (e) {
-      preview.append(ctx.h("p", {}, ctx.h("b", {}, file.name), ": not stored."), ctx.errorBox(e));
+      preview.append(ctx.h("p", {}, ctx.h("b", {}, names), ": not stored."), ctx.errorBox(e));
       preview.dataset.result = "invalid";
       return;
     }
@@ -171,7 +182,7 @@ export async function dataView(panel, ctx) {
       storeBtn.disabled = true;
       try {
         const form = new FormData();
-        form.append("file", new File([text], file.name, { type: "text/csv" }));
+        files.forEach((f, i) => form.append("file", new File([texts[i]], f.name, { type: "text/csv" })));
         await ctx.api(`/api/campaigns/${c.id}/measurements${query()}`, { method: "POST", body: form });
         await ctx.refresh();
       } catch (e) {
@@ -181,17 +192,18 @@ export async function dataView(panel, ctx) {
     } }, `Store ${v.rows} rows`);
     preview.dataset.result = "valid";
     preview.append(
-      ctx.h("p", {}, ctx.h("b", {}, file.name), `: ${v.rows} rows, layout ${v.layout}, arms ${v.arms.join(", ")}; `,
+      ctx.h("p", {}, ctx.h("b", {}, names), `: ${v.rows} rows, layout ${v.layout}, arms ${v.arms.join(", ")}; `,
         v.arm_counts.map((a) => `arm ${a.label}: ${a.identification_rows} identification, ${a.reference_rows} reference rows, ${a.poses} poses`).join("; ")),
       table(ctx, cols, rows),
       ctx.h("p", { class: "note" }, `first ${rows.length} of ${v.rows} rows`),
       storeBtn,
     );
   };
-  fileInput.addEventListener("change", () => fileInput.files[0] && handle(fileInput.files[0]));
+  // The choice is read at once and cleared: the next choice replaces it (also the same file).
+  fileInput.addEventListener("change", () => { const files = [...fileInput.files]; fileInput.value = ""; handle(files); });
   drop.addEventListener("dragover", (e) => { e.preventDefault(); drop.classList.add("over"); });
   drop.addEventListener("dragleave", () => drop.classList.remove("over"));
-  drop.addEventListener("drop", (e) => { e.preventDefault(); drop.classList.remove("over"); if (e.dataTransfer.files[0]) handle(e.dataTransfer.files[0]); });
+  drop.addEventListener("drop", (e) => { e.preventDefault(); drop.classList.remove("over"); handle(e.dataTransfer.files); });
   drop.addEventListener("keydown", (e) => { if (e.key === "Enter" || e.key === " ") { e.preventDefault(); fileInput.click(); } });
   panel.append(card(ctx, "Add measurements", ctx.h("div", { class: "form-row" }, ctx.h("label", {}, "File layout ", formatSel)), drop, preview));
 

@@ -208,12 +208,33 @@ async fn read_body(mut body: Body, limit: usize) -> ApiResult<Vec<u8>> {
 
 /// Reads the body of an upload: `text/csv` (also `application/csv`, `text/plain`) or a
 /// `multipart/form-data` form with the file in a field named `file` (or the first field with a
-/// file name). Checks the size before reading when the client says it, and while reading.
+/// file name). Checks the size before reading when the client says it, and while reading. A
+/// form with several files is refused here (only [`read_uploads`] takes them).
 pub async fn read_upload(
     req: Request,
     limit: usize,
     filename: Option<String>,
 ) -> ApiResult<Upload> {
+    let mut files = read_uploads(req, limit, filename).await?;
+    if files.len() > 1 {
+        return Err(ApiError::unprocessable(format!(
+            "the form has {} files; send one file per upload (only format=landgraf merges \
+             several files, one instrument setup each)",
+            files.len()
+        )));
+    }
+    files
+        .pop()
+        .ok_or_else(|| ApiError::bad_request("the form has no file"))
+}
+
+/// [`read_upload`] for one or more files: every file field of a multipart form, in order
+/// (their sizes together within `limit`), or the one file of a plain body.
+pub async fn read_uploads(
+    req: Request,
+    limit: usize,
+    filename: Option<String>,
+) -> ApiResult<Vec<Upload>> {
     let content_type = req
         .headers()
         .get(header::CONTENT_TYPE)
@@ -240,9 +261,9 @@ pub async fn read_upload(
             return Err(too_large(limit));
         }
     }
-    let (bytes, filename) = match mime.as_str() {
+    let files = match mime.as_str() {
         "text/csv" | "application/csv" | "text/plain" => {
-            (read_body(req.into_body(), limit).await?, filename)
+            vec![(read_body(req.into_body(), limit).await?, filename)]
         }
         "multipart/form-data" => read_multipart(req, limit, filename).await?,
         "" => {
@@ -258,28 +279,39 @@ pub async fn read_upload(
             )))
         }
     };
-    if bytes.is_empty() {
-        return Err(ApiError::bad_request(
-            "the body is empty: send the CSV file as the request body",
-        ));
-    }
-    let size_bytes = bytes.len();
-    let text = String::from_utf8(bytes).map_err(|e| {
-        let at = e.utf8_error().valid_up_to();
-        let line = e.as_bytes()[..at].iter().filter(|&&b| b == b'\n').count() + 1;
-        ApiError::bad_request("the file is not UTF-8 text; export the CSV as UTF-8").with_details(
-            vec![ErrorDetail {
-                line: Some(line),
-                column: None,
-                message: format!("byte {at} is not valid UTF-8"),
-            }],
-        )
-    })?;
-    Ok(Upload {
-        text,
-        filename,
-        size_bytes,
-    })
+    let several = files.len() > 1;
+    files
+        .into_iter()
+        .map(|(bytes, filename)| {
+            let which = match (&filename, several) {
+                (Some(f), true) => format!("{f}: "),
+                _ => String::new(),
+            };
+            if bytes.is_empty() {
+                return Err(ApiError::bad_request(format!(
+                    "{which}the body is empty: send the CSV file as the request body"
+                )));
+            }
+            let size_bytes = bytes.len();
+            let text = String::from_utf8(bytes).map_err(|e| {
+                let at = e.utf8_error().valid_up_to();
+                let line = e.as_bytes()[..at].iter().filter(|&&b| b == b'\n').count() + 1;
+                ApiError::bad_request(format!(
+                    "{which}the file is not UTF-8 text; export the CSV as UTF-8"
+                ))
+                .with_details(vec![ErrorDetail {
+                    line: Some(line),
+                    column: None,
+                    message: format!("byte {at} is not valid UTF-8"),
+                }])
+            })?;
+            Ok(Upload {
+                text,
+                filename,
+                size_bytes,
+            })
+        })
+        .collect()
 }
 
 fn declared_length(h: &HeaderMap) -> Option<u64> {
@@ -290,7 +322,7 @@ async fn read_multipart(
     req: Request,
     limit: usize,
     filename: Option<String>,
-) -> ApiResult<(Vec<u8>, Option<String>)> {
+) -> ApiResult<Vec<(Vec<u8>, Option<String>)>> {
     let multipart_error = |e: axum::extract::multipart::MultipartError| {
         if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
             too_large(limit)
@@ -301,21 +333,32 @@ async fn read_multipart(
     let mut form = Multipart::from_request(req, &())
         .await
         .map_err(|e| ApiError::bad_request(format!("cannot read the form: {}", e.body_text())))?;
+    let mut files = Vec::new();
+    let mut total = 0usize;
     while let Some(field) = form.next_field().await.map_err(multipart_error)? {
         let is_file = field.name() == Some("file") || field.file_name().is_some();
         if !is_file {
             continue;
         }
-        let name = filename.or_else(|| field.file_name().map(str::to_string));
+        // `?filename=` names the first file; the others keep their own names.
+        let name = match files.is_empty() {
+            true => filename.clone(),
+            false => None,
+        }
+        .or_else(|| field.file_name().map(str::to_string));
         let bytes = field.bytes().await.map_err(multipart_error)?;
-        if bytes.len() > limit {
+        total += bytes.len();
+        if total > limit {
             return Err(too_large(limit));
         }
-        return Ok((bytes.to_vec(), name));
+        files.push((bytes.to_vec(), name));
     }
-    Err(ApiError::bad_request(
-        "the form has no file: put the CSV in a field named 'file'",
-    ))
+    if files.is_empty() {
+        return Err(ApiError::bad_request(
+            "the form has no file: put the CSV in a field named 'file'",
+        ));
+    }
+    Ok(files)
 }
 
 // ---------------------------------------------------------------------------------------
@@ -859,11 +902,14 @@ impl UploadQuery {
 
 /// Upload a measurement file (DATA.md) to a campaign: `text/csv` body, or a multipart form
 /// with a field `file`. The whole file is validated first and stored in one transaction, or
-/// rejected with every problem. `?dry_run=true` gives the preview without storing.
+/// rejected with every problem. `?dry_run=true` gives the preview without storing. With
+/// `?format=landgraf` a form may hold several files: one campaign of several instrument
+/// setups, each file its own `setup` (labelled by its file name).
 #[utoipa::path(post, path = "/api/campaigns/{id}/measurements", tag = "measurements",
     params(("id" = i64, Path, description = "campaign id"), UploadQuery),
     request_body(content = String, content_type = "text/csv",
-        description = "the campaign CSV (or multipart/form-data with a field 'file')"),
+        description = "the campaign CSV (or multipart/form-data with a field 'file'; with \
+                       format=landgraf several 'file' fields, one instrument setup each)"),
     responses(
         (status = 201, description = "stored", body = Uploaded),
         (status = 200, description = "dry run: what would be stored", body = Preview),
@@ -883,8 +929,8 @@ async fn upload_measurements(
     super::archive::require_active_campaign(&state.db, id).await?;
     let t = std::time::Instant::now();
     let choice = q.format_choice();
-    let upload = read_upload(req, state.config.max_body_bytes, q.filename.clone()).await?;
-    let upload = super::upload_formats::to_campaign(upload, choice).await?;
+    let uploads = read_uploads(req, state.config.max_body_bytes, q.filename.clone()).await?;
+    let upload = super::upload_formats::to_campaign(uploads, choice).await?;
     let size = upload.size_bytes;
     let read_ms = t.elapsed().as_millis();
     if is_selfcal_table(&upload.text) {
@@ -947,8 +993,8 @@ async fn validate_file(
     req: Request,
 ) -> ApiResult<Json<Preview>> {
     let choice = q.format_choice();
-    let upload = read_upload(req, state.config.max_body_bytes, q.filename.clone()).await?;
-    let upload = super::upload_formats::to_campaign(upload, choice).await?;
+    let uploads = read_uploads(req, state.config.max_body_bytes, q.filename.clone()).await?;
+    let upload = super::upload_formats::to_campaign(uploads, choice).await?;
     let size = upload.size_bytes;
     if is_selfcal_table(&upload.text) {
         let (text, rows) = validate_selfcal(upload.text, state.config.max_rows).await?;
