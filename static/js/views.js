@@ -619,6 +619,7 @@ export async function stiffnessView(panel, ctx) {
     const info = kindInfo(ctx, kind);
     const jobs = doneJobs(ctx, kind).filter((j) => kind !== "loadcases" || Boolean(j.params?.verification) === Boolean(extra.verification));
     const body = card(ctx, titles[key], runButton(ctx, jobs.length ? "Run again" : "Run", { kind, ...extra }));
+    if (key === "verification") body.append(measuredInput(ctx));
     if (!info?.available) body.append(ctx.h("p", { class: "note" }, `This server does not run ${kind} jobs: ${info?.description ?? "unknown kind"}.`));
     panel.append(body);
     if (jobs.length) {
@@ -629,6 +630,24 @@ export async function stiffnessView(panel, ctx) {
       }
     }
   }
+}
+
+// A lab's own measurements of the verification cases (CSV: case, dx_mm, dy_mm, dz_mm): the
+// loadcases job compares them with the model by the statistics of Table 5-2.
+function measuredInput(ctx) {
+  const out = ctx.h("div", { class: "job-progress" });
+  const input = ctx.h("input", { type: "file", id: "verification-measured", accept: ".csv,text/csv" });
+  const btn = ctx.h("button", { type: "button", class: "secondary", hidden: true }, "");
+  input.addEventListener("change", async () => {
+    const file = input.files[0];
+    if (!file) return;
+    out.innerHTML = "";
+    const measured = await file.text();
+    input.value = "";
+    await runJobInto(ctx, out, btn, { kind: "loadcases", verification: true, measured });
+  });
+  return ctx.h("div", { class: "form-row" }, ctx.h("label", { for: "verification-measured" },
+    "Compare with your measurements (CSV: case, dx_mm, dy_mm, dz_mm) "), input, out);
 }
 
 // Points coloured by a value on a blue-to-red scale, drawn in uPlot's hook on its axes.
@@ -693,8 +712,25 @@ function drawStiffness(ctx, box, kind, job) {
   } else if (kind === "verification") {
     const el = chartBox(ctx, "chart-verification");
     box.append(el);
-    barChart(el, { title: "modelled TCP displacement along the load (mm)", categories: r.cases.map((c) => `${c.position}${c.axis}`), yLabel: "mm", groups: [
-      { label: "modelled here", values: r.cases.map((c) => c.along_load_mm), color: COLORS[0] }] });
+    const m = r.measured;
+    const measuredAlong = (c) => {
+      const x = m?.cases.find((d) => d.case === c.case);
+      return x ? x.measured_mm["xyz".indexOf(c.axis)] : null;
+    };
+    barChart(el, { title: "TCP displacement along the load (mm)", categories: r.cases.map((c) => `${c.position}${c.axis}`), yLabel: "mm", groups: [
+      { label: "modelled here", values: r.cases.map((c) => c.along_load_mm), color: COLORS[0] },
+      ...(m ? [{ label: "measured by the lab", values: r.cases.map(measuredAlong), color: COLORS[6] }] : [])] });
+    if (m) {
+      const f3s = (a) => a.map((v) => v.toFixed(3));
+      box.append(ctx.h("h3", {}, `Measured against modelled: ${m.cases.length} cases (thesis Table 5-2)`),
+        table(ctx, ["", "|Δx| (mm)", "|Δy| (mm)", "|Δz| (mm)", "|Δr| (mm)"], [
+          ["minimum, this lab", ...f3s(m.stats.min_mm)], ["minimum, thesis", ...f3s(m.thesis.min_mm)],
+          ["mean, this lab", ...f3s(m.stats.mean_mm)], ["mean, thesis", ...f3s(m.thesis.mean_mm)],
+          ["maximum, this lab", ...f3s(m.stats.max_mm)], ["maximum, thesis", ...f3s(m.thesis.max_mm)]]),
+        ctx.h("p", { class: "note", id: "verification-share" }, `Mean deviation ${m.stats.mean_mm[3].toFixed(3)} mm, ${(100 * m.mean_deviation_share).toFixed(0)} % of the mean measured displacement ${m.mean_measured_mm.toFixed(3)} mm (thesis: 0.13 mm, 10 %).`),
+        table(ctx, ["case", "load", "measured x, y, z (mm)", "deviation x, y, z (mm)", "|Δr| (mm)"],
+          m.cases.map((c) => [c.case, `${c.position}${c.axis}`, c.measured_mm.map(f3).join(", "), c.deviation_mm.map(f3).join(", "), f3(c.deviation_norm_mm)])));
+    }
     box.append(table(ctx, ["case", "position", "joints (deg)", "load", "displacement x, y, z (mm)", "along the load (mm)"],
       r.cases.map((c) => [c.case, c.position, c.joints_deg.map((v) => v.toFixed(2)).join(", "), `${c.axis} ${c.force_n.reduce((a, b) => a + b, 0).toFixed(2)} N`, c.displacement_mm.map((v) => f3(v)).join(", "), f3(c.along_load_mm)])),
       ...r.notes.map((n) => ctx.h("p", { class: "note" }, n)));

@@ -26,7 +26,7 @@ pub mod drift;
 pub mod reduce;
 pub mod register;
 pub mod sphere;
-mod table;
+pub(crate) mod table;
 
 pub use drift::{
     drift, drift_csv, parse_drift, DriftOptions, DriftPoint, DriftReport, DriftSample,

@@ -26,6 +26,7 @@ pub mod level3;
 pub mod solver;
 pub mod spec;
 pub mod studies;
+pub mod verification;
 
 use std::sync::Arc;
 

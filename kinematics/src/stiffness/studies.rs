@@ -571,6 +571,10 @@ pub struct VerificationReport {
     pub cases: Vec<VerificationCase>,
     /// What is read into the table and how: for a lab that measures the cases.
     pub notes: Vec<String>,
+    /// A lab's measurements of the cases against the model (`--measured FILE`), with the
+    /// statistics of Table 5-2.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub measured: Option<super::verification::MeasuredComparison>,
 }
 
 /// The 24 verification cases of Table 9-7 (8 positions, 3 load directions; the thesis
@@ -626,6 +630,7 @@ pub fn verification_report(a: &ArmStiffness) -> Result<VerificationReport, Stiff
              on the gripper; the load and the displacement here are at the kinematic TCP"
                 .into(),
         ],
+        measured: None,
     })
 }
 

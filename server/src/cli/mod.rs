@@ -257,15 +257,20 @@ pub fn read_calibration(path: &Path) -> Result<kinematics::report::CalibrationFi
 pub fn read_campaign(path: &Path) -> Result<Campaign, CliError> {
     let text = read_text(path)?;
     parse_campaign(&text).map_err(|errors| {
-        let mut msg = format!("{}: {} error(s)", path.display(), errors.len());
-        for e in errors.iter().take(50) {
-            msg.push_str(&format!("\n  {e}"));
-        }
-        if errors.len() > 50 {
-            msg.push_str(&format!("\n  ... and {} more", errors.len() - 50));
-        }
-        CliError::input(msg)
+        CliError::input(format!("{}: {}", path.display(), csv_errors_text(&errors)))
     })
+}
+
+/// "N error(s)" and the first 50, one per line with line and column.
+pub fn csv_errors_text(errors: &[kinematics::campaign::CsvError]) -> String {
+    let mut msg = format!("{} error(s)", errors.len());
+    for e in errors.iter().take(50) {
+        msg.push_str(&format!("\n  {e}"));
+    }
+    if errors.len() > 50 {
+        msg.push_str(&format!("\n  ... and {} more", errors.len() - 50));
+    }
+    msg
 }
 
 pub fn write_output(path: &PathBuf, text: impl AsRef<[u8]>) -> Result<(), CliError> {

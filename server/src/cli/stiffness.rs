@@ -153,6 +153,11 @@ pub struct LoadcasesArgs {
     /// modelled TCP displacement of each, instead of the identification cases.
     #[arg(long)]
     pub verification: bool,
+    /// With --verification: a CSV of the lab's own measurements of the cases (`case, dx_mm,
+    /// dy_mm, dz_mm`, the TCP displacement under the case's load), compared with the model
+    /// by the statistics of thesis Table 5-2.
+    #[arg(long, value_name = "FILE")]
+    pub measured: Option<PathBuf>,
     #[arg(long)]
     pub json: bool,
 }
@@ -464,9 +469,43 @@ fn map_text(r: &GravityMapReport) -> String {
 }
 
 fn loadcases(a: LoadcasesArgs) -> Result<(), CliError> {
+    if a.measured.is_some() && !a.verification {
+        return Err(CliError::input(
+            "--measured: the measurements of the verification cases go with --verification",
+        ));
+    }
     if a.verification {
-        let r = kinematics::stiffness::studies::verification_report(&ArmStiffness::default())
+        // Read the measurements first: a bad file is an error before anything is solved.
+        let measured = match &a.measured {
+            Some(path) => {
+                let text = super::read_text(path)?;
+                Some(
+                    kinematics::stiffness::verification::parse_measured(&text).map_err(
+                        |errors| {
+                            CliError::input(format!(
+                                "{}: {}",
+                                path.display(),
+                                super::csv_errors_text(&errors)
+                            ))
+                        },
+                    )?,
+                )
+            }
+            None => None,
+        };
+        let mut r = kinematics::stiffness::studies::verification_report(&ArmStiffness::default())
             .map_err(|e| CliError::failed(e.to_string()))?;
+        if let Some(m) = &measured {
+            let path = a
+                .measured
+                .as_ref()
+                .map(|p| p.display().to_string())
+                .unwrap_or_default();
+            r.measured = Some(
+                kinematics::stiffness::verification::compare(&r, m)
+                    .map_err(|e| CliError::input(format!("{path}: {e}")))?,
+            );
+        }
         if a.json {
             outln!("{}", to_json(&r));
         } else {
@@ -581,6 +620,43 @@ fn verification_text(r: &kinematics::stiffness::studies::VerificationReport) -> 
     }
     for n in &r.notes {
         s.push_str(&format!("note: {n}\n"));
+    }
+    if let Some(m) = &r.measured {
+        s.push_str(&format!(
+            "\nmeasured against modelled ({} cases):\n{:>4} {:>3} {:>4}  {:>26}  {:>26}  {:>8}\n",
+            m.cases.len(),
+            "case",
+            "pos",
+            "load",
+            "measured x y z (mm)",
+            "deviation x y z (mm)",
+            "|dr|"
+        ));
+        for c in &m.cases {
+            let (d, e) = (c.measured_mm, c.deviation_mm);
+            s.push_str(&format!(
+                "{:>4} {:>3} {:>4}  {:>8.4} {:>8.4} {:>8.4}  {:>8.4} {:>8.4} {:>8.4}  {:>8.4}\n",
+                c.case, c.position, c.axis, d[0], d[1], d[2], e[0], e[1], e[2], c.deviation_norm_mm
+            ));
+        }
+        s.push_str("Table 5-2 statistics (mm)    |dx|    |dy|    |dz|    |dr|\n");
+        for (what, ours, thesis) in [
+            ("minimum", m.stats.min_mm, m.thesis.min_mm),
+            ("mean", m.stats.mean_mm, m.thesis.mean_mm),
+            ("maximum", m.stats.max_mm, m.thesis.max_mm),
+        ] {
+            s.push_str(&format!(
+                "  {what:<9} this lab    {:>7.3} {:>7.3} {:>7.3} {:>7.3}\n  {:<9} thesis      {:>7.2} {:>7.2} {:>7.2} {:>7.2}\n",
+                ours[0], ours[1], ours[2], ours[3], "", thesis[0], thesis[1], thesis[2], thesis[3]
+            ));
+        }
+        s.push_str(&format!(
+            "mean deviation {:.3} mm = {:.0} % of the mean measured displacement {:.3} mm \
+             (thesis: 0.13 mm, 10 %)\n",
+            m.stats.mean_mm[3],
+            100.0 * m.mean_deviation_share,
+            m.mean_measured_mm
+        ));
     }
     s
 }

@@ -199,14 +199,21 @@ impl JobKind for LoadCases {
     }
 
     fn parameters(&self) -> &'static [(&'static str, &'static str)] {
-        &[(
-            "verification",
-            "true: the 24 verification cases of Table 9-7 instead (`--verification`)",
-        )]
+        &[
+            (
+                "verification",
+                "true: the 24 verification cases of Table 9-7 instead (`--verification`)",
+            ),
+            (
+                "measured",
+                "with verification: the lab's measurements of the cases as CSV text (`case, \
+                 dx_mm, dy_mm, dz_mm`), compared by the statistics of Table 5-2 (`--measured`)",
+            ),
+        ]
     }
 
     fn prepare(&self, params: Map<String, Value>, _: &CampaignInfo) -> Result<Value, String> {
-        reject_unknown(&params, &["verification"])?;
+        reject_unknown(&params, &["verification", "measured"])?;
         let verification = match params.get("verification") {
             None | Some(Value::Null) => false,
             Some(Value::Bool(b)) => *b,
@@ -216,6 +223,26 @@ impl JobKind for LoadCases {
         };
         let mut out = Map::new();
         out.insert("verification".into(), Value::Bool(verification));
+        match params.get("measured") {
+            None | Some(Value::Null) => {}
+            Some(Value::String(text)) if verification => {
+                // Checked now, so a bad file is refused at submission with its lines.
+                kinematics::stiffness::verification::parse_measured(text).map_err(|errors| {
+                    let shown: Vec<String> =
+                        errors.iter().take(10).map(|e| e.to_string()).collect();
+                    format!("measured: {}", shown.join("; "))
+                })?;
+                out.insert("measured".into(), Value::String(text.clone()));
+            }
+            Some(Value::String(_)) => {
+                return Err("measured: the measurements go with verification: true".into())
+            }
+            Some(other) => {
+                return Err(format!(
+                    "measured: expected the CSV text of the measurements, got {other}"
+                ))
+            }
+        }
         Ok(Value::Object(out))
     }
 
@@ -223,9 +250,18 @@ impl JobKind for LoadCases {
         if params["verification"].as_bool().unwrap_or(false) {
             ctx.progress
                 .step(0.1, "solving the 24 verification cases")?;
-            let report =
+            let mut report =
                 kinematics::stiffness::studies::verification_report(&ArmStiffness::default())
                     .map_err(|e| JobError::Failed(e.to_string()))?;
+            if let Some(text) = params["measured"].as_str() {
+                use kinematics::stiffness::verification::{compare, parse_measured};
+                let measured = parse_measured(text)
+                    .map_err(|e| JobError::Failed(format!("measured: {} error(s)", e.len())))?;
+                report.measured = Some(
+                    compare(&report, &measured)
+                        .map_err(|e| JobError::Failed(format!("measured: {e}")))?,
+                );
+            }
             ctx.progress.step(0.95, "storing the result")?;
             return to_raw(&report);
         }

@@ -308,6 +308,33 @@ async fn a_lab_engineer_uploads_identifies_and_reads_every_view_in_chromium() {
     .await;
     assert_drawn(&c, "chart-verification", 24).await; // 8 positions x 3 loads
     assert_drawn(&c, "chart-loadcases", 16).await;
+    // A lab's measurements of three cases: the Table 5-2 comparison beside the modelled bars.
+    let measured = dir.path().join("verification.csv");
+    std::fs::write(
+        &measured,
+        "case,dx_mm,dy_mm,dz_mm\n2,0.05,0.75,0.02\n3,0.01,0.02,0.66\n4,0.9,0.1,0.0\n",
+    )
+    .unwrap();
+    c.find(Locator::Css("#verification-measured"))
+        .await
+        .unwrap()
+        .send_keys(measured.to_str().unwrap())
+        .await
+        .unwrap();
+    let share = until(
+        &c,
+        "the Table 5-2 comparison",
+        "document.querySelector('#verification-share')?.textContent",
+    )
+    .await;
+    assert!(
+        share
+            .as_str()
+            .unwrap()
+            .contains("of the mean measured displacement"),
+        "{share}"
+    );
+    assert_drawn(&c, "chart-verification", 27).await; // 24 modelled + 3 measured
     run_from_view(&c, "gravity_map", "the gravity map", "chart-gravity-map").await;
     assert_drawn(&c, "chart-gravity-map", 500).await;
     assert_drawn(&c, "chart-gravity-vertical", 500).await;

@@ -87,6 +87,55 @@ async fn stiffness_jobs_equal_the_command_line() {
         cli(&["loadcases", "--verification", "--json"])
     );
     assert_eq!(verification["cases"].as_array().unwrap().len(), 24);
+    // A lab's measurements of 19 cases (without 1 and 13, as the thesis left out its
+    // measurements 1 and 5 under x): the modelled displacement plus a known offset of
+    // (0.03, -0.04, 0) mm, so every deviation is 0.05 mm.
+    let mut csv = String::from("case,dx_mm,dy_mm,dz_mm\n");
+    for c in verification["cases"].as_array().unwrap().iter().take(21) {
+        let case = c["case"].as_u64().unwrap();
+        if case == 1 || case == 13 {
+            continue;
+        }
+        let d: Vec<f64> = (0..3)
+            .map(|i| c["displacement_mm"][i].as_f64().unwrap())
+            .collect();
+        csv.push_str(&format!(
+            "{case},{},{},{}\n",
+            d[0] + 0.03,
+            d[1] - 0.04,
+            d[2]
+        ));
+    }
+    let file = s.dir.path().join("measured.csv");
+    std::fs::write(&file, &csv).unwrap();
+    let compared = run_job(
+        &s,
+        id,
+        json!({"kind": "loadcases", "verification": true, "measured": csv}),
+    )
+    .await;
+    assert_eq!(
+        compared,
+        cli(&[
+            "loadcases",
+            "--verification",
+            "--measured",
+            file.to_str().unwrap(),
+            "--json"
+        ])
+    );
+    let m = &compared["measured"];
+    assert_eq!(m["cases"].as_array().unwrap().len(), 19);
+    for (k, want) in [(0, 0.03), (1, 0.04), (2, 0.0), (3, 0.05)] {
+        for stat in ["min_mm", "mean_mm", "max_mm"] {
+            let got = m["stats"][stat][k].as_f64().unwrap();
+            assert!(
+                (got - want).abs() < 1e-9,
+                "{stat}[{k}] = {got}, want {want}"
+            );
+        }
+    }
+    assert_eq!(m["thesis"]["mean_mm"][3], 0.13);
 
     // The identification from load tests: Table 9-6 by default, or tests sent with the job.
     let fit = run_job(
@@ -144,6 +193,15 @@ async fn stiffness_job_parameters_are_checked_at_submission() {
         (
             json!({"kind": "loadcases", "verification": "yes"}),
             "verification",
+        ),
+        (
+            json!({"kind": "loadcases", "verification": true,
+                "measured": "case,dx_mm,dy_mm,dz_mm\n1,0.5,x,0\n"}),
+            "line 2, column dy_mm",
+        ),
+        (
+            json!({"kind": "loadcases", "measured": "case,dx_mm,dy_mm,dz_mm\n1,0,0,0\n"}),
+            "go with verification",
         ),
         (
             json!({"kind": "loadcases", "params": [1]}),
