@@ -242,6 +242,13 @@ fn calibration_json(text: &str) -> String {
     }
 }
 
+fn verification_measured(text: &str) -> String {
+    match kinematics::stiffness::verification::parse_measured(text) {
+        Ok(m) => format!("ok {}", m.len().min(3)),
+        Err(e) => first_csv_error(&e),
+    }
+}
+
 fn nominal_frame(text: &str) -> String {
     match paracal::http::raw_files::parse_frame(text) {
         Ok(f) => format!("ok {}", f.marks.len().min(3)),
@@ -287,6 +294,10 @@ const CSV_WORDS: &[&str] = &[
     "x_std_mm",
     "object_pose",
     "burst",
+    "case",
+    "dx_mm",
+    "dy_mm",
+    "dz_mm",
 ];
 const JSON_WORDS: &[&str] = &[
     "\"name\"",
@@ -403,6 +414,13 @@ pub const TARGETS: &[Target] = &[
         json: true,
         run: calibration_json,
         dictionary: JSON_WORDS,
+    },
+    Target {
+        name: "verification_measured",
+        reads: "a lab's measurements of the Table 9-7 cases (stiffness::verification)",
+        json: false,
+        run: verification_measured,
+        dictionary: CSV_WORDS,
     },
     Target {
         name: "nominal_frame",
