@@ -6,12 +6,16 @@
 //!   (both pinned with `=`), so no separately installed `wasm-bindgen` binary can disagree.
 //! - `dashboard [serve options]`: `web`, then `paracal serve` in release with the options.
 //!
+//! - `structure [--update]`: the size and import checks of issue 16 ([`structure`]).
+//!
 //! The wasm32 target is installed with rustup when missing.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use anyhow::{bail, Context, Result};
+
+mod structure;
 
 fn main() -> Result<()> {
     let mut args = std::env::args().skip(1);
@@ -23,10 +27,18 @@ fn main() -> Result<()> {
             web()?;
             serve(&rest)
         }
+        "structure" => {
+            if structure::run(&root(), rest.iter().any(|a| a == "--update"))? {
+                Ok(())
+            } else {
+                std::process::exit(1)
+            }
+        }
         _ => {
             eprintln!(
                 "usage: cargo xtask web                    build the dashboard into static/pkg\n       \
-                 cargo xtask dashboard [options]   build it and run `paracal serve [options]`"
+                 cargo xtask dashboard [options]   build it and run `paracal serve [options]`\n       \
+                 cargo xtask structure [--update]  function, file and import checks (issue 16)"
             );
             std::process::exit(2)
         }
