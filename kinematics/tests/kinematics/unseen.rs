@@ -30,12 +30,19 @@ pub fn campaign(world: &World, design: Design, seed: u64) -> ArmData {
 /// poses; returns the reference AP mean (mm) of the fit.
 pub fn declared_fit_ap(data: &ArmData, effects: &[&str]) -> f64 {
     let joints: Vec<String> = ["phi0", "phi1", "phi4"].map(String::from).to_vec();
+    let lib = library_effects();
     let effs: Vec<Effect> = effects
         .iter()
         .map(|n| {
+            // The true structure, orders included: a transmission error is declared with
+            // the harmonic order the world has (the effect's default, order 1, is not it).
+            let orders = lib.iter().find(|(m, _)| m == n).and_then(|(_, e)| match e {
+                TrueEffect::Transmission { order, .. } => Some(vec![*order]),
+                _ => None,
+            });
             let spec = EffectSpec {
                 name: n.to_string(),
-                orders: None,
+                orders,
                 t0_c: Some(22.0),
             };
             Effect::from_spec(&spec, &joints).unwrap()
@@ -564,4 +571,76 @@ fn validation_keeps_only_effects_that_improve_the_other_campaign() {
     assert!(other.effects.is_empty(), "{:?}", other.effects);
     let v = other.validation.as_ref().unwrap();
     assert_eq!(v.before, v.after);
+}
+
+/// One case of the matrix, in detail: `CASE=transmission_phi1,drift DESIGN=iso SEED=1918
+/// cargo test --release -p kinematics --test kinematics one_matrix_case -- --ignored
+/// --nocapture`. Prints what was kept, each step's orders and held-out error, and the AP of
+/// the declared structure beside the diagnosis' (docs/diagnosis-matrix.md, fifth session).
+#[test]
+#[ignore = "a look at one case of the matrix study (CASE, DESIGN=iso|shuffled, SEED)"]
+fn one_matrix_case() {
+    let names = std::env::var("CASE").unwrap_or_else(|_| "transmission_phi1,drift".into());
+    let lib = library_effects();
+    let truth: Vec<&'static str> = names
+        .split(',')
+        .map(|n| {
+            lib.iter()
+                .find(|(m, _)| *m == n)
+                .expect("a library effect")
+                .0
+        })
+        .collect();
+    let design = match std::env::var("DESIGN").as_deref() {
+        Ok("shuffled") => Design::Shuffled,
+        _ => Design::IsoCycles,
+    };
+    let seed = std::env::var("SEED")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(1918);
+    let effects: Vec<TrueEffect> = truth
+        .iter()
+        .map(|n| lib.iter().find(|(m, _)| m == n).unwrap().1.clone())
+        .collect();
+    let world = World::new(effects);
+    let data = campaign(&world, design, seed);
+    let r = run_diagnosis(&data);
+    println!("truth {truth:?} {design:?} seed {seed}");
+    println!("kept {:?} specs {:?}", r.effects, r.effect_specs);
+    for s in &r.steps {
+        println!(
+            "step {} orders {:?} params {} held-out {:.4} ident {:.4} ambiguous {} rivals {:?}",
+            s.effect,
+            s.orders,
+            s.params,
+            s.heldout_rms_mm,
+            s.ident_rms_mm,
+            s.ambiguous,
+            s.rivals.iter().map(|v| v.label()).collect::<Vec<_>>()
+        );
+    }
+    println!(
+        "AP before {:.4} after {:.4} declared {:.4}; unexplained {}",
+        r.before.reference.ap_mean_mm,
+        r.after.reference.ap_mean_mm,
+        declared_fit_ap(&data, &truth),
+        r.unexplained
+    );
+    for p in &r.after.reference.points {
+        println!("  {} AP {:.4}", p.pose, p.ap_mm);
+    }
+    // The diagnosis' own specs, fitted afresh with every sample: tells a different structure
+    // (orders) from a different fit of the same structure.
+    let joints: Vec<String> = ["phi0", "phi1", "phi4"].map(String::from).to_vec();
+    let effs: Vec<Effect> = r
+        .effect_specs
+        .iter()
+        .map(|spec| Effect::from_spec(spec, &joints).unwrap())
+        .collect();
+    let m = Augmented::new("hybrid", effs).unwrap();
+    println!(
+        "the kept specs fitted afresh: AP {:.4}",
+        declared_ap(&m, &data.identification, &data.reference)
+    );
 }

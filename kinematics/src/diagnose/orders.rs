@@ -1,0 +1,160 @@
+//! The harmonic orders of each transmission error kept, chosen again once the selection is
+//! done (issue 15). A transmission error's orders are chosen when it is added, against the
+//! model of that step; an effect added later can take up part of what decided them. In the
+//! matrix, a second-order error of phi0 beside a third-order error of phi1 was kept as order
+//! 3 of both: fitted with the true order 2 the reference AP halved (0.024 -> 0.012 mm,
+//! docs/diagnosis-matrix.md, fifth session). So each transmission kept is fitted again
+//! with each single order 1 to 8 in place of its own, every other effect as kept; the best
+//! (lowest BIC, the parameter count being the same for single orders) replaces it when its
+//! BIC is lower by more than [`MARGIN`], its held-out error is lower, and it is no worse on
+//! a validation campaign.
+
+use super::*;
+
+/// BIC drop a change of orders must bring: with the same number of parameters the BIC
+/// difference is `m ln(RSS'/RSS)`, so 10 asks for a clear improvement, not a fluctuation.
+pub(super) const MARGIN: f64 = 10.0;
+
+/// The checks of the model kept once the forward selection is done: the orders of each
+/// transmission error again ([`refine_orders`]), then a gain error beside each
+/// ([`transmission_gain_rivals`]).
+#[allow(clippy::too_many_arguments)]
+pub(super) fn after_selection(
+    steps: &mut Vec<Step>,
+    current: &mut CandidateFit,
+    current_cv_resid: &mut Vec<Vector3<f64>>,
+    current_validation: &mut Option<Vec<f64>>,
+    applicable: &[Effect],
+    declared: &dyn Model,
+    base_free: &[(String, bool)],
+    data: &Data,
+    opts: &DiagnoseOptions,
+    runner: &dyn CandidateRunner,
+) {
+    refine_orders(
+        steps,
+        current,
+        current_cv_resid,
+        current_validation,
+        declared,
+        base_free,
+        data,
+        opts,
+        runner,
+    );
+    transmission_gain_rivals(
+        steps,
+        current,
+        current_cv_resid,
+        current_validation,
+        applicable,
+        declared,
+        base_free,
+        data,
+        opts,
+        runner,
+    );
+}
+
+/// Refits each transmission error kept with each single order ([module docs](self)); the
+/// steps take the new orders. Returns the number of transmission errors whose orders changed.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn refine_orders(
+    steps: &mut Vec<Step>,
+    current: &mut CandidateFit,
+    current_cv_resid: &mut Vec<Vector3<f64>>,
+    current_validation: &mut Option<Vec<f64>>,
+    declared: &dyn Model,
+    base_free: &[(String, bool)],
+    data: &Data,
+    opts: &DiagnoseOptions,
+    runner: &dyn CandidateRunner,
+) -> usize {
+    let joints = current.model.joint_names();
+    let m = 3 * data.samples.len();
+    let mut changed = 0;
+    let transmissions: Vec<Effect> = current
+        .model
+        .effects()
+        .iter()
+        .filter(|e| matches!(e, Effect::Transmission { .. }))
+        .cloned()
+        .collect();
+    for old in transmissions {
+        let Effect::Transmission { joint, orders } = &old else {
+            continue;
+        };
+        let Some(cur_cv) = current.cv_pose_sq.clone() else {
+            break;
+        };
+        let effects = current.model.effects().to_vec();
+        let trials: Vec<Vec<u32>> = (1..=8u32)
+            .map(|h| vec![h])
+            .filter(|set| set != orders)
+            .collect();
+        let cur_bic = bic(current.rss, m, current.k);
+        let warm_specs = current.model.parameters().to_vec();
+        let warm_vals = current.params.values.clone();
+        let evaluate = |i: usize| -> Option<CandidateFit> {
+            if runner.cancelled() {
+                return None;
+            }
+            let cand = Effect::Transmission {
+                joint: *joint,
+                orders: trials[i].clone(),
+            };
+            let t: Vec<Effect> = effects
+                .iter()
+                .map(|x| if *x == old { cand.clone() } else { x.clone() })
+                .collect();
+            let model = Augmented::new_on(declared, t).ok()?;
+            let mut cf = fit(model, (&warm_specs, &warm_vals), base_free, data.samples)?;
+            if bic(cf.rss, m, cf.k) - cur_bic < -MARGIN {
+                if let Some((per_pose, resid)) = cross_validate(&cf, base_free, data) {
+                    cf.cv_pose_sq = Some(per_pose);
+                    cf.cv_resid = Some(resid);
+                }
+            }
+            Some(cf)
+        };
+        let fits = runner.run(trials.len(), &evaluate);
+        let cur_sum: f64 = cur_cv.iter().sum();
+        let best = fits
+            .iter()
+            .enumerate()
+            .filter_map(|(i, f)| f.as_ref().map(|f| (i, f)))
+            .filter(|(_, f)| {
+                bic(f.rss, m, f.k) - cur_bic < -MARGIN
+                    && f.cv_pose_sq
+                        .as_ref()
+                        .is_some_and(|cv| cv.iter().sum::<f64>() < cur_sum)
+            })
+            .min_by(|a, b| bic(a.1.rss, m, a.1.k).total_cmp(&bic(b.1.rss, m, b.1.k)))
+            .map(|(i, _)| i);
+        let Some(i) = best else { continue };
+        let there = match (&opts.validation, current_validation.as_ref()) {
+            (Some(v), Some(now)) => match fits[i].as_ref().and_then(|f| validation_errors(f, v)) {
+                Some(e) if rms_of(&e) <= rms_of(now) => Some(Some(e)),
+                _ => None,
+            },
+            _ => Some(None),
+        };
+        let Some(there) = there else { continue };
+        let mut chosen = fits.into_iter().nth(i).flatten().expect("the best fit");
+        let tname = Effect::Transmission {
+            joint: *joint,
+            orders: vec![],
+        }
+        .name(&joints);
+        retake_orders(steps, &tname, &trials[i]);
+        if let Some(resid) = chosen.cv_resid.take() {
+            *current_cv_resid = resid;
+        }
+        if let Some(e) = there {
+            *current_validation = Some(e);
+        }
+        *current = chosen;
+        changed += 1;
+    }
+    changed
+}

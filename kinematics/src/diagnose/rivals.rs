@@ -1,0 +1,455 @@
+//! The rivals of the effects kept (issue 15): candidates that predict the held-out poses
+//! as well as the one kept, within the cross-validation's scatter (a paired test over poses,
+//! two standard errors), so that the report says the data cannot tell them apart. Three
+//! checks after the forward selection: a gain error beside a transmission error of the
+//! same joint (and adopted when it passes the forward steps' bar), the swap check (each
+//! effect kept replaced in turn), and the candidates that help beside the final model.
+
+use super::*;
+
+/// The steps after a transmission error of `joint` is replaced by the gain error beside
+/// the harmonic `orders`: the transmission's first step takes the orders (steps that only
+/// added orders to it are gone with them), and the gain error is one more step, with its
+/// evidence against the model before it.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn adopt_gain_error(
+    steps: &mut Vec<Step>,
+    before: &CandidateFit,
+    chosen: &mut CandidateFit,
+    joint: usize,
+    orders: Vec<u32>,
+    joints: &[String],
+    data: &Data,
+    cur_bic: f64,
+    m: usize,
+) {
+    let tname = Effect::Transmission {
+        joint,
+        orders: vec![],
+    }
+    .name(joints);
+    retake_orders(steps, &tname, &orders);
+    let (Some(cv), Some(cur_cv)) = (chosen.cv_pose_sq.as_ref(), before.cv_pose_sq.as_ref()) else {
+        return;
+    };
+    let n = data.poses.len();
+    let cur_sum: f64 = cur_cv.iter().sum();
+    let sum: f64 = cv.iter().sum();
+    let dk = chosen.k.saturating_sub(before.k).max(1);
+    let dof = m.saturating_sub(chosen.k).max(1);
+    let fstat =
+        ((before.rss - chosen.rss).max(0.0) / dk as f64) / (chosen.rss / dof as f64).max(1e-300);
+    let improved = (0..n).filter(|&k| cv[k] < cur_cv[k]).count();
+    steps.push(Step {
+        effect: Effect::Scale { joint }.name(joints),
+        orders: None,
+        params: chosen.k.saturating_sub(before.k),
+        heldout_rms_mm: cv_rms_mm(sum, data.samples.len()),
+        ident_rms_mm: (chosen.rss / data.samples.len() as f64).sqrt() * 1e3,
+        evidence: StepEvidence {
+            delta_bic: bic(chosen.rss, m, chosen.k) - cur_bic,
+            p_value: f_sf(fstat, dk as f64, dof as f64),
+            sign_p_value: sign_test_p(improved, n),
+            improved_poses: improved,
+            active_poses: n,
+            heldout_gain: 1.0 - (sum / cur_sum).sqrt(),
+            breadth: breadth(cur_cv, cv),
+        },
+        alternatives: vec![],
+        ambiguous: false,
+        rivals: vec![],
+        validation_rms_mm: None,
+    });
+}
+
+/// The steps of transmission error `tname` after its orders became `orders`: its first step
+/// takes them, the steps that only added orders to it are gone with them.
+pub(super) fn retake_orders(steps: &mut Vec<Step>, tname: &str, orders: &[u32]) {
+    let mut first = true;
+    steps.retain_mut(|st| {
+        if st.effect != tname {
+            return true;
+        }
+        if first {
+            first = false;
+            st.params = 2 * orders.len();
+            st.orders = Some(orders.to_vec());
+            true
+        } else {
+            false
+        }
+    });
+}
+
+/// A joint's transmission error against that joint's encoder gain error. Over a joint's
+/// working range a harmonic of low order is nearly a straight line in q plus an offset,
+/// which is what `scale_*` is, so a harmonic can take up a gain error together with the
+/// real transmission error of another order: the forward selection, adding what helps most
+/// at each step, then keeps `transmission_phi1` of order 2 where the arm has a gain error
+/// and a third-order error, and neither the gain error nor order 3 passes on top of it
+/// (docs/diagnosis-matrix.md: the largest group of failing pairs). After the selection,
+/// each transmission of a joint without a gain error is tried again with the gain error
+/// beside it and each single order 1 to 8 (and its own orders without order 1). The best
+/// of these (lowest BIC) replaces the transmission error when it passes the forward
+/// steps' bar: a BIC lower by more than `bic_threshold` and a lower held-out error (and no
+/// worse on a validation campaign); it then appears as one more step
+/// ([`adopt_gain_error`]). Otherwise, when one of them predicts the held-out poses as well
+/// (within the cross-validation's scatter, [`within_cv_noise`]), the transmission's step
+/// is `ambiguous` with the gain error among its rivals. Adopting on any lower BIC was tried
+/// on the matrix and added a gain error to about 30 cases that have none.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn transmission_gain_rivals(
+    steps: &mut Vec<Step>,
+    current: &mut CandidateFit,
+    current_cv_resid: &mut Vec<Vector3<f64>>,
+    current_validation: &mut Option<Vec<f64>>,
+    applicable: &[Effect],
+    declared: &dyn Model,
+    base_free: &[(String, bool)],
+    data: &Data,
+    opts: &DiagnoseOptions,
+    runner: &dyn CandidateRunner,
+) {
+    let joints = current.model.joint_names();
+    let (trials, trial_orders) = gain_trials(current.model.effects(), applicable);
+    let Some(cur_cv) = current.cv_pose_sq.as_ref() else {
+        return;
+    };
+    if trials.is_empty() {
+        return;
+    }
+    let m = 3 * data.samples.len();
+    let cur_bic = bic(current.rss, m, current.k);
+    let warm_specs = current.model.parameters().to_vec();
+    let warm_vals = current.params.values.clone();
+    let evaluate = |i: usize| -> Option<CandidateFit> {
+        if runner.cancelled() {
+            return None;
+        }
+        let model = Augmented::new_on(declared, trials[i].1.clone()).ok()?;
+        let mut cf = fit(model, (&warm_specs, &warm_vals), base_free, data.samples)?;
+        // As in the swap check: a replacement whose fit is clearly worse (BIC 20 above)
+        // cannot predict as well.
+        if bic(cf.rss, m, cf.k) - cur_bic < 20.0 {
+            if let Some((per_pose, resid)) = cross_validate(&cf, base_free, data) {
+                cf.cv_pose_sq = Some(per_pose);
+                cf.cv_resid = Some(resid);
+            }
+        }
+        Some(cf)
+    };
+    let fits = runner.run(trials.len(), &evaluate);
+    // Adopted when it passes the forward steps' bar: a BIC lower by more than the step
+    // threshold and a lower held-out error (and, with a validation campaign, no worse
+    // there). Any lower BIC was tried on the matrix: it added a gain error to 30 cases
+    // that have none.
+    let cur_sum: f64 = cur_cv.iter().sum();
+    let adopt = fits
+        .iter()
+        .enumerate()
+        .filter_map(|(i, f)| f.as_ref().map(|f| (i, f)))
+        .filter(|(_, f)| {
+            bic(f.rss, m, f.k) - cur_bic < opts.bic_threshold
+                && f.cv_pose_sq
+                    .as_ref()
+                    .is_some_and(|cv| cv.iter().sum::<f64>() < cur_sum)
+        })
+        .min_by(|a, b| bic(a.1.rss, m, a.1.k).total_cmp(&bic(b.1.rss, m, b.1.k)))
+        .map(|(i, _)| i);
+    if let Some(i) = adopt {
+        let there = match (&opts.validation, current_validation.as_ref()) {
+            (Some(v), Some(now)) => match fits[i].as_ref().and_then(|f| validation_errors(f, v)) {
+                Some(e) if rms_of(&e) <= rms_of(now) => Some(Some(e)),
+                _ => None,
+            },
+            _ => Some(None),
+        };
+        if let Some(there) = there {
+            let joint = trials[i].0;
+            let orders = trial_orders[i].clone();
+            let mut chosen = fits.into_iter().nth(i).flatten().expect("adopted fit");
+            adopt_gain_error(
+                steps,
+                current,
+                &mut chosen,
+                joint,
+                orders,
+                &joints,
+                data,
+                cur_bic,
+                m,
+            );
+            if let Some(cv_resid) = chosen.cv_resid.take() {
+                *current_cv_resid = cv_resid;
+            }
+            if let Some(e) = there {
+                *current_validation = Some(e);
+            }
+            *current = chosen;
+            return;
+        }
+    }
+    let joints_of: Vec<usize> = trials.iter().map(|(j, _)| *j).collect();
+    mark_gain_rivals(
+        steps,
+        &fits,
+        &joints_of,
+        cur_cv,
+        &joints,
+        data.samples.len(),
+    );
+}
+
+/// The trials of [`transmission_gain_rivals`]: for each transmission error kept whose joint
+/// may also have a gain error, the kept effects with that gain error added and the
+/// transmission's orders replaced by each single order 1..8 (and by its own orders without
+/// the first, which the gain error's shape overlaps). With the joint of each and its orders.
+pub(super) fn gain_trials(
+    effects: &[Effect],
+    applicable: &[Effect],
+) -> (Vec<(usize, Vec<Effect>)>, Vec<Vec<u32>>) {
+    let mut trials: Vec<(usize, Vec<Effect>)> = Vec::new();
+    let mut trial_orders: Vec<Vec<u32>> = Vec::new();
+    for e in effects {
+        let Effect::Transmission { joint, orders } = e else {
+            continue;
+        };
+        let scale = Effect::Scale { joint: *joint };
+        if !applicable.contains(&scale) || effects.contains(&scale) {
+            continue;
+        }
+        let mut order_sets: Vec<Vec<u32>> = (1..=8).map(|h| vec![h]).collect();
+        let without_first: Vec<u32> = orders.iter().copied().filter(|h| *h != 1).collect();
+        if !without_first.is_empty() && !order_sets.contains(&without_first) {
+            order_sets.push(without_first);
+        }
+        for set in order_sets {
+            trial_orders.push(set.clone());
+            let cand = Effect::Transmission {
+                joint: *joint,
+                orders: set,
+            };
+            let mut t: Vec<Effect> = effects
+                .iter()
+                .map(|x| if x == e { cand.clone() } else { x.clone() })
+                .collect();
+            t.push(scale.clone());
+            trials.push((*joint, t));
+        }
+    }
+    (trials, trial_orders)
+}
+
+/// A gain-error trial not adopted but predicting within the cross-validation's scatter of
+/// the model kept: its gain error is a rival beside the transmission step of its joint.
+pub(super) fn mark_gain_rivals(
+    steps: &mut [Step],
+    fits: &[Option<CandidateFit>],
+    joint_of: &[usize],
+    cur_cv: &[f64],
+    joints: &[String],
+    n: usize,
+) {
+    for (i, cf) in fits.iter().enumerate() {
+        let Some(cv) = cf
+            .as_ref()
+            .and_then(|f| f.cv_pose_sq.as_deref())
+            .filter(|cv| within_cv_noise(cv, cur_cv))
+        else {
+            continue;
+        };
+        let joint = joint_of[i];
+        let tname = Effect::Transmission {
+            joint,
+            orders: vec![],
+        }
+        .name(joints);
+        let sname = Effect::Scale { joint }.name(joints);
+        let heldout = cv_rms_mm(cv.iter().sum(), n);
+        if let Some(step) = steps.iter_mut().find(|st| st.effect == tname) {
+            match step.rivals.iter_mut().find(|r| r.effect == sname) {
+                Some(r) => r.heldout_rms_mm = r.heldout_rms_mm.min(heldout),
+                None => step.rivals.push(Rival {
+                    effect: sname,
+                    heldout_rms_mm: heldout,
+                    passes: false,
+                    alongside: true,
+                }),
+            }
+            step.ambiguous = true;
+            sort_rivals(&mut step.rivals);
+        }
+    }
+}
+
+/// The swap check after the forward selection: each effect kept is replaced in turn by each
+/// other applicable candidate, with every other effect kept. A replacement that predicts the
+/// held-out poses as well (within the cross-validation's scatter) is a rival the forward
+/// order could hide: an effect added early may have absorbed a confusable one added by the
+/// truth (gravity for an encoder gain error of phi1 when a transmission error of phi4 is
+/// there too). Such rivals are reported on the step of the effect they could replace; the
+/// model is not changed.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn swap_rivals(
+    steps: &mut [Step],
+    current: &CandidateFit,
+    applicable: &[Effect],
+    declared: &dyn Model,
+    base_free: &[(String, bool)],
+    data: &Data,
+    runner: &dyn CandidateRunner,
+) {
+    let Some(cur_cv) = current.cv_pose_sq.as_ref() else {
+        return;
+    };
+    let effects = current.model.effects().to_vec();
+    let joints = current.model.joint_names();
+    let m = 3 * data.samples.len();
+    let cur_bic = bic(current.rss, m, current.k);
+    let names: Vec<String> = effects.iter().map(|e| e.name(&joints)).collect();
+    let mut trials: Vec<(usize, String, Vec<Effect>)> = Vec::new();
+    for (si, step) in steps.iter().enumerate() {
+        let Some(pos) = names.iter().position(|n| *n == step.effect) else {
+            continue;
+        };
+        let mut without = effects.clone();
+        without.remove(pos);
+        for c in applicable {
+            let cname = c.name(&joints);
+            if names.contains(&cname) || step.rivals.iter().any(|r| r.effect == cname) {
+                continue;
+            }
+            if let Some(t) = extend(&without, c) {
+                if !trials.iter().any(|(s, n, _)| *s == si && *n == cname) {
+                    trials.push((si, cname, t));
+                }
+            }
+        }
+    }
+    let warm_specs = current.model.parameters().to_vec();
+    let warm_vals = current.params.values.clone();
+    let evaluate = |i: usize| -> Option<CandidateFit> {
+        let model = Augmented::new_on(declared, trials[i].2.clone()).ok()?;
+        let mut cf = fit(model, (&warm_specs, &warm_vals), base_free, data.samples)?;
+        // A replacement whose fit is clearly worse cannot predict as well: skip its
+        // cross-validation (BIC 20 above the current model's).
+        if bic(cf.rss, m, cf.k) - cur_bic < 20.0 {
+            let (per_pose, _) = cross_validate(&cf, base_free, data)?;
+            cf.cv_pose_sq = Some(per_pose);
+        }
+        Some(cf)
+    };
+    let fits = runner.run(trials.len(), &evaluate);
+    for (i, cf) in fits.iter().enumerate() {
+        let Some(cv) = cf.as_ref().and_then(|f| f.cv_pose_sq.as_ref()) else {
+            continue;
+        };
+        if within_cv_noise(cv, cur_cv) {
+            let (si, name, _) = &trials[i];
+            let step = &mut steps[*si];
+            step.rivals.push(Rival {
+                effect: name.clone(),
+                heldout_rms_mm: cv_rms_mm(cv.iter().sum(), data.samples.len()),
+                passes: false,
+                alongside: false,
+            });
+            step.ambiguous = true;
+        }
+    }
+    for step in steps.iter_mut() {
+        sort_rivals(&mut step.rivals);
+    }
+}
+
+/// After the last step: candidates that, added to the final model, predict the held-out
+/// poses better but within the cross-validation's scatter (so they were not added), and act
+/// on a joint an effect already kept moves. Over a joint's range a gain error and the
+/// gravity term of the same joint have nearly the same shape: the data cannot tell whether
+/// the gain error is there beside gravity, and the kept step says so.
+pub(super) fn alongside_rivals(
+    steps: &mut [Step],
+    fits: &[Option<CandidateFit>],
+    trials: &[Vec<Effect>],
+    current: &[Effect],
+    cur_pose: &[f64],
+    joints: &[String],
+    n: usize,
+) {
+    for (j, cf) in fits.iter().enumerate() {
+        let Some(cv) = cf.as_ref().and_then(|f| f.cv_pose_sq.as_deref()) else {
+            continue;
+        };
+        let cv_sum: f64 = cv.iter().sum();
+        if cv_sum >= cur_pose.iter().sum::<f64>() || !within_cv_noise(cur_pose, cv) {
+            continue;
+        }
+        let name = added_effect_name(current, &trials[j], joints);
+        let Some(cand) = trials[j].iter().find(|e| e.name(joints) == name) else {
+            continue;
+        };
+        let moved = cand.joints_moved(joints.len());
+        if moved.is_empty() {
+            continue;
+        }
+        for step in steps.iter_mut() {
+            let Some(kept) = current.iter().find(|e| e.name(joints) == step.effect) else {
+                continue;
+            };
+            let shares = kept
+                .joints_moved(joints.len())
+                .iter()
+                .any(|k| moved.contains(k));
+            if shares && step.effect != name && !step.rivals.iter().any(|r| r.effect == name) {
+                step.rivals.push(Rival {
+                    effect: name.clone(),
+                    heldout_rms_mm: cv_rms_mm(cv_sum, n),
+                    passes: false,
+                    alongside: true,
+                });
+                step.ambiguous = true;
+            }
+        }
+    }
+}
+
+/// The breadth test's share (`StepEvidence::breadth`): the held-out improvement from `cur`
+/// to `new` (squared errors per pose) left after dropping the 10 % of poses that gained most.
+pub(super) fn breadth(cur: &[f64], new: &[f64]) -> f64 {
+    let n = cur.len().min(new.len());
+    let mut gains: Vec<f64> = (0..n).map(|k| cur[k] - new[k]).collect();
+    gains.sort_by(|a, b| b.total_cmp(a));
+    let total: f64 = gains.iter().sum();
+    let rest: f64 = gains[(n / 10).max(1).min(n)..].iter().sum();
+    if total > 0.0 {
+        rest / total
+    } else {
+        0.0
+    }
+}
+
+/// RMS position error (mm) of `n` samples whose squared errors (m^2) sum to `sum_sq`.
+pub(super) fn cv_rms_mm(sum_sq: f64, n: usize) -> f64 {
+    (sum_sq / n.max(1) as f64).sqrt() * 1e3
+}
+
+/// Rivals best first (lowest held-out error), as [`Step::rivals`] says.
+pub(super) fn sort_rivals(rivals: &mut [Rival]) {
+    rivals.sort_by(|a, b| a.heldout_rms_mm.total_cmp(&b.heldout_rms_mm));
+}
+
+/// Whether two candidates' cross-validated squared errors per pose are within the scatter of
+/// their difference: the paired difference d_k over the n poses, its sum against two
+/// standard errors, sqrt(n) s_d (a paired z test at about 95 %, the usual one-standard-error
+/// reasoning of cross-validation; Hastie, Tibshirani, Friedman, The Elements of Statistical
+/// Learning, 2nd ed., section 7.10).
+pub(super) fn within_cv_noise(a: &[f64], best: &[f64]) -> bool {
+    let n = a.len().min(best.len());
+    if n < 2 {
+        return false;
+    }
+    let d: Vec<f64> = a.iter().zip(best).map(|(x, y)| x - y).collect();
+    let sum: f64 = d.iter().sum();
+    let mean = sum / n as f64;
+    let var = d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
+    sum <= 2.0 * (n as f64 * var).sqrt()
+}
