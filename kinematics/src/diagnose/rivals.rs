@@ -200,6 +200,9 @@ pub(super) fn transmission_gain_rivals(
     );
 }
 
+/// A trial model: the joint whose gain error it adds, and its effects.
+type Trial = (usize, Vec<Effect>);
+
 /// The trials of [`transmission_gain_rivals`]: for each transmission error kept whose joint
 /// may also have a gain error, the kept effects with that gain error added and the
 /// transmission's orders replaced by each single order 1..8 (and by its own orders without
@@ -207,8 +210,8 @@ pub(super) fn transmission_gain_rivals(
 pub(super) fn gain_trials(
     effects: &[Effect],
     applicable: &[Effect],
-) -> (Vec<(usize, Vec<Effect>)>, Vec<Vec<u32>>) {
-    let mut trials: Vec<(usize, Vec<Effect>)> = Vec::new();
+) -> (Vec<Trial>, Vec<Vec<u32>>) {
+    let mut trials: Vec<Trial> = Vec::new();
     let mut trial_orders: Vec<Vec<u32>> = Vec::new();
     for e in effects {
         let Effect::Transmission { joint, orders } = e else {
