@@ -48,6 +48,8 @@ use targets::{Target, TARGETS};
 /// Bytes currently allocated, and the most ever.
 static LIVE: AtomicUsize = AtomicUsize::new(0);
 static PEAK: AtomicUsize = AtomicUsize::new(0);
+/// The most allocated since the current input started (reset before each input).
+static INPUT_PEAK: AtomicUsize = AtomicUsize::new(0);
 static LIMIT: AtomicUsize = AtomicUsize::new(usize::MAX);
 /// Set when an allocation passed the limit: the watchdog saves the input and exits.
 static OVER: AtomicBool = AtomicBool::new(false);
@@ -66,6 +68,7 @@ unsafe impl GlobalAlloc for Counting {
         if !p.is_null() {
             let live = LIVE.fetch_add(layout.size(), Ordering::Relaxed) + layout.size();
             PEAK.fetch_max(live, Ordering::Relaxed);
+            INPUT_PEAK.fetch_max(live, Ordering::Relaxed);
         }
         p
     }
@@ -82,6 +85,7 @@ unsafe impl GlobalAlloc for Counting {
             LIVE.fetch_sub(layout.size(), Ordering::Relaxed);
             let live = LIVE.fetch_add(new_size, Ordering::Relaxed) + new_size;
             PEAK.fetch_max(live, Ordering::Relaxed);
+            INPUT_PEAK.fetch_max(live, Ordering::Relaxed);
         }
         p
     }
@@ -503,6 +507,7 @@ fn load_corpus(dir: &Path) -> Vec<Vec<u8>> {
 /// tests, and huge inputs only slow the search.
 const MAX_INPUT: usize = 64 << 10;
 const MAX_CORPUS: usize = 2_000;
+const MAX_OUTCOMES: usize = 100_000;
 const MAX_SAVED: usize = 100;
 
 struct Stats {
@@ -511,6 +516,8 @@ struct Stats {
     corpus: usize,
     saved: usize,
     slowest: Duration,
+    /// The most heap one input took (bytes above what the harness held), and that input.
+    heaviest: (usize, Vec<u8>),
     failure: Option<String>,
 }
 
@@ -537,6 +544,7 @@ fn fuzz(target: &'static Target, opts: &Options, running: &Running) -> Stats {
         corpus: 0,
         saved: 0,
         slowest: Duration::ZERO,
+        heaviest: (0, Vec::new()),
         failure: None,
     };
     let deadline = Instant::now() + Duration::from_secs_f64(opts.seconds);
@@ -563,6 +571,8 @@ fn fuzz(target: &'static Target, opts: &Options, running: &Running) -> Stats {
         let text = String::from_utf8_lossy(&input).into_owned();
         *running.input.lock().unwrap_or_else(|e| e.into_inner()) = input.clone();
         let started = Instant::now();
+        let live_before = LIVE.load(Ordering::Relaxed);
+        INPUT_PEAK.store(live_before, Ordering::Relaxed);
         running.since_ms.store(
             running.epoch.elapsed().as_millis() as u64 + 1,
             Ordering::SeqCst,
@@ -570,10 +580,19 @@ fn fuzz(target: &'static Target, opts: &Options, running: &Running) -> Stats {
         let result = std::panic::catch_unwind(AssertUnwindSafe(|| (target.run)(&text)));
         running.since_ms.store(0, Ordering::SeqCst);
         stats.slowest = stats.slowest.max(started.elapsed());
+        let took = INPUT_PEAK
+            .load(Ordering::Relaxed)
+            .saturating_sub(live_before);
+        if took > stats.heaviest.0 {
+            stats.heaviest = (took, input.clone());
+        }
         stats.execs += 1;
         match result {
             Ok(outcome) => {
-                if outcomes.insert(outcome) && corpus.len() < MAX_CORPUS {
+                // Bounded: past MAX_OUTCOMES classes the set stops growing (the harness's
+                // own heap stays small beside the target's).
+                let new = outcomes.len() < MAX_OUTCOMES && outcomes.insert(outcome);
+                if new && corpus.len() < MAX_CORPUS {
                     if opts.save && stats.saved < MAX_SAVED && !corpus.contains(&input) {
                         let _ = std::fs::create_dir_all(&dir);
                         let _ =
@@ -732,8 +751,8 @@ fn run(args: &[String]) -> ExitCode {
     start_watchdog(running.clone(), &opts);
     let mut failed = false;
     println!(
-        "{:<18} {:>9} {:>8} {:>8} {:>7} {:>10} {:>9}",
-        "target", "execs", "exec/s", "outcomes", "corpus", "slowest ms", "peak MB"
+        "{:<18} {:>9} {:>8} {:>8} {:>7} {:>10} {:>9} {:>12}",
+        "target", "execs", "exec/s", "outcomes", "corpus", "slowest ms", "peak MB", "input max MB"
     );
     for name in &names {
         let Some(target) = find(name) else { continue };
@@ -748,7 +767,7 @@ fn run(args: &[String]) -> ExitCode {
         LIMIT.store(usize::MAX, Ordering::Relaxed);
         let secs = started.elapsed().as_secs_f64();
         println!(
-            "{:<18} {:>9} {:>8.0} {:>8} {:>7} {:>10.1} {:>9.1}",
+            "{:<18} {:>9} {:>8.0} {:>8} {:>7} {:>10.1} {:>9.1} {:>12.1}",
             target.name,
             stats.execs,
             stats.execs as f64 / secs.max(1e-9),
@@ -756,7 +775,20 @@ fn run(args: &[String]) -> ExitCode {
             stats.corpus,
             stats.slowest.as_secs_f64() * 1e3,
             PEAK.load(Ordering::Relaxed) as f64 / (1 << 20) as f64,
+            stats.heaviest.0 as f64 / (1 << 20) as f64,
         );
+        // The input that took the most heap, kept for a look (a reader that allocates far
+        // more than its input is worth knowing about before it is a limit).
+        if stats.heaviest.0 > 64 << 20 {
+            let path = save_artifact(&opts.artifacts, target.name, "heaviest", &stats.heaviest.1);
+            eprintln!(
+                "{}: one input of {} bytes took {:.0} MB of heap, saved to {}",
+                target.name,
+                stats.heaviest.1.len(),
+                stats.heaviest.0 as f64 / (1 << 20) as f64,
+                path.display()
+            );
+        }
         if let Some(f) = stats.failure {
             eprintln!("{}: {f}", target.name);
             failed = true;
