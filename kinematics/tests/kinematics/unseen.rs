@@ -644,3 +644,65 @@ fn one_matrix_case() {
         declared_ap(&m, &data.identification, &data.reference)
     );
 }
+
+/// Issue 19: level 3 on a sag it did not make. The world's gravity is lumped drive
+/// compliances of phi1 and phi4 under assumed link masses and a tilt of the base bearing
+/// (`world.rs`), not `ArmStiffness`. Level 3 (the stiffness model's sag added, eq. 4.51) must
+/// not be worse than level 2 there, and the diagnosis' `gravity` effect must take the
+/// reference AP to within 1.5x of the fit with the true structure declared. Three seeds of
+/// the ISO design; the figures are printed for the README.
+#[test]
+fn level_3_and_the_gravity_effect_on_a_sag_the_stiffness_model_did_not_make() {
+    use kinematics::accuracy::reference_accuracy;
+    use kinematics::stiffness::arm::ArmStiffness;
+    use kinematics::stiffness::level3::WithGravity;
+    use kinematics::Model;
+    let lib = library_effects();
+    let gravity = lib.iter().find(|(n, _)| *n == "gravity").unwrap().1.clone();
+    let world = World::new(vec![gravity]);
+    let hybrid = kinematics::model_by_name("hybrid").unwrap();
+    let level3 = WithGravity::new(
+        kinematics::model_by_name("hybrid").unwrap(),
+        ArmStiffness::default(),
+    );
+    let seeds = [3101u64, 3102, 3103];
+    let (mut l2, mut l3, mut diag, mut declared) = (0.0, 0.0, 0.0, 0.0);
+    for seed in seeds {
+        let data = campaign(&world, Design::IsoCycles, seed);
+        for (k, model) in [hybrid.as_ref() as &dyn Model, &level3]
+            .into_iter()
+            .enumerate()
+        {
+            let id = identify(
+                model,
+                &ParameterSet::nominal(model.parameters()),
+                &data.identification,
+                &IdentifyOptions::default(),
+            )
+            .unwrap();
+            let ap = reference_accuracy(model, &id.params.si(), &data.reference).ap_mean_mm;
+            if k == 0 {
+                l2 += ap / 3.0;
+            } else {
+                l3 += ap / 3.0;
+            }
+        }
+        let r = run_diagnosis(&data);
+        assert!(
+            r.effects.contains(&"gravity".to_string()),
+            "seed {seed}: {:?}",
+            r.effects
+        );
+        diag += r.after.reference.ap_mean_mm / 3.0;
+        declared += declared_fit_ap(&data, &["gravity"]) / 3.0;
+    }
+    eprintln!(
+        "reference AP mean over 3 seeds: level 2 {l2:.4} mm, level 3 {l3:.4} mm, diagnosis \
+         (gravity effect) {diag:.4} mm, true structure declared {declared:.4} mm"
+    );
+    assert!(l3 <= l2, "level 3 {l3} is worse than level 2 {l2}");
+    assert!(
+        diag <= 1.5 * declared,
+        "the gravity effect {diag} is not within 1.5x of the true structure {declared}"
+    );
+}
