@@ -116,3 +116,127 @@ async fn a_backup_made_while_serving_restores_the_same_history() {
         "the restored database has every row"
     );
 }
+
+/// Every row of every table, as text (`quote()` of each column, in rowid order); the jobs
+/// table without the columns a running job keeps changing.
+async fn rows(db: &sqlx::SqlitePool) -> std::collections::BTreeMap<String, Vec<String>> {
+    let volatile = [
+        "status",
+        "progress",
+        "message",
+        "started_at",
+        "finished_at",
+        "error",
+        "cancel_requested",
+        "attempts",
+    ];
+    let mut out = std::collections::BTreeMap::new();
+    for (table, _) in paracal::http::db::table_counts(db).await.unwrap() {
+        let cols: Vec<(i64, String, String, i64, Option<String>, i64)> =
+            sqlx::query_as(&format!("PRAGMA table_info({table})"))
+                .fetch_all(db)
+                .await
+                .unwrap();
+        let exprs: Vec<String> = cols
+            .iter()
+            .map(|c| c.1.clone())
+            .filter(|c| table != "jobs" || !volatile.contains(&c.as_str()))
+            .map(|c| format!("quote({c})"))
+            .collect();
+        let sql = format!(
+            "SELECT {} FROM {table} ORDER BY rowid",
+            exprs.join(" || '|' || ")
+        );
+        let got: Vec<(String,)> = sqlx::query_as(&sql).fetch_all(db).await.unwrap();
+        out.insert(table, got.into_iter().map(|(r,)| r).collect());
+    }
+    out
+}
+
+/// Issue 18: a backup taken while a job runs, restored into a new database, has every row
+/// of the live one (the running job's progress columns aside), and a server on it queues
+/// that job again.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_backup_taken_while_a_job_runs_restores_every_row() {
+    let s = TestServer::start().await;
+    let id = s.create_campaign("busy").await;
+    assert_eq!(s.upload(id, &campaign_csv("1", 12, 5)).await.status(), 201);
+    let done = s.run_job(id, json!({"kind": "identify"})).await;
+    assert_eq!(done["status"], "done");
+    // Minutes of work for a debug build: running during the backup.
+    let r = s
+        .submit(
+            id,
+            json!({"kind": "select_poses", "count": 15, "candidates": 100000}),
+        )
+        .await;
+    let slow = r.json::<Value>().await.unwrap()["id"].as_i64().unwrap();
+    super::common::wait_status(&s.client, &s.base, slow, "running", Duration::from_secs(30)).await;
+
+    let live = format!("sqlite://{}", s.dir.path().join("paracal.db").display());
+    let copy = s.dir.path().join("busy-backup.db");
+    let out = paracal(&[
+        "backup",
+        "--database",
+        &live,
+        "--out",
+        copy.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let (_, job) = s.get(&format!("/api/jobs/{slow}")).await;
+    assert_eq!(
+        job["status"], "running",
+        "the job ran through the backup: {job}"
+    );
+    let live_rows = rows(&s.state.db).await;
+    let r = s
+        .client
+        .post(s.url(&format!("/api/jobs/{slow}/cancel")))
+        .send()
+        .await
+        .unwrap();
+    assert!(r.status().is_success());
+
+    let restored = format!(
+        "sqlite://{}",
+        s.dir.path().join("busy-restored.db").display()
+    );
+    let ok = paracal(&["restore", "--database", &restored, copy.to_str().unwrap()]);
+    assert!(
+        ok.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ok.stderr)
+    );
+    let pool = paracal::http::db::connect(&restored, 2).await.unwrap();
+    let restored_rows = rows(&pool).await;
+    assert_eq!(restored_rows.len(), live_rows.len());
+    for (table, live) in &live_rows {
+        assert_eq!(
+            &restored_rows[table], live,
+            "table {table} differs between the live database and its restored backup"
+        );
+    }
+    // 15 identification poses and 5 reference poses x 5 cycles; one finished job's result.
+    assert_eq!(live_rows["measurements"].len(), 40);
+    assert_eq!(live_rows["results"].len(), 1);
+    pool.close().await;
+
+    // A server on the restored database takes the job up again (it was running).
+    let mut config = Config::new(restored);
+    config.demo = false;
+    config.workers = 1;
+    let state = AppState::new(config).await.unwrap();
+    let view = paracal::http::jobs::require_job(&state.db, slow)
+        .await
+        .unwrap();
+    assert!(
+        matches!(view.status.as_str(), "queued" | "running"),
+        "{}",
+        view.status
+    );
+    state.begin_shutdown();
+}
