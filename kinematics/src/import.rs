@@ -723,6 +723,24 @@ pub fn landgraf(text: &str, model: &dyn Model) -> Result<Imported, Vec<CsvError>
     })
 }
 
+/// The setup label of each of `n` files for [`landgraf_setups`]: the first of the
+/// `candidates` (e.g. the files' folder names, then their names) whose labels are all there
+/// and all different, else 1, 2, ... in order.
+pub fn setup_labels(candidates: &[Vec<Option<String>>], n: usize) -> Vec<String> {
+    for labels in candidates {
+        let usable = labels.len() == n
+            && labels.iter().all(Option::is_some)
+            && labels
+                .iter()
+                .enumerate()
+                .all(|(i, x)| !labels[..i].contains(x));
+        if usable {
+            return labels.iter().flatten().cloned().collect();
+        }
+    }
+    (1..=n).map(|k| k.to_string()).collect()
+}
+
 /// Several Landgraf files of one robot as one campaign of several instrument setups: each
 /// file is read and registered on its own ([`landgraf`]), its rows get the file's `setup`
 /// label and pose labels prefixed with it (`Series_A:17`), so the robot's parameters are

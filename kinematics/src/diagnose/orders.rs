@@ -108,38 +108,21 @@ pub(super) fn refine_orders(
                 .map(|x| if *x == old { cand.clone() } else { x.clone() })
                 .collect();
             let model = Augmented::new_on(declared, t).ok()?;
-            let mut cf = fit(model, (&warm_specs, &warm_vals), base_free, data.samples)?;
-            if bic(cf.rss, m, cf.k) - cur_bic < -MARGIN {
-                if let Some((per_pose, resid)) = cross_validate(&cf, base_free, data) {
-                    cf.cv_pose_sq = Some(per_pose);
-                    cf.cv_resid = Some(resid);
-                }
-            }
-            Some(cf)
+            fit_then_cv(
+                model,
+                (&warm_specs, &warm_vals),
+                base_free,
+                data,
+                cur_bic - MARGIN,
+            )
         };
         let fits = runner.run(trials.len(), &evaluate);
-        let cur_sum: f64 = cur_cv.iter().sum();
-        let best = fits
-            .iter()
-            .enumerate()
-            .filter_map(|(i, f)| f.as_ref().map(|f| (i, f)))
-            .filter(|(_, f)| {
-                bic(f.rss, m, f.k) - cur_bic < -MARGIN
-                    && f.cv_pose_sq
-                        .as_ref()
-                        .is_some_and(|cv| cv.iter().sum::<f64>() < cur_sum)
-            })
-            .min_by(|a, b| bic(a.1.rss, m, a.1.k).total_cmp(&bic(b.1.rss, m, b.1.k)))
-            .map(|(i, _)| i);
-        let Some(i) = best else { continue };
-        let there = match (&opts.validation, current_validation.as_ref()) {
-            (Some(v), Some(now)) => match fits[i].as_ref().and_then(|f| validation_errors(f, v)) {
-                Some(e) if rms_of(&e) <= rms_of(now) => Some(Some(e)),
-                _ => None,
-            },
-            _ => Some(None),
+        let Some(i) = best_passing(&fits, m, cur_bic - MARGIN, &cur_cv) else {
+            continue;
         };
-        let Some(there) = there else { continue };
+        let Some(there) = validation_allows(opts, current_validation, fits[i].as_ref()) else {
+            continue;
+        };
         let mut chosen = fits.into_iter().nth(i).flatten().expect("the best fit");
         let tname = Effect::Transmission {
             joint: *joint,

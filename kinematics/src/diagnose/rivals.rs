@@ -62,6 +62,66 @@ pub(super) fn adopt_gain_error(
     });
 }
 
+/// A trial model fitted; cross-validated too when its BIC is below `cv_below` (a fit
+/// clearly worse than the model kept cannot predict better, and its folds are not paid
+/// for).
+pub(super) fn fit_then_cv(
+    model: Augmented,
+    warm: (&[crate::params::ParamSpec], &[f64]),
+    base_free: &[(String, bool)],
+    data: &Data,
+    cv_below: f64,
+) -> Option<CandidateFit> {
+    let m = 3 * data.samples.len();
+    let mut cf = fit(model, warm, base_free, data.samples)?;
+    if bic(cf.rss, m, cf.k) < cv_below {
+        if let Some((per_pose, resid)) = cross_validate(&cf, base_free, data) {
+            cf.cv_pose_sq = Some(per_pose);
+            cf.cv_resid = Some(resid);
+        }
+    }
+    Some(cf)
+}
+
+/// The trial to adopt: the lowest BIC among those with a BIC below `bic_below` and a lower
+/// held-out error than the model kept (`cur_cv`, per pose).
+pub(super) fn best_passing(
+    fits: &[Option<CandidateFit>],
+    m: usize,
+    bic_below: f64,
+    cur_cv: &[f64],
+) -> Option<usize> {
+    let cur_sum: f64 = cur_cv.iter().sum();
+    fits.iter()
+        .enumerate()
+        .filter_map(|(i, f)| f.as_ref().map(|f| (i, f)))
+        .filter(|(_, f)| {
+            bic(f.rss, m, f.k) < bic_below
+                && f.cv_pose_sq
+                    .as_ref()
+                    .is_some_and(|cv| cv.iter().sum::<f64>() < cur_sum)
+        })
+        .min_by(|a, b| bic(a.1.rss, m, a.1.k).total_cmp(&bic(b.1.rss, m, b.1.k)))
+        .map(|(i, _)| i)
+}
+
+/// Whether a validation campaign lets `fit` replace the model kept: `Some(errors there)`
+/// when it is no worse there, `Some(None)` without a validation campaign, `None` when it is
+/// worse (or cannot be evaluated there).
+pub(super) fn validation_allows(
+    opts: &DiagnoseOptions,
+    current_validation: &Option<Vec<f64>>,
+    fit: Option<&CandidateFit>,
+) -> Option<Option<Vec<f64>>> {
+    match (&opts.validation, current_validation.as_ref()) {
+        (Some(v), Some(now)) => match fit.and_then(|f| validation_errors(f, v)) {
+            Some(e) if rms_of(&e) <= rms_of(now) => Some(Some(e)),
+            _ => None,
+        },
+        _ => Some(None),
+    }
+}
+
 /// The steps of transmission error `tname` after its orders became `orders`: its first step
 /// takes them, the steps that only added orders to it are gone with them.
 pub(super) fn retake_orders(steps: &mut Vec<Step>, tname: &str, orders: &[u32]) {
@@ -127,44 +187,24 @@ pub(super) fn transmission_gain_rivals(
             return None;
         }
         let model = Augmented::new_on(declared, trials[i].1.clone()).ok()?;
-        let mut cf = fit(model, (&warm_specs, &warm_vals), base_free, data.samples)?;
         // As in the swap check: a replacement whose fit is clearly worse (BIC 20 above)
         // cannot predict as well.
-        if bic(cf.rss, m, cf.k) - cur_bic < 20.0 {
-            if let Some((per_pose, resid)) = cross_validate(&cf, base_free, data) {
-                cf.cv_pose_sq = Some(per_pose);
-                cf.cv_resid = Some(resid);
-            }
-        }
-        Some(cf)
+        fit_then_cv(
+            model,
+            (&warm_specs, &warm_vals),
+            base_free,
+            data,
+            cur_bic + 20.0,
+        )
     };
     let fits = runner.run(trials.len(), &evaluate);
     // Adopted when it passes the forward steps' bar: a BIC lower by more than the step
     // threshold and a lower held-out error (and, with a validation campaign, no worse
     // there). Any lower BIC was tried on the matrix: it added a gain error to 30 cases
     // that have none.
-    let cur_sum: f64 = cur_cv.iter().sum();
-    let adopt = fits
-        .iter()
-        .enumerate()
-        .filter_map(|(i, f)| f.as_ref().map(|f| (i, f)))
-        .filter(|(_, f)| {
-            bic(f.rss, m, f.k) - cur_bic < opts.bic_threshold
-                && f.cv_pose_sq
-                    .as_ref()
-                    .is_some_and(|cv| cv.iter().sum::<f64>() < cur_sum)
-        })
-        .min_by(|a, b| bic(a.1.rss, m, a.1.k).total_cmp(&bic(b.1.rss, m, b.1.k)))
-        .map(|(i, _)| i);
+    let adopt = best_passing(&fits, m, cur_bic + opts.bic_threshold, cur_cv);
     if let Some(i) = adopt {
-        let there = match (&opts.validation, current_validation.as_ref()) {
-            (Some(v), Some(now)) => match fits[i].as_ref().and_then(|f| validation_errors(f, v)) {
-                Some(e) if rms_of(&e) <= rms_of(now) => Some(Some(e)),
-                _ => None,
-            },
-            _ => Some(None),
-        };
-        if let Some(there) = there {
+        if let Some(there) = validation_allows(opts, current_validation, fits[i].as_ref()) {
             let joint = trials[i].0;
             let orders = trial_orders[i].clone();
             let mut chosen = fits.into_iter().nth(i).flatten().expect("adopted fit");

@@ -59,21 +59,12 @@ pub struct LandgrafArgs {
 /// Setup labels of the files: their folders' names when those differ, else their names.
 fn setup_labels(files: &[PathBuf]) -> Vec<String> {
     let name = |p: Option<&std::ffi::OsStr>| p.map(|s| s.to_string_lossy().to_string());
-    let folders: Vec<Option<String>> = files
+    let folders = files
         .iter()
         .map(|f| name(f.parent().and_then(|d| d.file_name())))
         .collect();
-    let distinct = |l: &[Option<String>]| {
-        l.iter().all(Option::is_some) && l.iter().enumerate().all(|(i, x)| !l[..i].contains(x))
-    };
-    if distinct(&folders) {
-        return folders.into_iter().flatten().collect();
-    }
-    let stems: Vec<Option<String>> = files.iter().map(|f| name(f.file_stem())).collect();
-    if distinct(&stems) {
-        return stems.into_iter().flatten().collect();
-    }
-    (1..=files.len()).map(|k| k.to_string()).collect()
+    let stems = files.iter().map(|f| name(f.file_stem())).collect();
+    kinematics::import::setup_labels(&[folders, stems], files.len())
 }
 
 fn robot(format: &str, name: &str) -> Result<kinematics::mdh::MdhModel, CliError> {

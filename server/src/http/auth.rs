@@ -168,9 +168,10 @@ pub fn presented_token(headers: &HeaderMap) -> Option<String> {
         .filter(|t| !t.is_empty())
 }
 
-/// The address a request came from (the socket's peer; tests without a socket share one).
-pub fn client_ip<B>(req: &axum::http::Request<B>) -> IpAddr {
-    req.extensions()
+/// The address a request came from (the socket's peer; requests without a socket, as in
+/// tests calling the router directly, share one).
+fn peer_ip(extensions: &axum::http::Extensions) -> IpAddr {
+    extensions
         .get::<ConnectInfo<SocketAddr>>()
         .map(|c| c.0.ip())
         .unwrap_or(IpAddr::V4(Ipv4Addr::UNSPECIFIED))
@@ -271,7 +272,7 @@ pub async fn authenticate(State(state): State<AppState>, mut req: Request, next:
         path: req.uri().path().to_string(),
         method: req.method().clone(),
         token: presented_token(req.headers()),
-        ip: client_ip(&req),
+        ip: peer_ip(req.extensions()),
     };
     match caller(&state, ask).await {
         Ok(c) => {
@@ -343,13 +344,7 @@ impl<S: Send + Sync> FromRequestParts<S> for ClientIp {
     type Rejection = std::convert::Infallible;
 
     async fn from_request_parts(parts: &mut Parts, _: &S) -> Result<Self, Self::Rejection> {
-        Ok(ClientIp(
-            parts
-                .extensions
-                .get::<ConnectInfo<SocketAddr>>()
-                .map(|c| c.0.ip())
-                .unwrap_or(IpAddr::V4(Ipv4Addr::UNSPECIFIED)),
-        ))
+        Ok(ClientIp(peer_ip(&parts.extensions)))
     }
 }
 

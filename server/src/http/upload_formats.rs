@@ -25,7 +25,7 @@ pub struct FormatChoice<'a> {
 /// The setup label of each file: its file name without the extension when these differ,
 /// else 1, 2, ... in order.
 fn setup_labels(uploads: &[Upload]) -> Vec<String> {
-    let stems: Vec<Option<String>> = uploads
+    let stems = uploads
         .iter()
         .map(|u| {
             let name = u.filename.as_deref()?;
@@ -34,15 +34,7 @@ fn setup_labels(uploads: &[Upload]) -> Vec<String> {
             (!stem.is_empty()).then(|| stem.replace(',', "_"))
         })
         .collect();
-    let distinct = stems.iter().all(Option::is_some)
-        && stems
-            .iter()
-            .enumerate()
-            .all(|(i, x)| !stems[..i].contains(x));
-    if distinct {
-        return stems.into_iter().flatten().collect();
-    }
-    (1..=uploads.len()).map(|k| k.to_string()).collect()
+    kinematics::import::setup_labels(&[stems], uploads.len())
 }
 
 /// The upload as a campaign CSV: unchanged for `format=campaign` (the default), else
