@@ -14,10 +14,9 @@
 use argon2::password_hash::{PasswordHash, PasswordHasher, PasswordVerifier, SaltString};
 use argon2::Argon2;
 use serde::{Deserialize, Serialize};
-use sqlx::SqlitePool;
 use utoipa::ToSchema;
 
-use crate::http::db;
+use crate::http::db::{self, Db};
 
 /// What a user may do. Ordered: each role may do what the ones before it may.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize, ToSchema)]
@@ -157,7 +156,7 @@ fn token_matches(token: &str, stored: &str) -> bool {
 /// Adds a user and returns its token (the only time it is seen). A revoked name gets a new
 /// token and role; an active one is refused (revoke it first), so no token is replaced by
 /// accident.
-pub async fn add(db: &SqlitePool, name: &str, role: Role, by: &str) -> Result<String, UserError> {
+pub async fn add(db: &Db, name: &str, role: Role, by: &str) -> Result<String, UserError> {
     let name = check_name(name).map_err(UserError::Input)?.to_string();
     let lookup = random_hex(LOOKUP_BYTES)?;
     let token = format!("{TOKEN_PREFIX}{lookup}_{}", random_hex(SECRET_BYTES)?);
@@ -214,7 +213,7 @@ pub async fn add(db: &SqlitePool, name: &str, role: Role, by: &str) -> Result<St
 }
 
 /// Every user, active and revoked, by name.
-pub async fn list(db: &SqlitePool) -> Result<Vec<UserRow>, sqlx::Error> {
+pub async fn list(db: &Db) -> Result<Vec<UserRow>, sqlx::Error> {
     type Row = (
         String,
         String,
@@ -245,7 +244,7 @@ pub async fn list(db: &SqlitePool) -> Result<Vec<UserRow>, sqlx::Error> {
 
 /// Revokes a user's token at once (also for a server that is running: every request reads
 /// the user's row). The row stays, so the history still names the user.
-pub async fn revoke(db: &SqlitePool, name: &str, by: &str) -> Result<(), UserError> {
+pub async fn revoke(db: &Db, name: &str, by: &str) -> Result<(), UserError> {
     // Not checked as a new name would be: a name no user can have is simply not found.
     let name = name.trim();
     let done = sqlx::query(
@@ -270,7 +269,7 @@ pub async fn revoke(db: &SqlitePool, name: &str, by: &str) -> Result<(), UserErr
 }
 
 /// True once any user was ever added (revoking the last one must not open the server).
-pub async fn any(db: &SqlitePool) -> Result<bool, sqlx::Error> {
+pub async fn any(db: &Db) -> Result<bool, sqlx::Error> {
     let (n,): (i64,) = sqlx::query_as("SELECT COUNT(*) FROM users")
         .fetch_one(db)
         .await?;
@@ -278,7 +277,7 @@ pub async fn any(db: &SqlitePool) -> Result<bool, sqlx::Error> {
 }
 
 /// The active user with this id (None when revoked or gone).
-pub async fn active_by_id(db: &SqlitePool, id: i64) -> Result<Option<User>, sqlx::Error> {
+pub async fn active_by_id(db: &Db, id: i64) -> Result<Option<User>, sqlx::Error> {
     let row: Option<(String, String)> =
         sqlx::query_as("SELECT name, role FROM users WHERE id = $1 AND revoked_at IS NULL")
             .bind(id)
@@ -288,7 +287,7 @@ pub async fn active_by_id(db: &SqlitePool, id: i64) -> Result<Option<User>, sqlx
 }
 
 /// The active user whose token this is, checking the hash on a blocking thread.
-pub async fn authenticate(db: &SqlitePool, token: &str) -> Result<Option<User>, sqlx::Error> {
+pub async fn authenticate(db: &Db, token: &str) -> Result<Option<User>, sqlx::Error> {
     let Some(lookup) = split_token(token) else {
         return Ok(None);
     };

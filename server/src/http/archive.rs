@@ -17,14 +17,14 @@
 use axum::extract::State;
 use axum::http::StatusCode;
 use serde::{Deserialize, Serialize};
-use sqlx::{Sqlite, SqlitePool};
 use utoipa::ToSchema;
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
 use super::auth::{Actor, Caller};
+use super::db::{self, Db, Tx};
 use super::error::{ApiPath, ApiResult, ErrorBody};
-use super::{db, ApiError, AppState};
+use super::{ApiError, AppState};
 use crate::users::Role;
 
 pub fn router() -> OpenApiRouter<AppState> {
@@ -73,7 +73,7 @@ pub struct AuditEntry {
 }
 
 /// The archive mark of a campaign, if it is archived.
-pub async fn campaign_mark(db: &SqlitePool, id: i64) -> Result<Option<ArchiveMark>, sqlx::Error> {
+pub async fn campaign_mark(db: &Db, id: i64) -> Result<Option<ArchiveMark>, sqlx::Error> {
     sqlx::query_as("SELECT archived_at, archived_by FROM archived_campaigns WHERE campaign_id = $1")
         .bind(id)
         .fetch_optional(db)
@@ -81,7 +81,7 @@ pub async fn campaign_mark(db: &SqlitePool, id: i64) -> Result<Option<ArchiveMar
 }
 
 /// The archive mark of a measurement set, if it is archived.
-pub async fn set_mark(db: &SqlitePool, id: i64) -> Result<Option<ArchiveMark>, sqlx::Error> {
+pub async fn set_mark(db: &Db, id: i64) -> Result<Option<ArchiveMark>, sqlx::Error> {
     sqlx::query_as("SELECT archived_at, archived_by FROM archived_sets WHERE set_id = $1")
         .bind(id)
         .fetch_optional(db)
@@ -90,7 +90,7 @@ pub async fn set_mark(db: &SqlitePool, id: i64) -> Result<Option<ArchiveMark>, s
 
 /// 404 unless the campaign exists, 409 when it is archived: what every write to a campaign
 /// checks first. Returns its name.
-pub async fn require_active_campaign(db: &SqlitePool, id: i64) -> ApiResult<String> {
+pub async fn require_active_campaign(db: &Db, id: i64) -> ApiResult<String> {
     let name = super::campaigns::require_campaign(db, id).await?;
     if let Some(m) = campaign_mark(db, id).await? {
         return Err(ApiError::conflict(format!(
@@ -112,7 +112,7 @@ pub fn require_purge_right(caller: &Caller) -> ApiResult<()> {
 
 /// Appends to the audit log inside the caller's transaction.
 pub async fn record(
-    tx: &mut sqlx::Transaction<'_, Sqlite>,
+    tx: &mut Tx<'_>,
     actor: &str,
     action: &str,
     object: &str,
@@ -137,7 +137,7 @@ pub async fn record(
 }
 
 /// The audit log of one campaign, oldest first.
-pub async fn campaign_audit(db: &SqlitePool, id: i64) -> Result<Vec<AuditEntry>, sqlx::Error> {
+pub async fn campaign_audit(db: &Db, id: i64) -> Result<Vec<AuditEntry>, sqlx::Error> {
     sqlx::query_as(
         "SELECT id, at, actor, action, object, object_id, campaign_id, detail
          FROM audit_log WHERE campaign_id = $1 ORDER BY id",
@@ -173,7 +173,7 @@ impl Archivable {
 /// Marks an object archived and logs it, in one transaction; idempotent (archiving an
 /// archived one changes nothing and logs nothing).
 async fn archive(
-    db: &SqlitePool,
+    db: &Db,
     what: Archivable,
     id: i64,
     campaign_id: i64,
@@ -210,7 +210,7 @@ async fn archive(
 /// Removes an archive mark and logs the restore, in one transaction; 409 when the object is
 /// not archived.
 async fn unarchive(
-    db: &SqlitePool,
+    db: &Db,
     what: Archivable,
     id: i64,
     campaign_id: i64,
@@ -244,13 +244,13 @@ async fn unarchive(
 }
 
 /// Archives a campaign.
-pub async fn archive_campaign(db: &SqlitePool, id: i64, name: &str, actor: &str) -> ApiResult<()> {
+pub async fn archive_campaign(db: &Db, id: i64, name: &str, actor: &str) -> ApiResult<()> {
     archive(db, Archivable::Campaign, id, id, name, actor).await
 }
 
 /// Archives a measurement set.
 pub async fn archive_set(
-    db: &SqlitePool,
+    db: &Db,
     id: i64,
     campaign_id: i64,
     label: &str,

@@ -11,17 +11,17 @@ use axum::http::{header, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::Json;
 use serde::{Deserialize, Serialize};
-use sqlx::SqlitePool;
 use utoipa::ToSchema;
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
 use super::archive::{self, ArchiveMark, ArchivedQuery, AuditEntry, DeleteQuery};
 use super::auth::{Actor, Caller};
+use super::db::{self, Db};
 use super::error::{ApiJson, ApiPath, ApiQuery, ApiResult, ErrorBody};
 use super::jobs::{self, JobView};
 use super::measurements::{self, MeasurementSetInfo};
-use super::{db, ApiError, AppState};
+use super::{ApiError, AppState};
 
 pub fn router() -> OpenApiRouter<AppState> {
     OpenApiRouter::new()
@@ -134,7 +134,7 @@ fn check_description(d: &str) -> ApiResult<String> {
 }
 
 /// 404 unless the campaign exists.
-pub async fn require_campaign(db: &SqlitePool, id: i64) -> ApiResult<String> {
+pub async fn require_campaign(db: &Db, id: i64) -> ApiResult<String> {
     let name: Option<(String,)> = sqlx::query_as("SELECT name FROM campaigns WHERE id = $1")
         .bind(id)
         .fetch_optional(db)
@@ -147,7 +147,8 @@ pub async fn require_campaign(db: &SqlitePool, id: i64) -> ApiResult<String> {
 /// queries; it is kept serialised until a write changes it. The generation counter is bumped
 /// after each such write commits and read before each rebuild, so a list built from data
 /// older than the newest write is never served. The age limit bounds how stale the list can
-/// be when another server writes to the same database (a PostgreSQL deployment).
+/// be should another server write to the same SQLite file; on PostgreSQL, where several
+/// servers are the point, the list is not cached.
 #[derive(Default)]
 pub struct ListCache {
     generation: AtomicU64,
@@ -186,9 +187,10 @@ async fn list_campaigns(
     State(state): State<AppState>,
     ApiQuery(q): ApiQuery<ArchivedQuery>,
 ) -> ApiResult<Response> {
-    if q.archived.unwrap_or(false) {
-        // Rarely asked for: built each time, never cached.
-        let list = build_campaign_list(&state.db, true).await?;
+    // The archived list is rarely asked for; on PostgreSQL other servers write too, and a
+    // list they changed must not be served from here: both built each time, never cached.
+    if q.archived.unwrap_or(false) || db::engine(&state.db) == db::Engine::Postgres {
+        let list = build_campaign_list(&state.db, q.archived.unwrap_or(false)).await?;
         return Ok(Json(list).into_response());
     }
     let (generation, hit) = state.campaign_list.get();
@@ -205,16 +207,13 @@ async fn list_campaigns(
 }
 
 /// The campaigns that are not archived (or, with `archived`, those that are).
-async fn build_campaign_list(
-    db: &SqlitePool,
-    archived: bool,
-) -> Result<Vec<CampaignSummary>, sqlx::Error> {
+async fn build_campaign_list(db: &Db, archived: bool) -> Result<Vec<CampaignSummary>, sqlx::Error> {
     let mut list: Vec<CampaignSummary> = sqlx::query_as(&format!(
         "SELECT c.id, c.name, c.description, c.created_by, c.created_at,
             (SELECT COUNT(*) FROM measurement_sets s WHERE s.campaign_id = c.id
                 AND s.id NOT IN (SELECT set_id FROM archived_sets))
                 AS measurement_set_count,
-            (SELECT COALESCE(SUM(s.row_count), 0) FROM measurement_sets s
+            (SELECT CAST(COALESCE(SUM(s.row_count), 0) AS BIGINT) FROM measurement_sets s
                 WHERE s.campaign_id = c.id AND s.id NOT IN (SELECT set_id FROM archived_sets))
                 AS row_count,
             (SELECT COUNT(*) FROM jobs j WHERE j.campaign_id = c.id) AS job_count,
@@ -234,9 +233,8 @@ async fn build_campaign_list(
         // An arm whose rows are all in archived sets is not listed (its sets are hidden).
         sqlx::query_as(
             "SELECT a.campaign_id, a.label FROM arms a WHERE EXISTS (
-                SELECT 1 FROM measurement_sets s, json_each(s.arms) j
-                WHERE s.campaign_id = a.campaign_id AND j.value = a.label
-                AND s.id NOT IN (SELECT set_id FROM archived_sets))
+                SELECT 1 FROM measurements m WHERE m.arm_id = a.id
+                AND m.set_id NOT IN (SELECT set_id FROM archived_sets))
              ORDER BY a.id",
         )
             .fetch_all(db)
@@ -265,7 +263,7 @@ async fn create_campaign(
 }
 
 pub async fn insert_campaign(
-    db: &SqlitePool,
+    db: &Db,
     name: &str,
     description: &str,
     by: &str,
@@ -424,6 +422,17 @@ async fn delete_campaign(
     }
     if purge {
         let mut tx = state.db.begin().await?;
+        // The jobs' links to their inputs first: those keys do not cascade (a set a job used
+        // is not deleted on its own), and PostgreSQL checks them before the cascade from
+        // the jobs has removed the links (SQLite only at the end of the statement).
+        for links in ["job_inputs", "job_raw_inputs"] {
+            sqlx::query(&format!(
+                "DELETE FROM {links} WHERE job_id IN (SELECT id FROM jobs WHERE campaign_id = $1)"
+            ))
+            .bind(id)
+            .execute(&mut *tx)
+            .await?;
+        }
         sqlx::query("DELETE FROM campaigns WHERE id = $1")
             .bind(id)
             .execute(&mut *tx)

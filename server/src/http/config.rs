@@ -58,6 +58,10 @@ pub struct ServeArgs {
     /// Most rows accepted in one uploaded file.
     #[arg(long, env = "PARACAL_MAX_ROWS", default_value_t = 200_000)]
     pub max_rows: usize,
+    /// Seconds without a heartbeat after which a running job is taken for lost (its server
+    /// crashed or was cut off) and queued again on any server of the database.
+    #[arg(long, env = "PARACAL_JOB_TIMEOUT_S", default_value_t = 30.0)]
+    pub job_timeout_s: f64,
     /// Do not create the demo campaign on an empty database.
     #[arg(
         long,
@@ -83,6 +87,12 @@ impl ServeArgs {
         if self.workers == Some(0) {
             return Err("--workers must be at least 1".into());
         }
+        if !(self.job_timeout_s >= 1.0 && self.job_timeout_s <= 86_400.0) {
+            return Err(format!(
+                "--job-timeout-s must be between 1 and 86400 seconds, not {}",
+                self.job_timeout_s
+            ));
+        }
         if self.max_upload_mb == 0 || self.max_rows == 0 {
             return Err("--max-upload-mb and --max-rows must be at least 1".into());
         }
@@ -98,6 +108,7 @@ impl ServeArgs {
             max_rows: self.max_rows,
             demo: !self.no_demo,
             db_connections: 8,
+            job_timeout: std::time::Duration::from_secs_f64(self.job_timeout_s),
         })
     }
 }
@@ -162,6 +173,8 @@ pub struct Config {
     pub demo: bool,
     /// Size of the database connection pool.
     pub db_connections: u32,
+    /// A running job without a heartbeat for this long lost its server ([`super::cluster`]).
+    pub job_timeout: std::time::Duration,
 }
 
 impl Config {
@@ -179,7 +192,14 @@ impl Config {
             max_rows: 200_000,
             demo: true,
             db_connections: 8,
+            job_timeout: std::time::Duration::from_secs(30),
         }
+    }
+
+    /// How often a server marks its running jobs alive: six times per job timeout, so a
+    /// slow write or two never makes a live job look lost.
+    pub fn heartbeat(&self) -> std::time::Duration {
+        (self.job_timeout / 6).max(std::time::Duration::from_millis(100))
     }
 }
 

@@ -1,22 +1,123 @@
 //! The database: connection pool, migrations and the small helpers every resource uses.
 //!
-//! SQLite in WAL mode: readers never wait for the writer, so the API answers reads while an
-//! upload or a job writes. Queries are the runtime `sqlx::query` functions (no database at
-//! compile time) with `$n` placeholders, which SQLite and PostgreSQL both read.
+//! Two engines behind one pool type ([`Db`], sqlx's `Any` driver), chosen by the URL:
+//! - **SQLite** (`sqlite://paracal.db`), the embedded default: WAL mode, so readers never
+//!   wait for the writer and the API answers reads while an upload or a job writes.
+//! - **PostgreSQL** (`postgres://user@host/db`), for several servers on one database.
+//!
+//! Queries are the runtime `sqlx::query` functions (no database at compile time) with `$n`
+//! placeholders, which both engines read, and keep to SQL both accept; the few statements
+//! that differ ask [`engine`]. The schemas are twins: `migrations/sqlite` and
+//! `migrations/postgres` hold one file per version each, with BIGINT for INTEGER, DOUBLE
+//! PRECISION for REAL and identity ids for rowids; timestamps are RFC 3339 text and flags
+//! 0/1 integers on both, so every query returns the same values (the `Any` driver decodes
+//! neither NUMERIC nor TIMESTAMPTZ: sums are cast to BIGINT).
 
 use std::str::FromStr;
+use std::sync::Once;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use anyhow::Context;
-use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
-use sqlx::SqlitePool;
+use sqlx::any::{AnyConnectOptions, AnyPoolOptions};
+use sqlx::sqlite::SqliteConnectOptions;
+use sqlx::{AnyPool, ConnectOptions, Executor};
 
-/// Embedded at compile time from the top-level `migrations/` (see build.rs).
-pub static MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("../migrations");
+/// The pool every resource, job and command uses, on either engine.
+pub type Db = AnyPool;
 
-/// Opens the database, creating the file when missing. Foreign keys are enforced (sqlx turns
-/// them on for every connection; set here too so the intent is visible).
-pub async fn connect(url: &str, max_connections: u32) -> anyhow::Result<SqlitePool> {
+/// A transaction on [`Db`].
+pub type Tx<'c> = sqlx::Transaction<'c, sqlx::Any>;
+
+/// Embedded at compile time from `migrations/sqlite` (see build.rs).
+pub static SQLITE_MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("../migrations/sqlite");
+
+/// Embedded at compile time from `migrations/postgres`: the same versions.
+pub static POSTGRES_MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("../migrations/postgres");
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Engine {
+    Sqlite,
+    Postgres,
+}
+
+impl Engine {
+    /// The engine a database URL names; an error naming the URL for any other scheme.
+    pub fn of_url(url: &str) -> anyhow::Result<Engine> {
+        let scheme = url.split(':').next().unwrap_or_default();
+        match scheme {
+            "sqlite" => Ok(Engine::Sqlite),
+            "postgres" | "postgresql" => Ok(Engine::Postgres),
+            _ => anyhow::bail!(
+                "bad database URL '{}': it must start with sqlite: or postgres:",
+                redact(url)
+            ),
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Engine::Sqlite => "sqlite",
+            Engine::Postgres => "postgres",
+        }
+    }
+}
+
+/// The engine of an open pool.
+pub fn engine(db: &Db) -> Engine {
+    match db.connect_options().database_url.scheme() {
+        "postgres" | "postgresql" => Engine::Postgres,
+        _ => Engine::Sqlite,
+    }
+}
+
+/// A database URL without its password, for messages and logs.
+pub fn redact(url: &str) -> String {
+    match url::Url::parse(url) {
+        Ok(mut u) if u.password().is_some() => {
+            let _ = u.set_password(Some("***"));
+            u.to_string()
+        }
+        _ => url.to_string(),
+    }
+}
+
+/// Opens the database. SQLite: creates the file (and its folder) when missing, WAL mode,
+/// foreign keys on. PostgreSQL: the database must exist (`createdb`).
+pub async fn connect(url: &str, max_connections: u32) -> anyhow::Result<Db> {
+    static DRIVERS: Once = Once::new();
+    DRIVERS.call_once(sqlx::any::install_default_drivers);
+    let engine = Engine::of_url(url)?;
+    let options = match engine {
+        Engine::Sqlite => sqlite_options(url)?,
+        Engine::Postgres => AnyConnectOptions::from_str(url)
+            .with_context(|| format!("bad database URL '{}'", redact(url)))?,
+    };
+    AnyPoolOptions::new()
+        .max_connections(max_connections.max(2))
+        .acquire_timeout(Duration::from_secs(30))
+        .after_connect(move |conn, _| {
+            Box::pin(async move {
+                if engine == Engine::Sqlite {
+                    // NORMAL is durable in WAL mode except for the last commits on a power
+                    // cut. Writers queue behind each other (uploads, job progress): wait
+                    // rather than fail. Foreign keys: sqlx turns them on for every
+                    // connection; set here too so the intent is visible.
+                    conn.execute(
+                        "PRAGMA journal_mode = WAL; PRAGMA synchronous = NORMAL;
+                         PRAGMA busy_timeout = 30000; PRAGMA foreign_keys = ON;",
+                    )
+                    .await?;
+                }
+                Ok(())
+            })
+        })
+        .connect_with(options)
+        .await
+        .with_context(|| format!("cannot open the database '{}'", redact(url)))
+}
+
+/// The SQLite URL as `Any` options that create the file, after the checks `Any` cannot do.
+fn sqlite_options(url: &str) -> anyhow::Result<AnyConnectOptions> {
     if url.contains(":memory:") || url.contains("mode=memory") {
         // Each pooled connection would get its own empty database: jobs would not see the
         // campaigns the requests stored.
@@ -24,13 +125,7 @@ pub async fn connect(url: &str, max_connections: u32) -> anyhow::Result<SqlitePo
     }
     let options = SqliteConnectOptions::from_str(url)
         .with_context(|| format!("bad database URL '{url}'"))?
-        .create_if_missing(true)
-        .journal_mode(SqliteJournalMode::Wal)
-        // NORMAL is durable in WAL mode except for the last commits on a power cut.
-        .synchronous(SqliteSynchronous::Normal)
-        .foreign_keys(true)
-        // Writers queue behind each other (uploads, job progress); wait rather than fail.
-        .busy_timeout(Duration::from_secs(30));
+        .create_if_missing(true);
     // SQLite creates the file but not its folder (`sqlite://data/paracal.db`).
     if let Some(dir) = options.get_filename().parent() {
         if !dir.as_os_str().is_empty() && !dir.exists() {
@@ -38,25 +133,39 @@ pub async fn connect(url: &str, max_connections: u32) -> anyhow::Result<SqlitePo
                 .with_context(|| format!("cannot create the folder {}", dir.display()))?;
         }
     }
-    SqlitePoolOptions::new()
-        .max_connections(max_connections.max(2))
-        .acquire_timeout(Duration::from_secs(30))
-        .connect_with(options)
-        .await
-        .with_context(|| format!("cannot open the database '{url}'"))
+    AnyConnectOptions::from_url(&options.to_url_lossy())
+        .with_context(|| format!("bad database URL '{url}'"))
 }
 
-pub async fn migrate(db: &SqlitePool) -> anyhow::Result<()> {
-    MIGRATOR
+/// Applies the migrations of the pool's engine.
+pub async fn migrate(db: &Db) -> anyhow::Result<()> {
+    migrator(engine(db))
         .run(db)
         .await
         .context("cannot migrate the database")
+}
+
+pub fn migrator(engine: Engine) -> &'static sqlx::migrate::Migrator {
+    match engine {
+        Engine::Sqlite => &SQLITE_MIGRATOR,
+        Engine::Postgres => &POSTGRES_MIGRATOR,
+    }
 }
 
 /// The current time as RFC 3339 UTC with milliseconds (`2025-01-31T12:00:00.123Z`): sorts as
 /// text, reads in any language, fits SQLite's TEXT and PostgreSQL's TIMESTAMPTZ.
 pub fn now() -> String {
     let d = SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .unwrap_or(Duration::ZERO);
+    format_utc(d.as_secs() as i64, d.subsec_millis())
+}
+
+/// The time `ago` before now, formatted as [`now`].
+pub fn time_ago(ago: Duration) -> String {
+    let d = SystemTime::now()
+        .checked_sub(ago)
+        .unwrap_or(UNIX_EPOCH)
         .duration_since(UNIX_EPOCH)
         .unwrap_or(Duration::ZERO);
     format_utc(d.as_secs() as i64, d.subsec_millis())
@@ -87,7 +196,7 @@ pub fn is_unique_violation(e: &sqlx::Error) -> bool {
 
 /// Row counts of every table, for tests and `/api/health`: proof that a rejected request
 /// stored nothing.
-pub async fn table_counts(db: &SqlitePool) -> Result<Vec<(String, i64)>, sqlx::Error> {
+pub async fn table_counts(db: &Db) -> Result<Vec<(String, i64)>, sqlx::Error> {
     let mut out = Vec::new();
     for table in [
         "campaigns",
@@ -113,9 +222,38 @@ pub async fn table_counts(db: &SqlitePool) -> Result<Vec<(String, i64)>, sqlx::E
     Ok(out)
 }
 
+/// `($1, $2), ($3, $4)`: the VALUES of a multi-row insert of `rows` rows of `width` columns,
+/// with the placeholders both engines read (sqlx's QueryBuilder writes `?` for `Any`).
+pub fn values_placeholders(rows: usize, width: usize) -> String {
+    let row = |i: usize| {
+        let cols: Vec<String> = (1..=width).map(|j| format!("${}", i * width + j)).collect();
+        format!("({})", cols.join(", "))
+    };
+    (0..rows).map(row).collect::<Vec<_>>().join(", ")
+}
+
+/// The columns of a table, in their order, on either engine.
+pub async fn columns(db: &Db, table: &str) -> Result<Vec<String>, sqlx::Error> {
+    let sql = match engine(db) {
+        Engine::Sqlite => "SELECT name FROM pragma_table_info($1) ORDER BY cid",
+        Engine::Postgres => {
+            "SELECT column_name::TEXT FROM information_schema.columns
+             WHERE table_schema = current_schema() AND table_name = $1 ORDER BY ordinal_position"
+        }
+    };
+    let rows: Vec<(String,)> = sqlx::query_as(sql).bind(table).fetch_all(db).await?;
+    Ok(rows.into_iter().map(|(c,)| c).collect())
+}
+
 #[cfg(test)]
 mod tests {
     use super::format_utc;
+
+    #[test]
+    fn placeholders_number_every_value_once() {
+        assert_eq!(super::values_placeholders(2, 2), "($1, $2), ($3, $4)");
+        assert_eq!(super::values_placeholders(1, 3), "($1, $2, $3)");
+    }
 
     #[test]
     fn dates_format_as_rfc3339() {

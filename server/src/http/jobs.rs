@@ -12,16 +12,16 @@ use futures_util::stream::{self, Stream};
 use serde::{Deserialize, Serialize};
 use serde_json::value::RawValue;
 use serde_json::{Map, Value};
-use sqlx::SqlitePool;
 use tokio::sync::broadcast::error::RecvError;
 use utoipa::ToSchema;
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
 use super::auth::Actor;
+use super::db::{self, Db};
 use super::error::{ApiJson, ApiPath, ApiQuery, ApiResult, ErrorBody};
 use super::kinds::{self, ArmSummary, CampaignInfo};
-use super::{db, ApiError, AppState};
+use super::{ApiError, AppState};
 
 pub fn router() -> OpenApiRouter<AppState> {
     OpenApiRouter::new()
@@ -79,7 +79,7 @@ struct JobRow {
     progress: f64,
     message: String,
     error: Option<String>,
-    cancel_requested: bool,
+    cancel_requested: i64,
     attempts: i64,
     created_by: String,
     created_at: String,
@@ -108,7 +108,7 @@ fn view(row: JobRow, measurement_sets: Vec<i64>) -> ApiResult<JobView> {
         message: row.message,
         result: row.result.map(raw).transpose()?,
         error: row.error,
-        cancel_requested: row.cancel_requested,
+        cancel_requested: row.cancel_requested != 0,
         attempts: row.attempts,
         measurement_sets,
         created_by: row.created_by,
@@ -118,7 +118,7 @@ fn view(row: JobRow, measurement_sets: Vec<i64>) -> ApiResult<JobView> {
     })
 }
 
-pub async fn fetch_job(db: &SqlitePool, id: i64) -> ApiResult<Option<JobView>> {
+pub async fn fetch_job(db: &Db, id: i64) -> ApiResult<Option<JobView>> {
     let row: Option<JobRow> = sqlx::query_as(&format!("{JOB_SELECT} WHERE j.id = $1"))
         .bind(id)
         .fetch_optional(db)
@@ -132,7 +132,7 @@ pub async fn fetch_job(db: &SqlitePool, id: i64) -> ApiResult<Option<JobView>> {
     Ok(Some(view(row, sets.into_iter().map(|(s,)| s).collect())?))
 }
 
-pub async fn require_job(db: &SqlitePool, id: i64) -> ApiResult<JobView> {
+pub async fn require_job(db: &Db, id: i64) -> ApiResult<JobView> {
     fetch_job(db, id)
         .await?
         .ok_or_else(|| ApiError::not_found(format!("no job {id}")))
@@ -140,7 +140,7 @@ pub async fn require_job(db: &SqlitePool, id: i64) -> ApiResult<JobView> {
 
 /// Jobs, newest first, optionally of one campaign and one status.
 pub async fn list_jobs(
-    db: &SqlitePool,
+    db: &Db,
     campaign: Option<i64>,
     status: Option<&str>,
     limit: usize,
@@ -176,7 +176,7 @@ pub async fn list_jobs(
 }
 
 /// What a job submission needs of its campaign; 409 when the campaign is archived.
-async fn campaign_info(db: &SqlitePool, id: i64) -> ApiResult<CampaignInfo> {
+async fn campaign_info(db: &Db, id: i64) -> ApiResult<CampaignInfo> {
     let name = super::archive::require_active_campaign(db, id).await?;
     let arms: Vec<(String, String, Option<String>, i64)> = sqlx::query_as(
         "SELECT a.label, a.layout, a.model,
@@ -213,7 +213,7 @@ async fn campaign_info(db: &SqlitePool, id: i64) -> ApiResult<CampaignInfo> {
 }
 
 /// A job whose result is a calibration: it exists, is done, and is of a kind that makes one.
-async fn check_calibration_job(db: &SqlitePool, id: i64) -> ApiResult<()> {
+async fn check_calibration_job(db: &Db, id: i64) -> ApiResult<()> {
     let row: Option<(String, String)> =
         sqlx::query_as("SELECT kind, status FROM jobs WHERE id = $1")
             .bind(id)
@@ -560,9 +560,8 @@ async fn cancel_job(
     .execute(&state.db)
     .await?;
     if running.rows_affected() == 1 {
-        if !state.jobs.request_cancel(id) {
-            tracing::warn!(job = id, "cancel of a job this server does not run");
-        }
+        // Here, or on the server that runs it (the heartbeat also reads the flag).
+        state.jobs.cancel_anywhere(id);
         state.jobs.changed(id);
         return Ok((
             StatusCode::ACCEPTED,

@@ -18,19 +18,18 @@ use kinematics::campaign::{
 };
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
-use sqlx::{QueryBuilder, Sqlite, SqliteConnection, SqlitePool};
+use sqlx::AnyConnection;
 use utoipa::ToSchema;
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
 use super::auth::Actor;
+use super::db::{self, Db};
 use super::error::{ApiPath, ApiQuery, ApiResult, ErrorBody, ErrorDetail};
-use super::{db, ApiError, AppState};
+use super::{ApiError, AppState};
 
 /// Rows shown by a validation preview.
 const PREVIEW_ROWS: usize = 20;
-/// Values bound in one INSERT statement, under SQLite's limit of 32766.
-const MAX_BOUND_VALUES: usize = 32_000;
 
 pub fn router(max_body_bytes: usize) -> OpenApiRouter<AppState> {
     OpenApiRouter::new()
@@ -118,7 +117,7 @@ fn set_info(r: SetRow) -> MeasurementSetInfo {
 
 /// The measurement sets of a campaign; the archived ones only `with_archived`.
 pub async fn list_sets(
-    db: &SqlitePool,
+    db: &Db,
     campaign_id: i64,
     with_archived: bool,
 ) -> Result<Vec<MeasurementSetInfo>, sqlx::Error> {
@@ -136,7 +135,7 @@ pub async fn list_sets(
     Ok(rows.into_iter().map(set_info).collect())
 }
 
-async fn find_set(db: &SqlitePool, id: i64) -> ApiResult<MeasurementSetInfo> {
+async fn find_set(db: &Db, id: i64) -> ApiResult<MeasurementSetInfo> {
     let row: Option<SetRow> = sqlx::query_as(&format!(
         "SELECT {SET_COLUMNS} FROM {SET_FROM} WHERE s.id = $1"
     ))
@@ -550,7 +549,7 @@ fn preview(c: &Campaign, size_bytes: usize) -> Preview {
 /// The checks against what the campaign already holds: one joint layout per campaign (its
 /// files are merged for the jobs) and no (arm, pose, cycle) twice across its files.
 async fn check_against_campaign(
-    conn: &mut SqliteConnection,
+    conn: &mut AnyConnection,
     campaign_id: i64,
     c: &Campaign,
 ) -> ApiResult<()> {
@@ -569,9 +568,9 @@ async fn check_against_campaign(
     if layouts.is_empty() {
         return Ok(());
     }
-    let existing: Vec<(String, String, i64, i64, i64, bool)> = sqlx::query_as(
+    let existing: Vec<(String, String, i64, i64, i64, i64)> = sqlx::query_as(
         "SELECT a.label, m.pose, m.cycle, m.set_id, m.line,
-            m.set_id IN (SELECT set_id FROM archived_sets)
+            CASE WHEN m.set_id IN (SELECT set_id FROM archived_sets) THEN 1 ELSE 0 END
          FROM measurements m JOIN arms a ON a.id = m.arm_id WHERE a.campaign_id = $1",
     )
     .bind(campaign_id)
@@ -579,7 +578,7 @@ async fn check_against_campaign(
     .await?;
     let mut seen: HashMap<(&str, &str, i64), (i64, i64, bool)> = HashMap::new();
     for (arm, pose, cycle, set, line, archived) in &existing {
-        seen.insert((arm, pose, *cycle), (*set, *line, *archived));
+        seen.insert((arm, pose, *cycle), (*set, *line, *archived != 0));
     }
     let clashes: Vec<ErrorDetail> = c
         .rows
@@ -617,113 +616,6 @@ async fn check_against_campaign(
     Ok(())
 }
 
-/// A column of `measurements`.
-#[derive(Debug, Clone, Copy, PartialEq)]
-enum Col {
-    SetId,
-    ArmId,
-    Line,
-    Pose,
-    Cycle,
-    Role,
-    Phi(usize),
-    QDeg,
-    Position(usize),
-    Orientation(usize),
-    Ts,
-    Payload,
-    DirPhi(usize),
-    DirQ,
-    Temp,
-    Setup,
-    Std(usize),
-    Extra,
-}
-
-impl Col {
-    fn name(self) -> &'static str {
-        match self {
-            Col::SetId => "set_id",
-            Col::ArmId => "arm_id",
-            Col::Line => "line",
-            Col::Pose => "pose",
-            Col::Cycle => "cycle",
-            Col::Role => "role",
-            Col::Phi(k) => ["phi0_deg", "phi1_deg", "phi4_deg"][k.min(2)],
-            Col::QDeg => "q_deg",
-            Col::Position(k) => ["x_mm", "y_mm", "z_mm"][k.min(2)],
-            Col::Orientation(k) => ["rx_deg", "ry_deg", "rz_deg"][k.min(2)],
-            Col::Ts => "t_s",
-            Col::Payload => "payload_kg",
-            Col::DirPhi(k) => ["dir_phi0", "dir_phi1", "dir_phi4"][k.min(2)],
-            Col::DirQ => "dir_q",
-            Col::Temp => "temp_c",
-            Col::Setup => "setup",
-            Col::Std(k) => ["sx_mm", "sy_mm", "sz_mm"][k.min(2)],
-            Col::Extra => "extra",
-        }
-    }
-}
-
-/// The columns this file has values for; the others stay NULL. Fewer bound values make a
-/// 100,000-row upload markedly faster, and more rows fit in one statement.
-fn columns_for(c: &Campaign) -> Vec<Col> {
-    let mut cols = vec![
-        Col::SetId,
-        Col::ArmId,
-        Col::Line,
-        Col::Pose,
-        Col::Cycle,
-        Col::Role,
-    ];
-    let any = |f: &dyn Fn(&Measurement) -> bool| c.rows.iter().any(f);
-    match c.layout {
-        JointLayout::Paragrip => {
-            cols.extend([Col::Phi(0), Col::Phi(1), Col::Phi(2)]);
-            for k in 0..3 {
-                if any(&|m| m.dir.get(k).copied().flatten().is_some()) {
-                    cols.push(Col::DirPhi(k));
-                }
-            }
-        }
-        JointLayout::Serial { .. } => {
-            cols.push(Col::QDeg);
-            if any(&|m| m.dir.iter().any(Option::is_some)) {
-                cols.push(Col::DirQ);
-            }
-        }
-    }
-    cols.extend([Col::Position(0), Col::Position(1), Col::Position(2)]);
-    if any(&|m| m.orientation_deg.is_some()) {
-        cols.extend([
-            Col::Orientation(0),
-            Col::Orientation(1),
-            Col::Orientation(2),
-        ]);
-    }
-    if any(&|m| m.t_s.is_some()) {
-        cols.push(Col::Ts);
-    }
-    if any(&|m| m.payload_kg.is_some()) {
-        cols.push(Col::Payload);
-    }
-    if any(&|m| m.temp_c.is_some()) {
-        cols.push(Col::Temp);
-    }
-    if any(&|m| !m.setup.is_empty()) {
-        cols.push(Col::Setup);
-    }
-    for k in 0..3 {
-        if any(&|m| m.std_mm[k].is_some()) {
-            cols.push(Col::Std(k));
-        }
-    }
-    if !c.extra_columns.is_empty() {
-        cols.push(Col::Extra);
-    }
-    cols
-}
-
 /// What an upload stored.
 #[derive(Debug, Serialize, ToSchema)]
 pub struct Uploaded {
@@ -738,7 +630,7 @@ pub struct Uploaded {
 
 /// Stores a validated file and its rows in one transaction.
 pub async fn store(
-    db: &SqlitePool,
+    db: &Db,
     campaign_id: i64,
     filename: Option<&str>,
     text: &str,
@@ -796,63 +688,15 @@ pub async fn store(
             .fetch_all(&mut *tx)
             .await?;
     let arm_ids: HashMap<String, i64> = ids.into_iter().map(|(id, l)| (l, id)).collect();
-    let cols = columns_for(c);
-    let names: Vec<&str> = cols.iter().map(|col| col.name()).collect();
-    let insert = format!("INSERT INTO measurements ({}) ", names.join(", "));
-    let batch = (MAX_BOUND_VALUES / cols.len()).max(1);
-    for chunk in c.rows.chunks(batch) {
-        let mut q = QueryBuilder::<Sqlite>::new(&insert);
-        q.push_values(chunk, |mut b, m| {
-            for col in &cols {
-                match *col {
-                    Col::SetId => b.push_bind(set_id),
-                    Col::ArmId => b.push_bind(arm_ids.get(&m.arm).copied()),
-                    Col::Line => b.push_bind(m.line as i64),
-                    Col::Pose => b.push_bind(m.pose.as_str()),
-                    Col::Cycle => b.push_bind(i64::from(m.cycle)),
-                    Col::Role => b.push_bind(match m.role {
-                        Role::Identification => "identification",
-                        Role::Reference => "reference",
-                    }),
-                    Col::Phi(k) => b.push_bind(m.joints_deg.get(k).copied()),
-                    Col::QDeg => b.push_bind(serde_json::to_string(&m.joints_deg).ok()),
-                    Col::Position(k) => b.push_bind(m.position_mm[k]),
-                    Col::Orientation(k) => b.push_bind(m.orientation_deg.map(|o| o[k])),
-                    Col::Ts => b.push_bind(m.t_s),
-                    Col::Payload => b.push_bind(m.payload_kg),
-                    Col::DirPhi(k) => b.push_bind(m.dir.get(k).copied().flatten().map(i64::from)),
-                    Col::DirQ => b.push_bind(
-                        m.dir
-                            .iter()
-                            .any(Option::is_some)
-                            .then(|| serde_json::to_string(&m.dir).ok())
-                            .flatten(),
-                    ),
-                    Col::Temp => b.push_bind(m.temp_c),
-                    Col::Setup => b.push_bind((!m.setup.is_empty()).then_some(m.setup.as_str())),
-                    Col::Std(k) => b.push_bind(m.std_mm[k]),
-                    Col::Extra => {
-                        let extra: Map<String, Value> = c
-                            .extra_columns
-                            .iter()
-                            .zip(&m.extra)
-                            .map(|(k, v)| (k.clone(), Value::String(v.clone())))
-                            .collect();
-                        b.push_bind(Value::Object(extra).to_string())
-                    }
-                };
-            }
-        });
-        match q.build().execute(&mut *tx).await {
-            Ok(_) => {}
-            Err(e) if db::is_unique_violation(&e) => {
-                return Err(ApiError::conflict(
-                    "another upload stored some of these (arm, pose, cycle) rows at the same \
-                     time; nothing was stored",
-                ))
-            }
-            Err(e) => return Err(e.into()),
+    match super::measurement_rows::insert(&mut tx, c, set_id, &arm_ids).await {
+        Ok(()) => {}
+        Err(e) if db::is_unique_violation(&e) => {
+            return Err(ApiError::conflict(
+                "another upload stored some of these (arm, pose, cycle) rows at the same \
+                 time; nothing was stored",
+            ))
         }
+        Err(e) => return Err(e.into()),
     }
     let t = std::time::Instant::now();
     tx.commit().await?;
@@ -1390,7 +1234,7 @@ fn selfcal_preview(text: &str, rows: &[ObjectPoseReading], size_bytes: usize) ->
 
 /// Stores a validated self-calibration file (the raw text and its summary) in one statement.
 async fn store_selfcal(
-    db: &SqlitePool,
+    db: &Db,
     campaign_id: i64,
     filename: Option<&str>,
     text: &str,
@@ -1435,7 +1279,7 @@ async fn store_selfcal(
 }
 
 /// The rows of a stored self-calibration set, read again from its raw file.
-async fn selfcal_rows(db: &SqlitePool, id: i64, offset: i64, limit: i64) -> ApiResult<Vec<Value>> {
+async fn selfcal_rows(db: &Db, id: i64, offset: i64, limit: i64) -> ApiResult<Vec<Value>> {
     let (raw,): (String,) = sqlx::query_as("SELECT raw FROM measurement_sets WHERE id = $1")
         .bind(id)
         .fetch_one(db)

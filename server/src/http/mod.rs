@@ -16,15 +16,17 @@ use std::time::Duration;
 use anyhow::Context;
 use axum::extract::DefaultBodyLimit;
 use axum::{Extension, Router};
-use sqlx::SqlitePool;
 use tokio::sync::watch;
 use tower_http::trace::TraceLayer;
 use utoipa::OpenApi;
 use utoipa_axum::router::OpenApiRouter;
 
+use db::Db;
+
 pub mod archive;
 pub mod auth;
 pub mod campaigns;
+pub mod cluster;
 pub mod config;
 pub mod contract;
 pub mod db;
@@ -36,6 +38,7 @@ pub mod kinds;
 pub mod kinds_measure;
 pub mod kinds_selfcal;
 pub mod kinds_stiffness;
+pub mod measurement_rows;
 pub mod measurements;
 pub mod models;
 pub mod raw_files;
@@ -56,7 +59,7 @@ pub const JSON_BODY_LIMIT: usize = 1 << 20;
 /// (all shared behind `Arc`s), as axum clones it for each request.
 #[derive(Clone)]
 pub struct AppState {
-    pub db: SqlitePool,
+    pub db: Db,
     pub config: Arc<Config>,
     pub jobs: Arc<runner::JobQueue>,
     /// Users known, tokens verified, failed sign-ins ([`auth`]).
@@ -72,13 +75,21 @@ pub struct AppState {
 
 impl AppState {
     /// Opens (creating if needed) and migrates the database, queues again the jobs a stopped
-    /// server left `running` ([`runner::requeue_interrupted`]), starts the job workers and, on an empty database, adds the demo
+    /// server left `running` ([`cluster::requeue_interrupted`]), starts the job workers and, on an empty database, adds the demo
     /// campaign. Needs a running tokio runtime.
     pub async fn new(config: Config) -> anyhow::Result<AppState> {
         let db = db::connect(&config.database_url, config.db_connections).await?;
         db::migrate(&db).await?;
-        let r = runner::requeue_interrupted(&db, false).await?;
-        if r != runner::Recovered::default() {
+        // SQLite: this is the file's one server, and every job left running was its
+        // predecessor's. PostgreSQL: other servers may be running theirs; only the silent
+        // ones are lost (and the sweep finds those that fall silent later).
+        let cutoff = db::time_ago(config.job_timeout);
+        let lost = match db::engine(&db) {
+            db::Engine::Sqlite => cluster::Lost::All,
+            db::Engine::Postgres => cluster::Lost::SilentSince(&cutoff),
+        };
+        let r = cluster::requeue_interrupted(&db, lost, false).await?;
+        if r.requeued + r.cancelled + r.failed > 0 {
             tracing::warn!(
                 requeued = r.requeued,
                 cancelled = r.cancelled,
@@ -97,6 +108,7 @@ impl AppState {
             shutdown_tx: Arc::new(shutdown_tx),
         };
         runner::start_workers(&state);
+        cluster::start(&state);
         if state.config.demo {
             demo::seed_if_empty(&state)
                 .await
@@ -219,7 +231,9 @@ pub async fn serve(config: Config) -> anyhow::Result<()> {
         Ok(Err(e)) => tracing::error!(error = %e, "server task failed"),
         Err(_) => tracing::warn!("connections still open after 5 s; closing them"),
     }
-    runner::requeue_interrupted(&state.db, true).await?;
+    cluster::requeue_interrupted(&state.db, cluster::Lost::OfServer(&state.jobs.server), true)
+        .await?;
+    state.jobs.queued();
     state.db.close().await;
     Ok(())
 }

@@ -13,16 +13,16 @@ use axum::response::IntoResponse;
 use axum::Json;
 use kinematics::measure::{parse_bursts, parse_drift, parse_led_paths, parse_marks, NominalFrame};
 use serde::{Deserialize, Serialize};
-use sqlx::SqlitePool;
 use utoipa::ToSchema;
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
 use super::auth::Actor;
 use super::campaigns::require_campaign;
+use super::db::{self, Db};
 use super::error::{ApiPath, ApiQuery, ApiResult, ErrorBody, ErrorDetail};
 use super::measurements::read_upload;
-use super::{db, ApiError, AppState};
+use super::{ApiError, AppState};
 
 pub fn router(max_body_bytes: usize) -> OpenApiRouter<AppState> {
     OpenApiRouter::new()
@@ -153,10 +153,7 @@ fn info(r: InfoRow) -> ApiResult<RawFileInfo> {
 }
 
 /// (id, kind) of the campaign's raw files, for checking job parameters.
-pub async fn kinds_of(
-    db: &SqlitePool,
-    campaign_id: i64,
-) -> Result<Vec<(i64, String)>, sqlx::Error> {
+pub async fn kinds_of(db: &Db, campaign_id: i64) -> Result<Vec<(i64, String)>, sqlx::Error> {
     sqlx::query_as("SELECT id, kind FROM raw_files WHERE campaign_id = $1 ORDER BY id")
         .bind(campaign_id)
         .fetch_all(db)

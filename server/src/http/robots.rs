@@ -11,7 +11,6 @@ use axum::response::IntoResponse;
 use axum::Json;
 use serde::Serialize;
 use serde_json::{Map, Value};
-use sqlx::SqlitePool;
 use utoipa::ToSchema;
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
@@ -19,8 +18,9 @@ use utoipa_axum::routes;
 use kinematics::mdh::RobotDescription;
 
 use super::auth::Actor;
+use super::db::{self, Db};
 use super::error::{ApiPath, ApiResult, ErrorBody, ErrorDetail};
-use super::{db, ApiError, AppState};
+use super::{ApiError, AppState};
 use crate::robots::{check_stored_name, parse_robot, RobotFormat};
 
 pub fn router() -> OpenApiRouter<AppState> {
@@ -164,7 +164,7 @@ async fn get_robot(
 }
 
 /// The stored robot of that name, if there is one.
-pub async fn stored_robot(db: &SqlitePool, name: &str) -> ApiResult<Option<RobotDescription>> {
+pub async fn stored_robot(db: &Db, name: &str) -> ApiResult<Option<RobotDescription>> {
     let row: Option<(String,)> = sqlx::query_as("SELECT description FROM robots WHERE name = $1")
         .bind(name)
         .fetch_optional(db)
@@ -180,7 +180,7 @@ pub async fn stored_robot(db: &SqlitePool, name: &str) -> ApiResult<Option<Robot
 /// none) gets the robot's description as its `robot` parameter, the way `--model-file`
 /// gives it to the command line. Kinds without a `robot` parameter cannot use one yet.
 pub async fn resolve_stored_robot(
-    db: &SqlitePool,
+    db: &Db,
     kind: &dyn super::kinds::JobKind,
     body: &mut Map<String, Value>,
     arm_model: Option<&str>,

@@ -13,7 +13,8 @@
 //! shutdown: it is queued again and runs from the start ([`requeue_interrupted`]), unless it
 //! was cancelled (then it is `cancelled`) or has already been started [`MAX_ATTEMPTS`] times
 //! (then it is `failed` with the reason: a job that brings the server down must not do so
-//! forever).
+//! forever). Jobs whose server died are found by [`cluster`]: heartbeats, the sweep, and
+//! the events between servers.
 
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -23,25 +24,26 @@ use std::time::Duration;
 use kinematics::campaign::{parse_campaign, Campaign};
 use serde_json::value::RawValue;
 use serde_json::Value;
-use sqlx::SqlitePool;
 use tokio::sync::{broadcast, mpsc, Notify};
 
-use super::{db, AppState};
+use super::cluster;
+use super::db::{self, Db};
+use super::AppState;
 
-/// The reason given to a job found `running` when the server starts, after its last attempt.
-pub const INTERRUPTED: &str = "server stopped while the job was running";
-
-/// Starts of one job before an interruption fails it instead of queueing it again.
-pub const MAX_ATTEMPTS: i64 = 3;
+pub use super::cluster::{INTERRUPTED, MAX_ATTEMPTS};
 
 /// Shared between the request handlers and the workers.
 pub struct JobQueue {
+    /// This server's name in `jobs.worker`: unique per process ([`cluster::server_name`]).
+    pub server: String,
     /// Wakes an idle worker when a job is queued.
     wake: Notify,
     /// Cancel flags of the jobs running in this process.
     running: Mutex<HashMap<i64, Arc<AtomicBool>>>,
     /// Ids of jobs whose row changed (status, progress): the event streams re-read them.
     changes: broadcast::Sender<i64>,
+    /// The other servers on the database (PostgreSQL: NOTIFY), when there can be any.
+    peers: Mutex<Option<mpsc::UnboundedSender<cluster::Event>>>,
 }
 
 impl Default for JobQueue {
@@ -54,19 +56,66 @@ impl JobQueue {
     pub fn new() -> Self {
         let (changes, _) = broadcast::channel(1024);
         JobQueue {
+            server: cluster::server_name(),
             wake: Notify::new(),
             running: Mutex::new(HashMap::new()),
             changes,
+            peers: Mutex::new(None),
+        }
+    }
+
+    /// From now on, what happens here is also told to the other servers through `tx`.
+    pub fn tell_peers(&self, tx: mpsc::UnboundedSender<cluster::Event>) {
+        if let Ok(mut p) = self.peers.lock() {
+            *p = Some(tx);
+        }
+    }
+
+    fn to_peers(&self, event: cluster::Event) {
+        if let Ok(p) = self.peers.lock() {
+            if let Some(tx) = p.as_ref() {
+                let _ = tx.send(event);
+            }
         }
     }
 
     /// Call after a job was queued.
     pub fn queued(&self) {
         self.wake.notify_one();
+        self.to_peers(cluster::Event::Queued);
     }
 
     pub fn changed(&self, id: i64) {
         let _ = self.changes.send(id);
+        self.to_peers(cluster::Event::Changed(id));
+    }
+
+    /// What another server told (never sent on to the peers again).
+    pub fn from_peer(&self, event: cluster::Event) {
+        match event {
+            cluster::Event::Queued => self.wake.notify_one(),
+            cluster::Event::Changed(id) => {
+                let _ = self.changes.send(id);
+            }
+            cluster::Event::Cancel(id) => {
+                self.request_cancel(id);
+            }
+        }
+    }
+
+    /// Asks the server running the job to stop it: this one, or another one on the database.
+    pub fn cancel_anywhere(&self, id: i64) {
+        if !self.request_cancel(id) {
+            self.to_peers(cluster::Event::Cancel(id));
+        }
+    }
+
+    /// Ids of the jobs running in this process.
+    pub fn running_here(&self) -> Vec<i64> {
+        self.running
+            .lock()
+            .map(|m| m.keys().copied().collect())
+            .unwrap_or_default()
     }
 
     pub fn subscribe(&self) -> broadcast::Receiver<i64> {
@@ -210,63 +259,6 @@ fn read_sets(sets: &[(i64, String)]) -> Result<Option<Campaign>, JobError> {
     Ok(merged)
 }
 
-/// What [`requeue_interrupted`] did with the jobs it found `running`.
-#[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
-pub struct Recovered {
-    pub requeued: u64,
-    pub cancelled: u64,
-    pub failed: u64,
-}
-
-/// The jobs left `running` by a server that stopped (crash, kill, shutdown): queued again,
-/// or `cancelled` when a cancel was asked, or `failed` after [`MAX_ATTEMPTS`] starts. In one
-/// transaction, so a job is never both queued and failed. `graceful`: the stop was a
-/// shutdown, not the job's doing, so that start is not counted.
-pub async fn requeue_interrupted(
-    db: &SqlitePool,
-    graceful: bool,
-) -> Result<Recovered, sqlx::Error> {
-    let mut tx = db.begin().await?;
-    let now = db::now();
-    let cancelled = sqlx::query(
-        "UPDATE jobs SET status = 'cancelled', message = 'cancelled', finished_at = $1
-         WHERE status = 'running' AND cancel_requested = 1",
-    )
-    .bind(&now)
-    .execute(&mut *tx)
-    .await?
-    .rows_affected();
-    let failed = sqlx::query(
-        "UPDATE jobs SET status = 'failed', error = $1, finished_at = $2, message = 'interrupted'
-         WHERE status = 'running' AND attempts >= $3 AND NOT $4",
-    )
-    .bind(format!(
-        "{INTERRUPTED}, at each of its {MAX_ATTEMPTS} starts; not run again"
-    ))
-    .bind(&now)
-    .bind(MAX_ATTEMPTS)
-    .bind(graceful)
-    .execute(&mut *tx)
-    .await?
-    .rows_affected();
-    let requeued = sqlx::query(
-        "UPDATE jobs SET status = 'queued', progress = 0, started_at = NULL,
-            attempts = CASE WHEN $1 THEN MAX(attempts - 1, 0) ELSE attempts END,
-            message = 'queued again: the server stopped while the job was running'
-         WHERE status = 'running'",
-    )
-    .bind(graceful)
-    .execute(&mut *tx)
-    .await?
-    .rows_affected();
-    tx.commit().await?;
-    Ok(Recovered {
-        requeued,
-        cancelled,
-        failed,
-    })
-}
-
 pub fn start_workers(state: &AppState) {
     for n in 0..state.config.workers {
         let state = state.clone();
@@ -281,16 +273,24 @@ struct Claimed {
     params: String,
 }
 
-/// Takes the oldest queued job, in one statement so two workers never take the same job.
-async fn claim(db: &SqlitePool) -> Result<Option<Claimed>, sqlx::Error> {
-    let row: Option<(i64, i64, String, String)> = sqlx::query_as(
-        "UPDATE jobs SET status = 'running', started_at = $1, progress = 0,
-            message = 'starting', attempts = attempts + 1
-         WHERE id = (SELECT id FROM jobs WHERE status = 'queued' ORDER BY id LIMIT 1)
+/// Takes the oldest queued job, in one statement so two workers never take the same job. On
+/// PostgreSQL the row is locked `FOR UPDATE SKIP LOCKED`: a worker of another server that
+/// is claiming the same row at this instant takes the next one instead of waiting (SQLite
+/// has one writer at a time, so the statement alone is enough there).
+async fn claim(db: &Db, server: &str) -> Result<Option<Claimed>, sqlx::Error> {
+    let lock = match db::engine(db) {
+        db::Engine::Postgres => " FOR UPDATE SKIP LOCKED",
+        db::Engine::Sqlite => "",
+    };
+    let row: Option<(i64, i64, String, String)> = sqlx::query_as(&format!(
+        "UPDATE jobs SET status = 'running', started_at = $1, heartbeat_at = $1, worker = $2,
+            progress = 0, message = 'starting', attempts = attempts + 1
+         WHERE id = (SELECT id FROM jobs WHERE status = 'queued' ORDER BY id LIMIT 1{lock})
            AND status = 'queued'
-         RETURNING id, campaign_id, kind, params",
-    )
+         RETURNING id, campaign_id, kind, params"
+    ))
     .bind(db::now())
+    .bind(server)
     .fetch_optional(db)
     .await?;
     Ok(row.map(|(id, campaign_id, kind, params)| Claimed {
@@ -307,7 +307,7 @@ async fn worker(state: AppState, n: usize) {
         if *stopping.borrow() {
             return;
         }
-        match claim(&state.db).await {
+        match claim(&state.db, &state.jobs.server).await {
             Ok(Some(job)) => {
                 let id = job.id;
                 tracing::info!(worker = n, job = id, kind = %job.kind, "job started");
@@ -342,8 +342,8 @@ async fn run(state: &AppState, job: Claimed) {
     let id = job.id;
     let cancel = state.jobs.register(id);
     // A cancel that came between the claim and the registration of the flag.
-    if let Ok(Some((true,))) =
-        sqlx::query_as::<_, (bool,)>("SELECT cancel_requested FROM jobs WHERE id = $1")
+    if let Ok(Some((1,))) =
+        sqlx::query_as::<_, (i64,)>("SELECT cancel_requested FROM jobs WHERE id = $1")
             .bind(id)
             .fetch_optional(&state.db)
             .await
@@ -355,7 +355,7 @@ async fn run(state: &AppState, job: Claimed) {
         Err(e) => Outcome::Failed(e),
     };
     state.jobs.unregister(id);
-    if let Err(e) = finish(&state.db, &job, outcome).await {
+    if let Err(e) = finish(&state.db, &state.jobs.server, &job, outcome).await {
         tracing::error!(job = id, error = %e, "cannot store the end of a job");
     }
 }
@@ -504,11 +504,13 @@ async fn execute(
 
 async fn report_progress(state: &AppState, id: i64, fraction: f64, message: &str) {
     let r = sqlx::query(
-        "UPDATE jobs SET progress = $1, message = $2 WHERE id = $3 AND status = 'running'",
+        "UPDATE jobs SET progress = $1, message = $2
+         WHERE id = $3 AND status = 'running' AND worker = $4",
     )
     .bind(fraction)
     .bind(message)
     .bind(id)
+    .bind(&state.jobs.server)
     .execute(&state.db)
     .await;
     match r {
@@ -519,8 +521,10 @@ async fn report_progress(state: &AppState, id: i64, fraction: f64, message: &str
 
 /// Stores the end of a job. A cancel requested at any time before this point wins (the
 /// database flag, not only this process's: the cancel may have come between the claim and
-/// the registration of the flag, or from another server), and the result is dropped.
-async fn finish(db: &SqlitePool, job: &Claimed, outcome: Outcome) -> Result<(), sqlx::Error> {
+/// the registration of the flag, or from another server), and the result is dropped. Only
+/// the server the row names may end it: one that was taken for lost (no heartbeat) and whose
+/// job another server took meanwhile stores nothing.
+async fn finish(db: &Db, server: &str, job: &Claimed, outcome: Outcome) -> Result<(), sqlx::Error> {
     let (status, error, result) = match outcome {
         Outcome::Done(result) => ("done", None, Some(result)),
         Outcome::Cancelled => ("cancelled", None, None),
@@ -535,13 +539,14 @@ async fn finish(db: &SqlitePool, job: &Claimed, outcome: Outcome) -> Result<(), 
             error = CASE WHEN cancel_requested = 1 THEN NULL ELSE $2 END,
             progress = CASE WHEN cancel_requested = 0 AND $1 = 'done' THEN 1 ELSE progress END,
             finished_at = $3
-         WHERE id = $4 AND status = 'running'
+         WHERE id = $4 AND status = 'running' AND worker = $5
          RETURNING status",
     )
     .bind(status)
     .bind(&error)
     .bind(&now)
     .bind(job.id)
+    .bind(server)
     .fetch_optional(&mut *tx)
     .await?;
     // None: the campaign was deleted meanwhile, or a restart already failed the job.
@@ -563,7 +568,10 @@ async fn finish(db: &SqlitePool, job: &Claimed, outcome: Outcome) -> Result<(), 
     match (ended.as_deref(), &error) {
         (Some("failed"), Some(e)) => tracing::info!(job = job.id, error = %e, "job failed"),
         (Some(s), _) => tracing::info!(job = job.id, status = s, "job ended"),
-        (None, _) => tracing::info!(job = job.id, "job ended after its row was gone"),
+        (None, _) => tracing::info!(
+            job = job.id,
+            "job ended after its row was gone or another server took it"
+        ),
     }
     Ok(())
 }

@@ -468,8 +468,7 @@ async fn an_open_server_records_x_user_and_refuses_a_sign_in() {
 
 #[test]
 fn user_commands_print_the_token_alone_once_and_keep_a_hash() {
-    let (_dir, db) = temp_db();
-    let url = format!("sqlite://{}", db.display());
+    let (_dir, url) = temp_db();
     let out = paracal(&[
         "user",
         "add",
@@ -484,15 +483,26 @@ fn user_commands_print_the_token_alone_once_and_keep_a_hash() {
     assert_eq!(lines.len(), 1, "{out}");
     let token = lines[0];
     assert!(token.starts_with("pc_") && token.len() > 60, "{token}");
-    let raw = std::fs::read(&db).unwrap();
-    let wal = std::fs::read(db.with_extension("db-wal")).unwrap_or_default();
     let needle = &token.as_bytes()[20..];
-    for bytes in [&raw, &wal] {
-        assert!(
-            !bytes.windows(needle.len()).any(|w| w == needle),
-            "the token is in the database file"
-        );
+    if let Some(file) = url.strip_prefix("sqlite://") {
+        let file = std::path::Path::new(file);
+        let raw = std::fs::read(file).unwrap();
+        let wal = std::fs::read(file.with_extension("db-wal")).unwrap_or_default();
+        for bytes in [&raw, &wal] {
+            assert!(
+                !bytes.windows(needle.len()).any(|w| w == needle),
+                "the token is in the database file"
+            );
+        }
     }
+    let rows = tokio::runtime::Runtime::new().unwrap().block_on(async {
+        let db = paracal::http::db::connect(&url, 2).await.unwrap();
+        super::common::table_rows(&db, &[]).await
+    });
+    assert!(
+        !format!("{rows:?}").contains(std::str::from_utf8(needle).unwrap()),
+        "the token is in the database"
+    );
     // Bad input: a clear error, nothing added.
     for (args, says) in [
         (vec!["user", "add", "x", "--role", "root"], "--role"),
@@ -517,7 +527,7 @@ fn user_commands_print_the_token_alone_once_and_keep_a_hash() {
     assert!(!list.to_string().contains("pc_"));
 
     // The server on that database is closed: the token reads, nothing else does.
-    let server = ChildServer::spawn(&db, &[]);
+    let server = ChildServer::spawn(&url, &[]);
     assert_eq!(statuses_without_and_with(&server.base, token), (401, 200));
     drop(server);
     paracal(&["user", "revoke", "Ada Admin", "--database", &url]);
@@ -570,8 +580,7 @@ fn first_line_of_serve(url: &str, extra: &[&str]) -> String {
 
 #[test]
 fn serve_refuses_to_run_open_beyond_loopback_unless_told() {
-    let (_dir, db) = temp_db();
-    let url = format!("sqlite://{}", db.display());
+    let (_dir, url) = temp_db();
     let out = Command::new(env!("CARGO_BIN_EXE_paracal"))
         .args([
             "serve",

@@ -27,8 +27,8 @@ async fn a_backup_made_while_serving_restores_the_same_history() {
     let done = s.wait_job(job, Duration::from_secs(120)).await;
     assert_eq!(done["status"], "done");
 
-    let live = format!("sqlite://{}", s.dir.path().join("paracal.db").display());
-    let copy = s.dir.path().join("backup.db");
+    let live = s.state.config.database_url.clone();
+    let copy = s.dir.path().join("backup.dump");
     let out = paracal(&[
         "backup",
         "--database",
@@ -64,7 +64,8 @@ async fn a_backup_made_while_serving_restores_the_same_history() {
     assert!(String::from_utf8_lossy(&into_live.stderr).contains("in use"));
     let not_db = s.dir.path().join("notes.txt");
     std::fs::write(&not_db, "not a database").unwrap();
-    let restored_url = format!("sqlite://{}", s.dir.path().join("restored.db").display());
+    let restored_dir = tempfile::tempdir().unwrap();
+    let restored_url = super::engine::new_database(restored_dir.path());
     let bad = paracal(&[
         "restore",
         "--database",
@@ -77,10 +78,7 @@ async fn a_backup_made_while_serving_restores_the_same_history() {
         "{}",
         String::from_utf8_lossy(&bad.stderr)
     );
-    assert!(
-        !s.dir.path().join("restored.db").exists(),
-        "nothing written"
-    );
+    assert!(untouched(&restored_url).await, "nothing written");
 
     let ok = paracal(&[
         "restore",
@@ -117,9 +115,29 @@ async fn a_backup_made_while_serving_restores_the_same_history() {
     );
 }
 
-/// Every row of every table, as text (`quote()` of each column, in rowid order); the jobs
-/// table without the columns a running job keeps changing.
-async fn rows(db: &sqlx::SqlitePool) -> std::collections::BTreeMap<String, Vec<String>> {
+/// True when the database at `url` was never written: no file (SQLite), no table
+/// (PostgreSQL).
+async fn untouched(url: &str) -> bool {
+    match url.strip_prefix("sqlite://") {
+        Some(file) => !std::path::Path::new(file).exists(),
+        None => {
+            let db = paracal::http::db::connect(url, 2).await.unwrap();
+            let (n,): (i64,) = sqlx::query_as(
+                "SELECT COUNT(*) FROM information_schema.tables
+                 WHERE table_schema = current_schema()",
+            )
+            .fetch_one(&db)
+            .await
+            .unwrap();
+            db.close().await;
+            n == 0
+        }
+    }
+}
+
+/// Every row of every table, as text; the jobs table without the columns a running job
+/// keeps changing.
+async fn rows(db: &paracal::http::db::Db) -> std::collections::BTreeMap<String, Vec<String>> {
     let volatile = [
         "status",
         "progress",
@@ -129,28 +147,10 @@ async fn rows(db: &sqlx::SqlitePool) -> std::collections::BTreeMap<String, Vec<S
         "error",
         "cancel_requested",
         "attempts",
+        "worker",
+        "heartbeat_at",
     ];
-    let mut out = std::collections::BTreeMap::new();
-    for (table, _) in paracal::http::db::table_counts(db).await.unwrap() {
-        let cols: Vec<(i64, String, String, i64, Option<String>, i64)> =
-            sqlx::query_as(&format!("PRAGMA table_info({table})"))
-                .fetch_all(db)
-                .await
-                .unwrap();
-        let exprs: Vec<String> = cols
-            .iter()
-            .map(|c| c.1.clone())
-            .filter(|c| table != "jobs" || !volatile.contains(&c.as_str()))
-            .map(|c| format!("quote({c})"))
-            .collect();
-        let sql = format!(
-            "SELECT {} FROM {table} ORDER BY rowid",
-            exprs.join(" || '|' || ")
-        );
-        let got: Vec<(String,)> = sqlx::query_as(&sql).fetch_all(db).await.unwrap();
-        out.insert(table, got.into_iter().map(|(r,)| r).collect());
-    }
-    out
+    super::common::table_rows(db, &volatile).await
 }
 
 /// Issue 18: a backup taken while a job runs, restored into a new database, has every row
@@ -173,7 +173,7 @@ async fn a_backup_taken_while_a_job_runs_restores_every_row() {
     let slow = r.json::<Value>().await.unwrap()["id"].as_i64().unwrap();
     super::common::wait_status(&s.client, &s.base, slow, "running", Duration::from_secs(30)).await;
 
-    let live = format!("sqlite://{}", s.dir.path().join("paracal.db").display());
+    let live = s.state.config.database_url.clone();
     let copy = s.dir.path().join("busy-backup.db");
     let out = paracal(&[
         "backup",
@@ -201,10 +201,8 @@ async fn a_backup_taken_while_a_job_runs_restores_every_row() {
         .unwrap();
     assert!(r.status().is_success());
 
-    let restored = format!(
-        "sqlite://{}",
-        s.dir.path().join("busy-restored.db").display()
-    );
+    let restored_dir = tempfile::tempdir().unwrap();
+    let restored = super::engine::new_database(restored_dir.path());
     let ok = paracal(&["restore", "--database", &restored, copy.to_str().unwrap()]);
     assert!(
         ok.status.success(),

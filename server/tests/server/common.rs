@@ -3,7 +3,6 @@
 
 use std::collections::BTreeMap;
 use std::io::{BufRead, BufReader};
-use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -12,6 +11,10 @@ use kinematics::paragrip::boundary_poses_deg;
 use kinematics::simulate::{simulate, thesis_arm1, SimulationSpec};
 use paracal::http::{app, db, AppState, Config};
 use serde_json::Value;
+
+/// Held by the tests that measure a time (a cancel within a second) and by the load test,
+/// so that the one never runs beside the other on a 2-core machine.
+pub static QUIET: tokio::sync::Mutex<()> = tokio::sync::Mutex::const_new(());
 
 pub fn client() -> reqwest::Client {
     reqwest::Client::builder()
@@ -37,8 +40,7 @@ impl TestServer {
 
     pub async fn start_with(change: impl FnOnce(&mut Config)) -> TestServer {
         let dir = tempfile::tempdir().expect("temp dir");
-        let path = dir.path().join("paracal.db");
-        let mut config = Config::new(format!("sqlite://{}", path.display()));
+        let mut config = Config::new(super::engine::new_database(dir.path()));
         config.demo = false;
         config.static_dir = dir.path().join("static");
         change(&mut config);
@@ -46,6 +48,13 @@ impl TestServer {
     }
 
     pub async fn start_config(config: Config, dir: tempfile::TempDir) -> TestServer {
+        // The server's log in the test's output, with RUST_LOG=paracal=debug say.
+        if std::env::var_os("RUST_LOG").is_some() {
+            let _ = tracing_subscriber::fmt()
+                .with_env_filter(tracing_subscriber::EnvFilter::from_default_env())
+                .with_test_writer()
+                .try_init();
+        }
         let state = AppState::new(config).await.expect("state");
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
             .await
@@ -201,10 +210,10 @@ pub struct ChildServer {
 }
 
 impl ChildServer {
-    pub fn spawn(db_path: &Path, extra: &[&str]) -> ChildServer {
+    /// Serves the database at `url` (from [`temp_db`]).
+    pub fn spawn(url: &str, extra: &[&str]) -> ChildServer {
         let mut child = Command::new(env!("CARGO_BIN_EXE_paracal"))
-            .args(["serve", "--bind", "127.0.0.1:0", "--database"])
-            .arg(format!("sqlite://{}", db_path.display()))
+            .args(["serve", "--bind", "127.0.0.1:0", "--database", url])
             .args(extra)
             .env("RUST_LOG", "warn")
             .stdout(Stdio::piped())
@@ -252,10 +261,33 @@ pub fn read_listening(child: &mut Child) -> String {
     addr.to_string()
 }
 
-pub fn temp_db() -> (tempfile::TempDir, PathBuf) {
+/// Every row of every table as text (each column cast to TEXT, `NULL` for null), the rows of
+/// a table sorted; the columns named in `skip` left out of the jobs table (those a running
+/// job keeps changing).
+pub async fn table_rows(db: &db::Db, skip: &[&str]) -> BTreeMap<String, Vec<String>> {
+    let mut out = BTreeMap::new();
+    for (table, _) in db::table_counts(db).await.expect("counts") {
+        let exprs: Vec<String> = db::columns(db, &table)
+            .await
+            .expect("columns")
+            .into_iter()
+            .filter(|c| table != "jobs" || !skip.contains(&c.as_str()))
+            .map(|c| format!("COALESCE(CAST({c} AS TEXT), 'NULL')"))
+            .collect();
+        let sql = format!("SELECT {} FROM {table}", exprs.join(" || '|' || "));
+        let got: Vec<(String,)> = sqlx::query_as(&sql).fetch_all(db).await.expect(&sql);
+        let mut rows: Vec<String> = got.into_iter().map(|(r,)| r).collect();
+        rows.sort();
+        out.insert(table, rows);
+    }
+    out
+}
+
+/// A temporary folder and the URL of a new empty database of the test engine.
+pub fn temp_db() -> (tempfile::TempDir, String) {
     let dir = tempfile::tempdir().expect("temp dir");
-    let path = dir.path().join("paracal.db");
-    (dir, path)
+    let url = super::engine::new_database(dir.path());
+    (dir, url)
 }
 
 /// Runs the `paracal` binary; asserts that it succeeded and returns its standard output.

@@ -149,6 +149,7 @@ async fn cancel_a_queued_job_and_a_running_one() {
 /// points: cancelled while its candidates are being fitted, it stops within a second.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_diagnosis_cancelled_while_fitting_candidates_stops_within_a_second() {
+    let _quiet = super::common::QUIET.lock().await;
     use kinematics::campaign::write_campaign;
     use kinematics::paragrip::Workspace;
     use kinematics::simulate::{simulate, thesis_arm1, SimulationSpec};

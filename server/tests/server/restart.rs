@@ -13,7 +13,12 @@ use super::common::{campaign_csv, client, get_json, temp_db, wait_job, wait_stat
 async fn killed_during_a_job_then_restarted() {
     let (_dir, db) = temp_db();
     let http = client();
-    let server = ChildServer::spawn(&db, &["--workers", "1", "--no-demo"]);
+    // A short job timeout: on PostgreSQL a job is lost when its heartbeat stops, not when a
+    // server starts (another server may be running it).
+    let server = ChildServer::spawn(
+        &db,
+        &["--workers", "1", "--no-demo", "--job-timeout-s", "2"],
+    );
     let base = server.base.clone();
 
     let r = http
@@ -56,7 +61,7 @@ async fn killed_during_a_job_then_restarted() {
     wait_status(&http, &base, slow, "running", Duration::from_secs(30)).await;
     server.kill();
 
-    let server = ChildServer::spawn(&db, &["--workers", "1"]);
+    let server = ChildServer::spawn(&db, &["--workers", "1", "--job-timeout-s", "2"]);
     let base = server.base.clone();
     assert_ne!(base, "");
     // The interrupted job runs again from the start and finishes; the one behind it too.
@@ -90,9 +95,7 @@ async fn killed_during_a_job_then_restarted() {
     // A job found running after its third start is failed, not run a fourth time; one whose
     // cancel was asked is cancelled. (Set up in the database as a dying server leaves it.)
     {
-        let pool = paracal::http::db::connect(&format!("sqlite://{}", db.display()), 2)
-            .await
-            .unwrap();
+        let pool = paracal::http::db::connect(&db, 2).await.unwrap();
         for (job, attempts, cancel) in [(slow, 3, 0), (queued, 1, 1)] {
             sqlx::query(
                 "UPDATE jobs SET status = 'running', attempts = $1, cancel_requested = $2
@@ -107,10 +110,10 @@ async fn killed_during_a_job_then_restarted() {
         }
         pool.close().await;
     }
-    let server = ChildServer::spawn(&db, &["--workers", "1"]);
+    let server = ChildServer::spawn(&db, &["--workers", "1", "--job-timeout-s", "2"]);
     let base = server.base.clone();
-    let (_, job) = get_json(&http, &format!("{base}/api/jobs/{slow}")).await;
-    assert_eq!(job["status"], "failed", "{job}");
+    // At once on SQLite; within the job timeout on PostgreSQL.
+    let job = wait_status(&http, &base, slow, "failed", Duration::from_secs(30)).await;
     assert!(
         job["error"]
             .as_str()
@@ -118,7 +121,7 @@ async fn killed_during_a_job_then_restarted() {
             .starts_with(paracal::http::runner::INTERRUPTED),
         "{job}"
     );
-    let (_, job) = get_json(&http, &format!("{base}/api/jobs/{queued}")).await;
+    let job = wait_status(&http, &base, queued, "cancelled", Duration::from_secs(30)).await;
     assert_eq!(job["status"], "cancelled", "{job}");
     drop(server);
 }

@@ -301,7 +301,7 @@ async fn observability_and_select_poses_match_the_command_line() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn demo_campaign_on_an_empty_database_only() {
     let dir = tempfile::tempdir().unwrap();
-    let url = format!("sqlite://{}", dir.path().join("demo.db").display());
+    let url = super::engine::new_database(dir.path());
     let s = TestServer::start_config(paracal::http::Config::new(url.clone()), dir).await;
     let (_, list) = s.get("/api/campaigns").await;
     let list = list.as_array().unwrap().clone();
@@ -372,13 +372,10 @@ async fn demo_campaign_on_an_empty_database_only() {
 /// database file.
 #[test]
 fn no_subcommand_serves_with_the_environment() {
-    let (_dir, path) = temp_db();
+    let (_dir, url) = temp_db();
     let mut child = Command::new(env!("CARGO_BIN_EXE_paracal"))
         .env("PARACAL_BIND", "127.0.0.1:0")
-        .env(
-            "PARACAL_DATABASE_URL",
-            format!("sqlite://{}", path.display()),
-        )
+        .env("PARACAL_DATABASE_URL", &url)
         .env("RUST_LOG", "warn")
         .stdout(std::process::Stdio::piped())
         .spawn()
@@ -399,7 +396,12 @@ fn no_subcommand_serves_with_the_environment() {
             .any(|c| c["name"] == paracal::http::demo::DEMO_NAME),
         "{list}"
     );
-    assert!(path.exists());
+    if let Some(file) = url.strip_prefix("sqlite://") {
+        assert!(
+            std::path::Path::new(file).exists(),
+            "the database file is made"
+        );
+    }
 }
 
 /// The campaign list is cached between writes: every kind of write shows at once.

@@ -1,6 +1,7 @@
 //! `paracal backup` and `paracal restore`: a consistent copy of the lab's database while
 //! the server runs, and the database brought back from one.
 //!
+//! SQLite:
 //! - Backup is SQLite's `VACUUM INTO`: one read transaction, so the copy is the database at
 //!   one instant even while jobs write, compacted, in a new file (an existing file is never
 //!   overwritten). The copy is then opened and checked (`PRAGMA integrity_check`).
@@ -9,6 +10,14 @@
 //!   leaves the target as it was; then it migrates it to this build's schema. It refuses a
 //!   database in use (its `-wal` or `-shm` file exists: a server has it open, or crashed
 //!   with it open) unless forced.
+//!
+//! PostgreSQL (`postgres://` URLs; [`pg`]):
+//! - Backup is `pg_dump --format=custom` (the file `pg_restore` reads) on a snapshot this
+//!   process exported from a REPEATABLE READ transaction, in which it also counts the rows:
+//!   the counts reported are those of the dump, whatever the servers write meanwhile.
+//! - Restore is `pg_restore --clean --if-exists --single-transaction` into the target
+//!   database (all or nothing), refused while other sessions use it unless forced; then this
+//!   build's migrations.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -17,6 +26,10 @@ use std::str::FromStr;
 use anyhow::{bail, Context};
 use sqlx::sqlite::{SqliteConnectOptions, SqlitePoolOptions};
 use sqlx::SqlitePool;
+
+use crate::http::db;
+
+pub mod pg;
 
 /// What a backup or restore wrote.
 #[derive(Debug, Clone, serde::Serialize)]
@@ -94,6 +107,9 @@ async fn check(db: &SqlitePool, path: &Path) -> anyhow::Result<BTreeMap<String, 
 /// Copies the database at `database_url` into the new file `out`, consistently while a
 /// server may be writing.
 pub async fn backup(database_url: &str, out: &Path) -> anyhow::Result<CopyReport> {
+    if db::Engine::of_url(database_url)? == db::Engine::Postgres {
+        return pg::backup(database_url, out).await;
+    }
     let source = file_of(database_url)?;
     if out.exists() {
         bail!(
@@ -124,6 +140,9 @@ pub async fn backup(database_url: &str, out: &Path) -> anyhow::Result<CopyReport
 
 /// Brings the backup `from` back as the database at `database_url`.
 pub async fn restore(database_url: &str, from: &Path, force: bool) -> anyhow::Result<CopyReport> {
+    if db::Engine::of_url(database_url)? == db::Engine::Postgres {
+        return pg::restore(database_url, from, force).await;
+    }
     let target = file_of(database_url)?;
     let copy = open_existing(from, true).await?;
     check(&copy, from).await?;
@@ -133,10 +152,7 @@ pub async fn restore(database_url: &str, from: &Path, force: bool) -> anyhow::Re
         .await
         .with_context(|| format!("{}: no migration table", from.display()))?;
     copy.close().await;
-    let known: Vec<i64> = crate::http::db::MIGRATOR
-        .iter()
-        .map(|m| m.version)
-        .collect();
+    let known: Vec<i64> = db::SQLITE_MIGRATOR.iter().map(|m| m.version).collect();
     if let Some((v,)) = applied.iter().find(|(v,)| !known.contains(v)) {
         bail!(
             "{}: made by a newer Paracal (migration {v} is unknown to this one)",
@@ -173,10 +189,12 @@ pub async fn restore(database_url: &str, from: &Path, force: bool) -> anyhow::Re
         let _ = std::fs::remove_file(&tmp);
         return Err(e).with_context(|| format!("cannot replace {}", target.display()));
     }
-    let db = crate::http::db::connect(database_url, 2).await?;
-    crate::http::db::migrate(&db).await?;
-    let tables = check(&db, &target).await?;
-    db.close().await;
+    let pool = db::connect(database_url, 2).await?;
+    db::migrate(&pool).await?;
+    pool.close().await;
+    let copy = open_existing(&target, true).await?;
+    let tables = check(&copy, &target).await?;
+    copy.close().await;
     Ok(CopyReport {
         file: target.display().to_string(),
         bytes: std::fs::metadata(&target)?.len(),
