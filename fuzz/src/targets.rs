@@ -177,7 +177,7 @@ fn job_params(text: &str) -> String {
     let Some(name) = v.get("kind").and_then(Value::as_str) else {
         return "no kind".into();
     };
-    let Some(kind) = paracal::http::kinds::kind(name) else {
+    let Some(kind) = paracal::http::registry::kind(name) else {
         return "unknown kind".into();
     };
     let params: Map<String, Value> = match v.get("params") {

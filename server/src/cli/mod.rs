@@ -398,7 +398,7 @@ mod tests {
     }
 
     fn job_fields(kind: &str) -> Vec<String> {
-        let k = paracal::http::kinds::kind(kind).expect("kind");
+        let k = paracal::http::registry::kind(kind).expect("kind");
         sorted(k.parameters().iter().map(|(n, _)| *n))
     }
 

@@ -24,6 +24,7 @@ use utoipa_axum::routes;
 use super::auth::{Actor, Caller};
 use super::db::{self, Db, Tx};
 use super::error::{ApiPath, ApiResult, ErrorBody};
+use super::store::require_active_campaign;
 use super::{ApiError, AppState};
 use crate::users::Role;
 
@@ -49,13 +50,6 @@ pub struct ArchivedQuery {
     pub archived: Option<bool>,
 }
 
-/// When and by whom an object was archived.
-#[derive(Debug, Clone, Serialize, ToSchema, sqlx::FromRow)]
-pub struct ArchiveMark {
-    pub archived_at: String,
-    pub archived_by: String,
-}
-
 /// One entry of the audit log.
 #[derive(Debug, Clone, Serialize, ToSchema, sqlx::FromRow)]
 pub struct AuditEntry {
@@ -70,36 +64,6 @@ pub struct AuditEntry {
     pub campaign_id: i64,
     /// What the object was (a campaign's name, a set's file name).
     pub detail: String,
-}
-
-/// The archive mark of a campaign, if it is archived.
-pub async fn campaign_mark(db: &Db, id: i64) -> Result<Option<ArchiveMark>, sqlx::Error> {
-    sqlx::query_as("SELECT archived_at, archived_by FROM archived_campaigns WHERE campaign_id = $1")
-        .bind(id)
-        .fetch_optional(db)
-        .await
-}
-
-/// The archive mark of a measurement set, if it is archived.
-pub async fn set_mark(db: &Db, id: i64) -> Result<Option<ArchiveMark>, sqlx::Error> {
-    sqlx::query_as("SELECT archived_at, archived_by FROM archived_sets WHERE set_id = $1")
-        .bind(id)
-        .fetch_optional(db)
-        .await
-}
-
-/// 404 unless the campaign exists, 409 when it is archived: what every write to a campaign
-/// checks first. Returns its name.
-pub async fn require_active_campaign(db: &Db, id: i64) -> ApiResult<String> {
-    let name = super::campaigns::require_campaign(db, id).await?;
-    if let Some(m) = campaign_mark(db, id).await? {
-        return Err(ApiError::conflict(format!(
-            "campaign {id} was archived by {} at {}; restore it first (POST \
-             /api/campaigns/{id}/restore)",
-            m.archived_by, m.archived_at
-        )));
-    }
-    Ok(name)
 }
 
 /// 403 unless the caller may purge ([module docs](self)).
@@ -276,7 +240,7 @@ async fn restore_campaign(
     actor: Actor,
     ApiPath(id): ApiPath<i64>,
 ) -> ApiResult<StatusCode> {
-    let name = super::campaigns::require_campaign(&state.db, id).await?;
+    let name = super::store::require_campaign(&state.db, id).await?;
     unarchive(&state.db, Archivable::Campaign, id, id, &name, &actor.0).await?;
     state.campaigns_changed();
     Ok(StatusCode::NO_CONTENT)

@@ -15,12 +15,13 @@ use utoipa::ToSchema;
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
-use super::archive::{self, ArchiveMark, ArchivedQuery, AuditEntry, DeleteQuery};
+use super::archive::{self, ArchivedQuery, AuditEntry, DeleteQuery};
 use super::auth::{Actor, Caller};
 use super::db::{self, Db};
 use super::error::{ApiJson, ApiPath, ApiQuery, ApiResult, ErrorBody};
 use super::jobs::{self, JobView};
 use super::measurements::{self, MeasurementSetInfo};
+use super::store::{require_active_campaign, require_campaign, ArchiveMark};
 use super::{ApiError, AppState};
 
 pub fn router() -> OpenApiRouter<AppState> {
@@ -131,16 +132,6 @@ fn check_description(d: &str) -> ApiResult<String> {
         ));
     }
     Ok(d.to_string())
-}
-
-/// 404 unless the campaign exists.
-pub async fn require_campaign(db: &Db, id: i64) -> ApiResult<String> {
-    let name: Option<(String,)> = sqlx::query_as("SELECT name FROM campaigns WHERE id = $1")
-        .bind(id)
-        .fetch_optional(db)
-        .await?;
-    name.map(|(n,)| n)
-        .ok_or_else(|| ApiError::not_found(format!("no campaign {id}")))
 }
 
 /// The campaign list is what every dashboard and script polls, and building it takes several
@@ -301,7 +292,7 @@ async fn get_campaign(
     let Some((name, description, created_by, created_at)) = row else {
         return Err(ApiError::not_found(format!("no campaign {id}")));
     };
-    let archived = archive::campaign_mark(&state.db, id).await?;
+    let archived = super::store::campaign_mark(&state.db, id).await?;
     if let (Some(m), false) = (&archived, q.archived.unwrap_or(false)) {
         return Err(ApiError::not_found(format!(
             "campaign {id} was archived by {} at {}: GET /api/campaigns/{id}?archived=true \
@@ -369,7 +360,7 @@ async fn update_campaign(
     ApiPath(id): ApiPath<i64>,
     ApiJson(body): ApiJson<CampaignUpdate>,
 ) -> ApiResult<Json<Created>> {
-    archive::require_active_campaign(&state.db, id).await?;
+    require_active_campaign(&state.db, id).await?;
     let name = body.name.as_deref().map(check_name).transpose()?;
     let description = body
         .description
@@ -573,7 +564,7 @@ async fn set_arm_model(
     ApiPath((id, arm)): ApiPath<(i64, String)>,
     ApiJson(body): ApiJson<ArmModel>,
 ) -> ApiResult<Json<ArmInfo>> {
-    archive::require_active_campaign(&state.db, id).await?;
+    require_active_campaign(&state.db, id).await?;
     let layout: Option<(String,)> =
         sqlx::query_as("SELECT layout FROM arms WHERE campaign_id = $1 AND label = $2")
             .bind(id)

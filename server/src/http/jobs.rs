@@ -21,6 +21,7 @@ use super::auth::Actor;
 use super::db::{self, Db};
 use super::error::{ApiJson, ApiPath, ApiQuery, ApiResult, ErrorBody};
 use super::kinds::{self, ArmSummary, CampaignInfo};
+use super::registry;
 use super::{ApiError, AppState};
 
 pub fn router() -> OpenApiRouter<AppState> {
@@ -177,7 +178,7 @@ pub async fn list_jobs(
 
 /// What a job submission needs of its campaign; 409 when the campaign is archived.
 async fn campaign_info(db: &Db, id: i64) -> ApiResult<CampaignInfo> {
-    let name = super::archive::require_active_campaign(db, id).await?;
+    let name = super::store::require_active_campaign(db, id).await?;
     let arms: Vec<(String, String, Option<String>, i64)> = sqlx::query_as(
         "SELECT a.label, a.layout, a.model,
             (SELECT COUNT(*) FROM measurements m
@@ -247,7 +248,7 @@ pub async fn submit(
         None => {
             return Err(ApiError::unprocessable(format!(
                 "kind: missing; available kinds: {}",
-                kinds::available_names().join(", ")
+                registry::available_names().join(", ")
             )))
         }
     };
@@ -265,17 +266,11 @@ pub async fn submit(
             ))
         }
     }
-    let Some(kind) = kinds::kind(&kind_name) else {
-        let available = kinds::available_names().join(", ");
-        return Err(ApiError::unprocessable(
-            match kinds::PLANNED.iter().find(|(n, _)| *n == kind_name) {
-                Some((_, needs)) => format!(
-                    "kind '{kind_name}' is not available yet: it comes with {needs}; \
-                     available kinds: {available}"
-                ),
-                None => format!("unknown kind '{kind_name}'; available kinds: {available}"),
-            },
-        ));
+    let Some(kind) = registry::kind(&kind_name) else {
+        let available = registry::available_names().join(", ");
+        return Err(ApiError::unprocessable(format!(
+            "unknown kind '{kind_name}'; available kinds: {available}"
+        )));
     };
     let info = campaign_info(&state.db, campaign_id).await?;
     // A stored robot named by the request or by its arm travels in the job's parameters.
@@ -388,7 +383,7 @@ pub struct JobRequest {
     pub params: Option<Value>,
 }
 
-/// The registered job kinds ([`kinds::available_names`]; a test keeps the two equal).
+/// The registered job kinds ([`registry::available_names`]; a test keeps the two equal).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum JobKindName {
@@ -651,16 +646,18 @@ async fn job_events(
 pub struct KindInfo {
     pub name: String,
     pub description: String,
+    /// True for every kind listed: a kind this server does not run is not listed (the
+    /// dashboard greys out a view whose kind is missing).
     pub available: bool,
     /// (name, meaning) of each parameter.
     pub parameters: Vec<(String, String)>,
 }
 
-/// The job kinds: those this server runs, and those planned.
+/// The job kinds this server runs.
 #[utoipa::path(get, path = "/api/job_kinds", tag = "meta",
     responses((status = 200, body = Vec<KindInfo>)))]
 async fn job_kinds() -> Json<Vec<KindInfo>> {
-    let mut out: Vec<KindInfo> = kinds::KINDS
+    let out: Vec<KindInfo> = registry::KINDS
         .iter()
         .map(|k| KindInfo {
             name: k.name().into(),
@@ -673,12 +670,6 @@ async fn job_kinds() -> Json<Vec<KindInfo>> {
                 .collect(),
         })
         .collect();
-    out.extend(kinds::PLANNED.iter().map(|(n, needs)| KindInfo {
-        name: n.to_string(),
-        description: format!("not available yet: comes with {needs}"),
-        available: false,
-        parameters: Vec::new(),
-    }));
     Json(out)
 }
 
@@ -696,6 +687,6 @@ mod tests {
                     .to_string()
             })
             .collect();
-        assert_eq!(documented, super::kinds::available_names());
+        assert_eq!(documented, super::registry::available_names());
     }
 }

@@ -2,7 +2,9 @@
 //! is a 422 at once, not a failed job later), stores them with the defaults filled in (the
 //! history then shows the settings that gave the result), and runs on a blocking thread with
 //! the campaign's measurements. Adding a kind is one [`JobKind`] impl and one entry in
-//! [`KINDS`].
+//! `registry::KINDS`. This module holds the trait, the helpers of every kind and the
+//! workflow kinds (identify, diagnose, evaluate, observability, select_poses); the others
+//! are in `kinds_measure`, `kinds_selfcal` and `kinds_stiffness`.
 //!
 //! Results are exactly the JSON that the command line's `--json` prints for the same input,
 //! built by the same `kinematics::workflow` functions.
@@ -21,7 +23,7 @@ use serde::Serialize;
 use serde_json::value::RawValue;
 use serde_json::{Map, Value};
 
-use super::runner::{JobContext, JobError};
+use super::job_context::{JobContext, JobError};
 
 /// What a kind needs to know of the campaign to check a job's parameters.
 #[derive(Debug, Clone)]
@@ -76,36 +78,6 @@ pub trait JobKind: Sync {
     }
 }
 
-/// The kinds this build runs.
-pub static KINDS: &[&dyn JobKind] = &[
-    &Identify,
-    &Diagnose,
-    &Evaluate,
-    &ObservabilityKind,
-    &SelectPoses,
-    &super::kinds_selfcal::SelfcalIdentify,
-    &super::kinds_selfcal::SelfcalSimulate,
-    &super::kinds_measure::SphereFit,
-    &super::kinds_measure::Register,
-    &super::kinds_measure::Reduce,
-    &super::kinds_measure::Drift,
-    &super::kinds_stiffness::GravityMap,
-    &super::kinds_stiffness::Influence,
-    &super::kinds_stiffness::LoadCases,
-    &super::kinds_stiffness::StiffnessIdentify,
-];
-
-/// Kinds the API will take when the later issues land; submitting one is a 422 that says so.
-pub const PLANNED: &[(&str, &str)] = &[];
-
-pub fn kind(name: &str) -> Option<&'static dyn JobKind> {
-    KINDS.iter().copied().find(|k| k.name() == name)
-}
-
-pub fn available_names() -> Vec<&'static str> {
-    KINDS.iter().map(|k| k.name()).collect()
-}
-
 /// The model of that name, or a message listing the known ones.
 pub fn model(name: &str) -> Result<Box<dyn Model>, String> {
     kinematics::model_by_name(name).ok_or_else(|| {
@@ -119,7 +91,7 @@ pub fn model(name: &str) -> Result<Box<dyn Model>, String> {
 /// Why a model cannot read files of that joint layout, if it cannot.
 pub fn layout_mismatch(layout: &str, model: &dyn Model) -> Option<String> {
     let paragrip = model.joint_names() == ["phi0", "phi1", "phi4"];
-    let fits = match super::measurements::parse_layout(layout) {
+    let fits = match super::store::parse_layout(layout) {
         Some(JointLayout::Paragrip) => paragrip,
         Some(JointLayout::Serial { joints }) => !paragrip && joints == model.joint_names().len(),
         None => false,
@@ -305,7 +277,7 @@ fn check_layout(
     }
 }
 
-struct Identify;
+pub struct Identify;
 
 impl JobKind for Identify {
     fn name(&self) -> &'static str {
@@ -409,7 +381,7 @@ impl JobKind for Identify {
     }
 }
 
-struct Diagnose;
+pub struct Diagnose;
 
 impl JobKind for Diagnose {
     fn name(&self) -> &'static str {
@@ -554,7 +526,7 @@ pub fn calibration_of(kind: &str, params: &Value, result: &str) -> Result<Calibr
     }
 }
 
-struct Evaluate;
+pub struct Evaluate;
 
 /// The `evaluate` job's stored parameters: the calibration's job id beside the request.
 fn evaluate_params(params: &Value) -> Result<(i64, EvaluateRequest), String> {
@@ -730,7 +702,7 @@ fn run_observability(params: &Value, ctx: &JobContext) -> Result<Box<RawValue>, 
     to_raw(&report)
 }
 
-struct ObservabilityKind;
+pub struct ObservabilityKind;
 
 impl JobKind for ObservabilityKind {
     fn name(&self) -> &'static str {
@@ -784,7 +756,7 @@ impl JobKind for ObservabilityKind {
     }
 }
 
-struct SelectPoses;
+pub struct SelectPoses;
 
 impl JobKind for SelectPoses {
     fn name(&self) -> &'static str {

@@ -17,9 +17,9 @@ use serde::{Deserialize, Serialize};
 use serde_json::value::RawValue;
 use serde_json::{Map, Value};
 
+use super::job_context::{JobContext, JobError};
 use super::kinds::{only_keys, param, stored, to_raw, CampaignInfo, JobKind};
 use super::raw_files::{parse_frame, RawKind};
-use super::runner::{JobContext, JobError};
 
 /// Most points of a drift chart series a job may ask for.
 const MAX_DRIFT_POINTS: usize = 100_000;

@@ -12,10 +12,10 @@ use serde::{Deserialize, Serialize};
 use serde_json::value::RawValue;
 use serde_json::{Map, Value};
 
+use super::job_context::{JobContext, JobError};
 use super::kinds::{
     only_keys as reject_unknown, param as get, stored, to_raw, CampaignInfo, JobKind,
 };
-use super::runner::{JobContext, JobError};
 
 /// The `system` parameter: a system description (the JSON of `paracal selfcal system`), or
 /// the built-in system with `arms` arms when absent. Checked whole, so a bad system is a 422.

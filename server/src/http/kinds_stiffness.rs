@@ -16,10 +16,10 @@ use kinematics::stiffness::studies::{
 use serde_json::value::RawValue;
 use serde_json::{Map, Value};
 
+use super::job_context::{JobContext, JobError};
 use super::kinds::{
     only_keys as reject_unknown, param as get, stored, to_raw, CampaignInfo, JobKind,
 };
-use super::runner::{JobContext, JobError};
 
 /// A progress callback for the studies: reports to the job and stops it when cancelled.
 struct Reporter<'a> {

@@ -18,10 +18,10 @@ use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
 use super::auth::Actor;
-use super::campaigns::require_campaign;
 use super::db::{self, Db};
 use super::error::{ApiPath, ApiQuery, ApiResult, ErrorBody, ErrorDetail};
-use super::measurements::read_upload;
+use super::store::require_campaign;
+use super::uploads::read_upload;
 use super::{ApiError, AppState};
 
 pub fn router(max_body_bytes: usize) -> OpenApiRouter<AppState> {
@@ -203,7 +203,7 @@ async fn upload_raw_file(
             ApiError::unprocessable(format!("kind: '{k}' is not one of {}", names.join(", ")))
         })?,
     };
-    super::archive::require_active_campaign(&state.db, id).await?;
+    super::store::require_active_campaign(&state.db, id).await?;
     // A nominal frame is JSON: accept it as such (the upload reader takes text types).
     let is_json = req
         .headers()

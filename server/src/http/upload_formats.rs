@@ -12,7 +12,7 @@ use axum::http::StatusCode;
 use kinematics::campaign::write_campaign;
 use kinematics::import::{jacobi, landgraf, landgraf_setups, robot_for, DifSign};
 
-use super::measurements::Upload;
+use super::uploads::Upload;
 use super::ApiError;
 
 /// The upload's `format`, `robot` and `dif` query parameters.
