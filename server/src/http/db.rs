@@ -188,10 +188,22 @@ fn format_utc(secs: i64, millis: u32) -> String {
     format!("{year:04}-{month:02}-{day:02}T{h:02}:{m:02}:{s:02}.{millis:03}Z")
 }
 
-/// True when the error is a UNIQUE constraint violation (a race the checks before the insert
-/// could not see, e.g. two uploads of the same rows at once).
-pub fn is_unique_violation(e: &sqlx::Error) -> bool {
-    matches!(e, sqlx::Error::Database(d) if d.is_unique_violation())
+/// The constraints whose violation means something to the client: a foreign key (the row
+/// referred to was deleted meanwhile, or is still used), a UNIQUE key (a name taken, a race
+/// the checks before the insert could not see, e.g. two uploads of the same rows at once).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Violation {
+    ForeignKey,
+    Unique,
+}
+
+/// True when the error is a violation of that kind of constraint, on either engine.
+pub fn violates(e: &sqlx::Error, violation: Violation) -> bool {
+    match (e, violation) {
+        (sqlx::Error::Database(d), Violation::ForeignKey) => d.is_foreign_key_violation(),
+        (sqlx::Error::Database(d), Violation::Unique) => d.is_unique_violation(),
+        _ => false,
+    }
 }
 
 /// Row counts of every table, for tests and `/api/health`: proof that a rejected request

@@ -86,6 +86,22 @@ impl ApiError {
     }
 
     /// 409: the request is fine but clashes with what is stored.
+    /// The one mapping of a broken database constraint to what the client is told: as a
+    /// `map_err` argument, `instead()` when the error is a violation of that kind, the
+    /// server's error (500, logged) otherwise.
+    pub fn on_violation(
+        violation: super::db::Violation,
+        instead: impl FnOnce() -> ApiError,
+    ) -> impl FnOnce(sqlx::Error) -> ApiError {
+        move |e| {
+            if super::db::violates(&e, violation) {
+                instead()
+            } else {
+                e.into()
+            }
+        }
+    }
+
     pub fn conflict(message: impl Into<String>) -> Self {
         Self::new(StatusCode::CONFLICT, message)
     }

@@ -18,7 +18,7 @@ use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
 use super::auth::Actor;
-use super::db::{self, Db};
+use super::db::{self, Db, Violation};
 use super::error::{ApiJson, ApiPath, ApiQuery, ApiResult, ErrorBody};
 use super::kinds::{self, ArmSummary, CampaignInfo};
 use super::registry;
@@ -312,12 +312,9 @@ pub async fn submit(
     .bind(db::now())
     .fetch_one(&mut *tx)
     .await
-    .map_err(|e| match &e {
-        sqlx::Error::Database(d) if d.is_foreign_key_violation() => {
-            ApiError::not_found(format!("no campaign {campaign_id}"))
-        }
-        _ => e.into(),
-    })?;
+    .map_err(ApiError::on_violation(Violation::ForeignKey, || {
+        ApiError::not_found(format!("no campaign {campaign_id}"))
+    }))?;
     let sets: &[i64] = if kind.reads_measurements() {
         &info.sets
     } else {
@@ -329,12 +326,11 @@ pub async fn submit(
             .bind(set)
             .execute(&mut *tx)
             .await
-            .map_err(|e| match &e {
-                sqlx::Error::Database(d) if d.is_foreign_key_violation() => ApiError::conflict(
-                    format!("measurement set {set} was deleted meanwhile; submit again"),
-                ),
-                _ => e.into(),
-            })?;
+            .map_err(ApiError::on_violation(Violation::ForeignKey, || {
+                ApiError::conflict(format!(
+                    "measurement set {set} was deleted meanwhile; submit again"
+                ))
+            }))?;
     }
     for file in kind.raw_inputs(&params) {
         sqlx::query("INSERT INTO job_raw_inputs (job_id, raw_file_id) VALUES ($1, $2)")
@@ -342,12 +338,11 @@ pub async fn submit(
             .bind(file)
             .execute(&mut *tx)
             .await
-            .map_err(|e| match &e {
-                sqlx::Error::Database(d) if d.is_foreign_key_violation() => ApiError::conflict(
-                    format!("raw file {file} was deleted meanwhile; submit again"),
-                ),
-                _ => e.into(),
-            })?;
+            .map_err(ApiError::on_violation(Violation::ForeignKey, || {
+                ApiError::conflict(format!(
+                    "raw file {file} was deleted meanwhile; submit again"
+                ))
+            }))?;
     }
     tx.commit().await?;
     state.campaigns_changed();

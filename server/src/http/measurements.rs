@@ -24,7 +24,7 @@ use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
 use super::auth::Actor;
-use super::db::{self, Db};
+use super::db::{self, Db, Violation};
 use super::error::{ApiPath, ApiQuery, ApiResult, ErrorBody, ErrorDetail};
 use super::store::{first_line, is_selfcal_table, layout_name, parse_layout, SELFCAL_LAYOUT};
 use super::uploads::read_uploads;
@@ -424,13 +424,9 @@ pub async fn store(
     .bind(text)
     .fetch_one(&mut *tx)
     .await;
-    let set_id = match inserted {
-        Ok((id,)) => id,
-        Err(sqlx::Error::Database(d)) if d.is_foreign_key_violation() => {
-            return Err(ApiError::not_found(format!("no campaign {campaign_id}")))
-        }
-        Err(e) => return Err(e.into()),
-    };
+    let (set_id,) = inserted.map_err(ApiError::on_violation(Violation::ForeignKey, || {
+        ApiError::not_found(format!("no campaign {campaign_id}"))
+    }))?;
     check_against_campaign(&mut tx, campaign_id, c).await?;
     for label in &arms {
         sqlx::query(
@@ -450,16 +446,14 @@ pub async fn store(
             .fetch_all(&mut *tx)
             .await?;
     let arm_ids: HashMap<String, i64> = ids.into_iter().map(|(id, l)| (l, id)).collect();
-    match super::measurement_rows::insert(&mut tx, c, set_id, &arm_ids).await {
-        Ok(()) => {}
-        Err(e) if db::is_unique_violation(&e) => {
-            return Err(ApiError::conflict(
-                "another upload stored some of these (arm, pose, cycle) rows at the same \
-                 time; nothing was stored",
-            ))
-        }
-        Err(e) => return Err(e.into()),
-    }
+    super::measurement_rows::insert(&mut tx, c, set_id, &arm_ids)
+        .await
+        .map_err(ApiError::on_violation(Violation::Unique, || {
+            ApiError::conflict(
+                "another upload stored some of these (arm, pose, cycle) rows at the same time; \
+                 nothing was stored",
+            )
+        }))?;
     let t = std::time::Instant::now();
     tx.commit().await?;
     tracing::debug!(commit_ms = t.elapsed().as_millis(), "upload committed");
@@ -856,7 +850,7 @@ async fn delete_measurement_set(
         .await;
     match used {
         Ok(_) => {}
-        Err(sqlx::Error::Database(d)) if d.is_foreign_key_violation() => {
+        Err(e) if db::violates(&e, Violation::ForeignKey) => {
             let jobs: Vec<(i64,)> = sqlx::query_as(
                 "SELECT job_id FROM job_inputs WHERE measurement_set_id = $1 ORDER BY job_id",
             )
@@ -1008,13 +1002,9 @@ async fn store_selfcal(
     .bind(text)
     .fetch_one(db)
     .await;
-    let set_id = match inserted {
-        Ok((id,)) => id,
-        Err(sqlx::Error::Database(d)) if d.is_foreign_key_violation() => {
-            return Err(ApiError::not_found(format!("no campaign {campaign_id}")))
-        }
-        Err(e) => return Err(e.into()),
-    };
+    let (set_id,) = inserted.map_err(ApiError::on_violation(Violation::ForeignKey, || {
+        ApiError::not_found(format!("no campaign {campaign_id}"))
+    }))?;
     Ok(Uploaded {
         measurement_set: set_id,
         campaign_id,

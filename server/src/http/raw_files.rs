@@ -18,7 +18,7 @@ use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
 use super::auth::Actor;
-use super::db::{self, Db};
+use super::db::{self, Db, Violation};
 use super::error::{ApiPath, ApiQuery, ApiResult, ErrorBody, ErrorDetail};
 use super::store::require_campaign;
 use super::uploads::read_upload;
@@ -252,12 +252,9 @@ async fn upload_raw_file(
     .bind(&text)
     .fetch_one(&state.db)
     .await
-    .map_err(|e| match &e {
-        sqlx::Error::Database(d) if d.is_foreign_key_violation() => {
-            ApiError::not_found(format!("no campaign {id}"))
-        }
-        _ => e.into(),
-    })?;
+    .map_err(ApiError::on_violation(Violation::ForeignKey, || {
+        ApiError::not_found(format!("no campaign {id}"))
+    }))?;
     tracing::info!(campaign = id, raw_file = file_id, kind = kind.as_str(), records, by = %actor.0,
         "raw file stored");
     Ok((
@@ -360,7 +357,7 @@ async fn delete_raw_file(
     match r {
         Ok(done) if done.rows_affected() == 1 => Ok(StatusCode::NO_CONTENT),
         Ok(_) => Err(ApiError::not_found(format!("no raw file {id}"))),
-        Err(sqlx::Error::Database(d)) if d.is_foreign_key_violation() => {
+        Err(e) if db::violates(&e, Violation::ForeignKey) => {
             let jobs: Vec<(i64,)> = sqlx::query_as(
                 "SELECT job_id FROM job_raw_inputs WHERE raw_file_id = $1 ORDER BY job_id",
             )

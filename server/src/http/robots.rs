@@ -18,7 +18,7 @@ use utoipa_axum::routes;
 use kinematics::mdh::RobotDescription;
 
 use super::auth::Actor;
-use super::db::{self, Db};
+use super::db::{self, Db, Violation};
 use super::error::{ApiPath, ApiResult, ErrorBody, ErrorDetail};
 use super::{ApiError, AppState};
 use crate::robots::{check_stored_name, parse_robot, RobotFormat};
@@ -121,13 +121,12 @@ async fn create_robot(
     .bind(db::now())
     .fetch_one(&state.db)
     .await
-    .map_err(|e| match &e {
-        sqlx::Error::Database(d) if d.is_unique_violation() => ApiError::conflict(format!(
+    .map_err(ApiError::on_violation(Violation::Unique, || {
+        ApiError::conflict(format!(
             "a robot named '{}' exists; robots never change: give the new one another name",
             desc.name
-        )),
-        _ => e.into(),
-    })?;
+        ))
+    }))?;
     Ok((StatusCode::CREATED, Json(view(row)?)))
 }
 
