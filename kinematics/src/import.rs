@@ -34,7 +34,7 @@
 
 use nalgebra::{Matrix3, Vector3};
 
-use crate::campaign::{Campaign, CsvError, JointLayout, Measurement, Role};
+use crate::campaign::{shown, Campaign, CsvError, Errors, JointLayout, Measurement, Role};
 use crate::model::{Model, Observation};
 
 /// How the `dif` columns of a Jacobi file relate the measured to the target position.
@@ -106,31 +106,26 @@ pub struct Registration {
     pub translation_mm: Vector3<f64>,
 }
 
-/// No file of this kind has more; beyond it the list would only repeat itself.
-const MAX_ERRORS: usize = 200;
-
-struct Errors(Vec<CsvError>);
-
-impl Errors {
-    fn push(&mut self, line: usize, column: Option<&str>, message: impl Into<String>) {
-        if self.0.len() < MAX_ERRORS {
-            self.0.push(CsvError {
-                line,
-                column: column.map(str::to_string),
-                message: message.into(),
-            });
+/// The records of a file (BOM removed) as (line, fields), read by the crate's one CSV reader
+/// ([`crate::records`]) with `delimiter`. A problem of the reader (an unterminated quote)
+/// goes into `errors` and drops its record; one in the header ends the reading (None).
+fn records(text: &str, delimiter: char, errors: &mut Errors) -> Option<Vec<(usize, Vec<String>)>> {
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
+    let mut out = Vec::new();
+    for (k, r) in crate::records::read_records(text, delimiter)
+        .into_iter()
+        .enumerate()
+    {
+        match r.error {
+            Some(e) if k == 0 => {
+                errors.push(e.line, None, format!("header: {}", e.message));
+                return None;
+            }
+            Some(e) => errors.push(e.line, None, e.message),
+            None => out.push((r.line, r.fields.into_iter().map(|f| f.text).collect())),
         }
     }
-}
-
-/// The non-empty lines of a text with their 1-based line numbers; BOM and CR removed.
-fn lines(text: &str) -> Vec<(usize, &str)> {
-    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
-    text.split('\n')
-        .enumerate()
-        .map(|(i, l)| (i + 1, l.strip_suffix('\r').unwrap_or(l)))
-        .filter(|(_, l)| !l.trim().is_empty())
-        .collect()
+    Some(out)
 }
 
 fn number(cell: &str, decimal_comma: bool) -> Option<f64> {
@@ -141,15 +136,6 @@ fn number(cell: &str, decimal_comma: bool) -> Option<f64> {
         t.parse::<f64>().ok()?
     };
     v.is_finite().then_some(v)
-}
-
-fn shown(cell: &str) -> String {
-    let s: String = cell.chars().take(40).collect();
-    if s.len() < cell.len() {
-        format!("{s}...")
-    } else {
-        s
-    }
 }
 
 fn find(header: &[&str], name: &str) -> Option<usize> {
@@ -225,16 +211,19 @@ fn check_limits(errors: &mut Errors, line: usize, joints_deg: &[f64], names: &[S
 
 /// Converts a Jacobi `grid.csv` for `model` (whose joint count must match the file's).
 pub fn jacobi(text: &str, model: &dyn Model, sign: DifSign) -> Result<Imported, Vec<CsvError>> {
-    let mut errors = Errors(Vec::new());
-    let all = lines(text);
-    let Some(&(header_line, header_text)) = all.first() else {
+    let mut errors = Errors::default();
+    let Some(all) = records(text, ',', &mut errors) else {
+        return Err(errors.finish());
+    };
+    let Some((header_line, header)) = all.first() else {
         return Err(vec![CsvError {
             line: 0,
             column: None,
             message: "empty file".into(),
         }]);
     };
-    let header: Vec<&str> = header_text.split(',').map(str::trim).collect();
+    let header_line = *header_line;
+    let header: Vec<&str> = header.iter().map(|h| h.trim()).collect();
     let n = model.joint_names().len();
     let mut cols = Vec::new();
     let mut names: Vec<String> = ["step_order", "x_t", "y_t", "z_t", "x_dif", "y_dif", "z_dif"]
@@ -258,16 +247,17 @@ pub fn jacobi(text: &str, model: &dyn Model, sign: DifSign) -> Result<Imported, 
             ),
         );
     }
-    if !errors.0.is_empty() {
-        return Err(errors.0);
+    if !errors.is_empty() {
+        return Err(errors.finish());
     }
     let mut rows = Vec::new();
     let mut seen = std::collections::HashMap::new();
     let mut unc = Vec::new();
     let mut target_fit = Vec::new();
     let mut difs = Vec::new();
-    for &(line, text) in &all[1..] {
-        let cells: Vec<&str> = text.split(',').collect();
+    for (line, cells) in &all[1..] {
+        let line = *line;
+        let cells: Vec<&str> = cells.iter().map(String::as_str).collect();
         if cells.len() != header.len() {
             errors.push(
                 line,
@@ -322,11 +312,11 @@ pub fn jacobi(text: &str, model: &dyn Model, sign: DifSign) -> Result<Imported, 
             .collect();
         rows.push(m);
     }
-    if rows.is_empty() && errors.0.is_empty() {
+    if rows.is_empty() && errors.is_empty() {
         errors.push(header_line, None, "no data rows");
     }
-    if !errors.0.is_empty() {
-        return Err(errors.0);
+    if !errors.is_empty() {
+        return Err(errors.finish());
     }
     let (mean, max) = stats(&unc);
     let (tmean, tmax) = stats(&target_fit);
@@ -441,23 +431,26 @@ fn stamp_seconds(cell: &str) -> Option<f64> {
 /// Converts a Landgraf measurement file for `model` (the UR10, or any 6-joint model whose
 /// nominal tool is the tracked point), registering tracker to base frame.
 pub fn landgraf(text: &str, model: &dyn Model) -> Result<Imported, Vec<CsvError>> {
-    let mut errors = Errors(Vec::new());
-    let all = lines(text);
-    let Some(&(header_line, header_text)) = all.first() else {
+    let mut errors = Errors::default();
+    let Some(all) = records(text, ';', &mut errors) else {
+        return Err(errors.finish());
+    };
+    let Some((header_line, header)) = all.first() else {
         return Err(vec![CsvError {
             line: 0,
             column: None,
             message: "empty file".into(),
         }]);
     };
-    let header: Vec<&str> = header_text.split(';').map(str::trim).collect();
+    let header_line = *header_line;
+    let header: Vec<&str> = header.iter().map(|h| h.trim()).collect();
     if header.len() < 2 {
         errors.push(
             header_line,
             None,
             "no ';' in the header: not a Landgraf measurement file",
         );
-        return Err(errors.0);
+        return Err(errors.finish());
     }
     let n = model.joint_names().len();
     if n != LANDGRAF_JOINTS.len() {
@@ -469,7 +462,7 @@ pub fn landgraf(text: &str, model: &dyn Model) -> Result<Imported, Vec<CsvError>
                 model.name()
             ),
         );
-        return Err(errors.0);
+        return Err(errors.finish());
     }
     let mut required = vec!["Timestamp"];
     required.extend(LANDGRAF_JOINTS);
@@ -481,8 +474,8 @@ pub fn landgraf(text: &str, model: &dyn Model) -> Result<Imported, Vec<CsvError>
             None => errors.push(header_line, Some(name), "required column missing"),
         }
     }
-    if !errors.0.is_empty() {
-        return Err(errors.0);
+    if !errors.is_empty() {
+        return Err(errors.finish());
     }
     let temp = find(&header, "measurement_temperature");
     let std_cols: Vec<usize> = [
@@ -511,8 +504,9 @@ pub fn landgraf(text: &str, model: &dyn Model) -> Result<Imported, Vec<CsvError>
     }
     let mut raws = Vec::new();
     let mut rounded_stamps = 0usize;
-    for &(line, text) in &all[1..] {
-        let cells: Vec<&str> = text.split(';').collect();
+    for (line, cells) in &all[1..] {
+        let line = *line;
+        let cells: Vec<&str> = cells.iter().map(String::as_str).collect();
         if cells.len() != header.len() {
             errors.push(
                 line,
@@ -605,11 +599,11 @@ pub fn landgraf(text: &str, model: &dyn Model) -> Result<Imported, Vec<CsvError>
             extra,
         });
     }
-    if raws.is_empty() && errors.0.is_empty() {
+    if raws.is_empty() && errors.is_empty() {
         errors.push(header_line, None, "no data rows");
     }
-    if !errors.0.is_empty() {
-        return Err(errors.0);
+    if !errors.is_empty() {
+        return Err(errors.finish());
     }
     let nominal: Vec<Vector3<f64>> = raws
         .iter()
@@ -659,8 +653,8 @@ pub fn landgraf(text: &str, model: &dyn Model) -> Result<Imported, Vec<CsvError>
         m.extra = r.extra;
         rows.push(m);
     }
-    if !errors.0.is_empty() {
-        return Err(errors.0);
+    if !errors.is_empty() {
+        return Err(errors.finish());
     }
     let (mean, max) = stats(&unc);
     let mut more: Vec<&str> = Vec::new();

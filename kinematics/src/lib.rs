@@ -20,6 +20,7 @@ pub mod neighbours;
 pub mod observability;
 pub mod paragrip;
 pub mod params;
+pub(crate) mod records;
 pub mod report;
 pub mod rigid;
 pub mod selfcal;

@@ -10,6 +10,7 @@ use std::collections::HashMap;
 
 use crate::campaign::header_index;
 pub(crate) use crate::campaign::{shown, Errors};
+use crate::records::read_records;
 
 /// One data record: the physical line it starts on and its fields (quotes removed).
 #[derive(Debug, Clone)]
@@ -60,111 +61,6 @@ impl Table {
     }
 }
 
-/// Raw split of the text into records, each with the first problem met in it.
-struct Raw {
-    line: usize,
-    fields: Vec<(String, bool)>,
-    error: Option<(usize, usize, String)>,
-}
-
-fn split_records(text: &str) -> Vec<Raw> {
-    let mut out = Vec::new();
-    let mut line = 1;
-    let mut rec = Raw {
-        line,
-        fields: Vec::new(),
-        error: None,
-    };
-    let mut field = String::new();
-    let mut quoted = false;
-    let mut in_quotes = false;
-    let mut closed = false;
-    let mut quote_line = line;
-    let mut chars = text.chars().peekable();
-
-    fn end_field(rec: &mut Raw, field: &mut String, quoted: &mut bool, closed: &mut bool) {
-        rec.fields.push((std::mem::take(field), *quoted));
-        *quoted = false;
-        *closed = false;
-    }
-    fn end_record(out: &mut Vec<Raw>, rec: Raw) {
-        // Blank lines (only whitespace, no quotes) are dropped, but were counted.
-        let blank = rec.error.is_none()
-            && rec.fields.len() == 1
-            && rec
-                .fields
-                .first()
-                .is_some_and(|(t, q)| !q && t.trim().is_empty());
-        if !blank {
-            out.push(rec);
-        }
-    }
-
-    while let Some(c) = chars.next() {
-        if in_quotes {
-            if c == '"' {
-                if chars.peek() == Some(&'"') {
-                    chars.next();
-                    field.push('"');
-                } else {
-                    in_quotes = false;
-                    closed = true;
-                }
-            } else {
-                if c == '\n' {
-                    line += 1;
-                }
-                field.push(c);
-            }
-            continue;
-        }
-        match c {
-            ',' => end_field(&mut rec, &mut field, &mut quoted, &mut closed),
-            '\n' => {
-                end_field(&mut rec, &mut field, &mut quoted, &mut closed);
-                line += 1;
-                let done = std::mem::replace(
-                    &mut rec,
-                    Raw {
-                        line,
-                        fields: Vec::new(),
-                        error: None,
-                    },
-                );
-                end_record(&mut out, done);
-            }
-            '\r' if chars.peek() == Some(&'\n') => {}
-            '"' if !quoted && field.trim().is_empty() => {
-                field.clear();
-                quoted = true;
-                in_quotes = true;
-                quote_line = line;
-            }
-            ' ' | '\t' if closed => {}
-            _ if closed => {
-                if rec.error.is_none() {
-                    rec.error = Some((
-                        line,
-                        rec.fields.len(),
-                        format!("unexpected {c:?} after a closing quote"),
-                    ));
-                }
-            }
-            _ => field.push(c),
-        }
-    }
-    if in_quotes && rec.error.is_none() {
-        rec.error = Some((
-            quote_line,
-            rec.fields.len(),
-            "unterminated quote: the file ends inside a quoted field".into(),
-        ));
-    }
-    end_field(&mut rec, &mut field, &mut quoted, &mut closed);
-    end_record(&mut out, rec);
-    out
-}
-
 /// Reads the header and the records. None when nothing further can be checked (empty file,
 /// unreadable header, wrong delimiter).
 pub(crate) fn read_table(text: &str, errors: &mut Errors) -> Option<Table> {
@@ -173,13 +69,18 @@ pub(crate) fn read_table(text: &str, errors: &mut Errors) -> Option<Table> {
         errors.push(0, None, "empty file");
         return None;
     }
-    let mut records = split_records(text).into_iter();
+    let mut records = read_records(text, ',').into_iter();
     let header = records.next()?;
-    if let Some((line, _, message)) = &header.error {
-        errors.push(*line, None, format!("header: {message}"));
+    if let Some(e) = &header.error {
+        errors.push(e.line, None, format!("header: {}", e.message));
         return None;
     }
-    if let [(only, false)] = header.fields.as_slice() {
+    // One unquoted field: perhaps another delimiter.
+    let single = match header.fields.as_slice() {
+        [f] if !f.quoted => Some(&f.text),
+        _ => None,
+    };
+    if let Some(only) = single {
         let found = if only.contains(';') {
             Some("';'")
         } else if only.contains('\t') {
@@ -199,7 +100,7 @@ pub(crate) fn read_table(text: &str, errors: &mut Errors) -> Option<Table> {
     let names: Vec<String> = header
         .fields
         .iter()
-        .map(|(t, _)| t.trim().to_string())
+        .map(|f| f.text.trim().to_string())
         .collect();
     let index = header_index(&names, header.line, errors);
     let mut rows = Vec::new();
@@ -209,8 +110,8 @@ pub(crate) fn read_table(text: &str, errors: &mut Errors) -> Option<Table> {
         if errors.is_full() {
             break;
         }
-        if let Some((line, field, message)) = raw.error {
-            errors.push(line, names.get(field).map(String::as_str), message);
+        if let Some(e) = raw.error {
+            errors.push(e.line, names.get(e.field).map(String::as_str), e.message);
             continue;
         }
         if raw.fields.len() != names.len() {
@@ -227,7 +128,7 @@ pub(crate) fn read_table(text: &str, errors: &mut Errors) -> Option<Table> {
         }
         rows.push(Record {
             line: raw.line,
-            cells: raw.fields.into_iter().map(|(t, _)| t).collect(),
+            cells: raw.fields.into_iter().map(|f| f.text).collect(),
         });
     }
     if !any {
