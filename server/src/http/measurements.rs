@@ -13,9 +13,7 @@ use axum::extract::{DefaultBodyLimit, Request, State};
 use axum::http::{header, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::Json;
-use kinematics::campaign::{
-    parse_campaign, parse_selfcal, Campaign, JointLayout, Measurement, ObjectPoseReading, Role,
-};
+use kinematics::campaign::{parse_campaign, Campaign, JointLayout, Measurement, Role};
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
 use sqlx::AnyConnection;
@@ -26,8 +24,10 @@ use utoipa_axum::routes;
 use super::auth::Actor;
 use super::db::{self, Db, Violation};
 use super::error::{ApiPath, ApiQuery, ApiResult, ErrorBody, ErrorDetail};
-use super::store::{first_line, is_selfcal_table, layout_name, parse_layout, SELFCAL_LAYOUT};
-use super::uploads::read_uploads;
+use super::selfcal_tables::{selfcal_preview, selfcal_rows, store_selfcal, validate_selfcal};
+use super::store::json_text;
+use super::store::{is_selfcal_table, layout_name, parse_layout, SELFCAL_LAYOUT};
+use super::uploads::{read_uploads, ArmCounts, Preview, Uploaded};
 use super::{ApiError, AppState};
 
 /// Rows shown by a validation preview.
@@ -86,12 +86,6 @@ const SET_FROM: &str = "measurement_sets s LEFT JOIN archived_sets a ON a.set_id
 
 fn json_list(text: &str) -> Vec<String> {
     serde_json::from_str(text).unwrap_or_default()
-}
-
-/// A value as the JSON text a column stores; a failure is the server's (500), never an
-/// empty string in the database.
-fn json_text(v: &impl Serialize) -> ApiResult<String> {
-    serde_json::to_string(v).map_err(ApiError::internal)
 }
 
 fn set_info(r: SetRow) -> MeasurementSetInfo {
@@ -168,16 +162,6 @@ pub async fn validate(text: String, max_rows: usize) -> ApiResult<(String, Campa
             &errors,
         )),
     })
-}
-
-/// Per-arm counts of a parsed file.
-#[derive(Debug, Clone, Serialize, ToSchema)]
-pub struct ArmCounts {
-    pub label: String,
-    pub rows: usize,
-    pub identification_rows: usize,
-    pub reference_rows: usize,
-    pub poses: usize,
 }
 
 fn arm_counts(c: &Campaign) -> Vec<ArmCounts> {
@@ -267,22 +251,6 @@ pub fn row_json(layout: &JointLayout, extra_columns: &[String], m: &Measurement)
         o.insert("extra".into(), Value::Object(extra));
     }
     Value::Object(o)
-}
-
-/// What a file would give, without storing it.
-#[derive(Debug, Serialize, ToSchema)]
-pub struct Preview {
-    pub rows: usize,
-    pub arms: Vec<String>,
-    pub arm_counts: Vec<ArmCounts>,
-    pub layout: String,
-    pub columns: Vec<String>,
-    pub extra_columns: Vec<String>,
-    /// The first rows as read, with the spec's column names.
-    #[schema(value_type = Vec<Object>)]
-    pub preview: Vec<Value>,
-    pub size_bytes: usize,
-    pub stored: bool,
 }
 
 fn preview(c: &Campaign, size_bytes: usize) -> Preview {
@@ -376,18 +344,6 @@ async fn check_against_campaign(
         .with_details(clashes));
     }
     Ok(())
-}
-
-/// What an upload stored.
-#[derive(Debug, Serialize, ToSchema)]
-pub struct Uploaded {
-    pub measurement_set: i64,
-    pub campaign_id: i64,
-    pub rows: usize,
-    pub arms: Vec<String>,
-    pub layout: String,
-    pub columns: Vec<String>,
-    pub extra_columns: Vec<String>,
 }
 
 /// Stores a validated file and its rows in one transaction.
@@ -891,144 +847,3 @@ async fn delete_measurement_set(
 // ---------------------------------------------------------------------------------------
 // Self-calibration tables (DATA.md, second table)
 // ---------------------------------------------------------------------------------------
-
-async fn validate_selfcal(
-    text: String,
-    max_rows: usize,
-) -> ApiResult<(String, Vec<ObjectPoseReading>)> {
-    tokio::task::spawn_blocking(move || {
-        let parsed = parse_selfcal(&text);
-        (text, parsed)
-    })
-    .await
-    .map_err(ApiError::from)
-    .and_then(|(text, parsed)| match parsed {
-        Ok(rows) if rows.len() > max_rows => Err(ApiError::too_large(format!(
-            "the file has {} rows; the server takes at most {max_rows} in one file",
-            rows.len()
-        ))),
-        Ok(rows) => Ok((text, rows)),
-        Err(errors) => Err(ApiError::csv(
-            StatusCode::UNPROCESSABLE_ENTITY,
-            "the self-calibration file",
-            &errors,
-        )),
-    })
-}
-
-fn selfcal_labels(rows: &[ObjectPoseReading]) -> Vec<String> {
-    let mut arms: Vec<String> = Vec::new();
-    for r in rows {
-        if !arms.contains(&r.arm) {
-            arms.push(r.arm.clone());
-        }
-    }
-    arms
-}
-
-fn selfcal_columns(text: &str) -> Vec<String> {
-    first_line(text)
-        .split(',')
-        .map(|c| c.trim().trim_matches('"').to_string())
-        .collect()
-}
-
-fn selfcal_row_json(r: &ObjectPoseReading) -> Value {
-    serde_json::json!({
-        "line": r.line,
-        "pose": r.pose,
-        "arm": r.arm,
-        "phi0_deg": r.joints_deg[0],
-        "phi1_deg": r.joints_deg[1],
-        "phi4_deg": r.joints_deg[2],
-        "alpha_r_deg": r.alpha_r_deg,
-        "t_s": r.t_s,
-    })
-}
-
-fn selfcal_preview(text: &str, rows: &[ObjectPoseReading], size_bytes: usize) -> Preview {
-    let arms = selfcal_labels(rows);
-    let arm_counts = arms
-        .iter()
-        .map(|a| {
-            let n = rows.iter().filter(|r| &r.arm == a).count();
-            ArmCounts {
-                label: a.clone(),
-                rows: n,
-                identification_rows: n,
-                reference_rows: 0,
-                poses: n,
-            }
-        })
-        .collect();
-    Preview {
-        rows: rows.len(),
-        arms,
-        arm_counts,
-        layout: SELFCAL_LAYOUT.into(),
-        columns: selfcal_columns(text),
-        extra_columns: Vec::new(),
-        preview: rows.iter().take(20).map(selfcal_row_json).collect(),
-        size_bytes,
-        stored: false,
-    }
-}
-
-/// Stores a validated self-calibration file (the raw text and its summary) in one statement.
-async fn store_selfcal(
-    db: &Db,
-    campaign_id: i64,
-    filename: Option<&str>,
-    text: &str,
-    rows: &[ObjectPoseReading],
-    by: &str,
-) -> ApiResult<Uploaded> {
-    let arms = selfcal_labels(rows);
-    let columns = selfcal_columns(text);
-    let inserted: Result<(i64,), sqlx::Error> = sqlx::query_as(
-        "INSERT INTO measurement_sets (campaign_id, filename, layout, columns, extra_columns,
-            arms, row_count, size_bytes, uploaded_by, created_at, raw)
-         VALUES ($1, $2, $3, $4, '[]', $5, $6, $7, $8, $9, $10) RETURNING id",
-    )
-    .bind(campaign_id)
-    .bind(filename)
-    .bind(SELFCAL_LAYOUT)
-    .bind(json_text(&columns)?)
-    .bind(json_text(&arms)?)
-    .bind(rows.len() as i64)
-    .bind(text.len() as i64)
-    .bind(by)
-    .bind(db::now())
-    .bind(text)
-    .fetch_one(db)
-    .await;
-    let (set_id,) = inserted.map_err(ApiError::on_violation(Violation::ForeignKey, || {
-        ApiError::not_found(format!("no campaign {campaign_id}"))
-    }))?;
-    Ok(Uploaded {
-        measurement_set: set_id,
-        campaign_id,
-        rows: rows.len(),
-        arms,
-        layout: SELFCAL_LAYOUT.into(),
-        columns,
-        extra_columns: Vec::new(),
-    })
-}
-
-/// The rows of a stored self-calibration set, read again from its raw file.
-async fn selfcal_rows(db: &Db, id: i64, offset: i64, limit: i64) -> ApiResult<Vec<Value>> {
-    let (raw,): (String,) = sqlx::query_as("SELECT raw FROM measurement_sets WHERE id = $1")
-        .bind(id)
-        .fetch_one(db)
-        .await?;
-    let rows = parse_selfcal(&raw).map_err(|e| {
-        ApiError::internal(format!("set {id} no longer reads: {} problems", e.len()))
-    })?;
-    Ok(rows
-        .iter()
-        .skip(offset as usize)
-        .take(limit as usize)
-        .map(selfcal_row_json)
-        .collect())
-}

@@ -46,6 +46,7 @@ pub mod raw_files;
 pub mod registry;
 pub mod robots;
 pub mod runner;
+pub mod selfcal_tables;
 pub mod session;
 pub mod site;
 pub mod store;

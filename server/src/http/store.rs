@@ -95,3 +95,9 @@ pub fn is_selfcal_table(text: &str) -> bool {
         .collect();
     cols.contains(&"alpha_r_deg") && !cols.contains(&"x_mm")
 }
+
+/// A value as the JSON text a column stores; a failure is the server's (500), never an
+/// empty string in the database.
+pub fn json_text(v: &impl Serialize) -> ApiResult<String> {
+    serde_json::to_string(v).map_err(ApiError::internal)
+}

@@ -1,10 +1,15 @@
 //! Reading an uploaded file from a request: a plain body (`text/csv`, `application/csv`,
-//! `text/plain`) or a multipart form, within the size limit, as UTF-8 text. Shared by the
-//! measurement and raw-file uploads; it imports no resource.
+//! `text/plain`) or a multipart form, within the size limit, as UTF-8 text; and what an
+//! upload answers ([`Preview`], [`Uploaded`]). Shared by the measurement, self-calibration
+//! and raw-file uploads; it imports no resource.
 
 use axum::body::Body;
 use axum::extract::{FromRequest, Multipart, Request};
 use axum::http::{header, HeaderMap, StatusCode};
+
+use serde::Serialize;
+use serde_json::Value;
+use utoipa::ToSchema;
 
 use super::error::{ApiResult, ErrorDetail};
 use super::ApiError;
@@ -222,3 +227,41 @@ async fn read_multipart(
 // ---------------------------------------------------------------------------------------
 // Validation
 // ---------------------------------------------------------------------------------------
+
+/// Per-arm counts of a parsed file.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct ArmCounts {
+    pub label: String,
+    pub rows: usize,
+    pub identification_rows: usize,
+    pub reference_rows: usize,
+    pub poses: usize,
+}
+
+/// What a file would give, without storing it.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct Preview {
+    pub rows: usize,
+    pub arms: Vec<String>,
+    pub arm_counts: Vec<ArmCounts>,
+    pub layout: String,
+    pub columns: Vec<String>,
+    pub extra_columns: Vec<String>,
+    /// The first rows as read, with the spec's column names.
+    #[schema(value_type = Vec<Object>)]
+    pub preview: Vec<Value>,
+    pub size_bytes: usize,
+    pub stored: bool,
+}
+
+/// What an upload stored.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct Uploaded {
+    pub measurement_set: i64,
+    pub campaign_id: i64,
+    pub rows: usize,
+    pub arms: Vec<String>,
+    pub layout: String,
+    pub columns: Vec<String>,
+    pub extra_columns: Vec<String>,
+}
