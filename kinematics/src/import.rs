@@ -443,161 +443,17 @@ pub fn landgraf(text: &str, model: &dyn Model) -> Result<Imported, Vec<CsvError>
         }]);
     };
     let header_line = *header_line;
-    let header: Vec<&str> = header.iter().map(|h| h.trim()).collect();
-    if header.len() < 2 {
-        errors.push(
-            header_line,
-            None,
-            "no ';' in the header: not a Landgraf measurement file",
-        );
-        return Err(errors.finish());
-    }
     let n = model.joint_names().len();
-    if n != LANDGRAF_JOINTS.len() {
-        errors.push(
-            0,
-            None,
-            format!(
-                "the {} model has {n} joints; Landgraf files have 6",
-                model.name()
-            ),
-        );
+    let Some(cols) = LandgrafColumns::find(header, header_line, model, &mut errors) else {
         return Err(errors.finish());
-    }
-    let mut required = vec!["Timestamp"];
-    required.extend(LANDGRAF_JOINTS);
-    required.extend(["measurement_x", "measurement_y", "measurement_z"]);
-    let mut req = Vec::new();
-    for name in &required {
-        match find(&header, name) {
-            Some(i) => req.push(i),
-            None => errors.push(header_line, Some(name), "required column missing"),
-        }
-    }
-    if !errors.is_empty() {
-        return Err(errors.finish());
-    }
-    let temp = find(&header, "measurement_temperature");
-    let std_cols: Vec<usize> = [
-        "measurement_std_x",
-        "measurement_std_y",
-        "measurement_std_z",
-    ]
-    .iter()
-    .filter_map(|n| find(&header, n))
-    .collect();
-    let extras: Vec<(usize, &str, &str)> = LANDGRAF_EXTRAS
-        .iter()
-        .filter_map(|(src, dst)| find(&header, src).map(|i| (i, *src, *dst)))
-        .collect();
-    let names: Vec<String> = (1..=n).map(|k| format!("q{k}_deg")).collect();
-
-    struct Raw {
-        line: usize,
-        joints_deg: Vec<f64>,
-        tracker: Vector3<f64>,
-        stamp: Option<f64>,
-        temp_c: Option<f64>,
-        /// The tracker's standard deviation per axis (tracker frame, mm), when the file has it.
-        std: Option<Vector3<f64>>,
-        extra: Vec<String>,
-    }
+    };
     let mut raws = Vec::new();
     let mut rounded_stamps = 0usize;
     for (line, cells) in &all[1..] {
-        let line = *line;
-        let cells: Vec<&str> = cells.iter().map(String::as_str).collect();
-        if cells.len() != header.len() {
-            errors.push(
-                line,
-                None,
-                format!("{} fields, the header has {}", cells.len(), header.len()),
-            );
-            continue;
+        if let Some(r) = cols.row(*line, cells, &mut errors) {
+            rounded_stamps += usize::from(r.stamp.is_none());
+            raws.push(r);
         }
-        let mut v = Vec::with_capacity(required.len());
-        let mut ok = true;
-        for (name, &c) in required.iter().zip(&req) {
-            match number(cells[c], true) {
-                Some(x) => v.push(x),
-                None => {
-                    errors.push(
-                        line,
-                        Some(name),
-                        format!("'{}' is not a finite number", shown(cells[c])),
-                    );
-                    ok = false;
-                }
-            }
-        }
-        let temp_c = match temp {
-            Some(c) if !cells[c].trim().is_empty() => match number(cells[c], true) {
-                Some(x) => Some(x),
-                None => {
-                    errors.push(
-                        line,
-                        Some("measurement_temperature"),
-                        format!("'{}' is not a finite number", shown(cells[c])),
-                    );
-                    ok = false;
-                    None
-                }
-            },
-            _ => None,
-        };
-        let mut extra = Vec::with_capacity(extras.len());
-        for &(c, src, _) in &extras {
-            let cell = cells[c].trim();
-            if cell.is_empty() {
-                extra.push(String::new());
-                continue;
-            }
-            match number(cell, true) {
-                Some(x) => extra.push(x.to_string()),
-                None => {
-                    // A required column kept as metadata too was reported above already.
-                    if !required.contains(&src) {
-                        errors.push(
-                            line,
-                            Some(src),
-                            format!("'{}' is not a finite number", shown(cell)),
-                        );
-                    }
-                    ok = false;
-                }
-            }
-        }
-        if !ok {
-            continue;
-        }
-        let stamp = stamp_seconds(cells[req[0]]);
-        if stamp.is_none() {
-            rounded_stamps += 1;
-        }
-        let joints_deg: Vec<f64> = v[1..7].iter().map(|r| r.to_degrees()).collect();
-        check_limits(&mut errors, line, &joints_deg, &names, 0.0);
-        // A blank or non-positive std is unknown, as DATA.md's sx_mm..sz_mm allow.
-        let std = if std_cols.len() == 3 {
-            let s: Vec<Option<f64>> = std_cols
-                .iter()
-                .map(|&c| number(cells[c], true).filter(|x| *x > 0.0))
-                .collect();
-            match s[..] {
-                [Some(x), Some(y), Some(z)] => Some(Vector3::new(x, y, z)),
-                _ => None,
-            }
-        } else {
-            None
-        };
-        raws.push(Raw {
-            line,
-            joints_deg,
-            tracker: Vector3::new(v[7], v[8], v[9]),
-            stamp,
-            temp_c,
-            std,
-            extra,
-        });
     }
     if raws.is_empty() && errors.is_empty() {
         errors.push(header_line, None, "no data rows");
@@ -622,37 +478,7 @@ pub fn landgraf(text: &str, model: &dyn Model) -> Result<Imported, Vec<CsvError>
     // Timestamps hold time only when every row has a full stamp; a spreadsheet-rounded
     // column (series B and C) would give every row the same second.
     let times = rounded_stamps == 0;
-    let t0 = raws
-        .iter()
-        .filter_map(|r| r.stamp)
-        .fold(f64::INFINITY, f64::min);
-    let mut rows = Vec::with_capacity(raws.len());
-    let mut unc = Vec::with_capacity(raws.len());
-    for (k, (r, nom)) in raws.into_iter().zip(&nominal).enumerate() {
-        let base = reg.rotation * r.tracker + reg.translation_mm;
-        if base.norm() > 5000.0 {
-            errors.push(
-                r.line,
-                None,
-                "registered position more than 5 m from the base",
-            );
-        }
-        unc.push((base - nom).norm());
-        let mut m = row(r.line, (k + 1).to_string(), r.joints_deg, base);
-        m.t_s = if times { r.stamp.map(|s| s - t0) } else { None };
-        m.temp_c = r.temp_c;
-        // Independent per-axis errors in the tracker frame, rotated into the base frame:
-        // the variance of base axis i is sum_j R_ij^2 s_j^2 (the diagonal of R S R^T).
-        if let Some(sd) = r.std {
-            let var = sd.component_mul(&sd);
-            m.std_mm = [0, 1, 2].map(|i| {
-                let v: f64 = (0..3).map(|j| reg.rotation[(i, j)].powi(2) * var[j]).sum();
-                Some(v.sqrt())
-            });
-        }
-        m.extra = r.extra;
-        rows.push(m);
-    }
+    let (rows, unc) = registered_rows(raws, &nominal, &reg, times, &mut errors);
     if !errors.is_empty() {
         return Err(errors.finish());
     }
@@ -667,30 +493,11 @@ pub fn landgraf(text: &str, model: &dyn Model) -> Result<Imported, Vec<CsvError>
     if rows.iter().any(|r| r.std_mm.iter().any(Option::is_some)) {
         more.extend(["sx_mm", "sy_mm", "sz_mm"]);
     }
-    let extra_columns: Vec<String> = extras.iter().map(|(_, _, d)| d.to_string()).collect();
+    let extra_columns: Vec<String> = cols.extras.iter().map(|(_, _, d)| d.to_string()).collect();
     let mut columns = spec_columns(n, &more);
     columns.extend(extra_columns.iter().cloned());
-    let r = &reg.rotation;
     let mut notes = vec![
-        format!(
-            "{} poses; tracker to base registration (least squares against the nominal {} \
-             forward kinematics): translation ({:.3}, {:.3}, {:.3}) mm, rotation rows \
-             [{:.6} {:.6} {:.6}; {:.6} {:.6} {:.6}; {:.6} {:.6} {:.6}]",
-            rows.len(),
-            model.name(),
-            reg.translation_mm.x,
-            reg.translation_mm.y,
-            reg.translation_mm.z,
-            r[(0, 0)],
-            r[(0, 1)],
-            r[(0, 2)],
-            r[(1, 0)],
-            r[(1, 1)],
-            r[(1, 2)],
-            r[(2, 0)],
-            r[(2, 1)],
-            r[(2, 2)]
-        ),
+        registration_note(rows.len(), model, &reg),
         format!(
             "uncalibrated error after registration (measured vs nominal model): mean {mean:.4} \
              mm, max {max:.4} mm"
@@ -715,6 +522,247 @@ pub fn landgraf(text: &str, model: &dyn Model) -> Result<Imported, Vec<CsvError>
         uncalibrated_max_mm: max,
         registration: Some(reg),
     })
+}
+
+/// Where a Landgraf file has the columns the importer reads.
+struct LandgrafColumns {
+    width: usize,
+    /// Timestamp, the six joints (rad), the tracker position (mm), in that order.
+    required: Vec<&'static str>,
+    req: Vec<usize>,
+    temp: Option<usize>,
+    /// The tracker's per-axis standard deviations, when the file has all three.
+    std_cols: Vec<usize>,
+    /// (column, its name in the file, its name in the campaign) of the metadata kept.
+    extras: Vec<(usize, &'static str, &'static str)>,
+    joint_names: Vec<String>,
+}
+
+/// One row of a Landgraf file, read and checked.
+struct LandgrafRow {
+    line: usize,
+    joints_deg: Vec<f64>,
+    tracker: Vector3<f64>,
+    stamp: Option<f64>,
+    temp_c: Option<f64>,
+    /// The tracker's standard deviation per axis (tracker frame, mm), when the file has it.
+    std: Option<Vector3<f64>>,
+    extra: Vec<String>,
+}
+
+impl LandgrafColumns {
+    /// The columns of the header; None (with the errors) when a required one is missing or
+    /// the file or the model is not of this kind.
+    fn find(
+        header: &[String],
+        header_line: usize,
+        model: &dyn Model,
+        errors: &mut Errors,
+    ) -> Option<LandgrafColumns> {
+        let header: Vec<&str> = header.iter().map(|h| h.trim()).collect();
+        if header.len() < 2 {
+            errors.push(
+                header_line,
+                None,
+                "no ';' in the header: not a Landgraf measurement file",
+            );
+            return None;
+        }
+        let n = model.joint_names().len();
+        if n != LANDGRAF_JOINTS.len() {
+            errors.push(
+                0,
+                None,
+                format!(
+                    "the {} model has {n} joints; Landgraf files have 6",
+                    model.name()
+                ),
+            );
+            return None;
+        }
+        let mut required = vec!["Timestamp"];
+        required.extend(LANDGRAF_JOINTS);
+        required.extend(["measurement_x", "measurement_y", "measurement_z"]);
+        let mut req = Vec::new();
+        for name in &required {
+            match find(&header, name) {
+                Some(i) => req.push(i),
+                None => errors.push(header_line, Some(name), "required column missing"),
+            }
+        }
+        if !errors.is_empty() {
+            return None;
+        }
+        let std_cols: Vec<usize> = [
+            "measurement_std_x",
+            "measurement_std_y",
+            "measurement_std_z",
+        ]
+        .iter()
+        .filter_map(|n| find(&header, n))
+        .collect();
+        Some(LandgrafColumns {
+            width: header.len(),
+            required,
+            req,
+            temp: find(&header, "measurement_temperature"),
+            std_cols,
+            extras: LANDGRAF_EXTRAS
+                .iter()
+                .filter_map(|(src, dst)| find(&header, src).map(|i| (i, *src, *dst)))
+                .collect(),
+            joint_names: (1..=n).map(|k| format!("q{k}_deg")).collect(),
+        })
+    }
+
+    /// One data row; None (with its errors) when a cell does not read.
+    fn row(&self, line: usize, cells: &[String], errors: &mut Errors) -> Option<LandgrafRow> {
+        let cells: Vec<&str> = cells.iter().map(String::as_str).collect();
+        if cells.len() != self.width {
+            errors.push(
+                line,
+                None,
+                format!("{} fields, the header has {}", cells.len(), self.width),
+            );
+            return None;
+        }
+        let read = |name: &str, cell: &str, errors: &mut Errors| {
+            let x = number(cell, true);
+            if x.is_none() {
+                errors.push(
+                    line,
+                    Some(name),
+                    format!("'{}' is not a finite number", shown(cell)),
+                );
+            }
+            x
+        };
+        let v: Vec<Option<f64>> = self
+            .required
+            .iter()
+            .zip(&self.req)
+            .map(|(name, &c)| read(name, cells[c], errors))
+            .collect();
+        let mut ok = v.iter().all(Option::is_some);
+        let temp_c = match self.temp {
+            Some(c) if !cells[c].trim().is_empty() => {
+                let t = read("measurement_temperature", cells[c], errors);
+                ok &= t.is_some();
+                t
+            }
+            _ => None,
+        };
+        let mut extra = Vec::with_capacity(self.extras.len());
+        for &(c, src, _) in &self.extras {
+            let cell = cells[c].trim();
+            match number(cell, true) {
+                _ if cell.is_empty() => extra.push(String::new()),
+                Some(x) => extra.push(x.to_string()),
+                None => {
+                    // A required column kept as metadata too was reported above already.
+                    if !self.required.contains(&src) {
+                        read(src, cell, errors);
+                    }
+                    ok = false;
+                }
+            }
+        }
+        if !ok {
+            return None;
+        }
+        let v: Vec<f64> = v.into_iter().flatten().collect();
+        let joints_deg: Vec<f64> = v[1..7].iter().map(|r| r.to_degrees()).collect();
+        check_limits(errors, line, &joints_deg, &self.joint_names, 0.0);
+        // A blank or non-positive std is unknown, as DATA.md's sx_mm..sz_mm allow.
+        let std = if self.std_cols.len() == 3 {
+            let s: Vec<Option<f64>> = self
+                .std_cols
+                .iter()
+                .map(|&c| number(cells[c], true).filter(|x| *x > 0.0))
+                .collect();
+            match s[..] {
+                [Some(x), Some(y), Some(z)] => Some(Vector3::new(x, y, z)),
+                _ => None,
+            }
+        } else {
+            None
+        };
+        Some(LandgrafRow {
+            line,
+            joints_deg,
+            tracker: Vector3::new(v[7], v[8], v[9]),
+            stamp: stamp_seconds(cells[self.req[0]]),
+            temp_c,
+            std,
+            extra,
+        })
+    }
+}
+
+/// The rows in the base frame of the registration, with their uncalibrated errors (against
+/// `nominal`); t_s from the first stamp when `times`.
+fn registered_rows(
+    raws: Vec<LandgrafRow>,
+    nominal: &[Vector3<f64>],
+    reg: &Registration,
+    times: bool,
+    errors: &mut Errors,
+) -> (Vec<Measurement>, Vec<f64>) {
+    let t0 = raws
+        .iter()
+        .filter_map(|r| r.stamp)
+        .fold(f64::INFINITY, f64::min);
+    let mut rows = Vec::with_capacity(raws.len());
+    let mut unc = Vec::with_capacity(raws.len());
+    for (k, (r, nom)) in raws.into_iter().zip(nominal).enumerate() {
+        let base = reg.rotation * r.tracker + reg.translation_mm;
+        if base.norm() > 5000.0 {
+            errors.push(
+                r.line,
+                None,
+                "registered position more than 5 m from the base",
+            );
+        }
+        unc.push((base - nom).norm());
+        let mut m = row(r.line, (k + 1).to_string(), r.joints_deg, base);
+        m.t_s = if times { r.stamp.map(|s| s - t0) } else { None };
+        m.temp_c = r.temp_c;
+        // Independent per-axis errors in the tracker frame, rotated into the base frame:
+        // the variance of base axis i is sum_j R_ij^2 s_j^2 (the diagonal of R S R^T).
+        if let Some(sd) = r.std {
+            let var = sd.component_mul(&sd);
+            m.std_mm = [0, 1, 2].map(|i| {
+                let v: f64 = (0..3).map(|j| reg.rotation[(i, j)].powi(2) * var[j]).sum();
+                Some(v.sqrt())
+            });
+        }
+        m.extra = r.extra;
+        rows.push(m);
+    }
+    (rows, unc)
+}
+
+/// The note that gives the tracker to base registration.
+fn registration_note(poses: usize, model: &dyn Model, reg: &Registration) -> String {
+    let r = &reg.rotation;
+    format!(
+        "{poses} poses; tracker to base registration (least squares against the nominal {} \
+         forward kinematics): translation ({:.3}, {:.3}, {:.3}) mm, rotation rows \
+         [{:.6} {:.6} {:.6}; {:.6} {:.6} {:.6}; {:.6} {:.6} {:.6}]",
+        model.name(),
+        reg.translation_mm.x,
+        reg.translation_mm.y,
+        reg.translation_mm.z,
+        r[(0, 0)],
+        r[(0, 1)],
+        r[(0, 2)],
+        r[(1, 0)],
+        r[(1, 1)],
+        r[(1, 2)],
+        r[(2, 0)],
+        r[(2, 1)],
+        r[(2, 2)]
+    )
 }
 
 /// The setup label of each of `n` files for [`landgraf_setups`]: the first of the
