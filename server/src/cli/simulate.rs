@@ -89,21 +89,7 @@ pub fn run(a: SimulateArgs) -> Result<(), CliError> {
         )));
     }
     // The truth model: the base model, the effects of a truth file, or `--effects`.
-    let mut file_truth: Option<CalibrationFile> = None;
-    if !matches!(a.truth.as_str(), "thesis" | "random" | "nominal") {
-        let path = a.truth.as_str();
-        let text = read_text(std::path::Path::new(path))?;
-        let file: CalibrationFile = serde_json::from_str(&text)
-            .map_err(|e| CliError::input(format!("--truth {path}: not a calibration file: {e}")))?;
-        if file.model != model.name() {
-            return Err(CliError::input(format!(
-                "--truth {path}: a {} calibration, but --model is {}",
-                file.model,
-                model.name()
-            )));
-        }
-        file_truth = Some(file);
-    }
+    let file_truth = truth_file(&a, model.as_ref())?;
     let mut effect_specs = file_truth
         .as_ref()
         .map(|f| f.effect_list())
@@ -139,8 +125,71 @@ pub fn run(a: SimulateArgs) -> Result<(), CliError> {
     };
     let truth_model = kinematics::workflow::model_at_level(truth_model, level)
         .map_err(|e| CliError::input(format!("--gravity: {e}")))?;
+    let truth = truth_values(
+        &a,
+        model.as_ref(),
+        truth_model.as_ref(),
+        file_truth.as_ref(),
+    )?;
+    let spec = simulation_spec(&a, poses(&a, model.as_ref())?)?;
+    let campaign = simulate(truth_model.as_ref(), &truth.si(), &spec).map_err(CliError::input)?;
+    let csv = write_campaign(&campaign);
+    if let Some(path) = &a.truth_out {
+        let file = CalibrationFile {
+            model: model.name().to_string(),
+            level: (level == 3).then_some(3),
+            effects: effect_specs
+                .iter()
+                .cloned()
+                .map(kinematics::report::EffectEntry::Spec)
+                .collect(),
+            effect_specs: vec![],
+            parameters: parameter_reports(&truth, None),
+            robot: kinematics::report::custom_robot(model.as_ref()),
+        };
+        write_output(path, to_json(&file))?;
+    }
+    match &a.out {
+        Some(path) => write_output(path, &csv)?,
+        None => out!("{csv}"),
+    }
+    Ok(())
+}
+
+/// The calibration file `--truth` names (None for `thesis`, `random`, `nominal`), checked to
+/// be of `model`.
+fn truth_file(
+    a: &SimulateArgs,
+    model: &dyn kinematics::Model,
+) -> Result<Option<CalibrationFile>, CliError> {
+    let mut file_truth: Option<CalibrationFile> = None;
+    if !matches!(a.truth.as_str(), "thesis" | "random" | "nominal") {
+        let path = a.truth.as_str();
+        let text = read_text(std::path::Path::new(path))?;
+        let file: CalibrationFile = serde_json::from_str(&text)
+            .map_err(|e| CliError::input(format!("--truth {path}: not a calibration file: {e}")))?;
+        if file.model != model.name() {
+            return Err(CliError::input(format!(
+                "--truth {path}: a {} calibration, but --model is {}",
+                file.model,
+                model.name()
+            )));
+        }
+        file_truth = Some(file);
+    }
+    Ok(file_truth)
+}
+
+/// The true parameter values: the `--truth` geometry on the truth model's parameters, then
+/// `--set`.
+fn truth_values(
+    a: &SimulateArgs,
+    model: &dyn kinematics::Model,
+    truth_model: &dyn kinematics::Model,
+    file_truth: Option<&CalibrationFile>,
+) -> Result<ParameterSet, CliError> {
     let specs = truth_model.parameters();
-    let geometry: ParameterSet = match (a.truth.as_str(), &file_truth) {
+    let geometry: ParameterSet = match (a.truth.as_str(), file_truth) {
         ("thesis", _) => thesis_arm1(model.name(), model.parameters())
             .ok_or_else(|| CliError::input("no thesis truth for this model"))?,
         ("random", _) => random_truth(model.parameters(), a.seed.wrapping_add(1000)),
@@ -168,8 +217,13 @@ pub fn run(a: SimulateArgs) -> Result<(), CliError> {
                 .map_err(|e| CliError::input(format!("--set: {e}")))?;
         }
     }
+    Ok(truth)
+}
+
+/// The identification poses of `--poses`: the boundary set, or N random workspace poses.
+fn poses(a: &SimulateArgs, model: &dyn kinematics::Model) -> Result<Vec<Vec<f64>>, CliError> {
     let default_count = if model.name() == "serial" { 12 } else { 15 };
-    let poses: Vec<Vec<f64>> = if a.poses == "boundary" {
+    Ok(if a.poses == "boundary" {
         boundary_poses_deg(default_count)
             .into_iter()
             .map(|q| q.to_vec())
@@ -189,7 +243,12 @@ pub fn run(a: SimulateArgs) -> Result<(), CliError> {
             .into_iter()
             .map(|q| q.to_vec())
             .collect()
-    };
+    })
+}
+
+/// The simulation settings of the options: cycles, noise, directions, payloads,
+/// temperature, timing.
+fn simulation_spec(a: &SimulateArgs, poses: Vec<Vec<f64>>) -> Result<SimulationSpec, CliError> {
     let encoder = match &a.encoder_noise_deg {
         None => ENCODER_NOISE_DEG.to_vec(),
         Some(list) => list
@@ -240,26 +299,5 @@ pub fn run(a: SimulateArgs) -> Result<(), CliError> {
         ));
     }
     spec.seconds_per_measurement = a.seconds_per_measurement;
-    let campaign = simulate(truth_model.as_ref(), &truth.si(), &spec).map_err(CliError::input)?;
-    let csv = write_campaign(&campaign);
-    if let Some(path) = &a.truth_out {
-        let file = CalibrationFile {
-            model: model.name().to_string(),
-            level: (level == 3).then_some(3),
-            effects: effect_specs
-                .iter()
-                .cloned()
-                .map(kinematics::report::EffectEntry::Spec)
-                .collect(),
-            effect_specs: vec![],
-            parameters: parameter_reports(&truth, None),
-            robot: kinematics::report::custom_robot(model.as_ref()),
-        };
-        write_output(path, to_json(&file))?;
-    }
-    match &a.out {
-        Some(path) => write_output(path, &csv)?,
-        None => out!("{csv}"),
-    }
-    Ok(())
+    Ok(spec)
 }
