@@ -598,49 +598,7 @@ pub fn identify_with_replicates(
         );
     }
 
-    // Levenberg-Marquardt from the given start (the nominal model unless told otherwise).
-    let mut rng = StdRng::seed_from_u64(opts.seed);
-    let mut starts = 1;
-    // The rank analysis' Jacobian, restricted to the kept columns, is LM's first one.
-    let kept_columns: Vec<usize> = free
-        .iter()
-        .filter_map(|c| requested.iter().position(|r| r == c))
-        .collect();
-    let first = (x0.iter().all(|v| v.is_finite())).then(|| x0.select_columns(&kept_columns));
-    let mut best = run_lm(model, samples, &p0, &free, opts.tolerance, first);
-    let poor = |o: &Option<LmOutcome>| match o {
-        None => true,
-        Some(o) => !o.converged || o.rms_mm > opts.poor_fit_rms_mm,
-    };
-    if poor(&best) {
-        // Multi-start: random deviations of a few times the typical magnitudes.
-        for _ in 0..opts.multistart {
-            let mut s = p0.clone();
-            for &i in &free {
-                let spec = &start.specs[i];
-                let span = 3.0 * spec.typical * spec.unit.to_si();
-                s[i] += rng.random_range(-span..=span);
-            }
-            starts += 1;
-            let o = run_lm(model, samples, &s, &free, opts.tolerance, None);
-            let better = match (&o, &best) {
-                (Some(a), Some(b)) => a.rms_mm < b.rms_mm,
-                (Some(_), None) => true,
-                _ => false,
-            };
-            if better {
-                best = o;
-            }
-            if !poor(&best) {
-                break;
-            }
-        }
-    }
-    let Some(lm) = best else {
-        return Err(IdentifyError::Failed(format!(
-            "no finite solution from {starts} starts; the data may not belong to this model"
-        )));
-    };
+    let (lm, starts) = fit_with_restarts(model, start, samples, &x0, &requested, &free, opts)?;
     if lm.rms_mm > opts.poor_fit_rms_mm {
         warnings.push(format!(
             "poor fit: RMS position error {:.3} mm after {starts} starts; the campaign may \
@@ -648,7 +606,6 @@ pub fn identify_with_replicates(
             lm.rms_mm
         ));
     }
-
     let mut params = lm.params.clone();
     let mut solver = SolverReport {
         method: "levenberg-marquardt".into(),
@@ -658,45 +615,13 @@ pub fn identify_with_replicates(
         starts,
         termination: lm.termination.clone(),
     };
-
     if opts.residual == Residual::Linf {
-        let steps: Vec<f64> = free
-            .iter()
-            .map(|&i| 0.2 * start.specs[i].typical * start.specs[i].unit.to_si())
-            .collect();
-        match run_nelder_mead(
-            model,
-            samples,
-            &params,
-            &free,
-            &steps,
-            opts.max_nelder_mead_iterations,
-        ) {
-            Ok((p, _cost, iters, restarts)) => {
-                params = p;
-                solver = SolverReport {
-                    method: "nelder-mead (argmin), started from the levenberg-marquardt solution"
-                        .into(),
-                    converged: iters < opts.max_nelder_mead_iterations as usize,
-                    iterations: iters,
-                    evaluations: iters,
-                    starts: restarts,
-                    termination: if iters < opts.max_nelder_mead_iterations as usize {
-                        "simplex converged".into()
-                    } else {
-                        "iteration limit reached".into()
-                    },
-                };
-                warnings.push(
-                    "R_inf residual: standard deviations are the least-squares approximation at \
-                     the minimax solution"
-                        .into(),
-                );
-            }
-            Err(e) => {
-                return Err(IdentifyError::Failed(format!("nelder-mead: {e}")));
-            }
-        }
+        (params, solver) = minimax_refinement(model, start, samples, params, &free, opts)?;
+        warnings.push(
+            "R_inf residual: standard deviations are the least-squares approximation at the \
+             minimax solution"
+                .into(),
+        );
     }
 
     let errors = crate::accuracy::position_errors_mm(model, &params, samples);
@@ -740,6 +665,104 @@ pub fn identify_with_replicates(
         solver,
         warnings,
     })
+}
+
+/// Levenberg-Marquardt from the given start (the nominal model unless told otherwise), and
+/// from random starts around it while the fit stays poor (unconverged, or an RMS above
+/// `opts.poor_fit_rms_mm`): the best outcome and the number of starts.
+fn fit_with_restarts(
+    model: &dyn Model,
+    start: &ParameterSet,
+    samples: &[Sample],
+    x0: &DMatrix<f64>,
+    requested: &[usize],
+    free: &[usize],
+    opts: &IdentifyOptions,
+) -> Result<(LmOutcome, usize), IdentifyError> {
+    let p0 = start.si();
+    let mut rng = StdRng::seed_from_u64(opts.seed);
+    let mut starts = 1;
+    // The rank analysis' Jacobian, restricted to the kept columns, is LM's first one.
+    let kept_columns: Vec<usize> = free
+        .iter()
+        .filter_map(|c| requested.iter().position(|r| r == c))
+        .collect();
+    let first = (x0.iter().all(|v| v.is_finite())).then(|| x0.select_columns(&kept_columns));
+    let mut best = run_lm(model, samples, &p0, free, opts.tolerance, first);
+    let poor = |o: &Option<LmOutcome>| match o {
+        None => true,
+        Some(o) => !o.converged || o.rms_mm > opts.poor_fit_rms_mm,
+    };
+    if poor(&best) {
+        // Multi-start: random deviations of a few times the typical magnitudes.
+        for _ in 0..opts.multistart {
+            let mut s = p0.clone();
+            for &i in free {
+                let spec = &start.specs[i];
+                let span = 3.0 * spec.typical * spec.unit.to_si();
+                s[i] += rng.random_range(-span..=span);
+            }
+            starts += 1;
+            let o = run_lm(model, samples, &s, free, opts.tolerance, None);
+            let better = match (&o, &best) {
+                (Some(a), Some(b)) => a.rms_mm < b.rms_mm,
+                (Some(_), None) => true,
+                _ => false,
+            };
+            if better {
+                best = o;
+            }
+            if !poor(&best) {
+                break;
+            }
+        }
+    }
+    match best {
+        Some(lm) => Ok((lm, starts)),
+        None => Err(IdentifyError::Failed(format!(
+            "no finite solution from {starts} starts; the data may not belong to this model"
+        ))),
+    }
+}
+
+/// The R_inf (minimax) residual: Nelder-Mead (argmin) from the least-squares solution.
+fn minimax_refinement(
+    model: &dyn Model,
+    start: &ParameterSet,
+    samples: &[Sample],
+    params: Vec<f64>,
+    free: &[usize],
+    opts: &IdentifyOptions,
+) -> Result<(Vec<f64>, SolverReport), IdentifyError> {
+    let steps: Vec<f64> = free
+        .iter()
+        .map(|&i| 0.2 * start.specs[i].typical * start.specs[i].unit.to_si())
+        .collect();
+    let (p, _cost, iters, restarts) = run_nelder_mead(
+        model,
+        samples,
+        &params,
+        free,
+        &steps,
+        opts.max_nelder_mead_iterations,
+    )
+    .map_err(|e| IdentifyError::Failed(format!("nelder-mead: {e}")))?;
+    let converged = iters < opts.max_nelder_mead_iterations as usize;
+    Ok((
+        p,
+        SolverReport {
+            method: "nelder-mead (argmin), started from the levenberg-marquardt solution".into(),
+            converged,
+            iterations: iters,
+            evaluations: iters,
+            starts: restarts,
+            termination: if converged {
+                "simplex converged".into()
+            } else {
+                "iteration limit reached".into()
+            },
+        },
+    ))
 }
 
 /// Parameter uncertainty at a least-squares solution: the SVD (eq. 4.56) of the
