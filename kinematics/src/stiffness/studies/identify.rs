@@ -1,0 +1,247 @@
+//! Stiffness identification from load tests (section 5.4.1).
+
+use super::*;
+
+/// One load test of an arm, in the form of Table 9-5 / 9-6: a pose, a modification of the
+/// structure, a force at a point and the displacement measured along one axis.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LoadTest {
+    pub joints_deg: [f64; 3],
+    /// Link 3 (and joints B, C) removed.
+    #[serde(default)]
+    pub without_link3: bool,
+    /// Drive D0 bridged by a rigid connection.
+    #[serde(default)]
+    pub d0_fixed: bool,
+    /// `joint_a`, `joint_b` or `tcp`.
+    pub at: String,
+    pub force_n: [f64; 3],
+    /// `x`, `y` or `z`.
+    pub axis: String,
+    pub measured_mm: f64,
+}
+
+/// `paracal stiffness identify` and the `stiffness_identify` job.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StiffnessIdentifyRequest {
+    /// Values to identify ([`ArmParam::name`]); the thesis fitted drives 1, 4, D0 and link 5.
+    #[serde(default = "default_identify_values")]
+    pub values: Vec<String>,
+    /// The load tests; `None`: the eight of Table 9-6.
+    #[serde(default)]
+    pub cases: Option<Vec<LoadTest>>,
+    /// Nelder-Mead iterations at most.
+    #[serde(default = "default_identify_iterations")]
+    pub iterations: u64,
+}
+
+fn default_identify_values() -> Vec<String> {
+    ["drive1", "drive4", "d0_tilt", "d0_main", "link5"]
+        .map(String::from)
+        .to_vec()
+}
+
+fn default_identify_iterations() -> u64 {
+    300
+}
+
+impl Default for StiffnessIdentifyRequest {
+    fn default() -> Self {
+        StiffnessIdentifyRequest {
+            values: default_identify_values(),
+            cases: None,
+            iterations: default_identify_iterations(),
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct IdentifiedStiffness {
+    pub name: String,
+    pub unit: String,
+    /// The model's value before (Table 9-4 as read, `docs/stiffness.md`).
+    pub start: f64,
+    pub identified: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct IdentifiedCase {
+    pub case: usize,
+    pub measured_mm: f64,
+    pub before_mm: f64,
+    pub after_mm: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StiffnessIdentifyReport {
+    /// `table_9_6` or `given`.
+    pub source: String,
+    pub values: Vec<IdentifiedStiffness>,
+    pub cases: Vec<IdentifiedCase>,
+    /// R of eq. 5.56 before and after.
+    pub residual_before: f64,
+    pub residual_after: f64,
+    pub iterations: u64,
+}
+
+impl StiffnessIdentifyRequest {
+    /// The parameters and load cases, or a message naming the offending field.
+    pub fn validate(&self) -> Result<(Vec<ArmParam>, Vec<arm::LoadCase>), String> {
+        let mut params = Vec::new();
+        for name in &self.values {
+            let p = ArmParam::from_name(name).ok_or_else(|| {
+                let all: Vec<&str> = ArmParam::ALL.iter().map(|p| p.name()).collect();
+                format!("values: unknown value '{name}' (one of {})", all.join(", "))
+            })?;
+            if params.contains(&p) {
+                return Err(format!("values: '{name}' is given twice"));
+            }
+            params.push(p);
+        }
+        if params.is_empty() {
+            return Err("values: give at least one value to identify".into());
+        }
+        if !(1..=100_000).contains(&self.iterations) {
+            return Err(format!(
+                "iterations: {} is out of range 1..=100000",
+                self.iterations
+            ));
+        }
+        let cases = match &self.cases {
+            None => arm::load_cases(),
+            Some(tests) => tests
+                .iter()
+                .enumerate()
+                .map(|(i, t)| load_test_case(i, t))
+                .collect::<Result<Vec<_>, _>>()?,
+        };
+        if cases.len() < params.len() {
+            return Err(format!(
+                "cases: {} load tests cannot determine {} values",
+                cases.len(),
+                params.len()
+            ));
+        }
+        Ok((params, cases))
+    }
+}
+
+fn load_test_case(i: usize, t: &LoadTest) -> Result<arm::LoadCase, String> {
+    let field = |f: &str| format!("cases[{i}].{f}");
+    if t.joints_deg.iter().any(|v| !v.is_finite()) {
+        return Err(format!("{}: must be finite", field("joints_deg")));
+    }
+    if t.force_n.iter().any(|v| !v.is_finite()) || t.force_n.iter().all(|&v| v == 0.0) {
+        return Err(format!("{}: must be finite and not zero", field("force_n")));
+    }
+    if !t.measured_mm.is_finite() || t.measured_mm == 0.0 {
+        return Err(format!(
+            "{}: must be finite and not zero (eq. 5.54 divides by it)",
+            field("measured_mm")
+        ));
+    }
+    let at = match t.at.as_str() {
+        "joint_a" => arm::LoadPoint::JointA,
+        "joint_b" => arm::LoadPoint::JointB,
+        "tcp" => arm::LoadPoint::Tcp,
+        other => {
+            return Err(format!(
+                "{}: '{other}' is not joint_a, joint_b or tcp",
+                field("at")
+            ))
+        }
+    };
+    let axis = match t.axis.as_str() {
+        "x" => 0,
+        "y" => 1,
+        "z" => 2,
+        other => return Err(format!("{}: '{other}' is not x, y or z", field("axis"))),
+    };
+    if t.without_link3 && at == arm::LoadPoint::Tcp {
+        // Without link 3 the TCP hangs on joint A alone: a mechanism under any TCP load.
+        return Err(format!(
+            "{}: a load at the TCP needs link 3 (without_link3 is set)",
+            field("at")
+        ));
+    }
+    Ok(arm::LoadCase {
+        case: i as u32 + 1,
+        joints_deg: t.joints_deg,
+        config: ArmConfig {
+            without_link3: t.without_link3,
+            d0_fixed: t.d0_fixed,
+            link5_fixed: false,
+        },
+        at,
+        force: t.force_n,
+        axis,
+        measured_mm: t.measured_mm,
+        thesis_modelled_mm: f64::NAN,
+    })
+}
+
+/// Identifies the requested stiffness values from load tests (section 5.4.1: Nelder-Mead on
+/// R of eq. 5.52-5.56, as the thesis does with fminsearch), starting from `a`.
+pub fn identify_report(
+    a: &ArmStiffness,
+    req: &StiffnessIdentifyRequest,
+) -> Result<StiffnessIdentifyReport, String> {
+    let (params, cases) = req.validate()?;
+    let before: Vec<f64> = cases
+        .iter()
+        .map(|c| arm::model_load_case(a, c))
+        .collect::<Result<_, _>>()
+        .map_err(|e| format!("the model cannot solve a load test before the fit: {e}"))?;
+    // A value that none of the tests sees cannot be identified from them: say so instead of
+    // returning its start value as if it were a result.
+    for p in &params {
+        let mut changed = a.clone();
+        p.set(&mut changed, 2.0 * p.get(a));
+        let moved = cases.iter().zip(&before).any(|(c, &b)| {
+            arm::model_load_case(&changed, c)
+                .is_ok_and(|m| (m - b).abs() > 1e-9 * b.abs().max(1e-6))
+        });
+        if !moved {
+            return Err(format!(
+                "values: '{}' does not change any of the load tests (doubled, every modelled \
+                 displacement stays the same); it cannot be identified from them",
+                p.name()
+            ));
+        }
+    }
+    let fit = identify_arm_stiffness(a, &params, &cases, req.iterations)
+        .map_err(|e| format!("identification failed: {e}"))?;
+    let measured: Vec<f64> = cases.iter().map(|c| c.measured_mm).collect();
+    Ok(StiffnessIdentifyReport {
+        source: if req.cases.is_some() {
+            "given"
+        } else {
+            "table_9_6"
+        }
+        .into(),
+        values: params
+            .iter()
+            .map(|p| IdentifiedStiffness {
+                name: p.name().into(),
+                unit: p.unit().into(),
+                start: p.get(a),
+                identified: p.get(&fit.arm),
+            })
+            .collect(),
+        cases: cases
+            .iter()
+            .enumerate()
+            .map(|(i, c)| IdentifiedCase {
+                case: c.case as usize,
+                measured_mm: c.measured_mm,
+                before_mm: before[i],
+                after_mm: fit.modelled_mm[i],
+            })
+            .collect(),
+        residual_before: load_case_residual(&measured, &before),
+        residual_after: fit.residual,
+        iterations: fit.iterations,
+    })
+}
