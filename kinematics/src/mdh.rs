@@ -361,11 +361,6 @@ impl MdhModel {
         self.desc.joints.len()
     }
 
-    /// Index of joint k's (0-based) parameter `offset` ([`A`], [`ALPHA`], ...).
-    pub fn joint_param(&self, k: usize, offset: usize) -> usize {
-        6 + PER_JOINT * k + offset
-    }
-
     /// Index of the first tool parameter.
     pub fn tool_index(&self) -> usize {
         6 + PER_JOINT * self.joint_count()

@@ -21,6 +21,7 @@
 pub mod analysis;
 pub mod arm;
 pub mod elements;
+mod error;
 pub mod gravity;
 pub mod level3;
 pub mod solver;
@@ -33,6 +34,7 @@ use std::sync::Arc;
 use nalgebra::{DMatrix, DVector, Matrix3, Matrix6, Vector3, Vector6};
 
 pub use elements::Element;
+pub use error::StiffnessError;
 
 /// Skew-symmetric matrix of the cross product `r x .` (eq. 5.5).
 pub fn skew(r: &Vector3<f64>) -> Matrix3<f64> {
@@ -45,14 +47,6 @@ pub fn transfer(r: &Vector3<f64>) -> Matrix6<f64> {
     let mut v = Matrix6::identity();
     v.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-skew(r)));
     v
-}
-
-/// Block-diagonal rotation `R` of eq. 5.9 (columns: the local axes in global coordinates).
-pub fn rot6(r: &Matrix3<f64>) -> Matrix6<f64> {
-    let mut m = Matrix6::zeros();
-    m.fixed_view_mut::<3, 3>(0, 0).copy_from(r);
-    m.fixed_view_mut::<3, 3>(3, 3).copy_from(r);
-    m
 }
 
 /// Direction names of a node's or element's six DOFs.
@@ -176,52 +170,6 @@ impl Default for SolveOptions {
         }
     }
 }
-
-/// Errors of a stiffness solve.
-#[derive(Debug, Clone, PartialEq)]
-pub enum StiffnessError {
-    /// The structure is inconsistent (bad node index, bad element data).
-    Invalid(String),
-    /// The structure has a free motion that the load excites: a mechanism, not solvable.
-    /// `motion` lists the largest components of the free motion (node, DOF, relative size).
-    Mechanism {
-        message: String,
-        motion: Vec<(String, &'static str, f64)>,
-    },
-    /// The linear system is too ill-conditioned for a trustworthy result (thesis 5.2.3).
-    IllConditioned { residual: f64 },
-}
-
-impl std::fmt::Display for StiffnessError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            StiffnessError::Invalid(m) => write!(f, "invalid structure: {m}"),
-            StiffnessError::Mechanism { message, motion } => {
-                write!(f, "mechanism: {message}")?;
-                if !motion.is_empty() {
-                    let parts: Vec<String> = motion
-                        .iter()
-                        .map(|(n, d, a)| format!("{n}.{d} {a:.3}"))
-                        .collect();
-                    write!(f, "; free motion: {}", parts.join(", "))?;
-                }
-                Ok(())
-            }
-            StiffnessError::IllConditioned { residual } if !residual.is_finite() => write!(
-                f,
-                "the solution is not finite (relative residual {residual}): the loads are too \
-                 large for double precision, or the structure is singular"
-            ),
-            StiffnessError::IllConditioned { residual } => write!(
-                f,
-                "ill-conditioned system (relative residual {residual:.2e}): the structure is \
-                 close to singular (for an arm: the pose is too close to a singularity)"
-            ),
-        }
-    }
-}
-
-impl std::error::Error for StiffnessError {}
 
 /// Result of a solve.
 #[derive(Debug, Clone)]

@@ -187,15 +187,6 @@ impl StructureSpec {
             .map_err(|e| StiffnessError::Invalid(format!("structure JSON: {e}")))
     }
 
-    /// Index of each node by name.
-    pub fn node_index(&self) -> HashMap<&str, usize> {
-        self.nodes
-            .iter()
-            .enumerate()
-            .map(|(i, n)| (n.name.as_str(), i))
-            .collect()
-    }
-
     /// Validates and builds the structure; errors name the node or element.
     pub fn build(&self) -> Result<Structure, StiffnessError> {
         let bad = |m: String| StiffnessError::Invalid(m);
