@@ -138,10 +138,12 @@ fn check_description(d: &str) -> ApiResult<String> {
 /// queries; it is kept serialised until a write changes it. The generation counter is bumped
 /// after each such write commits and read before each rebuild, so a list built from data
 /// older than the newest write is never served. The age limit bounds how stale the list can
-/// be should another server write to the same SQLite file; on PostgreSQL, where several
-/// servers are the point, the list is not cached.
+/// be should another server write to the same SQLite file. A cache made `shared` (the
+/// database is PostgreSQL, where several servers are the point and their writes are not
+/// seen here) keeps nothing: every list is built from the database.
 #[derive(Default)]
 pub struct ListCache {
+    shared: bool,
     generation: AtomicU64,
     cached: Mutex<Option<(u64, Instant, Bytes)>>,
 }
@@ -149,12 +151,23 @@ pub struct ListCache {
 const LIST_MAX_AGE: Duration = Duration::from_secs(1);
 
 impl ListCache {
+    /// `shared`: other servers write to the database too (nothing is cached).
+    pub fn new(shared: bool) -> ListCache {
+        ListCache {
+            shared,
+            ..ListCache::default()
+        }
+    }
+
     pub fn invalidate(&self) {
         self.generation.fetch_add(1, Ordering::SeqCst);
     }
 
     fn get(&self) -> (u64, Option<Bytes>) {
         let generation = self.generation.load(Ordering::SeqCst);
+        if self.shared {
+            return (generation, None);
+        }
         let hit = self.cached.lock().ok().and_then(|c| match c.as_ref() {
             Some((g, at, bytes)) if *g == generation && at.elapsed() < LIST_MAX_AGE => {
                 Some(bytes.clone())
@@ -165,6 +178,9 @@ impl ListCache {
     }
 
     fn put(&self, generation: u64, bytes: Bytes) {
+        if self.shared {
+            return;
+        }
         if let Ok(mut c) = self.cached.lock() {
             *c = Some((generation, Instant::now(), bytes));
         }
@@ -178,10 +194,9 @@ async fn list_campaigns(
     State(state): State<AppState>,
     ApiQuery(q): ApiQuery<ArchivedQuery>,
 ) -> ApiResult<Response> {
-    // The archived list is rarely asked for; on PostgreSQL other servers write too, and a
-    // list they changed must not be served from here: both built each time, never cached.
-    if q.archived.unwrap_or(false) || db::engine(&state.db) == db::Engine::Postgres {
-        let list = build_campaign_list(&state.db, q.archived.unwrap_or(false)).await?;
+    if q.archived.unwrap_or(false) {
+        // Rarely asked for: built each time, never cached.
+        let list = build_campaign_list(&state.db, true).await?;
         return Ok(Json(list).into_response());
     }
     let (generation, hit) = state.campaign_list.get();

@@ -103,12 +103,13 @@ impl AppState {
             );
         }
         let (shutdown_tx, shutdown) = watch::channel(false);
+        let shared = db::engine(&db) == db::Engine::Postgres;
         let state = AppState {
             db,
             config: Arc::new(config),
             jobs: Arc::new(runner::JobQueue::new()),
             access: Arc::new(auth::Access::default()),
-            campaign_list: Arc::new(campaigns::ListCache::default()),
+            campaign_list: Arc::new(campaigns::ListCache::new(shared)),
             shutdown,
             shutdown_tx: Arc::new(shutdown_tx),
         };

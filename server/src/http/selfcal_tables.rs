@@ -9,7 +9,7 @@ use serde_json::Value;
 
 use super::db::{self, Db, Violation};
 use super::error::ApiResult;
-use super::store::{first_line, json_text, SELFCAL_LAYOUT};
+use super::store::{header_columns, json_text, SELFCAL_LAYOUT};
 use super::uploads::{ArmCounts, Preview, Uploaded};
 use super::ApiError;
 
@@ -47,13 +47,6 @@ fn selfcal_labels(rows: &[ObjectPoseReading]) -> Vec<String> {
     arms
 }
 
-fn selfcal_columns(text: &str) -> Vec<String> {
-    first_line(text)
-        .split(',')
-        .map(|c| c.trim().trim_matches('"').to_string())
-        .collect()
-}
-
 fn selfcal_row_json(r: &ObjectPoseReading) -> Value {
     serde_json::json!({
         "line": r.line,
@@ -87,7 +80,7 @@ pub fn selfcal_preview(text: &str, rows: &[ObjectPoseReading], size_bytes: usize
         arms,
         arm_counts,
         layout: SELFCAL_LAYOUT.into(),
-        columns: selfcal_columns(text),
+        columns: header_columns(text),
         extra_columns: Vec::new(),
         preview: rows.iter().take(20).map(selfcal_row_json).collect(),
         size_bytes,
@@ -105,7 +98,7 @@ pub async fn store_selfcal(
     by: &str,
 ) -> ApiResult<Uploaded> {
     let arms = selfcal_labels(rows);
-    let columns = selfcal_columns(text);
+    let columns = header_columns(text);
     let inserted: Result<(i64,), sqlx::Error> = sqlx::query_as(
         "INSERT INTO measurement_sets (campaign_id, filename, layout, columns, extra_columns,
             arms, row_count, size_bytes, uploaded_by, created_at, raw)

@@ -89,11 +89,16 @@ pub const SELFCAL_LAYOUT: &str = "selfcal";
 
 /// A self-calibration table: the header names `alpha_r_deg` and no TCP position.
 pub fn is_selfcal_table(text: &str) -> bool {
-    let cols: Vec<&str> = first_line(text)
+    let cols = header_columns(text);
+    cols.iter().any(|c| c == "alpha_r_deg") && !cols.iter().any(|c| c == "x_mm")
+}
+
+/// The column names of a text file's header, trimmed and unquoted.
+pub fn header_columns(text: &str) -> Vec<String> {
+    first_line(text)
         .split(',')
-        .map(|c| c.trim().trim_matches('"'))
-        .collect();
-    cols.contains(&"alpha_r_deg") && !cols.contains(&"x_mm")
+        .map(|c| c.trim().trim_matches('"').to_string())
+        .collect()
 }
 
 /// A value as the JSON text a column stores; a failure is the server's (500), never an

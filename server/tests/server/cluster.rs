@@ -153,6 +153,33 @@ fn quantile(sorted: &[f64], q: f64) -> f64 {
 
 /// One client: creates a campaign, uploads a file to it, submits a job, reads the job; over
 /// and over, on servers `bases` in turn, moving on when one does not answer.
+/// Sends one request of the load test: its latency under `kind` and its JSON when the server
+/// answers (with `status`), a refusal counted when it does not (the killed server).
+async fn timed_send(
+    ledger: &Mutex<Ledger>,
+    kind: &'static str,
+    request: reqwest::RequestBuilder,
+    status: u16,
+) -> Option<Value> {
+    let t = Instant::now();
+    let Ok(r) = request.send().await else {
+        ledger.lock().unwrap().refused += 1;
+        return None;
+    };
+    assert_eq!(r.status(), status, "{kind}");
+    // A server killed between the status line and the body: an answer not received.
+    let Ok(body) = r.json::<Value>().await else {
+        ledger.lock().unwrap().refused += 1;
+        return None;
+    };
+    ledger
+        .lock()
+        .unwrap()
+        .latencies
+        .push((kind, t.elapsed().as_secs_f64()));
+    Some(body)
+}
+
 async fn client_loop(
     k: usize,
     bases: Vec<String>,
@@ -164,45 +191,22 @@ async fn client_loop(
     while !stop.load(Ordering::SeqCst) {
         let base = &bases[(k + round) % bases.len()];
         round += 1;
-        let timed = |t: Instant| t.elapsed().as_secs_f64();
-        let t = Instant::now();
-        let Ok(r) = http
+        let create = http
             .post(format!("{base}/api/campaigns"))
-            .json(&json!({"name": format!("load {k}-{round}")}))
-            .send()
-            .await
-        else {
-            ledger.lock().unwrap().refused += 1;
+            .json(&json!({"name": format!("load {k}-{round}")}));
+        let Some(c) = timed_send(&ledger, "create campaign", create, 201).await else {
             continue;
         };
-        assert_eq!(r.status(), 201);
-        let campaign = r.json::<Value>().await.unwrap()["id"].as_i64().unwrap();
-        ledger
-            .lock()
-            .unwrap()
-            .latencies
-            .push(("create campaign", timed(t)));
-        let csv = campaign_csv("1", (k * 1000 + round) as u64, 3);
-        let t = Instant::now();
-        let Ok(r) = http
+        let campaign = c["id"].as_i64().unwrap();
+        let upload = http
             .post(format!("{base}/api/campaigns/{campaign}/measurements"))
             .header("content-type", "text/csv")
-            .body(csv)
-            .send()
-            .await
-        else {
-            ledger.lock().unwrap().refused += 1;
+            .body(campaign_csv("1", (k * 1000 + round) as u64, 3));
+        let Some(u) = timed_send(&ledger, "upload", upload, 201).await else {
             continue;
         };
-        assert_eq!(r.status(), 201);
-        let set = r.json::<Value>().await.unwrap()["measurement_set"]
-            .as_i64()
-            .unwrap();
-        {
-            let mut l = ledger.lock().unwrap();
-            l.latencies.push(("upload", timed(t)));
-            l.uploads.push((campaign, set, 30));
-        }
+        let set = u["measurement_set"].as_i64().unwrap();
+        ledger.lock().unwrap().uploads.push((campaign, set, 30));
         // Mostly quick identifications; every eighth a pose selection of about a second, so
         // that jobs are running when a server dies.
         let body = if round.is_multiple_of(8) {
@@ -210,36 +214,16 @@ async fn client_loop(
         } else {
             json!({"kind": "identify"})
         };
-        let t = Instant::now();
-        let Ok(r) = http
+        let submit = http
             .post(format!("{base}/api/campaigns/{campaign}/jobs"))
-            .json(&body)
-            .send()
-            .await
-        else {
-            ledger.lock().unwrap().refused += 1;
+            .json(&body);
+        let Some(j) = timed_send(&ledger, "submit job", submit, 202).await else {
             continue;
         };
-        assert_eq!(r.status(), 202);
-        let job = r.json::<Value>().await.unwrap()["id"].as_i64().unwrap();
-        {
-            let mut l = ledger.lock().unwrap();
-            l.latencies.push(("submit job", timed(t)));
-            l.jobs.push(job);
-        }
-        let t = Instant::now();
-        if http
-            .get(format!("{base}/api/jobs/{job}"))
-            .send()
-            .await
-            .is_ok()
-        {
-            ledger
-                .lock()
-                .unwrap()
-                .latencies
-                .push(("read job", timed(t)));
-        }
+        let job = j["id"].as_i64().unwrap();
+        ledger.lock().unwrap().jobs.push(job);
+        let read = http.get(format!("{base}/api/jobs/{job}"));
+        timed_send(&ledger, "read job", read, 200).await;
         // A lab's pace, not a flood: the 2-core test machine must finish the jobs too.
         tokio::time::sleep(Duration::from_millis(1000)).await;
     }
@@ -401,4 +385,80 @@ async fn two_servers_under_load_and_one_killed_lose_nothing() {
         !orphans.is_empty(),
         "a job was running on the killed server"
     );
+}
+
+/// A job whose row no longer names this server (another took it after this one fell
+/// silent) is stopped here, its result is not stored, and the sweep queues it again; it then
+/// runs to one result. On both engines: one server plays the silent one.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_job_taken_from_a_silent_server_keeps_none_of_its_late_result() {
+    let s = TestServer::start_with(|c| {
+        c.workers = 1;
+        c.job_timeout = Duration::from_secs(2);
+    })
+    .await;
+    let id = s.create_campaign("taken").await;
+    assert_eq!(s.upload(id, &campaign_csv("1", 5, 5)).await.status(), 201);
+    let r = s
+        .submit(
+            id,
+            json!({"kind": "select_poses", "count": 15, "candidates": 20000}),
+        )
+        .await;
+    let job = r.json::<Value>().await.unwrap()["id"].as_i64().unwrap();
+    super::common::wait_status(&s.client, &s.base, job, "running", Duration::from_secs(30)).await;
+    // As a server that was silent finds it: another server took the job and is alive.
+    sqlx::query(
+        "UPDATE jobs SET worker = 'other-1-00000000', heartbeat_at = '2999-01-01T00:00:00.000Z'
+         WHERE id = $1 AND status = 'running'",
+    )
+    .bind(job)
+    .execute(&s.state.db)
+    .await
+    .unwrap();
+    // This server stops its run at its next heartbeat and stores nothing of it.
+    let t = Instant::now();
+    while !s.state.jobs.running_here().is_empty() {
+        assert!(
+            t.elapsed() < Duration::from_secs(120),
+            "the run was not stopped"
+        );
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    let row: (String, Option<String>, i64) = sqlx::query_as(
+        "SELECT status, worker, (SELECT COUNT(*) FROM results WHERE job_id = $1)
+         FROM jobs WHERE id = $1",
+    )
+    .bind(job)
+    .fetch_one(&s.state.db)
+    .await
+    .unwrap();
+    assert_eq!(
+        row,
+        ("running".into(), Some("other-1-00000000".into()), 0),
+        "the other server's job is left to it"
+    );
+    // The other server falls silent too: the sweep queues the job again, and it runs here.
+    sqlx::query("UPDATE jobs SET heartbeat_at = '2000-01-01T00:00:00.000Z' WHERE id = $1")
+        .bind(job)
+        .execute(&s.state.db)
+        .await
+        .unwrap();
+    let done = s.wait_job(job, Duration::from_secs(300)).await;
+    assert_eq!(done["status"], "done", "{done}");
+    assert_eq!(
+        done["attempts"], 2,
+        "stopped, queued again, run again: {done}"
+    );
+    let (results, worker): (i64, Option<String>) = sqlx::query_as(
+        "SELECT (SELECT COUNT(*) FROM results WHERE job_id = $1), worker FROM jobs WHERE id = $1",
+    )
+    .bind(job)
+    .fetch_one(&s.state.db)
+    .await
+    .unwrap();
+    assert_eq!(results, 1);
+    assert_eq!(worker.as_deref(), Some(s.state.jobs.server.as_str()));
+    s.state.begin_shutdown();
 }

@@ -23,7 +23,7 @@ fn both_engines_have_the_same_migrations() {
 type Column = (String, String, bool, Option<String>);
 
 /// What a schema is made of, in words both engines can be brought to.
-#[derive(Debug, PartialEq, Eq)]
+#[derive(Debug, Default, PartialEq, Eq)]
 struct Schema {
     /// table -> its columns in order
     columns: BTreeMap<String, Vec<Column>>,
@@ -43,12 +43,7 @@ async fn sqlite_schema(db: &Db) -> Schema {
     .fetch_all(db)
     .await
     .unwrap();
-    let mut s = Schema {
-        columns: BTreeMap::new(),
-        foreign_keys: BTreeSet::new(),
-        unique: BTreeSet::new(),
-        indexes: BTreeSet::new(),
-    };
+    let mut s = Schema::default();
     for (t,) in tables {
         let cols: Vec<(String, String, i64, Option<String>, i64)> = sqlx::query_as(
             "SELECT name, type, \"notnull\", dflt_value, pk FROM pragma_table_info($1)
@@ -128,12 +123,7 @@ async fn postgres_schema(db: &Db) -> Schema {
     .fetch_all(db)
     .await
     .unwrap();
-    let mut s = Schema {
-        columns: BTreeMap::new(),
-        foreign_keys: BTreeSet::new(),
-        unique: BTreeSet::new(),
-        indexes: BTreeSet::new(),
-    };
+    let mut s = Schema::default();
     for (t, name, ty, nullable, default) in cols {
         let ty = match ty.as_str() {
             "bigint" => "integer",
