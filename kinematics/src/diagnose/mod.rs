@@ -2,9 +2,11 @@
 //!
 //! 1. The noise floor comes from the data: the scatter of repeated cycles of a pose measured
 //!    in one condition (pure error: same approach directions and payload,
-//!    [`crate::identify::replicate_groups`]) plus the encoder noise carried through the joint
-//!    Jacobian; once effects are added it is estimated again from the residuals of the model
-//!    with them (`noise_floor_source`: `cycles`, `residual`, `option`, `neighbours`).
+//!    [`crate::identify::replicate_groups`]), estimated by maximum likelihood with the
+//!    encoder noise carried through the joint Jacobian known ([`noise`]); once effects are
+//!    added it is estimated again from the residuals of the model with them, with the cycles
+//!    of other conditions pooled when the model explains what changes between them
+//!    (`noise_floor_source`: `cycles`, `residual`, `option`, `neighbours`).
 //! 2. Forward selection over the effect library ([`crate::effects::library`]), one effect at a
 //!    time, refitting geometry and effects together after each addition. A candidate is
 //!    added only when all of these hold:
@@ -25,10 +27,11 @@
 //!    Candidates within the cross-validation's scatter of the one kept are its `rivals`
 //!    (the step is `ambiguous`); a swap check after the selection adds what could replace an
 //!    effect kept.
-//! 3. What remains is compared with the noise floor, overall and per pose (Bonferroni): the
-//!    lack-of-fit F test against the pure error, or the chi-square for a stated noise; without
-//!    either, the nearest-neighbour test of [`crate::neighbours`]. Structure no candidate
-//!    explains is reported as `unexplained`.
+//! 3. What remains is compared with the noise floor, overall and per pose (Bonferroni, each
+//!    pose by its deletion statistic, [`deletion`]): the lack-of-fit F test against the pure
+//!    error, or the chi-square for a stated noise; without either, the nearest-neighbour
+//!    test of [`crate::neighbours`]. Structure no candidate explains is reported as
+//!    `unexplained`.
 //!
 //! Selection runs sequentially here (the crate has no threads); the candidates of a step are
 //! independent, so a caller may evaluate them in parallel through [`CandidateRunner`].
@@ -38,13 +41,15 @@ use serde::{Deserialize, Serialize};
 
 use crate::accuracy::{group_by_pose, reference_accuracy, ErrorStats, ReferenceAccuracy, Sample};
 use crate::effects::{library, map_by_name, Augmented, Effect, EffectSpec};
-use crate::identify::{identify, replicate_noise, IdentifyOptions};
+use crate::identify::{identify, IdentifyOptions};
 use crate::model::Model;
 use crate::neighbours::{neighbour_test, NeighbourTest};
 use crate::params::ParameterSet;
 use crate::report::{parameter_reports, ParameterReport};
 use crate::stats::{chi2_sf, f_sf, sign_test_p};
 
+mod deletion;
+mod noise;
 mod orders;
 mod rivals;
 use orders::after_selection;
@@ -251,10 +256,14 @@ pub struct CandidateReport {
     pub added: bool,
 }
 
+/// A pose whose residual the noise does not explain.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PoseResidual {
     pub pose: String,
+    /// Its held-out (cross-validated) error, RMS over its cycles, mm.
     pub residual_mm: f64,
+    /// Of the deletion statistic: its residual against its own covariance after the fit
+    /// (`deletion.rs`), Bonferroni-corrected against `unexplained_p`.
     pub p_value: f64,
 }
 
@@ -384,6 +393,10 @@ pub struct CandidateFit {
     /// Cross-validated residual of each sample (m), computed with `cv_pose_sq`.
     pub cv_resid: Option<Vec<Vector3<f64>>>,
 }
+
+/// Significance above which the between-condition scatter of a pose's cycles counts as
+/// noise and is pooled with the pure error (see the noise re-estimate in [`diagnose`]).
+const POOL_P: f64 = 0.25;
 
 fn fit_options() -> IdentifyOptions {
     IdentifyOptions {
@@ -644,10 +657,14 @@ pub fn diagnose(
 
     // Noise floor.
     let enc = current.model.encoder_noise();
-    let (rep_ss, rep_dof) = {
+    // Pure error of the cycles in one condition (noise.rs); the geometric model cannot
+    // say what changes between conditions, so they are not pooled here.
+    let replicates = {
         let mut all: Vec<Sample> = identification.to_vec();
         all.extend_from_slice(reference);
-        replicate_noise(&current.model, &before_params, &all, &enc)
+        noise::pure_error(&current.model, &before_params, &all, &enc, None)
+            .map(|(pe, _)| pe)
+            .filter(|pe| pe.counted >= 6)
     };
     let (mut sigma_c, mut noise_source, mut noise_floor_source) = match opts.cmm_noise_mm {
         Some(s) => (
@@ -655,11 +672,18 @@ pub fn diagnose(
             "given".to_string(),
             NoiseFloorSource::Option,
         ),
-        None if rep_dof >= 6 => (
-            Some((rep_ss.max(0.0) / rep_dof as f64).sqrt()),
-            format!("repeated cycles in one condition ({rep_dof} degrees of freedom)"),
-            NoiseFloorSource::Cycles,
-        ),
+        None if replicates.is_some() => {
+            let pe = replicates.expect("checked");
+            (
+                Some(pe.var_m2.sqrt()),
+                format!(
+                    "repeated cycles in one condition ({:.0} effective degrees of freedom of \
+                     {} counted)",
+                    pe.dof, pe.counted
+                ),
+                NoiseFloorSource::Cycles,
+            )
+        }
         // The file's per-row uncertainty: the RMS over rows and axes of the stated std.
         None if identification.iter().all(|s| s.std_m.is_some()) => {
             let ms: f64 = identification
@@ -701,7 +725,9 @@ pub fn diagnose(
         mean_tr.sqrt() * 1e3
     };
     // Degrees of freedom of an estimated noise (None: stated, taken as known).
-    let mut noise_dof = (noise_floor_source == NoiseFloorSource::Cycles).then_some(rep_dof);
+    let mut noise_dof = replicates
+        .filter(|_| noise_floor_source == NoiseFloorSource::Cycles)
+        .map(|pe| pe.dof.round() as usize);
     // The floor of the geometric model: the selection's activity threshold.
     let noise_floor_mm = sigma_c.map(|sc| floor_of(sc, &current.model, &before_params));
     // Candidates.
@@ -1037,18 +1063,29 @@ pub fn diagnose(
             &base_free,
             &all,
         );
-        let (ss, dof) = match &refit {
-            Some(f) => replicate_noise(&f.model, &f.params.si(), &all, &enc),
-            None => replicate_noise(&current.model, &p_final, &all, &enc),
+        let (model, p): (&dyn Model, Vec<f64>) = match &refit {
+            Some(f) => (&f.model, f.params.si()),
+            None => (&current.model, p_final.clone()),
         };
-        if dof >= 6 {
-            sigma_c = Some((ss.max(0.0) / dof as f64).sqrt());
-            noise_dof = Some(dof);
-            noise_source = format!(
-                "repeated cycles in one condition, residuals of the model with the effects \
-                 added ({dof} degrees of freedom)"
-            );
-            noise_floor_source = NoiseFloorSource::Residual;
+        // The cycles of a pose in other conditions join the pure error when the model now
+        // explains what changes between the conditions (noise.rs): a design whose cycles
+        // change direction and payload has few cycles in one condition.
+        if let Some((pe, pooled)) = noise::pure_error(model, &p, &all, &enc, Some(POOL_P)) {
+            if pe.counted >= 6 {
+                let how = if pooled {
+                    "repeated cycles of a pose in any condition"
+                } else {
+                    "repeated cycles in one condition"
+                };
+                sigma_c = Some(pe.var_m2.sqrt());
+                noise_dof = Some(pe.dof.round() as usize);
+                noise_source = format!(
+                    "{how}, residuals of the model with the effects added ({:.0} effective \
+                     degrees of freedom of {} counted)",
+                    pe.dof, pe.counted
+                );
+                noise_floor_source = NoiseFloorSource::Residual;
+            }
         }
     }
     let noise_floor_mm = sigma_c.map(|sc| floor_of(sc, &current.model, &p_final));
@@ -1079,20 +1116,29 @@ pub fn diagnose(
     let mut residual_p_value = None;
     if let Some(sc) = sigma_c {
         let mut t_all = 0.0;
-        let mut t_pose = vec![0.0; poses.len()];
         let mut n_pose = vec![0usize; poses.len()];
         let mut r_pose = vec![0.0; poses.len()];
+        let noise_cov =
+            |s: &Sample| Matrix3::identity() * (sc * sc) + enc_cov(&current.model, &p_final, s);
         for (i, s) in identification.iter().enumerate() {
-            let cov = Matrix3::identity() * (sc * sc) + enc_cov(&current.model, &p_final, s);
-            let inv = cov.try_inverse().unwrap_or_else(Matrix3::zeros);
+            let inv = noise_cov(s).try_inverse().unwrap_or_else(Matrix3::zeros);
             let e = s.measured - current.model.position(&p_final, &s.obs);
             t_all += (e.transpose() * inv * e)[(0, 0)];
-            let ecv = current_cv_resid[i];
             let k = data.pose_of[i];
-            t_pose[k] += (ecv.transpose() * inv * ecv)[(0, 0)];
             n_pose[k] += 1;
-            r_pose[k] += ecv.norm_squared();
+            r_pose[k] += current_cv_resid[i].norm_squared();
         }
+        // Per pose: the deletion statistic (its residual against its own covariance after
+        // the fit), not the held-out residual against the noise alone (deletion.rs).
+        let pose_stats = deletion::pose_statistics(
+            &current.model,
+            &p_final,
+            &current.params.free_indices(),
+            identification,
+            &data.pose_of,
+            poses.len(),
+            &noise_cov,
+        );
         let dof = m.saturating_sub(current.k).max(1) as f64;
         // A noise estimated from the cycles is uncertain itself: the residual against pure
         // error is then the lack-of-fit F test (N. R. Draper, H. Smith, Applied Regression
@@ -1107,7 +1153,11 @@ pub fn diagnose(
         let bonferroni = opts.unexplained_p / poses.len() as f64;
         let mut flagged: Vec<PoseResidual> = (0..poses.len())
             .filter_map(|k| {
-                let p = tail(t_pose[k], 3.0 * n_pose[k] as f64);
+                let (t, d) = pose_stats[k];
+                if d == 0 {
+                    return None;
+                }
+                let p = tail(t, d as f64);
                 (p < bonferroni).then(|| PoseResidual {
                     pose: poses[k].clone(),
                     residual_mm: (r_pose[k] / n_pose[k].max(1) as f64).sqrt() * 1e3,

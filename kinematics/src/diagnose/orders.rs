@@ -12,8 +12,12 @@
 use super::*;
 
 /// BIC drop a change of orders must bring: with the same number of parameters the BIC
-/// difference is `m ln(RSS'/RSS)`, so 10 asks for a clear improvement, not a fluctuation.
-pub(super) const MARGIN: f64 = 10.0;
+/// difference is `m ln(RSS'/RSS)`, and 2 is "positive evidence" on the scale of R. E. Kass,
+/// A. E. Raftery, "Bayes factors", JASA 90, 1995, section 3.2. It was 10 ("very strong"):
+/// in the matrix a third-order error of phi1 lost to the fourth order that the forward
+/// step had kept, with a lower BIC (by 2.9) and a lower held-out error; 2 turned that case
+/// right and no right case wrong (docs/diagnosis-matrix.md, seventh session).
+pub(super) const MARGIN: f64 = 2.0;
 
 /// The checks of the model kept once the forward selection is done: the orders of each
 /// transmission error again ([`refine_orders`]), then a gain error beside each

@@ -627,6 +627,16 @@ fn one_matrix_case() {
         declared_fit_ap(&data, &truth),
         r.unexplained
     );
+    println!(
+        "noise {:?} ({:?}), residual p {:?}, poses flagged {:?}",
+        r.cmm_noise_mm,
+        r.noise_floor_source,
+        r.residual_p_value,
+        r.unexplained_poses
+            .iter()
+            .map(|p| format!("{} {:.4} mm p {:.1e}", p.pose, p.residual_mm, p.p_value))
+            .collect::<Vec<_>>()
+    );
     for p in &r.after.reference.points {
         println!("  {} AP {:.4}", p.pose, p.ap_mm);
     }
