@@ -22,8 +22,84 @@
 
 use nalgebra::{DMatrix, Matrix3, SymmetricEigen, Vector3};
 
+use super::{CandidateFit, Data, PoseResidual};
 use crate::accuracy::Sample;
 use crate::model::Model;
+use crate::stats::{chi2_sf, f_sf};
+
+/// What remains after the fit, against the noise.
+pub(super) struct StructureLeft {
+    /// Of the whole residual.
+    pub p_value: f64,
+    /// The poses whose own test rejects (Bonferroni), most significant first.
+    pub poses: Vec<PoseResidual>,
+}
+
+/// The final residual against the noise floor, overall and per pose. A noise estimated from
+/// the cycles is uncertain itself: the residual against pure error is then the lack-of-fit
+/// F test (N. R. Draper, H. Smith, Applied Regression Analysis, 3rd ed., section 2.1) with
+/// the pure error's degrees of freedom (`noise_dof`); a noise stated by the user is taken as
+/// known (chi-square). `cov` is each sample's noise covariance, `cv_resid` its held-out
+/// residual (reported for the poses flagged).
+#[allow(clippy::too_many_arguments)]
+pub(super) fn structure_left(
+    fitted: &CandidateFit,
+    p: &[f64],
+    samples: &[Sample],
+    data: &Data,
+    cv_resid: &[Vector3<f64>],
+    cov: &dyn Fn(&Sample) -> Matrix3<f64>,
+    noise_dof: Option<usize>,
+    unexplained_p: f64,
+) -> StructureLeft {
+    let poses = data.poses.len();
+    let mut t_all = 0.0;
+    let mut n_pose = vec![0usize; poses];
+    let mut r_pose = vec![0.0; poses];
+    for (i, s) in samples.iter().enumerate() {
+        let inv = cov(s).try_inverse().unwrap_or_else(Matrix3::zeros);
+        let e = s.measured - fitted.model.position(p, &s.obs);
+        t_all += (e.transpose() * inv * e)[(0, 0)];
+        let k = data.pose_of[i];
+        n_pose[k] += 1;
+        r_pose[k] += cv_resid[i].norm_squared();
+    }
+    let pose_stats = pose_statistics(
+        &fitted.model,
+        p,
+        &fitted.params.free_indices(),
+        samples,
+        &data.pose_of,
+        poses,
+        cov,
+    );
+    let tail = |t: f64, d: f64| match noise_dof {
+        Some(pe) => f_sf(t / d, d, pe as f64),
+        None => chi2_sf(t, d),
+    };
+    let dof = (3 * samples.len()).saturating_sub(fitted.k).max(1) as f64;
+    let p_value = tail(t_all, dof);
+    let bonferroni = unexplained_p / poses.max(1) as f64;
+    let mut flagged: Vec<PoseResidual> = (0..poses)
+        .filter_map(|k| {
+            let (t, d) = pose_stats[k];
+            if d == 0 {
+                return None;
+            }
+            let p = tail(t, d as f64);
+            (p < bonferroni).then(|| PoseResidual {
+                pose: data.poses[k].clone(),
+                residual_mm: (r_pose[k] / n_pose[k].max(1) as f64).sqrt() * 1e3,
+                p_value: p,
+            })
+        })
+        .collect();
+    flagged.sort_by(|a, b| a.p_value.total_cmp(&b.p_value));
+    StructureLeft {
+        p_value,
+        poses: flagged,
+    }
+}
 
 /// Relative size below which an eigenvalue counts as zero (rank decisions).
 const RANK_TOL: f64 = 1e-10;

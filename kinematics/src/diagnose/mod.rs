@@ -46,10 +46,11 @@ use crate::model::Model;
 use crate::neighbours::{neighbour_test, NeighbourTest};
 use crate::params::ParameterSet;
 use crate::report::{parameter_reports, ParameterReport};
-use crate::stats::{chi2_sf, f_sf, sign_test_p};
+use crate::stats::{f_sf, sign_test_p};
 
 mod deletion;
 mod noise;
+use noise::NoiseFloor;
 mod orders;
 mod rivals;
 use orders::after_selection;
@@ -394,10 +395,6 @@ pub struct CandidateFit {
     pub cv_resid: Option<Vec<Vector3<f64>>>,
 }
 
-/// Significance above which the between-condition scatter of a pose's cycles counts as
-/// noise and is pooled with the pure error (see the noise re-estimate in [`diagnose`]).
-const POOL_P: f64 = 0.25;
-
 fn fit_options() -> IdentifyOptions {
     IdentifyOptions {
         multistart: 0,
@@ -655,81 +652,27 @@ pub fn diagnose(
     let before_cv_resid = cv_resid0.clone();
     let mut current_cv_resid = cv_resid0;
 
-    // Noise floor.
+    // Noise floor (noise.rs).
     let enc = current.model.encoder_noise();
-    // Pure error of the cycles in one condition (noise.rs); the geometric model cannot
-    // say what changes between conditions, so they are not pooled here.
-    let replicates = {
-        let mut all: Vec<Sample> = identification.to_vec();
-        all.extend_from_slice(reference);
-        noise::pure_error(&current.model, &before_params, &all, &enc, None)
-            .map(|(pe, _)| pe)
-            .filter(|pe| pe.counted >= 6)
-    };
-    let (mut sigma_c, mut noise_source, mut noise_floor_source) = match opts.cmm_noise_mm {
-        Some(s) => (
-            Some(s * 1e-3),
-            "given".to_string(),
-            NoiseFloorSource::Option,
-        ),
-        None if replicates.is_some() => {
-            let pe = replicates.expect("checked");
-            (
-                Some(pe.var_m2.sqrt()),
-                format!(
-                    "repeated cycles in one condition ({:.0} effective degrees of freedom of \
-                     {} counted)",
-                    pe.dof, pe.counted
-                ),
-                NoiseFloorSource::Cycles,
-            )
-        }
-        // The file's per-row uncertainty: the RMS over rows and axes of the stated std.
-        None if identification.iter().all(|s| s.std_m.is_some()) => {
-            let ms: f64 = identification
-                .iter()
-                .filter_map(|s| s.std_m)
-                .map(|v| v.norm_squared() / 3.0)
-                .sum::<f64>()
-                / identification.len() as f64;
-            (
-                Some(ms.sqrt()),
-                format!(
-                    "the rows' stated uncertainty (sx_mm..sz_mm of {} rows)",
-                    identification.len()
-                ),
-                NoiseFloorSource::FileStd,
-            )
-        }
-        None => (
-            None,
-            "unknown: no pose was measured in several cycles".to_string(),
-            NoiseFloorSource::Unknown,
-        ),
-    };
-    let enc_cov = |model: &dyn Model, p: &[f64], s: &Sample| -> Matrix3<f64> {
-        let jq = model.joint_jacobian(p, &s.obs);
-        let mut c = Matrix3::zeros();
-        for (j, sq) in enc.iter().enumerate().take(jq.ncols()) {
-            let col = jq.column(j);
-            c += col * col.transpose() * (sq * sq);
-        }
-        c
-    };
+    let mut noise = NoiseFloor::initial(
+        &current.model,
+        &before_params,
+        identification,
+        reference,
+        &enc,
+        opts.cmm_noise_mm,
+    );
     let floor_of = |sc: f64, model: &dyn Model, p: &[f64]| -> f64 {
         let mean_tr: f64 = identification
             .iter()
-            .map(|s| 3.0 * sc * sc + enc_cov(model, p, s).trace())
+            .map(|s| 3.0 * sc * sc + noise::encoder_covariance(model, p, &s.obs, &enc).trace())
             .sum::<f64>()
             / identification.len() as f64;
         mean_tr.sqrt() * 1e3
     };
-    // Degrees of freedom of an estimated noise (None: stated, taken as known).
-    let mut noise_dof = replicates
-        .filter(|_| noise_floor_source == NoiseFloorSource::Cycles)
-        .map(|pe| pe.dof.round() as usize);
-    // The floor of the geometric model: the selection's activity threshold.
-    let noise_floor_mm = sigma_c.map(|sc| floor_of(sc, &current.model, &before_params));
+    let noise_floor_mm = noise
+        .sigma_m
+        .map(|sc| floor_of(sc, &current.model, &before_params));
     // Candidates.
     let lib: Vec<Effect> = library(current.model.base())
         .into_iter()
@@ -1054,7 +997,7 @@ pub fn diagnose(
     // effect parameters fitted on the identification poses alone leave an error that grows
     // over the later reference cycles (a drift rate extrapolated over hours), and that error
     // is not noise either. This fit serves the noise estimate only.
-    if !steps.is_empty() && noise_floor_source == NoiseFloorSource::Cycles {
+    if !steps.is_empty() && noise.source == NoiseFloorSource::Cycles {
         let mut all: Vec<Sample> = identification.to_vec();
         all.extend_from_slice(reference);
         let refit = fit(
@@ -1063,32 +1006,14 @@ pub fn diagnose(
             &base_free,
             &all,
         );
-        let (model, p): (&dyn Model, Vec<f64>) = match &refit {
-            Some(f) => (&f.model, f.params.si()),
-            None => (&current.model, p_final.clone()),
-        };
-        // The cycles of a pose in other conditions join the pure error when the model now
-        // explains what changes between the conditions (noise.rs): a design whose cycles
-        // change direction and payload has few cycles in one condition.
-        if let Some((pe, pooled)) = noise::pure_error(model, &p, &all, &enc, Some(POOL_P)) {
-            if pe.counted >= 6 {
-                let how = if pooled {
-                    "repeated cycles of a pose in any condition"
-                } else {
-                    "repeated cycles in one condition"
-                };
-                sigma_c = Some(pe.var_m2.sqrt());
-                noise_dof = Some(pe.dof.round() as usize);
-                noise_source = format!(
-                    "{how}, residuals of the model with the effects added ({:.0} effective \
-                     degrees of freedom of {} counted)",
-                    pe.dof, pe.counted
-                );
-                noise_floor_source = NoiseFloorSource::Residual;
-            }
+        match &refit {
+            Some(f) => noise.re_estimate(&f.model, &f.params.si(), &all, &enc),
+            None => noise.re_estimate(&current.model, &p_final, &all, &enc),
         }
     }
-    let noise_floor_mm = sigma_c.map(|sc| floor_of(sc, &current.model, &p_final));
+    let noise_floor_mm = noise
+        .sigma_m
+        .map(|sc| floor_of(sc, &current.model, &p_final));
 
     // Replicate-free evidence: do neighbouring poses' held-out residuals agree?
     let neighbour = {
@@ -1109,77 +1034,40 @@ pub fn diagnose(
         neighbour_test(&joints_of_pose, &mean_resid, opts.seed)
     };
 
-    // Unexplained structure: the final residual against the noise floor (lack-of-fit F test
-    // against an estimated noise, chi-square against a stated one).
+    // Unexplained structure: the final residual against the noise floor (deletion.rs).
     let mut unexplained = false;
     let mut unexplained_poses = Vec::new();
     let mut residual_p_value = None;
-    if let Some(sc) = sigma_c {
-        let mut t_all = 0.0;
-        let mut n_pose = vec![0usize; poses.len()];
-        let mut r_pose = vec![0.0; poses.len()];
-        let noise_cov =
-            |s: &Sample| Matrix3::identity() * (sc * sc) + enc_cov(&current.model, &p_final, s);
-        for (i, s) in identification.iter().enumerate() {
-            let inv = noise_cov(s).try_inverse().unwrap_or_else(Matrix3::zeros);
-            let e = s.measured - current.model.position(&p_final, &s.obs);
-            t_all += (e.transpose() * inv * e)[(0, 0)];
-            let k = data.pose_of[i];
-            n_pose[k] += 1;
-            r_pose[k] += current_cv_resid[i].norm_squared();
-        }
-        // Per pose: the deletion statistic (its residual against its own covariance after
-        // the fit), not the held-out residual against the noise alone (deletion.rs).
-        let pose_stats = deletion::pose_statistics(
-            &current.model,
+    if let Some(sc) = noise.sigma_m {
+        let left = deletion::structure_left(
+            &current,
             &p_final,
-            &current.params.free_indices(),
             identification,
-            &data.pose_of,
-            poses.len(),
-            &noise_cov,
+            &data,
+            &current_cv_resid,
+            &|s: &Sample| {
+                Matrix3::identity() * (sc * sc)
+                    + noise::encoder_covariance(&current.model, &p_final, &s.obs, &enc)
+            },
+            noise.dof,
+            opts.unexplained_p,
         );
-        let dof = m.saturating_sub(current.k).max(1) as f64;
-        // A noise estimated from the cycles is uncertain itself: the residual against pure
-        // error is then the lack-of-fit F test (N. R. Draper, H. Smith, Applied Regression
-        // Analysis, 3rd ed., section 2.1), with the pure error's degrees of freedom; a noise
-        // stated by the user is taken as known (chi-square).
-        let tail = |t: f64, d: f64| match noise_dof {
-            Some(pe) => f_sf(t / d, d, pe as f64),
-            None => chi2_sf(t, d),
-        };
-        let p_all = tail(t_all, dof);
-        residual_p_value = Some(p_all);
-        let bonferroni = opts.unexplained_p / poses.len() as f64;
-        let mut flagged: Vec<PoseResidual> = (0..poses.len())
-            .filter_map(|k| {
-                let (t, d) = pose_stats[k];
-                if d == 0 {
-                    return None;
-                }
-                let p = tail(t, d as f64);
-                (p < bonferroni).then(|| PoseResidual {
-                    pose: poses[k].clone(),
-                    residual_mm: (r_pose[k] / n_pose[k].max(1) as f64).sqrt() * 1e3,
-                    p_value: p,
-                })
-            })
-            .collect();
-        flagged.sort_by(|a, b| a.p_value.total_cmp(&b.p_value));
-        unexplained = p_all < opts.unexplained_p || !flagged.is_empty();
-        unexplained_poses = flagged;
+        residual_p_value = Some(left.p_value);
+        unexplained = left.p_value < opts.unexplained_p || !left.poses.is_empty();
+        unexplained_poses = left.poses;
         if unexplained {
             warnings.push(format!(
-                "the residual stays above the noise floor (p = {p_all:.1e}) and no candidate \
-                 effect explains it; look at the listed poses"
+                "the residual stays above the noise floor (p = {:.1e}) and no candidate \
+                 effect explains it; look at the listed poses",
+                left.p_value
             ));
         }
     }
-    if sigma_c.is_none() {
+    if noise.sigma_m.is_none() {
         if let Some(t) = &neighbour {
             // No noise floor: the neighbours decide, and the nugget bounds the noise.
-            noise_floor_source = NoiseFloorSource::Neighbours;
-            noise_source = format!(
+            noise.source = NoiseFloorSource::Neighbours;
+            noise.text = format!(
                 "no repeated cycles and no stated noise: nearest neighbours in joint space \
                  ({} poses, {:.1} deg apart on average) decide on structure; the noise per \
                  axis is at most {:.4} mm",
@@ -1229,9 +1117,9 @@ pub fn diagnose(
         model: declared.name().to_string(),
         arm: arm.to_string(),
         noise_floor_mm,
-        cmm_noise_mm: sigma_c.map(|s| s * 1e3),
-        noise_source,
-        noise_floor_source,
+        cmm_noise_mm: noise.sigma_m.map(|s| s * 1e3),
+        noise_source: noise.text,
+        noise_floor_source: noise.source,
         neighbour_test: neighbour,
         folds_by: if data.frames.is_some() {
             "setup"

@@ -20,8 +20,140 @@
 
 use nalgebra::{Matrix3, SymmetricEigen, Vector3};
 
+use super::NoiseFloorSource;
 use crate::accuracy::Sample;
-use crate::model::Model;
+use crate::model::{Model, Observation};
+
+/// Significance above which the between-condition scatter of a pose's cycles counts as
+/// noise and is pooled with the pure error ([`NoiseFloor::re_estimate`]).
+const POOL_P: f64 = 0.25;
+
+/// Fewest degrees of freedom counted for a pure-error estimate.
+const MIN_DOF: usize = 6;
+
+/// The encoder noise carried to the TCP, Jq diag(sq^2) Jq^T (m^2).
+pub(super) fn encoder_covariance(
+    model: &dyn Model,
+    p: &[f64],
+    obs: &Observation,
+    enc: &[f64],
+) -> Matrix3<f64> {
+    let jq = model.joint_jacobian(p, obs);
+    let mut c = Matrix3::zeros();
+    for (j, sq) in enc.iter().enumerate().take(jq.ncols()) {
+        let col = jq.column(j);
+        c += col * col.transpose() * (sq * sq);
+    }
+    c
+}
+
+/// The CMM noise a diagnosis judges against, where it came from, and the degrees of
+/// freedom of an estimated one (None: stated, taken as known).
+#[derive(Debug, Clone, PartialEq)]
+pub(super) struct NoiseFloor {
+    /// Per axis, m.
+    pub sigma_m: Option<f64>,
+    /// `noise_source` of the report.
+    pub text: String,
+    pub source: NoiseFloorSource,
+    /// Effective degrees of freedom of an estimate from the cycles.
+    pub dof: Option<usize>,
+}
+
+impl NoiseFloor {
+    /// Before any effect: the stated noise, else the pure error of cycles in one condition
+    /// (the geometric model cannot say what changes between conditions, so they are not
+    /// pooled), else the rows' stated uncertainty, else unknown.
+    pub(super) fn initial(
+        model: &dyn Model,
+        p: &[f64],
+        identification: &[Sample],
+        reference: &[Sample],
+        enc: &[f64],
+        stated_mm: Option<f64>,
+    ) -> NoiseFloor {
+        if let Some(s) = stated_mm {
+            return NoiseFloor {
+                sigma_m: Some(s * 1e-3),
+                text: "given".into(),
+                source: NoiseFloorSource::Option,
+                dof: None,
+            };
+        }
+        let mut all: Vec<Sample> = identification.to_vec();
+        all.extend_from_slice(reference);
+        if let Some((pe, _)) =
+            pure_error(model, p, &all, enc, None).filter(|(pe, _)| pe.counted >= MIN_DOF)
+        {
+            return NoiseFloor {
+                sigma_m: Some(pe.var_m2.sqrt()),
+                text: format!(
+                    "repeated cycles in one condition ({:.0} effective degrees of freedom of \
+                     {} counted)",
+                    pe.dof, pe.counted
+                ),
+                source: NoiseFloorSource::Cycles,
+                dof: Some(pe.dof.round() as usize),
+            };
+        }
+        // The file's per-row uncertainty: the RMS over rows and axes of the stated std.
+        if !identification.is_empty() && identification.iter().all(|s| s.std_m.is_some()) {
+            let ms: f64 = identification
+                .iter()
+                .filter_map(|s| s.std_m)
+                .map(|v| v.norm_squared() / 3.0)
+                .sum::<f64>()
+                / identification.len() as f64;
+            return NoiseFloor {
+                sigma_m: Some(ms.sqrt()),
+                text: format!(
+                    "the rows' stated uncertainty (sx_mm..sz_mm of {} rows)",
+                    identification.len()
+                ),
+                source: NoiseFloorSource::FileStd,
+                dof: None,
+            };
+        }
+        NoiseFloor {
+            sigma_m: None,
+            text: "unknown: no pose was measured in several cycles".into(),
+            source: NoiseFloorSource::Unknown,
+            dof: None,
+        }
+    }
+
+    /// Pure error again, from the residuals of the model with the effects added (`model`
+    /// at `p`, fitted to `all` samples): what drift or heat moved between the cycles of a
+    /// group is no longer counted as noise, and the cycles of a pose in other conditions
+    /// join when the model explains what changes between them (a design whose cycles change
+    /// direction and payload has few cycles in one condition).
+    pub(super) fn re_estimate(
+        &mut self,
+        model: &dyn Model,
+        p: &[f64],
+        all: &[Sample],
+        enc: &[f64],
+    ) {
+        let Some((pe, pooled)) =
+            pure_error(model, p, all, enc, Some(POOL_P)).filter(|(pe, _)| pe.counted >= MIN_DOF)
+        else {
+            return;
+        };
+        let how = if pooled {
+            "repeated cycles of a pose in any condition"
+        } else {
+            "repeated cycles in one condition"
+        };
+        self.sigma_m = Some(pe.var_m2.sqrt());
+        self.dof = Some(pe.dof.round() as usize);
+        self.text = format!(
+            "{how}, residuals of the model with the effects added ({:.0} effective degrees of \
+             freedom of {} counted)",
+            pe.dof, pe.counted
+        );
+        self.source = NoiseFloorSource::Residual;
+    }
+}
 
 /// A pure-error estimate: the CMM variance per axis (m^2) and its effective degrees of
 /// freedom, 2 v^2 I(v) with I the Fisher information (a chi-square of that many degrees of
@@ -125,15 +257,7 @@ struct PoseScatter {
 }
 
 fn scatter(model: &dyn Model, p: &[f64], samples: &[Sample], enc: &[f64]) -> PoseScatter {
-    let enc_cov = |s: &Sample| -> Matrix3<f64> {
-        let jq = model.joint_jacobian(p, &s.obs);
-        let mut c = Matrix3::zeros();
-        for (j, sq) in enc.iter().enumerate().take(jq.ncols()) {
-            let col = jq.column(j);
-            c += col * col.transpose() * (sq * sq);
-        }
-        c
-    };
+    let enc_cov = |s: &Sample| encoder_covariance(model, p, &s.obs, enc);
     // Condition groups, then gathered by pose.
     let groups = crate::identify::replicate_groups(samples);
     let mut by_pose: Vec<(&str, Vec<Vec<&Sample>>)> = Vec::new();
