@@ -129,6 +129,53 @@ function home() {
   }
   card.append(h("div", { class: "scroll" }, t), archivedCampaigns());
   main.append(card, robotsCard());
+  if (state.session?.user?.role === "admin") main.append(usersCard());
+}
+
+// The users of a closed server (admins; GET/POST/DELETE /api/users, the same rules as
+// `paracal user`). A new user's token is shown once, here, and never again: the server keeps
+// only its hash. Revoking keeps the user in the history.
+function usersCard() {
+  const card = h("div", { class: "card", id: "users" }, h("h2", {}, "Users"),
+    h("p", { class: "note" }, "Viewers read; engineers upload, run jobs, archive and restore; admins also manage users and purge."));
+  const list = h("div", { id: "user-list" }, "loading…");
+  const msg = h("div", { id: "user-message", "aria-live": "polite" });
+  const show = async () => {
+    try {
+      const users = await api("/api/users");
+      list.innerHTML = "";
+      const t = h("table", {}, h("tr", {}, h("th", {}, "name"), h("th", {}, "role"), h("th", {}, "added"), h("th", {}, "revoked"), h("th", {}, "")));
+      for (const u of users) {
+        const when = (at, by) => (at ? `${at.replace("T", " ").slice(0, 16)} by ${by}` : "");
+        const revoke = u.revoked_at || u.name === state.session.user.name ? "" : h("button", { class: "secondary", "data-revoke-user": u.name, onclick: async () => {
+          if (!confirm(`Revoke ${u.name}'s token? The user stays in the history and can no longer sign in.`)) return;
+          msg.innerHTML = "";
+          try { await api(`/api/users/${encodeURIComponent(u.name)}`, { method: "DELETE" }); await show(); } catch (e) { msg.append(errorBox(e)); }
+        } }, "Revoke");
+        t.append(h("tr", { "data-user": u.name, class: u.revoked_at ? "revoked" : null }, h("td", {}, u.name), h("td", {}, u.role),
+          h("td", {}, when(u.created_at, u.created_by)), h("td", {}, when(u.revoked_at, u.revoked_by)), h("td", {}, revoke)));
+      }
+      list.append(h("div", { class: "scroll" }, t));
+    } catch (e) { list.innerHTML = ""; list.append(errorBox(e)); }
+  };
+  const name = h("input", { id: "new-user-name", required: true, placeholder: "name", "aria-label": "new user's name" });
+  const role = h("select", { id: "new-user-role", "aria-label": "new user's role" },
+    ["viewer", "engineer", "admin"].map((r) => h("option", { value: r, selected: r === "engineer" ? true : null }, r)));
+  const form = h("form", { id: "new-user", class: "form-row", onsubmit: async (e) => {
+    e.preventDefault();
+    msg.innerHTML = "";
+    try {
+      const added = await api("/api/users", { method: "POST", json: { name: name.value.trim(), role: role.value } });
+      name.value = "";
+      msg.append(h("div", { class: "ok", id: "new-user-token" },
+        h("p", {}, `Added ${added.name} (${added.role}). Give them this token; it is shown only now:`),
+        h("code", { class: "token" }, added.token)));
+      await show();
+    } catch (err) { msg.append(errorBox(err)); }
+  } }, name, role, h("button", { type: "submit" }, "Add user"));
+  card.append(list, form, msg);
+  show();
+  return card;
 }
 
 // Archived campaigns (a deleted campaign is archived, issue 18): listed on demand, restorable.

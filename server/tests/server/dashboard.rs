@@ -536,3 +536,137 @@ async fn signing_in_and_out_in_chromium() {
     )
     .await;
 }
+
+/// Issue 18: an admin manages the users from the dashboard. The new user's token is shown
+/// once and works at once with the role chosen; revoking it shuts it out; an engineer sees
+/// no users card.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_admin_adds_and_revokes_a_user_in_chromium() {
+    if browser::skip() {
+        return;
+    }
+    let server = TestServer::start_with(|c| c.static_dir = workspace().join("static")).await;
+    let admin = paracal::users::add(
+        &server.state.db,
+        "Ada Admin",
+        paracal::users::Role::Admin,
+        "test",
+    )
+    .await
+    .unwrap();
+    let engineer = paracal::users::add(
+        &server.state.db,
+        "Eli Engineer",
+        paracal::users::Role::Engineer,
+        "test",
+    )
+    .await
+    .unwrap();
+    server.state.access.users_changed();
+    let profile = tempfile::tempdir().expect("profile dir");
+    let (_driver, c) = browser(profile.path()).await;
+    let base = format!("{}/", server.base);
+    let sign_in = |token: String| {
+        let c = c.clone();
+        async move {
+            until(&c, "the sign-in", "document.querySelector('#sign-in-main')").await;
+            let input = c.find(Locator::Css("#sign-in-main-token")).await.unwrap();
+            input.send_keys(&token).await.unwrap();
+            browser::click(&c, "#sign-in-main button[type=submit]").await;
+            until(
+                &c,
+                "who is signed in",
+                "document.querySelector('#signed-in-as')?.textContent",
+            )
+            .await
+        }
+    };
+    // An engineer: no users card.
+    open_dashboard(&c, &base).await;
+    assert_eq!(sign_in(engineer).await, "Eli Engineer (engineer)");
+    until(&c, "the home page", "document.querySelector('#robots')").await;
+    let card = js(&c, "return document.querySelector('#users') !== null;").await;
+    assert_eq!(card, false, "an engineer sees the users card");
+    browser::click(&c, "#sign-out").await;
+    // The admin: the users listed, a viewer added.
+    assert_eq!(sign_in(admin).await, "Ada Admin (admin)");
+    until(
+        &c,
+        "the users listed",
+        "document.querySelector('#user-list tr[data-user=\"Eli Engineer\"]')",
+    )
+    .await;
+    let name = c.find(Locator::Css("#new-user-name")).await.unwrap();
+    name.send_keys("Vera Viewer").await.unwrap();
+    js(
+        &c,
+        "document.querySelector('#new-user-role').value = 'viewer'; return true;",
+    )
+    .await;
+    browser::click(&c, "#new-user button[type=submit]").await;
+    let token = until(
+        &c,
+        "the new token",
+        "document.querySelector('#new-user-token code')?.textContent",
+    )
+    .await;
+    let token = token.as_str().unwrap().to_string();
+    assert!(token.starts_with("pc_"), "{token}");
+    until(
+        &c,
+        "the viewer listed",
+        "document.querySelector('#user-list tr[data-user=\"Vera Viewer\"]')",
+    )
+    .await;
+    screenshot(&c, "users").await;
+    // The token shown reads and may not write.
+    let read = server
+        .client
+        .get(server.url("/api/campaigns"))
+        .bearer_auth(&token)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(read.status(), 200);
+    let write = server
+        .client
+        .post(server.url("/api/campaigns"))
+        .bearer_auth(&token)
+        .json(&json!({"name": "a viewer's"}))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(write.status(), 403);
+    // The admin cannot revoke themself from here; the viewer is revoked.
+    let own = js(
+        &c,
+        "return document.querySelector('[data-revoke-user=\"Ada Admin\"]') !== null;",
+    )
+    .await;
+    assert_eq!(own, false);
+    js(&c, "window.confirm = () => true; return true;").await;
+    browser::click(&c, "[data-revoke-user=\"Vera Viewer\"]").await;
+    until(
+        &c,
+        "the viewer shown revoked",
+        "document.querySelector('#user-list tr.revoked[data-user=\"Vera Viewer\"]')",
+    )
+    .await;
+    let after = server
+        .client
+        .get(server.url("/api/campaigns"))
+        .bearer_auth(&token)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(after.status(), 401);
+    let history = js(
+        &c,
+        "return document.querySelector('#user-list tr[data-user=\"Vera Viewer\"]').textContent;",
+    )
+    .await;
+    assert!(
+        history.as_str().unwrap().contains("by Ada Admin"),
+        "{history}"
+    );
+}
