@@ -73,10 +73,8 @@ pub fn arm_data(
     };
     let nj = model.joint_names().len();
     let ok = match &campaign.layout {
-        JointLayout::Paragrip => model.joint_names() == ["phi0", "phi1", "phi4"],
-        JointLayout::Serial { joints } => {
-            *joints == nj && model.joint_names() != ["phi0", "phi1", "phi4"]
-        }
+        JointLayout::Paragrip => crate::paragrip::is_paragrip(model),
+        JointLayout::Serial { joints } => *joints == nj && !crate::paragrip::is_paragrip(model),
     };
     if !ok {
         return Err(format!(

@@ -16,6 +16,7 @@ pub mod least_squares;
 pub mod mdh;
 pub mod measure;
 pub mod model;
+pub mod model_info;
 pub mod neighbours;
 pub mod observability;
 pub mod paragrip;

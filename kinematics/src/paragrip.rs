@@ -21,6 +21,12 @@ pub const LK: f64 = 0.6293;
 /// Joint names of the arm; CSV columns are `phi0_deg`, `phi1_deg`, `phi4_deg`.
 pub const JOINTS: [&str; 3] = ["phi0", "phi1", "phi4"];
 
+/// Whether a model is the PARAGRIP arm (its joints are [`JOINTS`]): the one place that
+/// decides which file layout, workspace and effect library a model takes.
+pub fn is_paragrip(model: &dyn crate::Model) -> bool {
+    model.joint_names() == JOINTS
+}
+
 /// EN ISO 9283 reference points for the arm, mm in frame 0A (thesis Table 4-4).
 pub const REFERENCE_POINTS_MM: [[f64; 3]; 5] = [
     [500.0, 0.0, 506.0],

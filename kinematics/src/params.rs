@@ -10,6 +10,7 @@ use serde::{Deserialize, Serialize};
 
 /// Unit of a parameter at the interface. Internally angles are radians and lengths metres.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub enum Unit {
     #[serde(rename = "deg")]
     Deg,
@@ -61,6 +62,7 @@ impl Unit {
 
 /// Description of one parameter of a model.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct ParamSpec {
     pub name: String,
     pub unit: Unit,

@@ -105,7 +105,7 @@ pub fn simulate(
     let cmm: Vec<Normal<f64>> = spec.cmm_noise_mm.iter().map(|&s| normal(s)).collect();
     let enc: Vec<Normal<f64>> = spec.encoder_noise_deg.iter().map(|&s| normal(s)).collect();
     let rep = normal(spec.repeatability_deg);
-    let layout = if truth.joint_names() == ["phi0", "phi1", "phi4"] {
+    let layout = if crate::paragrip::is_paragrip(truth) {
         JointLayout::Paragrip
     } else {
         JointLayout::Serial { joints: nj }

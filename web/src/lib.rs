@@ -10,64 +10,20 @@
 
 use kinematics::model::Observation;
 use kinematics::observability::observability;
-use kinematics::paragrip::Workspace;
+use kinematics::paragrip::{is_paragrip, Workspace};
 use kinematics::report::{parameters_from_file, ParameterReport};
 use kinematics::{Model, ParameterSet};
-use serde::Serialize;
 use wasm_bindgen::prelude::*;
 
 /// Errors as plain strings so that the module's logic is testable natively; the exported
 /// functions turn them into JavaScript exceptions.
 type Result<T> = std::result::Result<T, String>;
 
-#[derive(Serialize)]
-struct ModelInfo {
-    name: String,
-    joints: Vec<String>,
-    parameters: Vec<kinematics::ParamSpec>,
-    /// Joint limits (deg) where the model has a workspace (the PARAGRIP arm).
-    workspace: Option<WorkspaceInfo>,
-}
-
-#[derive(Serialize)]
-struct WorkspaceInfo {
-    phi0_deg: (f64, f64),
-    phi1_deg: (f64, f64),
-    phi4_deg: (f64, f64),
-    spread_deg: (f64, f64),
-}
-
-fn is_paragrip(model: &dyn Model) -> bool {
-    model.joint_names() == ["phi0", "phi1", "phi4"]
-}
-
-fn model_info(model: &dyn Model) -> ModelInfo {
-    let workspace = is_paragrip(model).then(|| {
-        let w = Workspace::default();
-        WorkspaceInfo {
-            phi0_deg: w.phi0_deg,
-            phi1_deg: w.phi1_deg,
-            phi4_deg: w.phi4_deg,
-            spread_deg: w.spread_deg,
-        }
-    });
-    ModelInfo {
-        name: model.name().to_string(),
-        joints: model.joint_names(),
-        parameters: model.parameters().to_vec(),
-        workspace,
-    }
-}
-
 /// The built-in models with their joints, parameter registries and workspaces, as JSON.
 #[wasm_bindgen]
 pub fn models() -> String {
-    let infos: Vec<ModelInfo> = kinematics::MODEL_NAMES
-        .iter()
-        .filter_map(|n| kinematics::model_by_name(n))
-        .map(|m| model_info(m.as_ref()))
-        .collect();
-    serde_json::to_string(&infos).unwrap_or_else(|_| "[]".into())
+    serde_json::to_string(&kinematics::model_info::ModelInfo::built_in())
+        .unwrap_or_else(|_| "[]".into())
 }
 
 /// One model at one parameter set: what the 3D view, the deviation plots and the

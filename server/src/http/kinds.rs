@@ -90,7 +90,7 @@ pub fn model(name: &str) -> Result<Box<dyn Model>, String> {
 
 /// Why a model cannot read files of that joint layout, if it cannot.
 pub fn layout_mismatch(layout: &str, model: &dyn Model) -> Option<String> {
-    let paragrip = model.joint_names() == ["phi0", "phi1", "phi4"];
+    let paragrip = kinematics::paragrip::is_paragrip(model);
     let fits = match super::store::parse_layout(layout) {
         Some(JointLayout::Paragrip) => paragrip,
         Some(JointLayout::Serial { joints }) => !paragrip && joints == model.joint_names().len(),

@@ -11,6 +11,8 @@ use utoipa::ToSchema;
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
+use kinematics::model_info::ModelInfo;
+
 use super::error::ApiResult;
 use super::{db, AppState};
 
@@ -21,50 +23,12 @@ pub fn router() -> OpenApiRouter<AppState> {
         .routes(routes!(openapi_json))
 }
 
-#[derive(Debug, Serialize, ToSchema)]
-pub struct ParameterInfo {
-    pub name: String,
-    /// deg, mm, ...: the unit of values in files and results.
-    pub unit: String,
-    pub free_by_default: bool,
-    /// A typical magnitude of the deviation (thesis Annex 9.3).
-    pub typical: f64,
-    pub description: String,
-}
-
-#[derive(Debug, Serialize, ToSchema)]
-pub struct ModelInfo {
-    pub name: String,
-    /// Joint names; the file columns are `<name>_deg`.
-    pub joints: Vec<String>,
-    pub parameters: Vec<ParameterInfo>,
-}
-
-/// The kinematic models and their parameters.
+/// The kinematic models, their parameters and workspaces (the same list as the dashboard's
+/// wasm module gives).
 #[utoipa::path(get, path = "/api/models", tag = "meta",
     responses((status = 200, body = Vec<ModelInfo>)))]
 async fn list_models() -> Json<Vec<ModelInfo>> {
-    Json(
-        kinematics::MODEL_NAMES
-            .iter()
-            .filter_map(|n| kinematics::model_by_name(n))
-            .map(|m| ModelInfo {
-                name: m.name().to_string(),
-                joints: m.joint_names(),
-                parameters: m
-                    .parameters()
-                    .iter()
-                    .map(|p| ParameterInfo {
-                        name: p.name.clone(),
-                        unit: p.unit.symbol().to_string(),
-                        free_by_default: p.free_by_default,
-                        typical: p.typical,
-                        description: p.description.clone(),
-                    })
-                    .collect(),
-            })
-            .collect(),
-    )
+    Json(ModelInfo::built_in())
 }
 
 #[derive(Debug, Serialize, ToSchema)]

@@ -164,6 +164,12 @@ async fn root_lists_the_api_until_the_dashboard_exists() {
     );
     assert_eq!(hybrid["parameters"].as_array().unwrap().len(), 15);
     assert_eq!(hybrid["parameters"][0]["unit"], "deg");
+    // The workspace the dashboard's pose editor checks against: the PARAGRIP arm's only.
+    assert_eq!(hybrid["workspace"]["phi0_deg"].as_array().unwrap().len(), 2);
+    for m in models.as_array().unwrap() {
+        let paragrip = m["joints"] == serde_json::json!(["phi0", "phi1", "phi4"]);
+        assert_eq!(m["workspace"].is_object(), paragrip, "{}", m["name"]);
+    }
     let (_, kinds) = s.get("/api/job_kinds").await;
     let available: Vec<&str> = kinds
         .as_array()
