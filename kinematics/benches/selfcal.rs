@@ -5,7 +5,7 @@
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use kinematics::campaign::parse_selfcal;
-use kinematics::selfcal::identify::{identify, IdentifyOptions, Problem, Solver};
+use kinematics::selfcal::identify::{identify, Problem, SelfcalIdentifyOptions, Solver};
 use kinematics::selfcal::montecarlo::{
     simulate_readings, Noise, Sequential, StudyOptions, Trial, TrialRunner, Truth,
 };
@@ -45,7 +45,7 @@ fn benches(c: &mut Criterion) {
         ("lm", Solver::LevenbergMarquardt),
         ("nm", Solver::NelderMead),
     ] {
-        let opts = IdentifyOptions {
+        let opts = SelfcalIdentifyOptions {
             solver,
             ..Default::default()
         };
@@ -57,7 +57,7 @@ fn benches(c: &mut Criterion) {
         });
     }
     let rows = parse_selfcal(&write_poses_csv(&system, &readings)).expect("csv");
-    let opts = IdentifyOptions::default();
+    let opts = SelfcalIdentifyOptions::default();
     c.bench_function(
         "selfcal identify report (with prediction and recommended poses)",
         |b| b.iter(|| identify_report(&system, &rows, &opts).expect("report")),

@@ -58,7 +58,7 @@ impl Solver {
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct IdentifyOptions {
+pub struct SelfcalIdentifyOptions {
     pub solver: Solver,
     /// Expected standard deviation of a wrist-angle residual (deg): the encoder (0.02 deg,
     /// Table 6-1) and the object orientation error that arm errors of about 0.25 mm over the
@@ -73,9 +73,9 @@ pub struct IdentifyOptions {
     pub alpha_scale: f64,
 }
 
-impl Default for IdentifyOptions {
+impl Default for SelfcalIdentifyOptions {
     fn default() -> Self {
-        IdentifyOptions {
+        SelfcalIdentifyOptions {
             solver: Solver::LevenbergMarquardt,
             sigma_alpha_deg: 0.045,
             sigma_distance_mm: 0.35,
@@ -107,7 +107,7 @@ pub struct Problem<'a> {
     pub min_alpha_s_deg: Vec<f64>,
     /// alpha_S (deg) per pose and arm, at the nominal grasp points.
     pub per_arm_alpha_s_deg: Vec<Vec<f64>>,
-    opts: IdentifyOptions,
+    opts: SelfcalIdentifyOptions,
 }
 
 fn wrap_deg(a: f64) -> f64 {
@@ -145,7 +145,7 @@ impl<'a> Problem<'a> {
     pub fn new(
         system: &'a System,
         readings: &[PoseReading],
-        opts: &IdentifyOptions,
+        opts: &SelfcalIdentifyOptions,
     ) -> Result<Problem<'a>, SelfcalError> {
         Problem::build(system, readings, opts, 3)
     }
@@ -155,7 +155,7 @@ impl<'a> Problem<'a> {
     pub fn build(
         system: &'a System,
         readings: &[PoseReading],
-        opts: &IdentifyOptions,
+        opts: &SelfcalIdentifyOptions,
         min_poses: usize,
     ) -> Result<Problem<'a>, SelfcalError> {
         let n = system.arms.len();

@@ -31,7 +31,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::campaign::ObjectPoseReading;
 use accuracy::{mean_accuracy, reference_accuracy, ObjectAccuracy};
-use identify::{identify, parameter_names, IdentifyOptions, PoseReading, Problem, Solver};
+use identify::{identify, parameter_names, PoseReading, Problem, SelfcalIdentifyOptions, Solver};
 use montecarlo::{
     run_study, simulate_readings, summarize_case, BoxStats, CaseSummary, Noise, StudyOptions,
     TrialRunner, Truth,
@@ -251,7 +251,7 @@ pub struct Correlation {
 
 /// Result of `paracal selfcal identify --json` and of the `selfcal_identify` job.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct IdentifyReport {
+pub struct SelfcalIdentifyReport {
     pub kind: String,
     pub system: String,
     pub solver: Solver,
@@ -281,8 +281,8 @@ const ACCURACY_DRAWS: usize = 200;
 pub fn identify_report(
     system: &System,
     rows: &[ObjectPoseReading],
-    opts: &IdentifyOptions,
-) -> Result<IdentifyReport, SelfcalError> {
+    opts: &SelfcalIdentifyOptions,
+) -> Result<SelfcalIdentifyReport, SelfcalError> {
     let readings = readings_from_rows(system, rows)?;
     let problem = Problem::new(system, &readings, opts)?;
     let id = identify(&problem)?;
@@ -358,7 +358,7 @@ pub fn identify_report(
                 .collect()
         })
         .collect();
-    Ok(IdentifyReport {
+    Ok(SelfcalIdentifyReport {
         kind: "selfcal_identify".into(),
         system: system.spec.name.clone(),
         solver: id.solver,
@@ -699,7 +699,7 @@ pub fn identify_csv(
     system: &System,
     csv: &str,
     solver: Solver,
-) -> Result<IdentifyReport, SelfcalError> {
+) -> Result<SelfcalIdentifyReport, SelfcalError> {
     let rows = crate::campaign::parse_selfcal(csv).map_err(|errors| {
         let mut msg = format!("{} error(s) in the file", errors.len());
         for e in errors.iter().take(50) {
@@ -710,7 +710,7 @@ pub fn identify_csv(
         }
         SelfcalError::Input(msg)
     })?;
-    let opts = IdentifyOptions {
+    let opts = SelfcalIdentifyOptions {
         solver,
         ..Default::default()
     };

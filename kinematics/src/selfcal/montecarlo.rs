@@ -14,7 +14,7 @@ use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 
 use super::accuracy::{mean_accuracy, normal3, reference_accuracy, std_normal, ObjectAccuracy};
-use super::identify::{identify, IdentifyOptions, PoseReading, Problem};
+use super::identify::{identify, PoseReading, Problem, SelfcalIdentifyOptions};
 use super::object::{wrist_angles, Pose};
 use super::system::System;
 use super::SelfcalError;
@@ -143,7 +143,7 @@ pub struct StudyOptions {
     pub arm_sigma_mm: [f64; 3],
     /// Accuracy of the nominal arm models, for "nominal".
     pub nominal_arm_sigma_mm: [f64; 3],
-    pub identify: IdentifyOptions,
+    pub identify: SelfcalIdentifyOptions,
 }
 
 impl StudyOptions {
@@ -156,7 +156,7 @@ impl StudyOptions {
             encoder_sigma_deg: ENCODER_SIGMA_DEG,
             arm_sigma_mm: system.spec.accuracy.calibrated_mm,
             nominal_arm_sigma_mm: system.spec.accuracy.nominal_mm,
-            identify: IdentifyOptions::default(),
+            identify: SelfcalIdentifyOptions::default(),
         }
     }
 }

@@ -12,7 +12,7 @@
 use nalgebra::{DMatrix, Vector3};
 use serde::{Deserialize, Serialize};
 
-use super::identify::{IdentifyOptions, PoseReading, Problem};
+use super::identify::{PoseReading, Problem, SelfcalIdentifyOptions};
 use super::object::{euler_zyx_matrix, wrist_angles, Pose};
 use super::system::System;
 use super::SelfcalError;
@@ -84,8 +84,8 @@ pub struct Candidate {
     pub min_alpha_s_deg: f64,
 }
 
-fn opts_for_selection() -> IdentifyOptions {
-    IdentifyOptions {
+fn opts_for_selection() -> SelfcalIdentifyOptions {
+    SelfcalIdentifyOptions {
         min_alpha_s_deg: 0.0,
         ..Default::default()
     }

@@ -1,7 +1,7 @@
 //! Self-calibration of the handling system (thesis section 6).
 
 use kinematics::campaign::parse_selfcal;
-use kinematics::selfcal::identify::{identify, IdentifyOptions, Problem, Solver};
+use kinematics::selfcal::identify::{identify, Problem, SelfcalIdentifyOptions, Solver};
 use kinematics::selfcal::montecarlo::{simulate_readings, Noise, Sequential, StudyOptions, Truth};
 use kinematics::selfcal::object::{euler_zyx, euler_zyx_matrix, Pose};
 use kinematics::selfcal::observability::{
@@ -53,7 +53,7 @@ fn noise_free_case(system: &System, seed: u64, solver: Solver) -> (Truth, Vec<f6
         &mut rng,
     )
     .expect("simulates");
-    let opts = IdentifyOptions {
+    let opts = SelfcalIdentifyOptions {
         solver,
         ..Default::default()
     };
@@ -109,7 +109,8 @@ fn a_csv_round_trip_recovers_the_truth() {
         simulate_readings(&s, &truth, &s.identification_poses, &noise, &mut rng).unwrap();
     let csv = write_poses_csv(&s, &readings);
     let rows = parse_selfcal(&csv).expect("the writer's file reads");
-    let report = identify_report(&s, &rows, &IdentifyOptions::default()).expect("identifies");
+    let report =
+        identify_report(&s, &rows, &SelfcalIdentifyOptions::default()).expect("identifies");
     for (k, arm) in report.arms.iter().enumerate() {
         for c in 0..2 {
             assert!((arm.surface_mm[c] - truth.surface_mm[k][c]).abs() < 1e-5);
@@ -150,7 +151,7 @@ fn poses_in_the_wrist_singularity_are_rejected_with_the_reason() {
     let mut poses = s.identification_poses.clone();
     poses[3] = pose.unwrap();
     let readings = nominal_readings(&s, &poses).expect("reachable");
-    match Problem::new(&s, &readings, &IdentifyOptions::default()) {
+    match Problem::new(&s, &readings, &SelfcalIdentifyOptions::default()) {
         Err(SelfcalError::Geometry(m)) => {
             assert!(m.contains("pose S04") && m.contains("alpha_S"), "{m}");
             assert!(m.contains("singular"), "{m}");
@@ -211,7 +212,7 @@ fn bad_readings_name_the_line_or_pose() {
     let e = readings_from_rows(&s, &rows[1..]).unwrap_err().to_string();
     assert!(e.contains("pose S01") && e.contains("arm(s) 1"), "{e}");
     // too few poses
-    let e = identify_report(&s, &rows[..6], &IdentifyOptions::default())
+    let e = identify_report(&s, &rows[..6], &SelfcalIdentifyOptions::default())
         .unwrap_err()
         .to_string();
     assert!(e.contains("at least 3"), "{e}");

@@ -14,8 +14,8 @@ use kinematics::selfcal::identify::Solver;
 use kinematics::selfcal::montecarlo::StudyOptions;
 use kinematics::selfcal::system::{builtin_spec, System};
 use kinematics::selfcal::{
-    identify_csv, simulate_measurement_set, simulate_report, write_poses_csv, IdentifyReport,
-    PoseSet, SelfcalError, SimulationReport, StudyChoice,
+    identify_csv, simulate_measurement_set, simulate_report, write_poses_csv, PoseSet,
+    SelfcalError, SelfcalIdentifyReport, SimulationReport, StudyChoice,
 };
 use paracal::parallel::Threads;
 
@@ -155,7 +155,7 @@ pub fn identify_text(
     system: &System,
     csv: &str,
     solver: Solver,
-) -> Result<IdentifyReport, CliError> {
+) -> Result<SelfcalIdentifyReport, CliError> {
     let t = Instant::now();
     let mut report = identify_csv(system, csv, solver).map_err(|e| match e {
         SelfcalError::Failed(_) => CliError::failed(e.to_string()),
@@ -177,7 +177,7 @@ fn run_identify(a: IdentifyArgs) -> Result<(), CliError> {
     emit(&report, a.out.as_ref(), a.json, identify_summary)
 }
 
-fn identify_summary(r: &IdentifyReport) -> String {
+fn identify_summary(r: &SelfcalIdentifyReport) -> String {
     let mut s = format!(
         "self-calibration of {} ({} poses, {}), R_sc {:.5} (R_alpha {:.4} deg, R_TCP {:.6} m)\n",
         r.system,
