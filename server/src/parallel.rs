@@ -8,11 +8,16 @@ use kinematics::diagnose::{CandidateFit, CandidateRunner};
 use kinematics::selfcal::montecarlo::{Trial, TrialRunner};
 use kinematics::stiffness::studies::PoseRunner;
 
+/// Told after each unit of work of a batch: (units done, units in the batch).
+pub type OnDone = Arc<dyn Fn(usize, usize) + Send + Sync>;
+
 /// Runs independent candidate fits on `threads` scoped threads; with a cancel flag, the
-/// diagnosis stops at its next candidate once the flag is set.
+/// diagnosis stops at its next candidate once the flag is set; with `progress`, each unit
+/// done is told (the command line's progress bar).
 pub struct Threads {
     pub threads: usize,
     pub cancel: Option<Arc<AtomicBool>>,
+    pub progress: Option<OnDone>,
 }
 
 impl Default for Threads {
@@ -30,7 +35,28 @@ impl Threads {
         Threads {
             threads,
             cancel: None,
+            progress: None,
         }
+    }
+
+    /// The same threads, telling `on_done` after each unit of work.
+    pub fn with_progress(mut self, on_done: OnDone) -> Self {
+        self.progress = Some(on_done);
+        self
+    }
+
+    /// [`run_indexed`] on these threads, counting the units done for `progress`.
+    fn indexed<T: Send>(&self, n: usize, f: &(dyn Fn(usize) -> T + Sync)) -> Vec<Option<T>> {
+        let Some(tell) = &self.progress else {
+            return run_indexed(self.threads, n, f);
+        };
+        let done = AtomicUsize::new(0);
+        let counted = |i: usize| {
+            let t = f(i);
+            tell(done.fetch_add(1, Ordering::Relaxed) + 1, n);
+            t
+        };
+        run_indexed(self.threads, n, &counted)
     }
 
     /// The same threads, stopping when `flag` is set (a job's cancel request).
@@ -46,7 +72,7 @@ impl CandidateRunner for Threads {
         n: usize,
         f: &(dyn Fn(usize) -> Option<CandidateFit> + Sync),
     ) -> Vec<Option<CandidateFit>> {
-        run_indexed(self.threads, n, f)
+        self.indexed(n, f)
             .into_iter()
             .map(Option::flatten)
             .collect()
@@ -62,7 +88,7 @@ impl CandidateRunner for Threads {
 /// The self-calibration's Monte Carlo trials (thesis 6.6) on the same threads.
 impl TrialRunner for Threads {
     fn run(&self, n: usize, f: &(dyn Fn(usize) -> Trial + Sync)) -> Vec<Trial> {
-        run_indexed(self.threads, n, f)
+        self.indexed(n, f)
             .into_iter()
             .map(|t| {
                 t.unwrap_or_else(|| Trial {
@@ -82,7 +108,7 @@ impl TrialRunner for Threads {
 /// The stiffness studies' poses (gravity map, influence samples).
 impl PoseRunner for Threads {
     fn map(&self, n: usize, f: &(dyn Fn(usize) -> Vec<f64> + Sync)) -> Vec<Vec<f64>> {
-        run_indexed(self.threads, n, f)
+        self.indexed(n, f)
             .into_iter()
             .map(Option::unwrap_or_default)
             .collect()
@@ -130,4 +156,28 @@ pub fn run_indexed<T: Send>(
         }
     }
     all
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::Mutex;
+
+    /// Every unit of a batch is told once, on any number of threads, and the last count told
+    /// is the batch's length: what the command line's bar shows.
+    #[test]
+    fn progress_counts_every_unit_once() {
+        for threads in [1, 3] {
+            let told = Arc::new(Mutex::new(Vec::new()));
+            let t = told.clone();
+            let runner = Threads::new(threads).with_progress(Arc::new(move |done, n| {
+                t.lock().unwrap().push((done, n));
+            }));
+            let out = runner.indexed(17, &|i| i * 2);
+            assert_eq!(out, (0..17).map(|i| Some(i * 2)).collect::<Vec<_>>());
+            let mut seen = told.lock().unwrap().clone();
+            seen.sort();
+            assert_eq!(seen, (1..=17).map(|d| (d, 17)).collect::<Vec<_>>());
+        }
+    }
 }

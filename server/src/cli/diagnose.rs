@@ -40,6 +40,9 @@ pub struct DiagnoseArgs {
     /// lowers the error there, with its base frame re-registered; the report gives both.
     #[arg(long, value_name = "FILE")]
     pub validate: Option<PathBuf>,
+    /// No progress bar on standard error (it is shown only on a terminal anyway).
+    #[arg(long)]
+    pub quiet: bool,
     pub campaign: PathBuf,
 }
 
@@ -66,14 +69,11 @@ pub fn run(a: DiagnoseArgs) -> Result<(), CliError> {
         name: name.as_str(),
         campaign: c,
     });
-    let report = diagnose(
-        &req,
-        &campaign,
-        validation,
-        &paracal::parallel::Threads::default(),
-        &clock(),
-    )
-    .map_err(|e| workflow_error(e, &a.campaign))?;
+    let bar = super::progress::bar("diagnose: candidate fits of this step", a.quiet);
+    let threads = super::progress::threads(paracal::parallel::Threads::default(), &bar);
+    let report = diagnose(&req, &campaign, validation, &threads, &clock());
+    super::progress::finish(bar);
+    let report = report.map_err(|e| workflow_error(e, &a.campaign))?;
     let json = to_json(&report);
     if let Some(out) = &a.out {
         let calib = report.calibration_file(built.model.as_ref());

@@ -29,6 +29,7 @@ mod identify;
 mod import;
 mod measure;
 mod observability;
+mod progress;
 mod report;
 mod selfcal;
 mod simulate;
@@ -411,7 +412,7 @@ mod tests {
         ] {
             let request = sorted(fields.iter().chain(extra));
             assert_eq!(
-                cli_fields(sub, &["json", "out"]),
+                cli_fields(sub, &["json", "out", "quiet"]),
                 request,
                 "paracal {sub} flags and the request differ"
             );

@@ -99,6 +99,9 @@ pub struct SimulateArgs {
     /// Worker threads (default: one per core).
     #[arg(long)]
     pub threads: Option<usize>,
+    /// No progress bar on standard error (it is shown only on a terminal anyway).
+    #[arg(long)]
+    pub quiet: bool,
     /// Write one simulated measurement set (seed --seed) as a self-calibration CSV.
     #[arg(long)]
     pub poses_out: Option<PathBuf>,
@@ -296,7 +299,11 @@ fn run_simulate(a: SimulateArgs) -> Result<(), CliError> {
         Some(n) => Threads::new(n.max(1)),
         None => Threads::default(),
     };
-    let report = simulate_study(&system, &opts, pose_set, &threads).map_err(CliError::failed)?;
+    let bar = super::progress::bar("selfcal simulate: Monte Carlo trials", a.quiet);
+    let threads = super::progress::threads(threads, &bar);
+    let report = simulate_study(&system, &opts, pose_set, &threads);
+    super::progress::finish(bar);
+    let report = report.map_err(CliError::failed)?;
     emit(&report, a.out.as_ref(), a.json, simulate_summary)
 }
 
