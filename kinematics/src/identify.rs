@@ -476,6 +476,23 @@ pub fn identify(
     identify_with_replicates(model, start, samples, samples, opts)
 }
 
+/// The encoder noise carried to the TCP, S = Jq diag(sq^2) Jq^T (m^2), `enc` the encoders'
+/// standard deviations (rad).
+pub(crate) fn encoder_covariance(
+    model: &dyn Model,
+    p: &[f64],
+    obs: &crate::model::Observation,
+    enc: &[f64],
+) -> nalgebra::Matrix3<f64> {
+    let jq = model.joint_jacobian(p, obs);
+    let mut c = nalgebra::Matrix3::zeros();
+    for (j, sq) in enc.iter().enumerate().take(jq.ncols()) {
+        let col = jq.column(j);
+        c += col * col.transpose() * (sq * sq);
+    }
+    c
+}
+
 /// Cycles that may be pooled for pure error: the same pose, measured in the same condition.
 ///
 /// Cycles of one pose approached from other directions or carrying another payload differ by
@@ -855,12 +872,7 @@ fn uncertainty(
     let mut tr_s = 0.0;
     if enc.iter().any(|s| *s > 0.0) {
         for (i, smp) in samples.iter().enumerate() {
-            let jq = model.joint_jacobian(params, &smp.obs);
-            let mut s_i = nalgebra::Matrix3::zeros();
-            for (c, sq) in enc.iter().enumerate().take(jq.ncols()) {
-                let col = jq.column(c);
-                s_i += col * col.transpose() * (sq * sq);
-            }
+            let s_i = encoder_covariance(model, params, &smp.obs, enc);
             tr_s += s_i.trace();
             let ji = jn.rows(3 * i, 3);
             b += ji.transpose() * s_i * ji;

@@ -167,13 +167,16 @@ pub(super) fn pose_statistics(
             js * &w
         })
         .collect();
-    let sigma: Vec<Matrix3<f64>> = samples.iter().map(cov).collect();
+    let sigma: Vec<DMatrix<f64>> = samples
+        .iter()
+        .map(|s| DMatrix::from_iterator(3, 3, cov(s).iter().cloned()))
+        .collect();
+    // Sigma_i Q_i once per sample, and B = Q^T Sigma Q.
+    let sq: Vec<DMatrix<f64>> = sigma.iter().zip(&q).map(|(si, qi)| si * qi).collect();
     let r = kept.len();
-    // B = Q^T Sigma Q.
     let mut b = DMatrix::<f64>::zeros(r, r);
-    for (qi, si) in q.iter().zip(&sigma) {
-        let si = DMatrix::from_iterator(3, 3, si.iter().cloned());
-        b += qi.transpose() * si * qi;
+    for (qi, sqi) in q.iter().zip(&sq) {
+        b += qi.transpose() * sqi;
     }
     let mut members: Vec<Vec<usize>> = vec![Vec::new(); poses];
     for (i, &k) in pose_of.iter().enumerate() {
@@ -192,16 +195,13 @@ pub(super) fn pose_statistics(
             let mut e = nalgebra::DVector::<f64>::zeros(n);
             for (a, &i) in idx.iter().enumerate() {
                 e.rows_mut(3 * a, 3).copy_from(&resid[i]);
-                let si = DMatrix::from_iterator(3, 3, sigma[i].iter().cloned());
-                let sqi = &si * &q[i];
+                let qb = &q[i] * &b;
                 for (bb, &j) in idx.iter().enumerate() {
-                    let sj = DMatrix::from_iterator(3, 3, sigma[j].iter().cloned());
-                    let sqj = &sj * &q[j];
-                    let mut block = &q[i] * &b * q[j].transpose()
-                        - &q[i] * sqj.transpose()
-                        - &sqi * q[j].transpose();
+                    let mut block = &qb * q[j].transpose()
+                        - &q[i] * sq[j].transpose()
+                        - &sq[i] * q[j].transpose();
                     if a == bb {
-                        block += &si;
+                        block += &sigma[i];
                     }
                     c.view_mut((3 * a, 3 * bb), (3, 3)).copy_from(&block);
                 }

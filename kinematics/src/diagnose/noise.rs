@@ -22,7 +22,8 @@ use nalgebra::{Matrix3, SymmetricEigen, Vector3};
 
 use super::NoiseFloorSource;
 use crate::accuracy::Sample;
-use crate::model::{Model, Observation};
+pub(super) use crate::identify::encoder_covariance;
+use crate::model::Model;
 
 /// Significance above which the between-condition scatter of a pose's cycles counts as
 /// noise and is pooled with the pure error ([`NoiseFloor::re_estimate`]).
@@ -30,22 +31,6 @@ const POOL_P: f64 = 0.25;
 
 /// Fewest degrees of freedom counted for a pure-error estimate.
 const MIN_DOF: usize = 6;
-
-/// The encoder noise carried to the TCP, Jq diag(sq^2) Jq^T (m^2).
-pub(super) fn encoder_covariance(
-    model: &dyn Model,
-    p: &[f64],
-    obs: &Observation,
-    enc: &[f64],
-) -> Matrix3<f64> {
-    let jq = model.joint_jacobian(p, obs);
-    let mut c = Matrix3::zeros();
-    for (j, sq) in enc.iter().enumerate().take(jq.ncols()) {
-        let col = jq.column(j);
-        c += col * col.transpose() * (sq * sq);
-    }
-    c
-}
 
 /// The CMM noise a diagnosis judges against, where it came from, and the degrees of
 /// freedom of an estimated one (None: stated, taken as known).
@@ -277,18 +262,28 @@ fn scatter(model: &dyn Model, p: &[f64], samples: &[Sample], enc: &[f64]) -> Pos
         if n_all < 2 {
             continue;
         }
+        let residuals: Vec<Vec<Vector3<f64>>> = conditions
+            .iter()
+            .map(|g| {
+                g.iter()
+                    .map(|s| s.measured - model.position(p, &s.obs))
+                    .collect()
+            })
+            .collect();
+        // A pose the model cannot place (a four-bar that does not close) adds nothing.
+        if !residuals
+            .iter()
+            .flatten()
+            .all(|r| r.iter().all(|v| v.is_finite()))
+        {
+            continue;
+        }
         let mut means = Vec::new();
         let mut enc_sum = Matrix3::zeros();
-        let mut finite = true;
-        for g in &conditions {
-            let res: Vec<Vector3<f64>> = g
-                .iter()
-                .map(|s| s.measured - model.position(p, &s.obs))
-                .collect();
-            finite &= res.iter().all(|r| r.iter().all(|v| v.is_finite()));
+        for (g, res) in conditions.iter().zip(&residuals) {
             let mean = res.iter().sum::<Vector3<f64>>() / res.len() as f64;
             let mut sc = Matrix3::zeros();
-            for r in &res {
+            for r in res {
                 sc += (r - mean) * (r - mean).transpose();
             }
             let e = g.iter().map(|s| enc_cov(s)).sum::<Matrix3<f64>>() / g.len() as f64;
@@ -297,9 +292,6 @@ fn scatter(model: &dyn Model, p: &[f64], samples: &[Sample], enc: &[f64]) -> Pos
                 out.within.push(group_of(&sc, (g.len() - 1) as f64, &e));
             }
             means.push((mean, g.len()));
-        }
-        if !finite {
-            continue;
         }
         if means.len() >= 2 {
             let e = enc_sum / n_all as f64;

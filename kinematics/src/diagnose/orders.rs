@@ -13,7 +13,7 @@ use super::*;
 
 /// BIC drop a change of orders must bring: with the same number of parameters the BIC
 /// difference is `m ln(RSS'/RSS)`, and 2 is "positive evidence" on the scale of R. E. Kass,
-/// A. E. Raftery, "Bayes factors", JASA 90, 1995, section 3.2. It was 10 ("very strong"):
+/// A. E. Raftery, "Bayes factors", JASA 90, 1995 (their scale of evidence). It was 10 ("very strong"):
 /// in the matrix a third-order error of phi1 lost to the fourth order that the forward
 /// step had kept, with a lower BIC (by 2.9) and a lower held-out error; 2 turned that case
 /// right and no right case wrong (docs/diagnosis-matrix.md, seventh session).

@@ -180,6 +180,22 @@ pub async fn open_dashboard(c: &Client, base: &str) {
     .await;
 }
 
+/// Signs in on the closed server's sign-in page with `token`; returns who is then shown as
+/// signed in.
+pub async fn sign_in(c: &Client, token: &str) -> Value {
+    until(c, "the sign-in", "document.querySelector('#sign-in-main')").await;
+    let input = c.find(Locator::Css("#sign-in-main-token")).await.unwrap();
+    input.clear().await.unwrap();
+    input.send_keys(token).await.unwrap();
+    click(c, "#sign-in-main button[type=submit]").await;
+    until(
+        c,
+        "who is signed in",
+        "document.querySelector('#signed-in-as')?.textContent",
+    )
+    .await
+}
+
 /// Clicks the first element matching `css`.
 pub async fn click(c: &Client, css: &str) {
     c.find(Locator::Css(css))

@@ -506,15 +506,7 @@ async fn signing_in_and_out_in_chromium() {
     )
     .await;
     assert!(error.as_str().unwrap().contains("not valid"), "{error}");
-    input.clear().await.unwrap();
-    input.send_keys(&token).await.unwrap();
-    browser::click(&c, "#sign-in-main button[type=submit]").await;
-    let who = until(
-        &c,
-        "who is signed in",
-        "document.querySelector('#signed-in-as')?.textContent",
-    )
-    .await;
+    let who = browser::sign_in(&c, &token).await;
     assert_eq!(who, "Eli Engineer (engineer)");
     until(
         &c,
@@ -566,30 +558,18 @@ async fn an_admin_adds_and_revokes_a_user_in_chromium() {
     let profile = tempfile::tempdir().expect("profile dir");
     let (_driver, c) = browser(profile.path()).await;
     let base = format!("{}/", server.base);
-    let sign_in = |token: String| {
-        let c = c.clone();
-        async move {
-            until(&c, "the sign-in", "document.querySelector('#sign-in-main')").await;
-            let input = c.find(Locator::Css("#sign-in-main-token")).await.unwrap();
-            input.send_keys(&token).await.unwrap();
-            browser::click(&c, "#sign-in-main button[type=submit]").await;
-            until(
-                &c,
-                "who is signed in",
-                "document.querySelector('#signed-in-as')?.textContent",
-            )
-            .await
-        }
-    };
     // An engineer: no users card.
     open_dashboard(&c, &base).await;
-    assert_eq!(sign_in(engineer).await, "Eli Engineer (engineer)");
+    assert_eq!(
+        browser::sign_in(&c, &engineer).await,
+        "Eli Engineer (engineer)"
+    );
     until(&c, "the home page", "document.querySelector('#robots')").await;
     let card = js(&c, "return document.querySelector('#users') !== null;").await;
     assert_eq!(card, false, "an engineer sees the users card");
     browser::click(&c, "#sign-out").await;
     // The admin: the users listed, a viewer added.
-    assert_eq!(sign_in(admin).await, "Ada Admin (admin)");
+    assert_eq!(browser::sign_in(&c, &admin).await, "Ada Admin (admin)");
     until(
         &c,
         "the users listed",
