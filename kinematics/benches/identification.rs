@@ -103,7 +103,7 @@ fn benches(c: &mut Criterion) {
                 &d.identification,
                 &d.reference,
                 &kinematics::diagnose::DiagnoseOptions::default(),
-                &kinematics::diagnose::Sequential,
+                &kinematics::runner::Sequential,
             )
             .expect("diagnose")
         })

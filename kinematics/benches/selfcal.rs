@@ -6,9 +6,7 @@
 use criterion::{criterion_group, criterion_main, Criterion};
 use kinematics::campaign::parse_selfcal;
 use kinematics::selfcal::identify::{identify, Problem, SelfcalIdentifyOptions, Solver};
-use kinematics::selfcal::montecarlo::{
-    simulate_readings, Noise, Sequential, StudyOptions, Trial, TrialRunner, Truth,
-};
+use kinematics::selfcal::montecarlo::{simulate_readings, Noise, StudyOptions, Truth};
 use kinematics::selfcal::system::builtin;
 use kinematics::selfcal::{identify_report, simulate_report, write_poses_csv, PoseSet};
 use rand::rngs::StdRng;
@@ -16,14 +14,8 @@ use rand::SeedableRng;
 
 mod common;
 
-/// Scoped threads for the bench (the server's `parallel::Threads` does the same).
-struct Scoped(usize);
-
-impl TrialRunner for Scoped {
-    fn run(&self, n: usize, f: &(dyn Fn(usize) -> Trial + Sync)) -> Vec<Trial> {
-        common::map_indexed(self.0, n, f)
-    }
-}
+use common::Scoped;
+use kinematics::runner::Sequential;
 
 fn benches(c: &mut Criterion) {
     let system = builtin(3);

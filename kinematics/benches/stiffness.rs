@@ -6,7 +6,7 @@ use criterion::{criterion_group, criterion_main, Criterion};
 use kinematics::stiffness::arm::{gravity_sag, ArmStiffness};
 use kinematics::stiffness::elements::Section;
 use kinematics::stiffness::spec::{ElementKind, ElementSpec, Fixed, NodeSpec, StructureSpec};
-use kinematics::stiffness::studies::{gravity_map, no_progress, GravityMapRequest, PoseRunner};
+use kinematics::stiffness::studies::{gravity_map, no_progress, GravityMapRequest};
 use kinematics::stiffness::{NodeLoad, SolveOptions};
 use nalgebra::Vector3;
 
@@ -70,14 +70,7 @@ pub fn grid_frame(n: usize, levels: usize) -> StructureSpec {
 
 mod common;
 
-/// The poses of a study on scoped threads, as the server's and the CLI's runner does.
-struct ScopedThreads(usize);
-
-impl PoseRunner for ScopedThreads {
-    fn map(&self, n: usize, f: &(dyn Fn(usize) -> Vec<f64> + Sync)) -> Vec<Vec<f64>> {
-        common::map_indexed(self.0, n, f)
-    }
-}
+use common::Scoped;
 
 fn gravity_map_10k(c: &mut Criterion) {
     let arm = ArmStiffness::default();
@@ -85,7 +78,7 @@ fn gravity_map_10k(c: &mut Criterion) {
         grid: 23,
         ..GravityMapRequest::default()
     };
-    let threads = ScopedThreads(std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let threads = Scoped(std::thread::available_parallelism().map_or(1, |n| n.get()));
     let poses = gravity_map(&arm, &req, &threads, &no_progress)
         .unwrap()
         .poses

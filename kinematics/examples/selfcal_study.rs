@@ -4,8 +4,9 @@
 
 use std::time::Instant;
 
+use kinematics::runner::Sequential;
 use kinematics::selfcal::identify::Solver;
-use kinematics::selfcal::montecarlo::{Sequential, StudyOptions};
+use kinematics::selfcal::montecarlo::StudyOptions;
 use kinematics::selfcal::system::{builtin, System};
 use kinematics::selfcal::{simulate_report, PoseSet, SimulationReport};
 

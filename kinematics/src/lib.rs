@@ -24,6 +24,7 @@ pub mod params;
 pub(crate) mod records;
 pub mod report;
 pub mod rigid;
+pub mod runner;
 pub mod selfcal;
 pub mod setups;
 pub mod simulate;

@@ -1,12 +1,11 @@
-//! Parallel evaluation for the kinematics crate's pluggable runners (the crate itself has no
-//! threads, so it builds for wasm32): scoped threads, one per core by default.
+//! The kinematics crate's [`Runner`] on threads (the crate itself has none, so it builds for
+//! wasm32): scoped threads, one per core by default, with a job's cancel flag and the command
+//! line's progress bar.
 
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::Arc;
 
-use kinematics::diagnose::{CandidateFit, CandidateRunner};
-use kinematics::selfcal::montecarlo::{Trial, TrialRunner};
-use kinematics::stiffness::studies::PoseRunner;
+use kinematics::runner::Runner;
 
 /// Told after each unit of work of a batch: (units done, units in the batch).
 pub type OnDone = Arc<dyn Fn(usize, usize) + Send + Sync>;
@@ -45,20 +44,6 @@ impl Threads {
         self
     }
 
-    /// [`run_indexed`] on these threads, counting the units done for `progress`.
-    fn indexed<T: Send>(&self, n: usize, f: &(dyn Fn(usize) -> T + Sync)) -> Vec<Option<T>> {
-        let Some(tell) = &self.progress else {
-            return run_indexed(self.threads, n, f);
-        };
-        let done = AtomicUsize::new(0);
-        let counted = |i: usize| {
-            let t = f(i);
-            tell(done.fetch_add(1, Ordering::Relaxed) + 1, n);
-            t
-        };
-        run_indexed(self.threads, n, &counted)
-    }
-
     /// The same threads, stopping when `flag` is set (a job's cancel request).
     pub fn with_cancel(mut self, flag: Arc<AtomicBool>) -> Self {
         self.cancel = Some(flag);
@@ -66,16 +51,18 @@ impl Threads {
     }
 }
 
-impl CandidateRunner for Threads {
-    fn run(
-        &self,
-        n: usize,
-        f: &(dyn Fn(usize) -> Option<CandidateFit> + Sync),
-    ) -> Vec<Option<CandidateFit>> {
-        self.indexed(n, f)
-            .into_iter()
-            .map(Option::flatten)
-            .collect()
+/// The diagnosis' candidate fits, the Monte Carlo trials and the stiffness studies' poses.
+impl Runner for Threads {
+    fn run(&self, n: usize, unit: &(dyn Fn(usize) + Sync)) {
+        let Some(tell) = &self.progress else {
+            run_units(self.threads, n, unit);
+            return;
+        };
+        let done = AtomicUsize::new(0);
+        run_units(self.threads, n, &|i| {
+            unit(i);
+            tell(done.fetch_add(1, Ordering::Relaxed) + 1, n);
+        });
     }
 
     fn cancelled(&self) -> bool {
@@ -85,77 +72,33 @@ impl CandidateRunner for Threads {
     }
 }
 
-/// The self-calibration's Monte Carlo trials (thesis 6.6) on the same threads.
-impl TrialRunner for Threads {
-    fn run(&self, n: usize, f: &(dyn Fn(usize) -> Trial + Sync)) -> Vec<Trial> {
-        self.indexed(n, f)
-            .into_iter()
-            .map(|t| {
-                t.unwrap_or_else(|| Trial {
-                    nominal: Default::default(),
-                    before: Default::default(),
-                    after: None,
-                    grasp_deviation_mm: None,
-                    wrist_deviation_deg: None,
-                    r_sc: None,
-                    error: Some("the trial's worker thread failed".into()),
-                })
-            })
-            .collect()
-    }
-}
-
-/// The stiffness studies' poses (gravity map, influence samples).
-impl PoseRunner for Threads {
-    fn map(&self, n: usize, f: &(dyn Fn(usize) -> Vec<f64> + Sync)) -> Vec<Vec<f64>> {
-        self.indexed(n, f)
-            .into_iter()
-            .map(Option::unwrap_or_default)
-            .collect()
-    }
-}
-
-/// `f(0) .. f(n - 1)` on up to `threads` scoped threads, results in index order; None for
-/// the tasks of a worker that panicked.
-pub fn run_indexed<T: Send>(
-    threads: usize,
-    n: usize,
-    f: &(dyn Fn(usize) -> T + Sync),
-) -> Vec<Option<T>> {
+/// `unit(0) .. unit(n - 1)` on up to `threads` scoped threads. A worker that panics loses
+/// the unit it was in (and, if every worker panics, the units left).
+fn run_units(threads: usize, n: usize, unit: &(dyn Fn(usize) + Sync)) {
     let threads = threads.clamp(1, n.max(1));
     if threads == 1 {
-        return (0..n).map(|i| Some(f(i))).collect();
+        (0..n).for_each(unit);
+        return;
     }
-    // Work stealing by a shared counter: the tasks differ a lot in cost.
+    // Work stealing by a shared counter: the units differ a lot in cost.
     let next = AtomicUsize::new(0);
-    let mut parts: Vec<Vec<(usize, T)>> = std::thread::scope(|s| {
+    std::thread::scope(|s| {
         let handles: Vec<_> = (0..threads)
             .map(|_| {
-                s.spawn(|| {
-                    let mut out = Vec::new();
-                    loop {
-                        let i = next.fetch_add(1, Ordering::Relaxed);
-                        if i >= n {
-                            break;
-                        }
-                        out.push((i, f(i)));
+                s.spawn(|| loop {
+                    let i = next.fetch_add(1, Ordering::Relaxed);
+                    if i >= n {
+                        break;
                     }
-                    out
+                    unit(i);
                 })
             })
             .collect();
-        handles
-            .into_iter()
-            .map(|h| h.join().unwrap_or_default())
-            .collect()
-    });
-    let mut all: Vec<Option<T>> = (0..n).map(|_| None).collect();
-    for part in parts.iter_mut() {
-        for (i, t) in part.drain(..) {
-            all[i] = Some(t);
+        for h in handles {
+            // A worker that panicked is gone; the others went on taking units.
+            let _ = h.join();
         }
-    }
-    all
+    });
 }
 
 #[cfg(test)]
@@ -173,7 +116,7 @@ mod tests {
             let runner = Threads::new(threads).with_progress(Arc::new(move |done, n| {
                 t.lock().unwrap().push((done, n));
             }));
-            let out = runner.indexed(17, &|i| i * 2);
+            let out = kinematics::runner::map(&runner, 17, &|i| i * 2);
             assert_eq!(out, (0..17).map(|i| Some(i * 2)).collect::<Vec<_>>());
             let mut seen = told.lock().unwrap().clone();
             seen.sort();

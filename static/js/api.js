@@ -34,7 +34,8 @@ export async function api(path, { method = "GET", json, body, contentType } = {}
   }
   if (!res.ok) {
     const msg = data?.error || text || res.statusText;
-    const hint = res.status === 401 && !path.startsWith("/api/session") ? " (sign in at the top right)" : "";
+    const hint =
+      res.status === 401 && !path.startsWith("/api/session") ? " (sign in at the top right)" : "";
     throw new ApiError(res.status, msg + hint, data?.details);
   }
   return data;
@@ -52,7 +53,9 @@ export function followJob(id, onUpdate) {
           es.close();
           resolve(job);
         }
-      } catch (_) { /* keep-alive comments carry no JSON */ }
+      } catch (_) {
+        /* keep-alive comments carry no JSON */
+      }
     };
     es.addEventListener("progress", (ev) => handle(ev, false));
     es.addEventListener("end", (ev) => handle(ev, true));

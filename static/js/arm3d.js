@@ -27,18 +27,23 @@ export function armView(el, spec) {
   el.innerHTML = "";
   el.classList.add("view3d");
   if (!webglAvailable()) {
-    el.innerHTML = '<p class="error">This browser offers no WebGL, which the 3D view needs. The tables and charts below show the same deviations.</p>';
+    el.innerHTML =
+      '<p class="error">This browser offers no WebGL, which the 3D view needs. The tables and charts below show the same deviations.</p>';
     el.dataset.drawn = "0";
     return null;
   }
-  const width = el.clientWidth || 600, height = el.clientHeight || 480;
+  const width = el.clientWidth || 600,
+    height = el.clientHeight || 480;
   const renderer = new THREE.WebGLRenderer({ antialias: true, preserveDrawingBuffer: true });
   renderer.setPixelRatio(window.devicePixelRatio);
   renderer.setSize(width, height);
   renderer.setClearColor(0xfbfcfd);
   el.appendChild(renderer.domElement);
   renderer.domElement.setAttribute("role", "img");
-  renderer.domElement.setAttribute("aria-label", spec.label || "3D view of the arm and its pose deviations");
+  renderer.domElement.setAttribute(
+    "aria-label",
+    spec.label || "3D view of the arm and its pose deviations",
+  );
   renderer.domElement.tabIndex = 0;
 
   const scene = new THREE.Scene();
@@ -64,7 +69,16 @@ export function armView(el, spec) {
   for (const m of spec.markers || []) {
     const g = new THREE.BufferGeometry();
     g.setAttribute("position", new THREE.Float32BufferAttribute(m.points.flat(), 3));
-    scene.add(new THREE.Points(g, new THREE.PointsMaterial({ color: m.color || 0x222222, size: m.size || 8, sizeAttenuation: false })));
+    scene.add(
+      new THREE.Points(
+        g,
+        new THREE.PointsMaterial({
+          color: m.color || 0x222222,
+          size: m.size || 8,
+          sizeAttenuation: false,
+        }),
+      ),
+    );
     all.push(...m.points);
     drawn += m.points.length;
   }
@@ -73,7 +87,12 @@ export function armView(el, spec) {
     const pts = [];
     d.from.forEach((p, k) => {
       const v = d.vec[k];
-      pts.push(...p, p[0] + spec.magnify * v[0], p[1] + spec.magnify * v[1], p[2] + spec.magnify * v[2]);
+      pts.push(
+        ...p,
+        p[0] + spec.magnify * v[0],
+        p[1] + spec.magnify * v[1],
+        p[2] + spec.magnify * v[2],
+      );
     });
     const obj = lineSegments(pts, d.color, 1);
     obj.material.linewidth = 2;
@@ -99,7 +118,9 @@ export function armView(el, spec) {
   renderer.domElement.addEventListener("keydown", (e) => {
     const step = 0.08;
     const offset = camera.position.clone().sub(controls.target);
-    const sph = new THREE.Spherical().setFromVector3(new THREE.Vector3(offset.x, offset.z, -offset.y));
+    const sph = new THREE.Spherical().setFromVector3(
+      new THREE.Vector3(offset.x, offset.z, -offset.y),
+    );
     if (e.key === "ArrowLeft") sph.theta -= step;
     else if (e.key === "ArrowRight") sph.theta += step;
     else if (e.key === "ArrowUp") sph.phi = Math.max(0.05, sph.phi - step);
@@ -114,23 +135,40 @@ export function armView(el, spec) {
     render();
   });
   const ro = new ResizeObserver(() => {
-    if (!el.isConnected) { ro.disconnect(); renderer.dispose(); return; }
-    const w = el.clientWidth, h = el.clientHeight;
-    if (w > 0 && h > 0) { renderer.setSize(w, h); camera.aspect = w / h; camera.updateProjectionMatrix(); render(); }
+    if (!el.isConnected) {
+      ro.disconnect();
+      renderer.dispose();
+      return;
+    }
+    const w = el.clientWidth,
+      h = el.clientHeight;
+    if (w > 0 && h > 0) {
+      renderer.setSize(w, h);
+      camera.aspect = w / h;
+      camera.updateProjectionMatrix();
+      render();
+    }
   });
   ro.observe(el);
   render();
   el.dataset.drawn = String(drawn);
   return {
-    setVisible(k, visible) { if (devGroups[k]) { devGroups[k].visible = visible; render(); } },
+    setVisible(k, visible) {
+      if (devGroups[k]) {
+        devGroups[k].visible = visible;
+        render();
+      }
+    },
     // Non-background pixels of the WebGL canvas, for the browser tests.
     ink() {
       const gl = renderer.getContext();
-      const w = gl.drawingBufferWidth, h = gl.drawingBufferHeight;
+      const w = gl.drawingBufferWidth,
+        h = gl.drawingBufferHeight;
       const px = new Uint8Array(w * h * 4);
       gl.readPixels(0, 0, w, h, gl.RGBA, gl.UNSIGNED_BYTE, px);
       let n = 0;
-      for (let i = 0; i < px.length; i += 4) if (px[i] < 200 && (px[i] !== px[i + 1] || px[i] < 120)) n++;
+      for (let i = 0; i < px.length; i += 4)
+        if (px[i] < 200 && (px[i] !== px[i + 1] || px[i] < 120)) n++;
       return n;
     },
   };

@@ -34,7 +34,8 @@
 //!    `unexplained`.
 //!
 //! Selection runs sequentially here (the crate has no threads); the candidates of a step are
-//! independent, so a caller may evaluate them in parallel through [`CandidateRunner`].
+//! independent, so a caller may evaluate them in parallel through a [`Runner`], which also
+//! cancels between any two candidate fits.
 
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
@@ -46,6 +47,7 @@ use crate::model::Model;
 use crate::neighbours::{neighbour_test, NeighbourTest};
 use crate::params::ParameterSet;
 use crate::report::{parameter_reports, ParameterReport};
+use crate::runner::Runner;
 use crate::stats::{f_sf, sign_test_p};
 
 mod deletion;
@@ -352,34 +354,20 @@ impl DiagnoseReport {
     }
 }
 
-/// Evaluates the candidates of one step; the default runs them one after another.
-pub trait CandidateRunner: Sync {
-    fn run(
-        &self,
-        n: usize,
-        f: &(dyn Fn(usize) -> Option<CandidateFit> + Sync),
-    ) -> Vec<Option<CandidateFit>>;
-
-    /// Whether the caller cancelled the work: the diagnosis then skips the candidates not
-    /// yet fitted and ends with [`CANCELLED`].
-    fn cancelled(&self) -> bool {
-        false
-    }
-}
-
 /// The error of a diagnosis whose runner was cancelled.
 pub const CANCELLED: &str = "the diagnosis was cancelled";
 
-pub struct Sequential;
-
-impl CandidateRunner for Sequential {
-    fn run(
-        &self,
-        n: usize,
-        f: &(dyn Fn(usize) -> Option<CandidateFit> + Sync),
-    ) -> Vec<Option<CandidateFit>> {
-        (0..n).map(f).collect()
-    }
+/// Fits the candidates `0..n` of a step through the runner, in candidate order; `None` for a
+/// candidate that could not be fitted or was skipped by a cancel.
+fn run_fits(
+    runner: &dyn Runner,
+    n: usize,
+    f: &(dyn Fn(usize) -> Option<CandidateFit> + Sync),
+) -> Vec<Option<CandidateFit>> {
+    crate::runner::map(runner, n, f)
+        .into_iter()
+        .map(Option::flatten)
+        .collect()
 }
 
 /// A fitted model state.
@@ -573,7 +561,7 @@ pub fn diagnose(
     identification: &[Sample],
     reference: &[Sample],
     opts: &DiagnoseOptions,
-    runner: &dyn CandidateRunner,
+    runner: &dyn Runner,
 ) -> Result<DiagnoseReport, String> {
     if identification.is_empty() {
         return Err("no identification poses".into());
@@ -736,9 +724,6 @@ pub fn diagnose(
         let warm_specs = current.model.parameters().to_vec();
         let warm_vals = current.params.values.clone();
         let evaluate = |i: usize| -> Option<CandidateFit> {
-            if runner.cancelled() {
-                return None;
-            }
             let model = Augmented::new_on(declared, trials[i].clone()).ok()?;
             let mut cf = fit(model, (&warm_specs, &warm_vals), &base_free, identification)?;
             // Screen by BIC before paying for the cross-validation.
@@ -750,7 +735,7 @@ pub fn diagnose(
             }
             Some(cf)
         };
-        let fits = runner.run(trials.len(), &evaluate);
+        let fits = run_fits(runner, trials.len(), &evaluate);
         if runner.cancelled() {
             return Err(CANCELLED.into());
         }
@@ -989,6 +974,11 @@ pub fn diagnose(
         &data,
         runner,
     );
+    // The refits after the selection skip their candidates once cancelled: their verdicts
+    // would be those of missing fits.
+    if runner.cancelled() {
+        return Err(CANCELLED.into());
+    }
 
     let p_final = current.params.si();
     // Pure error again, from the residuals of the model with the effects added: what drift

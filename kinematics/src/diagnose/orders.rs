@@ -33,7 +33,7 @@ pub(super) fn after_selection(
     base_free: &[(String, bool)],
     data: &Data,
     opts: &DiagnoseOptions,
-    runner: &dyn CandidateRunner,
+    runner: &dyn Runner,
 ) {
     refine_orders(
         steps,
@@ -72,7 +72,7 @@ pub(super) fn refine_orders(
     base_free: &[(String, bool)],
     data: &Data,
     opts: &DiagnoseOptions,
-    runner: &dyn CandidateRunner,
+    runner: &dyn Runner,
 ) -> usize {
     let joints = current.model.joint_names();
     let m = 3 * data.samples.len();
@@ -100,9 +100,6 @@ pub(super) fn refine_orders(
         let warm_specs = current.model.parameters().to_vec();
         let warm_vals = current.params.values.clone();
         let evaluate = |i: usize| -> Option<CandidateFit> {
-            if runner.cancelled() {
-                return None;
-            }
             let cand = Effect::Transmission {
                 joint: *joint,
                 orders: trials[i].clone(),
@@ -120,7 +117,7 @@ pub(super) fn refine_orders(
                 cur_bic - MARGIN,
             )
         };
-        let fits = runner.run(trials.len(), &evaluate);
+        let fits = run_fits(runner, trials.len(), &evaluate);
         let Some(i) = best_passing(&fits, m, cur_bic - MARGIN, &cur_cv) else {
             continue;
         };

@@ -168,7 +168,7 @@ pub(super) fn transmission_gain_rivals(
     base_free: &[(String, bool)],
     data: &Data,
     opts: &DiagnoseOptions,
-    runner: &dyn CandidateRunner,
+    runner: &dyn Runner,
 ) {
     let joints = current.model.joint_names();
     let (trials, trial_orders) = gain_trials(current.model.effects(), applicable);
@@ -183,9 +183,6 @@ pub(super) fn transmission_gain_rivals(
     let warm_specs = current.model.parameters().to_vec();
     let warm_vals = current.params.values.clone();
     let evaluate = |i: usize| -> Option<CandidateFit> {
-        if runner.cancelled() {
-            return None;
-        }
         let model = Augmented::new_on(declared, trials[i].1.clone()).ok()?;
         // As in the swap check: a replacement whose fit is clearly worse (BIC 20 above)
         // cannot predict as well.
@@ -197,7 +194,7 @@ pub(super) fn transmission_gain_rivals(
             cur_bic + 20.0,
         )
     };
-    let fits = runner.run(trials.len(), &evaluate);
+    let fits = run_fits(runner, trials.len(), &evaluate);
     // Adopted when it passes the forward steps' bar: a BIC lower by more than the step
     // threshold and a lower held-out error (and, with a validation campaign, no worse
     // there). Any lower BIC was tried on the matrix: it added a gain error to 30 cases
@@ -340,7 +337,7 @@ pub(super) fn swap_rivals(
     declared: &dyn Model,
     base_free: &[(String, bool)],
     data: &Data,
-    runner: &dyn CandidateRunner,
+    runner: &dyn Runner,
 ) {
     let Some(cur_cv) = current.cv_pose_sq.as_ref() else {
         return;
@@ -382,7 +379,7 @@ pub(super) fn swap_rivals(
         }
         Some(cf)
     };
-    let fits = runner.run(trials.len(), &evaluate);
+    let fits = run_fits(runner, trials.len(), &evaluate);
     for (i, cf) in fits.iter().enumerate() {
         let Some(cv) = cf.as_ref().and_then(|f| f.cv_pose_sq.as_ref()) else {
             continue;

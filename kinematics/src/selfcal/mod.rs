@@ -33,8 +33,7 @@ use crate::campaign::ObjectPoseReading;
 use accuracy::{mean_accuracy, reference_accuracy, ObjectAccuracy};
 use identify::{identify, parameter_names, PoseReading, Problem, SelfcalIdentifyOptions, Solver};
 use montecarlo::{
-    run_study, simulate_readings, summarize_case, BoxStats, CaseSummary, Noise, StudyOptions,
-    TrialRunner, Truth,
+    run_study, simulate_readings, summarize_case, BoxStats, CaseSummary, Noise, StudyOptions, Truth,
 };
 use object::Pose;
 use observability::{PoseSetQuality, Selection};
@@ -51,6 +50,8 @@ pub enum SelfcalError {
     Geometry(String),
     /// The solver failed.
     Failed(String),
+    /// The caller's runner was cancelled before every trial had run.
+    Cancelled,
 }
 
 impl fmt::Display for SelfcalError {
@@ -60,6 +61,7 @@ impl fmt::Display for SelfcalError {
             SelfcalError::Input(m) => write!(f, "readings: {m}"),
             SelfcalError::Geometry(m) => write!(f, "not identifiable: {m}"),
             SelfcalError::Failed(m) => write!(f, "identification failed: {m}"),
+            SelfcalError::Cancelled => write!(f, "the study was cancelled"),
         }
     }
 }
@@ -569,14 +571,14 @@ pub fn simulate_report(
     system: &System,
     opts: &StudyOptions,
     pose_set: PoseSet,
-    runner: &dyn TrialRunner,
+    runner: &dyn crate::runner::Runner,
 ) -> Result<SimulationReport, SelfcalError> {
     if opts.trials == 0 {
         return Err(SelfcalError::Input("trials: at least 1".into()));
     }
     let poses = study_poses(system, pose_set, 12)?;
     let quality = observability::pose_set_quality(system, &poses)?;
-    let trials = run_study(system, &poses, opts, runner);
+    let trials = run_study(system, &poses, opts, runner).ok_or(SelfcalError::Cancelled)?;
     let nominal: Vec<ObjectAccuracy> = trials.iter().map(|t| t.nominal).collect();
     let before: Vec<ObjectAccuracy> = trials.iter().map(|t| t.before).collect();
     let after: Vec<ObjectAccuracy> = trials.iter().filter_map(|t| t.after).collect();

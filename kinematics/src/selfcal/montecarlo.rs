@@ -6,7 +6,7 @@
 //!
 //! Trials are independent and each has its own seeded generator (from the study seed and the
 //! trial index), so a study gives the same numbers on any number of threads. The crate has no
-//! threads: a caller passes a [`TrialRunner`] (the server's runs on scoped threads).
+//! threads: a caller passes a [`Runner`] (the server's runs on scoped threads).
 
 use nalgebra::Vector3;
 use rand::rngs::StdRng;
@@ -18,6 +18,7 @@ use super::identify::{identify, PoseReading, Problem, SelfcalIdentifyOptions};
 use super::object::{wrist_angles, Pose};
 use super::system::System;
 use super::SelfcalError;
+use crate::runner::Runner;
 
 /// Encoder noise of Table 6-1 (deg): phi0, phi1, phi4, alpha_R.
 pub const ENCODER_SIGMA_DEG: [f64; 4] = [0.003, 0.002, 0.002, 0.02];
@@ -175,20 +176,6 @@ pub struct Trial {
     pub wrist_deviation_deg: Option<f64>,
     pub r_sc: Option<f64>,
     pub error: Option<String>,
-}
-
-/// Runs independent trials, possibly in parallel; results in trial order.
-pub trait TrialRunner: Sync {
-    fn run(&self, n: usize, f: &(dyn Fn(usize) -> Trial + Sync)) -> Vec<Trial>;
-}
-
-/// One trial after another.
-pub struct Sequential;
-
-impl TrialRunner for Sequential {
-    fn run(&self, n: usize, f: &(dyn Fn(usize) -> Trial + Sync)) -> Vec<Trial> {
-        (0..n).map(f).collect()
-    }
 }
 
 /// The generator of trial `i`: splitmix64 of the seed and the index, so trials are
@@ -350,12 +337,32 @@ pub fn summarize_case(list: &[ObjectAccuracy]) -> CaseSummary {
     }
 }
 
-/// Runs `opts.trials` trials through `runner`.
+/// Runs `opts.trials` trials through `runner`, in trial order; `None` when the runner was
+/// cancelled. A trial lost with a worker thread is a failed trial that says so.
 pub fn run_study(
     system: &System,
     poses: &[Pose],
     opts: &StudyOptions,
-    runner: &dyn TrialRunner,
-) -> Vec<Trial> {
-    runner.run(opts.trials, &|i| run_trial(system, poses, opts, i))
+    runner: &dyn Runner,
+) -> Option<Vec<Trial>> {
+    let trials = crate::runner::map(runner, opts.trials, &|i| run_trial(system, poses, opts, i));
+    if runner.cancelled() {
+        return None;
+    }
+    Some(
+        trials
+            .into_iter()
+            .map(|t| {
+                t.unwrap_or_else(|| Trial {
+                    nominal: Default::default(),
+                    before: Default::default(),
+                    after: None,
+                    grasp_deviation_mm: None,
+                    wrist_deviation_deg: None,
+                    r_sc: None,
+                    error: Some("the trial's worker thread failed".into()),
+                })
+            })
+            .collect(),
+    )
 }

@@ -35,12 +35,13 @@ pub use request::{Request, WorkflowError};
 
 use crate::campaign::Campaign;
 use crate::dataset::{arm_data, ArmData};
-use crate::diagnose::{CandidateRunner, DiagnoseOptions, DiagnoseReport};
+use crate::diagnose::{DiagnoseOptions, DiagnoseReport};
 use crate::identify::{identify_with_replicates, IdentifyOptions, Residual};
 use crate::mdh::RobotDescription;
 use crate::model::Model;
 use crate::params::ParameterSet;
 use crate::report::{identify_report, IdentifyReport};
+use crate::runner::Runner;
 use request::ModelChoice;
 
 /// `paracal identify` and the `identify` job.
@@ -358,7 +359,7 @@ pub fn diagnose(
     req: &DiagnoseRequest,
     campaign: &Campaign,
     validation: Option<ValidationCampaign>,
-    runner: &dyn CandidateRunner,
+    runner: &dyn Runner,
     now_ms: &dyn Fn() -> f64,
 ) -> Result<DiagnoseReport, WorkflowError> {
     let (built, mut opts) = req.check()?;
@@ -381,7 +382,7 @@ pub fn diagnose_campaign(
     campaign: &Campaign,
     arm: Option<&str>,
     opts: &DiagnoseOptions,
-    runner: &dyn CandidateRunner,
+    runner: &dyn Runner,
 ) -> Result<DiagnoseReport, WorkflowError> {
     let data = arm_data(campaign, arm, model).map_err(WorkflowError::Campaign)?;
     if let Some((model, start)) = copy_with_setup_frames(model, start, &data.setups)? {
@@ -397,7 +398,7 @@ fn diagnose_data(
     start: &ParameterSet,
     data: &ArmData,
     opts: &DiagnoseOptions,
-    runner: &dyn CandidateRunner,
+    runner: &dyn Runner,
 ) -> Result<DiagnoseReport, WorkflowError> {
     check_setup_poses(&data.identification, &data.setups)?;
     let mut opts = opts.clone();

@@ -3,10 +3,11 @@
 
 use kinematics::accuracy::{reference_accuracy, Sample};
 use kinematics::dataset::arm_data;
-use kinematics::diagnose::{diagnose, DiagnoseOptions, DiagnoseReport, Sequential};
+use kinematics::diagnose::{diagnose, DiagnoseOptions, DiagnoseReport};
 use kinematics::effects::{Augmented, Effect, EffectSpec};
 use kinematics::identify::{identify, IdentifyOptions};
 use kinematics::paragrip::Workspace;
+use kinematics::runner::Sequential;
 use kinematics::simulate::{simulate, thesis_arm1, SimulationSpec};
 use kinematics::{Model, ParameterSet};
 use nalgebra::{Matrix3xX, Vector3};

@@ -577,9 +577,10 @@ fn wam_grid_and_landgraf_series_import() {
 /// the original file; a transmission error in the truth is found on that robot.
 #[test]
 fn a_robot_of_ones_own_is_diagnosed_and_its_calibration_rebuilds_it() {
-    use kinematics::diagnose::{DiagnoseOptions, Sequential};
+    use kinematics::diagnose::DiagnoseOptions;
     use kinematics::effects::{Augmented, Effect};
     use kinematics::report::{custom_robot, CalibrationFile};
+    use kinematics::runner::Sequential;
     use kinematics::workflow::{diagnose_campaign, model_from_calibration};
 
     let mut desc = ur5_description();
@@ -708,8 +709,9 @@ fn serial_observability_proposes_from_the_campaigns_poses() {
 /// diagnosed as `joint_gravity`.
 #[test]
 fn joint_gravity_is_found_on_a_serial_chain_that_sags() {
-    use kinematics::diagnose::{DiagnoseOptions, Sequential};
+    use kinematics::diagnose::DiagnoseOptions;
     use kinematics::effects::{gravity_torque_shapes, Augmented, Effect};
+    use kinematics::runner::Sequential;
     use kinematics::workflow::diagnose_campaign;
 
     let m = builtin("ur5").unwrap();

@@ -1,8 +1,9 @@
 //! Self-calibration of the handling system (thesis section 6).
 
 use kinematics::campaign::parse_selfcal;
+use kinematics::runner::Sequential;
 use kinematics::selfcal::identify::{identify, Problem, SelfcalIdentifyOptions, Solver};
-use kinematics::selfcal::montecarlo::{simulate_readings, Noise, Sequential, StudyOptions, Truth};
+use kinematics::selfcal::montecarlo::{simulate_readings, Noise, StudyOptions, Truth};
 use kinematics::selfcal::object::{euler_zyx, euler_zyx_matrix, Pose};
 use kinematics::selfcal::observability::{
     alpha_factor, candidates, min_alpha_s_deg, nominal_readings, select,

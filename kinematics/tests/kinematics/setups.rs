@@ -190,7 +190,7 @@ fn a_setup_with_too_few_poses_is_refused_by_name() {
 fn the_diagnosis_holds_out_whole_setups() {
     let (c, _, _) = two_setup_campaign(5);
     let req = DiagnoseRequest::from_json(json!({"only": ["drift", "backlash_phi1"]})).unwrap();
-    let r = diagnose(&req, &c, None, &kinematics::diagnose::Sequential, &|| 0.0).unwrap();
+    let r = diagnose(&req, &c, None, &kinematics::runner::Sequential, &|| 0.0).unwrap();
     // Geometry and frames suffice: nothing added; each held-out setup, with only its
     // frame re-registered, is predicted within a few CMM noise levels.
     assert!(r.effects.is_empty(), "{:?}", r.effects);
@@ -218,7 +218,7 @@ fn the_rows_stated_uncertainty_is_the_noise_floor_without_repeated_cycles() {
     }
     let c = parse_campaign(&write_campaign(&c)).unwrap();
     let req = DiagnoseRequest::from_json(json!({"only": ["drift"]})).unwrap();
-    let r = diagnose(&req, &c, None, &kinematics::diagnose::Sequential, &|| 0.0).unwrap();
+    let r = diagnose(&req, &c, None, &kinematics::runner::Sequential, &|| 0.0).unwrap();
     assert_eq!(
         serde_json::to_value(r.noise_floor_source).unwrap(),
         json!("file std")
@@ -230,14 +230,7 @@ fn the_rows_stated_uncertainty_is_the_noise_floor_without_repeated_cycles() {
     for r in &mut small.rows {
         r.std_mm = [Some(0.002); 3];
     }
-    let r = diagnose(
-        &req,
-        &small,
-        None,
-        &kinematics::diagnose::Sequential,
-        &|| 0.0,
-    )
-    .unwrap();
+    let r = diagnose(&req, &small, None, &kinematics::runner::Sequential, &|| 0.0).unwrap();
     assert!(r.unexplained);
 }
 
@@ -287,7 +280,7 @@ fn setups_from_the_world(west_has: bool, east_has: bool, seed: u64) -> Campaign 
 fn an_effect_is_kept_only_when_it_predicts_the_other_setup() {
     let req = DiagnoseRequest::from_json(json!({"only": ["transmission_phi1"]})).unwrap();
     let run = |c: &Campaign| {
-        diagnose(&req, c, None, &kinematics::diagnose::Sequential, &|| 0.0)
+        diagnose(&req, c, None, &kinematics::runner::Sequential, &|| 0.0)
             .unwrap()
             .effects
     };

@@ -1163,6 +1163,7 @@ fn arm_results_equal_the_stored_values_of_the_first_implementation() {
 
 /// The gravity map on a joint grid at one phi0 (grid values over phi1 and phi4).
 fn sag_map_at(phi0: f64, grid: usize) -> kinematics::stiffness::studies::GravityMapReport {
+    use kinematics::runner::Sequential;
     use kinematics::stiffness::studies::*;
     let mut req = GravityMapRequest {
         grid,
@@ -1272,6 +1273,7 @@ fn gravity_sag_is_symmetric_under_the_mirror_pose() {
 
 #[test]
 fn gravity_map_statistics_mirror_in_phi0() {
+    use kinematics::runner::Sequential;
     use kinematics::stiffness::studies::*;
     // A phi0 range symmetric about 0: the vertical and horizontal sags of pose (phi0, ..) and
     // (-phi0, ..) are equal, so the map's poses pair up.
@@ -1468,6 +1470,7 @@ fn gripper_stiffness_is_identified_from_table_9_6() {
 #[test]
 #[ignore = "slow (about 80 s in release): the two readings of drive D0's main axis, printed for docs/stiffness.md"]
 fn d0_main_axis_readings_compared() {
+    use kinematics::runner::Sequential;
     use kinematics::stiffness::analysis::*;
     use kinematics::stiffness::arm::*;
     use kinematics::stiffness::studies::*;

@@ -544,19 +544,12 @@ fn validation_keeps_only_effects_that_improve_the_other_campaign() {
                 name: "other.csv",
                 campaign: other,
             }),
-            &kinematics::diagnose::Sequential,
+            &kinematics::runner::Sequential,
             &|| 0.0,
         )
         .unwrap()
     };
-    let alone = diagnose(
-        &req,
-        &train,
-        None,
-        &kinematics::diagnose::Sequential,
-        &|| 0.0,
-    )
-    .unwrap();
+    let alone = diagnose(&req, &train, None, &kinematics::runner::Sequential, &|| 0.0).unwrap();
     assert_eq!(alone.effects, ["transmission_phi1"]);
     assert!(alone.validation.is_none());
 

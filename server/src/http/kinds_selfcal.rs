@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use kinematics::selfcal::identify::Solver;
 use kinematics::selfcal::system::{builtin_spec, System, SystemSpec};
-use kinematics::selfcal::{identify_csv, simulate_report, PoseSet, StudyChoice};
+use kinematics::selfcal::{identify_csv, simulate_report, PoseSet, SelfcalError, StudyChoice};
 use serde::{Deserialize, Serialize};
 use serde_json::value::RawValue;
 use serde_json::{Map, Value};
@@ -279,13 +279,13 @@ impl JobKind for SelfcalSimulate {
             format!("running {} trials on {}", p.choice.trials, system.spec.name),
         )?;
         let t = Instant::now();
-        let mut report = simulate_report(
-            &system,
-            &opts,
-            p.choice.pose_set,
-            &crate::parallel::Threads::default(),
-        )
-        .map_err(|e| JobError::Failed(e.to_string()))?;
+        // Cancelled between any two trials.
+        let threads = crate::parallel::Threads::default().with_cancel(ctx.progress.cancel_flag());
+        let mut report =
+            simulate_report(&system, &opts, p.choice.pose_set, &threads).map_err(|e| match e {
+                SelfcalError::Cancelled => JobError::Cancelled,
+                e => JobError::Failed(e.to_string()),
+            })?;
         report.elapsed_ms = t.elapsed().as_secs_f64() * 1e3;
         ctx.progress.step(0.95, "storing the result")?;
         to_raw(&report)

@@ -171,20 +171,38 @@ async fn a_diagnosis_cancelled_while_fitting_candidates_stops_within_a_second() 
     let r = s.submit(id, json!({"kind": "diagnose"})).await;
     assert_eq!(r.status(), 202);
     let job = r.json::<Value>().await.unwrap()["id"].as_i64().unwrap();
-    // Wait until the candidates are being fitted (the job's last progress point before
+    // Cancelled once the candidates are being fitted (the job's last progress point before
     // the end).
+    cancel_and_time(&s, job, "candidate effects", "diagnosis").await;
+}
+
+/// A Monte Carlo study of the self-calibration is cancelled between any two trials.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_selfcal_study_cancelled_while_running_trials_stops_within_a_second() {
+    let _quiet = super::common::QUIET.lock().await;
+    let s = TestServer::start().await;
+    let id = s.create_campaign("long study").await;
+    // The most trials a study takes: minutes, far more than the test waits.
+    let r = s
+        .submit(id, json!({"kind": "selfcal_simulate", "trials": 100000}))
+        .await;
+    assert_eq!(r.status(), 202);
+    let job = r.json::<Value>().await.unwrap()["id"].as_i64().unwrap();
+    cancel_and_time(&s, job, "trials", "self-calibration study").await;
+}
+
+/// Waits until the running job's message contains `needle`, lets it work 300 ms more,
+/// cancels it, and asserts it is `cancelled` within a second of the request.
+async fn cancel_and_time(s: &TestServer, job: i64, needle: &str, what: &str) {
     let t0 = Instant::now();
     loop {
         let (_, j) = s.get(&format!("/api/jobs/{job}")).await;
-        if j["message"]
-            .as_str()
-            .is_some_and(|m| m.contains("candidate effects"))
-        {
+        if j["status"] == "running" && j["message"].as_str().is_some_and(|m| m.contains(needle)) {
             break;
         }
         assert_ne!(
             j["status"], "done",
-            "the diagnosis ended before it could be cancelled"
+            "the {what} ended before it could be cancelled"
         );
         assert!(t0.elapsed() < Duration::from_secs(60), "{j}");
         tokio::time::sleep(Duration::from_millis(20)).await;
@@ -207,10 +225,10 @@ async fn a_diagnosis_cancelled_while_fitting_candidates_stops_within_a_second() 
     )
     .await;
     let took = asked.elapsed();
-    eprintln!("diagnosis stopped {took:?} after the cancel");
+    eprintln!("{what} stopped {took:?} after the cancel");
     assert_eq!(end["status"], "cancelled", "{end}");
     assert!(
         took < Duration::from_secs(1),
-        "the diagnosis took {took:?} to stop after the cancel"
+        "the {what} took {took:?} to stop after the cancel"
     );
 }

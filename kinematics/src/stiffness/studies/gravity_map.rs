@@ -166,38 +166,30 @@ pub fn grid_poses_deg(ws: &Workspace, grid: usize) -> Vec<[f64; 3]> {
     out
 }
 
-/// The sag of one pose, encoded for the runner: `[x, y, z, tcp x, y, z]` in m, or
-/// `[NaN, code]` when the solve failed.
-fn sag_row(a: &ArmStiffness, q_deg: &[f64; 3]) -> Vec<f64> {
+/// The TCP of one pose (mm; `None` when the pose itself is invalid) and its sag under
+/// self-weight (mm), or why it could not be solved.
+fn sag_of(a: &ArmStiffness, q_deg: &[f64; 3]) -> (Option<[f64; 3]>, Result<[f64; 3], String>) {
     let q = q_deg.map(f64::to_radians);
-    match a.pose(&q, ArmConfig::default()) {
-        Ok(pose) => match pose.tcp_displacement(&pose.gravity_loads(), &SolveOptions::default()) {
-            Ok(d) => vec![d.x, d.y, d.z, pose.tcp.x, pose.tcp.y, pose.tcp.z],
-            Err(e) => vec![f64::NAN, error_code(&e), pose.tcp.x, pose.tcp.y, pose.tcp.z],
-        },
-        Err(e) => vec![f64::NAN, error_code(&e), f64::NAN, f64::NAN, f64::NAN],
+    let pose = match a.pose(&q, ArmConfig::default()) {
+        Ok(pose) => pose,
+        Err(e) => return (None, Err(reason(&e))),
+    };
+    let tcp = mm(&pose.tcp);
+    match pose.tcp_displacement(&pose.gravity_loads(), &SolveOptions::default()) {
+        Ok(d) => (Some(tcp), Ok(mm(&d))),
+        Err(e) => (Some(tcp), Err(reason(&e))),
     }
 }
 
-fn error_code(e: &StiffnessError) -> f64 {
+fn reason(e: &StiffnessError) -> String {
     match e {
-        StiffnessError::Invalid(_) => 0.0,
-        StiffnessError::Mechanism { .. } => 1.0,
-        StiffnessError::IllConditioned { residual } => 2.0 + residual.max(0.0),
-    }
-}
-
-fn reason(code: f64) -> String {
-    if code >= 2.0 {
-        format!(
+        StiffnessError::IllConditioned { residual } => format!(
             "ill-conditioned stiffness matrix (relative residual {:.1e}); the pose is too close \
              to a singularity",
-            code - 2.0
-        )
-    } else if code >= 1.0 {
-        "the structure is a mechanism in this pose".into()
-    } else {
-        "invalid pose".into()
+            residual.max(0.0)
+        ),
+        StiffnessError::Mechanism { .. } => "the structure is a mechanism in this pose".into(),
+        StiffnessError::Invalid(_) => "invalid pose".into(),
     }
 }
 
@@ -206,34 +198,37 @@ fn reason(code: f64) -> String {
 pub fn gravity_map(
     a: &ArmStiffness,
     req: &GravityMapRequest,
-    runner: &dyn PoseRunner,
+    runner: &dyn Runner,
     progress: Progress,
 ) -> Option<GravityMapReport> {
     let (ws, grid) = (&req.workspace, req.grid);
     let qs = grid_poses_deg(&ws.workspace(), grid);
-    let rows = map_chunked(runner, qs.len(), 250, progress, &|i| sag_row(a, &qs[i]))?;
+    let rows = map_chunked(runner, qs.len(), 250, progress, &|i| sag_of(a, &qs[i]))?;
     let mut poses = Vec::with_capacity(qs.len());
     let (mut v, mut h) = (Vec::new(), Vec::new());
-    for (q, r) in qs.iter().zip(rows) {
-        if r[0].is_nan() {
-            poses.push(SagPose {
-                joints_deg: *q,
-                tcp_mm: [r[2] * 1e3, r[3] * 1e3, r[4] * 1e3],
-                sag_mm: None,
-                vertical_mm: None,
-                horizontal_mm: None,
-                valid: false,
-                reason: Some(reason(r[1])),
-            });
-            continue;
-        }
-        let sag = [r[0] * 1e3, r[1] * 1e3, r[2] * 1e3];
+    for (q, (tcp, sag)) in qs.iter().zip(rows) {
+        let tcp_mm = tcp.unwrap_or([f64::NAN; 3]);
+        let sag = match sag {
+            Ok(sag) => sag,
+            Err(reason) => {
+                poses.push(SagPose {
+                    joints_deg: *q,
+                    tcp_mm,
+                    sag_mm: None,
+                    vertical_mm: None,
+                    horizontal_mm: None,
+                    valid: false,
+                    reason: Some(reason),
+                });
+                continue;
+            }
+        };
         let (vert, hor) = (sag[2].abs(), sag[0].hypot(sag[1]));
         v.push(vert);
         h.push(hor);
         poses.push(SagPose {
             joints_deg: *q,
-            tcp_mm: [r[3] * 1e3, r[4] * 1e3, r[5] * 1e3],
+            tcp_mm,
             sag_mm: Some(sag),
             vertical_mm: Some(vert),
             horizontal_mm: Some(hor),

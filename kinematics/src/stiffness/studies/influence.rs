@@ -500,7 +500,7 @@ impl HandlingSystem {
 pub fn influence_report(
     a: &ArmStiffness,
     req: &InfluenceRequest,
-    runner: &dyn PoseRunner,
+    runner: &dyn Runner,
     progress: Progress,
 ) -> Option<InfluenceReport> {
     let ws = Workspace::default();

@@ -5,7 +5,7 @@
 //! single arm and for the handling system of three arms holding one object.
 //!
 //! Interfaces in mm and deg; the models inside in SI. Independent poses or samples are
-//! evaluated through a [`PoseRunner`], so a caller with threads (the server, the CLI) can map
+//! evaluated through a [`Runner`], so a caller with threads (the server, the CLI) can map
 //! them in parallel while this crate stays without threads (it builds for wasm32).
 //!
 //! One file per study: `solve` (a structure solve), `gravity_map`, `load_cases` (Table
@@ -23,21 +23,7 @@ use super::analysis::{identify_arm_stiffness, load_case_residual, ArmParam};
 use super::arm::{self, ArmConfig, ArmStiffness};
 use super::{Member, Node, NodeLoad, SolveOptions, StiffnessError, Structure};
 use crate::paragrip::{nominal_inverse, Workspace};
-
-/// Maps `f` over `0..n` and returns the results in index order. The default runs them one
-/// after another; the server and the CLI pass threads.
-pub trait PoseRunner: Sync {
-    fn map(&self, n: usize, f: &(dyn Fn(usize) -> Vec<f64> + Sync)) -> Vec<Vec<f64>>;
-}
-
-/// One after another.
-pub struct Sequential;
-
-impl PoseRunner for Sequential {
-    fn map(&self, n: usize, f: &(dyn Fn(usize) -> Vec<f64> + Sync)) -> Vec<Vec<f64>> {
-        (0..n).map(f).collect()
-    }
-}
+use crate::runner::Runner;
 
 /// Progress callback: `(done, total)`; returning `false` cancels the study.
 pub type Progress<'a> = &'a (dyn Fn(usize, usize) -> bool + Sync);
@@ -51,47 +37,35 @@ fn mm(v: &Vector3<f64>) -> [f64; 3] {
     [v.x * 1e3, v.y * 1e3, v.z * 1e3]
 }
 
-/// Maps `n` items in chunks, reporting progress after each chunk and stopping when the
-/// callback cancels (then `None`).
-fn map_chunked(
-    runner: &dyn PoseRunner,
+/// Maps `f` over `0..n` in chunks through the runner, results in index order, reporting
+/// progress after each chunk; `None` when the callback or the runner cancels.
+fn map_chunked<T: Send>(
+    runner: &dyn Runner,
     n: usize,
     chunk: usize,
     progress: Progress,
-    f: &(dyn Fn(usize) -> Vec<f64> + Sync),
-) -> Option<Vec<Vec<f64>>> {
-    let chunks = n.div_ceil(chunk.max(1));
+    f: &(dyn Fn(usize) -> T + Sync),
+) -> Option<Vec<T>> {
+    let chunk = chunk.max(1);
     let done = AtomicUsize::new(0);
-    let cancelled = AtomicBool::new(false);
-    let parts = runner.map(chunks, &|c| {
-        if cancelled.load(Ordering::Relaxed) {
-            return Vec::new();
+    let stopped = AtomicBool::new(false);
+    let parts = crate::runner::map(runner, n.div_ceil(chunk), &|c| {
+        if stopped.load(Ordering::Relaxed) {
+            return None;
         }
-        let range = c * chunk..((c + 1) * chunk).min(n);
-        let len = range.len();
-        let mut out = Vec::new();
-        for i in range {
-            let r = f(i);
-            out.push(r.len() as f64);
-            out.extend(r);
-        }
-        let d = done.fetch_add(len, Ordering::Relaxed) + len;
+        let part: Vec<T> = (c * chunk..((c + 1) * chunk).min(n)).map(f).collect();
+        let d = done.fetch_add(part.len(), Ordering::Relaxed) + part.len();
         if !progress(d, n) {
-            cancelled.store(true, Ordering::Relaxed);
+            stopped.store(true, Ordering::Relaxed);
         }
-        out
+        Some(part)
     });
-    if cancelled.load(Ordering::Relaxed) {
+    if stopped.load(Ordering::Relaxed) || runner.cancelled() {
         return None;
     }
     let mut all = Vec::with_capacity(n);
-    for p in parts {
-        let mut k = 0;
-        while k < p.len() {
-            let len = p[k] as usize;
-            all.push(p[k + 1..k + 1 + len].to_vec());
-            k += 1 + len;
-        }
+    for part in parts {
+        all.extend(part.flatten()?);
     }
     (all.len() == n).then_some(all)
 }
