@@ -268,9 +268,25 @@ fn mean_of(values: impl Iterator<Item = Option<f64>>) -> Option<f64> {
     (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
 }
 
-/// Averages every burst; flags outliers; checks that a burst is one static pose.
-pub fn reduce(raw: &RawBursts, opts: &ReduceOptions) -> Result<Reduced, MeasureError> {
-    // Bursts in order of first appearance.
+/// The warnings of a reduction, at most [`MAX_WARNINGS`] (then one line saying so).
+#[derive(Default)]
+struct Warnings(Vec<String>);
+
+impl Warnings {
+    fn push(&mut self, w: String) {
+        if self.0.len() < MAX_WARNINGS {
+            self.0.push(w);
+        } else if self.0.len() == MAX_WARNINGS {
+            self.0.push("more warnings left out".into());
+        }
+    }
+}
+
+/// One burst: the samples of one (arm, pose, cycle) in file order.
+type Burst<'r> = ((String, String, u32), Vec<&'r RawSample>);
+
+/// The bursts of a raw file in order of first appearance.
+fn bursts(raw: &RawBursts) -> Vec<Burst<'_>> {
     let mut order: Vec<(String, String, u32)> = Vec::new();
     let mut groups: HashMap<(String, String, u32), Vec<&RawSample>> = HashMap::new();
     for s in &raw.samples {
@@ -281,163 +297,169 @@ pub fn reduce(raw: &RawBursts, opts: &ReduceOptions) -> Result<Reduced, MeasureE
         }
         group.push(s);
     }
+    order
+        .into_iter()
+        .map(|key| {
+            let group = groups.remove(&key).unwrap_or_default();
+            (key, group)
+        })
+        .collect()
+}
 
-    let mut errors: Vec<CsvError> = Vec::new();
-    let mut warnings: Vec<String> = Vec::new();
-    let mut warn = |w: String| {
-        if warnings.len() < MAX_WARNINGS {
-            warnings.push(w);
-        } else if warnings.len() == MAX_WARNINGS {
-            warnings.push("more warnings left out".into());
+/// One burst is one static pose: its role and backlash directions cannot change.
+fn check_static(group: &[&RawSample], errors: &mut Vec<CsvError>) {
+    let first = &group[0].row;
+    for s in group.iter().skip(1) {
+        if s.row.role != first.role {
+            errors.push(CsvError {
+                line: s.row.line,
+                column: Some("role".into()),
+                message: format!("role differs from line {} of the same burst", first.line),
+            });
         }
-    };
-    let sample_index = raw.extra_columns.iter().position(|c| c == SAMPLE_COLUMN);
-    let kept_extras: Vec<usize> = (0..raw.extra_columns.len())
-        .filter(|&i| Some(i) != sample_index)
-        .collect();
+        if s.row.dir != first.dir {
+            errors.push(CsvError {
+                line: s.row.line,
+                column: None,
+                message: format!(
+                    "backlash direction differs from line {} of the same burst",
+                    first.line
+                ),
+            });
+        }
+    }
+}
 
-    let mut rows = Vec::new();
-    let mut poses = Vec::new();
-    let mut outliers_total = 0;
-    let mut pooled = [0.0; 3];
-    let mut pooled_n = 0usize;
-    for key in &order {
-        let group = &groups[key];
-        let first = &group[0].row;
-        let label = format!(
-            "arm {:?}, pose {:?}, cycle {} (lines {}-{})",
-            key.0,
-            key.1,
-            key.2,
-            first.line,
-            group[group.len() - 1].row.line
-        );
-        // One burst is one static pose: its role and backlash directions cannot change.
-        for s in group.iter().skip(1) {
-            if s.row.role != first.role {
-                errors.push(CsvError {
-                    line: s.row.line,
-                    column: Some("role".into()),
-                    message: format!("role differs from line {} of the same burst", first.line),
-                });
-            }
-            if s.row.dir != first.dir {
-                errors.push(CsvError {
-                    line: s.row.line,
-                    column: None,
-                    message: format!(
-                        "backlash direction differs from line {} of the same burst",
-                        first.line
-                    ),
-                });
-            }
-        }
-        let positions: Vec<[f64; 3]> = group
-            .iter()
-            .map(|s| match &opts.transform {
-                Some(t) => t.apply(s.row.position_mm),
-                None => s.row.position_mm,
-            })
-            .collect();
-
-        // Robust flagging: median and MAD per axis.
-        let n = positions.len();
-        let mut outlier = vec![false; n];
-        if n >= opts.min_samples.max(3) {
-            for axis in 0..3 {
-                let v: Vec<f64> = positions.iter().map(|p| p[axis]).collect();
-                let med = median(&v);
-                let dev: Vec<f64> = v.iter().map(|x| (x - med).abs()).collect();
-                let scale = (MAD_TO_SIGMA * median(&dev)).max(opts.min_scale_mm);
-                for (i, d) in dev.iter().enumerate() {
-                    if d / scale > opts.mad_k {
-                        outlier[i] = true;
-                    }
-                }
-            }
-        }
-        let kept: Vec<usize> = (0..n).filter(|&i| !outlier[i]).collect();
-        let outlier_lines: Vec<usize> = (0..n)
-            .filter(|&i| outlier[i])
-            .map(|i| group[i].row.line)
-            .collect();
-        outliers_total += outlier_lines.len();
-        if outlier_lines.len() * 5 > n {
-            warn(format!(
-                "{label}: {} of {n} samples are outliers; the LED was probably hidden or the \
-                 arm moved",
-                outlier_lines.len()
-            ));
-        }
-        if kept.len() < opts.min_samples {
-            warn(format!(
-                "{label}: only {} sample(s) used; the mean is not averaged over a burst",
-                kept.len()
-            ));
-        }
-        let mut mean = [0.0; 3];
-        let mut std = [0.0; 3];
+/// Robust flagging: a sample is an outlier when on some axis its distance from the median
+/// exceeds `mad_k` scaled MADs (with at least `min_samples`, and never fewer than 3).
+fn outliers(positions: &[[f64; 3]], opts: &ReduceOptions) -> Vec<bool> {
+    let n = positions.len();
+    let mut outlier = vec![false; n];
+    if n >= opts.min_samples.max(3) {
         for axis in 0..3 {
-            let v: Vec<f64> = kept.iter().map(|&i| positions[i][axis]).collect();
-            let (m, s) = mean_std(&v);
-            mean[axis] = m;
-            std[axis] = s;
-        }
-        if kept.len() >= 2 {
-            for axis in 0..3 {
-                pooled[axis] += std[axis] * std[axis];
-            }
-            pooled_n += 1;
-        }
-
-        let joints_deg: Vec<f64> = (0..first.joints_deg.len())
-            .map(|j| {
-                let v: Vec<f64> = kept.iter().map(|&i| group[i].row.joints_deg[j]).collect();
-                let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
-                let hi = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-                (lo, hi, v.iter().sum::<f64>() / v.len().max(1) as f64)
-            })
-            .enumerate()
-            .map(|(j, (lo, hi, m))| {
-                if hi - lo > opts.max_joint_spread_deg {
-                    let names = joint_names(&raw.layout);
-                    warn(format!(
-                        "{label}: {} varies by {:.4} deg within the burst; the arm was not at \
-                         rest",
-                        names.get(j).map_or("a joint", String::as_str),
-                        hi - lo
-                    ));
+            let v: Vec<f64> = positions.iter().map(|p| p[axis]).collect();
+            let med = median(&v);
+            let dev: Vec<f64> = v.iter().map(|x| (x - med).abs()).collect();
+            let scale = (MAD_TO_SIGMA * median(&dev)).max(opts.min_scale_mm);
+            for (i, d) in dev.iter().enumerate() {
+                if d / scale > opts.mad_k {
+                    outlier[i] = true;
                 }
-                round(m, 7)
-            })
-            .collect();
-        let used = || kept.iter().map(|&i| &group[i].row);
-        let orientation_deg = if used().all(|r| r.orientation_deg.is_some()) {
-            let o: Vec<[f64; 3]> = used().filter_map(|r| r.orientation_deg).collect();
-            (!o.is_empty()).then(|| {
-                [0, 1, 2].map(|a| round(o.iter().map(|v| v[a]).sum::<f64>() / o.len() as f64, 7))
-            })
-        } else {
-            None
-        };
-        let mut extra: Vec<String> = Vec::new();
-        for &c in &kept_extras {
-            let v = &first.extra[c];
-            if group.iter().any(|s| &s.row.extra[c] != v) {
-                warn(format!(
-                    "{label}: column {} differs within the burst; the first value is kept",
-                    raw.extra_columns[c]
+            }
+        }
+    }
+    outlier
+}
+
+/// The mean encoder reading of each joint over the samples kept, with a warning for a joint
+/// that moved within the burst.
+fn burst_joints(
+    raw: &RawBursts,
+    group: &[&RawSample],
+    kept: &[usize],
+    label: &str,
+    opts: &ReduceOptions,
+    warnings: &mut Warnings,
+) -> Vec<f64> {
+    (0..group[0].row.joints_deg.len())
+        .map(|j| {
+            let v: Vec<f64> = kept.iter().map(|&i| group[i].row.joints_deg[j]).collect();
+            let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
+            let hi = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            if hi - lo > opts.max_joint_spread_deg {
+                let names = joint_names(&raw.layout);
+                warnings.push(format!(
+                    "{label}: {} varies by {:.4} deg within the burst; the arm was not at rest",
+                    names.get(j).map_or("a joint", String::as_str),
+                    hi - lo
                 ));
             }
-            extra.push(v.clone());
-        }
-        for s in std {
-            extra.push(round(s, 6).to_string());
-        }
-        extra.push(kept.len().to_string());
-        extra.push(outlier_lines.len().to_string());
+            round(v.iter().sum::<f64>() / v.len().max(1) as f64, 7)
+        })
+        .collect()
+}
 
-        rows.push(Measurement {
+/// What one burst reduces to: its campaign row, its summary, and its squared standard
+/// deviations for the pooled figure (when two or more samples were kept).
+struct ReducedBurst {
+    row: Measurement,
+    summary: BurstSummary,
+    variance: Option<[f64; 3]>,
+}
+
+/// The mean (and spread) of one burst over the samples that are not outliers.
+fn reduce_burst(
+    raw: &RawBursts,
+    (key, group): &Burst,
+    kept_extras: &[usize],
+    opts: &ReduceOptions,
+    warnings: &mut Warnings,
+) -> ReducedBurst {
+    let first = &group[0].row;
+    let last_line = group[group.len() - 1].row.line;
+    let label = format!(
+        "arm {:?}, pose {:?}, cycle {} (lines {}-{last_line})",
+        key.0, key.1, key.2, first.line
+    );
+    let positions: Vec<[f64; 3]> = group
+        .iter()
+        .map(|s| match &opts.transform {
+            Some(t) => t.apply(s.row.position_mm),
+            None => s.row.position_mm,
+        })
+        .collect();
+    let n = positions.len();
+    let outlier = outliers(&positions, opts);
+    let kept: Vec<usize> = (0..n).filter(|&i| !outlier[i]).collect();
+    let outlier_lines: Vec<usize> = (0..n)
+        .filter(|&i| outlier[i])
+        .map(|i| group[i].row.line)
+        .collect();
+    if outlier_lines.len() * 5 > n {
+        warnings.push(format!(
+            "{label}: {} of {n} samples are outliers; the LED was probably hidden or the arm \
+             moved",
+            outlier_lines.len()
+        ));
+    }
+    if kept.len() < opts.min_samples {
+        warnings.push(format!(
+            "{label}: only {} sample(s) used; the mean is not averaged over a burst",
+            kept.len()
+        ));
+    }
+    let mut mean = [0.0; 3];
+    let mut std = [0.0; 3];
+    for axis in 0..3 {
+        let v: Vec<f64> = kept.iter().map(|&i| positions[i][axis]).collect();
+        (mean[axis], std[axis]) = mean_std(&v);
+    }
+    let joints_deg = burst_joints(raw, group, &kept, &label, opts, warnings);
+    let used = || kept.iter().map(|&i| &group[i].row);
+    let orientation_deg = if used().all(|r| r.orientation_deg.is_some()) {
+        let o: Vec<[f64; 3]> = used().filter_map(|r| r.orientation_deg).collect();
+        (!o.is_empty()).then(|| {
+            [0, 1, 2].map(|a| round(o.iter().map(|v| v[a]).sum::<f64>() / o.len() as f64, 7))
+        })
+    } else {
+        None
+    };
+    let mut extra: Vec<String> = Vec::new();
+    for &c in kept_extras {
+        let v = &first.extra[c];
+        if group.iter().any(|s| &s.row.extra[c] != v) {
+            warnings.push(format!(
+                "{label}: column {} differs within the burst; the first value is kept",
+                raw.extra_columns[c]
+            ));
+        }
+        extra.push(v.clone());
+    }
+    extra.extend(std.iter().map(|s| round(*s, 6).to_string()));
+    extra.push(kept.len().to_string());
+    extra.push(outlier_lines.len().to_string());
+    ReducedBurst {
+        row: Measurement {
             line: first.line,
             arm: key.0.clone(),
             pose: key.1.clone(),
@@ -453,23 +475,52 @@ pub fn reduce(raw: &RawBursts, opts: &ReduceOptions) -> Result<Reduced, MeasureE
             setup: first.setup.clone(),
             std_mm: [None; 3],
             extra,
-        });
-        poses.push(BurstSummary {
+        },
+        summary: BurstSummary {
             arm: key.0.clone(),
             pose: key.1.clone(),
             cycle: key.2,
-            lines: [first.line, group[group.len() - 1].row.line],
+            lines: [first.line, last_line],
             samples: kept.len(),
             outlier_lines,
             mean_mm: mean,
             std_mm: std,
-        });
+        },
+        variance: (kept.len() >= 2).then(|| std.map(|s| s * s)),
     }
+}
+
+/// Averages every burst; flags outliers; checks that a burst is one static pose.
+pub fn reduce(raw: &RawBursts, opts: &ReduceOptions) -> Result<Reduced, MeasureError> {
+    let bursts = bursts(raw);
+    let mut errors: Vec<CsvError> = Vec::new();
+    for (_, group) in &bursts {
+        check_static(group, &mut errors);
+    }
+    let sample_index = raw.extra_columns.iter().position(|c| c == SAMPLE_COLUMN);
+    let kept_extras: Vec<usize> = (0..raw.extra_columns.len())
+        .filter(|&i| Some(i) != sample_index)
+        .collect();
+    let mut warnings = Warnings::default();
+    let reduced: Vec<ReducedBurst> = bursts
+        .iter()
+        .map(|b| reduce_burst(raw, b, &kept_extras, opts, &mut warnings))
+        .collect();
     if !errors.is_empty() {
         errors.sort_by_key(|e| e.line);
         return Err(MeasureError::Input { errors });
     }
-
+    let variances: Vec<[f64; 3]> = reduced.iter().filter_map(|r| r.variance).collect();
+    let pooled_std_mm = [0, 1, 2].map(|a| {
+        if variances.is_empty() {
+            0.0
+        } else {
+            (variances.iter().map(|v| v[a]).sum::<f64>() / variances.len() as f64).sqrt()
+        }
+    });
+    let (rows, poses): (Vec<Measurement>, Vec<BurstSummary>) =
+        reduced.into_iter().map(|r| (r.row, r.summary)).unzip();
+    let outliers = poses.iter().map(|p| p.outlier_lines.len()).sum();
     let mut extra_columns: Vec<String> = kept_extras
         .iter()
         .map(|&i| raw.extra_columns[i].clone())
@@ -484,27 +535,19 @@ pub fn reduce(raw: &RawBursts, opts: &ReduceOptions) -> Result<Reduced, MeasureE
         .cloned()
         .collect();
     columns.extend(extra_columns.iter().skip(kept_extras.len()).cloned());
-    let campaign = Campaign {
-        layout: raw.layout.clone(),
-        columns,
-        extra_columns,
-        rows,
-    };
-    let pooled_std_mm = pooled.map(|s| {
-        if pooled_n > 0 {
-            (s / pooled_n as f64).sqrt()
-        } else {
-            0.0
-        }
-    });
     Ok(Reduced {
-        campaign,
+        campaign: Campaign {
+            layout: raw.layout.clone(),
+            columns,
+            extra_columns,
+            rows,
+        },
         report: ReduceReport {
             poses,
             samples: raw.samples.len(),
-            outliers: outliers_total,
+            outliers,
             pooled_std_mm,
-            warnings,
+            warnings: warnings.0,
         },
     })
 }

@@ -311,22 +311,7 @@ impl System {
         if spec.object.size_mm.iter().any(|&s| s <= 0.0) {
             return Err(err("object.size_mm: dimensions must be positive".into()));
         }
-        let mut planes: BTreeMap<&str, Plane> = BTreeMap::new();
-        for (k, p) in spec.object.planes.iter().enumerate() {
-            let field = format!("object.planes[{k}]");
-            finite(&p.point_mm, &format!("{field}.point_mm"))?;
-            finite(&p.normal, &format!("{field}.normal"))?;
-            let n = Vector3::from(p.normal);
-            if n.norm() < 1e-9 {
-                return Err(err(format!("{field}.normal: zero vector")));
-            }
-            if planes
-                .insert(&p.name, Plane::new(Vector3::from(p.point_mm), n))
-                .is_some()
-            {
-                return Err(err(format!("{field}.name: plane '{}' twice", p.name)));
-            }
-        }
+        let planes = contact_planes(&spec)?;
         let mut arms = Vec::with_capacity(spec.arms.len());
         let mut labels = std::collections::BTreeSet::new();
         for (k, a) in spec.arms.iter().enumerate() {
@@ -334,71 +319,7 @@ impl System {
             if !labels.insert(a.label.as_str()) {
                 return Err(err(format!("{field}.label: arm '{}' twice", a.label)));
             }
-            let model = match a.model.as_str() {
-                "serial" => ArmModel::Serial(SerialModel::new()),
-                "hybrid" => ArmModel::Hybrid(HybridModel::new()),
-                other => {
-                    return Err(err(format!(
-                        "{field}.model: '{other}' is not a PARAGRIP arm model (serial, hybrid)"
-                    )))
-                }
-            };
-            let specs = match &model {
-                ArmModel::Serial(m) => m.parameters().to_vec(),
-                ArmModel::Hybrid(m) => m.parameters().to_vec(),
-            };
-            let mut set = ParameterSet::nominal(&specs);
-            let nominal = set.si();
-            for (name, value) in &a.params {
-                if !value.is_finite() {
-                    return Err(err(format!("{field}.params.{name}: not a finite number")));
-                }
-                set.set(name, *value).map_err(|e| {
-                    err(format!(
-                        "{field}.params: {e} (the {} model has {})",
-                        a.model,
-                        set.names().join(", ")
-                    ))
-                })?;
-            }
-            finite(&a.base.position_mm, &format!("{field}.base.position_mm"))?;
-            finite(
-                &[
-                    a.base.yaw_deg,
-                    a.wrist_offset_mm,
-                    a.grasp_mm[0],
-                    a.grasp_mm[1],
-                ],
-                &field,
-            )?;
-            let plane = *planes.get(a.plane.as_str()).ok_or_else(|| {
-                err(format!(
-                    "{field}.plane: no plane '{}' in object.planes (have {})",
-                    a.plane,
-                    planes.keys().copied().collect::<Vec<_>>().join(", ")
-                ))
-            })?;
-            if a.wrist_offset_mm < 0.0 {
-                return Err(err(format!(
-                    "{field}.wrist_offset_mm: the TCP lies outside the object, so l_WJ >= 0"
-                )));
-            }
-            arms.push(Arm {
-                label: a.label.clone(),
-                model,
-                calibrated: set.si(),
-                nominal,
-                base_rot: *Rotation3::from_axis_angle(
-                    &Vector3::z_axis(),
-                    a.base.yaw_deg.to_radians(),
-                )
-                .matrix(),
-                base_pos: Vector3::from(a.base.position_mm),
-                plane_name: a.plane.clone(),
-                plane,
-                nominal_uv: a.grasp_mm,
-                wrist_offset_mm: a.wrist_offset_mm,
-            });
+            arms.push(arm_of(a, &field, &planes)?);
         }
         let pose = |p: &PoseSpec, field: String| -> Result<Pose, SelfcalError> {
             finite(&p.position_mm, &field)?;
@@ -438,7 +359,14 @@ impl System {
         };
         super::object::check_contact_planes(&system)?;
         super::object::check_grasp_triangle(&system, &system.nominal_uv())?;
-        // Every pose of the file must be one the arms can reach and observe.
+        system.check_poses_observable()?;
+        Ok(system)
+    }
+
+    /// Every pose of the file must be one the arms can reach and observe: away from the
+    /// wrist singularity of thesis 6.4 (alpha_S at least [`MIN_ALPHA_S_DEG`]).
+    fn check_poses_observable(&self) -> Result<(), SelfcalError> {
+        let system = self;
         let named = |prefix: &str, poses: &[Pose]| -> Vec<(String, Pose)> {
             poses
                 .iter()
@@ -468,7 +396,7 @@ impl System {
                 }
             }
         }
-        Ok(system)
+        Ok(())
     }
 
     pub fn nominal_uv(&self) -> Vec<[f64; 2]> {
@@ -655,4 +583,93 @@ pub fn builtin_spec(arms: usize) -> SystemSpec {
 pub fn builtin(arms: usize) -> System {
     // The built-in geometry is checked by the tests; a failure here is a programming error.
     System::new(builtin_spec(arms)).expect("the built-in system is valid")
+}
+
+/// The object's contact planes by name (System::new's `object.planes`).
+fn contact_planes(spec: &SystemSpec) -> Result<BTreeMap<&str, Plane>, SelfcalError> {
+    let err = |m: String| SelfcalError::System(m);
+    let mut planes: BTreeMap<&str, Plane> = BTreeMap::new();
+    for (k, p) in spec.object.planes.iter().enumerate() {
+        let field = format!("object.planes[{k}]");
+        finite(&p.point_mm, &format!("{field}.point_mm"))?;
+        finite(&p.normal, &format!("{field}.normal"))?;
+        let n = Vector3::from(p.normal);
+        if n.norm() < 1e-9 {
+            return Err(err(format!("{field}.normal: zero vector")));
+        }
+        if planes
+            .insert(&p.name, Plane::new(Vector3::from(p.point_mm), n))
+            .is_some()
+        {
+            return Err(err(format!("{field}.name: plane '{}' twice", p.name)));
+        }
+    }
+    Ok(planes)
+}
+
+/// One arm of the system file: its model with the given parameters, base, plane and grasp.
+fn arm_of(a: &ArmSpec, field: &str, planes: &BTreeMap<&str, Plane>) -> Result<Arm, SelfcalError> {
+    let err = |m: String| SelfcalError::System(m);
+    let model = match a.model.as_str() {
+        "serial" => ArmModel::Serial(SerialModel::new()),
+        "hybrid" => ArmModel::Hybrid(HybridModel::new()),
+        other => {
+            return Err(err(format!(
+                "{field}.model: '{other}' is not a PARAGRIP arm model (serial, hybrid)"
+            )))
+        }
+    };
+    let specs = match &model {
+        ArmModel::Serial(m) => m.parameters().to_vec(),
+        ArmModel::Hybrid(m) => m.parameters().to_vec(),
+    };
+    let mut set = ParameterSet::nominal(&specs);
+    let nominal = set.si();
+    for (name, value) in &a.params {
+        if !value.is_finite() {
+            return Err(err(format!("{field}.params.{name}: not a finite number")));
+        }
+        set.set(name, *value).map_err(|e| {
+            err(format!(
+                "{field}.params: {e} (the {} model has {})",
+                a.model,
+                set.names().join(", ")
+            ))
+        })?;
+    }
+    finite(&a.base.position_mm, &format!("{field}.base.position_mm"))?;
+    finite(
+        &[
+            a.base.yaw_deg,
+            a.wrist_offset_mm,
+            a.grasp_mm[0],
+            a.grasp_mm[1],
+        ],
+        field,
+    )?;
+    let plane = *planes.get(a.plane.as_str()).ok_or_else(|| {
+        err(format!(
+            "{field}.plane: no plane '{}' in object.planes (have {})",
+            a.plane,
+            planes.keys().copied().collect::<Vec<_>>().join(", ")
+        ))
+    })?;
+    if a.wrist_offset_mm < 0.0 {
+        return Err(err(format!(
+            "{field}.wrist_offset_mm: the TCP lies outside the object, so l_WJ >= 0"
+        )));
+    }
+    Ok(Arm {
+        label: a.label.clone(),
+        model,
+        calibrated: set.si(),
+        nominal,
+        base_rot: *Rotation3::from_axis_angle(&Vector3::z_axis(), a.base.yaw_deg.to_radians())
+            .matrix(),
+        base_pos: Vector3::from(a.base.position_mm),
+        plane_name: a.plane.clone(),
+        plane,
+        nominal_uv: a.grasp_mm,
+        wrist_offset_mm: a.wrist_offset_mm,
+    })
 }

@@ -17,7 +17,8 @@ use std::sync::Arc;
 use nalgebra::{Matrix3, Vector3};
 
 use super::elements::{
-    Beam, Bearing, CombinedCurve, Curve, Element, Predefined, Section, Stiffness, VacuumGripper,
+    Beam, Bearing, CombinedCurve, Curve, Element, Predefined, Section, SectionProperties,
+    Stiffness, VacuumGripper,
 };
 use super::gravity::{self, BeamWeight, PointMass};
 use super::{Member, Node, NodeLoad, SolveOptions, StiffnessError, Structure};
@@ -327,6 +328,173 @@ fn fixed_all(k: [Option<f64>; 6]) -> Arc<dyn Element> {
     })
 }
 
+/// The arm's frames and points in one pose (m, arm base frame; Table 9-4's geometry).
+struct PoseGeometry {
+    /// Rotation by phi0 about the vertical axis.
+    r0: Matrix3<f64>,
+    /// Frames of links 1 and 3 (x along link 1) and of links 2, k and 4 (x along link 4).
+    f1: Matrix3<f64>,
+    f4: Matrix3<f64>,
+    e1: Vector3<f64>,
+    e4: Vector3<f64>,
+    /// Joints A, B and C, the TCP, link k's end and C in link 2's plane (y = 0).
+    a: Vector3<f64>,
+    b: Vector3<f64>,
+    c: Vector3<f64>,
+    tcp: Vector3<f64>,
+    k_end: Vector3<f64>,
+    c_link2: Vector3<f64>,
+    /// Length of link k between C and the end-effector.
+    lkk: f64,
+    s1: f64,
+    c1: f64,
+}
+
+impl PoseGeometry {
+    fn new(p0: f64, p1: f64, p4: f64) -> Self {
+        let r0 = rz(p0);
+        let at = |x: f64, y: f64, z: f64| r0 * Vector3::new(x, y, z);
+        let (s1, c1) = p1.sin_cos();
+        let (s4, c4) = p4.sin_cos();
+        let f1 = r0 * ry(-p1);
+        let f4 = r0 * ry(-p4);
+        let e4 = f4.column(0).into_owned();
+        let a = at(L1 * c1, 0.0, L1 * s1);
+        let tcp = at(L1 * c1 + LK * c4, 0.0, L1 * s1 + LK * s4);
+        PoseGeometry {
+            r0,
+            f1,
+            f4,
+            e1: f1.column(0).into_owned(),
+            e4,
+            a,
+            b: at(L4 * c4, Y_LINK3, L4 * s4),
+            c: at(L1 * c1 + L2 * c4, Y_LINK3, L1 * s1 + L2 * s4),
+            tcp,
+            k_end: tcp - e4 * L_TCP,
+            c_link2: a + e4 * L2,
+            lkk: LK - L2 - L_TCP,
+            s1,
+            c1,
+        }
+    }
+
+    /// A point of the arm plane (x radial, y normal, z up) rotated by phi0.
+    fn at(&self, x: f64, y: f64, z: f64) -> Vector3<f64> {
+        self.r0 * Vector3::new(x, y, z)
+    }
+
+    /// Joint A on link 1's side (link 1 is offset by `Y_LINK1` from the arm plane).
+    fn joint_a(&self) -> Vector3<f64> {
+        self.a + self.r0 * Vector3::new(0.0, Y_LINK1, 0.0)
+    }
+
+    fn nodes(&self) -> Vec<Node> {
+        let n = |name: &str, p: Vector3<f64>, fixed: bool| Node {
+            name: name.to_string(),
+            position: p,
+            fixed: [fixed; 6],
+        };
+        vec![
+            n("base", self.at(0.0, 0.0, -0.1885), true),
+            n("d0", self.at(0.0, 0.0, -0.1885), false),
+            n("carrier", self.at(0.0, 0.0, 0.0), false),
+            n("link1.a0", self.at(0.0, Y_LINK1, 0.0), false),
+            n("link1.a", self.joint_a(), false),
+            n("link2.a", self.a, false),
+            n("link2.c", self.c_link2, false),
+            n("linkk.end", self.k_end, false),
+            n("link4.b0", self.at(0.0, Y_LINK3, 0.0), false),
+            n("link4.b", self.b, false),
+            n("link3.b", self.b, false),
+            n("link3.c", self.c, false),
+            n("tcp", self.tcp, false),
+        ]
+    }
+}
+
+/// The members of a pose in assembly order.
+#[derive(Default)]
+struct Members(Vec<Member>);
+
+impl Members {
+    fn add(
+        &mut self,
+        name: &str,
+        group: &str,
+        nodes: (usize, usize),
+        at: Vector3<f64>,
+        frame: Matrix3<f64>,
+        e: Arc<dyn Element>,
+    ) {
+        self.0.push(Member::new(name, group, nodes, at, frame, e));
+    }
+
+    /// The two bearings of a joint, half a span to either side of `y` in the arm plane.
+    fn bearing_pair(
+        &mut self,
+        joint: &str,
+        nodes: (usize, usize),
+        centre: impl Fn(f64) -> Vector3<f64>,
+        frame: Matrix3<f64>,
+        bearing: &Arc<dyn Element>,
+    ) {
+        for (i, dy) in [BEARING_HALF_SPAN, -BEARING_HALF_SPAN]
+            .into_iter()
+            .enumerate()
+        {
+            self.add(
+                &format!("joint {joint} bearing {}", i + 1),
+                "joints",
+                nodes,
+                centre(dy),
+                frame,
+                bearing.clone(),
+            );
+        }
+    }
+}
+
+/// A drive: stiff about its own axis (local y) only, free otherwise (the bearings carry the
+/// rest).
+fn drive(k: f64) -> Arc<dyn Element> {
+    Arc::new(Predefined {
+        k: [
+            Stiffness::FREE,
+            Stiffness::FREE,
+            Stiffness::FREE,
+            Stiffness::FREE,
+            Stiffness::Value(k),
+            Stiffness::FREE,
+        ],
+    })
+}
+
+fn beam(length: f64, section: SectionProperties, e: f64, g: f64) -> Arc<dyn Element> {
+    Arc::new(Beam {
+        length,
+        e,
+        g,
+        section,
+        shear_factor: 1.0,
+    })
+}
+
+/// Links 2 and k: aluminium rectangular tube 40 x 60 mm, 2 mm wall (Table 9-4).
+fn link2_section() -> SectionProperties {
+    Section::Rectangular {
+        b: 0.040,
+        h: 0.060,
+        t: 0.002,
+    }
+    .properties()
+}
+
+/// Link 3: round tube 13 mm, 2 mm wall (Table 9-4).
+fn link3_section() -> SectionProperties {
+    Section::Round { d: 0.013, t: 0.002 }.properties()
+}
+
 impl ArmStiffness {
     /// The structure for joints `q = [phi0, phi1, phi4]` (rad, nominal geometry).
     pub fn pose(&self, q: &[f64], cfg: ArmConfig) -> Result<ArmPose, StiffnessError> {
@@ -335,51 +503,33 @@ impl ArmStiffness {
                 "the arm pose needs three finite joint angles".into(),
             ));
         }
-        let (p0, p1, p4) = (q[0], q[1], q[2]);
-        let r0 = rz(p0);
-        // Positions in the arm plane (x radial, y normal, z up) rotated by phi0 (Table 9-4).
-        let at = |x: f64, y: f64, z: f64| r0 * Vector3::new(x, y, z);
-        let (s1, c1) = p1.sin_cos();
-        let (s4, c4) = p4.sin_cos();
-        let f1 = r0 * ry(-p1); // frames of link 1 and 3: x along link 1
-        let f4 = r0 * ry(-p4); // frames of links 2, k, 4: x along link 4
-        let e1 = f1.column(0).into_owned();
-        let e4 = f4.column(0).into_owned();
-        let a = at(L1 * c1, 0.0, L1 * s1);
-        let b = at(L4 * c4, Y_LINK3, L4 * s4);
-        let c = at(L1 * c1 + L2 * c4, Y_LINK3, L1 * s1 + L2 * s4);
-        let tcp = at(L1 * c1 + LK * c4, 0.0, L1 * s1 + LK * s4);
-        let lkk = LK - L2 - L_TCP;
-        let k_end = tcp - e4 * L_TCP;
-        let c_link2 = a + e4 * L2; // C in link 2's plane (y = 0)
+        let g = PoseGeometry::new(q[0], q[1], q[2]);
+        let mut m = Members::default();
+        self.base_members(&g, cfg, &mut m);
+        self.link1_members(&g, &mut m);
+        self.link2_members(&g, &mut m);
+        self.link4_members(&g, &mut m);
+        if !cfg.without_link3 {
+            self.link3_members(&g, &mut m);
+        }
+        let (point_masses, beam_weights) = self.gravity_masses(&g, cfg);
+        Ok(ArmPose {
+            structure: Structure {
+                nodes: g.nodes(),
+                members: m.0,
+            },
+            point_masses,
+            beam_weights,
+            tcp: g.tcp,
+            joint_a: g.joint_a(),
+            joint_b: g.b,
+        })
+    }
 
-        let n = |name: &str, p: Vector3<f64>, fixed: bool| Node {
-            name: name.to_string(),
-            position: p,
-            fixed: [fixed; 6],
-        };
-        let nodes = vec![
-            n("base", at(0.0, 0.0, -0.1885), true),
-            n("d0", at(0.0, 0.0, -0.1885), false),
-            n("carrier", at(0.0, 0.0, 0.0), false),
-            n("link1.a0", at(0.0, Y_LINK1, 0.0), false),
-            n("link1.a", a + r0 * Vector3::new(0.0, Y_LINK1, 0.0), false),
-            n("link2.a", a, false),
-            n("link2.c", c_link2, false),
-            n("linkk.end", k_end, false),
-            n("link4.b0", at(0.0, Y_LINK3, 0.0), false),
-            n("link4.b", b, false),
-            n("link3.b", b, false),
-            n("link3.c", c, false),
-            n("tcp", tcp, false),
-        ];
+    /// Drive D0 (the turn about the vertical axis) and link 5, the carrier's column.
+    fn base_members(&self, g: &PoseGeometry, cfg: ArmConfig, m: &mut Members) {
         use node::*;
-        let mut members = Vec::new();
-        let mut add =
-            |name: &str, group: &str, nodes: (usize, usize), p, r, e: Arc<dyn Element>| {
-                members.push(Member::new(name, group, nodes, p, r, e));
-            };
-        let d0: Arc<dyn Element> = if cfg.d0_fixed || cfg.link5_fixed {
+        let d0 = if cfg.d0_fixed || cfg.link5_fixed {
             fixed_all([None; 6])
         } else {
             fixed_all([
@@ -391,245 +541,226 @@ impl ArmStiffness {
                 Some(self.d0_krz),
             ])
         };
-        add(
+        m.add(
             "drive D0",
             "base",
             (BASE, D0),
-            at(0.0, 0.0, -0.1885),
-            r0,
+            g.at(0.0, 0.0, -0.1885),
+            g.r0,
             d0,
         );
-        add(
+        let link5 = if cfg.link5_fixed {
+            fixed_all([None; 6])
+        } else {
+            fixed_all([
+                Some(self.link5_kx),
+                None,
+                Some(self.link5_kz),
+                None,
+                None,
+                None,
+            ])
+        };
+        m.add(
             "link 5",
             "base",
             (D0, CARRIER),
-            at(0.0, 0.0, -0.177),
-            r0,
-            if cfg.link5_fixed {
-                fixed_all([None; 6])
-            } else {
-                fixed_all([
-                    Some(self.link5_kx),
-                    None,
-                    Some(self.link5_kz),
-                    None,
-                    None,
-                    None,
-                ])
-            },
+            g.at(0.0, 0.0, -0.177),
+            g.r0,
+            link5,
         );
-        let drive = |k: f64| -> Arc<dyn Element> {
-            Arc::new(Predefined {
-                k: [
-                    Stiffness::FREE,
-                    Stiffness::FREE,
-                    Stiffness::FREE,
-                    Stiffness::FREE,
-                    Stiffness::Value(k),
-                    Stiffness::FREE,
-                ],
-            })
-        };
-        add(
+    }
+
+    /// Drive 1, joint A0's bearings, link 1 and joint A's bearings.
+    fn link1_members(&self, g: &PoseGeometry, m: &mut Members) {
+        use node::*;
+        m.add(
             "drive 1",
             "actuators",
             (CARRIER, LINK1_A0),
-            at(0.0, Y_LINK1, 0.0),
-            f1,
+            g.at(0.0, Y_LINK1, 0.0),
+            g.f1,
             drive(self.drive1_k),
         );
         let b3807: Arc<dyn Element> = Arc::new(self.bearing_3807.clone());
-        let pivot: Arc<dyn Element> = Arc::new(self.bearing_pivot.clone());
-        let hs = BEARING_HALF_SPAN;
-        for (i, dy) in [hs, -hs].into_iter().enumerate() {
-            add(
-                &format!("joint A0 bearing {}", i + 1),
-                "joints",
-                (CARRIER, LINK1_A0),
-                at(0.0, Y_LINK1 + dy, 0.0),
-                f1,
-                b3807.clone(),
-            );
-        }
-        let al = |t: f64| {
-            Section::Rectangular {
-                b: 0.040,
-                h: 0.060,
-                t,
-            }
-            .properties()
-        };
-        let beam = |l: f64, sec, e: f64, g: f64| -> Arc<dyn Element> {
-            Arc::new(Beam {
-                length: l,
-                e,
-                g,
-                section: sec,
-                shear_factor: 1.0,
-            })
-        };
+        m.bearing_pair(
+            "A0",
+            (CARRIER, LINK1_A0),
+            |dy| g.at(0.0, Y_LINK1 + dy, 0.0),
+            g.f1,
+            &b3807,
+        );
         let sec1 = Section::Rectangular {
             b: 0.050,
             h: 0.070,
             t: self.link1_t,
         }
         .properties();
-        add(
+        m.add(
             "link 1",
             "links",
             (LINK1_A0, LINK1_A),
-            at(L1 / 2.0 * c1, Y_LINK1, L1 / 2.0 * s1),
-            f1,
+            g.at(L1 / 2.0 * g.c1, Y_LINK1, L1 / 2.0 * g.s1),
+            g.f1,
             beam(L1, sec1, self.e_links, self.g_links),
         );
-        for (i, dy) in [hs, -hs].into_iter().enumerate() {
-            add(
-                &format!("joint A bearing {}", i + 1),
-                "joints",
-                (LINK1_A, LINK2_A),
-                a + r0 * Vector3::new(0.0, Y_LINK1 + dy, 0.0),
-                f1,
-                b3807.clone(),
-            );
-        }
-        let sec2 = al(0.002);
-        add(
+        m.bearing_pair(
+            "A",
+            (LINK1_A, LINK2_A),
+            |dy| g.a + g.r0 * Vector3::new(0.0, Y_LINK1 + dy, 0.0),
+            g.f1,
+            &b3807,
+        );
+    }
+
+    /// Link 2, link k and the end-effector (the gripper's stiffness, to the TCP).
+    fn link2_members(&self, g: &PoseGeometry, m: &mut Members) {
+        use node::*;
+        let sec2 = link2_section();
+        m.add(
             "link 2",
             "links",
             (LINK2_A, LINK2_C),
-            a + e4 * (L2 / 2.0),
-            f4,
+            g.a + g.e4 * (L2 / 2.0),
+            g.f4,
             beam(L2, sec2, self.e_links, self.g_links),
         );
-        add(
+        m.add(
             "link k",
             "links",
             (LINK2_C, LINKK_END),
-            c_link2 + e4 * (lkk / 2.0),
-            f4,
-            beam(lkk, sec2, self.e_links, self.g_links),
+            g.c_link2 + g.e4 * (g.lkk / 2.0),
+            g.f4,
+            beam(g.lkk, sec2, self.e_links, self.g_links),
         );
-        add(
+        m.add(
             "end-effector",
             "end-effector",
             (LINKK_END, TCP),
-            tcp,
-            f4,
+            g.tcp,
+            g.f4,
             Arc::new(self.gripper.clone()),
         );
-        add(
+    }
+
+    /// Drive 4, joint B0's bearings and link 4 (a predefined element, Table 9-4).
+    fn link4_members(&self, g: &PoseGeometry, m: &mut Members) {
+        use node::*;
+        m.add(
             "drive 4",
             "actuators",
             (CARRIER, LINK4_B0),
-            at(0.0, Y_LINK3, 0.0),
-            f4,
+            g.at(0.0, Y_LINK3, 0.0),
+            g.f4,
             drive(self.drive4_k),
         );
-        for (i, dy) in [hs, -hs].into_iter().enumerate() {
-            add(
-                &format!("joint B0 bearing {}", i + 1),
-                "joints",
-                (CARRIER, LINK4_B0),
-                at(0.0, Y_LINK3 + dy, 0.0),
-                f4,
-                b3807.clone(),
-            );
-        }
+        let b3807: Arc<dyn Element> = Arc::new(self.bearing_3807.clone());
+        m.bearing_pair(
+            "B0",
+            (CARRIER, LINK4_B0),
+            |dy| g.at(0.0, Y_LINK3 + dy, 0.0),
+            g.f4,
+            &b3807,
+        );
         let [kx, ky, kz] = self.link4_k;
-        add(
+        m.add(
             "link 4",
             "links",
             (LINK4_B0, LINK4_B),
-            b,
-            f4,
+            g.b,
+            g.f4,
             fixed_all([Some(kx), Some(ky), Some(kz), None, None, None]),
         );
-        let sec3 = Section::Round { d: 0.013, t: 0.002 }.properties();
-        if !cfg.without_link3 {
-            add(
-                "joint B",
-                "joints",
-                (LINK4_B, LINK3_B),
-                b,
-                f1,
-                pivot.clone(),
-            );
-            add(
-                "link 3",
-                "links",
-                (LINK3_B, LINK3_C),
-                b + e1 * (L3 / 2.0),
-                f1,
-                beam(L3, sec3, self.e_link3, self.g_link3),
-            );
-            add("joint C", "joints", (LINK3_C, LINK2_C), c, f4, pivot);
-        }
-        // Gravity (section 5.5): joints as point masses, links as beam weights.
+    }
+
+    /// Joint B, link 3 and joint C: the parallelogram's closing side.
+    fn link3_members(&self, g: &PoseGeometry, m: &mut Members) {
+        use node::*;
+        let pivot: Arc<dyn Element> = Arc::new(self.bearing_pivot.clone());
+        m.add(
+            "joint B",
+            "joints",
+            (LINK4_B, LINK3_B),
+            g.b,
+            g.f1,
+            pivot.clone(),
+        );
+        m.add(
+            "link 3",
+            "links",
+            (LINK3_B, LINK3_C),
+            g.b + g.e1 * (L3 / 2.0),
+            g.f1,
+            beam(L3, link3_section(), self.e_link3, self.g_link3),
+        );
+        m.add("joint C", "joints", (LINK3_C, LINK2_C), g.c, g.f4, pivot);
+    }
+
+    /// Gravity (section 5.5): joints as point masses, links as beam weights.
+    fn gravity_masses(
+        &self,
+        g: &PoseGeometry,
+        cfg: ArmConfig,
+    ) -> (Vec<PointMass>, Vec<BeamWeight>) {
+        use node::*;
         let rect_mass = |b: f64, h: f64, t: f64, l: f64| 2.0 * (b + h) * t * l * self.rho_links;
         let mut point_masses = vec![
             PointMass {
                 node: LINK1_A,
-                point: a + r0 * Vector3::new(0.0, Y_LINK1, 0.0),
+                point: g.joint_a(),
                 mass_kg: self.mass_joint_a,
             },
             PointMass {
                 node: LINKK_END,
-                point: k_end + e4 * (L_TCP / 2.0),
+                point: g.k_end + g.e4 * (L_TCP / 2.0),
                 mass_kg: self.mass_end_effector,
             },
         ];
         let mut beam_weights = vec![
             BeamWeight {
                 nodes: (LINK1_A0, LINK1_A),
-                end1: at(0.0, Y_LINK1, 0.0),
-                end2: a + r0 * Vector3::new(0.0, Y_LINK1, 0.0),
+                end1: g.at(0.0, Y_LINK1, 0.0),
+                end2: g.joint_a(),
                 mass_kg: rect_mass(0.05, 0.07, self.link1_t, L1),
             },
             BeamWeight {
                 nodes: (LINK2_A, LINK2_C),
-                end1: a,
-                end2: c_link2,
+                end1: g.a,
+                end2: g.c_link2,
                 mass_kg: rect_mass(0.04, 0.06, 0.002, L2),
             },
             BeamWeight {
                 nodes: (LINK2_C, LINKK_END),
-                end1: c_link2,
-                end2: k_end,
-                mass_kg: rect_mass(0.04, 0.06, 0.002, lkk),
+                end1: g.c_link2,
+                end2: g.k_end,
+                mass_kg: rect_mass(0.04, 0.06, 0.002, g.lkk),
             },
             BeamWeight {
                 nodes: (LINK4_B0, LINK4_B),
-                end1: at(0.0, Y_LINK3, 0.0),
-                end2: b,
+                end1: g.at(0.0, Y_LINK3, 0.0),
+                end2: g.b,
                 mass_kg: self.mass_link4,
             },
         ];
         if !cfg.without_link3 {
             point_masses.push(PointMass {
                 node: LINK3_B,
-                point: b,
+                point: g.b,
                 mass_kg: self.mass_joint_b,
             });
             point_masses.push(PointMass {
                 node: LINK3_C,
-                point: c,
+                point: g.c,
                 mass_kg: self.mass_joint_c,
             });
             beam_weights.push(BeamWeight {
                 nodes: (LINK3_B, LINK3_C),
-                end1: b,
-                end2: c,
-                mass_kg: sec3.a * L3 * self.rho_link3,
+                end1: g.b,
+                end2: g.c,
+                mass_kg: link3_section().a * L3 * self.rho_link3,
             });
         }
-        Ok(ArmPose {
-            structure: Structure { nodes, members },
-            point_masses,
-            beam_weights,
-            tcp,
-            joint_a: a + r0 * Vector3::new(0.0, Y_LINK1, 0.0),
-            joint_b: b,
-        })
+        (point_masses, beam_weights)
     }
 }
 

@@ -1,0 +1,300 @@
+//! The diagnosis' options and its report: the JSON shape of `paracal diagnose` and the
+//! diagnose job.
+
+use super::*;
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct DiagnoseOptions {
+    /// Cross-validation folds (by pose).
+    pub folds: usize,
+    pub max_effects: usize,
+    pub bic_threshold: f64,
+    pub p_threshold: f64,
+    pub sign_threshold: f64,
+    pub min_relative_gain: f64,
+    /// Minimum [`StepEvidence::breadth`].
+    pub min_breadth: f64,
+    /// Significance of the unexplained-structure tests.
+    pub unexplained_p: f64,
+    /// CMM noise (mm per axis) when known; otherwise estimated from repeated cycles.
+    pub cmm_noise_mm: Option<f64>,
+    /// Restrict the candidates to these effect names (`transmission_phi1` covers all orders).
+    pub only: Option<Vec<String>>,
+    pub seed: u64,
+    /// The instrument setups of the samples (`obs.setup` indexes them), when there are two
+    /// or more: the cross-validation then holds out whole setups, and each held-out setup's
+    /// base frame is re-registered on its own rows before its error counts, so an effect is
+    /// kept only when it predicts a setup it was not fitted on.
+    pub setups: Option<Vec<String>>,
+    /// Another campaign an effect must also improve (`diagnose --validate`).
+    pub validation: Option<Validation>,
+}
+
+/// Another campaign of the same robot, measured elsewhere: an effect is kept only when the
+/// model with it, fitted here, also lowers the error there with only the base frame
+/// re-registered (one frame per setup of that campaign).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Validation {
+    /// What the report calls it (a file name, a campaign).
+    pub name: String,
+    /// Its identification samples, one group per setup, each with `obs.setup` 0 so that
+    /// its frame is the model's base frame, re-registered on that group alone.
+    pub setups: Vec<Vec<Sample>>,
+}
+
+/// The validation campaign's errors before and after the effects (`validation` in JSON).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ValidationReport {
+    pub file: String,
+    pub poses: usize,
+    /// The geometric model fitted here, base frame re-registered there.
+    pub before: ErrorStats,
+    /// The same with the effects kept.
+    pub after: ErrorStats,
+}
+
+impl Default for DiagnoseOptions {
+    fn default() -> Self {
+        DiagnoseOptions {
+            folds: 5,
+            max_effects: 6,
+            bic_threshold: -10.0,
+            p_threshold: 1e-4,
+            sign_threshold: 0.2,
+            min_relative_gain: 0.05,
+            min_breadth: 0.15,
+            unexplained_p: 1e-3,
+            cmm_noise_mm: None,
+            only: None,
+            seed: 1,
+            setups: None,
+            validation: None,
+        }
+    }
+}
+
+/// Where a diagnosis' noise floor comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub enum NoiseFloorSource {
+    /// Pure error of cycles of a pose that agree in every discrete covariate, residuals of
+    /// the geometric model (no effect was added).
+    #[serde(rename = "cycles")]
+    Cycles,
+    /// The same cycles, residuals of the model with the effects added.
+    #[serde(rename = "residual")]
+    Residual,
+    /// `--cmm-noise-mm` (`cmm_noise_mm` of the job).
+    #[serde(rename = "option")]
+    Option,
+    /// The rows' own uncertainties (`sx_mm`..`sz_mm`, e.g. a laser tracker's per-point
+    /// std), when every identification row has them and no pose repeats.
+    #[serde(rename = "file std")]
+    FileStd,
+    /// No repeated cycles and no stated noise: the nearest-neighbour test decides on
+    /// structure ([`crate::neighbours`]).
+    #[serde(rename = "neighbours")]
+    Neighbours,
+    /// No repeated cycles and no stated noise: the noise floor is unknown.
+    #[default]
+    #[serde(rename = "unknown")]
+    Unknown,
+}
+
+/// Error blocks of one model state.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct DiagnoseBlock {
+    pub identification: ErrorStats,
+    /// Cross-validated errors on the identification poses (each predicted by a fit without
+    /// its fold).
+    pub heldout: ErrorStats,
+    pub reference: ReferenceAccuracy,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StepEvidence {
+    pub delta_bic: f64,
+    pub p_value: f64,
+    /// Sign test: poses (where the effect acts) that predict better held out.
+    pub sign_p_value: f64,
+    pub improved_poses: usize,
+    pub active_poses: usize,
+    pub heldout_gain: f64,
+    /// Share of the held-out improvement left after dropping the 10 % of poses that gained
+    /// most: near 1 for an effect that acts broadly, near 0 (or below) for one that fits a
+    /// few poses.
+    pub breadth: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Step {
+    pub effect: String,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub orders: Option<Vec<u32>>,
+    /// Parameters the step added.
+    pub params: usize,
+    pub heldout_rms_mm: f64,
+    pub ident_rms_mm: f64,
+    pub evidence: StepEvidence,
+    /// Other configurations of the same effect (harmonic orders) that passed every test
+    /// with at least 90 % of the chosen one's held-out gain: over a limited joint range
+    /// neighbouring harmonics are nearly interchangeable, and this says so.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub alternatives: Vec<Alternative>,
+    /// Another effect predicted the held-out poses as well, within the cross-validation's
+    /// scatter: the data cannot tell the two apart here.
+    #[serde(default)]
+    pub ambiguous: bool,
+    /// Those other effects, lowest held-out error first.
+    #[serde(default)]
+    pub rivals: Vec<Rival>,
+    /// RMS error on the validation campaign with this step's effects, base frame
+    /// re-registered, mm (`--validate`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub validation_rms_mm: Option<f64>,
+}
+
+/// An effect the step could not tell from the one it kept.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Rival {
+    pub effect: String,
+    /// Its cross-validated RMS error, mm.
+    pub heldout_rms_mm: f64,
+    /// Whether it passed every acceptance test of the step itself; false also for a rival
+    /// found by the swap check after the selection, which compares held-out errors only.
+    pub passes: bool,
+    /// A rival beside the effect kept rather than instead of it: added to the final model it
+    /// predicts the held-out poses better, by less than the cross-validation's scatter, and
+    /// it acts on a joint the kept effect moves, so the data cannot say whether it is there.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub alongside: bool,
+}
+
+impl Rival {
+    /// How the text report, the CLI and the run report name it: `scale_phi1, beside it
+    /// (0.0139 mm)`.
+    pub fn label(&self) -> String {
+        format!(
+            "{}{} ({:.4} mm)",
+            self.effect,
+            if self.alongside { ", beside it" } else { "" },
+            self.heldout_rms_mm
+        )
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Alternative {
+    pub orders: Vec<u32>,
+    pub heldout_gain: f64,
+    pub delta_bic: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CandidateReport {
+    pub effect: String,
+    pub applicable: bool,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub reason: Option<String>,
+    /// Best evidence seen for this candidate over the steps (lowest delta BIC).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub best_delta_bic: Option<f64>,
+    /// The full evidence of its best cross-validated trial, when it got that far.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub evidence: Option<StepEvidence>,
+    pub added: bool,
+}
+
+/// A pose whose residual the noise does not explain.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PoseResidual {
+    pub pose: String,
+    /// Its held-out (cross-validated) error, RMS over its cycles, mm.
+    pub residual_mm: f64,
+    /// Of the deletion statistic: its residual against its own covariance after the fit
+    /// (`deletion.rs`), Bonferroni-corrected against `unexplained_p`.
+    pub p_value: f64,
+}
+
+/// Residuals against a candidate's regressor, for the dashboard.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EvidencePoint {
+    pub pose: String,
+    pub x: f64,
+    /// Residual (measured - model) of the model before / after the diagnosis, projected on
+    /// the direction in which the effect moves the TCP at this pose, mm.
+    pub before_mm: f64,
+    pub after_mm: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EvidenceSeries {
+    pub effect: String,
+    pub regressor: String,
+    pub points: Vec<EvidencePoint>,
+}
+
+/// Result of `paracal diagnose --json` (and of the server's `diagnose` job).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DiagnoseReport {
+    pub model: String,
+    pub arm: String,
+    /// Expected RMS position error of a perfect model, mm (null when no cycles repeat).
+    pub noise_floor_mm: Option<f64>,
+    /// CMM noise per axis used, mm, and where it came from.
+    pub cmm_noise_mm: Option<f64>,
+    pub noise_source: String,
+    /// Where the noise floor comes from, as a key (`noise_source` says it in words).
+    #[serde(default)]
+    pub noise_floor_source: NoiseFloorSource,
+    /// Whether neighbouring poses' held-out residuals agree ([`crate::neighbours`]); it
+    /// decides `unexplained` when there is no noise floor.
+    #[serde(default)]
+    pub neighbour_test: Option<NeighbourTest>,
+    /// How the held-out errors were made: `"pose"` folds, or `"setup"` (each setup held out
+    /// in turn, its base frame re-registered on its own rows).
+    #[serde(default)]
+    pub folds_by: String,
+    /// Number of folds.
+    #[serde(default)]
+    pub folds: usize,
+    pub effects: Vec<String>,
+    /// The effects with their configuration (harmonic orders, reference temperature).
+    pub effect_specs: Vec<EffectSpec>,
+    pub steps: Vec<Step>,
+    pub candidates: Vec<CandidateReport>,
+    pub unexplained: bool,
+    pub unexplained_poses: Vec<PoseResidual>,
+    /// p value of the overall chi-square test of the final residual against the noise floor.
+    pub residual_p_value: Option<f64>,
+    pub nominal: DiagnoseBlock,
+    pub before: DiagnoseBlock,
+    pub after: DiagnoseBlock,
+    pub parameters: Vec<ParameterReport>,
+    pub evidence: Vec<EvidenceSeries>,
+    /// The validation campaign's errors (`--validate`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub validation: Option<ValidationReport>,
+    pub warnings: Vec<String>,
+    pub elapsed_ms: f64,
+}
+
+impl DiagnoseReport {
+    /// The calibration file of the diagnosed model (`paracal diagnose --out`): the effects
+    /// added, with their configuration, and every parameter; `base` is the model the diagnosis
+    /// ran on, so that a custom robot travels with the file.
+    pub fn calibration_file(&self, base: &dyn Model) -> crate::report::CalibrationFile {
+        crate::report::CalibrationFile {
+            model: self.model.clone(),
+            level: Some(2),
+            effects: self
+                .effect_specs
+                .iter()
+                .cloned()
+                .map(crate::report::EffectEntry::Spec)
+                .collect(),
+            effect_specs: vec![],
+            parameters: self.parameters.clone(),
+            robot: crate::report::custom_robot(base),
+        }
+    }
+}

@@ -1,0 +1,324 @@
+//! One step of the forward selection: every applicable candidate added to the model as it
+//! stands, fitted and cross-validated, tested (BIC, F test against the residual, held-out
+//! gain, breadth, sign test, and the validation campaign when there is one), and the best
+//! that passes kept, with the rivals the cross-validation cannot tell from it.
+
+use super::*;
+
+/// The tests of one candidate that was cross-validated.
+struct Scored {
+    /// Index of the candidate in the step's trials.
+    index: usize,
+    evidence: StepEvidence,
+    passes: bool,
+    /// Its errors on the validation campaign (m), when it was tried there.
+    validation: Option<Vec<f64>>,
+}
+
+/// Adds the best passing candidate to `sel` as a new step; `false` when none passes (or
+/// none is left to try).
+pub(super) fn forward_step(
+    ctx: &Context,
+    applicable: &[Effect],
+    noise_floor_mm: Option<f64>,
+    sel: &mut Selection,
+) -> Result<bool, String> {
+    let cur_effects = sel.current.model.effects().to_vec();
+    // Candidate model states for this step.
+    let trials: Vec<Vec<Effect>> = applicable
+        .iter()
+        .filter_map(|cand| extend(&cur_effects, cand))
+        .collect();
+    if trials.is_empty() {
+        return Ok(false);
+    }
+    let fits = fit_candidates(ctx, &trials, &sel.current);
+    if ctx.runner.cancelled() {
+        return Err(CANCELLED.into());
+    }
+    let scored = score(ctx, &fits, &trials, &cur_effects, noise_floor_mm, sel);
+    // The passing candidate with the largest held-out gain (the first of equals).
+    let mut best: Option<&Scored> = None;
+    for s in scored.iter().filter(|s| s.passes) {
+        if best.is_none_or(|b| s.evidence.heldout_gain > b.evidence.heldout_gain) {
+            best = Some(s);
+        }
+    }
+    let Some(best) = best else {
+        if let Some(cur_pose) = sel.current.cv_pose_sq.as_deref() {
+            alongside_rivals(
+                &mut sel.steps,
+                &fits,
+                &trials,
+                &cur_effects,
+                cur_pose,
+                &ctx.joints,
+                ctx.identification.len(),
+            );
+        }
+        return Ok(false);
+    };
+    let (kept, rivals) = choose(ctx, &fits, &trials, &cur_effects, &scored, best.index)?;
+    keep(ctx, fits, &trials, &cur_effects, &scored, kept, rivals, sel)?;
+    Ok(true)
+}
+
+/// Each trial fitted from the current parameters, and cross-validated when its BIC passes
+/// the screen (the cross-validation is the expensive part).
+fn fit_candidates(
+    ctx: &Context,
+    trials: &[Vec<Effect>],
+    current: &CandidateFit,
+) -> Vec<Option<CandidateFit>> {
+    let cur_bic = bic(current.rss, ctx.m, current.k);
+    let warm_specs = current.model.parameters().to_vec();
+    let warm_vals = current.params.values.clone();
+    let evaluate = |i: usize| -> Option<CandidateFit> {
+        let model = Augmented::new_on(ctx.declared, trials[i].clone()).ok()?;
+        let mut cf = fit(
+            model,
+            (&warm_specs, &warm_vals),
+            &ctx.base_free,
+            ctx.identification,
+        )?;
+        // Screen by BIC before paying for the cross-validation.
+        if bic(cf.rss, ctx.m, cf.k) - cur_bic < ctx.opts.bic_threshold {
+            if let Some((per_pose, resid)) = cross_validate(&cf, &ctx.base_free, &ctx.data) {
+                cf.cv_pose_sq = Some(per_pose);
+                cf.cv_resid = Some(resid);
+            }
+        }
+        Some(cf)
+    };
+    run_fits(ctx.runner, trials.len(), &evaluate)
+}
+
+/// The tests of every cross-validated candidate, in trial order; each candidate's report
+/// line keeps its best BIC and its evidence.
+fn score(
+    ctx: &Context,
+    fits: &[Option<CandidateFit>],
+    trials: &[Vec<Effect>],
+    cur_effects: &[Effect],
+    noise_floor_mm: Option<f64>,
+    sel: &mut Selection,
+) -> Vec<Scored> {
+    let (opts, m) = (ctx.opts, ctx.m);
+    let current = &sel.current;
+    let cur_bic = bic(current.rss, m, current.k);
+    let cur_cv: f64 = current
+        .cv_pose_sq
+        .as_ref()
+        .map(|v| v.iter().sum())
+        .unwrap_or(f64::INFINITY);
+    let mut out = Vec::new();
+    for (i, cf) in fits.iter().enumerate() {
+        let Some(cf) = cf else { continue };
+        let added = added_effect_name(cur_effects, &trials[i], &ctx.joints);
+        let dbic = bic(cf.rss, m, cf.k) - cur_bic;
+        let report = sel.reports.iter_mut().find(|r| r.effect == added);
+        let Some(cv) = &cf.cv_pose_sq else {
+            if let Some(r) = report {
+                r.best_delta_bic = Some(r.best_delta_bic.map_or(dbic, |b: f64| b.min(dbic)));
+            }
+            continue;
+        };
+        let dk = cf.k.saturating_sub(current.k).max(1);
+        let dof = m.saturating_sub(cf.k).max(1);
+        let fstat = ((current.rss - cf.rss) / dk as f64) / (cf.rss / dof as f64).max(1e-300);
+        let p_value = f_sf(fstat, dk as f64, dof as f64);
+        let cv_sum: f64 = cv.iter().sum();
+        let gain = 1.0 - (cv_sum / cur_cv).sqrt();
+        // Poses where the effect acts: its displacement above 10 % of its largest.
+        let act = effect_activity(cf, &trials[i], cur_effects, ctx.identification, &ctx.data);
+        let max_act = act.iter().cloned().fold(0.0, f64::max);
+        let cur_pose = current.cv_pose_sq.as_ref().expect("current has cv");
+        // A pose where the effect moves the TCP by less than the noise cannot be expected
+        // to improve; the breadth test counts the others.
+        let floor = noise_floor_mm.map(|n| n * 1e-3).unwrap_or(0.0);
+        let threshold = (0.1 * max_act).max(floor.min(0.5 * max_act));
+        let active: Vec<usize> = (0..ctx.data.poses.len())
+            .filter(|&k| act[k] > threshold)
+            .collect();
+        let improved = active.iter().filter(|&&k| cv[k] < cur_pose[k]).count();
+        let sign_p = sign_test_p(improved, active.len());
+        let ev = StepEvidence {
+            delta_bic: dbic,
+            p_value,
+            sign_p_value: sign_p,
+            improved_poses: improved,
+            active_poses: active.len(),
+            heldout_gain: gain,
+            breadth: breadth(cur_pose, cv),
+        };
+        if let Some(r) = report {
+            r.best_delta_bic = Some(r.best_delta_bic.map_or(dbic, |b: f64| b.min(dbic)));
+            if r.evidence
+                .as_ref()
+                .is_none_or(|e| ev.delta_bic < e.delta_bic)
+            {
+                r.evidence = Some(ev.clone());
+            }
+        }
+        let mut passes = dbic < opts.bic_threshold
+            && p_value < opts.p_threshold
+            && gain > opts.min_relative_gain
+            && ev.breadth > opts.min_breadth
+            && sign_p < opts.sign_threshold;
+        // With a validation campaign the effect must also lower the error there.
+        let mut validation = None;
+        if let (true, Some(v), Some(now)) = (passes, &opts.validation, &sel.validation) {
+            passes = match validation_errors(cf, v) {
+                Some(there) => {
+                    let better = rms_of(&there) < rms_of(now);
+                    validation = Some(there);
+                    better
+                }
+                None => false,
+            };
+        }
+        out.push(Scored {
+            index: i,
+            evidence: ev,
+            passes,
+            validation,
+        });
+    }
+    out
+}
+
+/// The candidate kept and its rivals. Rivals are the other effects whose held-out error
+/// the best one does not beat by more than the cross-validation's own scatter: over a
+/// joint's range `scale_phi1`, `gravity` and a low harmonic of phi1 can have nearly the
+/// same shape, and the report says so.
+fn choose(
+    ctx: &Context,
+    fits: &[Option<CandidateFit>],
+    trials: &[Vec<Effect>],
+    cur_effects: &[Effect],
+    scored: &[Scored],
+    best: usize,
+) -> Result<(usize, Vec<Rival>), String> {
+    let n = ctx.identification.len();
+    let name = |j: usize| added_effect_name(cur_effects, &trials[j], &ctx.joints);
+    let cv_of = |j: usize| fits[j].as_ref().and_then(|f| f.cv_pose_sq.as_deref());
+    let passes = |j: usize| scored.iter().any(|s| s.index == j && s.passes);
+    let best_name = name(best);
+    let best_cv = cv_of(best).ok_or("cross-validation failed")?;
+    let mut rivals: Vec<Rival> = Vec::new();
+    for j in 0..fits.len() {
+        let Some(cv) = cv_of(j) else { continue };
+        let rival = name(j);
+        if j == best || rival == best_name || rivals.iter().any(|r| r.effect == rival) {
+            continue;
+        }
+        if within_cv_noise(cv, best_cv) {
+            rivals.push(Rival {
+                effect: rival,
+                heldout_rms_mm: cv_rms_mm(cv.iter().sum(), n),
+                passes: passes(j),
+                alongside: false,
+            });
+        }
+    }
+    sort_rivals(&mut rivals);
+    // Which rival to keep is the data's choice. The cross-validation cannot tell them
+    // apart, so the fit to all the data decides: among the best and the rivals that pass
+    // every test, the lowest BIC. Preferring the physically richer effect instead (gravity
+    // over an encoder gain error of phi1) was tried on the matrix of docs/diagnosis-matrix.md
+    // (795 cases) and measured worse: 31 failing cases turned right without it, 14 right
+    // ones wrong. The rivals are reported either way.
+    let kept = scored
+        .iter()
+        .filter(|s| s.passes)
+        .filter(|s| {
+            s.index == best || cv_of(s.index).is_some_and(|cv| within_cv_noise(cv, best_cv))
+        })
+        .min_by(|a, b| a.evidence.delta_bic.total_cmp(&b.evidence.delta_bic))
+        .map_or(best, |s| s.index);
+    if kept != best {
+        // The effect kept is no longer a rival; the one with the best held-out error is.
+        let kept_name = name(kept);
+        rivals.retain(|r| r.effect != kept_name);
+        rivals.push(Rival {
+            effect: best_name,
+            heldout_rms_mm: cv_rms_mm(best_cv.iter().sum(), n),
+            passes: true,
+            alongside: false,
+        });
+        sort_rivals(&mut rivals);
+    }
+    Ok((kept, rivals))
+}
+
+/// The kept candidate becomes the current model, and its step is written: the orders of a
+/// transmission error and those that fit nearly as well, the evidence, the rivals.
+#[allow(clippy::too_many_arguments)]
+fn keep(
+    ctx: &Context,
+    fits: Vec<Option<CandidateFit>>,
+    trials: &[Vec<Effect>],
+    cur_effects: &[Effect],
+    scored: &[Scored],
+    kept: usize,
+    rivals: Vec<Rival>,
+    sel: &mut Selection,
+) -> Result<(), String> {
+    let n = ctx.identification.len();
+    let kept_scored = scored
+        .iter()
+        .find(|s| s.index == kept)
+        .ok_or("the kept candidate was not scored")?;
+    let ev = kept_scored.evidence.clone();
+    let mut chosen = fits.into_iter().nth(kept).flatten().expect("best exists");
+    // The candidate passed, so its cross-validation was done during the evaluation.
+    let cv_resid = chosen.cv_resid.take().ok_or("cross-validation failed")?;
+    let added = added_effect_name(cur_effects, &trials[kept], &ctx.joints);
+    let orders_of = |t: &[Effect]| match t.iter().find(|e| e.name(&ctx.joints) == added) {
+        Some(Effect::Transmission { orders, .. }) => Some(orders.clone()),
+        _ => None,
+    };
+    let best_gain = ev.heldout_gain;
+    let alternatives: Vec<Alternative> = scored
+        .iter()
+        .filter(|s| {
+            s.passes
+                && s.index != kept
+                && s.evidence.heldout_gain >= 0.9 * best_gain
+                && added_effect_name(cur_effects, &trials[s.index], &ctx.joints) == added
+        })
+        .filter_map(|s| {
+            orders_of(&trials[s.index]).map(|o| Alternative {
+                orders: o,
+                heldout_gain: s.evidence.heldout_gain,
+                delta_bic: s.evidence.delta_bic,
+            })
+        })
+        .collect();
+    if let Some(r) = sel.reports.iter_mut().find(|r| r.effect == added) {
+        r.added = true;
+    }
+    let heldout_rms_mm = cv_rms_mm(
+        cv_resid.iter().map(|e| e.norm_squared()).sum(),
+        cv_resid.len(),
+    );
+    let orders = orders_of(&trials[kept]);
+    sel.steps.push(Step {
+        effect: added,
+        orders,
+        params: chosen.k.saturating_sub(sel.current.k),
+        heldout_rms_mm,
+        ident_rms_mm: (chosen.rss / n as f64).sqrt() * 1e3,
+        evidence: ev,
+        alternatives,
+        ambiguous: !rivals.is_empty(),
+        rivals,
+        validation_rms_mm: kept_scored.validation.as_deref().map(|e| rms_of(e) * 1e3),
+    });
+    if let Some(v) = &kept_scored.validation {
+        sel.validation = Some(v.clone());
+    }
+    sel.current = chosen;
+    sel.cv_resid = cv_resid;
+    Ok(())
+}
