@@ -52,7 +52,8 @@ pub enum Role {
 }
 
 impl Role {
-    fn as_str(self) -> &'static str {
+    /// The `role` column's text (DATA.md).
+    pub fn as_str(self) -> &'static str {
         match self {
             Role::Identification => "identification",
             Role::Reference => "reference",

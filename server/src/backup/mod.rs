@@ -84,21 +84,15 @@ async fn check(db: &SqlitePool, path: &Path) -> anyhow::Result<BTreeMap<String, 
         );
     }
     // Every table the file has (an older backup lacks the newer ones).
-    let tables: Vec<(String,)> = sqlx::query_as(
-        "SELECT name FROM sqlite_master WHERE type = 'table'
-         AND name NOT LIKE 'sqlite_%' AND substr(name, 1, 1) <> '_' ORDER BY name",
-    )
-    .fetch_all(db)
-    .await?;
+    let tables: Vec<(String,)> = sqlx::query_as(db::list_tables_sql(db::Engine::Sqlite))
+        .fetch_all(db)
+        .await?;
     let mut out = BTreeMap::new();
     for (t,) in tables {
-        let (n,): (i64,) = sqlx::query_as(&format!(
-            "SELECT COUNT(*) FROM \"{}\"",
-            t.replace('"', "\"\"")
-        ))
-        .fetch_one(db)
-        .await
-        .with_context(|| format!("{}: cannot count the rows of {t}", path.display()))?;
+        let (n,): (i64,) = sqlx::query_as(&db::count_rows_sql(&t))
+            .fetch_one(db)
+            .await
+            .with_context(|| format!("{}: cannot count the rows of {t}", path.display()))?;
         out.insert(t, n);
     }
     Ok(out)

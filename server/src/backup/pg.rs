@@ -43,22 +43,15 @@ pub fn tool(name: &str) -> anyhow::Result<PathBuf> {
 /// Rows per table of the Paracal schema (the migration table aside), in the transaction or
 /// pool given.
 async fn counts(conn: &mut sqlx::AnyConnection) -> anyhow::Result<BTreeMap<String, i64>> {
-    let tables = sqlx::query(
-        "SELECT table_name::TEXT FROM information_schema.tables
-         WHERE table_schema = current_schema() AND table_type = 'BASE TABLE'
-           AND table_name NOT LIKE '\\_%' ORDER BY table_name",
-    )
-    .fetch_all(&mut *conn)
-    .await?;
+    let tables = sqlx::query(db::list_tables_sql(db::Engine::Postgres))
+        .fetch_all(&mut *conn)
+        .await?;
     let mut out = BTreeMap::new();
     for row in tables {
         let t: String = row.try_get(0)?;
-        let (n,): (i64,) = sqlx::query_as(&format!(
-            "SELECT COUNT(*) FROM \"{}\"",
-            t.replace('"', "\"\"")
-        ))
-        .fetch_one(&mut *conn)
-        .await?;
+        let (n,): (i64,) = sqlx::query_as(&db::count_rows_sql(&t))
+            .fetch_one(&mut *conn)
+            .await?;
         out.insert(t, n);
     }
     if !out.contains_key("campaigns") {

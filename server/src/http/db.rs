@@ -13,6 +13,7 @@
 //! 0/1 integers on both, so every query returns the same values (the `Any` driver decodes
 //! neither NUMERIC nor TIMESTAMPTZ: sums are cast to BIGINT).
 
+use std::collections::BTreeMap;
 use std::str::FromStr;
 use std::sync::Once;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
@@ -206,30 +207,40 @@ pub fn violates(e: &sqlx::Error, violation: Violation) -> bool {
     }
 }
 
-/// Row counts of every table, for tests and `/api/health`: proof that a rejected request
-/// stored nothing.
-pub async fn table_counts(db: &Db) -> Result<Vec<(String, i64)>, sqlx::Error> {
-    let mut out = Vec::new();
-    for table in [
-        "campaigns",
-        "arms",
-        "measurement_sets",
-        "measurements",
-        "jobs",
-        "job_inputs",
-        "results",
-        "raw_files",
-        "job_raw_inputs",
-        "robots",
-        "archived_campaigns",
-        "archived_sets",
-        "audit_log",
-        "users",
-    ] {
-        let (n,): (i64,) = sqlx::query_as(&format!("SELECT COUNT(*) FROM {table}"))
+/// The statement listing the Paracal tables of a database on `engine`, by name: every base
+/// table but the engine's own and the migration table (`_sqlx_migrations`). The one listing
+/// behind [`table_counts`] and the backup's checks of its copies, so a table added by a
+/// migration is counted everywhere without being named here.
+pub fn list_tables_sql(engine: Engine) -> &'static str {
+    match engine {
+        Engine::Sqlite => {
+            "SELECT name FROM sqlite_master WHERE type = 'table'
+             AND name NOT LIKE 'sqlite_%' AND substr(name, 1, 1) <> '_' ORDER BY name"
+        }
+        Engine::Postgres => {
+            "SELECT table_name::TEXT FROM information_schema.tables
+             WHERE table_schema = current_schema() AND table_type = 'BASE TABLE'
+               AND substr(table_name, 1, 1) <> '_' ORDER BY table_name"
+        }
+    }
+}
+
+/// `SELECT COUNT(*)` of one table, its name quoted for both engines.
+pub fn count_rows_sql(table: &str) -> String {
+    format!("SELECT COUNT(*) FROM \"{}\"", table.replace('"', "\"\""))
+}
+
+/// Rows per table of the Paracal schema ([`list_tables_sql`]).
+pub async fn table_counts(db: &Db) -> Result<BTreeMap<String, i64>, sqlx::Error> {
+    let tables: Vec<(String,)> = sqlx::query_as(list_tables_sql(engine(db)))
+        .fetch_all(db)
+        .await?;
+    let mut out = BTreeMap::new();
+    for (table,) in tables {
+        let (n,): (i64,) = sqlx::query_as(&count_rows_sql(&table))
             .fetch_one(db)
             .await?;
-        out.push((table.to_string(), n));
+        out.insert(table, n);
     }
     Ok(out)
 }

@@ -11,7 +11,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use kinematics::stiffness::arm::ArmStiffness;
 use kinematics::stiffness::studies::{
     gravity_map, identify_report, influence_report, load_cases_report, GravityMapRequest,
-    InfluenceRequest, Progress, StiffnessIdentifyRequest, WorkspaceDeg,
+    InfluenceRequest, StiffnessIdentifyRequest, StudyProgress, WorkspaceDeg,
 };
 use serde_json::value::RawValue;
 use serde_json::{Map, Value};
@@ -57,7 +57,7 @@ fn run_study<T: serde::Serialize>(
     ctx: &JobContext,
     start: &str,
     what: &'static str,
-    study: impl FnOnce(&crate::parallel::Threads, Progress) -> Option<T>,
+    study: impl FnOnce(&crate::parallel::Threads, StudyProgress) -> Option<T>,
 ) -> Result<Box<RawValue>, JobError> {
     ctx.progress.step(0.02, start)?;
     let r = Reporter {

@@ -4,7 +4,7 @@
 
 use std::collections::HashMap;
 
-use kinematics::campaign::{Campaign, JointLayout, Measurement, Role};
+use kinematics::campaign::{Campaign, JointLayout, Measurement};
 use serde_json::{Map, Value};
 use sqlx::AnyConnection;
 
@@ -145,10 +145,7 @@ pub async fn insert(
                     Col::Line => q.bind(m.line as i64),
                     Col::Pose => q.bind(m.pose.as_str()),
                     Col::Cycle => q.bind(i64::from(m.cycle)),
-                    Col::Role => q.bind(match m.role {
-                        Role::Identification => "identification",
-                        Role::Reference => "reference",
-                    }),
+                    Col::Role => q.bind(m.role.as_str()),
                     Col::Phi(k) => q.bind(m.joints_deg.get(k).copied()),
                     Col::QDeg => q.bind(serde_json::to_string(&m.joints_deg).ok()),
                     Col::Position(k) => q.bind(m.position_mm[k]),

@@ -191,14 +191,7 @@ pub fn row_json(layout: &JointLayout, extra_columns: &[String], m: &Measurement)
     o.insert("arm".into(), m.arm.clone().into());
     o.insert("pose".into(), m.pose.clone().into());
     o.insert("cycle".into(), m.cycle.into());
-    o.insert(
-        "role".into(),
-        match m.role {
-            Role::Identification => "identification",
-            Role::Reference => "reference",
-        }
-        .into(),
-    );
+    o.insert("role".into(), m.role.as_str().into());
     let (joints, dirs): (Vec<String>, Vec<String>) = match layout {
         JointLayout::Paragrip => (
             vec!["phi0_deg".into(), "phi1_deg".into(), "phi4_deg".into()],

@@ -53,7 +53,7 @@ async fn health(State(state): State<AppState>) -> ApiResult<Json<Health>> {
         status: "ok".into(),
         version: env!("CARGO_PKG_VERSION").into(),
         workers: state.config.workers,
-        counts: db::table_counts(&state.db).await?.into_iter().collect(),
+        counts: db::table_counts(&state.db).await?,
         token_required: closed,
         reads_need_token: closed && !state.config.public_read,
     }))

@@ -199,7 +199,7 @@ pub fn gravity_map(
     a: &ArmStiffness,
     req: &GravityMapRequest,
     runner: &dyn Runner,
-    progress: Progress,
+    progress: StudyProgress,
 ) -> Option<GravityMapReport> {
     let (ws, grid) = (&req.workspace, req.grid);
     let qs = grid_poses_deg(&ws.workspace(), grid);

@@ -501,7 +501,7 @@ pub fn influence_report(
     a: &ArmStiffness,
     req: &InfluenceRequest,
     runner: &dyn Runner,
-    progress: Progress,
+    progress: StudyProgress,
 ) -> Option<InfluenceReport> {
     let ws = Workspace::default();
     let sets = influence_sets();

@@ -26,7 +26,7 @@ use crate::paragrip::{nominal_inverse, Workspace};
 use crate::runner::Runner;
 
 /// Progress callback: `(done, total)`; returning `false` cancels the study.
-pub type Progress<'a> = &'a (dyn Fn(usize, usize) -> bool + Sync);
+pub type StudyProgress<'a> = &'a (dyn Fn(usize, usize) -> bool + Sync);
 
 /// A progress callback that never cancels.
 pub fn no_progress(_: usize, _: usize) -> bool {
@@ -43,7 +43,7 @@ fn map_chunked<T: Send>(
     runner: &dyn Runner,
     n: usize,
     chunk: usize,
-    progress: Progress,
+    progress: StudyProgress,
     f: &(dyn Fn(usize) -> T + Sync),
 ) -> Option<Vec<T>> {
     let chunk = chunk.max(1);
