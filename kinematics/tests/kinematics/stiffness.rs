@@ -877,6 +877,35 @@ fn paragrip_load_cases_and_sag_do_not_get_worse() {
     assert!((a - b).norm() < 0.01 * a.norm(), "{a} {b}");
 }
 
+/// Table 9-6's measured displacements against this model, with the agreement the thesis'
+/// own model reaches against its verification measurements as the bound (Table 5-2: the
+/// norm of the deviation 0.13 mm on average and 0.22 mm at most). In sample: Table 9-4's
+/// garbled exponents were derived from these cases (`stiffness::analysis`), so this protects
+/// that derivation and the Table 9-4 reading, not the model's truth out of sample (the gravity
+/// sag and Table 9-7 are the out-of-sample figures, docs/stiffness.md). The reading before the
+/// derivation would fail it (docs/stiffness.md, column "ours before": case 5 at 3.083
+/// against the measured 2.82 mm).
+#[test]
+fn table_9_6_agrees_with_the_measurements_as_the_thesis_model_agrees_with_its_own() {
+    use kinematics::stiffness::arm::*;
+    let arm = ArmStiffness::default();
+    let cases = load_cases();
+    let deviations: Vec<f64> = cases
+        .iter()
+        .map(|c| (model_load_case(&arm, c).unwrap() - c.measured_mm).abs())
+        .collect();
+    let mean = deviations.iter().sum::<f64>() / deviations.len() as f64;
+    let max = deviations.iter().cloned().fold(0.0, f64::max);
+    assert!(mean <= 0.13, "mean deviation {mean:.3} mm: {deviations:?}");
+    assert!(max <= 0.22, "largest deviation {max:.3} mm: {deviations:?}");
+    // The thesis' own modelled values meet the same bound (a check of the transcription).
+    let theirs: Vec<f64> = cases
+        .iter()
+        .map(|c| (c.thesis_modelled_mm - c.measured_mm).abs())
+        .collect();
+    assert!(theirs.iter().all(|d| *d <= 0.22), "{theirs:?}");
+}
+
 #[test]
 fn stiffness_identification_lowers_the_residual() {
     use kinematics::stiffness::analysis::*;
