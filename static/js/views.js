@@ -56,13 +56,11 @@ function kindInfo(ctx, name) {
 // showing progress and errors in place.
 function runButton(ctx, label, body) {
   const out = ctx.h("div", { class: "job-progress" });
-  const info = kindInfo(ctx, body.kind);
   const btn = ctx.h(
     "button",
     {
       type: "button",
       id: body.verification ? `run-${body.kind}-verification` : `run-${body.kind}`,
-      disabled: info && !info.available ? true : null,
       onclick: async () => {
         out.innerHTML = "";
         await runJobInto(ctx, out, btn, body);
@@ -70,9 +68,7 @@ function runButton(ctx, label, body) {
     },
     label,
   );
-  const note =
-    info && !info.available ? ctx.h("span", { class: "note" }, ` ${info.description}`) : null;
-  return ctx.h("div", { class: "form-row" }, btn, note, out);
+  return ctx.h("div", { class: "form-row" }, btn, out);
 }
 
 // Runs a job from a button: its progress in `out`, the view drawn again when it is done, an
@@ -395,7 +391,8 @@ export async function dataView(panel, ctx) {
   );
 
   // Run a job.
-  const available = ctx.state.kinds.filter((k) => k.available);
+  // Every kind the server lists is one it runs (GET /api/job_kinds).
+  const available = ctx.state.kinds;
   const kindSel = ctx.h(
     "select",
     { id: "job-kind" },
@@ -1538,7 +1535,7 @@ export async function stiffnessView(panel, ctx) {
       runButton(ctx, jobs.length ? "Run again" : "Run", { kind, ...extra }),
     );
     if (key === "verification") body.append(measuredInput(ctx));
-    if (!info?.available)
+    if (!info)
       body.append(
         ctx.h(
           "p",
@@ -1953,7 +1950,7 @@ export async function selfcalView(panel, ctx) {
         kind === "selfcal_simulate" ? { kind, trials: 200 } : { kind },
       ),
     );
-    if (!info?.available)
+    if (!info)
       body.append(
         ctx.h(
           "p",
