@@ -15,6 +15,7 @@ mod server {
     mod dashboard;
     mod dashboard_measure;
     mod engine;
+    mod events;
     mod exports;
     mod measure_jobs;
     mod openapi;

@@ -766,6 +766,18 @@ async function campaignDetail(id) {
   }
 }
 
+// The sidebar's campaign list follows the lab's changes, made in this page or by anybody
+// else on any server of the database (GET /api/events); a burst of changes is one reload.
+function followLists() {
+  if (typeof EventSource === "undefined") return;
+  const source = new EventSource("/api/events");
+  let pending = null;
+  source.addEventListener("campaigns", () => {
+    clearTimeout(pending);
+    pending = setTimeout(() => loadCampaigns().catch(() => {}), 300);
+  });
+}
+
 async function start() {
   $("#new-campaign").addEventListener("submit", async (e) => {
     e.preventDefault();
@@ -824,6 +836,7 @@ async function start() {
   }
   window.addEventListener("hashchange", route);
   await route();
+  followLists();
   // Time from navigation start to the first view drawn and usable (reported by the tests).
   window.paracalReadyMs = performance.now();
   document.body.dataset.ready = "true";

@@ -59,8 +59,10 @@ echo "== schemathesis against $base (max $examples examples per operation, seed 
 status=0
 # From the scratch folder: schemathesis keeps its state in ./.schemathesis.
 cd "$work"
+# /api/events is left out: the list stream never ends, so no response to check ever comes
+# (server/tests/server/events.rs tests it).
 "$venv/bin/schemathesis" --config-file "$here/schemathesis.toml" run "$base/api/openapi.json" \
-    --checks all --max-examples "$examples" --seed "$seed" \
+    --checks all --max-examples "$examples" --seed "$seed" --exclude-path /api/events \
     -H "Authorization: Bearer $token" || status=$?
 if grep -q 'ERROR\|panicked' "$work/server.log"; then
     echo "== the server logged errors:" >&2

@@ -14,7 +14,8 @@
 //! - **Events.** Job changes, new jobs and cancels are sent to the other servers with
 //!   PostgreSQL's `NOTIFY` on the channel [`CHANNEL`], and each server `LISTEN`s: the event
 //!   streams (SSE) of every server follow every job, and an idle worker wakes at once for a
-//!   job queued elsewhere (it also looks every 2 s).
+//!   job queued elsewhere (it also looks every 2 s). Changes of the campaign list travel the
+//!   same way, so every server's list stream (`GET /api/events`) tells them.
 //!
 //! SQLite is one server's embedded database: the heartbeat runs there too, but a starting
 //! server queues again every job left `running` (the last server of the file stopped).
@@ -44,6 +45,9 @@ pub enum Event {
     Changed(i64),
     /// A cancel was asked for a running job: its server stops it.
     Cancel(i64),
+    /// What the campaign list shows changed (a campaign, a set, a job created, archived,
+    /// restored or purged): the list streams (`GET /api/events`) tell their clients.
+    Campaigns,
 }
 
 impl Event {
@@ -53,6 +57,7 @@ impl Event {
             Event::Queued => format!("{server} queued"),
             Event::Changed(id) => format!("{server} changed {id}"),
             Event::Cancel(id) => format!("{server} cancel {id}"),
+            Event::Campaigns => format!("{server} campaigns"),
         }
     }
 
@@ -64,6 +69,7 @@ impl Event {
             ("queued", None) => Event::Queued,
             ("changed", Some(id)) => Event::Changed(id.parse().ok()?),
             ("cancel", Some(id)) => Event::Cancel(id.parse().ok()?),
+            ("campaigns", None) => Event::Campaigns,
             _ => return None,
         };
         parts.next().is_none().then_some((server, event))
@@ -335,7 +341,12 @@ mod tests {
 
     #[test]
     fn events_read_back_as_sent_and_strangers_are_ignored() {
-        for e in [Event::Queued, Event::Changed(42), Event::Cancel(7)] {
+        for e in [
+            Event::Queued,
+            Event::Changed(42),
+            Event::Cancel(7),
+            Event::Campaigns,
+        ] {
             let p = e.payload("lab-1-0000beef");
             assert_eq!(Event::parse(&p), Some(("lab-1-0000beef", e)));
         }

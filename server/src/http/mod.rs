@@ -32,6 +32,7 @@ pub mod contract;
 pub mod db;
 pub mod demo;
 pub mod error;
+pub mod events;
 pub mod exports;
 pub mod job_context;
 pub mod jobs;
@@ -127,6 +128,7 @@ impl AppState {
     /// a measurement set, a job created or deleted).
     pub fn campaigns_changed(&self) {
         self.campaign_list.invalidate();
+        self.jobs.campaigns_changed();
     }
 
     /// Stops the workers from taking new jobs and ends the event streams.
@@ -166,6 +168,7 @@ pub fn api(config: &Config) -> (Router<AppState>, utoipa::openapi::OpenApi) {
         .merge(archive::router())
         .merge(measurements::router(config.max_body_bytes))
         .merge(jobs::router())
+        .merge(events::router())
         .merge(exports::router())
         .merge(models::router())
         .merge(robots::router())

@@ -42,6 +42,8 @@ pub struct JobQueue {
     running: Mutex<HashMap<i64, Arc<AtomicBool>>>,
     /// Ids of jobs whose row changed (status, progress): the event streams re-read them.
     changes: broadcast::Sender<i64>,
+    /// A tick for each change of what the campaign list shows, here or on a peer.
+    campaigns: broadcast::Sender<()>,
     /// The other servers on the database (PostgreSQL: NOTIFY), when there can be any.
     peers: Mutex<Option<mpsc::UnboundedSender<cluster::Event>>>,
 }
@@ -55,11 +57,13 @@ impl Default for JobQueue {
 impl JobQueue {
     pub fn new() -> Self {
         let (changes, _) = broadcast::channel(1024);
+        let (campaigns, _) = broadcast::channel(64);
         JobQueue {
             server: cluster::server_name(),
             wake: Notify::new(),
             running: Mutex::new(HashMap::new()),
             changes,
+            campaigns,
             peers: Mutex::new(None),
         }
     }
@@ -90,6 +94,18 @@ impl JobQueue {
         self.to_peers(cluster::Event::Changed(id));
     }
 
+    /// Call after a committed change of what the campaign list shows: this server's list
+    /// streams and the other servers' hear of it.
+    pub fn campaigns_changed(&self) {
+        let _ = self.campaigns.send(());
+        self.to_peers(cluster::Event::Campaigns);
+    }
+
+    /// Ticks of the campaign list's changes ([`JobQueue::campaigns_changed`]).
+    pub fn subscribe_campaigns(&self) -> broadcast::Receiver<()> {
+        self.campaigns.subscribe()
+    }
+
     /// What another server told (never sent on to the peers again).
     pub fn from_peer(&self, event: cluster::Event) {
         match event {
@@ -99,6 +115,9 @@ impl JobQueue {
             }
             cluster::Event::Cancel(id) => {
                 self.request_cancel(id);
+            }
+            cluster::Event::Campaigns => {
+                let _ = self.campaigns.send(());
             }
         }
     }

@@ -104,7 +104,17 @@ async fn every_route_answers_each_role_as_its_rights_say_and_refusals_write_noth
             }
             let r = req.send().await.unwrap();
             let status = r.status().as_u16();
-            let body = r.text().await.unwrap_or_default();
+            // An event stream never ends: its status is the answer.
+            let streaming = r
+                .headers()
+                .get("content-type")
+                .and_then(|v| v.to_str().ok())
+                .is_some_and(|v| v.starts_with("text/event-stream"));
+            let body = if streaming {
+                String::new()
+            } else {
+                r.text().await.unwrap_or_default()
+            };
             let role = match who {
                 "viewer" => Some(Role::Viewer),
                 "engineer" => Some(Role::Engineer),

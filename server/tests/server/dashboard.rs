@@ -381,6 +381,61 @@ async fn a_lab_engineer_uploads_identifies_and_reads_every_view_in_chromium() {
 
 /// Nothing lost, as a person does it: archive a set and restore it from the data view,
 /// archive the campaign and restore it from the home page.
+/// The sidebar follows the list stream (`GET /api/events`): a campaign created by somebody
+/// else, through the API, appears in an open page without a reload, and leaves it when
+/// archived.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_campaign_list_follows_changes_made_elsewhere_in_chromium() {
+    if browser::skip() {
+        return;
+    }
+    let server = TestServer::start_with(|c| c.static_dir = workspace().join("static")).await;
+    let profile = tempfile::tempdir().expect("profile dir");
+    let (_driver, c) = browser(profile.path()).await;
+    open_dashboard(&c, &format!("{}/", server.base)).await;
+    // Nothing in the page knows of it: only the event stream can bring it.
+    js(
+        &c,
+        "window.loadedOnce = performance.getEntriesByType('navigation').length; return true;",
+    )
+    .await;
+    let listed = |name: &str| {
+        format!(
+            "[...document.querySelectorAll('#campaign-list a')].some(a => a.textContent.includes('{name}'))"
+        )
+    };
+    let id = server.create_campaign("made by a script").await;
+    until(
+        &c,
+        "the new campaign in the sidebar",
+        &listed("made by a script"),
+    )
+    .await;
+    let r = server
+        .client
+        .delete(server.url(&format!("/api/campaigns/{id}")))
+        .send()
+        .await
+        .unwrap();
+    assert!(r.status().is_success());
+    until(
+        &c,
+        "the archived campaign gone from the sidebar",
+        &format!("!({})", listed("made by a script")),
+    )
+    .await;
+    assert_eq!(
+        js(
+            &c,
+            "return performance.getEntriesByType('navigation').length;"
+        )
+        .await,
+        js(&c, "return window.loadedOnce;").await,
+        "the page was reloaded"
+    );
+    let _ = c.close().await;
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn archiving_and_restoring_in_chromium() {
     if browser::skip() {

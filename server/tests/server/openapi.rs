@@ -31,6 +31,7 @@ const ROUTES: &[(&str, &str)] = &[
     ("get", "/api/jobs/{id}"),
     ("post", "/api/jobs/{id}/cancel"),
     ("get", "/api/jobs/{id}/events"),
+    ("get", "/api/events"),
     ("get", "/api/jobs/{id}/export/{format}"),
     ("get", "/api/jobs/{id}/report"),
     ("get", "/api/robots"),
