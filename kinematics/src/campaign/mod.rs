@@ -330,6 +330,86 @@ pub(crate) fn shown(text: &str) -> String {
     }
 }
 
+/// A number cell of any table: `Ok(None)` when empty, the finite value, or the message
+/// (with a hint when a decimal comma was used).
+pub(crate) fn number_cell(text: &str) -> Result<Option<f64>, String> {
+    let text = text.trim();
+    if text.is_empty() {
+        return Ok(None);
+    }
+    match text.parse::<f64>() {
+        Ok(v) if v.is_finite() => Ok(Some(v)),
+        Ok(_) => Err(format!("{:?} is not a finite number", shown(text))),
+        Err(_) => {
+            let hint = if text.contains(',') && text.replace(',', ".").parse::<f64>().is_ok() {
+                " (the decimal separator must be '.')"
+            } else {
+                ""
+            };
+            Err(format!("{:?} is not a number{hint}", shown(text)))
+        }
+    }
+}
+
+/// The header of a comma-separated table and the records after it.
+pub(crate) struct TableStart {
+    /// Line of the header.
+    pub line: usize,
+    pub names: Vec<String>,
+    /// Name -> position of its first occurrence (empty names left out).
+    pub index: HashMap<String, usize>,
+    pub records: std::vec::IntoIter<Record>,
+}
+
+/// What every comma-separated table of the crate checks first (the campaign and the
+/// measurement tables): a leading BOM dropped, an empty file, an unreadable header, another
+/// delimiter (one unquoted header field holding a `;` or a tab) end the reading with the
+/// error; empty and repeated names are errors that do not ([`header_index`]).
+pub(crate) fn table_start(text: &str, errors: &mut Errors) -> Option<TableStart> {
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
+    if text.trim().is_empty() {
+        errors.push(0, None, "empty file");
+        return None;
+    }
+    let mut records = read_records(text, ',').into_iter();
+    let header = records.next()?;
+    if let Some(e) = &header.error {
+        errors.push(e.line, None, format!("header: {}", e.message));
+        return None;
+    }
+    if let [only] = header.fields.as_slice() {
+        let found = if only.quoted {
+            None
+        } else if only.text.contains(';') {
+            Some("';'")
+        } else if only.text.contains('\t') {
+            Some("a tab")
+        } else {
+            None
+        };
+        if let Some(found) = found {
+            errors.push(
+                header.line,
+                None,
+                format!("the delimiter must be a comma; found {found}"),
+            );
+            return None;
+        }
+    }
+    let names: Vec<String> = header
+        .fields
+        .iter()
+        .map(|f| f.text.trim().to_string())
+        .collect();
+    let index = header_index(&names, header.line, errors);
+    Some(TableStart {
+        line: header.line,
+        names,
+        index,
+        records,
+    })
+}
+
 /// Column name to index for a header row; an empty or repeated name is an error on the
 /// header's line (the campaign reader and the raw-measurement tables share it).
 pub(crate) fn header_index(

@@ -41,26 +41,16 @@ impl<'r> Row<'r, '_> {
 
     /// A finite number; an empty cell is an error only when `required`.
     pub(super) fn number(&mut self, col: &Col, required: bool) -> Option<f64> {
-        let text = self.raw(col).trim();
-        if text.is_empty() {
-            if required {
-                self.fail(col, "empty cell; a number is required".into());
-            }
-            return None;
-        }
-        match text.parse::<f64>() {
-            Ok(v) if v.is_finite() => Some(v),
-            Ok(_) => {
-                self.fail(col, format!("{:?} is not a finite number", shown(text)));
+        match number_cell(self.raw(col)) {
+            Ok(Some(v)) => Some(v),
+            Ok(None) => {
+                if required {
+                    self.fail(col, "empty cell; a number is required".into());
+                }
                 None
             }
-            Err(_) => {
-                let hint = if text.contains(',') && text.replace(',', ".").parse::<f64>().is_ok() {
-                    " (the decimal separator must be '.')"
-                } else {
-                    ""
-                };
-                self.fail(col, format!("{:?} is not a number{hint}", shown(text)));
+            Err(message) => {
+                self.fail(col, message);
                 None
             }
         }

@@ -77,50 +77,18 @@ impl Table {
 /// The steps every table shares: BOM, empty file, header (delimiter, empty and duplicate
 /// names), presence of data rows. None when nothing further can be checked.
 pub(super) fn read_table(text: &str, errors: &mut Errors) -> Option<Table> {
-    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
-    if text.trim().is_empty() {
-        errors.push(0, None, "empty file");
-        return None;
-    }
-    let mut records = read_records(text, ',').into_iter();
-    let header = records.next()?;
-    if let Some(e) = &header.error {
-        errors.push(e.line, None, format!("header: {}", e.message));
-        return None;
-    }
-    if let [only] = header.fields.as_slice() {
-        if !only.quoted {
-            let found = if only.text.contains(';') {
-                Some("';'")
-            } else if only.text.contains('\t') {
-                Some("a tab")
-            } else {
-                None
-            };
-            if let Some(found) = found {
-                errors.push(
-                    header.line,
-                    None,
-                    format!("the delimiter must be a comma; found {found}"),
-                );
-                return None;
-            }
-        }
-    }
-
-    let names: Vec<String> = header
-        .fields
-        .iter()
-        .map(|f| f.text.trim().to_string())
-        .collect();
-    let index = header_index(&names, header.line, errors);
-
+    let TableStart {
+        line,
+        names,
+        index,
+        records,
+    } = table_start(text, errors)?;
     let rows: Vec<Record> = records.collect();
     if rows.is_empty() {
-        errors.push(header.line, None, "no data rows");
+        errors.push(line, None, "no data rows");
     }
     Some(Table {
-        header_line: header.line,
+        header_line: line,
         names,
         index,
         rows,

@@ -8,9 +8,8 @@
 
 use std::collections::HashMap;
 
-use crate::campaign::header_index;
+use crate::campaign::{number_cell, table_start, TableStart};
 pub(crate) use crate::campaign::{shown, Errors};
-use crate::records::read_records;
 
 /// One data record: the physical line it starts on and its fields (quotes removed).
 #[derive(Debug, Clone)]
@@ -64,45 +63,12 @@ impl Table {
 /// Reads the header and the records. None when nothing further can be checked (empty file,
 /// unreadable header, wrong delimiter).
 pub(crate) fn read_table(text: &str, errors: &mut Errors) -> Option<Table> {
-    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
-    if text.trim().is_empty() {
-        errors.push(0, None, "empty file");
-        return None;
-    }
-    let mut records = read_records(text, ',').into_iter();
-    let header = records.next()?;
-    if let Some(e) = &header.error {
-        errors.push(e.line, None, format!("header: {}", e.message));
-        return None;
-    }
-    // One unquoted field: perhaps another delimiter.
-    let single = match header.fields.as_slice() {
-        [f] if !f.quoted => Some(&f.text),
-        _ => None,
-    };
-    if let Some(only) = single {
-        let found = if only.contains(';') {
-            Some("';'")
-        } else if only.contains('\t') {
-            Some("a tab")
-        } else {
-            None
-        };
-        if let Some(found) = found {
-            errors.push(
-                header.line,
-                None,
-                format!("the delimiter must be a comma; found {found}"),
-            );
-            return None;
-        }
-    }
-    let names: Vec<String> = header
-        .fields
-        .iter()
-        .map(|f| f.text.trim().to_string())
-        .collect();
-    let index = header_index(&names, header.line, errors);
+    let TableStart {
+        line,
+        names,
+        index,
+        records,
+    } = table_start(text, errors)?;
     let mut rows = Vec::new();
     let mut any = false;
     for raw in records {
@@ -132,10 +98,10 @@ pub(crate) fn read_table(text: &str, errors: &mut Errors) -> Option<Table> {
         });
     }
     if !any {
-        errors.push(header.line, None, "no data rows");
+        errors.push(line, None, "no data rows");
     }
     Some(Table {
-        header_line: header.line,
+        header_line: line,
         names,
         index,
         rows,
@@ -189,26 +155,16 @@ impl<'t> Cells<'t, '_> {
             }
             return None;
         };
-        let text = self.raw(col).trim();
-        if text.is_empty() {
-            if required {
-                self.fail(col, "empty cell; a number is required".into());
-            }
-            return None;
-        }
-        match text.parse::<f64>() {
-            Ok(v) if v.is_finite() => Some(v),
-            Ok(_) => {
-                self.fail(col, format!("{:?} is not a finite number", shown(text)));
+        match number_cell(self.raw(col)) {
+            Ok(Some(v)) => Some(v),
+            Ok(None) => {
+                if required {
+                    self.fail(col, "empty cell; a number is required".into());
+                }
                 None
             }
-            Err(_) => {
-                let hint = if text.contains(',') && text.replace(',', ".").parse::<f64>().is_ok() {
-                    " (the decimal separator must be '.')"
-                } else {
-                    ""
-                };
-                self.fail(col, format!("{:?} is not a number{hint}", shown(text)));
+            Err(message) => {
+                self.fail(col, message);
                 None
             }
         }
