@@ -633,6 +633,22 @@ fn one_matrix_case() {
     for p in &r.after.reference.points {
         println!("  {} AP {:.4}", p.pose, p.ap_mm);
     }
+    // What the candidates not added showed at their best step (lowest BIC).
+    for c in r.candidates.iter().filter(|c| c.applicable && !c.added) {
+        if let Some(e) = &c.evidence {
+            println!(
+                "  not added {}: dBIC {:.1} p {:.1e} gain {:.3} breadth {:.3} sign p {:.1e} ({}/{})",
+                c.effect,
+                e.delta_bic,
+                e.p_value,
+                e.heldout_gain,
+                e.breadth,
+                e.sign_p_value,
+                e.improved_poses,
+                e.active_poses
+            );
+        }
+    }
     // The diagnosis' own specs, fitted afresh with every sample: tells a different structure
     // (orders) from a different fit of the same structure.
     let joints: Vec<String> = ["phi0", "phi1", "phi4"].map(String::from).to_vec();
