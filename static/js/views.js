@@ -1639,37 +1639,35 @@ function heatScatter(ctx, el, spec) {
   });
 }
 
+// A row of key figures, each [label, value, note]: the label above, the value in bold, the
+// note (optional) below.
+function kpis(ctx, items) {
+  return ctx.h(
+    "div",
+    { class: "kpi" },
+    items.map(([label, value, note]) => ctx.h("div", {}, label, ctx.h("b", {}, value), note)),
+  );
+}
+
 function drawStiffness(ctx, box, kind, job) {
   const r = job.result;
   if (kind === "gravity_map") {
     const poses = r.poses.filter((p) => p.valid);
     const stat = (s) => (s ? `${f3(s.min)} … ${f3(s.max)}` : "–");
     box.append(
-      ctx.h(
-        "div",
-        { class: "kpi" },
-        ctx.h(
-          "div",
-          {},
+      kpis(ctx, [
+        [
           "vertical sag",
-          ctx.h("b", {}, `${stat(r.vertical_mm)} mm`),
+          `${stat(r.vertical_mm)} mm`,
           `mean ${f3(r.vertical_mm?.mean)} (thesis 0.15 … 1.28, mean 0.63)`,
-        ),
-        ctx.h(
-          "div",
-          {},
+        ],
+        [
           "horizontal sag",
-          ctx.h("b", {}, `${stat(r.horizontal_mm)} mm`),
+          `${stat(r.horizontal_mm)} mm`,
           `mean ${f3(r.horizontal_mm?.mean)} (thesis 0.01 … 1.20, mean 0.25)`,
-        ),
-        ctx.h(
-          "div",
-          {},
-          "poses",
-          ctx.h("b", {}, String(r.valid_poses)),
-          `${r.invalid_poses} invalid, grid ${r.grid} per joint`,
-        ),
-      ),
+        ],
+        ["poses", String(r.valid_poses), `${r.invalid_poses} invalid, grid ${r.grid} per joint`],
+      ]),
     );
     const map = chartBox(ctx, "chart-gravity-map");
     const el1 = chartBox(ctx, "chart-gravity-vertical");
@@ -2059,24 +2057,11 @@ function drawSelfcal(ctx, box, kind, job) {
   const scene = ctx.h("div", { id: `selfcal-object-${kind}`, class: "view3d" });
   if (kind === "selfcal_identify") {
     box.append(
-      ctx.h(
-        "div",
-        { class: "kpi" },
-        ctx.h(
-          "div",
-          {},
-          "R_sc (eq. 6.34)",
-          ctx.h("b", {}, r.residual.r_sc.toExponential(3)),
-          `${r.poses} poses, ${r.solver}`,
-        ),
-        ctx.h(
-          "div",
-          {},
-          "TCP distance RMS",
-          ctx.h("b", {}, `${f4(r.residual.rms_distance_mm)} mm`),
-        ),
-        ctx.h("div", {}, "wrist angle RMS", ctx.h("b", {}, `${f4(r.residual.rms_alpha_deg)} deg`)),
-      ),
+      kpis(ctx, [
+        ["R_sc (eq. 6.34)", r.residual.r_sc.toExponential(3), `${r.poses} poses, ${r.solver}`],
+        ["TCP distance RMS", `${f4(r.residual.rms_distance_mm)} mm`],
+        ["wrist angle RMS", `${f4(r.residual.rms_alpha_deg)} deg`],
+      ]),
     );
     box.append(
       ctx.h(
@@ -2161,46 +2146,20 @@ function drawSelfcal(ctx, box, kind, job) {
   // The verification study.
   const imp = r.improvement;
   box.append(
-    ctx.h(
-      "div",
-      { class: "kpi" },
-      ctx.h(
-        "div",
-        {},
-        "trials",
-        ctx.h("b", {}, String(r.trials)),
-        `${r.failed_trials} failed, ${r.arms} arms, ${r.solver}`,
-      ),
-      ctx.h(
-        "div",
-        {},
+    kpis(ctx, [
+      ["trials", String(r.trials), `${r.failed_trials} failed, ${r.arms} arms, ${r.solver}`],
+      [
         "AP mean before → after",
-        ctx.h(
-          "b",
-          {},
-          `${f3(r.accuracy.before.ap_mean_mm)} → ${f3(r.accuracy.after.ap_mean_mm)} mm`,
-        ),
+        `${f3(r.accuracy.before.ap_mean_mm)} → ${f3(r.accuracy.after.ap_mean_mm)} mm`,
         `factor ${imp.ap_mean.toFixed(1)}`,
-      ),
-      ctx.h(
-        "div",
-        {},
+      ],
+      [
         "AO mean before → after",
-        ctx.h(
-          "b",
-          {},
-          `${f3(r.accuracy.before.ao_mean_deg)} → ${f3(r.accuracy.after.ao_mean_deg)} deg`,
-        ),
+        `${f3(r.accuracy.before.ao_mean_deg)} → ${f3(r.accuracy.after.ao_mean_deg)} deg`,
         `factor ${imp.ao_mean.toFixed(1)}`,
-      ),
-      ctx.h(
-        "div",
-        {},
-        "grasp point deviation left",
-        ctx.h("b", {}, `${f3(r.grasp_deviation_mm.median)} mm`),
-        "median over trials",
-      ),
-    ),
+      ],
+      ["grasp point deviation left", `${f3(r.grasp_deviation_mm.median)} mm`, "median over trials"],
+    ]),
   );
   const acc = chartBox(ctx, "chart-selfcal_simulate-accuracy");
   box.append(acc);
