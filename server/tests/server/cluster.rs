@@ -309,7 +309,26 @@ async fn two_servers_under_load_and_one_killed_lose_nothing() {
 
     let ledger = Arc::try_unwrap(ledger).ok().unwrap().into_inner().unwrap();
     let http = client();
-    for &job in &ledger.jobs {
+    // Every job answered 202 is stored. A stored job may lack its answer: the killed server
+    // committed it and died before the response reached the client (at most one such
+    // request per client). Such a job is the killed server's too and must be finished.
+    let stored: Vec<(i64,)> = sqlx::query_as("SELECT id FROM jobs ORDER BY id")
+        .fetch_all(&db)
+        .await
+        .unwrap();
+    let stored: std::collections::BTreeSet<i64> = stored.into_iter().map(|(id,)| id).collect();
+    for job in &ledger.jobs {
+        assert!(
+            stored.contains(job),
+            "job {job} was answered 202 and is not stored"
+        );
+    }
+    let unanswered = stored.len() - ledger.jobs.len();
+    assert!(
+        unanswered <= 20,
+        "{unanswered} jobs stored without an answer, more than the 20 clients had in flight"
+    );
+    for &job in &stored {
         let done = wait_job(&http, &survivor.base, job, Duration::from_secs(600)).await;
         assert_eq!(done["status"], "done", "job {job}: {done}");
     }
@@ -334,11 +353,7 @@ async fn two_servers_under_load_and_one_killed_lose_nothing() {
     .fetch_all(&db)
     .await
     .unwrap();
-    assert_eq!(
-        rows.len(),
-        ledger.jobs.len(),
-        "every job stored was answered 202"
-    );
+    assert_eq!(rows.len(), stored.len(), "the jobs stored");
     for (id, attempts, worker, results) in &rows {
         assert_eq!(*results, 1, "job {id}: {results} results");
         if orphans.contains(id) {
@@ -359,12 +374,13 @@ async fn two_servers_under_load_and_one_killed_lose_nothing() {
     }
     eprintln!(
         "load: {seconds} s, 20 clients, 2 servers on PostgreSQL, one killed at {:.0} s: {} \
-         uploads, {} jobs ({} running on the killed server, finished by the other), {} \
-         requests refused by the killed server",
+         uploads, {} jobs ({} running on the killed server, finished by the other; {} stored \
+         by it without an answer, finished too), {} requests refused by the killed server",
         seconds / 2.0,
         ledger.uploads.len(),
         ledger.jobs.len(),
         orphans.len(),
+        unanswered,
         ledger.refused
     );
     for (kind, mut v) in by_kind {
