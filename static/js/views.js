@@ -1535,14 +1535,7 @@ export async function stiffnessView(panel, ctx) {
       runButton(ctx, jobs.length ? "Run again" : "Run", { kind, ...extra }),
     );
     if (key === "verification") body.append(measuredInput(ctx));
-    if (!info)
-      body.append(
-        ctx.h(
-          "p",
-          { class: "note" },
-          `This server does not run ${kind} jobs: ${info?.description ?? "unknown kind"}.`,
-        ),
-      );
+    if (!info) body.append(notRunHere(ctx, kind));
     panel.append(body);
     if (jobs.length) {
       try {
@@ -1637,6 +1630,11 @@ function heatScatter(ctx, el, spec) {
       el.dataset.drawn = String(pts.length);
     },
   });
+}
+
+// The note of a view whose job kind this server does not list (GET /api/job_kinds).
+function notRunHere(ctx, kind) {
+  return ctx.h("p", { class: "note" }, `This server does not run ${kind} jobs.`);
 }
 
 // A row of key figures, each [label, value, note]: the label above, the value in bold, the
@@ -1948,14 +1946,7 @@ export async function selfcalView(panel, ctx) {
         kind === "selfcal_simulate" ? { kind, trials: 200 } : { kind },
       ),
     );
-    if (!info)
-      body.append(
-        ctx.h(
-          "p",
-          { class: "note" },
-          `This server does not run ${kind} jobs: ${info?.description ?? "unknown kind"}.`,
-        ),
-      );
+    if (!info) body.append(notRunHere(ctx, kind));
     panel.append(body);
     if (jobs.length) {
       try {

@@ -4,9 +4,10 @@
 //! campaign; the result is exactly `paracal stiffness gravity-map --json` (`influence
 //! --json`, `loadcases --json`) for the same parameters, built by the same functions of
 //! `kinematics::stiffness::studies`. Poses and samples run on the machine's cores through
-//! [`crate::parallel::Threads`]; progress is reported every chunk and is a cancellation point.
+//! [`crate::parallel::Threads`], which the job's cancel flag stops between any two of them;
+//! progress is reported every chunk.
 
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::Ordering;
 
 use kinematics::stiffness::arm::ArmStiffness;
 use kinematics::stiffness::studies::{
@@ -21,38 +22,9 @@ use super::kinds::{
     only_keys as reject_unknown, param as get, stored, to_raw, CampaignInfo, JobKind,
 };
 
-/// A progress callback for the studies: reports to the job and stops it when cancelled.
-struct Reporter<'a> {
-    ctx: &'a JobContext,
-    cancelled: AtomicBool,
-    what: &'static str,
-}
-
-impl Reporter<'_> {
-    fn step(&self, done: usize, total: usize) -> bool {
-        let f = 0.05 + 0.9 * done as f64 / total.max(1) as f64;
-        let ok = self
-            .ctx
-            .progress
-            .step(f, format!("{} {done} of {total}", self.what))
-            .is_ok();
-        if !ok {
-            self.cancelled.store(true, Ordering::SeqCst);
-        }
-        ok
-    }
-
-    fn outcome(&self) -> JobError {
-        if self.cancelled.load(Ordering::SeqCst) {
-            JobError::Cancelled
-        } else {
-            JobError::Failed(format!("the {} did not finish", self.what))
-        }
-    }
-}
-
-/// Runs a study on the machine's cores, its progress reported to the job (each report a
-/// cancellation point); the report is the job's result.
+/// Runs a study on the machine's cores, cancelled between any two poses or samples by the
+/// job's cancel flag (through the runner), its progress reported to the job; the report is
+/// the job's result.
 fn run_study<T: serde::Serialize>(
     ctx: &JobContext,
     start: &str,
@@ -60,13 +32,20 @@ fn run_study<T: serde::Serialize>(
     study: impl FnOnce(&crate::parallel::Threads, StudyProgress) -> Option<T>,
 ) -> Result<Box<RawValue>, JobError> {
     ctx.progress.step(0.02, start)?;
-    let r = Reporter {
-        ctx,
-        cancelled: AtomicBool::new(false),
-        what,
+    let cancel = ctx.progress.cancel_flag();
+    let threads = crate::parallel::Threads::default().with_cancel(cancel.clone());
+    let tell = |done: usize, total: usize| {
+        let f = 0.05 + 0.9 * done as f64 / total.max(1) as f64;
+        // A cancel seen here is the runner's too: the study stops at its next pose.
+        let _ = ctx.progress.step(f, format!("{what} {done} of {total}"));
     };
-    let report = study(&crate::parallel::Threads::default(), &|d, t| r.step(d, t))
-        .ok_or_else(|| r.outcome())?;
+    let report = study(&threads, &tell).ok_or_else(|| {
+        if cancel.load(Ordering::SeqCst) {
+            JobError::Cancelled
+        } else {
+            JobError::Failed(format!("the {what} did not finish"))
+        }
+    })?;
     ctx.progress.step(0.97, "storing the result")?;
     to_raw(&report)
 }

@@ -191,6 +191,22 @@ async fn a_selfcal_study_cancelled_while_running_trials_stops_within_a_second() 
     cancel_and_time(&s, job, "trials", "self-calibration study").await;
 }
 
+/// A stiffness study is cancelled between any two poses (through the runner), not only when
+/// it reports a chunk's progress.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_gravity_map_cancelled_while_solving_poses_stops_within_a_second() {
+    let _quiet = super::common::QUIET.lock().await;
+    let s = TestServer::start().await;
+    let id = s.create_campaign("long map").await;
+    // The finest grid a job takes: hundreds of thousands of poses, minutes of work.
+    let r = s
+        .submit(id, json!({"kind": "gravity_map", "grid": 101}))
+        .await;
+    assert_eq!(r.status(), 202);
+    let job = r.json::<Value>().await.unwrap()["id"].as_i64().unwrap();
+    cancel_and_time(&s, job, "gravity map: pose", "gravity map").await;
+}
+
 /// Waits until the running job's message contains `needle`, lets it work 300 ms more,
 /// cancels it, and asserts it is `cancelled` within a second of the request.
 async fn cancel_and_time(s: &TestServer, job: i64, needle: &str, what: &str) {

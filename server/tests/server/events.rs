@@ -81,10 +81,17 @@ async fn the_list_stream_tells_of_campaigns_sets_and_jobs() {
     assert_eq!(r.status(), 202);
     let job = r.json::<Value>().await.unwrap()["id"].as_i64().unwrap();
     expect(&mut rx, "job", |d| d["job_id"] == job, "a job queued").await;
-    // A campaign with a running job cannot be archived: wait for the end, which is told too.
+    // A campaign with a running job cannot be archived: wait for the end. The job changed
+    // again after it was queued (started, progress, end), and the stream told that too.
     let end = s.wait_job(job, Duration::from_secs(60)).await;
     assert_eq!(end["status"], "done", "{end}");
-    expect(&mut rx, "job", |d| d["job_id"] == job, "the job's end").await;
+    expect(
+        &mut rx,
+        "job",
+        |d| d["job_id"] == job,
+        "a later change of the job",
+    )
+    .await;
     let r = s
         .client
         .delete(s.url(&format!("/api/campaigns/{id}")))

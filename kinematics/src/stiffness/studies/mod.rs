@@ -12,7 +12,7 @@
 //! 9-6), `verification_cases` (Table 9-7), `identify` (stiffness from load tests, 5.4.1) and
 //! `influence` (5.4.3, Figure 5-23); this index holds the pose runner they share.
 
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
 
 use nalgebra::{Matrix3, Vector3};
@@ -25,20 +25,19 @@ use super::{Member, Node, NodeLoad, SolveOptions, StiffnessError, Structure};
 use crate::paragrip::{nominal_inverse, Workspace};
 use crate::runner::Runner;
 
-/// Progress callback: `(done, total)`; returning `false` cancels the study.
-pub type StudyProgress<'a> = &'a (dyn Fn(usize, usize) -> bool + Sync);
+/// Progress callback: `(done, total)`. A study is cancelled through its [`Runner`], between
+/// any two poses, as every long work of the crate is.
+pub type StudyProgress<'a> = &'a (dyn Fn(usize, usize) + Sync);
 
-/// A progress callback that never cancels.
-pub fn no_progress(_: usize, _: usize) -> bool {
-    true
-}
+/// A progress callback that tells nobody.
+pub fn no_progress(_: usize, _: usize) {}
 
 fn mm(v: &Vector3<f64>) -> [f64; 3] {
     [v.x * 1e3, v.y * 1e3, v.z * 1e3]
 }
 
 /// Maps `f` over `0..n` in chunks through the runner, results in index order, reporting
-/// progress after each chunk; `None` when the callback or the runner cancels.
+/// progress after each chunk; `None` when the runner was cancelled.
 fn map_chunked<T: Send>(
     runner: &dyn Runner,
     n: usize,
@@ -48,19 +47,21 @@ fn map_chunked<T: Send>(
 ) -> Option<Vec<T>> {
     let chunk = chunk.max(1);
     let done = AtomicUsize::new(0);
-    let stopped = AtomicBool::new(false);
     let parts = crate::runner::map(runner, n.div_ceil(chunk), &|c| {
-        if stopped.load(Ordering::Relaxed) {
-            return None;
+        let mut part = Vec::with_capacity(chunk);
+        for i in c * chunk..((c + 1) * chunk).min(n) {
+            if runner.cancelled() {
+                return None;
+            }
+            part.push(f(i));
         }
-        let part: Vec<T> = (c * chunk..((c + 1) * chunk).min(n)).map(f).collect();
-        let d = done.fetch_add(part.len(), Ordering::Relaxed) + part.len();
-        if !progress(d, n) {
-            stopped.store(true, Ordering::Relaxed);
-        }
+        progress(
+            done.fetch_add(part.len(), Ordering::Relaxed) + part.len(),
+            n,
+        );
         Some(part)
     });
-    if stopped.load(Ordering::Relaxed) || runner.cancelled() {
+    if runner.cancelled() {
         return None;
     }
     let mut all = Vec::with_capacity(n);
