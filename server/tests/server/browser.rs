@@ -4,6 +4,7 @@
 //! chart was drawn (its mark count and its canvas pixels).
 
 use std::net::TcpListener;
+use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -40,8 +41,14 @@ pub fn missing() -> Option<String> {
 
 pub struct Driver(Child);
 
+/// chromedriver runs in a process group of its own, and the whole group goes with it: the
+/// Chromium it started would otherwise outlive it (three browsers were left running by each
+/// run of the suite, from the tests that end without closing their session).
 impl Drop for Driver {
     fn drop(&mut self) {
+        let _ = Command::new("kill")
+            .args(["-KILL", &format!("-{}", self.0.id())])
+            .status();
         let _ = self.0.kill();
         let _ = self.0.wait();
     }
@@ -58,6 +65,7 @@ pub async fn browser(profile: &Path) -> (Driver, Client) {
     let port = free_port();
     let child = Command::new("chromedriver")
         .arg(format!("--port={port}"))
+        .process_group(0)
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
