@@ -1267,9 +1267,15 @@ export async function diagnosisView(panel, ctx) {
     others.map((c) => ctx.h("option", { value: c.id }, c.name)),
   );
   const body = { kind: "diagnose", arm: ctx.state.arm ?? undefined };
-  validateSel.addEventListener("change", () => {
+  const sameSetup = ctx.h("input", { type: "checkbox", id: "diag-validate-same-setup" });
+  const sync = () => {
     body.validate = validateSel.value ? Number(validateSel.value) : undefined;
-  });
+    sameSetup.disabled = !validateSel.value;
+    body.validate_same_setup = validateSel.value && sameSetup.checked ? true : undefined;
+  };
+  sync();
+  validateSel.addEventListener("change", sync);
+  sameSetup.addEventListener("change", sync);
   panel.append(
     card(
       ctx,
@@ -1277,9 +1283,14 @@ export async function diagnosisView(panel, ctx) {
       ctx.h(
         "p",
         { class: "note" },
-        "Finds structure in the residual, traces it to an effect the model lacks (gravity, transmission error, backlash, drift, …), adds it only when it predicts held-out poses better, and reports the error before and after. With a validation campaign (the robot measured elsewhere), an effect is kept only when it also lowers the error there.",
+        "Finds structure in the residual, traces it to an effect the model lacks (gravity, transmission error, backlash, drift, …), adds it only when it predicts held-out poses better, and reports the error before and after. With a validation campaign (the robot measured elsewhere, its base frame re-registered; or in the same setup, another region of the workspace), an effect is kept only when it also lowers the error there.",
       ),
-      ctx.h("div", { class: "form-row" }, ctx.h("label", {}, "Validate on ", validateSel)),
+      ctx.h(
+        "div",
+        { class: "form-row" },
+        ctx.h("label", {}, "Validate on ", validateSel),
+        ctx.h("label", {}, sameSetup, " measured in this campaign's setup (no re-registration)"),
+      ),
       runButton(ctx, jobs.length ? "Run the diagnosis again" : "Run the diagnosis", body),
     ),
   );
@@ -1330,7 +1341,7 @@ export async function diagnosisView(panel, ctx) {
     ? ctx.h(
         "p",
         { class: "note", id: "diag-validation" },
-        `Validation on ${v.file} (${v.poses} poses, base frame re-registered): mean ${f4(v.before.mean_mm)} → ${f4(v.after.mean_mm)} mm, RMS ${f4(v.before.rms_mm)} → ${f4(v.after.rms_mm)} mm; an effect was kept only when it lowered it.`,
+        `Validation on ${v.file} (${v.poses} poses, ${v.rebased === false ? "same setup, base frame as fitted" : "base frame re-registered"}): mean ${f4(v.before.mean_mm)} → ${f4(v.after.mean_mm)} mm, RMS ${f4(v.before.rms_mm)} → ${f4(v.after.rms_mm)} mm; an effect was kept only when it lowered it.`,
       )
     : null;
   panel.append(

@@ -158,12 +158,16 @@ pub(super) fn reregister(cf: &CandidateFit, frame: &[String], rows: &[Sample]) -
 }
 
 /// Errors (m) on the validation campaign of a fitted model, each setup's base frame
-/// re-registered on its own rows first.
+/// re-registered on its own rows first when `v.rebase`.
 pub(super) fn validation_errors(cf: &CandidateFit, v: &Validation) -> Option<Vec<f64>> {
     let frame = crate::setups::base_frame_parameters(&cf.model).ok()?;
     let mut out = Vec::new();
     for rows in &v.setups {
-        let p = reregister(cf, &frame, rows)?;
+        let p = if v.rebase {
+            reregister(cf, &frame, rows)?
+        } else {
+            cf.params.si()
+        };
         out.extend(
             rows.iter()
                 .map(|s| (cf.model.position(&p, &s.obs) - s.measured).norm()),

@@ -546,6 +546,7 @@ fn report(
             Some(ValidationReport {
                 file: v.name.clone(),
                 poses: v.setups.iter().map(|g| group_by_pose(g).len()).sum(),
+                rebased: v.rebase,
                 before: ErrorStats::from_errors_mm(&mm(&errors_before)),
                 after: ErrorStats::from_errors_mm(&mm(&after)),
             })

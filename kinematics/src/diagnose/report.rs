@@ -30,16 +30,21 @@ pub struct DiagnoseOptions {
     pub validation: Option<Validation>,
 }
 
-/// Another campaign of the same robot, measured elsewhere: an effect is kept only when the
-/// model with it, fitted here, also lowers the error there with only the base frame
-/// re-registered (one frame per setup of that campaign).
+/// Another campaign of the same robot: an effect is kept only when the model with it,
+/// fitted here, also lowers the error there. Measured elsewhere (`rebase`), only the base
+/// frame is re-registered there (one frame per setup of that campaign); measured in the
+/// same instrument setup (another region of the workspace, another day), the frames are
+/// the ones fitted here and nothing is re-registered.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Validation {
     /// What the report calls it (a file name, a campaign).
     pub name: String,
-    /// Its identification samples, one group per setup, each with `obs.setup` 0 so that
-    /// its frame is the model's base frame, re-registered on that group alone.
+    /// Its identification samples, one group per setup. With `rebase` each sample has
+    /// `obs.setup` 0 so that its frame is the model's base frame, re-registered on that group
+    /// alone; without, `obs.setup` is the index of the same setup in the campaign diagnosed.
     pub setups: Vec<Vec<Sample>>,
+    /// Whether each setup's base frame is re-registered on its own rows.
+    pub rebase: bool,
 }
 
 /// The validation campaign's errors before and after the effects (`validation` in JSON).
@@ -47,7 +52,11 @@ pub struct Validation {
 pub struct ValidationReport {
     pub file: String,
     pub poses: usize,
-    /// The geometric model fitted here, base frame re-registered there.
+    /// Whether its base frames were re-registered (`false`: measured in the setups
+    /// diagnosed, their frames taken as fitted here).
+    #[serde(default = "default_true")]
+    pub rebased: bool,
+    /// The geometric model fitted here, base frame re-registered there when `rebased`.
     pub before: ErrorStats,
     /// The same with the effects kept.
     pub after: ErrorStats,
@@ -147,8 +156,8 @@ pub struct Step {
     /// Those other effects, lowest held-out error first.
     #[serde(default)]
     pub rivals: Vec<Rival>,
-    /// RMS error on the validation campaign with this step's effects, base frame
-    /// re-registered, mm (`--validate`).
+    /// RMS error on the validation campaign with this step's effects (base frame
+    /// re-registered unless measured in the same setup), mm (`--validate`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub validation_rms_mm: Option<f64>,
 }
@@ -297,4 +306,19 @@ impl DiagnoseReport {
             robot: crate::report::custom_robot(base),
         }
     }
+}
+
+impl ValidationReport {
+    /// How its frames were taken, as the reports say it.
+    pub fn frames(&self) -> &'static str {
+        if self.rebased {
+            "base frame re-registered"
+        } else {
+            "same setup, base frame as fitted"
+        }
+    }
+}
+
+fn default_true() -> bool {
+    true
 }

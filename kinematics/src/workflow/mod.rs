@@ -216,6 +216,10 @@ pub struct DiagnoseRequest {
     pub max_effects: usize,
     /// Seed of the fold assignment.
     pub seed: u64,
+    /// The validation campaign was measured in the instrument setups of the campaign
+    /// diagnosed (another region of the workspace, another day): its errors are taken with
+    /// the base frames fitted here, none re-registered. Needs a validation campaign.
+    pub validate_same_setup: bool,
 }
 
 impl Default for DiagnoseRequest {
@@ -232,6 +236,7 @@ impl Default for DiagnoseRequest {
             folds: o.folds,
             max_effects: o.max_effects,
             seed: o.seed,
+            validate_same_setup: false,
         }
     }
 }
@@ -248,6 +253,7 @@ impl Request for DiagnoseRequest {
         "folds",
         "max_effects",
         "seed",
+        "validate_same_setup",
     ];
 }
 
@@ -299,37 +305,68 @@ impl DiagnoseRequest {
 }
 
 /// Another campaign an effect must also improve (`diagnose --validate`): its name in the
-/// report and its measurements.
+/// report and its measurements (measured in the same setups or elsewhere: the request's
+/// `validate_same_setup`).
 pub struct ValidationCampaign<'a> {
     pub name: &'a str,
     pub campaign: &'a Campaign,
 }
 
 /// The validation samples of the arm diagnosed (the same label, else the campaign's only
-/// arm), one group per setup, each group's setup index reset to the base frame's.
+/// arm), one group per setup. Measured elsewhere, each group's setup index is reset to the
+/// base frame's, which is re-registered on it; measured in the setups diagnosed
+/// (`same_setup`), each row keeps the index of its setup among `setups`, the labels of the
+/// campaign diagnosed.
 fn validation_set(
     v: &ValidationCampaign,
     arm: &str,
     model: &dyn Model,
+    setups: &[String],
+    same_setup: bool,
 ) -> Result<crate::diagnose::Validation, WorkflowError> {
     let arms = v.campaign.arms();
     let label = arms.iter().any(|a| a == arm).then_some(arm);
     let data = arm_data(v.campaign, label, model)
         .map_err(|m| WorkflowError::field("validate", format!("{}: {m}", v.name)))?;
-    let mut setups = Vec::new();
+    let mut groups = Vec::new();
     for (k, label) in data.setups.iter().enumerate() {
+        let target =
+            if same_setup {
+                setups.iter().position(|s| s == label).ok_or_else(|| {
+                    let named = |s: &str| {
+                        if s.is_empty() {
+                            "none".to_string()
+                        } else {
+                            format!("'{s}'")
+                        }
+                    };
+                    WorkflowError::field(
+                        "validate_same_setup",
+                        format!(
+                        "{}: setup {} is not a setup of the campaign diagnosed ({}); a campaign \
+                         measured elsewhere is validated with its base frame re-registered \
+                         (leave validate_same_setup out)",
+                        v.name,
+                        named(label),
+                        setups.iter().map(|s| named(s)).collect::<Vec<_>>().join(", ")
+                    ),
+                    )
+                })?
+            } else {
+                0
+            };
         let rows: Vec<crate::accuracy::Sample> = data
             .identification
             .iter()
             .filter(|s| s.obs.setup == k)
             .cloned()
             .map(|mut s| {
-                s.obs.setup = 0;
+                s.obs.setup = target;
                 s
             })
             .collect();
         let poses = crate::accuracy::group_by_pose(&rows).len();
-        if poses < 6 {
+        if !same_setup && poses < 6 {
             let which = if label.is_empty() {
                 String::new()
             } else {
@@ -344,11 +381,12 @@ fn validation_set(
                 ),
             ));
         }
-        setups.push(rows);
+        groups.push(rows);
     }
     Ok(crate::diagnose::Validation {
         name: v.name.to_string(),
-        setups,
+        setups: groups,
+        rebase: !same_setup,
     })
 }
 
@@ -365,8 +403,23 @@ pub fn diagnose(
     let (built, mut opts) = req.check()?;
     let data = arm_data(campaign, req.arm.as_deref(), built.model.as_ref())
         .map_err(WorkflowError::Campaign)?;
-    if let Some(v) = &validation {
-        opts.validation = Some(validation_set(v, &data.arm, built.model.as_ref())?);
+    match &validation {
+        Some(v) => {
+            opts.validation = Some(validation_set(
+                v,
+                &data.arm,
+                built.model.as_ref(),
+                &data.setups,
+                req.validate_same_setup,
+            )?)
+        }
+        None if req.validate_same_setup => {
+            return Err(WorkflowError::field(
+                "validate_same_setup",
+                "needs a validation campaign (validate)",
+            ))
+        }
+        None => {}
     }
     let (model, start) = with_setup_frames(built.model, &built.start, &data.setups)?;
     let t0 = now_ms();

@@ -566,6 +566,90 @@ fn validation_keeps_only_effects_that_improve_the_other_campaign() {
     assert_eq!(v.before, v.after);
 }
 
+/// A validation campaign measured in the setup diagnosed (`validate_same_setup`) keeps the
+/// frame fitted here: the robot's error in another region or on another day, where one
+/// measured elsewhere has its base frame re-registered first. Shown by moving the other
+/// campaign's instrument by 2 mm along x: re-registered, the move disappears; taken as the
+/// same setup, every pose keeps it.
+#[test]
+fn a_validation_campaign_of_the_same_setup_keeps_the_frame_fitted_here() {
+    use kinematics::workflow::{diagnose, DiagnoseRequest, Request, ValidationCampaign};
+    let (_, transmission) = library_effects()
+        .into_iter()
+        .find(|(n, _)| *n == "transmission_phi1")
+        .unwrap();
+    let with = World::new(vec![transmission]);
+    let train = campaign_file(&with, Design::IsoCycles, 41);
+    let other = campaign_file(&with, Design::Shuffled, 42);
+    let mut moved = other.clone();
+    for r in &mut moved.rows {
+        r.position_mm[0] += 2.0;
+    }
+    let run = |other: &Campaign, same_setup: bool| {
+        let req = DiagnoseRequest::from_json(serde_json::json!({
+            "only": ["transmission_phi1"],
+            "validate_same_setup": same_setup,
+        }))
+        .unwrap();
+        diagnose(
+            &req,
+            &train,
+            Some(ValidationCampaign {
+                name: "other.csv",
+                campaign: other,
+            }),
+            &kinematics::runner::Sequential,
+            &|| 0.0,
+        )
+        .unwrap()
+    };
+    // The world's frame is the same in both campaigns: the same setup, truly. The effect
+    // transfers either way.
+    let same = run(&other, true);
+    assert_eq!(same.effects, ["transmission_phi1"]);
+    let v = same.validation.as_ref().unwrap();
+    assert!(!v.rebased);
+    assert!(v.after.rms_mm < 0.8 * v.before.rms_mm, "{v:?}");
+    // Moved by 2 mm: re-registered, the errors are those of the unmoved campaign (to the
+    // fit's convergence, 1e-6 mm); as the same setup, each pose is off by about the move
+    // (the CMM noise is 0.02 mm and the effect tens of micrometres).
+    let rebased = run(&moved, false).validation.unwrap();
+    let unmoved = run(&other, false).validation.unwrap();
+    assert!(rebased.rebased);
+    assert!((rebased.before.rms_mm - unmoved.before.rms_mm).abs() < 1e-6);
+    assert!((rebased.after.rms_mm - unmoved.after.rms_mm).abs() < 1e-6);
+    let kept = run(&moved, true).validation.unwrap();
+    assert!(
+        kept.before.mean_mm > 1.9 && kept.before.mean_mm < 2.1,
+        "{kept:?}"
+    );
+    // Without a validation campaign, or with a setup the campaign diagnosed does not have,
+    // the request is refused by field.
+    let req = DiagnoseRequest::from_json(serde_json::json!({"validate_same_setup": true})).unwrap();
+    let e = diagnose(&req, &train, None, &kinematics::runner::Sequential, &|| 0.0).unwrap_err();
+    assert!(e.to_string().contains("validate_same_setup"), "{e}");
+    let mut elsewhere = other.clone();
+    for r in &mut elsewhere.rows {
+        r.setup = "tracker-2".into();
+    }
+    let e = diagnose(
+        &req,
+        &train,
+        Some(ValidationCampaign {
+            name: "other.csv",
+            campaign: &elsewhere,
+        }),
+        &kinematics::runner::Sequential,
+        &|| 0.0,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("validate_same_setup") && e.contains("'tracker-2'"),
+        "{e}"
+    );
+}
+
 /// One case of the matrix, in detail: `CASE=transmission_phi1,drift DESIGN=iso SEED=1918
 /// cargo test --release -p kinematics --test kinematics one_matrix_case -- --ignored
 /// --nocapture`. Prints what was kept, each step's orders and held-out error, and the AP of

@@ -40,6 +40,11 @@ pub struct DiagnoseArgs {
     /// lowers the error there, with its base frame re-registered; the report gives both.
     #[arg(long, value_name = "FILE")]
     pub validate: Option<PathBuf>,
+    /// The --validate campaign was measured in this campaign's instrument setup (another
+    /// region of the workspace, another day): its base frame is the one fitted here, not
+    /// re-registered.
+    #[arg(long, requires = "validate")]
+    pub validate_same_setup: bool,
     /// No progress bar on standard error (it is shown only on a terminal anyway).
     #[arg(long)]
     pub quiet: bool,
@@ -58,6 +63,7 @@ pub fn run(a: DiagnoseArgs) -> Result<(), CliError> {
         folds: a.folds,
         max_effects: a.max_effects,
         seed: a.seed,
+        validate_same_setup: a.validate_same_setup,
     };
     let (built, _) = req.check().map_err(|e| workflow_error(e, &a.campaign))?;
     let campaign = read_campaign(&a.campaign)?;
@@ -115,9 +121,14 @@ fn text(r: &DiagnoseReport) -> String {
     }
     if let Some(v) = &r.validation {
         s.push_str(&format!(
-            "validation on {} ({} poses, base frame re-registered): mean {:.4} -> {:.4} mm, rms \
-             {:.4} -> {:.4} mm\n",
-            v.file, v.poses, v.before.mean_mm, v.after.mean_mm, v.before.rms_mm, v.after.rms_mm
+            "validation on {} ({} poses, {}): mean {:.4} -> {:.4} mm, rms {:.4} -> {:.4} mm\n",
+            v.file,
+            v.poses,
+            v.frames(),
+            v.before.mean_mm,
+            v.after.mean_mm,
+            v.before.rms_mm,
+            v.after.rms_mm
         ));
     }
     if r.steps.is_empty() {

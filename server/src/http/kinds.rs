@@ -424,6 +424,10 @@ impl JobKind for Diagnose {
                 "validate",
                 "id of another campaign of the robot: an effect is kept only when it also improves it, base frame re-registered",
             ),
+            (
+                "validate_same_setup",
+                "true when the validate campaign was measured in this campaign's instrument setups: its base frames are the ones fitted here, not re-registered",
+            ),
         ]
     }
 
@@ -447,6 +451,9 @@ impl JobKind for Diagnose {
             );
         }
         let mut req: DiagnoseRequest = read_request(params)?;
+        if req.validate_same_setup && validate.is_none() {
+            return Err("validate_same_setup: needs a validation campaign (validate)".into());
+        }
         resolve_target(
             &mut req.arm,
             &mut req.model,
@@ -468,12 +475,7 @@ impl JobKind for Diagnose {
     }
 
     fn run(&self, params: &Value, ctx: &JobContext) -> Result<Box<RawValue>, JobError> {
-        let mut map = match params {
-            Value::Object(m) => m.clone(),
-            _ => return Err(JobError::Failed("stored parameters: not an object".into())),
-        };
-        map.remove("validate");
-        let req: DiagnoseRequest = stored(&Value::Object(map))?;
+        let req = stored_diagnose_request(params).map_err(JobError::Failed)?;
         ctx.progress.step(0.05, "reading the measurements")?;
         let campaign = ctx
             .campaign()?
@@ -502,6 +504,18 @@ impl JobKind for Diagnose {
     }
 }
 
+/// The request of a stored `diagnose` job: its parameters without the validation campaign's
+/// id, which `prepare` stored beside the request (read by the job itself and by `evaluate`
+/// of the calibration it made).
+fn stored_diagnose_request(params: &Value) -> Result<DiagnoseRequest, String> {
+    let mut map = match params {
+        Value::Object(m) => m.clone(),
+        _ => return Err("stored diagnose parameters: not an object".into()),
+    };
+    map.remove("validate");
+    serde_json::from_value(Value::Object(map)).map_err(|e| format!("diagnose parameters: {e}"))
+}
+
 /// The kinds whose result is a calibration that `evaluate` can apply.
 pub const CALIBRATION_KINDS: &[&str] = &["identify", "diagnose"];
 
@@ -514,8 +528,7 @@ pub fn calibration_of(kind: &str, params: &Value, result: &str) -> Result<Calibr
         "diagnose" => {
             let report: kinematics::diagnose::DiagnoseReport =
                 serde_json::from_str(result).map_err(|e| format!("diagnose result: {e}"))?;
-            let req: DiagnoseRequest = serde_json::from_value(params.clone())
-                .map_err(|e| format!("diagnose parameters: {e}"))?;
+            let req = stored_diagnose_request(params)?;
             let base = req.model_choice().base_model().map_err(|e| e.to_string())?;
             Ok(report.calibration_file(base.as_ref()))
         }

@@ -427,9 +427,10 @@ fn diagnosis_section(d: &DiagnoseReport) -> String {
     s.push_str("</table>");
     if let Some(v) = &d.validation {
         s.push_str(&format!(
-            "<p>Validation on {} ({} poses, base frame re-registered): RMS {:.4} mm geometry alone, {:.4} mm with the effects.</p>",
+            "<p>Validation on {} ({} poses, {}): RMS {:.4} mm geometry alone, {:.4} mm with the effects.</p>",
             esc(&v.file),
             v.poses,
+            v.frames(),
             v.before.rms_mm,
             v.after.rms_mm
         ));

@@ -16,8 +16,8 @@ use fantoccini::Locator;
 use serde_json::{json, Value};
 
 use super::browser::{
-    self, assert_drawn, browser, js, open_dashboard, open_tab, run_from_view, screenshot, until,
-    workspace,
+    self, assert_drawn, browser, click, js, open_dashboard, open_tab, run_from_view, screenshot,
+    until, workspace,
 };
 use super::common::{campaign_csv, TestServer};
 
@@ -262,6 +262,55 @@ async fn a_lab_engineer_uploads_identifies_and_reads_every_view_in_chromium() {
     assert_drawn(&c, "chart-diag-bars", 8).await;
     assert_drawn(&c, "chart-evidence-0", 15).await;
     screenshot(&c, "08-diagnosis").await;
+
+    // Again, validated on another campaign of the arm measured in the same setup: chosen in
+    // the view, the frame kept (no re-registration), said so beside the result.
+    let other = server.create_campaign("same setup, other day").await;
+    assert_eq!(
+        server
+            .upload(other, &campaign_csv("1", 8, 30))
+            .await
+            .status(),
+        201
+    );
+    // The sidebar hears of it by the list stream; the view lists it when drawn again.
+    open_tab(&c, &base, campaign, "data").await;
+    until(
+        &c,
+        "the other campaign in the sidebar",
+        "document.body.innerText.includes('same setup, other day')",
+    )
+    .await;
+    open_tab(&c, &base, campaign, "diagnosis").await;
+    until(
+        &c,
+        "the other campaign in the validation list",
+        &format!("document.querySelector('#diag-validate option[value=\"{other}\"]')"),
+    )
+    .await;
+    js(
+        &c,
+        &format!(
+            "const s = document.getElementById('diag-validate'); s.value = '{other}'; \
+             s.dispatchEvent(new Event('change')); return true;"
+        ),
+    )
+    .await;
+    click(&c, "#diag-validate-same-setup").await;
+    click(&c, "#run-diagnose").await;
+    let note = until(
+        &c,
+        "the validation note",
+        "document.getElementById('diag-validation')?.innerText",
+    )
+    .await;
+    assert!(
+        note.as_str()
+            .unwrap()
+            .contains("same setup, base frame as fitted"),
+        "{note}"
+    );
+    screenshot(&c, "08a-diagnosis-validated").await;
 
     // Validation: the newest calibration (the diagnosis') evaluated on the campaign with the
     // base frame re-registered, run from its view.

@@ -458,8 +458,50 @@ async fn diagnose_job_validates_on_another_campaign_as_the_command_line_does() {
     cli["validation"]["file"] = json!("");
     assert_eq!(api, cli);
     assert_eq!(api["validation"]["poses"], 15);
+    assert_eq!(api["validation"]["rebased"], true);
+
+    // The same, the validation campaign measured in the setup diagnosed.
+    let done = s
+        .run_job(
+            train,
+            json!({"kind": "diagnose", "only": ["drift"], "validate": other, "validate_same_setup": true}),
+        )
+        .await;
+    let mut api = without_elapsed(done["result"].clone());
+    let mut cli = without_elapsed(paracal_json(&[
+        "diagnose",
+        "--json",
+        "--only",
+        "drift",
+        "--validate",
+        o.to_str().unwrap(),
+        "--validate-same-setup",
+        t.to_str().unwrap(),
+    ]));
+    api["validation"]["file"] = json!("");
+    cli["validation"]["file"] = json!("");
+    assert_eq!(api, cli);
+    assert_eq!(api["validation"]["rebased"], false);
+    // Its calibration evaluates like any other (the stored `validate` beside the request
+    // once made `evaluate` refuse it as an unknown field).
+    let evaluated = s
+        .run_job(
+            other,
+            json!({"kind": "evaluate", "calibration": done["id"]}),
+        )
+        .await;
+    assert!(
+        evaluated["result"]["identification"]["mean_mm"]
+            .as_f64()
+            .is_some(),
+        "{evaluated}"
+    );
 
     for (body, needle) in [
+        (
+            json!({"kind": "diagnose", "validate_same_setup": true}),
+            "validate_same_setup: needs a validation campaign",
+        ),
         (
             json!({"kind": "diagnose", "validate": 999_999}),
             "validate: campaign 999999",
