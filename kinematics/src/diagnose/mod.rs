@@ -230,6 +230,9 @@ struct Selection {
     validation: Option<Vec<f64>>,
     steps: Vec<Step>,
     reports: Vec<CandidateReport>,
+    /// Candidates that passed every test of some step, kept or not
+    /// ([`rivals::taken_up_rivals`]).
+    passed: Vec<String>,
 }
 
 /// The geometric model alone, as fitted before any effect: the report's `before`.
@@ -286,6 +289,7 @@ pub fn diagnose(
         cv_resid: before.cv_resid.clone(),
         validation: before.validation.clone(),
         steps: Vec::new(),
+        passed: Vec::new(),
         reports,
     };
     for _ in 0..opts.max_effects {

@@ -171,9 +171,11 @@ pub struct Rival {
     /// Whether it passed every acceptance test of the step itself; false also for a rival
     /// found by the swap check after the selection, which compares held-out errors only.
     pub passes: bool,
-    /// A rival beside the effect kept rather than instead of it: added to the final model it
-    /// predicts the held-out poses better, by less than the cross-validation's scatter, and
-    /// it acts on a joint the kept effect moves, so the data cannot say whether it is there.
+    /// A rival beside the effect kept rather than instead of it. It acts on a joint the kept
+    /// effect moves, and either, added to the final model, it predicts the held-out poses
+    /// better by less than the cross-validation's scatter, or it passed every test on its
+    /// own in an earlier step and the effects kept have taken up what it explains. Either
+    /// way the data cannot say whether it is there.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub alongside: bool,
 }

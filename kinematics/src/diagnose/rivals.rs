@@ -452,6 +452,65 @@ pub(super) fn alongside_rivals(
     }
 }
 
+/// After the last step: candidates that passed every test of an earlier step on their own
+/// but were not kept, and that add nothing the tests accept beside the final model, acting
+/// on a joint an effect kept moves. An effect kept has taken up what they would explain:
+/// over phi1's range the gravity term and a gain error of phi1 are nearly the same shape, so
+/// a gain error can hide in gravity's parameters whole, and the data cannot say whether it
+/// is there. Its held-out error beside the final model is computed for the report when the
+/// BIC screen left it without one. Like every rival it changes nothing that is kept.
+pub(super) fn taken_up_rivals(
+    ctx: &Context,
+    sel: &mut Selection,
+    fits: &[Option<CandidateFit>],
+    trials: &[Vec<Effect>],
+    current: &[Effect],
+) {
+    let n = ctx.identification.len();
+    for (j, cf) in fits.iter().enumerate() {
+        let Some(cf) = cf else { continue };
+        let name = added_effect_name(current, &trials[j], &ctx.joints);
+        if !sel.passed.contains(&name) || sel.steps.iter().any(|s| s.effect == name) {
+            continue;
+        }
+        let Some(cand) = trials[j].iter().find(|e| e.name(&ctx.joints) == name) else {
+            continue;
+        };
+        let moved = cand.joints_moved(ctx.joints.len());
+        let shares = |step: &Step| {
+            current
+                .iter()
+                .find(|e| e.name(&ctx.joints) == step.effect)
+                .is_some_and(|kept| {
+                    kept.joints_moved(ctx.joints.len())
+                        .iter()
+                        .any(|k| moved.contains(k))
+                })
+        };
+        if !sel.steps.iter().any(|s| shares(s)) {
+            continue;
+        }
+        let cv_sum: f64 = match &cf.cv_pose_sq {
+            Some(cv) => cv.iter().sum(),
+            None => match cross_validate(cf, &ctx.base_free, &ctx.data) {
+                Some((per_pose, _)) => per_pose.iter().sum(),
+                None => continue,
+            },
+        };
+        for step in sel.steps.iter_mut() {
+            if shares(step) && !step.rivals.iter().any(|r| r.effect == name) {
+                step.rivals.push(Rival {
+                    effect: name.clone(),
+                    heldout_rms_mm: cv_rms_mm(cv_sum, n),
+                    passes: false,
+                    alongside: true,
+                });
+                step.ambiguous = true;
+            }
+        }
+    }
+}
+
 /// The breadth test's share (`StepEvidence::breadth`): the held-out improvement from `cur`
 /// to `new` (squared errors per pose) left after dropping the 10 % of poses that gained most.
 pub(super) fn breadth(cur: &[f64], new: &[f64]) -> f64 {

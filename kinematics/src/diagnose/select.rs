@@ -56,6 +56,7 @@ pub(super) fn forward_step(
                 ctx.identification.len(),
             );
         }
+        taken_up_rivals(ctx, sel, &fits, &trials, &cur_effects);
         return Ok(false);
     };
     let (kept, rivals) = choose(ctx, &fits, &trials, &cur_effects, &scored, best.index)?;
@@ -176,6 +177,9 @@ fn score(
                 }
                 None => false,
             };
+        }
+        if passes && !sel.passed.contains(&added) {
+            sel.passed.push(added.clone());
         }
         out.push(Scored {
             index: i,

@@ -566,6 +566,37 @@ fn validation_keeps_only_effects_that_improve_the_other_campaign() {
     assert_eq!(v.before, v.after);
 }
 
+/// Gravity with an encoder gain error of phi1 (ISO design, seed 1326 of the matrix): gravity
+/// is kept, and beside it the gain error adds too little for the BIC, because over phi1's
+/// range gravity's parameters take up most of a gain error. The gain error passed every test
+/// on its own in the first step, so the report names it beside gravity (`alongside`) and
+/// calls the step ambiguous; before, it was dropped without a word.
+#[test]
+fn an_effect_taken_up_by_the_one_kept_is_named_beside_it() {
+    let lib = library_effects();
+    let truth: Vec<TrueEffect> = ["gravity", "scale_phi1"]
+        .iter()
+        .map(|n| lib.iter().find(|(m, _)| m == n).unwrap().1.clone())
+        .collect();
+    let data = campaign(&World::new(truth), Design::IsoCycles, 1326);
+    let r = run_diagnosis(&data);
+    assert_eq!(r.effects, ["gravity"]);
+    let step = &r.steps[0];
+    assert!(step.ambiguous);
+    let rival = step
+        .rivals
+        .iter()
+        .find(|v| v.effect == "scale_phi1")
+        .unwrap_or_else(|| panic!("{:?}", step.rivals));
+    assert!(rival.alongside && !rival.passes, "{rival:?}");
+    // Its held-out error beside gravity is computed for the report (the BIC screen had left
+    // it without one).
+    assert!(
+        rival.heldout_rms_mm.is_finite() && rival.heldout_rms_mm > 0.0,
+        "{rival:?}"
+    );
+}
+
 /// A validation campaign measured in the setup diagnosed (`validate_same_setup`) keeps the
 /// frame fitted here: the robot's error in another region or on another day, where one
 /// measured elsewhere has its base frame re-registered first. Shown by moving the other
