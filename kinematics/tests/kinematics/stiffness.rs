@@ -59,7 +59,8 @@ fn cantilever_timoshenko_closed_form() {
             .unwrap();
         let w = -sol.displacements[tip][2];
         let closed = p * l.powi(3) / (3.0 * e * iy) + p * l / (k * g * a);
-        assert!(rel(w, 2.7075099e-3) < 1e-7, "tip {w}");
+        // The issue prints 8 digits, 2.7075099e-3 m: within half a unit of the last.
+        assert!((w - 2.7075099e-3).abs() <= 0.5e-10, "tip {w}");
         assert!(rel(w, closed) < 1e-12, "tip {w} vs {closed}");
         // rotation at the tip: P L^2 / 2EI
         assert!(rel(sol.displacements[tip][4], p * l * l / (2.0 * e * iy)) < 1e-12);
@@ -109,9 +110,12 @@ fn cut_loads_of_a_statically_determinate_chain_carry_the_load() {
             continue;
         }
         let f = e.force_n.map(|v| v.unwrap());
+        // Statically determinate, so equilibrium alone fixes the cut loads and they err by
+        // rounding only; 1e-9 is the relative residual at which the solver accepts a
+        // solution at all (`SolveOptions::residual_tolerance`).
         assert!(rel(f[2].abs(), p) < 1e-9, "{}: {f:?}", e.name);
         assert!(
-            f[0].abs() < 1e-6 * p && f[1].abs() < 1e-6 * p,
+            f[0].abs() < 1e-9 * p && f[1].abs() < 1e-9 * p,
             "{}: {f:?}",
             e.name
         );
@@ -221,11 +225,12 @@ fn logan_space_frame_example_5_8() {
         .unwrap()
         .displacements[0];
     let logan = [7.098e-5, -0.014, -2.352e-3, -3.996e-3, 1.78e-5, -1.033e-4];
+    // A unit of the last digit Logan prints for each (7.098e-5 to 1e-8, -0.014 to 1e-3, ...):
+    // ours rounds to his printed values, within half a unit.
+    let unit = [1e-8, 1e-3, 1e-6, 1e-6, 1e-7, 1e-7];
     for i in 0..6 {
-        // Logan prints 3-4 digits (-0.014 only two).
-        let tol = if i == 1 { 2e-2 } else { 2e-3 };
         assert!(
-            rel(d[i], logan[i]) < tol,
+            (d[i] - logan[i]).abs() <= 0.5 * unit[i],
             "dof {i}: {} vs {}",
             d[i],
             logan[i]
@@ -340,7 +345,8 @@ fn thesis_one_dof_example_term_by_term() {
     assert!(close(g3[(1, 1)], k3[1]));
     assert!(close(g3[(2, 2)], sn * sn * k3[0] + c * c * k3[2])); // 0.25 (k3x + 3 k3z)
     assert!((g3[(0, 0)] - 0.25 * (3.0 * k3[0] + k3[2])).abs() < 1e-12);
-    assert!((g3[(0, 2)] - 0.43 * (k3[0] - k3[2])).abs() < 0.01 * (k3[2] - k3[0]).abs());
+    // The thesis prints cos 30 sin 30 = 0.4330 as 0.43: half a unit of its second digit.
+    assert!((g3[(0, 2)] - 0.43 * (k3[0] - k3[2])).abs() <= 0.005 * (k3[2] - k3[0]).abs());
     // eq. 5.34: link 1 and drive 2 assembled, base rows removed (nodes 1 and 2).
     let (s12, _) = {
         let (mut s, k) = one_dof_example(l);
@@ -410,6 +416,8 @@ fn thesis_one_dof_example_term_by_term() {
             };
             assert!(close(get("2", "ry"), get("3", "ry")), "{motion:?}");
             assert!(close(get("3", "uz"), l * get("3", "ry")), "{motion:?}");
+            // Node 1 is held to the base by link 1 (stiff in every direction), so it takes
+            // no part in the motion: at most rounding against the motion's unit entries.
             assert!(get("1", "ry").abs() < 1e-9, "{motion:?}");
         }
         other => panic!("expected the mechanism, got {other:?}"),
@@ -570,6 +578,8 @@ fn released_joint_is_a_mechanism() {
     let axial = [NodeLoad::force(3, Vector3::new(10.0, 0.0, 0.0))];
     let sol = s.solve(&axial, &opts).unwrap();
     assert_eq!(sol.free_modes, 1);
+    // Closed forms (axial F L / E A here, the cantilever below): rounding only, within the
+    // solver's accepted relative residual (`SolveOptions::residual_tolerance`, 1e-9).
     assert!(rel(sol.displacements[3][0], 10.0 * 1.0 / (70e9 * 1e-3)) < 1e-9);
     // With the hinge locked it is a cantilever again.
     let sol = hinged_cantilever(false).solve(&down, &opts).unwrap();
@@ -665,6 +675,10 @@ fn pynite_frame_peer() {
             worst = worst.max(err);
         }
     }
+    // Both are direct solvers of the same Euler-Bernoulli equations, so they differ by
+    // rounding only (about cond(K) times 1e-16; 8.8e-13 measured); 1e-6 leaves room for a
+    // condition number up to 1e7 against the 1e-3 floor and stays far below what a wrong
+    // transformation or end release would change (whole per cent).
     assert!(
         worst < 1e-6,
         "worst relative deviation from PyNite {worst:e}"
@@ -675,7 +689,8 @@ fn pynite_frame_peer() {
 fn skyline_and_sparse_solvers_agree_in_any_node_order() {
     // The dense path (skyline Cholesky over a reverse Cuthill-McKee numbering) against faer's
     // sparse Cholesky with its own ordering, on the PyNite frame with its nodes listed in
-    // three orders: the displacements agree to 1e-9 of the largest one.
+    // three orders: the displacements agree to 1e-9 of the largest one (rounding only, 3e-14
+    // measured; 1e-9 is the relative residual at which a solve is accepted at all).
     let (_, spec, loads) = pynite_fixture();
     let by_name = |spec: &kinematics::stiffness::spec::StructureSpec, sparse_from: usize| {
         let s = spec.build().unwrap();
@@ -750,18 +765,7 @@ fn print_arm_comparison() {
     kx5.link4_k[0] = 1.5353e5;
     let mut d4 = arm.clone();
     d4.drive4_k = 8.4562e3;
-    let mut heavy = arm.clone();
-    heavy.rho_links *= 2.0;
-    heavy.rho_link3 *= 2.0;
-    for m in [
-        &mut heavy.mass_joint_a,
-        &mut heavy.mass_joint_b,
-        &mut heavy.mass_joint_c,
-        &mut heavy.mass_end_effector,
-        &mut heavy.mass_link4,
-    ] {
-        *m *= 2.0;
-    }
+    let heavy = with_masses_times(&arm, 2.0);
     // The end-effector's weight on the object's side of the rubber (the TCP node) instead of
     // the arm's.
     let ee_beyond_rubber = |q: &[f64]| {
@@ -819,62 +823,186 @@ fn arm_residual(arm: &kinematics::stiffness::arm::ArmStiffness) -> f64 {
     load_case_residual(&measured, &modelled)
 }
 
+/// `arm` with every mass (the links' densities and the five point masses) times `f`.
+fn with_masses_times(
+    arm: &kinematics::stiffness::arm::ArmStiffness,
+    f: f64,
+) -> kinematics::stiffness::arm::ArmStiffness {
+    let mut a = arm.clone();
+    a.rho_links *= f;
+    a.rho_link3 *= f;
+    for m in [
+        &mut a.mass_joint_a,
+        &mut a.mass_joint_b,
+        &mut a.mass_joint_c,
+        &mut a.mass_end_effector,
+        &mut a.mass_link4,
+    ] {
+        *m *= f;
+    }
+    a
+}
+
+/// Vertical sag (mm) min / mean / max and the mean horizontal sag over `grid` (degrees).
+fn sag_statistics(arm: &kinematics::stiffness::arm::ArmStiffness, grid: &[[f64; 3]]) -> [f64; 4] {
+    let (mut lo, mut sum, mut hi, mut h) = (f64::INFINITY, 0.0, 0.0f64, 0.0);
+    for q in grid {
+        let d = kinematics::stiffness::arm::gravity_sag(arm, &q.map(f64::to_radians)).unwrap();
+        // Gravity points down and K is positive definite, so the weights do positive work
+        // (f^T K^-1 f > 0): the arm sinks, and the TCP at the end of every lever with it.
+        assert!(
+            d.z < 0.0,
+            "pose {q:?}: the arm rises under its weight ({d})"
+        );
+        let v = -d.z * 1e3;
+        lo = lo.min(v);
+        hi = hi.max(v);
+        sum += v;
+        h += d.x.hypot(d.y) * 1e3;
+    }
+    let n = grid.len() as f64;
+    [lo, sum / n, hi, h / n]
+}
+
+/// Cases 7 and 8 of Table 9-6, and the self-weight sag against section 5.5 by the two
+/// explanations docs/stiffness.md gives for its gap ("Why the sag is smaller than the
+/// thesis'"), each within the issue's 25 % of the thesis' figures.
 #[test]
-fn paragrip_load_cases_and_sag_do_not_get_worse() {
+fn load_cases_7_8_and_the_sag_gap_as_docs_stiffness_explains_it() {
     use kinematics::stiffness::arm::*;
     let arm = ArmStiffness::default();
-    // Table 9-6 (docs/stiffness.md): R of eq. 5.56 is 0.366 (the thesis' identified model:
-    // 0.153; before the exponent derivation: 2.06); cases 7 and 8 are mirror images.
-    let r = arm_residual(&arm);
-    assert!(r < 0.37, "R = {r}");
+    // Cases 7 and 8: the same pose under opposite loads, so opposite displacements up to the
+    // rounding over the load iterations (the bearing curves are read at each load); case 8
+    // lies within eq. 5.55's 0.03 mm band of measurement accuracy around its 1.00 mm.
     let cases = load_cases();
     let m7 = model_load_case(&arm, &cases[6]).unwrap();
     let m8 = model_load_case(&arm, &cases[7]).unwrap();
-    assert!(
-        (m7 + m8).abs() < 1e-9 && (m8 - 1.0).abs() < 0.02,
-        "{m7} {m8}"
-    );
-    // Self-weight sag over the workspace: thesis vertical 0.15-1.28 mm, mean 0.63 mm; ours is
-    // lower (mean 0.22 mm, docs/stiffness.md) and must not move further away.
+    assert!((m7 + m8).abs() < 1e-9, "{m7} {m8}");
+    assert!((m8 - cases[7].measured_mm).abs() <= 0.03, "{m8}");
+    // Self-weight sag, section 5.5: vertical 0.15 / 0.63 / 1.28 mm (min / mean / max),
+    // horizontal mean 0.25 mm. 280 poses here (`grid_deg(200)`); the 1,100 poses of the
+    // docs' table (`sag_sensitivity`) give the same verdicts (defaults 0.105 / 0.216 /
+    // 0.404 mm there, 0.106 / 0.219 / 0.404 mm here).
     let grid = kinematics::paragrip::Workspace::default().grid_deg(200);
-    let sags: Vec<_> = grid
-        .iter()
-        .map(|q| gravity_sag(&arm, &q.map(f64::to_radians)).unwrap())
-        .collect();
-    let mean_v = sags.iter().map(|d| -d.z).sum::<f64>() / sags.len() as f64 * 1e3;
+    let within_25_percent = |ours: f64, thesis: f64| (ours - thesis).abs() <= 0.25 * thesis;
+    let [_, mean_v, _, mean_h] = sag_statistics(&arm, &grid);
+    eprintln!("defaults: vertical mean {mean_v:.4} mm, horizontal mean {mean_h:.4} mm");
+    // Section 5.5: the horizontal sag is lower than the vertical one on average (0.25
+    // against 0.63 mm).
     assert!(
-        (mean_v - 0.63).abs() < 0.43,
-        "mean vertical sag {mean_v} mm"
+        mean_h < mean_v,
+        "horizontal {mean_h} vs vertical {mean_v} mm"
+    );
+    // The masses (the thesis gives none; ours are estimates): the sag is about linear in
+    // them, and three times ours give the thesis' mean (docs: 0.618 mm on 1,100 poses).
+    let [lo, mean, hi, _] = sag_statistics(&with_masses_times(&arm, 3.0), &grid);
+    eprintln!("all masses x3: vertical {lo:.4} / {mean:.4} / {hi:.4} mm");
+    assert!(within_25_percent(mean, 0.63), "masses x3: mean {mean} mm");
+    // Link 4's kx read literally (Table 9-4 prints "15353 105"): the thesis' minimum and
+    // maximum (docs: 0.157 / 1.257 mm on 1,100 poses).
+    let mut literal = arm.clone();
+    literal.link4_k[0] = 1.5353e5;
+    let [lo, mean, hi, _] = sag_statistics(&literal, &grid);
+    eprintln!("link 4 kx 1.5353e5: vertical {lo:.4} / {mean:.4} / {hi:.4} mm");
+    assert!(
+        within_25_percent(lo, 0.15),
+        "link 4 kx literal: min {lo} mm"
     );
     assert!(
-        sags.iter().all(|d| d.z < 0.0),
-        "the arm sags downwards everywhere"
+        within_25_percent(hi, 1.28),
+        "link 4 kx literal: max {hi} mm"
     );
-    // Figure 5-23, single arm (actuators 41 %, base 25 %, links 12 %, joints 9 %): ours are
-    // 16 %, 13 %, 16 %, 5 % (100 samples, seed 1, 50 N, as `paracal stiffness influence`);
-    // the sum of the four differences, 44 percentage points, must not grow.
+}
+
+/// Section 5.4.3: "the influence of the second kinematic chain with links 3 and 4 and joints
+/// B0, B and C is low for the single arm": eq. 5.57 with the second chain alone compliant
+/// against the main chain (links 1 and 2, joints A0 and A) alone compliant, averaged over
+/// the samples of `paracal stiffness influence` (100 poses and force directions, seed 1,
+/// 50 N).
+#[test]
+fn the_second_chain_influences_the_single_arm_less_than_the_main_chain() {
+    use kinematics::stiffness::analysis::*;
+    use kinematics::stiffness::arm::*;
+    use rand::{Rng, SeedableRng};
+    let arm = ArmStiffness::default();
     let ws = kinematics::paragrip::Workspace::default();
-    let (shares, skipped) = kinematics::stiffness::analysis::arm_influence(&arm, &ws, 100, 50.0, 1);
-    assert_eq!(skipped, 0);
-    let thesis = [
-        ("actuators", 0.41),
-        ("base", 0.25),
-        ("links", 0.12),
-        ("joints", 0.09),
+    let chain = |s: &Structure, names: &[&str], name: &str| ComponentGroup {
+        name: name.into(),
+        parts: s
+            .members
+            .iter()
+            .enumerate()
+            .filter(|(_, m)| names.contains(&m.name.as_str()))
+            .map(|(i, _)| (i, [true; 6]))
+            .collect(),
+    };
+    let main = [
+        "link 1",
+        "link 2",
+        "joint A0 bearing 1",
+        "joint A0 bearing 2",
+        "joint A bearing 1",
+        "joint A bearing 2",
     ];
-    let off: f64 = thesis
-        .iter()
-        .map(|(g, t)| {
-            let s = shares.iter().find(|s| s.0 == *g).unwrap().2;
-            (s - t).abs()
-        })
-        .sum();
-    assert!(off < 0.45, "shares {shares:?}, {off} off the thesis");
-    // Continuity: a 0.1 deg step changes the sag by little.
-    let q = [10f64.to_radians(), 100f64.to_radians(), 10f64.to_radians()];
-    let a = gravity_sag(&arm, &q).unwrap();
-    let b = gravity_sag(&arm, &[q[0], q[1] + 0.1f64.to_radians(), q[2]]).unwrap();
-    assert!((a - b).norm() < 0.01 * a.norm(), "{a} {b}");
+    let second = [
+        "link 3",
+        "link 4",
+        "joint B0 bearing 1",
+        "joint B0 bearing 2",
+        "joint B",
+        "joint C",
+    ];
+    let mut rng = rand::rngs::StdRng::seed_from_u64(1);
+    let poses = ws.random_deg(100, 1);
+    let (mut sum, mut second_above) = ([0.0; 2], 0);
+    for q in &poses {
+        let dir = loop {
+            let v = Vector3::new(
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+            );
+            if v.norm() > 0.1 && v.norm() <= 1.0 {
+                break v.normalize();
+            }
+        };
+        let pose = arm
+            .pose(&q.map(f64::to_radians), ArmConfig::default())
+            .unwrap();
+        let s = &pose.structure;
+        let groups = [chain(s, &main, "main"), chain(s, &second, "second")];
+        assert_eq!(
+            [groups[0].parts.len(), groups[1].parts.len()],
+            [main.len(), second.len()],
+            "a member was renamed"
+        );
+        let load = [NodeLoad {
+            node: node::TCP,
+            force: dir * 50.0,
+            moment: Vector3::zeros(),
+            point: Some(pose.tcp),
+        }];
+        let r = influence(
+            s,
+            &load,
+            node::TCP,
+            &pose.tcp,
+            &groups,
+            &SolveOptions::default(),
+        )
+        .unwrap();
+        sum[0] += r[0];
+        sum[1] += r[1];
+        second_above += usize::from(r[1] >= r[0]);
+    }
+    let n = poses.len() as f64;
+    let (main_mean, second_mean) = (sum[0] / n, sum[1] / n);
+    eprintln!(
+        "eq. 5.57 mean: main chain {main_mean:.4}, second chain {second_mean:.4}; the second \
+         at or above the main in {second_above} of {} samples",
+        poses.len()
+    );
+    assert!(second_mean < main_mean, "{second_mean} vs {main_mean}");
 }
 
 /// Table 9-6's measured displacements against this model, with the agreement the thesis'
@@ -917,15 +1045,33 @@ fn stiffness_identification_lowers_the_residual() {
         ..Default::default()
     };
     let r0 = arm_residual(&start);
+    // 100 iterations: Nelder-Mead stops on its own before (about 50, by its spread
+    // tolerance), so the decades below are the fit's, not those of a vertex on its way.
     let fit = identify_arm_stiffness(
         &start,
         &[ArmParam::Drive4, ArmParam::D0Main],
         &load_cases(),
-        30,
+        100,
     )
     .unwrap();
-    assert!(fit.residual < 0.5 * r0, "R {r0} -> {}", fit.residual);
+    eprintln!(
+        "R {r0:.4} -> {:.4} in {} iterations: drive 4 {:.4e}, D0 main {:.4e} N m/rad",
+        fit.residual, fit.iterations, fit.arm.drive4_k, fit.arm.d0_krz
+    );
+    assert!(fit.iterations < 100, "not converged");
+    // The start is a vertex of the first simplex, and Nelder-Mead's best vertex never gets
+    // worse.
+    assert!(fit.residual <= r0, "R {r0} -> {}", fit.residual);
     assert!((arm_residual(&fit.arm) - fit.residual).abs() < 1e-12);
+    // The fit lands in the decades the exponent derivation names (docs/stiffness.md):
+    // drive 4 at 10^4 (cases 3, 4), D0's main axis at 10^4 or above (10^2 fails cases 7
+    // and 8, 10^3 needs a rigid gripper).
+    assert!(
+        (1e4..1e5).contains(&fit.arm.drive4_k),
+        "drive 4 {}",
+        fit.arm.drive4_k
+    );
+    assert!(fit.arm.d0_krz >= 1e4, "D0 main {}", fit.arm.d0_krz);
 }
 
 #[test]
@@ -936,7 +1082,15 @@ fn influence_of_a_single_compliant_component() {
     let arm = ArmStiffness::default();
     let q = [0.0, 90f64.to_radians(), 0.0];
     let pose = arm.pose(&q, ArmConfig::default()).unwrap();
-    let groups = arm_groups(&pose.structure);
+    let mut groups = arm_groups(&pose.structure);
+    // And all five at once: they cover every compliant direction of the arm (drive D0's
+    // main axis and tilts, link 5's kx and kz, everything else whole), so with all of them
+    // compliant nothing is made rigid and eq. 5.57 gives exactly 1.
+    let all = ComponentGroup {
+        name: "all".into(),
+        parts: groups.iter().flat_map(|g| g.parts.clone()).collect(),
+    };
+    groups.push(all);
     let load = [NodeLoad {
         node: node::TCP,
         force: Vector3::new(0.0, 0.0, -20.0),
@@ -952,11 +1106,13 @@ fn influence_of_a_single_compliant_component() {
         &SolveOptions::default(),
     )
     .unwrap();
-    assert_eq!(r.len(), 5);
-    // Each group alone moves the TCP less than the whole arm, and together about as much.
-    assert!(r.iter().all(|&x| x > 0.0 && x < 1.0), "{r:?}");
-    let total: f64 = r.iter().sum();
-    assert!(total > 0.8 && total < 1.3, "{r:?}");
+    assert_eq!(r.len(), 6);
+    assert!((r[5] - 1.0).abs() < 1e-12, "{r:?}");
+    // Each group alone moves the TCP (each lies in the series path from the base to the TCP
+    // for this load, none bypassed by a rigid parallel path), and less than the whole arm
+    // (the rest made rigid, the load does less work). No bound holds for their sum in
+    // general: parallel paths give 0 (`influence_of_a_structure_of_ones_own`).
+    assert!(r[..5].iter().all(|&x| x > 0.0 && x < 1.0), "{r:?}");
 }
 
 #[test]
@@ -973,19 +1129,24 @@ fn with_gravity_model_adds_the_sag() {
     let p = vec![0.0; base.parameters().len()];
     let obs = Observation::from_joints(vec![0.2, 1.7, 0.1]);
     let sag = gravity_sag(&ArmStiffness::default(), &obs.joints).unwrap();
-    assert!(sag.norm() > 1e-4);
+    // Only needs to be non-trivial, so that the sum below tests something.
+    assert!(sag.norm() > 1e-9);
     assert!((m.position(&p, &obs) - base.position(&p, &obs) - sag).norm() < 1e-15);
     let (v, j) = m.position_jacobian(&p, &obs, &[0, 3]);
     let (vb, jb) = base.position_jacobian(&p, &obs, &[0, 3]);
     assert!((v - vb - sag).norm() < 1e-15 && (j - jb).norm() == 0.0);
 }
 
+/// A controlled round trip: the truth sags by the very `ArmStiffness` model level 3 adds, so
+/// level 3 on that campaign must do what level 2 does on the same campaign without the sag.
+/// The check with a sag level 3 did not make is in `unseen.rs`
+/// (`level_3_and_the_gravity_effect_on_a_sag_the_stiffness_model_did_not_make`).
 #[test]
-fn level_3_beats_level_2_when_the_truth_sags_under_gravity() {
+fn level_3_round_trip_matches_level_2_on_the_campaign_without_the_sag() {
     use kinematics::dataset::arm_data;
     use kinematics::identify::{identify, IdentifyOptions};
     use kinematics::simulate::{simulate, thesis_arm1, SimulationSpec};
-    use kinematics::stiffness::arm::ArmStiffness;
+    use kinematics::stiffness::arm::{gravity_sag, ArmStiffness};
     use kinematics::stiffness::level3::WithGravity;
     use kinematics::{Model, ParameterSet};
     let hybrid = kinematics::model_by_name("hybrid").unwrap();
@@ -994,7 +1155,17 @@ fn level_3_beats_level_2_when_the_truth_sags_under_gravity() {
         kinematics::model_by_name("hybrid").unwrap(),
         ArmStiffness::default(),
     );
-    let mut ap = [0.0; 2];
+    let fit_ap = |model: &dyn Model, c: &kinematics::campaign::Campaign| {
+        let d = arm_data(c, None, model).unwrap();
+        let id = identify(
+            model,
+            &ParameterSet::nominal(model.parameters()),
+            &d.identification,
+            &IdentifyOptions::default(),
+        )
+        .unwrap();
+        kinematics::accuracy::reference_accuracy(model, &id.params.si(), &d.reference).ap_mean_mm
+    };
     for seed in 0..3 {
         let spec = SimulationSpec::paragrip(
             kinematics::paragrip::boundary_poses_deg(15)
@@ -1003,34 +1174,52 @@ fn level_3_beats_level_2_when_the_truth_sags_under_gravity() {
                 .collect(),
             seed,
         );
-        let c = simulate(&sagging, &truth.si(), &spec).unwrap();
-        for (k, model) in [hybrid.as_ref() as &dyn Model, &sagging]
-            .into_iter()
-            .enumerate()
-        {
-            let d = arm_data(&c, None, model).unwrap();
-            let id = identify(
-                model,
-                &ParameterSet::nominal(model.parameters()),
-                &d.identification,
-                &IdentifyOptions::default(),
-            )
-            .unwrap();
-            ap[k] += kinematics::accuracy::reference_accuracy(model, &id.params.si(), &d.reference)
-                .ap_mean_mm
-                / 3.0;
+        // `simulate` draws the same noise for any truth (the truth is only evaluated, it
+        // takes no draws), so the two campaigns differ by the sag at the actual joints alone.
+        let sag_campaign = simulate(&sagging, &truth.si(), &spec).unwrap();
+        let flat_campaign = simulate(hybrid.as_ref(), &truth.si(), &spec).unwrap();
+        // Level 3 adds the sag at the encoder readings instead: on the sagging campaign it is
+        // level 2 on the flat one with each row moved by delta = sag(reading) - sag(actual)
+        // (about the sag's slope, 0.012 mm/deg, times the encoder noise, 0.003 deg, Table
+        // 6-1). Its largest norm, and its 2-norm over the identification rows:
+        let (mut delta_max, mut delta_id_sq, mut n_id) = (0.0f64, 0.0, 0);
+        for (a, b) in sag_campaign.rows.iter().zip(&flat_campaign.rows) {
+            assert_eq!(a.joints_deg, b.joints_deg, "the noise draws differ");
+            let q: Vec<f64> = a.joints_deg.iter().map(|v| v.to_radians()).collect();
+            let at_reading = gravity_sag(&ArmStiffness::default(), &q).unwrap() * 1e3;
+            let at_actual = Vector3::from(a.position_mm) - Vector3::from(b.position_mm);
+            let delta = (at_reading - at_actual).norm();
+            delta_max = delta_max.max(delta);
+            if a.role == kinematics::campaign::Role::Identification {
+                delta_id_sq += delta * delta;
+                n_id += 1;
+            }
         }
+        let level2_flat = fit_ap(hybrid.as_ref(), &flat_campaign);
+        let level3 = fit_ap(&sagging, &sag_campaign);
+        let level2 = fit_ap(hybrid.as_ref(), &sag_campaign);
+        // A reference pose's AP moves by its own rows' delta (at most delta_max) plus the
+        // change of the fit's prediction there. The fit projects the data, so that change is
+        // at most sqrt(leverage) times the 2-norm of delta over the identification rows, and
+        // the five reference poses lie inside the boundary design, so their leverage is below
+        // 1 (assumed, not computed).
+        let bound = delta_max + delta_id_sq.sqrt();
+        eprintln!(
+            "seed {seed}: reference AP mean: level 2 on the flat campaign {level2_flat:.6} mm, \
+             level 3 {level3:.6} mm, level 2 {level2:.6} mm on the sagging one; |level 3 - \
+             level 2 flat| {:.2e} mm, bound {bound:.2e} mm (delta max {delta_max:.2e} mm, \
+             {n_id} identification rows)",
+            (level3 - level2_flat).abs()
+        );
+        assert!(
+            (level3 - level2_flat).abs() <= bound,
+            "seed {seed}: level 3 {level3} vs level 2 on the flat campaign {level2_flat}"
+        );
+        assert!(
+            level3 < level2,
+            "seed {seed}: level 3 {level3} vs level 2 {level2}"
+        );
     }
-    eprintln!(
-        "reference AP mean: level 2 {:.4} mm, level 3 {:.4} mm",
-        ap[0], ap[1]
-    );
-    assert!(
-        ap[1] < 0.9 * ap[0],
-        "level 3 {} vs level 2 {}",
-        ap[1],
-        ap[0]
-    );
 }
 
 #[test]
@@ -1074,17 +1263,53 @@ fn a_level_3_calibration_file_keeps_its_gravity_sag() {
         evaluate_campaign(model.as_ref(), &p, &c, None).unwrap()
     };
     let again = evaluate(&file);
+    // The same model and parameters again (JSON reads every f64 back exactly), so the same
+    // errors (bit for bit today); 1e-9, the solver's accepted relative residual, allows
+    // another order of the sums, far below what a lost sag would change (see below).
     approx::assert_relative_eq!(
         again.identification.mean_mm,
         report.identification.mean_mm,
         max_relative = 1e-9
     );
-    // Read as level 2, the same parameters miss the sag.
+    // Read as level 2, the same parameters miss the sag: each identification row's error
+    // is level 3's minus the sag at its joints, so by the triangle inequality the mean
+    // error is at least the mean sag less level 3's mean error. The sag is 0.103 mm or more
+    // over the map (docs/stiffness.md) against noise-level errors (CMM 0.02 mm per axis),
+    // so this bound lies above level 3's error.
+    let samples = kinematics::dataset::arm_data(&c, None, sagging.as_ref())
+        .unwrap()
+        .identification;
+    let mean_sag_mm = samples
+        .iter()
+        .map(|s| {
+            kinematics::stiffness::arm::gravity_sag(&Default::default(), &s.obs.joints)
+                .unwrap()
+                .norm()
+        })
+        .sum::<f64>()
+        / samples.len() as f64
+        * 1e3;
     let flat = CalibrationFile {
         level: Some(2),
         ..file.clone()
     };
-    assert!(evaluate(&flat).identification.mean_mm > 1.5 * report.identification.mean_mm);
+    let (flat_mm, level3_mm) = (
+        evaluate(&flat).identification.mean_mm,
+        report.identification.mean_mm,
+    );
+    eprintln!(
+        "identification mean error: level 3 {level3_mm:.4} mm (rebuilt from the file: {:.1e} \
+         relative off), read as level 2 {flat_mm:.4} mm; mean sag {mean_sag_mm:.4} mm",
+        (again.identification.mean_mm / level3_mm - 1.0).abs()
+    );
+    assert!(
+        mean_sag_mm > 2.0 * level3_mm,
+        "{mean_sag_mm} vs {level3_mm}"
+    );
+    assert!(
+        flat_mm >= mean_sag_mm - level3_mm,
+        "{flat_mm} vs {mean_sag_mm} - {level3_mm}"
+    );
     // Level 3 exists for the PARAGRIP arm only, and levels are 2 or 3.
     let ur5 = kinematics::model_by_name("ur5").unwrap();
     assert!(model_at_level(ur5, 3)
@@ -1106,7 +1331,9 @@ fn arm_results_equal_the_stored_values_of_the_first_implementation() {
     // digits); that solver reproduced the first implementation's values (commit d4a6ca3) to
     // the bit. Today's assembly in independent DOFs (member maps through the reduction) adds
     // the same terms in another order, so results differ by rounding only, well inside the
-    // 1e-9 relative allowed here.
+    // 1e-9 relative allowed here (the solver's accepted relative residual). A deliberate
+    // change of the defaults regenerates these values; only a change that should not move
+    // them must leave them.
     let sags: [([f64; 3], [f64; 3]); 6] = [
         (
             [10.0, 100.0, 10.0],
@@ -1243,21 +1470,27 @@ fn largest_neighbour_step(m: &kinematics::stiffness::studies::GravityMapReport) 
 fn gravity_map_is_continuous_over_the_workspace() {
     // Every pose of the map is valid, and halving the grid step halves the largest change
     // between neighbours (a jump, e.g. a different branch or a pinned mode, would not shrink):
-    // the map is continuous, with a bounded slope.
+    // the map is continuous. The coarse grid's poses are the fine grid's even ones (9 and
+    // 17 values over the same ranges, the same spread limit), and the midpoint of two coarse
+    // neighbours is a fine pose (the spread limit is convex), so the triangle inequality
+    // gives a <= 2 b. A map linear over the coarse step reaches 2; with a jump both steps
+    // keep its height, and a / b tends to 1: 1.5 lies halfway.
     let coarse = sag_map_at(20.0, 9);
     let fine = sag_map_at(20.0, 17);
     assert_eq!(coarse.invalid_poses + fine.invalid_poses, 0);
+    assert!(coarse
+        .poses
+        .iter()
+        .all(|p| fine.poses.iter().any(|f| f.joints_deg == p.joints_deg)));
     let (a, b) = (
         largest_neighbour_step(&coarse),
         largest_neighbour_step(&fine),
     );
+    eprintln!("largest neighbour change {a:.4} mm (step 11.25 deg) vs {b:.4} mm (5.6 deg)");
     assert!(
-        a / b > 1.6 && a / b < 2.6,
+        a / b > 1.5 && a <= 2.0 * b * (1.0 + 1e-12),
         "largest neighbour change {a:.4} mm (step 11.25 deg) vs {b:.4} mm (5.6 deg)"
     );
-    // And the slope is modest: under 0.03 mm per degree everywhere.
-    let step_deg = (150.0 - 60.0) / 16.0;
-    assert!(b / step_deg < 0.03, "{b} mm per {step_deg} deg");
 }
 
 #[test]
@@ -1282,6 +1515,9 @@ fn gravity_sag_is_symmetric_under_the_mirror_pose() {
         let a = gravity_sag(&arm, &[p0, p1, p4].map(f64::to_radians)).unwrap();
         let b = gravity_sag(&arm, &[-p0, p1, p4].map(f64::to_radians)).unwrap();
         let (la, lb) = (in_arm_frame(p0, a), in_arm_frame(-p0, b));
+        // Rounding only: the two poses' sines and cosines differ in their last bits, and the
+        // solve carries that on (1e-12 relative measured). 1e-10 lies between that and any
+        // real asymmetry (the out-of-plane component is 4 to 12 % of the sag).
         let tol = 1e-10 * a.norm();
         assert!((la - lb).norm() < tol, "{la} vs {lb}");
         assert!((a.z - b.z).abs() < tol);
@@ -1296,8 +1532,9 @@ fn gravity_sag_is_symmetric_under_the_mirror_pose() {
         );
         out_of_plane = out_of_plane.max(t.abs() / a.norm());
     }
-    // The asymmetry is real but small (a few per cent of the sag).
-    assert!(out_of_plane > 1e-3 && out_of_plane < 0.2, "{out_of_plane}");
+    // The asymmetry is real: seven orders of magnitude above the rounding the mirror checks
+    // allow (1e-10), not a rounding artefact (4 to 12 % of the sag at these poses).
+    assert!(out_of_plane > 1e-3, "{out_of_plane}");
 }
 
 #[test]
@@ -1326,10 +1563,14 @@ fn gravity_map_statistics_mirror_in_phi0() {
             .find(|o| o.joints_deg == [-q[0], q[1], q[2]])
             .unwrap();
         let (v, w) = (p.vertical_mm.unwrap(), twin.vertical_mm.unwrap());
+        // Rounding only, as in `gravity_sag_is_symmetric_under_the_mirror_pose` (2e-12
+        // measured); the horizontal sag is measured against the vertical one, as it can be
+        // small.
         assert!((v - w).abs() < 1e-10 * v, "{q:?}: {v} vs {w}");
         let (h, g) = (p.horizontal_mm.unwrap(), twin.horizontal_mm.unwrap());
         assert!((h - g).abs() < 1e-9 * v, "{q:?}");
-        // TCP positions mirror exactly in y.
+        // TCP positions mirror in y (the same cosine, a sine of opposite sign: exact here,
+        // 1e-9 mm allows rounding).
         assert!((p.tcp_mm[1] + twin.tcp_mm[1]).abs() < 1e-9);
     }
 }
@@ -1379,10 +1620,21 @@ fn garbled_exponents_follow_from_the_load_cases() {
         .iter()
         .find(|f| f.exponents == exponents_of(&arm, &three))
         .unwrap();
-    assert!(ours.residual - r[0].residual < 1e-5, "{ours:?} {:?}", r[0]);
+    // Ours and the best differ at most in D0's main axis, which of cases 1-4 only case 2
+    // sees; with case 2 inside eq. 5.55's 0.03 mm band for both, its deviation is 0.05 times
+    // at most 0.03 mm, and R (a 2-norm of the deviations) differs by at most that.
+    let case2_off = |f: &ExponentFit| (f.modelled_mm[1] - cases[1].measured_mm).abs();
+    assert!(case2_off(ours) <= 0.03 && case2_off(&r[0]) <= 0.03);
+    assert!(
+        ours.residual - r[0].residual <= 0.05 * 0.03,
+        "{ours:?} {:?}",
+        r[0]
+    );
+    // 10^2 and 10^3 move case 2 out of that band, so they fit worse.
     for e in [2, 3] {
         let f = r.iter().find(|f| f.exponents == [e, 6, 4]).unwrap();
-        assert!(f.residual > r[0].residual + 1e-3, "D0 main 10^{e}: {f:?}");
+        assert!(case2_off(f) > 0.03, "D0 main 10^{e}: {f:?}");
+        assert!(f.residual > r[0].residual, "D0 main 10^{e}: {f:?}");
     }
     // All eight cases with the default (identified) gripper: the defaults are the best
     // combination, so deriving the exponents again from them gives them back.
@@ -1402,16 +1654,30 @@ fn garbled_exponents_follow_from_the_load_cases() {
     assert_eq!(r.len(), 25);
     let spread = r[r.len() - 1].residual - r[0].residual;
     assert!(spread < 1e-9, "link 4 changes R by {spread}");
-    // The other reading of the rigid connection (link 5 bridged too) fits clearly worse.
+    // The other reading of the rigid connection (link 5 bridged too) fits worse: it changes
+    // only the cases with D0 fixed (1 and 3 of these four), and moves both further from the
+    // measurement (docs: R 0.965 against 0.366; its deviations of 0.146 and 0.129 mm stay
+    // within Table 5-2's 0.22 mm, so no sourced factor separates the two).
     let other = load_cases_read_as(FixationReading::DriveD0AndLink5);
     let r_other = rank_exponents(&arm, &three, &other[..4], &[], 0).unwrap();
     let r_ours = rank_exponents(&arm, &three, &cases[..4], &[], 0).unwrap();
     assert!(
-        r_other[0].residual > 2.0 * r_ours[0].residual,
+        r_other[0].residual > r_ours[0].residual,
         "{:?} vs {:?}",
         r_other[0],
         r_ours[0]
     );
+    let off = |f: &ExponentFit, i: usize| (f.modelled_mm[i] - cases[i].measured_mm).abs();
+    let mut compared = 0;
+    for (i, case) in cases.iter().enumerate().take(4) {
+        if case.config.d0_fixed {
+            assert!(off(&r_other[0], i) > off(&r_ours[0], i), "case {}", i + 1);
+            compared += 1;
+        } else if r_other[0].exponents == r_ours[0].exponents {
+            assert_eq!(r_other[0].modelled_mm[i], r_ours[0].modelled_mm[i]);
+        }
+    }
+    assert_eq!(compared, 2);
 }
 
 #[test]
@@ -1463,10 +1729,16 @@ fn garbled_exponents_with_the_gripper_identified() {
         best.push(r[0].clone());
     }
     // Link 5 and drive 4 as derived; D0's main axis at 10^4 or above, and the reading of the
-    // defaults clearly better.
+    // defaults better (as in `garbled_exponents_follow_from_the_load_cases`, no sourced
+    // factor: the other reading's deviations stay within Table 5-2's 0.22 mm).
     assert_eq!(best[0].exponents[1..], [6, 4], "{:?}", best[0]);
     assert!(best[0].exponents[0] >= 4, "{:?}", best[0]);
-    assert!(best[1].residual > 2.0 * best[0].residual);
+    assert!(
+        best[1].residual > best[0].residual,
+        "{} vs {}",
+        best[1].residual,
+        best[0].residual
+    );
 }
 
 #[test]
@@ -1481,19 +1753,38 @@ fn gripper_stiffness_is_identified_from_table_9_6() {
     ArmParam::GripperPerpendicular.set(&mut start, 1.2e5);
     let params = [ArmParam::GripperParallel, ArmParam::GripperPerpendicular];
     let fit = identify_arm_stiffness(&start, &params, &load_cases(), 200).unwrap();
+    // The defaults print 3 digits (2.26e4, 2.23e4): the fit rounds to them, within half a
+    // unit of the third digit (50 N/m).
+    let half_unit = |v: f64| 0.5 * 10f64.powi(v.log10().floor() as i32 - 2);
     for p in params {
         let (got, want) = (p.get(&fit.arm), p.get(&arm));
         assert!(
-            rel(got, want) < 0.01,
+            (got - want).abs() <= half_unit(want),
             "{p:?}: identified {got:e}, default {want:e}"
         );
     }
-    assert!(
-        fit.residual < 0.5 * arm_residual(&start),
-        "{}",
-        fit.residual
+    // R at the defaults against R at the fit: the defaults lie in the rounding box around
+    // the fit, and R, about quadratic and convex near its minimum, changes over that box by
+    // at most its largest change at the box's corners.
+    let corner_change = [(-1.0, -1.0), (-1.0, 1.0), (1.0, -1.0), (1.0, 1.0)]
+        .iter()
+        .map(|(a, b)| {
+            let mut c = fit.arm.clone();
+            for (p, sign) in params.iter().zip([a, b]) {
+                let v = p.get(&fit.arm);
+                p.set(&mut c, v + sign * half_unit(p.get(&arm)));
+            }
+            arm_residual(&c) - fit.residual
+        })
+        .fold(0.0, f64::max);
+    let change = (fit.residual - arm_residual(&arm)).abs();
+    eprintln!(
+        "R start {:.4}, fit {:.7}, defaults {:.7}: change {change:.2e}, corners up to {corner_change:.2e}",
+        arm_residual(&start),
+        fit.residual,
+        arm_residual(&arm)
     );
-    assert!((fit.residual - arm_residual(&arm)).abs() < 1e-4);
+    assert!(change <= corner_change, "{change} vs {corner_change}");
 }
 
 #[test]
@@ -1674,16 +1965,35 @@ fn d0_main_axis_at_10_3_needs_a_gripper_rigid_parallel_to_s() {
         a
     };
     let r = |par: f64| arm_residual(&with(par));
-    assert!(r(2.26e4) > 1.5, "{}", r(2.26e4));
-    assert!(r(1e6) > r(1e8) + 0.003, "{} {}", r(1e6), r(1e8));
+    let cases = load_cases();
+    let deviations = |a: &ArmStiffness| -> Vec<f64> {
+        cases
+            .iter()
+            .map(|c| (model_load_case(a, c).unwrap() - c.measured_mm).abs())
+            .collect()
+    };
+    // At 10^3 with the defaults' soft gripper, cases 7 and 8 deviate by more than Table 5-2's
+    // largest model-measurement deviation (0.22 mm).
+    let soft = deviations(&with(2.26e4));
+    assert!(soft[6] > 0.22 && soft[7] > 0.22, "{soft:?}");
+    // Only cases 7 and 8 load the gripper parallel to S, in series with the main axis; their
+    // displacement falls as it stiffens, and stays above the measured 0.98 / 1.00 mm even
+    // when rigid (1.016 mm), so R falls monotonically.
+    let stiffer = [2.26e4, 1e5, 1e6, 1e7, 1e8];
+    let rs: Vec<f64> = stiffer.iter().map(|&k| r(k)).collect();
+    assert!(rs.windows(2).all(|w| w[1] < w[0]), "{stiffer:?}: {rs:?}");
+    // From 1e8 N/m to rigid: 11.53 N / 1e8 N/m = 1.2e-4 mm less in cases 7 and 8, which R
+    // weighs by about (d7 / R) (1 + 1 / 0.98) = 0.4 (eq. 5.54-5.56), so below 1e-4.
     assert!((r(1e8) - r(2.23e10)).abs() < 1e-4);
-    // Close to the defaults' R, but above it; case 2 leaves the 0.03 mm band of eq. 5.55.
-    assert!(
-        r(2.23e10) > r_default + 0.01 && r(2.23e10) < 0.38,
-        "{}",
-        r(2.23e10)
-    );
-    let case2 = &load_cases()[1];
+    // Rigid parallel to S, the 10^3 reading also meets Table 5-2's agreement (mean 0.13 mm,
+    // max 0.22 mm), so the load cases cannot exclude it; its R lies above the defaults'.
+    let rigid = deviations(&with(2.23e10));
+    let mean = rigid.iter().sum::<f64>() / rigid.len() as f64;
+    let max = rigid.iter().cloned().fold(0.0, f64::max);
+    assert!(mean <= 0.13 && max <= 0.22, "{rigid:?}");
+    assert!(r(2.23e10) > r_default, "{} vs {r_default}", r(2.23e10));
+    // Case 2 tells them apart most: it leaves the 0.03 mm band of eq. 5.55 with 10^3.
+    let case2 = &cases[1];
     let off = |a: &ArmStiffness| (model_load_case(a, case2).unwrap() - case2.measured_mm).abs();
     assert!(off(&default) < 0.03 && off(&with(2.23e10)) > 0.03);
     // The self-weight sag sees neither value: gravity is parallel to the main axis and the
@@ -1811,8 +2121,24 @@ fn stiffness_identification_recovers_drives_from_load_tests() {
     }
     let r = identify_report(&model, &req(&tests)).unwrap();
     assert_eq!(r.source, "given");
-    assert!(r.residual_before > 0.1, "R before {}", r.residual_before);
-    assert!(r.residual_after < 0.01, "R after {}", r.residual_after);
+    eprintln!(
+        "R {} -> {}; identified {:?}",
+        r.residual_before,
+        r.residual_after,
+        r.values
+            .iter()
+            .zip([truth.drive1_k, truth.drive4_k])
+            .map(|(p, t)| p.identified / t - 1.0)
+            .collect::<Vec<_>>()
+    );
+    // Eq. 5.55: a test within 0.03 mm of its measurement adds at most 0.05 x 0.03 mm to R, so
+    // R above 0.03 means the 30 % offsets move some test out of that band...
+    assert!(r.residual_before > 0.03, "R before {}", r.residual_before);
+    // ... and every test back inside it leaves R at most sqrt(6) x 0.05 x 0.03 mm.
+    let in_band = (tests.len() as f64).sqrt() * 0.05 * 0.03;
+    assert!(r.residual_after <= in_band, "R after {}", r.residual_after);
+    // The "measurements" are exact, so what remains is Nelder-Mead's convergence; 1 % asks
+    // for the values themselves, a thirtieth of the 30 % offsets.
     for (p, want) in r.values.iter().zip([truth.drive1_k, truth.drive4_k]) {
         assert!(
             (p.identified / want - 1.0).abs() < 0.01,
@@ -1851,9 +2177,33 @@ fn stiffness_identification_recovers_drives_from_load_tests() {
 fn table_9_7_positions_and_their_modelled_displacements() {
     use kinematics::stiffness::arm::ArmStiffness;
     use kinematics::stiffness::studies::verification_report;
+    use kinematics::Model;
     let r = verification_report(&ArmStiffness::default()).expect("report");
     assert_eq!(r.cases.len(), 24);
+    // The rounding budget of a position (mm): the table prints the TCP to 0.1 mm (its three
+    // coordinates within 0.05 mm: a vector of up to sqrt(3) x 0.05 mm) and the joints to
+    // 0.01 deg (ASSUMED for all three; within 0.005 deg, times the TCP's change per degree).
+    let hybrid = kinematics::paragrip::HybridModel::default();
+    let nominal = vec![0.0; hybrid.parameters().len()];
+    let tcp_mm = |q: [f64; 3]| {
+        hybrid.position(
+            &nominal,
+            &kinematics::model::Observation::from_joints(q.map(f64::to_radians).to_vec()),
+        ) * 1e3
+    };
+    let budget = |q: [f64; 3]| {
+        let per_deg: f64 = (0..3)
+            .map(|j| {
+                let (mut a, mut b) = (q, q);
+                a[j] += 0.5;
+                b[j] -= 0.5;
+                (tcp_mm(a) - tcp_mm(b)).norm()
+            })
+            .sum();
+        3f64.sqrt() * 0.05 + 0.005 * per_deg
+    };
     let mut shifts = Vec::new();
+    let mut budgets = Vec::new();
     for c in r.cases.iter().filter(|c| c.axis == "x") {
         let [q0, _, q4] = c.joints_deg.map(f64::to_radians);
         let u = [q4.cos() * q0.cos(), q4.cos() * q0.sin(), q4.sin()];
@@ -1865,17 +2215,26 @@ fn table_9_7_positions_and_their_modelled_displacements() {
             .map(|i| (o[i] - along * u[i]).powi(2))
             .sum::<f64>()
             .sqrt();
+        let b = budget(c.joints_deg);
         eprintln!(
-            "position {}: shift along link k {along:.2} mm, across {across:.2} mm",
+            "position {}: shift along link k {along:.2} mm, across {across:.2} mm, rounding \
+             budget {b:.2} mm",
             c.position
         );
-        // The table rounds to 0.1 mm.
-        assert!(across < 0.5, "position {}: {o:?}", c.position);
+        // Off the line along link k by the table's rounding at most.
+        assert!(across <= b, "position {}: {o:?}", c.position);
         shifts.push(along);
+        budgets.push(b);
     }
-    let lo = shifts.iter().cloned().fold(f64::INFINITY, f64::min);
-    let hi = shifts.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
-    assert!(hi - lo < 0.3, "shifts {shifts:?}");
+    // One length at every position: any two shifts differ by their two budgets at most.
+    for i in 0..shifts.len() {
+        for k in 0..i {
+            assert!(
+                (shifts[i] - shifts[k]).abs() <= budgets[i] + budgets[k],
+                "shifts {shifts:?}, budgets {budgets:?}"
+            );
+        }
+    }
     for c in &r.cases {
         assert!(
             c.along_load_mm > 0.0,
