@@ -169,7 +169,8 @@ pub struct Rival {
     /// Its cross-validated RMS error, mm.
     pub heldout_rms_mm: f64,
     /// Whether it passed every acceptance test of the step itself; false also for a rival
-    /// found by the swap check after the selection, which compares held-out errors only.
+    /// found by the swap check after the selection, which compares held-out errors only, and
+    /// for one beside the effect kept (which passed, if at all, in an earlier step).
     pub passes: bool,
     /// A rival beside the effect kept rather than instead of it. It acts on a joint the kept
     /// effect moves, and either, added to the final model, it predicts the held-out poses

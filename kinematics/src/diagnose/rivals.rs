@@ -452,13 +452,15 @@ pub(super) fn alongside_rivals(
     }
 }
 
-/// After the last step: candidates that passed every test of an earlier step on their own
-/// but were not kept, and that add nothing the tests accept beside the final model, acting
-/// on a joint an effect kept moves. An effect kept has taken up what they would explain:
-/// over phi1's range the gravity term and a gain error of phi1 are nearly the same shape, so
-/// a gain error can hide in gravity's parameters whole, and the data cannot say whether it
-/// is there. Its held-out error beside the final model is computed for the report when the
-/// BIC screen left it without one. Like every rival it changes nothing that is kept.
+/// When the selection stops because no candidate passes: candidates that passed every test
+/// of an earlier step on their own but were not kept, that act on a joint an effect kept
+/// moves, and that beside the final model predict the held-out poses no worse than it
+/// within the cross-validation's scatter. An effect kept has taken up what they would
+/// explain: over phi1's range the gravity term and a gain error of phi1 are nearly the same
+/// shape, so a gain error can hide in gravity's parameters whole, and the data cannot say
+/// whether it is there. One trial per candidate (its lowest residual, e.g. the best order of
+/// a transmission error) is cross-validated through the runner when the BIC screen left it
+/// without. Like every rival it changes nothing that is kept.
 pub(super) fn taken_up_rivals(
     ctx: &Context,
     sel: &mut Selection,
@@ -467,46 +469,87 @@ pub(super) fn taken_up_rivals(
     current: &[Effect],
 ) {
     let n = ctx.identification.len();
+    let nj = ctx.joints.len();
+    let Some(cur_pose) = sel.current.cv_pose_sq.clone() else {
+        return;
+    };
+    // The best trial of each candidate name that passed before and is not kept.
+    let mut best: Vec<(String, usize)> = Vec::new();
     for (j, cf) in fits.iter().enumerate() {
         let Some(cf) = cf else { continue };
         let name = added_effect_name(current, &trials[j], &ctx.joints);
         if !sel.passed.contains(&name) || sel.steps.iter().any(|s| s.effect == name) {
             continue;
         }
-        let Some(cand) = trials[j].iter().find(|e| e.name(&ctx.joints) == name) else {
-            continue;
-        };
-        let moved = cand.joints_moved(ctx.joints.len());
-        let shares = |step: &Step| {
-            current
-                .iter()
-                .find(|e| e.name(&ctx.joints) == step.effect)
-                .is_some_and(|kept| {
-                    kept.joints_moved(ctx.joints.len())
-                        .iter()
-                        .any(|k| moved.contains(k))
-                })
-        };
-        if !sel.steps.iter().any(|s| shares(s)) {
+        match best.iter_mut().find(|(b, _)| *b == name) {
+            Some(b) => {
+                if fits[b.1].as_ref().is_some_and(|f| cf.rss < f.rss) {
+                    b.1 = j;
+                }
+            }
+            None => best.push((name, j)),
+        }
+    }
+    // Only those beside an effect kept that moves one of their joints.
+    let moved_by = |name: &str, j: usize| {
+        trials[j]
+            .iter()
+            .find(|e| e.name(&ctx.joints) == name)
+            .map(|e| e.joints_moved(nj))
+            .unwrap_or_default()
+    };
+    let kept_moves = |step: &Step| {
+        current
+            .iter()
+            .find(|e| e.name(&ctx.joints) == step.effect)
+            .map(|e| e.joints_moved(nj))
+            .unwrap_or_default()
+    };
+    best.retain(|(name, j)| {
+        let moved = moved_by(name, *j);
+        sel.steps
+            .iter()
+            .any(|s| kept_moves(s).iter().any(|k| moved.contains(k)))
+    });
+    if best.is_empty() || ctx.runner.cancelled() {
+        return;
+    }
+    let cv = crate::runner::map(ctx.runner, best.len(), &|i| {
+        let cf = fits[best[i].1].as_ref()?;
+        match &cf.cv_pose_sq {
+            Some(cv) => Some(cv.clone()),
+            None => cross_validate(cf, &ctx.base_free, &ctx.data).map(|(per_pose, _)| per_pose),
+        }
+    });
+    for ((name, j), cv) in best.iter().zip(cv) {
+        let Some(cv) = cv.flatten() else { continue };
+        if !within_cv_noise(&cv, &cur_pose) {
             continue;
         }
-        let cv_sum: f64 = match &cf.cv_pose_sq {
-            Some(cv) => cv.iter().sum(),
-            None => match cross_validate(cf, &ctx.base_free, &ctx.data) {
-                Some((per_pose, _)) => per_pose.iter().sum(),
-                None => continue,
-            },
-        };
+        let moved = moved_by(name, *j);
         for step in sel.steps.iter_mut() {
-            if shares(step) && !step.rivals.iter().any(|r| r.effect == name) {
+            let shares = kept_moves(step).iter().any(|k| moved.contains(k));
+            if shares && !step.rivals.iter().any(|r| r.effect == *name) {
                 step.rivals.push(Rival {
                     effect: name.clone(),
-                    heldout_rms_mm: cv_rms_mm(cv_sum, n),
+                    heldout_rms_mm: cv_rms_mm(cv.iter().sum(), n),
                     passes: false,
                     alongside: true,
                 });
                 step.ambiguous = true;
             }
+        }
+    }
+}
+
+/// Rivals beside an effect that the steps after it kept after all (a gain error adopted
+/// beside a transmission error, `orders.rs`) are no longer rivals: they are in the model.
+pub(super) fn drop_kept_alongside(steps: &mut [Step], kept: &[String]) {
+    for step in steps.iter_mut() {
+        step.rivals
+            .retain(|r| !(r.alongside && kept.contains(&r.effect)));
+        if step.rivals.is_empty() {
+            step.ambiguous = false;
         }
     }
 }

@@ -302,6 +302,18 @@ impl DiagnoseRequest {
         };
         Ok((built, opts))
     }
+
+    /// Whether the request's validation options fit the validation campaign given or not:
+    /// `validate_same_setup` needs one.
+    pub fn check_validation(&self, has_validation: bool) -> Result<(), WorkflowError> {
+        if self.validate_same_setup && !has_validation {
+            return Err(WorkflowError::field(
+                "validate_same_setup",
+                "needs a validation campaign (validate)",
+            ));
+        }
+        Ok(())
+    }
 }
 
 /// Another campaign an effect must also improve (`diagnose --validate`): its name in the
@@ -328,33 +340,33 @@ fn validation_set(
     let label = arms.iter().any(|a| a == arm).then_some(arm);
     let data = arm_data(v.campaign, label, model)
         .map_err(|m| WorkflowError::field("validate", format!("{}: {m}", v.name)))?;
+    let named = |s: &str| {
+        if s.is_empty() {
+            "(none)".to_string()
+        } else {
+            format!("'{s}'")
+        }
+    };
     let mut groups = Vec::new();
     for (k, label) in data.setups.iter().enumerate() {
-        let target =
-            if same_setup {
-                setups.iter().position(|s| s == label).ok_or_else(|| {
-                    let named = |s: &str| {
-                        if s.is_empty() {
-                            "none".to_string()
-                        } else {
-                            format!("'{s}'")
-                        }
-                    };
-                    WorkflowError::field(
-                        "validate_same_setup",
-                        format!(
+        let target = match (same_setup, setups.iter().position(|s| s == label)) {
+            (false, _) => 0,
+            (true, Some(t)) => t,
+            (true, None) => {
+                let known: Vec<String> = setups.iter().map(|s| named(s)).collect();
+                return Err(WorkflowError::field(
+                    "validate_same_setup",
+                    format!(
                         "{}: setup {} is not a setup of the campaign diagnosed ({}); a campaign \
-                         measured elsewhere is validated with its base frame re-registered \
-                         (leave validate_same_setup out)",
+                         measured elsewhere is validated with its base frame re-registered, \
+                         without validate_same_setup",
                         v.name,
                         named(label),
-                        setups.iter().map(|s| named(s)).collect::<Vec<_>>().join(", ")
+                        known.join(", ")
                     ),
-                    )
-                })?
-            } else {
-                0
-            };
+                ));
+            }
+        };
         let rows: Vec<crate::accuracy::Sample> = data
             .identification
             .iter()
@@ -367,21 +379,25 @@ fn validation_set(
             .collect();
         let poses = crate::accuracy::group_by_pose(&rows).len();
         if !same_setup && poses < 6 {
-            let which = if label.is_empty() {
-                String::new()
-            } else {
-                format!(" setup {label}:")
-            };
             return Err(WorkflowError::field(
                 "validate",
                 format!(
-                    "{}:{which} {poses} identification poses; re-registering its base frame \
+                    "{}: setup {}: {poses} identification poses; re-registering its base frame \
                      (6 parameters) needs at least 6",
-                    v.name
+                    v.name,
+                    named(label)
                 ),
             ));
         }
-        groups.push(rows);
+        if poses > 0 {
+            groups.push(rows);
+        }
+    }
+    if groups.is_empty() {
+        return Err(WorkflowError::field(
+            "validate",
+            format!("{}: no identification poses to validate on", v.name),
+        ));
     }
     Ok(crate::diagnose::Validation {
         name: v.name.to_string(),
@@ -413,13 +429,7 @@ pub fn diagnose(
                 req.validate_same_setup,
             )?)
         }
-        None if req.validate_same_setup => {
-            return Err(WorkflowError::field(
-                "validate_same_setup",
-                "needs a validation campaign (validate)",
-            ))
-        }
-        None => {}
+        None => req.check_validation(false)?,
     }
     let (model, start) = with_setup_frames(built.model, &built.start, &data.setups)?;
     let t0 = now_ms();

@@ -681,6 +681,69 @@ fn a_validation_campaign_of_the_same_setup_keeps_the_frame_fitted_here() {
     );
 }
 
+/// With several setups diagnosed, a same-setup validation row is taken in the frame of its
+/// own setup: the diagnosed campaign's setup B is measured 2 mm off along x (its frame
+/// takes that up), and validation rows labelled B carry the same 2 mm, rows labelled A none.
+/// In the wrong frame either would be 2 mm off.
+#[test]
+fn a_same_setup_validation_row_takes_the_frame_of_its_own_setup() {
+    use kinematics::workflow::{diagnose, DiagnoseRequest, Request, ValidationCampaign};
+    let world = World::new(vec![]);
+    let label = |c: &mut Campaign, of: &dyn Fn(usize) -> &'static str, shift_b: bool| {
+        let poses: Vec<String> = {
+            let mut p: Vec<String> = c.rows.iter().map(|r| r.pose.clone()).collect();
+            p.dedup();
+            p
+        };
+        for r in &mut c.rows {
+            let k = poses.iter().position(|p| *p == r.pose).unwrap();
+            r.setup = of(k).into();
+            if shift_b && r.setup == "B" {
+                r.position_mm[0] += 2.0;
+            }
+        }
+    };
+    let mut train = campaign_file(&world, Design::IsoCycles, 61);
+    label(&mut train, &|k| if k % 2 == 0 { "A" } else { "B" }, true);
+    let req = DiagnoseRequest::from_json(serde_json::json!({
+        "only": ["drift"],
+        "validate_same_setup": true,
+    }))
+    .unwrap();
+    let run = |other: &Campaign| {
+        diagnose(
+            &req,
+            &train,
+            Some(ValidationCampaign {
+                name: "other.csv",
+                campaign: other,
+            }),
+            &kinematics::runner::Sequential,
+            &|| 0.0,
+        )
+    };
+    let mut b = campaign_file(&world, Design::IsoCycles, 62);
+    label(&mut b, &|_| "B", true);
+    let mut a = campaign_file(&world, Design::IsoCycles, 62);
+    label(&mut a, &|_| "A", false);
+    // CMM noise 0.02 mm per axis and encoder noise: errors of a few hundredths, far from 2.
+    for (name, c) in [("B", &b), ("A", &a)] {
+        let v = run(c).unwrap().validation.unwrap();
+        assert!(!v.rebased);
+        assert!(v.before.mean_mm < 0.2, "setup {name}: {v:?}");
+    }
+    // A validation campaign without identification poses is refused by field.
+    let mut empty = a.clone();
+    empty
+        .rows
+        .retain(|r| r.role != kinematics::campaign::Role::Identification);
+    let e = run(&empty).unwrap_err().to_string();
+    assert!(
+        e.contains("validate") && e.contains("no identification poses"),
+        "{e}"
+    );
+}
+
 /// One case of the matrix, in detail: `CASE=transmission_phi1,drift DESIGN=iso SEED=1918
 /// cargo test --release -p kinematics --test kinematics one_matrix_case -- --ignored
 /// --nocapture`. Prints what was kept, each step's orders and held-out error, and the AP of

@@ -36,8 +36,9 @@ pub struct DiagnoseArgs {
     /// Save the calibration (geometry plus the effects found) for `paracal evaluate`.
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Another campaign of the robot, measured elsewhere: an effect is kept only when it also
-    /// lowers the error there, with its base frame re-registered; the report gives both.
+    /// Another campaign of the robot: an effect is kept only when it also lowers the error
+    /// there, with its base frame re-registered (measured elsewhere) unless
+    /// --validate-same-setup; the report gives both.
     #[arg(long, value_name = "FILE")]
     pub validate: Option<PathBuf>,
     /// The --validate campaign was measured in this campaign's instrument setup (another

@@ -422,7 +422,7 @@ impl JobKind for Diagnose {
             ("seed", "seed of the fold assignment; default 1"),
             (
                 "validate",
-                "id of another campaign of the robot: an effect is kept only when it also improves it, base frame re-registered",
+                "id of another campaign of the robot: an effect is kept only when it also improves it, base frame re-registered (unless validate_same_setup)",
             ),
             (
                 "validate_same_setup",
@@ -445,15 +445,14 @@ impl JobKind for Diagnose {
         };
         if validate == Some(campaign.id) {
             return Err(
-                "validate: the campaign diagnosed itself; validate on a campaign measured \
-                 elsewhere"
+                "validate: the campaign diagnosed itself; validate on another campaign of the \
+                 robot"
                     .into(),
             );
         }
         let mut req: DiagnoseRequest = read_request(params)?;
-        if req.validate_same_setup && validate.is_none() {
-            return Err("validate_same_setup: needs a validation campaign (validate)".into());
-        }
+        req.check_validation(validate.is_some())
+            .map_err(|e| e.to_string())?;
         resolve_target(
             &mut req.arm,
             &mut req.model,

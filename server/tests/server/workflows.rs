@@ -496,6 +496,14 @@ async fn diagnose_job_validates_on_another_campaign_as_the_command_line_does() {
             .is_some(),
         "{evaluated}"
     );
+    // And it exports (the same reading of its stored parameters).
+    let r = s
+        .client
+        .get(s.url(&format!("/api/jobs/{}/export/table-json", done["id"])))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 200, "{}", r.text().await.unwrap());
 
     for (body, needle) in [
         (
