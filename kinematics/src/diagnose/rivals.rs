@@ -431,23 +431,44 @@ pub(super) fn alongside_rivals(
         if moved.is_empty() {
             continue;
         }
-        for step in steps.iter_mut() {
-            let Some(kept) = current.iter().find(|e| e.name(joints) == step.effect) else {
-                continue;
-            };
-            let shares = kept
-                .joints_moved(joints.len())
+        name_beside(steps, current, joints, &name, &moved, cv_rms_mm(cv_sum, n));
+    }
+}
+
+/// Whether the effect kept in `step` moves one of the joints `moved`.
+fn moves_a_joint_of(step: &Step, current: &[Effect], joints: &[String], moved: &[usize]) -> bool {
+    current
+        .iter()
+        .find(|e| e.name(joints) == step.effect)
+        .is_some_and(|kept| {
+            kept.joints_moved(joints.len())
                 .iter()
-                .any(|k| moved.contains(k));
-            if shares && step.effect != name && !step.rivals.iter().any(|r| r.effect == name) {
-                step.rivals.push(Rival {
-                    effect: name.clone(),
-                    heldout_rms_mm: cv_rms_mm(cv_sum, n),
-                    passes: false,
-                    alongside: true,
-                });
-                step.ambiguous = true;
-            }
+                .any(|k| moved.contains(k))
+        })
+}
+
+/// Names `name` (a candidate moving the joints `moved`) as a rival beside every step whose
+/// kept effect moves one of those joints, and calls those steps ambiguous.
+fn name_beside(
+    steps: &mut [Step],
+    current: &[Effect],
+    joints: &[String],
+    name: &str,
+    moved: &[usize],
+    heldout_rms_mm: f64,
+) {
+    for step in steps.iter_mut() {
+        if moves_a_joint_of(step, current, joints, moved)
+            && step.effect != name
+            && !step.rivals.iter().any(|r| r.effect == name)
+        {
+            step.rivals.push(Rival {
+                effect: name.to_string(),
+                heldout_rms_mm,
+                passes: false,
+                alongside: true,
+            });
+            step.ambiguous = true;
         }
     }
 }
@@ -498,18 +519,11 @@ pub(super) fn taken_up_rivals(
             .map(|e| e.joints_moved(nj))
             .unwrap_or_default()
     };
-    let kept_moves = |step: &Step| {
-        current
-            .iter()
-            .find(|e| e.name(&ctx.joints) == step.effect)
-            .map(|e| e.joints_moved(nj))
-            .unwrap_or_default()
-    };
     best.retain(|(name, j)| {
         let moved = moved_by(name, *j);
         sel.steps
             .iter()
-            .any(|s| kept_moves(s).iter().any(|k| moved.contains(k)))
+            .any(|s| moves_a_joint_of(s, current, &ctx.joints, &moved))
     });
     if best.is_empty() || ctx.runner.cancelled() {
         return;
@@ -527,18 +541,8 @@ pub(super) fn taken_up_rivals(
             continue;
         }
         let moved = moved_by(name, *j);
-        for step in sel.steps.iter_mut() {
-            let shares = kept_moves(step).iter().any(|k| moved.contains(k));
-            if shares && !step.rivals.iter().any(|r| r.effect == *name) {
-                step.rivals.push(Rival {
-                    effect: name.clone(),
-                    heldout_rms_mm: cv_rms_mm(cv.iter().sum(), n),
-                    passes: false,
-                    alongside: true,
-                });
-                step.ambiguous = true;
-            }
-        }
+        let heldout = cv_rms_mm(cv.iter().sum(), n);
+        name_beside(&mut sel.steps, current, &ctx.joints, name, &moved, heldout);
     }
 }
 

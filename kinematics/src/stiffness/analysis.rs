@@ -85,6 +85,23 @@ pub fn arm_groups(s: &Structure) -> Vec<ComponentGroup> {
     groups
 }
 
+/// A direction of eq. 5.57's "arbitrary load", uniform on the sphere: a point drawn in the
+/// cube, kept when inside the unit ball (and not too near its centre), normalised. One
+/// sampler for the influence analysis here, its study and the tests, so that they draw the
+/// same directions from the same seed.
+pub fn random_direction(rng: &mut rand::rngs::StdRng) -> Vector3<f64> {
+    loop {
+        let v = Vector3::new(
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+        );
+        if v.norm() > 0.1 && v.norm() <= 1.0 {
+            return v.normalize();
+        }
+    }
+}
+
 /// Share of each group (Figure 5-23) for the single arm, averaged over `n` random poses of
 /// `ws` and random TCP forces of `force_n` newtons (seeded). Returns (name, mean of eq. 5.57,
 /// mean share normalised to sum 1) and the number of poses skipped as ill-conditioned.
@@ -102,16 +119,7 @@ pub fn arm_influence(
     let mut names = Vec::new();
     let (mut used, mut skipped) = (0usize, 0usize);
     for q in poses {
-        let dir = loop {
-            let v = Vector3::new(
-                rng.random_range(-1.0..1.0),
-                rng.random_range(-1.0..1.0),
-                rng.random_range(-1.0..1.0),
-            );
-            if v.norm() > 0.1 && v.norm() <= 1.0 {
-                break v.normalize();
-            }
-        };
+        let dir = random_direction(&mut rng);
         let Ok(pose) = a.pose(&q.map(f64::to_radians), ArmConfig::default()) else {
             skipped += 1;
             continue;

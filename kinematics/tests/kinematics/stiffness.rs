@@ -923,7 +923,7 @@ fn load_cases_7_8_and_the_sag_gap_as_docs_stiffness_explains_it() {
 fn the_second_chain_influences_the_single_arm_less_than_the_main_chain() {
     use kinematics::stiffness::analysis::*;
     use kinematics::stiffness::arm::*;
-    use rand::{Rng, SeedableRng};
+    use rand::SeedableRng;
     let arm = ArmStiffness::default();
     let ws = kinematics::paragrip::Workspace::default();
     let chain = |s: &Structure, names: &[&str], name: &str| ComponentGroup {
@@ -956,16 +956,7 @@ fn the_second_chain_influences_the_single_arm_less_than_the_main_chain() {
     let poses = ws.random_deg(100, 1);
     let (mut sum, mut second_above) = ([0.0; 2], 0);
     for q in &poses {
-        let dir = loop {
-            let v = Vector3::new(
-                rng.random_range(-1.0..1.0),
-                rng.random_range(-1.0..1.0),
-                rng.random_range(-1.0..1.0),
-            );
-            if v.norm() > 0.1 && v.norm() <= 1.0 {
-                break v.normalize();
-            }
-        };
+        let dir = random_direction(&mut rng);
         let pose = arm
             .pose(&q.map(f64::to_radians), ArmConfig::default())
             .unwrap();

@@ -523,9 +523,27 @@ fn the_demo_campaigns_noise_is_not_called_structure() {
 /// `diagnose --validate`: an effect the other campaign also has is kept and lowers the
 /// error there; when the other campaign's robot lacks it (another robot's transmission,
 /// say), the gate refuses it although the training campaign alone would keep it.
+/// `diagnose` of `train` with `other` as its validation campaign (named `other.csv`).
+fn validated(
+    req: &kinematics::workflow::DiagnoseRequest,
+    train: &Campaign,
+    other: &Campaign,
+) -> Result<kinematics::diagnose::DiagnoseReport, kinematics::workflow::WorkflowError> {
+    kinematics::workflow::diagnose(
+        req,
+        train,
+        Some(kinematics::workflow::ValidationCampaign {
+            name: "other.csv",
+            campaign: other,
+        }),
+        &kinematics::runner::Sequential,
+        &|| 0.0,
+    )
+}
+
 #[test]
 fn validation_keeps_only_effects_that_improve_the_other_campaign() {
-    use kinematics::workflow::{diagnose, DiagnoseRequest, Request, ValidationCampaign};
+    use kinematics::workflow::{diagnose, DiagnoseRequest, Request};
     let (_, transmission) = library_effects()
         .into_iter()
         .find(|(n, _)| *n == "transmission_phi1")
@@ -536,19 +554,7 @@ fn validation_keeps_only_effects_that_improve_the_other_campaign() {
     let req =
         DiagnoseRequest::from_json(serde_json::json!({"only": ["transmission_phi1", "drift"]}))
             .unwrap();
-    let run = |other: &Campaign| {
-        diagnose(
-            &req,
-            &train,
-            Some(ValidationCampaign {
-                name: "other.csv",
-                campaign: other,
-            }),
-            &kinematics::runner::Sequential,
-            &|| 0.0,
-        )
-        .unwrap()
-    };
+    let run = |other: &Campaign| validated(&req, &train, other).unwrap();
     let alone = diagnose(&req, &train, None, &kinematics::runner::Sequential, &|| 0.0).unwrap();
     assert_eq!(alone.effects, ["transmission_phi1"]);
     assert!(alone.validation.is_none());
@@ -604,7 +610,7 @@ fn an_effect_taken_up_by_the_one_kept_is_named_beside_it() {
 /// same setup, every pose keeps it.
 #[test]
 fn a_validation_campaign_of_the_same_setup_keeps_the_frame_fitted_here() {
-    use kinematics::workflow::{diagnose, DiagnoseRequest, Request, ValidationCampaign};
+    use kinematics::workflow::{diagnose, DiagnoseRequest, Request};
     let (_, transmission) = library_effects()
         .into_iter()
         .find(|(n, _)| *n == "transmission_phi1")
@@ -622,17 +628,7 @@ fn a_validation_campaign_of_the_same_setup_keeps_the_frame_fitted_here() {
             "validate_same_setup": same_setup,
         }))
         .unwrap();
-        diagnose(
-            &req,
-            &train,
-            Some(ValidationCampaign {
-                name: "other.csv",
-                campaign: other,
-            }),
-            &kinematics::runner::Sequential,
-            &|| 0.0,
-        )
-        .unwrap()
+        validated(&req, &train, other).unwrap()
     };
     // The world's frame is the same in both campaigns: the same setup, truly. The effect
     // transfers either way.
@@ -663,18 +659,7 @@ fn a_validation_campaign_of_the_same_setup_keeps_the_frame_fitted_here() {
     for r in &mut elsewhere.rows {
         r.setup = "tracker-2".into();
     }
-    let e = diagnose(
-        &req,
-        &train,
-        Some(ValidationCampaign {
-            name: "other.csv",
-            campaign: &elsewhere,
-        }),
-        &kinematics::runner::Sequential,
-        &|| 0.0,
-    )
-    .unwrap_err()
-    .to_string();
+    let e = validated(&req, &train, &elsewhere).unwrap_err().to_string();
     assert!(
         e.contains("validate_same_setup") && e.contains("'tracker-2'"),
         "{e}"
@@ -687,7 +672,7 @@ fn a_validation_campaign_of_the_same_setup_keeps_the_frame_fitted_here() {
 /// In the wrong frame either would be 2 mm off.
 #[test]
 fn a_same_setup_validation_row_takes_the_frame_of_its_own_setup() {
-    use kinematics::workflow::{diagnose, DiagnoseRequest, Request, ValidationCampaign};
+    use kinematics::workflow::{DiagnoseRequest, Request};
     let world = World::new(vec![]);
     let label = |c: &mut Campaign, of: &dyn Fn(usize) -> &'static str, shift_b: bool| {
         let poses: Vec<String> = {
@@ -710,18 +695,7 @@ fn a_same_setup_validation_row_takes_the_frame_of_its_own_setup() {
         "validate_same_setup": true,
     }))
     .unwrap();
-    let run = |other: &Campaign| {
-        diagnose(
-            &req,
-            &train,
-            Some(ValidationCampaign {
-                name: "other.csv",
-                campaign: other,
-            }),
-            &kinematics::runner::Sequential,
-            &|| 0.0,
-        )
-    };
+    let run = |other: &Campaign| validated(&req, &train, other);
     let mut b = campaign_file(&world, Design::IsoCycles, 62);
     label(&mut b, &|_| "B", true);
     let mut a = campaign_file(&world, Design::IsoCycles, 62);

@@ -444,15 +444,15 @@ async fn diagnose_job_validates_on_another_campaign_as_the_command_line_does() {
     let o = s.dir.path().join("other.csv");
     std::fs::write(&t, &train_csv).unwrap();
     std::fs::write(&o, &other_csv).unwrap();
-    let mut cli = without_elapsed(paracal_json(&[
-        "diagnose",
-        "--json",
-        "--only",
-        "drift",
-        "--validate",
-        o.to_str().unwrap(),
-        t.to_str().unwrap(),
-    ]));
+    // `paracal diagnose --only drift --validate other.csv [FLAGS] train.csv`.
+    let diagnose_cli = |flags: &[&str]| {
+        let mut args = vec!["diagnose", "--json", "--only", "drift", "--validate"];
+        args.push(o.to_str().unwrap());
+        args.extend_from_slice(flags);
+        args.push(t.to_str().unwrap());
+        without_elapsed(paracal_json(&args))
+    };
+    let mut cli = diagnose_cli(&[]);
     assert_eq!(cli["validation"]["file"], o.to_str().unwrap());
     api["validation"]["file"] = json!("");
     cli["validation"]["file"] = json!("");
@@ -468,16 +468,7 @@ async fn diagnose_job_validates_on_another_campaign_as_the_command_line_does() {
         )
         .await;
     let mut api = without_elapsed(done["result"].clone());
-    let mut cli = without_elapsed(paracal_json(&[
-        "diagnose",
-        "--json",
-        "--only",
-        "drift",
-        "--validate",
-        o.to_str().unwrap(),
-        "--validate-same-setup",
-        t.to_str().unwrap(),
-    ]));
+    let mut cli = diagnose_cli(&["--validate-same-setup"]);
     api["validation"]["file"] = json!("");
     cli["validation"]["file"] = json!("");
     assert_eq!(api, cli);

@@ -316,19 +316,6 @@ impl InfluenceRequest {
     }
 }
 
-fn random_direction(rng: &mut rand::rngs::StdRng) -> Vector3<f64> {
-    loop {
-        let v = Vector3::new(
-            rng.random_range(-1.0..1.0),
-            rng.random_range(-1.0..1.0),
-            rng.random_range(-1.0..1.0),
-        );
-        if v.norm() > 0.1 && v.norm() <= 1.0 {
-            return v.normalize();
-        }
-    }
-}
-
 /// The sets solved per sample: each group, then each component.
 fn influence_sets() -> Vec<Vec<&'static str>> {
     let mut sets: Vec<Vec<&str>> = GROUPS
@@ -510,7 +497,9 @@ pub fn influence_report(
     // gives the same numbers.
     let poses = ws.random_deg(n, req.seed);
     let mut rng = rand::rngs::StdRng::seed_from_u64(req.seed);
-    let dirs: Vec<Vector3<f64>> = (0..n).map(|_| random_direction(&mut rng)).collect();
+    let dirs: Vec<Vector3<f64>> = (0..n)
+        .map(|_| crate::stiffness::analysis::random_direction(&mut rng))
+        .collect();
     let total = 2 * n;
     let arm_progress = |d: usize, _: usize| progress(d, total);
     let arm_rows = map_chunked(runner, n, 1, &arm_progress, &|i| {
@@ -548,7 +537,9 @@ pub fn influence_report(
         }
         centers.push(found);
     }
-    let sdirs: Vec<Vector3<f64>> = (0..n).map(|_| random_direction(&mut rng)).collect();
+    let sdirs: Vec<Vector3<f64>> = (0..n)
+        .map(|_| crate::stiffness::analysis::random_direction(&mut rng))
+        .collect();
     let sys_progress = |d: usize, _: usize| progress(n + d, total);
     let sys_rows = map_chunked(runner, n, 1, &sys_progress, &|i| {
         let Some(c) = centers[i] else {
