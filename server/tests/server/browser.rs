@@ -44,11 +44,20 @@ pub struct Driver(Child);
 /// chromedriver runs in a process group of its own, and the whole group goes with it: the
 /// Chromium it started would otherwise outlive it (three browsers were left running by each
 /// run of the suite, from the tests that end without closing their session).
+///
+/// The group is signalled by the system call, not by the `kill` command: procps-ng 4.0.2
+/// reads `kill -KILL -12998` as two signal options and no pid, and sends SIGKILL to pid -1,
+/// every process the caller may signal. As root that was the whole machine: the CI runner
+/// died with exit -1 at the browser tests (strace showed `kill(-1, SIGKILL)` from it).
 impl Drop for Driver {
     fn drop(&mut self) {
-        let _ = Command::new("kill")
-            .args(["-KILL", &format!("-{}", self.0.id())])
-            .status();
+        if let Ok(group) = libc::pid_t::try_from(self.0.id()) {
+            // A group id of 0 or 1 would mean this process's own group or every process.
+            if group > 1 {
+                // SAFETY: kill(2) takes two integers and touches no memory of ours.
+                unsafe { libc::kill(-group, libc::SIGKILL) };
+            }
+        }
         let _ = self.0.kill();
         let _ = self.0.wait();
     }
