@@ -1333,6 +1333,9 @@ export async function diagnosisView(panel, ctx) {
         r.unexplained ? `yes (${r.unexplained_poses.length} poses)` : "none",
       ),
       `residual p = ${f4(r.residual_p_value)}`,
+      r.cycle_trend_p_value == null
+        ? ""
+        : `, cycles' creep in time p = ${f4(r.cycle_trend_p_value)}`,
     ),
   );
   const bars = chartBox(ctx, "chart-diag-bars");

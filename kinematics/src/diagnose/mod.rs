@@ -248,6 +248,7 @@ struct Verdict {
     unexplained: bool,
     poses: Vec<PoseResidual>,
     residual_p_value: Option<f64>,
+    cycle_trend: Option<noise::CycleTrend>,
     neighbour: Option<NeighbourTest>,
     warnings: Vec<String>,
 }
@@ -337,13 +338,21 @@ pub fn diagnose(
     }
 
     let p_final = sel.current.params.si();
+    let mut over_all = None;
     if !sel.steps.is_empty() && noise.source == NoiseFloorSource::Cycles {
-        re_estimate_noise(&ctx, &sel.current, &mut noise, &enc)?;
+        over_all = re_estimate_noise(&ctx, &sel.current, &mut noise, &enc)?;
     }
     let noise_floor_mm = noise
         .sigma_m
         .map(|sc| ctx.floor_mm(sc, &sel.current.model, &p_final, &enc));
-    let verdict = remaining_structure(&ctx, &sel, &p_final, &mut noise, &enc);
+    // The cycles' creep is judged with the effects' parameters fitted to every sample, as
+    // the noise was (`re_estimate_noise`): a drift rate from the identification poses
+    // alone, extrapolated over the hours of the reference cycles, would creep itself.
+    let timed = match &over_all {
+        Some(f) => (&f.model, f.params.si()),
+        None => (&sel.current.model, p_final.clone()),
+    };
+    let verdict = remaining_structure(&ctx, &sel, &p_final, (timed.0, &timed.1), &mut noise, &enc);
     let evidence = evidence_series(
         &applicable,
         &ctx.joints,
@@ -406,7 +415,7 @@ fn re_estimate_noise(
     current: &CandidateFit,
     noise: &mut NoiseFloor,
     enc: &[f64],
-) -> Result<(), String> {
+) -> Result<Option<CandidateFit>, String> {
     let mut all: Vec<Sample> = ctx.identification.to_vec();
     all.extend_from_slice(ctx.reference);
     let refit = fit(
@@ -419,7 +428,7 @@ fn re_estimate_noise(
         Some(f) => noise.re_estimate(&f.model, &f.params.si(), &all, enc),
         None => noise.re_estimate(&current.model, &current.params.si(), &all, enc),
     }
-    Ok(())
+    Ok(refit)
 }
 
 /// Replicate-free evidence: do neighbouring poses' held-out residuals agree?
@@ -442,12 +451,15 @@ fn neighbour_evidence(ctx: &Context, cv_resid: &[Vector3<f64>]) -> Option<Neighb
     neighbour_test(&joints_of_pose, &mean_resid, ctx.opts.seed)
 }
 
-/// Unexplained structure: the final residual against the noise floor (deletion.rs), or,
-/// with no noise floor, the neighbours' test (which then also bounds the noise).
+/// Unexplained structure: the final residual against the noise floor (deletion.rs) and the
+/// repeated cycles' creep in time under `timed` (the model kept, fitted to every sample
+/// when effects were added), or, with no noise floor, the neighbours' test (which then also
+/// bounds the noise).
 fn remaining_structure(
     ctx: &Context,
     sel: &Selection,
     p_final: &[f64],
+    timed: (&Augmented, &[f64]),
     noise: &mut NoiseFloor,
     enc: &[f64],
 ) -> Verdict {
@@ -457,6 +469,7 @@ fn remaining_structure(
         unexplained: false,
         poses: Vec::new(),
         residual_p_value: None,
+        cycle_trend: None,
         neighbour: None,
         warnings: Vec::new(),
     };
@@ -484,6 +497,25 @@ fn remaining_structure(
                  effect explains it; look at the listed poses",
                 left.p_value
             ));
+        }
+        // With a floor from the cycles: then the model with effects was refitted to every
+        // sample for the noise, and that fit is the one the creep is judged with.
+        if matches!(
+            noise.source,
+            NoiseFloorSource::Cycles | NoiseFloorSource::Residual
+        ) {
+            let mut all: Vec<Sample> = ctx.identification.to_vec();
+            all.extend_from_slice(ctx.reference);
+            v.cycle_trend = noise::cycle_trend(timed.0, timed.1, &all);
+            if let Some(t) = v.cycle_trend.filter(|t| t.p_value < noise::CREEP_P) {
+                v.unexplained = true;
+                v.warnings.push(format!(
+                    "the repeated cycles of {} poses creep with time ({:.3} mm/h RMS, p = \
+                     {:.1e}) and the model does not explain it: something changes between \
+                     the cycles (the instrument's drift, the arm warming up)",
+                    t.groups, t.rate_mm_per_h, t.p_value
+                ));
+            }
         }
     } else if let Some(t) = &neighbour {
         // No noise floor: the neighbours decide, and the nugget bounds the noise.
@@ -580,6 +612,7 @@ fn report(
         unexplained: verdict.unexplained,
         unexplained_poses: verdict.poses,
         residual_p_value: verdict.residual_p_value,
+        cycle_trend_p_value: verdict.cycle_trend.map(|t| t.p_value),
         nominal: block(
             &nominal_model,
             &nominal_p,

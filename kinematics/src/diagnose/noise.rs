@@ -73,9 +73,11 @@ impl NoiseFloor {
             return NoiseFloor {
                 sigma_m: Some(pe.var_m2.sqrt()),
                 text: format!(
-                    "repeated cycles in one condition ({:.0} effective degrees of freedom of \
-                     {} counted)",
-                    pe.dof, pe.counted
+                    "repeated cycles in one condition{} ({:.0} effective degrees of freedom \
+                     of {} counted)",
+                    pe.trend_note(),
+                    pe.dof,
+                    pe.counted
                 ),
                 source: NoiseFloorSource::Cycles,
                 dof: Some(pe.dof.round() as usize),
@@ -132,9 +134,11 @@ impl NoiseFloor {
         self.sigma_m = Some(pe.var_m2.sqrt());
         self.dof = Some(pe.dof.round() as usize);
         self.text = format!(
-            "{how}, residuals of the model with the effects added ({:.0} effective degrees of \
-             freedom of {} counted)",
-            pe.dof, pe.counted
+            "{how}, residuals of the model with the effects added{} ({:.0} effective degrees \
+             of freedom of {} counted)",
+            pe.trend_note(),
+            pe.dof,
+            pe.counted
         );
         self.source = NoiseFloorSource::Residual;
     }
@@ -147,8 +151,21 @@ impl NoiseFloor {
 pub(super) struct PureError {
     pub var_m2: f64,
     pub dof: f64,
-    /// Degrees of freedom counted, 3 (n - 1) per group.
+    /// Degrees of freedom counted, 3 (n - 1) per group (3 (n - 2) when detrended).
     pub counted: usize,
+    /// Whether a straight line in time was taken out of the cycles of some group.
+    pub detrended: bool,
+}
+
+impl PureError {
+    /// What the report adds to its noise text when the cycles were detrended.
+    fn trend_note(&self) -> &'static str {
+        if self.detrended {
+            ", a straight line in time taken out of each pose's cycles"
+        } else {
+            ""
+        }
+    }
 }
 
 /// One group's sufficient statistics in the encoder noise's eigenbasis: per direction,
@@ -231,6 +248,7 @@ fn maximise(groups: &[Group]) -> Option<PureError> {
         var_m2: v,
         dof: (2.0 * v * v * info).max(1.0),
         counted: counted as usize,
+        detrended: false,
     })
 }
 
@@ -239,6 +257,45 @@ fn maximise(groups: &[Group]) -> Option<PureError> {
 struct PoseScatter {
     within: Vec<Group>,
     between: Vec<Group>,
+    /// Whether a straight line in time was taken out of some group ([`time_trend`]).
+    detrended: bool,
+}
+
+/// Fewest cycles of a group whose straight line in time is taken out: two degrees of
+/// freedom per axis are left for the scatter.
+const MIN_TREND_CYCLES: usize = 4;
+
+/// The slope in time (m/s) of the residuals `res` of one condition group's cycles, when the
+/// group has [`MIN_TREND_CYCLES`] cycles measured at two or more times: pure error comes
+/// from cycles that agree in every covariate, and the time of a cycle is one. Cycles of a
+/// pose spread over hours take up whatever creeps (a tracker's drift, the arm warming): in
+/// the effect matrix at other sizes (docs/diagnosis-matrix.md, tenth session) a drift of
+/// 0.114 mm/h over the 100 minutes of the ISO cycles doubled the estimate of a 0.02 mm CMM
+/// noise (0.040 mm) and hid what the model missed. The straight line costs one degree of
+/// freedom per axis and leaves the estimate unbiased when nothing creeps.
+fn time_trend(
+    group: &[&Sample],
+    res: &[Vector3<f64>],
+    mean: &Vector3<f64>,
+) -> Option<Vector3<f64>> {
+    if group.len() < MIN_TREND_CYCLES {
+        return None;
+    }
+    let times: Vec<f64> = group.iter().map(|s| s.obs.t_s).collect::<Option<_>>()?;
+    let t_mean = times.iter().sum::<f64>() / times.len() as f64;
+    let stt: f64 = times.iter().map(|t| (t - t_mean).powi(2)).sum();
+    // Times that do not differ (a file whose clock stood still) give no line.
+    let span = times.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
+        - times.iter().cloned().fold(f64::INFINITY, f64::min);
+    if !(span > 0.0 && stt > 0.0) {
+        return None;
+    }
+    let sty: Vector3<f64> = times
+        .iter()
+        .zip(res)
+        .map(|(t, r)| (r - mean) * (t - t_mean))
+        .sum();
+    Some(sty / stt)
 }
 
 fn scatter(model: &dyn Model, p: &[f64], samples: &[Sample], enc: &[f64]) -> PoseScatter {
@@ -256,6 +313,7 @@ fn scatter(model: &dyn Model, p: &[f64], samples: &[Sample], enc: &[f64]) -> Pos
     let mut out = PoseScatter {
         within: Vec::new(),
         between: Vec::new(),
+        detrended: false,
     };
     for (_, conditions) in by_pose {
         let n_all: usize = conditions.iter().map(Vec::len).sum();
@@ -282,14 +340,29 @@ fn scatter(model: &dyn Model, p: &[f64], samples: &[Sample], enc: &[f64]) -> Pos
         let mut enc_sum = Matrix3::zeros();
         for (g, res) in conditions.iter().zip(&residuals) {
             let mean = res.iter().sum::<Vector3<f64>>() / res.len() as f64;
-            let mut sc = Matrix3::zeros();
-            for r in res {
-                sc += (r - mean) * (r - mean).transpose();
-            }
+            let (sc, dof) = match time_trend(g, res, &mean) {
+                Some(slope) => {
+                    out.detrended = true;
+                    let t_mean = g.iter().filter_map(|s| s.obs.t_s).sum::<f64>() / g.len() as f64;
+                    let mut sc = Matrix3::zeros();
+                    for (s, r) in g.iter().zip(res) {
+                        let e = r - mean - slope * (s.obs.t_s.unwrap_or(t_mean) - t_mean);
+                        sc += e * e.transpose();
+                    }
+                    (sc, g.len() - 2)
+                }
+                None => {
+                    let mut sc = Matrix3::zeros();
+                    for r in res {
+                        sc += (r - mean) * (r - mean).transpose();
+                    }
+                    (sc, g.len().saturating_sub(1))
+                }
+            };
             let e = g.iter().map(|s| enc_cov(s)).sum::<Matrix3<f64>>() / g.len() as f64;
             enc_sum += e * g.len() as f64;
-            if g.len() >= 2 {
-                out.within.push(group_of(&sc, (g.len() - 1) as f64, &e));
+            if dof >= 1 {
+                out.within.push(group_of(&sc, dof as f64, &e));
             }
             means.push((mean, g.len()));
         }
@@ -311,6 +384,87 @@ fn scatter(model: &dyn Model, p: &[f64], samples: &[Sample], enc: &[f64]) -> Pos
     out
 }
 
+/// Whether the cycles of the poses measured repeatedly still creep with time under the model
+/// at `p`. Each group's straight line in time ([`time_trend`]) is tested against the
+/// scatter about that line in the same group: Hotelling's T^2 = S_tt b^T S^-1 b of the slope
+/// b, with S the covariance of the residuals about the line (n - 2 degrees of freedom), and
+/// (n - 4) / (3 (n - 2)) T^2 an F(3, n - 4) with no creep (T. W. Anderson, "An Introduction
+/// to Multivariate Statistical Analysis", 3rd ed., section 5.2). Judged against each
+/// group's own scatter, the test needs no model of the noise: against the noise floor's
+/// isotropic CMM noise and the encoders' share, the arm's unmodelled repeatability made it
+/// reject cycles that did not creep (p = 1e-4 in the matrix). The groups' p values are
+/// combined by Fisher's method, -2 sum ln p ~ chi-square(2 G) (R. A. Fisher, "Statistical
+/// Methods for Research Workers", section 21.1). The selection fits the identification
+/// poses, so a creep that shows over the hours of the reference cycles and hardly within
+/// the identification poses (a base frame takes up a slow drift's mean there) is seen only
+/// here.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct CycleTrend {
+    pub p_value: f64,
+    /// Groups of cycles tested.
+    pub groups: usize,
+    /// RMS over the groups of the creep's rate, mm per hour.
+    pub rate_mm_per_h: f64,
+}
+
+/// Fewest cycles of a group whose creep is tested: the F test's second degrees of freedom,
+/// n - 4, then at least 4.
+const MIN_CREEP_CYCLES: usize = 8;
+
+/// Significance below which the cycles' creep makes the structure unexplained. Stricter
+/// than the residual test's 1e-3, so that this second test adds little to the false
+/// alarms: on 300 noise-only campaigns of the ISO design the smallest p was 1.1e-3 (34
+/// below 0.1, 3 below 0.01: the test is calibrated), and at 1e-3 it flagged two right
+/// cases of the 795 of the matrix by chance (p 8.4e-4 and 1.5e-4). A creep that moves
+/// the reference AP is far below it: 0.114 mm/h over the 100 minutes of the ISO cycles
+/// gives p = 6e-40 (docs/diagnosis-matrix.md, tenth session).
+pub(super) const CREEP_P: f64 = 1e-5;
+
+pub(super) fn cycle_trend(model: &dyn Model, p: &[f64], samples: &[Sample]) -> Option<CycleTrend> {
+    let mut fisher = 0.0;
+    let mut groups = 0usize;
+    let mut rate_sq = 0.0;
+    for g in crate::identify::replicate_groups(samples) {
+        if g.len() < MIN_CREEP_CYCLES {
+            continue;
+        }
+        let res: Vec<Vector3<f64>> = g
+            .iter()
+            .map(|s| s.measured - model.position(p, &s.obs))
+            .collect();
+        if !res.iter().all(|r| r.iter().all(|x| x.is_finite())) {
+            continue;
+        }
+        let mean = res.iter().sum::<Vector3<f64>>() / res.len() as f64;
+        let Some(slope) = time_trend(&g, &res, &mean) else {
+            continue;
+        };
+        let times: Vec<f64> = g.iter().filter_map(|s| s.obs.t_s).collect();
+        let t_mean = times.iter().sum::<f64>() / times.len() as f64;
+        let stt: f64 = times.iter().map(|t| (t - t_mean).powi(2)).sum();
+        let n = g.len() as f64;
+        let mut about_line = Matrix3::zeros();
+        for (t, r) in times.iter().zip(&res) {
+            let e = r - mean - slope * (t - t_mean);
+            about_line += e * e.transpose();
+        }
+        let Some(inv) = (about_line / (n - 2.0)).try_inverse() else {
+            continue;
+        };
+        let t2 = stt * (slope.transpose() * inv * slope)[(0, 0)];
+        let f = (n - 4.0) / (3.0 * (n - 2.0)) * t2;
+        let p_g = crate::stats::f_sf(f, 3.0, n - 4.0).max(f64::MIN_POSITIVE);
+        fisher += -2.0 * p_g.ln();
+        groups += 1;
+        rate_sq += (slope.norm() * 1e3 * 3600.0).powi(2);
+    }
+    (groups > 0).then(|| CycleTrend {
+        p_value: crate::stats::chi2_sf(fisher, 2.0 * groups as f64),
+        groups,
+        rate_mm_per_h: (rate_sq / groups as f64).sqrt(),
+    })
+}
+
 /// Pure error of cycles in one condition; and, when the model explains what changes between
 /// the conditions of a pose (the between-condition scatter is no larger than the noise: the
 /// likelihood-ratio test of one variance against two does not reject at `pool_p`, after
@@ -325,7 +479,11 @@ pub(super) fn pure_error(
     pool_p: Option<f64>,
 ) -> Option<(PureError, bool)> {
     let s = scatter(model, p, samples, enc);
-    let within = maximise(&s.within)?;
+    let mark = |mut pe: PureError| {
+        pe.detrended = s.detrended;
+        pe
+    };
+    let within = mark(maximise(&s.within)?);
     let Some(pool_p) = pool_p else {
         return Some((within, false));
     };
@@ -334,7 +492,7 @@ pub(super) fn pure_error(
     };
     let mut all = s.within;
     all.extend(s.between.iter().map(|g| Group { dirs: g.dirs }));
-    let Some(pooled) = maximise(&all) else {
+    let Some(pooled) = maximise(&all).map(mark) else {
         return Some((within, false));
     };
     let separate = log_likelihood(&all[..all.len() - s.between.len()], within.var_m2)
@@ -354,6 +512,98 @@ mod tests {
     use super::*;
     use rand::SeedableRng;
     use rand_distr::{Distribution, Normal};
+
+    /// Five poses measured in 30 cycles each, 40 s apart over 100 minutes (the ISO design of
+    /// the matrix), 0.02 mm CMM noise per axis, exact encoders, and the instrument creeping
+    /// at `rate` (m/s) along `dir`. `timed: false` leaves `t_s` out.
+    fn creeping_cycles(
+        rate: f64,
+        timed: bool,
+        seed: u64,
+    ) -> (Box<dyn Model>, Vec<f64>, Vec<Sample>) {
+        let model = crate::model_by_name("hybrid").unwrap();
+        let p = crate::params::ParameterSet::nominal(model.parameters()).si();
+        let poses = [
+            [0.0, 90.0, 10.0],
+            [20.0, 80.0, 0.0],
+            [-20.0, 100.0, 20.0],
+            [40.0, 95.0, 5.0],
+            [-40.0, 85.0, 15.0],
+        ];
+        let dir = Vector3::new(0.8, -0.4, 0.45).normalize();
+        let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+        let cmm = Normal::new(0.0, 0.02e-3).unwrap();
+        let mut samples = Vec::new();
+        for c in 0..30u32 {
+            for (k, q) in poses.iter().enumerate() {
+                let t = 40.0 * (samples.len() as f64);
+                let mut obs = crate::model::Observation::from_joints(
+                    q.iter().map(|d: &f64| d.to_radians()).collect(),
+                );
+                obs.t_s = timed.then_some(t);
+                let noise = Vector3::from_fn(|_, _| cmm.sample(&mut rng));
+                let measured = model.position(&p, &obs) + noise + dir * rate * t;
+                samples.push(Sample {
+                    pose: format!("R{}", k + 1),
+                    cycle: c + 1,
+                    obs,
+                    measured,
+                    std_m: None,
+                });
+            }
+        }
+        (model, p, samples)
+    }
+
+    /// Pure error takes a straight line in time out of each pose's cycles: a creep of
+    /// 0.085 mm/h (slower than the 0.114 mm/h that doubled the estimate in the varied
+    /// matrix) leaves the
+    /// 0.02 mm noise recovered within 15 % (a chi-square of about 140 degrees of freedom
+    /// scatters by 6 % in its square root; 15 % is over two of those), and the creep test
+    /// rejects below [`CREEP_P`]. Without the times, the same cycles give more than 1.3 times the
+    /// noise (what the estimate was before: 0.030 mm; the ramp's 0.14 mm over the cycles
+    /// adds its 1/sqrt(12) per direction), and without a creep the test does not reject at
+    /// the diagnosis' 1e-3.
+    #[test]
+    fn a_creep_between_the_cycles_is_taken_out_of_the_pure_error_and_tested() {
+        let rate = 0.085e-3 / 3600.0;
+        let enc = [0.0; 3];
+        let (m, p, timed) = creeping_cycles(rate, true, 11);
+        let (pe, _) = pure_error(m.as_ref(), &p, &timed, &enc, None).unwrap();
+        assert!(pe.detrended);
+        assert!(
+            (pe.var_m2.sqrt() / 0.02e-3 - 1.0).abs() < 0.15,
+            "{:e}",
+            pe.var_m2.sqrt()
+        );
+        let trend = cycle_trend(m.as_ref(), &p, &timed).unwrap();
+        assert_eq!(trend.groups, 5);
+        assert!(trend.p_value < CREEP_P, "{trend:?}");
+        assert!(
+            (trend.rate_mm_per_h / 0.085 - 1.0).abs() < 0.15,
+            "{trend:?}"
+        );
+
+        let (m, p, untimed) = creeping_cycles(rate, false, 11);
+        let (plain, _) = pure_error(m.as_ref(), &p, &untimed, &enc, None).unwrap();
+        assert!(!plain.detrended);
+        assert!(
+            plain.var_m2.sqrt() > 1.3 * 0.02e-3,
+            "{:e}",
+            plain.var_m2.sqrt()
+        );
+        assert!(cycle_trend(m.as_ref(), &p, &untimed).is_none());
+
+        let (m, p, still) = creeping_cycles(0.0, true, 11);
+        let (pe, _) = pure_error(m.as_ref(), &p, &still, &enc, None).unwrap();
+        assert!(
+            (pe.var_m2.sqrt() / 0.02e-3 - 1.0).abs() < 0.15,
+            "{:e}",
+            pe.var_m2.sqrt()
+        );
+        let trend = cycle_trend(m.as_ref(), &p, &still).unwrap();
+        assert!(trend.p_value > 1e-3, "{trend:?}");
+    }
 
     /// Groups with a known noise and strong anisotropic encoder noise: the estimate is
     /// unbiased within its own standard error, and scatters less than the moment estimate

@@ -278,6 +278,11 @@ pub struct DiagnoseReport {
     pub unexplained_poses: Vec<PoseResidual>,
     /// p value of the overall chi-square test of the final residual against the noise floor.
     pub residual_p_value: Option<f64>,
+    /// p value of the test that the repeated cycles do not creep with time under the model
+    /// kept (straight lines in time against the noise floor); absent without timed cycles
+    /// or a noise floor from them. Below 1e-5 it makes `unexplained` true.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cycle_trend_p_value: Option<f64>,
     pub nominal: DiagnoseBlock,
     pub before: DiagnoseBlock,
     pub after: DiagnoseBlock,

@@ -3,6 +3,7 @@
 mod core;
 mod diagnose;
 mod export;
+mod matrix;
 mod measure;
 mod requests;
 mod robots;

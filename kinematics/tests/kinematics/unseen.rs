@@ -29,17 +29,34 @@ pub fn campaign(world: &World, design: Design, seed: u64) -> ArmData {
 /// The hybrid model with these library effects, identified on the campaign's identification
 /// poses; returns the reference AP mean (mm) of the fit.
 pub fn declared_fit_ap(data: &ArmData, effects: &[&str]) -> f64 {
-    let joints: Vec<String> = ["phi0", "phi1", "phi4"].map(String::from).to_vec();
     let lib = library_effects();
-    let effs: Vec<Effect> = effects
+    let truth: Vec<TrueEffect> = effects
         .iter()
         .map(|n| {
+            lib.iter()
+                .find(|(m, _)| m == n)
+                .expect("a library effect")
+                .1
+                .clone()
+        })
+        .collect();
+    declared_world_fit_ap(data, effects, &truth)
+}
+
+/// [`declared_fit_ap`] for world effects of any size and order: `names[i]` is the library
+/// effect `truth[i]` is found as.
+pub fn declared_world_fit_ap(data: &ArmData, names: &[&str], truth: &[TrueEffect]) -> f64 {
+    let joints: Vec<String> = ["phi0", "phi1", "phi4"].map(String::from).to_vec();
+    let effs: Vec<Effect> = names
+        .iter()
+        .zip(truth)
+        .map(|(n, e)| {
             // The true structure, orders included: a transmission error is declared with
             // the harmonic order the world has (the effect's default, order 1, is not it).
-            let orders = lib.iter().find(|(m, _)| m == n).and_then(|(_, e)| match e {
+            let orders = match e {
                 TrueEffect::Transmission { order, .. } => Some(vec![*order]),
                 _ => None,
-            });
+            };
             let spec = EffectSpec {
                 name: n.to_string(),
                 orders,
@@ -200,218 +217,6 @@ pub fn library_effects() -> Vec<(&'static str, TrueEffect)> {
 
 pub fn run_diagnosis(data: &ArmData) -> kinematics::diagnose::DiagnoseReport {
     diagnose_samples("hybrid", &data.identification, &data.reference)
-}
-
-/// Whether a design can show the effect at all: the ISO cycle design has no payload and a
-/// constant temperature.
-fn observable(effect: &str, design: Design) -> bool {
-    !(design == Design::IsoCycles && matches!(effect, "payload" | "thermal"))
-}
-
-/// One case of the matrix: a world with `truth` effects, diagnosed blind.
-#[derive(Debug, Clone)]
-pub struct CaseOutcome {
-    pub design: Design,
-    pub truth: Vec<&'static str>,
-    pub seed: u64,
-    pub found: Vec<String>,
-    /// True effects not found but reported as a rival of an ambiguous step.
-    pub as_rival: Vec<String>,
-    pub ap_before: f64,
-    pub ap_after: f64,
-    pub ap_declared: f64,
-    pub cmm_mm: Option<f64>,
-    pub unexplained: bool,
-}
-
-impl CaseOutcome {
-    /// Issue 15's acceptance of one case: the exact effects (a confusable one counts when the
-    /// step says it is ambiguous with the true one among its rivals), reference AP after
-    /// within 1.3x of the declared true structure and never above the AP before, nothing
-    /// unexplained.
-    pub fn right(&self) -> bool {
-        let mut want: Vec<String> = self.truth.iter().map(|s| s.to_string()).collect();
-        want.sort();
-        let extra = self.found.iter().filter(|f| !want.contains(f)).count();
-        let missing: Vec<&String> = want.iter().filter(|w| !self.found.contains(w)).collect();
-        // Each missing true effect must stand as a rival of one extra effect found instead.
-        let replaced = missing.iter().all(|m| self.as_rival.contains(m));
-        replaced
-            && extra <= missing.len()
-            && self.ap_after <= 1.3 * self.ap_declared.max(1e-9)
-            && self.ap_after <= self.ap_before + 1e-9
-            && !self.unexplained
-    }
-
-    /// The CMM noise the diagnosis reports against the world's 0.02 mm: within 30 %.
-    pub fn noise_right(&self) -> bool {
-        self.cmm_mm.is_some_and(|c| (c / 0.02 - 1.0).abs() <= 0.3)
-    }
-}
-
-pub fn run_case(truth: &[&'static str], design: Design, seed: u64) -> CaseOutcome {
-    let lib = library_effects();
-    let effects: Vec<TrueEffect> = truth
-        .iter()
-        .map(|n| {
-            lib.iter()
-                .find(|(m, _)| m == n)
-                .expect("a library effect")
-                .1
-                .clone()
-        })
-        .collect();
-    let world = World::new(effects);
-    let data = campaign(&world, design, seed);
-    let r = run_diagnosis(&data);
-    let as_rival: Vec<String> = r
-        .steps
-        .iter()
-        .filter(|s| s.ambiguous)
-        .flat_map(|s| s.rivals.iter().map(|v| v.effect.clone()))
-        .filter(|e| truth.contains(&e.as_str()))
-        .collect();
-    CaseOutcome {
-        design,
-        truth: truth.to_vec(),
-        seed,
-        found: r.effects.clone(),
-        as_rival,
-        ap_before: r.before.reference.ap_mean_mm,
-        ap_after: r.after.reference.ap_mean_mm,
-        ap_declared: declared_fit_ap(&data, truth),
-        cmm_mm: r.cmm_noise_mm,
-        unexplained: r.unexplained,
-    }
-}
-
-/// The matrix' cases: no effect, every effect alone, every pair, in both designs, where the
-/// design can show them; `seeds` seeds each.
-pub fn matrix_cases(seeds: u64, pairs: bool) -> Vec<(Vec<&'static str>, Design, u64)> {
-    let names: Vec<&'static str> = library_effects().iter().map(|(n, _)| *n).collect();
-    let mut sets: Vec<Vec<&'static str>> = vec![vec![]];
-    sets.extend(names.iter().map(|n| vec![*n]));
-    if pairs {
-        for i in 0..names.len() {
-            for j in i + 1..names.len() {
-                sets.push(vec![names[i], names[j]]);
-            }
-        }
-    }
-    let mut cases = Vec::new();
-    for design in [Design::IsoCycles, Design::Shuffled] {
-        for (k, set) in sets.iter().enumerate() {
-            if !set.iter().all(|e| observable(e, design)) {
-                continue;
-            }
-            for s in 0..seeds {
-                cases.push((set.clone(), design, 1000 + 17 * k as u64 + s));
-            }
-        }
-    }
-    cases
-}
-
-/// Runs cases on two threads (the suite's machine has two cores).
-pub fn run_cases(cases: &[(Vec<&'static str>, Design, u64)]) -> Vec<CaseOutcome> {
-    let half = cases.len().div_ceil(2);
-    std::thread::scope(|scope| {
-        let handles: Vec<_> = cases
-            .chunks(half.max(1))
-            .map(|chunk| {
-                scope.spawn(move || {
-                    chunk
-                        .iter()
-                        .map(|(t, d, s)| run_case(t, *d, *s))
-                        .collect::<Vec<_>>()
-                })
-            })
-            .collect();
-        handles
-            .into_iter()
-            .flat_map(|h| h.join().expect("a case panicked"))
-            .collect()
-    })
-}
-
-fn print_failures(outcomes: &[CaseOutcome]) {
-    for o in outcomes.iter().filter(|o| !o.right() || !o.noise_right()) {
-        eprintln!(
-            "{:?} {:?} seed {}: found {:?} (rivals {:?}), AP {:.4} -> {:.4} (declared {:.4}), CMM {:?}, unexplained {}",
-            o.design, o.truth, o.seed, o.found, o.as_rival, o.ap_before, o.ap_after, o.ap_declared, o.cmm_mm, o.unexplained
-        );
-    }
-}
-
-/// Issue 15's matrix, singles: no effect, every library effect alone, 5 seeds, both designs.
-/// Bounds from the issue: >= 95 % right, the noise within 30 % in every case.
-#[test]
-fn matrix_of_single_effects_on_an_independent_simulator() {
-    let outcomes = run_cases(&matrix_cases(5, false));
-    print_failures(&outcomes);
-    let right = outcomes.iter().filter(|o| o.right()).count();
-    let n = outcomes.len();
-    assert!(
-        right as f64 >= 0.95 * n as f64,
-        "{right} of {n} cases right"
-    );
-    let noise = outcomes.iter().filter(|o| o.noise_right()).count();
-    assert_eq!(noise, n, "noise floor off in {} of {n} cases", n - noise);
-}
-
-#[test]
-#[ignore = "the study of docs/diagnosis-matrix.md: cargo test --release -p kinematics --test kinematics matrix_study -- --ignored --nocapture"]
-fn matrix_study() {
-    let seeds = std::env::var("SEEDS")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(5);
-    // MATRIX_ONLY=scale,transmission: only the cases with an effect whose name contains one
-    // of these (a quick look at one group).
-    let only: Vec<String> = std::env::var("MATRIX_ONLY")
-        .map(|s| s.split(',').map(str::to_string).collect())
-        .unwrap_or_default();
-    let cases: Vec<_> = matrix_cases(seeds, true)
-        .into_iter()
-        .filter(|(t, _, _)| {
-            only.is_empty()
-                || t.iter()
-                    .any(|e| only.iter().any(|o| e.contains(o.as_str())))
-        })
-        .collect();
-    let outcomes = run_cases(&cases);
-    print_failures(&outcomes);
-    for design in [Design::IsoCycles, Design::Shuffled] {
-        let of: Vec<&CaseOutcome> = outcomes.iter().filter(|o| o.design == design).collect();
-        for size in 0..=2 {
-            let c: Vec<&&CaseOutcome> = of.iter().filter(|o| o.truth.len() == size).collect();
-            if c.is_empty() {
-                continue;
-            }
-            let right = c.iter().filter(|o| o.right()).count();
-            let noise = c.iter().filter(|o| o.noise_right()).count();
-            let ratio = |o: &&&CaseOutcome| o.ap_after / o.ap_declared;
-            let worst = c.iter().map(ratio).fold(0.0, f64::max);
-            let worst_right = c
-                .iter()
-                .filter(|o| o.right())
-                .map(ratio)
-                .fold(0.0, f64::max);
-            let over = c.iter().filter(|o| ratio(o) > 1.3).count();
-            let worse = c.iter().filter(|o| o.ap_after > o.ap_before).count();
-            println!(
-                "| {design:?} | {size} | {} | {right} ({:.1} %) | {noise} | {worst:.2} | {worst_right:.2} | {over} | {worse} |",
-                c.len(),
-                100.0 * right as f64 / c.len() as f64
-            );
-            for o in c.iter().filter(|o| ratio(o) > 1.3) {
-                eprintln!(
-                    "AP over 1.3x: {:?} {:?} seed {}: found {:?}, right {}, AP {:.4} -> {:.4} (declared {:.4})",
-                    o.design, o.truth, o.seed, o.found, o.right(), o.ap_before, o.ap_after, o.ap_declared
-                );
-            }
-        }
-    }
 }
 
 /// `evaluate --rebase`: a calibration made with the tracker in one place, checked on a
@@ -718,104 +523,6 @@ fn a_same_setup_validation_row_takes_the_frame_of_its_own_setup() {
     );
 }
 
-/// One case of the matrix, in detail: `CASE=transmission_phi1,drift DESIGN=iso SEED=1918
-/// cargo test --release -p kinematics --test kinematics one_matrix_case -- --ignored
-/// --nocapture`. Prints what was kept, each step's orders and held-out error, and the AP of
-/// the declared structure beside the diagnosis' (docs/diagnosis-matrix.md, fifth session).
-#[test]
-#[ignore = "a look at one case of the matrix study (CASE, DESIGN=iso|shuffled, SEED)"]
-fn one_matrix_case() {
-    let names = std::env::var("CASE").unwrap_or_else(|_| "transmission_phi1,drift".into());
-    let lib = library_effects();
-    let truth: Vec<&'static str> = names
-        .split(',')
-        .map(|n| {
-            lib.iter()
-                .find(|(m, _)| *m == n)
-                .expect("a library effect")
-                .0
-        })
-        .collect();
-    let design = match std::env::var("DESIGN").as_deref() {
-        Ok("shuffled") => Design::Shuffled,
-        _ => Design::IsoCycles,
-    };
-    let seed = std::env::var("SEED")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(1918);
-    let effects: Vec<TrueEffect> = truth
-        .iter()
-        .map(|n| lib.iter().find(|(m, _)| m == n).unwrap().1.clone())
-        .collect();
-    let world = World::new(effects);
-    let data = campaign(&world, design, seed);
-    let r = run_diagnosis(&data);
-    println!("truth {truth:?} {design:?} seed {seed}");
-    println!("kept {:?} specs {:?}", r.effects, r.effect_specs);
-    for s in &r.steps {
-        println!(
-            "step {} orders {:?} params {} held-out {:.4} ident {:.4} ambiguous {} rivals {:?}",
-            s.effect,
-            s.orders,
-            s.params,
-            s.heldout_rms_mm,
-            s.ident_rms_mm,
-            s.ambiguous,
-            s.rivals.iter().map(|v| v.label()).collect::<Vec<_>>()
-        );
-    }
-    println!(
-        "AP before {:.4} after {:.4} declared {:.4}; unexplained {}",
-        r.before.reference.ap_mean_mm,
-        r.after.reference.ap_mean_mm,
-        declared_fit_ap(&data, &truth),
-        r.unexplained
-    );
-    println!(
-        "noise {:?} ({:?}), residual p {:?}, poses flagged {:?}",
-        r.cmm_noise_mm,
-        r.noise_floor_source,
-        r.residual_p_value,
-        r.unexplained_poses
-            .iter()
-            .map(|p| format!("{} {:.4} mm p {:.1e}", p.pose, p.residual_mm, p.p_value))
-            .collect::<Vec<_>>()
-    );
-    for p in &r.after.reference.points {
-        println!("  {} AP {:.4}", p.pose, p.ap_mm);
-    }
-    // What the candidates not added showed at their best step (lowest BIC).
-    for c in r.candidates.iter().filter(|c| c.applicable && !c.added) {
-        if let Some(e) = &c.evidence {
-            println!(
-                "  not added {}: dBIC {:.1} p {:.1e} gain {:.3} breadth {:.3} sign p {:.1e} ({}/{})",
-                c.effect,
-                e.delta_bic,
-                e.p_value,
-                e.heldout_gain,
-                e.breadth,
-                e.sign_p_value,
-                e.improved_poses,
-                e.active_poses
-            );
-        }
-    }
-    // The diagnosis' own specs, fitted afresh with every sample: tells a different structure
-    // (orders) from a different fit of the same structure.
-    let joints: Vec<String> = ["phi0", "phi1", "phi4"].map(String::from).to_vec();
-    let effs: Vec<Effect> = r
-        .effect_specs
-        .iter()
-        .map(|spec| Effect::from_spec(spec, &joints).unwrap())
-        .collect();
-    let m = Augmented::new("hybrid", effs).unwrap();
-    println!(
-        "the kept specs fitted afresh: AP {:.4}",
-        declared_ap(&m, &data.identification, &data.reference)
-    );
-}
-
 /// Issue 19: level 3 on a sag it did not make. The world's gravity is lumped drive
 /// compliances of phi1 and phi4 under assumed link masses and a tilt of the base bearing
 /// (`world.rs`), not `ArmStiffness`. Level 3 (the stiffness model's sag added, eq. 4.51) must
@@ -875,5 +582,36 @@ fn level_3_and_the_gravity_effect_on_a_sag_the_stiffness_model_did_not_make() {
     assert!(
         diag <= 1.5 * declared,
         "the gravity effect {diag} is not within 1.5x of the true structure {declared}"
+    );
+}
+
+/// A drift too slow to pass the selection's breadth test on the identification poses (a
+/// base frame takes up its mean over their 40 minutes) still moves the reference poses,
+/// measured over the next 100 minutes: the case of the varied matrix (ISO design, a
+/// backlash of phi1 at twice the matrix' size, a drift of 0.114 mm/h, seed 8019) where the
+/// cycles' scatter had been taken for a CMM noise of 0.040 mm (the world's is 0.02 mm) and
+/// nothing was called unexplained while the AP stayed four times the declared fit's.
+/// Now the pure error takes a straight line in time out of each pose's cycles (the noise
+/// within the matrix' 30 %), and the cycles' creep is reported as structure.
+#[test]
+fn a_drift_that_shows_in_the_reference_cycles_is_not_taken_for_noise() {
+    use super::matrix::resized;
+    let lib = library_effects();
+    let of = |n: &str| lib.iter().find(|(m, _)| *m == n).unwrap().1.clone();
+    let world = World::new(vec![
+        resized(&of("backlash_phi1"), 1.956, 1.0, 0),
+        resized(&of("drift"), 0.423, 1.0, 0),
+    ]);
+    let data = campaign(&world, Design::IsoCycles, 8019);
+    let r = run_diagnosis(&data);
+    let cmm = r.cmm_noise_mm.expect("a noise floor from the cycles");
+    assert!((cmm / 0.02 - 1.0).abs() <= 0.3, "CMM noise {cmm} mm");
+    let p = r.cycle_trend_p_value.expect("timed cycles are tested");
+    assert!(p < 1e-5, "creep p {p:e}");
+    assert!(r.unexplained);
+    assert!(
+        r.warnings.iter().any(|w| w.contains("creep with time")),
+        "{:?}",
+        r.warnings
     );
 }

@@ -1,0 +1,551 @@
+//! The effect matrix of docs/diagnosis-matrix.md: every library effect alone and every pair,
+//! in the ISO 9283 cycle order and shuffled, made by the independent simulator of `world.rs`
+//! and diagnosed blind; the suite's test of the single effects, the full study, the study at
+//! other sizes and orders, and a look at one case.
+
+use kinematics::effects::{Augmented, Effect};
+
+use super::diagnose::declared_ap;
+use super::unseen::{campaign, declared_world_fit_ap, library_effects, run_diagnosis};
+use super::world::{Design, TrueEffect, World};
+
+/// Whether a design can show the effect at all: the ISO cycle design has no payload and a
+/// constant temperature.
+fn observable(effect: &str, design: Design) -> bool {
+    !(design == Design::IsoCycles && matches!(effect, "payload" | "thermal"))
+}
+
+/// One case of the matrix: a world with `truth` effects, diagnosed blind.
+#[derive(Debug, Clone)]
+pub struct CaseOutcome {
+    pub design: Design,
+    pub truth: Vec<&'static str>,
+    pub seed: u64,
+    pub found: Vec<String>,
+    /// True effects not found but reported as a rival of an ambiguous step.
+    pub as_rival: Vec<String>,
+    pub ap_before: f64,
+    pub ap_after: f64,
+    pub ap_declared: f64,
+    pub cmm_mm: Option<f64>,
+    pub unexplained: bool,
+}
+
+impl CaseOutcome {
+    /// Issue 15's acceptance of one case: the exact effects (a confusable one counts when the
+    /// step says it is ambiguous with the true one among its rivals), reference AP after
+    /// within 1.3x of the declared true structure and never above the AP before, nothing
+    /// unexplained.
+    pub fn right(&self) -> bool {
+        let mut want: Vec<String> = self.truth.iter().map(|s| s.to_string()).collect();
+        want.sort();
+        let extra = self.found.iter().filter(|f| !want.contains(f)).count();
+        let missing: Vec<&String> = want.iter().filter(|w| !self.found.contains(w)).collect();
+        // Each missing true effect must stand as a rival of one extra effect found instead.
+        let replaced = missing.iter().all(|m| self.as_rival.contains(m));
+        replaced
+            && extra <= missing.len()
+            && self.ap_after <= 1.3 * self.ap_declared.max(1e-9)
+            && self.ap_after <= self.ap_before + 1e-9
+            && !self.unexplained
+    }
+
+    /// The CMM noise the diagnosis reports against the world's 0.02 mm: within 30 %.
+    pub fn noise_right(&self) -> bool {
+        self.cmm_mm.is_some_and(|c| (c / 0.02 - 1.0).abs() <= 0.3)
+    }
+}
+
+pub fn run_case(truth: &[&'static str], design: Design, seed: u64) -> CaseOutcome {
+    let lib = library_effects();
+    let effects: Vec<TrueEffect> = truth
+        .iter()
+        .map(|n| {
+            lib.iter()
+                .find(|(m, _)| m == n)
+                .expect("a library effect")
+                .1
+                .clone()
+        })
+        .collect();
+    run_world_case(truth, effects, design, seed)
+}
+
+/// One case with world effects of any size and order; `truth[i]` names the library effect
+/// `effects[i]` should be found as.
+pub fn run_world_case(
+    truth: &[&'static str],
+    effects: Vec<TrueEffect>,
+    design: Design,
+    seed: u64,
+) -> CaseOutcome {
+    let world = World::new(effects.clone());
+    let data = campaign(&world, design, seed);
+    let r = run_diagnosis(&data);
+    let as_rival: Vec<String> = r
+        .steps
+        .iter()
+        .filter(|s| s.ambiguous)
+        .flat_map(|s| s.rivals.iter().map(|v| v.effect.clone()))
+        .filter(|e| truth.contains(&e.as_str()))
+        .collect();
+    CaseOutcome {
+        design,
+        truth: truth.to_vec(),
+        seed,
+        found: r.effects.clone(),
+        as_rival,
+        ap_before: r.before.reference.ap_mean_mm,
+        ap_after: r.after.reference.ap_mean_mm,
+        ap_declared: declared_world_fit_ap(&data, truth, &effects),
+        cmm_mm: r.cmm_noise_mm,
+        unexplained: r.unexplained,
+    }
+}
+
+/// The matrix' cases: no effect, every effect alone, every pair, in both designs, where the
+/// design can show them; `seeds` seeds each.
+pub fn matrix_cases(seeds: u64, pairs: bool) -> Vec<(Vec<&'static str>, Design, u64)> {
+    let names: Vec<&'static str> = library_effects().iter().map(|(n, _)| *n).collect();
+    let mut sets: Vec<Vec<&'static str>> = vec![vec![]];
+    sets.extend(names.iter().map(|n| vec![*n]));
+    if pairs {
+        for i in 0..names.len() {
+            for j in i + 1..names.len() {
+                sets.push(vec![names[i], names[j]]);
+            }
+        }
+    }
+    let mut cases = Vec::new();
+    for design in [Design::IsoCycles, Design::Shuffled] {
+        for (k, set) in sets.iter().enumerate() {
+            if !set.iter().all(|e| observable(e, design)) {
+                continue;
+            }
+            for s in 0..seeds {
+                cases.push((set.clone(), design, 1000 + 17 * k as u64 + s));
+            }
+        }
+    }
+    cases
+}
+
+/// Runs cases on two threads (the suite's machine has two cores).
+pub fn run_cases(cases: &[(Vec<&'static str>, Design, u64)]) -> Vec<CaseOutcome> {
+    let half = cases.len().div_ceil(2);
+    std::thread::scope(|scope| {
+        let handles: Vec<_> = cases
+            .chunks(half.max(1))
+            .map(|chunk| {
+                scope.spawn(move || {
+                    chunk
+                        .iter()
+                        .map(|(t, d, s)| run_case(t, *d, *s))
+                        .collect::<Vec<_>>()
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .flat_map(|h| h.join().expect("a case panicked"))
+            .collect()
+    })
+}
+
+fn print_failures(outcomes: &[CaseOutcome]) {
+    for o in outcomes.iter().filter(|o| !o.right() || !o.noise_right()) {
+        eprintln!(
+            "{:?} {:?} seed {}: found {:?} (rivals {:?}), AP {:.4} -> {:.4} (declared {:.4}), CMM {:?}, unexplained {}",
+            o.design, o.truth, o.seed, o.found, o.as_rival, o.ap_before, o.ap_after, o.ap_declared, o.cmm_mm, o.unexplained
+        );
+    }
+}
+
+/// Issue 15's matrix, singles: no effect, every library effect alone, 5 seeds, both designs.
+/// Bounds from the issue: >= 95 % right, the noise within 30 % in every case.
+#[test]
+fn matrix_of_single_effects_on_an_independent_simulator() {
+    let outcomes = run_cases(&matrix_cases(5, false));
+    print_failures(&outcomes);
+    let right = outcomes.iter().filter(|o| o.right()).count();
+    let n = outcomes.len();
+    assert!(
+        right as f64 >= 0.95 * n as f64,
+        "{right} of {n} cases right"
+    );
+    let noise = outcomes.iter().filter(|o| o.noise_right()).count();
+    assert_eq!(noise, n, "noise floor off in {} of {n} cases", n - noise);
+}
+
+#[test]
+#[ignore = "the study of docs/diagnosis-matrix.md: cargo test --release -p kinematics --test kinematics matrix_study -- --ignored --nocapture"]
+fn matrix_study() {
+    let seeds = std::env::var("SEEDS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(5);
+    // MATRIX_ONLY=scale,transmission: only the cases with an effect whose name contains one
+    // of these (a quick look at one group).
+    let only: Vec<String> = std::env::var("MATRIX_ONLY")
+        .map(|s| s.split(',').map(str::to_string).collect())
+        .unwrap_or_default();
+    let cases: Vec<_> = matrix_cases(seeds, true)
+        .into_iter()
+        .filter(|(t, _, _)| {
+            only.is_empty()
+                || t.iter()
+                    .any(|e| only.iter().any(|o| e.contains(o.as_str())))
+        })
+        .collect();
+    let outcomes = run_cases(&cases);
+    print_failures(&outcomes);
+    for design in [Design::IsoCycles, Design::Shuffled] {
+        let of: Vec<&CaseOutcome> = outcomes.iter().filter(|o| o.design == design).collect();
+        for size in 0..=2 {
+            let c: Vec<&&CaseOutcome> = of.iter().filter(|o| o.truth.len() == size).collect();
+            if c.is_empty() {
+                continue;
+            }
+            let right = c.iter().filter(|o| o.right()).count();
+            let noise = c.iter().filter(|o| o.noise_right()).count();
+            let ratio = |o: &&&CaseOutcome| o.ap_after / o.ap_declared;
+            let worst = c.iter().map(ratio).fold(0.0, f64::max);
+            let worst_right = c
+                .iter()
+                .filter(|o| o.right())
+                .map(ratio)
+                .fold(0.0, f64::max);
+            let over = c.iter().filter(|o| ratio(o) > 1.3).count();
+            let worse = c.iter().filter(|o| o.ap_after > o.ap_before).count();
+            println!(
+                "| {design:?} | {size} | {} | {right} ({:.1} %) | {noise} | {worst:.2} | {worst_right:.2} | {over} | {worse} |",
+                c.len(),
+                100.0 * right as f64 / c.len() as f64
+            );
+            for o in c.iter().filter(|o| ratio(o) > 1.3) {
+                eprintln!(
+                    "AP over 1.3x: {:?} {:?} seed {}: found {:?}, right {}, AP {:.4} -> {:.4} (declared {:.4})",
+                    o.design, o.truth, o.seed, o.found, o.right(), o.ap_before, o.ap_after, o.ap_declared
+                );
+            }
+        }
+    }
+}
+
+/// A library effect at another size and, for a transmission error, another harmonic order:
+/// `factor` scales every coefficient, `sign` flips those that may take either sign (a
+/// backlash, a compliance and a payload's bending stay positive).
+pub fn resized(effect: &TrueEffect, factor: f64, sign: f64, order: u32) -> TrueEffect {
+    let f = factor;
+    let fs = factor * sign;
+    match *effect {
+        TrueEffect::Backlash { joint, b_deg } => TrueEffect::Backlash {
+            joint,
+            b_deg: b_deg * f,
+        },
+        TrueEffect::Transmission {
+            joint,
+            a_deg,
+            b_deg,
+            ..
+        } => TrueEffect::Transmission {
+            joint,
+            order,
+            a_deg: a_deg * fs,
+            b_deg: b_deg * fs,
+        },
+        TrueEffect::Scale { joint, s } => TrueEffect::Scale { joint, s: s * fs },
+        TrueEffect::Drift { v_mm_per_h } => TrueEffect::Drift {
+            v_mm_per_h: v_mm_per_h.map(|v| v * fs),
+        },
+        TrueEffect::Thermal { alpha_ppm_per_k } => TrueEffect::Thermal {
+            alpha_ppm_per_k: alpha_ppm_per_k * fs,
+        },
+        TrueEffect::Gravity {
+            c1_deg_per_nm,
+            c4_deg_per_nm,
+            tilt_deg_per_nm,
+        } => TrueEffect::Gravity {
+            c1_deg_per_nm: c1_deg_per_nm * f,
+            c4_deg_per_nm: c4_deg_per_nm * f,
+            tilt_deg_per_nm: tilt_deg_per_nm * f,
+        },
+        TrueEffect::Payload {
+            c1_deg_per_nm,
+            c4_deg_per_nm,
+        } => TrueEffect::Payload {
+            c1_deg_per_nm: c1_deg_per_nm * f,
+            c4_deg_per_nm: c4_deg_per_nm * f,
+        },
+    }
+}
+
+/// The matrix at sizes and orders it was not run at: every library effect alone and
+/// `VARIED_PAIRS` random pairs per design (default 30), each effect scaled by a factor drawn
+/// log-uniformly in 0.4..3 with a random sign, each transmission error of a random order 1 to
+/// 4 (the matrix has orders 2 and 3 only). The same acceptance as the matrix. Not in the
+/// suite: a study of how far the diagnosis carries beyond the sizes it was tried at.
+#[test]
+#[ignore = "cargo test --release -p kinematics --test kinematics varied_matrix_study -- --ignored --nocapture"]
+fn varied_matrix_study() {
+    use rand::rngs::StdRng;
+    use rand::{Rng, SeedableRng};
+    let seeds: u64 = std::env::var("SEEDS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(3);
+    let pairs: usize = std::env::var("VARIED_PAIRS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(30);
+    let lib = library_effects();
+    let mut rng = StdRng::seed_from_u64(7000);
+    let draw = |e: &TrueEffect, rng: &mut StdRng| {
+        let factor = (rng.random_range(0.4f64.ln()..3f64.ln())).exp();
+        let sign = if rng.random_bool(0.5) { 1.0 } else { -1.0 };
+        resized(e, factor, sign, rng.random_range(1..=4))
+    };
+    let mut cases: Vec<(Vec<&'static str>, Vec<TrueEffect>, Design, u64)> = Vec::new();
+    for design in [Design::IsoCycles, Design::Shuffled] {
+        for (k, (name, e)) in lib.iter().enumerate() {
+            if !observable(name, design) {
+                continue;
+            }
+            for s in 0..seeds {
+                let eff = draw(e, &mut rng);
+                cases.push((vec![*name], vec![eff], design, 7000 + 31 * k as u64 + s));
+            }
+        }
+        let mut n = 0;
+        while n < pairs {
+            let i = rng.random_range(0..lib.len());
+            let j = rng.random_range(0..lib.len());
+            if i == j || !observable(lib[i].0, design) || !observable(lib[j].0, design) {
+                continue;
+            }
+            let effs = vec![draw(&lib[i].1, &mut rng), draw(&lib[j].1, &mut rng)];
+            cases.push((vec![lib[i].0, lib[j].0], effs, design, 8000 + n as u64));
+            n += 1;
+        }
+    }
+    let half = cases.len().div_ceil(2);
+    let outcomes: Vec<(CaseOutcome, Vec<TrueEffect>)> = std::thread::scope(|scope| {
+        let handles: Vec<_> = cases
+            .chunks(half.max(1))
+            .map(|chunk| {
+                scope.spawn(move || {
+                    chunk
+                        .iter()
+                        .map(|(t, e, d, s)| (run_world_case(t, e.clone(), *d, *s), e.clone()))
+                        .collect::<Vec<_>>()
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .flat_map(|h| h.join().expect("a case panicked"))
+            .collect()
+    });
+    for (o, e) in outcomes
+        .iter()
+        .filter(|(o, _)| !o.right() || !o.noise_right())
+    {
+        eprintln!(
+            "{:?} {:?} seed {}: found {:?} (rivals {:?}), AP {:.4} -> {:.4} (declared {:.4}), CMM {:?}, unexplained {}\n    world {:?}",
+            o.design, o.truth, o.seed, o.found, o.as_rival, o.ap_before, o.ap_after, o.ap_declared, o.cmm_mm, o.unexplained, e
+        );
+    }
+    for design in [Design::IsoCycles, Design::Shuffled] {
+        for size in 1..=2 {
+            let c: Vec<&CaseOutcome> = outcomes
+                .iter()
+                .map(|(o, _)| o)
+                .filter(|o| o.design == design && o.truth.len() == size)
+                .collect();
+            let right = c.iter().filter(|o| o.right()).count();
+            let noise = c.iter().filter(|o| o.noise_right()).count();
+            let over = c
+                .iter()
+                .filter(|o| o.ap_after > 1.3 * o.ap_declared)
+                .count();
+            println!(
+                "| {design:?} | {size} | {} | {right} ({:.1} %) | {noise} | {over} |",
+                c.len(),
+                100.0 * right as f64 / c.len().max(1) as f64
+            );
+        }
+    }
+}
+
+/// One case of the matrix, in detail: `CASE=transmission_phi1,drift DESIGN=iso SEED=1918
+/// cargo test --release -p kinematics --test kinematics one_matrix_case -- --ignored
+/// --nocapture`. Prints what was kept, each step's orders and held-out error, and the AP of
+/// the declared structure beside the diagnosis' (docs/diagnosis-matrix.md, fifth session).
+#[test]
+#[ignore = "a look at one case of the matrix study (CASE, DESIGN=iso|shuffled, SEED)"]
+fn one_matrix_case() {
+    let names = std::env::var("CASE").unwrap_or_else(|_| "transmission_phi1,drift".into());
+    let lib = library_effects();
+    let truth: Vec<&'static str> = names
+        .split(',')
+        .map(|n| {
+            lib.iter()
+                .find(|(m, _)| *m == n)
+                .expect("a library effect")
+                .0
+        })
+        .collect();
+    let design = match std::env::var("DESIGN").as_deref() {
+        Ok("shuffled") => Design::Shuffled,
+        _ => Design::IsoCycles,
+    };
+    let seed = std::env::var("SEED")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(1918);
+    // RESIZE=factor:sign:order,... gives each effect another size and order ([`resized`]),
+    // as the varied study prints them.
+    let resize: Vec<(f64, f64, u32)> = std::env::var("RESIZE")
+        .map(|s| {
+            s.split(',')
+                .map(|t| {
+                    let v: Vec<&str> = t.split(':').collect();
+                    let num = |i: usize| v.get(i).and_then(|x| x.parse::<f64>().ok());
+                    (
+                        num(0).unwrap_or(1.0),
+                        num(1).unwrap_or(1.0),
+                        num(2).unwrap_or(0.0) as u32,
+                    )
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    let effects: Vec<TrueEffect> = truth
+        .iter()
+        .enumerate()
+        .map(|(i, n)| {
+            let e = lib.iter().find(|(m, _)| m == n).unwrap().1.clone();
+            match (resize.get(i), &e) {
+                (Some(&(f, sign, order)), TrueEffect::Transmission { order: own, .. }) => {
+                    resized(&e, f, sign, if order == 0 { *own } else { order })
+                }
+                (Some(&(f, sign, _)), _) => resized(&e, f, sign, 0),
+                (None, _) => e,
+            }
+        })
+        .collect();
+    let world = World::new(effects.clone());
+    let data = campaign(&world, design, seed);
+    let r = run_diagnosis(&data);
+    println!("truth {truth:?} {design:?} seed {seed} world {effects:?}");
+    println!("kept {:?} specs {:?}", r.effects, r.effect_specs);
+    for s in &r.steps {
+        println!(
+            "step {} orders {:?} params {} held-out {:.4} ident {:.4} ambiguous {} rivals {:?}",
+            s.effect,
+            s.orders,
+            s.params,
+            s.heldout_rms_mm,
+            s.ident_rms_mm,
+            s.ambiguous,
+            s.rivals.iter().map(|v| v.label()).collect::<Vec<_>>()
+        );
+    }
+    println!(
+        "AP before {:.4} after {:.4} declared {:.4}; unexplained {}",
+        r.before.reference.ap_mean_mm,
+        r.after.reference.ap_mean_mm,
+        declared_world_fit_ap(&data, &truth, &effects),
+        r.unexplained
+    );
+    println!(
+        "noise {:?} ({:?}), residual p {:?}, cycles' creep p {:?}, poses flagged {:?}",
+        r.cmm_noise_mm,
+        r.noise_floor_source,
+        r.residual_p_value,
+        r.cycle_trend_p_value,
+        r.unexplained_poses
+            .iter()
+            .map(|p| format!("{} {:.4} mm p {:.1e}", p.pose, p.residual_mm, p.p_value))
+            .collect::<Vec<_>>()
+    );
+    for w in &r.warnings {
+        println!("  warning: {w}");
+    }
+    for p in &r.after.reference.points {
+        println!("  {} AP {:.4}", p.pose, p.ap_mm);
+    }
+    // What the candidates not added showed at their best step (lowest BIC).
+    for c in r.candidates.iter().filter(|c| c.applicable && !c.added) {
+        if let Some(e) = &c.evidence {
+            println!(
+                "  not added {}: dBIC {:.1} p {:.1e} gain {:.3} breadth {:.3} sign p {:.1e} ({}/{})",
+                c.effect,
+                e.delta_bic,
+                e.p_value,
+                e.heldout_gain,
+                e.breadth,
+                e.sign_p_value,
+                e.improved_poses,
+                e.active_poses
+            );
+        }
+    }
+    // The diagnosis' own specs, fitted afresh with every sample: tells a different structure
+    // (orders) from a different fit of the same structure.
+    let joints: Vec<String> = ["phi0", "phi1", "phi4"].map(String::from).to_vec();
+    let effs: Vec<Effect> = r
+        .effect_specs
+        .iter()
+        .map(|spec| Effect::from_spec(spec, &joints).unwrap())
+        .collect();
+    let m = Augmented::new("hybrid", effs).unwrap();
+    println!(
+        "the kept specs fitted afresh: AP {:.4}",
+        declared_ap(&m, &data.identification, &data.reference)
+    );
+}
+
+/// The cycles' creep test on campaigns with nothing that creeps: its p values over many
+/// noise-only worlds, both designs (a look at its calibration).
+#[test]
+#[ignore = "cargo test --release -p kinematics --test kinematics creep_calibration -- --ignored --nocapture"]
+fn creep_calibration() {
+    let n: u64 = std::env::var("SEEDS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(60);
+    // CASE=backlash_phi0,...: the same with library effects that do not creep.
+    let lib = library_effects();
+    let effects: Vec<TrueEffect> = std::env::var("CASE")
+        .map(|c| {
+            c.split(',')
+                .map(|n| {
+                    lib.iter()
+                        .find(|(m, _)| *m == n)
+                        .expect("a library effect")
+                        .1
+                        .clone()
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    for design in [Design::IsoCycles, Design::Shuffled] {
+        let mut ps: Vec<f64> = (0..n)
+            .filter_map(|s| {
+                let data = campaign(&World::new(effects.clone()), design, 9000 + s);
+                run_diagnosis(&data).cycle_trend_p_value
+            })
+            .collect();
+        ps.sort_by(f64::total_cmp);
+        let below = |x: f64| ps.iter().filter(|p| **p < x).count();
+        println!(
+            "{design:?}: {} campaigns tested, p < 0.1: {}, < 0.01: {}, < 0.001: {}, smallest {:?}",
+            ps.len(),
+            below(0.1),
+            below(0.01),
+            below(0.001),
+            ps.first()
+        );
+    }
+}
