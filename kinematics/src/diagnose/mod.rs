@@ -509,11 +509,14 @@ fn remaining_structure(
             v.cycle_trend = noise::cycle_trend(timed.0, timed.1, &all);
             if let Some(t) = v.cycle_trend.filter(|t| t.p_value < noise::CREEP_P) {
                 v.unexplained = true;
+                let d = t.pooled_mm_per_h;
                 v.warnings.push(format!(
                     "the repeated cycles of {} poses creep with time ({:.3} mm/h RMS, p = \
                      {:.1e}) and the model does not explain it: something changes between \
-                     the cycles (the instrument's drift, the arm warming up)",
-                    t.groups, t.rate_mm_per_h, t.p_value
+                     the cycles (the instrument's drift, the arm warming up); the slopes \
+                     pooled are ({:.3}, {:.3}, {:.3}) mm/h, what a drift of the instrument \
+                     alone would show at every pose",
+                    t.groups, t.rate_mm_per_h, t.p_value, d.x, d.y, d.z
                 ));
             }
         }

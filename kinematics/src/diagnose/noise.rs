@@ -405,6 +405,9 @@ pub(super) struct CycleTrend {
     pub groups: usize,
     /// RMS over the groups of the creep's rate, mm per hour.
     pub rate_mm_per_h: f64,
+    /// The groups' slopes pooled (weighted by S_tt), mm per hour, base frame: what a drift
+    /// of the instrument alone would have moved, the same at every pose.
+    pub pooled_mm_per_h: Vector3<f64>,
 }
 
 /// Fewest cycles of a group whose creep is tested: the F test's second degrees of freedom,
@@ -424,6 +427,7 @@ pub(super) fn cycle_trend(model: &dyn Model, p: &[f64], samples: &[Sample]) -> O
     let mut fisher = 0.0;
     let mut groups = 0usize;
     let mut rate_sq = 0.0;
+    let (mut pooled, mut stt_sum) = (Vector3::zeros(), 0.0);
     for g in crate::identify::replicate_groups(samples) {
         if g.len() < MIN_CREEP_CYCLES {
             continue;
@@ -457,11 +461,14 @@ pub(super) fn cycle_trend(model: &dyn Model, p: &[f64], samples: &[Sample]) -> O
         fisher += -2.0 * p_g.ln();
         groups += 1;
         rate_sq += (slope.norm() * 1e3 * 3600.0).powi(2);
+        pooled += slope * stt;
+        stt_sum += stt;
     }
     (groups > 0).then(|| CycleTrend {
         p_value: crate::stats::chi2_sf(fisher, 2.0 * groups as f64),
         groups,
         rate_mm_per_h: (rate_sq / groups as f64).sqrt(),
+        pooled_mm_per_h: pooled / stt_sum * 1e3 * 3600.0,
     })
 }
 
@@ -579,6 +586,11 @@ mod tests {
         let trend = cycle_trend(m.as_ref(), &p, &timed).unwrap();
         assert_eq!(trend.groups, 5);
         assert!(trend.p_value < CREEP_P, "{trend:?}");
+        let truth = Vector3::new(0.8, -0.4, 0.45).normalize() * 0.085;
+        assert!(
+            (trend.pooled_mm_per_h - truth).norm() < 0.15 * 0.085,
+            "{trend:?} against {truth:?}"
+        );
         assert!(
             (trend.rate_mm_per_h / 0.085 - 1.0).abs() < 0.15,
             "{trend:?}"

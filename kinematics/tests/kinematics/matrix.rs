@@ -549,3 +549,58 @@ fn creep_calibration() {
         );
     }
 }
+
+/// The single effects and noise alone in campaigns of another size and instrument:
+/// `POSES` identification poses (default 30) and `CMM_MM` noise per axis (default 0.05),
+/// both designs, 3 seeds. Prints how many are right and the noise estimates against the
+/// world's.
+#[test]
+#[ignore = "cargo test --release -p kinematics --test kinematics other_campaigns_study -- --ignored --nocapture"]
+fn other_campaigns_study() {
+    use super::unseen::campaign_sized;
+    let poses: usize = std::env::var("POSES")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(30);
+    let cmm: f64 = std::env::var("CMM_MM")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(0.05);
+    let lib = library_effects();
+    let mut sets: Vec<(Vec<&'static str>, Vec<TrueEffect>)> = vec![(vec![], vec![])];
+    sets.extend(lib.iter().map(|(n, e)| (vec![*n], vec![e.clone()])));
+    for design in [Design::IsoCycles, Design::Shuffled] {
+        let (mut n, mut right, mut noise_ok) = (0, 0, 0);
+        for (k, (names, effects)) in sets.iter().enumerate() {
+            if names
+                .iter()
+                .any(|e| design == Design::IsoCycles && matches!(*e, "payload" | "thermal"))
+            {
+                continue;
+            }
+            for s in 0..3u64 {
+                let seed = 6000 + 13 * k as u64 + s;
+                let mut world = World::new(effects.clone());
+                world.cmm_mm = cmm;
+                let data = campaign_sized(&world, design, seed, poses);
+                let r = run_diagnosis(&data);
+                let mut found = r.effects.clone();
+                found.sort();
+                let ok = found == names.iter().map(|s| s.to_string()).collect::<Vec<_>>()
+                    && !r.unexplained;
+                let est = r.cmm_noise_mm.unwrap_or(f64::NAN);
+                let nz = (est / cmm - 1.0).abs() <= 0.3;
+                n += 1;
+                right += ok as usize;
+                noise_ok += nz as usize;
+                if !ok || !nz {
+                    eprintln!(
+                        "{design:?} {names:?} seed {seed}: found {:?}, unexplained {}, CMM {est:.4} mm, AP {:.4} -> {:.4}",
+                        r.effects, r.unexplained, r.before.reference.ap_mean_mm, r.after.reference.ap_mean_mm
+                    );
+                }
+            }
+        }
+        println!("{design:?}, {poses} poses, CMM {cmm} mm: {right} of {n} right, noise within 30 % in {noise_ok}");
+    }
+}

@@ -15,9 +15,25 @@ use super::world::{Design, TrueEffect, World};
 
 /// A 60-pose campaign of `world` as a lab's file.
 pub fn campaign_file(world: &World, design: Design, seed: u64) -> Campaign {
-    let poses = Workspace::default().random_deg(60, seed);
+    campaign_file_sized(world, design, seed, 60)
+}
+
+/// The same with `poses` identification poses.
+pub fn campaign_file_sized(world: &World, design: Design, seed: u64, poses: usize) -> Campaign {
+    let poses = Workspace::default().random_deg(poses, seed);
     let csv = world.campaign_csv(&poses, &reference_poses_deg(), design, seed);
     parse_campaign(&csv).expect("the world writes valid campaigns")
+}
+
+/// [`campaign`] with `poses` identification poses.
+pub fn campaign_sized(world: &World, design: Design, seed: u64, poses: usize) -> ArmData {
+    let hybrid = kinematics::model_by_name("hybrid").unwrap();
+    arm_data(
+        &campaign_file_sized(world, design, seed, poses),
+        None,
+        hybrid.as_ref(),
+    )
+    .unwrap()
 }
 
 /// The same, read for the hybrid model.
