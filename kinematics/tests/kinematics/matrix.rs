@@ -6,8 +6,18 @@
 use kinematics::effects::{Augmented, Effect};
 
 use super::diagnose::declared_ap;
-use super::unseen::{campaign, declared_world_fit_ap, library_effects, run_diagnosis};
+use super::unseen::{
+    campaign, declared_world_fit_ap, library_effect, library_effects, run_diagnosis,
+};
 use super::world::{Design, TrueEffect, World};
+
+/// A study's knob from the environment (`SEEDS=10`), or its default.
+fn env_or<T: std::str::FromStr>(name: &str, default: T) -> T {
+    std::env::var(name)
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(default)
+}
 
 /// Whether a design can show the effect at all: the ISO cycle design has no payload and a
 /// constant temperature.
@@ -57,17 +67,7 @@ impl CaseOutcome {
 }
 
 pub fn run_case(truth: &[&'static str], design: Design, seed: u64) -> CaseOutcome {
-    let lib = library_effects();
-    let effects: Vec<TrueEffect> = truth
-        .iter()
-        .map(|n| {
-            lib.iter()
-                .find(|(m, _)| m == n)
-                .expect("a library effect")
-                .1
-                .clone()
-        })
-        .collect();
+    let effects: Vec<TrueEffect> = truth.iter().map(|n| library_effect(n)).collect();
     run_world_case(truth, effects, design, seed)
 }
 
@@ -132,18 +132,17 @@ pub fn matrix_cases(seeds: u64, pairs: bool) -> Vec<(Vec<&'static str>, Design, 
 
 /// Runs cases on two threads (the suite's machine has two cores).
 pub fn run_cases(cases: &[(Vec<&'static str>, Design, u64)]) -> Vec<CaseOutcome> {
-    let half = cases.len().div_ceil(2);
+    on_two_threads(cases, |(t, d, s)| run_case(t, *d, *s))
+}
+
+/// `f` of each item, in order, the items split between two threads.
+fn on_two_threads<T: Sync, R: Send>(items: &[T], f: impl Fn(&T) -> R + Sync) -> Vec<R> {
+    let half = items.len().div_ceil(2);
+    let f = &f;
     std::thread::scope(|scope| {
-        let handles: Vec<_> = cases
+        let handles: Vec<_> = items
             .chunks(half.max(1))
-            .map(|chunk| {
-                scope.spawn(move || {
-                    chunk
-                        .iter()
-                        .map(|(t, d, s)| run_case(t, *d, *s))
-                        .collect::<Vec<_>>()
-                })
-            })
+            .map(|chunk| scope.spawn(move || chunk.iter().map(f).collect::<Vec<_>>()))
             .collect();
         handles
             .into_iter()
@@ -180,10 +179,7 @@ fn matrix_of_single_effects_on_an_independent_simulator() {
 #[test]
 #[ignore = "the study of docs/diagnosis-matrix.md: cargo test --release -p kinematics --test kinematics matrix_study -- --ignored --nocapture"]
 fn matrix_study() {
-    let seeds = std::env::var("SEEDS")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(5);
+    let seeds = env_or("SEEDS", 5);
     // MATRIX_ONLY=scale,transmission: only the cases with an effect whose name contains one
     // of these (a quick look at one group).
     let only: Vec<String> = std::env::var("MATRIX_ONLY")
@@ -290,14 +286,8 @@ pub fn resized(effect: &TrueEffect, factor: f64, sign: f64, order: u32) -> TrueE
 fn varied_matrix_study() {
     use rand::rngs::StdRng;
     use rand::{Rng, SeedableRng};
-    let seeds: u64 = std::env::var("SEEDS")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(3);
-    let pairs: usize = std::env::var("VARIED_PAIRS")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(30);
+    let seeds: u64 = env_or("SEEDS", 3);
+    let pairs: usize = env_or("VARIED_PAIRS", 30);
     let lib = library_effects();
     let mut rng = StdRng::seed_from_u64(7000);
     let draw = |e: &TrueEffect, rng: &mut StdRng| {
@@ -328,23 +318,8 @@ fn varied_matrix_study() {
             n += 1;
         }
     }
-    let half = cases.len().div_ceil(2);
-    let outcomes: Vec<(CaseOutcome, Vec<TrueEffect>)> = std::thread::scope(|scope| {
-        let handles: Vec<_> = cases
-            .chunks(half.max(1))
-            .map(|chunk| {
-                scope.spawn(move || {
-                    chunk
-                        .iter()
-                        .map(|(t, e, d, s)| (run_world_case(t, e.clone(), *d, *s), e.clone()))
-                        .collect::<Vec<_>>()
-                })
-            })
-            .collect();
-        handles
-            .into_iter()
-            .flat_map(|h| h.join().expect("a case panicked"))
-            .collect()
+    let outcomes: Vec<(CaseOutcome, Vec<TrueEffect>)> = on_two_threads(&cases, |(t, e, d, s)| {
+        (run_world_case(t, e.clone(), *d, *s), e.clone())
     });
     for (o, e) in outcomes
         .iter()
@@ -399,10 +374,7 @@ fn one_matrix_case() {
         Ok("shuffled") => Design::Shuffled,
         _ => Design::IsoCycles,
     };
-    let seed = std::env::var("SEED")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(1918);
+    let seed = env_or("SEED", 1918);
     // RESIZE=factor:sign:order,... gives each effect another size and order ([`resized`]),
     // as the varied study prints them.
     let resize: Vec<(f64, f64, u32)> = std::env::var("RESIZE")
@@ -424,7 +396,7 @@ fn one_matrix_case() {
         .iter()
         .enumerate()
         .map(|(i, n)| {
-            let e = lib.iter().find(|(m, _)| m == n).unwrap().1.clone();
+            let e = library_effect(n);
             match (resize.get(i), &e) {
                 (Some(&(f, sign, order)), TrueEffect::Transmission { order: own, .. }) => {
                     resized(&e, f, sign, if order == 0 { *own } else { order })
@@ -511,24 +483,10 @@ fn one_matrix_case() {
 #[test]
 #[ignore = "cargo test --release -p kinematics --test kinematics creep_calibration -- --ignored --nocapture"]
 fn creep_calibration() {
-    let n: u64 = std::env::var("SEEDS")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(60);
+    let n: u64 = env_or("SEEDS", 60);
     // CASE=backlash_phi0,...: the same with library effects that do not creep.
-    let lib = library_effects();
     let effects: Vec<TrueEffect> = std::env::var("CASE")
-        .map(|c| {
-            c.split(',')
-                .map(|n| {
-                    lib.iter()
-                        .find(|(m, _)| *m == n)
-                        .expect("a library effect")
-                        .1
-                        .clone()
-                })
-                .collect()
-        })
+        .map(|c| c.split(',').map(library_effect).collect())
         .unwrap_or_default();
     for design in [Design::IsoCycles, Design::Shuffled] {
         let mut ps: Vec<f64> = (0..n)
@@ -558,14 +516,8 @@ fn creep_calibration() {
 #[ignore = "cargo test --release -p kinematics --test kinematics other_campaigns_study -- --ignored --nocapture"]
 fn other_campaigns_study() {
     use super::unseen::campaign_sized;
-    let poses: usize = std::env::var("POSES")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(30);
-    let cmm: f64 = std::env::var("CMM_MM")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(0.05);
+    let poses: usize = env_or("POSES", 30);
+    let cmm: f64 = env_or("CMM_MM", 0.05);
     let lib = library_effects();
     let mut sets: Vec<(Vec<&'static str>, Vec<TrueEffect>)> = vec![(vec![], vec![])];
     sets.extend(lib.iter().map(|(n, e)| (vec![*n], vec![e.clone()])));

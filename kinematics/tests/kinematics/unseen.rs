@@ -45,17 +45,7 @@ pub fn campaign(world: &World, design: Design, seed: u64) -> ArmData {
 /// The hybrid model with these library effects, identified on the campaign's identification
 /// poses; returns the reference AP mean (mm) of the fit.
 pub fn declared_fit_ap(data: &ArmData, effects: &[&str]) -> f64 {
-    let lib = library_effects();
-    let truth: Vec<TrueEffect> = effects
-        .iter()
-        .map(|n| {
-            lib.iter()
-                .find(|(m, _)| m == n)
-                .expect("a library effect")
-                .1
-                .clone()
-        })
-        .collect();
+    let truth: Vec<TrueEffect> = effects.iter().map(|n| library_effect(n)).collect();
     declared_world_fit_ap(data, effects, &truth)
 }
 
@@ -231,6 +221,15 @@ pub fn library_effects() -> Vec<(&'static str, TrueEffect)> {
     ]
 }
 
+/// The world effect of the library effect `name` at the matrix' size.
+pub fn library_effect(name: &str) -> TrueEffect {
+    library_effects()
+        .into_iter()
+        .find(|(m, _)| *m == name)
+        .unwrap_or_else(|| panic!("{name} is not a library effect"))
+        .1
+}
+
 pub fn run_diagnosis(data: &ArmData) -> kinematics::diagnose::DiagnoseReport {
     diagnose_samples("hybrid", &data.identification, &data.reference)
 }
@@ -400,10 +399,9 @@ fn validation_keeps_only_effects_that_improve_the_other_campaign() {
 /// calls the step ambiguous; before, it was dropped without a word.
 #[test]
 fn an_effect_taken_up_by_the_one_kept_is_named_beside_it() {
-    let lib = library_effects();
     let truth: Vec<TrueEffect> = ["gravity", "scale_phi1"]
         .iter()
-        .map(|n| lib.iter().find(|(m, _)| m == n).unwrap().1.clone())
+        .map(|n| library_effect(n))
         .collect();
     let data = campaign(&World::new(truth), Design::IsoCycles, 1326);
     let r = run_diagnosis(&data);
@@ -612,11 +610,9 @@ fn level_3_and_the_gravity_effect_on_a_sag_the_stiffness_model_did_not_make() {
 #[test]
 fn a_drift_that_shows_in_the_reference_cycles_is_not_taken_for_noise() {
     use super::matrix::resized;
-    let lib = library_effects();
-    let of = |n: &str| lib.iter().find(|(m, _)| *m == n).unwrap().1.clone();
     let world = World::new(vec![
-        resized(&of("backlash_phi1"), 1.956, 1.0, 0),
-        resized(&of("drift"), 0.423, 1.0, 0),
+        resized(&library_effect("backlash_phi1"), 1.956, 1.0, 0),
+        resized(&library_effect("drift"), 0.423, 1.0, 0),
     ]);
     let data = campaign(&world, Design::IsoCycles, 8019);
     let r = run_diagnosis(&data);
