@@ -196,10 +196,21 @@ pub(super) fn transmission_gain_rivals(
     };
     let fits = run_fits(runner, trials.len(), &evaluate);
     // Adopted when it passes the forward steps' bar: a BIC lower by more than the step
-    // threshold and a lower held-out error (and, with a validation campaign, no worse
-    // there). Any lower BIC was tried on the matrix: it added a gain error to 30 cases
-    // that have none.
-    let adopt = best_passing(&fits, m, cur_bic + opts.bic_threshold, cur_cv);
+    // threshold and a held-out error lower by the step's relative gain (and, with a
+    // validation campaign, no worse there). Any lower BIC was tried on the matrix: it added
+    // a gain error to 30 cases that have none.
+    //
+    // The held-out error must fall by a forward step's `min_relative_gain`: without it,
+    // on the UR10 series A (with the breadth bar at 0, tenth session) `scale_q2` was adopted
+    // at a gain of 0.27 %. With it the 795 cases of the matrix came out as before in every
+    // cell (docs/diagnosis-matrix.md, item 8).
+    let cur_sum: f64 = cur_cv.iter().sum();
+    let adopt = best_passing(&fits, m, cur_bic + opts.bic_threshold, cur_cv).filter(|&i| {
+        fits[i]
+            .as_ref()
+            .and_then(|f| f.cv_pose_sq.as_ref())
+            .is_some_and(|cv| cv.iter().sum::<f64>() < (1.0 - opts.min_relative_gain) * cur_sum)
+    });
     if let Some(i) = adopt {
         if let Some(there) = validation_allows(opts, current_validation, fits[i].as_ref()) {
             let joint = trials[i].0;
