@@ -155,6 +155,13 @@ impl<'a> Context<'a> {
         })
     }
 
+    /// The identification samples followed by the reference samples.
+    fn every_sample(&self) -> Vec<Sample> {
+        let mut all = self.identification.to_vec();
+        all.extend_from_slice(self.reference);
+        all
+    }
+
     /// The noise floor (mm): the RMS of the CMM noise `sc` per axis and the encoders' share
     /// carried to the TCP, over the identification poses.
     fn floor_mm(&self, sc: f64, model: &dyn Model, p: &[f64], enc: &[f64]) -> f64 {
@@ -416,8 +423,7 @@ fn re_estimate_noise(
     noise: &mut NoiseFloor,
     enc: &[f64],
 ) -> Result<Option<CandidateFit>, String> {
-    let mut all: Vec<Sample> = ctx.identification.to_vec();
-    all.extend_from_slice(ctx.reference);
+    let all = ctx.every_sample();
     let refit = fit(
         current.model.rebuild(current.model.effects().to_vec())?,
         (current.model.parameters(), &current.params.values),
@@ -504,9 +510,7 @@ fn remaining_structure(
             noise.source,
             NoiseFloorSource::Cycles | NoiseFloorSource::Residual
         ) {
-            let mut all: Vec<Sample> = ctx.identification.to_vec();
-            all.extend_from_slice(ctx.reference);
-            v.cycle_trend = noise::cycle_trend(timed.0, timed.1, &all);
+            v.cycle_trend = noise::cycle_trend(timed.0, timed.1, &ctx.every_sample());
             if let Some(t) = v.cycle_trend.filter(|t| t.p_value < noise::CREEP_P) {
                 v.unexplained = true;
                 let d = t.pooled_mm_per_h;

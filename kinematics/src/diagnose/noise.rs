@@ -265,19 +265,24 @@ struct PoseScatter {
 /// freedom per axis are left for the scatter.
 const MIN_TREND_CYCLES: usize = 4;
 
-/// The slope in time (m/s) of the residuals `res` of one condition group's cycles, when the
-/// group has [`MIN_TREND_CYCLES`] cycles measured at two or more times: pure error comes
-/// from cycles that agree in every covariate, and the time of a cycle is one. Cycles of a
-/// pose spread over hours take up whatever creeps (a tracker's drift, the arm warming): in
-/// the effect matrix at other sizes (docs/diagnosis-matrix.md, tenth session) a drift of
-/// 0.114 mm/h over the 100 minutes of the ISO cycles doubled the estimate of a 0.02 mm CMM
-/// noise (0.040 mm) and hid what the model missed. The straight line costs one degree of
-/// freedom per axis and leaves the estimate unbiased when nothing creeps.
-fn time_trend(
-    group: &[&Sample],
-    res: &[Vector3<f64>],
-    mean: &Vector3<f64>,
-) -> Option<Vector3<f64>> {
+/// A straight line in time through one group's residuals: its slope (m/s), the spread of
+/// the cycles' times S_tt (s^2) and the scatter of the residuals about the line (m^2).
+struct TimeLine {
+    slope: Vector3<f64>,
+    stt: f64,
+    about_line: Matrix3<f64>,
+}
+
+/// The straight line in time of the residuals `res` (mean `mean`) of one condition group's
+/// cycles, when the group has [`MIN_TREND_CYCLES`] cycles measured at two or more times:
+/// pure error comes from cycles that agree in every covariate, and the time of a cycle is
+/// one. Cycles of a pose spread over hours take up whatever creeps (a tracker's drift, the
+/// arm warming): in the effect matrix at other sizes (docs/diagnosis-matrix.md, tenth
+/// session) a drift of 0.114 mm/h over the 100 minutes of the ISO cycles doubled the
+/// estimate of a 0.02 mm CMM noise (0.040 mm) and hid what the model missed. The straight
+/// line costs one degree of freedom per axis and leaves the estimate unbiased when nothing
+/// creeps.
+fn time_trend(group: &[&Sample], res: &[Vector3<f64>], mean: &Vector3<f64>) -> Option<TimeLine> {
     if group.len() < MIN_TREND_CYCLES {
         return None;
     }
@@ -285,9 +290,7 @@ fn time_trend(
     let t_mean = times.iter().sum::<f64>() / times.len() as f64;
     let stt: f64 = times.iter().map(|t| (t - t_mean).powi(2)).sum();
     // Times that do not differ (a file whose clock stood still) give no line.
-    let span = times.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
-        - times.iter().cloned().fold(f64::INFINITY, f64::min);
-    if !(span > 0.0 && stt > 0.0) {
+    if stt.is_nan() || stt <= 0.0 {
         return None;
     }
     let sty: Vector3<f64> = times
@@ -295,7 +298,17 @@ fn time_trend(
         .zip(res)
         .map(|(t, r)| (r - mean) * (t - t_mean))
         .sum();
-    Some(sty / stt)
+    let slope = sty / stt;
+    let mut about_line = Matrix3::zeros();
+    for (t, r) in times.iter().zip(res) {
+        let e = r - mean - slope * (t - t_mean);
+        about_line += e * e.transpose();
+    }
+    Some(TimeLine {
+        slope,
+        stt,
+        about_line,
+    })
 }
 
 fn scatter(model: &dyn Model, p: &[f64], samples: &[Sample], enc: &[f64]) -> PoseScatter {
@@ -341,15 +354,9 @@ fn scatter(model: &dyn Model, p: &[f64], samples: &[Sample], enc: &[f64]) -> Pos
         for (g, res) in conditions.iter().zip(&residuals) {
             let mean = res.iter().sum::<Vector3<f64>>() / res.len() as f64;
             let (sc, dof) = match time_trend(g, res, &mean) {
-                Some(slope) => {
+                Some(line) => {
                     out.detrended = true;
-                    let t_mean = g.iter().filter_map(|s| s.obs.t_s).sum::<f64>() / g.len() as f64;
-                    let mut sc = Matrix3::zeros();
-                    for (s, r) in g.iter().zip(res) {
-                        let e = r - mean - slope * (s.obs.t_s.unwrap_or(t_mean) - t_mean);
-                        sc += e * e.transpose();
-                    }
-                    (sc, g.len() - 2)
+                    (line.about_line, g.len() - 2)
                 }
                 None => {
                     let mut sc = Matrix3::zeros();
@@ -440,18 +447,15 @@ pub(super) fn cycle_trend(model: &dyn Model, p: &[f64], samples: &[Sample]) -> O
             continue;
         }
         let mean = res.iter().sum::<Vector3<f64>>() / res.len() as f64;
-        let Some(slope) = time_trend(&g, &res, &mean) else {
+        let Some(TimeLine {
+            slope,
+            stt,
+            about_line,
+        }) = time_trend(&g, &res, &mean)
+        else {
             continue;
         };
-        let times: Vec<f64> = g.iter().filter_map(|s| s.obs.t_s).collect();
-        let t_mean = times.iter().sum::<f64>() / times.len() as f64;
-        let stt: f64 = times.iter().map(|t| (t - t_mean).powi(2)).sum();
         let n = g.len() as f64;
-        let mut about_line = Matrix3::zeros();
-        for (t, r) in times.iter().zip(&res) {
-            let e = r - mean - slope * (t - t_mean);
-            about_line += e * e.transpose();
-        }
         let Some(inv) = (about_line / (n - 2.0)).try_inverse() else {
             continue;
         };
@@ -520,6 +524,11 @@ mod tests {
     use rand::SeedableRng;
     use rand_distr::{Distribution, Normal};
 
+    /// The direction the instrument creeps in, in [`creeping_cycles`].
+    fn creep_direction() -> Vector3<f64> {
+        Vector3::new(0.8, -0.4, 0.45).normalize()
+    }
+
     /// Five poses measured in 30 cycles each, 40 s apart over 100 minutes (the ISO design of
     /// the matrix), 0.02 mm CMM noise per axis, exact encoders, and the instrument creeping
     /// at `rate` (m/s) along `dir`. `timed: false` leaves `t_s` out.
@@ -537,7 +546,7 @@ mod tests {
             [40.0, 95.0, 5.0],
             [-40.0, 85.0, 15.0],
         ];
-        let dir = Vector3::new(0.8, -0.4, 0.45).normalize();
+        let dir = creep_direction();
         let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
         let cmm = Normal::new(0.0, 0.02e-3).unwrap();
         let mut samples = Vec::new();
@@ -564,11 +573,10 @@ mod tests {
 
     /// Pure error takes a straight line in time out of each pose's cycles: a creep of
     /// 0.085 mm/h (slower than the 0.114 mm/h that doubled the estimate in the varied
-    /// matrix) leaves the
-    /// 0.02 mm noise recovered within 15 % (a chi-square of about 140 degrees of freedom
-    /// scatters by 6 % in its square root; 15 % is over two of those), and the creep test
-    /// rejects below [`CREEP_P`]. Without the times, the same cycles give more than 1.3 times the
-    /// noise (what the estimate was before: 0.030 mm; the ramp's 0.14 mm over the cycles
+    /// matrix) leaves the 0.02 mm noise recovered within 15 % (a chi-square of about 140
+    /// degrees of freedom scatters by 6 % in its square root; 15 % is over two of those),
+    /// and the creep test rejects below [`CREEP_P`]. Without the times, the same cycles
+    /// give more than 1.3 times the noise (what the estimate was before: 0.030 mm; the ramp's 0.14 mm over the cycles
     /// adds its 1/sqrt(12) per direction), and without a creep the test does not reject at
     /// the diagnosis' 1e-3.
     #[test]
@@ -586,7 +594,7 @@ mod tests {
         let trend = cycle_trend(m.as_ref(), &p, &timed).unwrap();
         assert_eq!(trend.groups, 5);
         assert!(trend.p_value < CREEP_P, "{trend:?}");
-        let truth = Vector3::new(0.8, -0.4, 0.45).normalize() * 0.085;
+        let truth = creep_direction() * 0.085;
         assert!(
             (trend.pooled_mm_per_h - truth).norm() < 0.15 * 0.085,
             "{trend:?} against {truth:?}"

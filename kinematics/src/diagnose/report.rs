@@ -279,8 +279,9 @@ pub struct DiagnoseReport {
     /// p value of the overall chi-square test of the final residual against the noise floor.
     pub residual_p_value: Option<f64>,
     /// p value of the test that the repeated cycles do not creep with time under the model
-    /// kept (straight lines in time against the noise floor); absent without timed cycles
-    /// or a noise floor from them. Below 1e-5 it makes `unexplained` true.
+    /// kept (each pose's straight line in time against its own cycles' scatter, the poses
+    /// combined); absent without 8 or more timed cycles of a pose in one condition, or
+    /// without a noise floor from the cycles. Below 1e-5 it makes `unexplained` true.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub cycle_trend_p_value: Option<f64>,
     pub nominal: DiagnoseBlock,

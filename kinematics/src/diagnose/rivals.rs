@@ -195,15 +195,13 @@ pub(super) fn transmission_gain_rivals(
         )
     };
     let fits = run_fits(runner, trials.len(), &evaluate);
-    // Adopted when it passes the forward steps' bar: a BIC lower by more than the step
-    // threshold and a held-out error lower by the step's relative gain (and, with a
-    // validation campaign, no worse there). Any lower BIC was tried on the matrix: it added
-    // a gain error to 30 cases that have none.
-    //
-    // The held-out error must fall by a forward step's `min_relative_gain`: without it,
-    // on the UR10 series A (with the breadth bar at 0, tenth session) `scale_q2` was adopted
-    // at a gain of 0.27 %. With it the 795 cases of the matrix came out as before in every
-    // cell (docs/diagnosis-matrix.md, item 8).
+    // Adopted on a BIC lower by more than the forward steps' threshold and a held-out sum
+    // of squares lower by `min_relative_gain` (5 %, about 2.5 % in RMS: laxer than a
+    // forward step's gain, which is on the RMS), and, with a validation campaign, no worse
+    // there. Any lower BIC was tried on the matrix: it added a gain error to 30 cases that
+    // have none. Any lower held-out error let `scale_q2` in on the UR10 series A (with the
+    // breadth bar at 0, tenth session) at a gain of 0.27 %; with the 5 % the 795 cases of
+    // the matrix came out as before in every cell (docs/diagnosis-matrix.md, item 8).
     let cur_sum: f64 = cur_cv.iter().sum();
     let adopt = best_passing(&fits, m, cur_bic + opts.bic_threshold, cur_cv).filter(|&i| {
         fits[i]
