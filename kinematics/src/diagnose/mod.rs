@@ -6,7 +6,9 @@
 //!    encoder noise carried through the joint Jacobian known ([`noise`]); once effects are
 //!    added it is estimated again from the residuals of the model with them, with the cycles
 //!    of other conditions pooled when the model explains what changes between them
-//!    (`noise_floor_source`: `cycles`, `residual`, `option`, `neighbours`).
+//!    (`noise_floor_source`: `cycles`, `residual`, `option`, `file std`, `neighbours`).
+//!    When step 3 leaves nothing unexplained, the lack of fit of the model kept is pooled
+//!    with it for the floor reported (Draper and Smith 2.1).
 //! 2. Forward selection over the effect library ([`crate::effects::library`]), one effect at a
 //!    time, refitting geometry and effects together after each addition. A candidate is
 //!    added only when all of these hold:
@@ -349,9 +351,6 @@ pub fn diagnose(
     if !sel.steps.is_empty() && noise.source == NoiseFloorSource::Cycles {
         over_all = re_estimate_noise(&ctx, &sel.current, &mut noise, &enc)?;
     }
-    let noise_floor_mm = noise
-        .sigma_m
-        .map(|sc| ctx.floor_mm(sc, &sel.current.model, &p_final, &enc));
     // The cycles' creep is judged with the effects' parameters fitted to every sample, as
     // the noise was (`re_estimate_noise`): a drift rate from the identification poses
     // alone, extrapolated over the hours of the reference cycles, would creep itself.
@@ -360,6 +359,23 @@ pub fn diagnose(
         None => (&sel.current.model, p_final.clone()),
     };
     let verdict = remaining_structure(&ctx, &sel, &p_final, (timed.0, &timed.1), &mut noise, &enc);
+    // With nothing left unexplained, the model's lack of fit is noise too (noise.rs).
+    if let (false, Some(p_lof)) = (verdict.unexplained, verdict.residual_p_value) {
+        if let Some(lof) = noise::lack_of_fit(
+            &sel.current.model,
+            &p_final,
+            identification,
+            &ctx.data.pose_of,
+            ctx.data.poses.len(),
+            sel.current.k,
+            &enc,
+        ) {
+            noise.pool_lack_of_fit(&lof, p_lof);
+        }
+    }
+    let noise_floor_mm = noise
+        .sigma_m
+        .map(|sc| ctx.floor_mm(sc, &sel.current.model, &p_final, &enc));
     let evidence = evidence_series(
         &applicable,
         &ctx.joints,

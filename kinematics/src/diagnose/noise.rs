@@ -144,6 +144,95 @@ impl NoiseFloor {
     }
 }
 
+/// Lack-of-fit significance at or above which the residual of the model kept is pooled
+/// with the pure error (Draper and Smith, Applied Regression Analysis, 3rd ed., section
+/// 2.1: when the lack of fit is not significant, both mean squares estimate the noise).
+pub(super) const POOL_LACK_OF_FIT_P: f64 = 0.05;
+
+impl NoiseFloor {
+    /// The pure error pooled with the lack of fit of the model kept, when the lack-of-fit
+    /// test (`p_lof`, against this floor) does not reject at [`POOL_LACK_OF_FIT_P`]: the
+    /// residual of the identification poses then estimates the same noise, and a design
+    /// whose repeated cycles are few (or dominated by the encoders' share: 17 effective
+    /// degrees of freedom of 174 counted in the matrix' shuffled design) gains the
+    /// identification poses' degrees of freedom. The two estimates are combined by their
+    /// effective degrees of freedom (inverse-variance weights at a common variance). The
+    /// tests of the remaining structure were made against the pure error alone; only the
+    /// reported floor changes.
+    pub(super) fn pool_lack_of_fit(&mut self, lof: &PureError, p_lof: f64) {
+        let (Some(sigma), Some(dof)) = (self.sigma_m, self.dof) else {
+            return;
+        };
+        if p_lof < POOL_LACK_OF_FIT_P
+            || !matches!(
+                self.source,
+                NoiseFloorSource::Cycles | NoiseFloorSource::Residual
+            )
+        {
+            return;
+        }
+        let (d_pe, d_lof) = (dof as f64, lof.dof);
+        let var = (d_pe * sigma * sigma + d_lof * lof.var_m2) / (d_pe + d_lof);
+        self.sigma_m = Some(var.sqrt());
+        self.dof = Some((d_pe + d_lof).round() as usize);
+        self.text = format!(
+            "{}; pooled with the lack of fit of the model kept (p = {:.2} >= {}): {:.4} mm \
+             from the cycles, {:.4} mm from the lack of fit ({:.0} effective degrees of \
+             freedom of {} counted), {:.4} mm together",
+            self.text,
+            p_lof,
+            POOL_LACK_OF_FIT_P,
+            sigma * 1e3,
+            lof.var_m2.sqrt() * 1e3,
+            lof.dof,
+            lof.counted,
+            var.sqrt() * 1e3,
+        );
+        self.source = NoiseFloorSource::Residual;
+    }
+}
+
+/// The noise seen in the lack of fit of the model at `p`: the mean residual of each pose
+/// (`pose_of` among `poses`), n times its outer product, against the CMM noise plus the
+/// pose's mean encoder covariance. With `k` parameters fitted, the 3 poses - k degrees of
+/// freedom of the lack of fit are shared evenly among the poses (the average leverage; exact
+/// in expectation for a linear model with one noise level). The within-pose scatter is the
+/// pure error's and is not counted again: for a linear model the poses' means are
+/// orthogonal to it. None when the fit leaves no degrees of freedom.
+pub(super) fn lack_of_fit(
+    model: &dyn Model,
+    p: &[f64],
+    samples: &[Sample],
+    pose_of: &[usize],
+    poses: usize,
+    k: usize,
+    enc: &[f64],
+) -> Option<PureError> {
+    let d = (3 * poses).checked_sub(k).filter(|d| *d > 0)?;
+    let share = d as f64 / (3 * poses) as f64;
+    let mut sum = vec![Vector3::zeros(); poses];
+    let mut enc_sum = vec![Matrix3::zeros(); poses];
+    let mut n = vec![0usize; poses];
+    for (s, &k) in samples.iter().zip(pose_of) {
+        let r = s.measured - model.position(p, &s.obs);
+        if !r.iter().all(|v| v.is_finite()) {
+            return None;
+        }
+        sum[k] += r;
+        enc_sum[k] += encoder_covariance(model, p, &s.obs, enc);
+        n[k] += 1;
+    }
+    let groups: Vec<Group> = (0..poses)
+        .filter(|&k| n[k] > 0)
+        .map(|k| {
+            let c = n[k] as f64;
+            let mean = sum[k] / c;
+            group_of(&(mean * mean.transpose() * c), share, &(enc_sum[k] / c))
+        })
+        .collect();
+    maximise(&groups)
+}
+
 /// A pure-error estimate: the CMM variance per axis (m^2) and its effective degrees of
 /// freedom, 2 v^2 I(v) with I the Fisher information (a chi-square of that many degrees of
 /// freedom has the same relative variance).
@@ -247,7 +336,7 @@ fn maximise(groups: &[Group]) -> Option<PureError> {
     Some(PureError {
         var_m2: v,
         dof: (2.0 * v * v * info).max(1.0),
-        counted: counted as usize,
+        counted: counted.round() as usize,
         detrended: false,
     })
 }
@@ -682,5 +771,94 @@ mod tests {
             sd_ml < 0.8 * sd_mom,
             "likelihood sd {sd_ml:e}, moments {sd_mom:e}"
         );
+    }
+
+    /// The lack of fit of a model that is right estimates the noise: 400 poses measured
+    /// once, 0.02 mm CMM noise per axis and the hybrid model's encoder noise in the readings,
+    /// the model at the truth (no parameter fitted). The estimate is within three of its own
+    /// standard errors, sqrt(1 / (2 dof)) in the square root, of the 0.02 mm.
+    #[test]
+    fn the_lack_of_fit_of_a_right_model_recovers_the_noise() {
+        let model = crate::model_by_name("hybrid").unwrap();
+        let p = crate::params::ParameterSet::nominal(model.parameters()).si();
+        let enc = model.encoder_noise();
+        let mut rng = rand::rngs::StdRng::seed_from_u64(5);
+        let cmm = Normal::new(0.0, 0.02e-3).unwrap();
+        let unit = Normal::new(0.0, 1.0).unwrap();
+        let mut samples = Vec::new();
+        for k in 0..400 {
+            let q = [
+                -40.0 + 80.0 * (k % 10) as f64 / 9.0,
+                70.0 + 5.0 * (k % 15) as f64,
+                -10.0 + 2.0 * (k % 20) as f64,
+            ];
+            let truth = crate::model::Observation::from_joints(
+                q.iter().map(|d: &f64| d.to_radians()).collect(),
+            );
+            let reading = crate::model::Observation::from_joints(
+                truth
+                    .joints
+                    .iter()
+                    .zip(&enc)
+                    .map(|(j, e)| j + e * unit.sample(&mut rng))
+                    .collect(),
+            );
+            samples.push(Sample {
+                pose: format!("P{k}"),
+                cycle: 1,
+                measured: model.position(&p, &truth)
+                    + Vector3::from_fn(|_, _| cmm.sample(&mut rng)),
+                obs: reading,
+                std_m: None,
+            });
+        }
+        let pose_of: Vec<usize> = (0..400).collect();
+        let lof = lack_of_fit(model.as_ref(), &p, &samples, &pose_of, 400, 0, &enc).unwrap();
+        assert_eq!(lof.counted, 1200);
+        let tol = 3.0 / (2.0 * lof.dof).sqrt();
+        assert!(
+            (lof.var_m2.sqrt() / 0.02e-3 - 1.0).abs() < tol,
+            "{:e} with {} effective degrees of freedom",
+            lof.var_m2.sqrt(),
+            lof.dof
+        );
+        // Every parameter fitted leaves no degrees of freedom: no estimate.
+        assert!(lack_of_fit(model.as_ref(), &p, &samples, &pose_of, 400, 1200, &enc).is_none());
+    }
+
+    /// Pooling weighs the two estimates by their effective degrees of freedom, and only when
+    /// the lack of fit is not significant and the floor was estimated.
+    #[test]
+    fn the_pure_error_is_pooled_with_an_insignificant_lack_of_fit_only() {
+        let floor = |source| NoiseFloor {
+            sigma_m: Some(0.011e-3),
+            text: "repeated cycles in one condition".into(),
+            source,
+            dof: Some(17),
+        };
+        let lof = PureError {
+            var_m2: 0.0197e-3f64.powi(2),
+            dof: 52.0,
+            counted: 162,
+            detrended: false,
+        };
+        let mut pooled = floor(NoiseFloorSource::Cycles);
+        pooled.pool_lack_of_fit(&lof, 0.09);
+        let want = ((17.0 * 0.011f64.powi(2) + 52.0 * 0.0197f64.powi(2)) / 69.0).sqrt();
+        assert!((pooled.sigma_m.unwrap() * 1e3 - want).abs() < 1e-12);
+        assert_eq!(pooled.dof, Some(69));
+        assert_eq!(pooled.source, NoiseFloorSource::Residual);
+        assert!(
+            pooled.text.contains("pooled with the lack of fit"),
+            "{}",
+            pooled.text
+        );
+
+        let mut kept = floor(NoiseFloorSource::Residual);
+        kept.pool_lack_of_fit(&lof, 0.01);
+        assert_eq!(kept, floor(NoiseFloorSource::Residual));
+        let mut stated = floor(NoiseFloorSource::Option);
+        stated.pool_lack_of_fit(&lof, 0.9);
+        assert_eq!(stated, floor(NoiseFloorSource::Option));
     }
 }

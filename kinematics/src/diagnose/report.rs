@@ -89,7 +89,9 @@ pub enum NoiseFloorSource {
     /// the geometric model (no effect was added).
     #[serde(rename = "cycles")]
     Cycles,
-    /// The same cycles, residuals of the model with the effects added.
+    /// The same cycles, residuals of the model with the effects added; or the pure error
+    /// pooled with the lack of fit of a model that leaves nothing unexplained (the
+    /// identification poses' residuals then count too; `noise_source` gives both parts).
     #[serde(rename = "residual")]
     Residual,
     /// `--cmm-noise-mm` (`cmm_noise_mm` of the job).
@@ -252,7 +254,10 @@ pub struct DiagnoseReport {
     pub arm: String,
     /// Expected RMS position error of a perfect model, mm (null when no cycles repeat).
     pub noise_floor_mm: Option<f64>,
-    /// CMM noise per axis used, mm, and where it came from.
+    /// CMM noise per axis, mm, and where it came from: the floor the tests of the
+    /// remaining structure judged against, pooled with the lack of fit of the model kept
+    /// when those tests left nothing unexplained (`noise_source` then gives the part from
+    /// the cycles too).
     pub cmm_noise_mm: Option<f64>,
     pub noise_source: String,
     /// Where the noise floor comes from, as a key (`noise_source` says it in words).

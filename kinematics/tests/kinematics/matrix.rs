@@ -431,9 +431,10 @@ fn one_matrix_case() {
         r.unexplained
     );
     println!(
-        "noise {:?} ({:?}), residual p {:?}, cycles' creep p {:?}, poses flagged {:?}",
+        "noise {:?} ({:?}: {}), residual p {:?}, cycles' creep p {:?}, poses flagged {:?}",
         r.cmm_noise_mm,
         r.noise_floor_source,
+        r.noise_source,
         r.residual_p_value,
         r.cycle_trend_p_value,
         r.unexplained_poses
@@ -478,8 +479,11 @@ fn one_matrix_case() {
     );
 }
 
-/// The cycles' creep test on campaigns with nothing that creeps: its p values over many
-/// noise-only worlds, both designs (a look at its calibration).
+/// The cycles' creep test and the noise estimate on campaigns with nothing that creeps:
+/// the creep test's p values over many noise-only worlds, both designs (a look at its
+/// calibration), and the CMM noise estimate against the world's 0.02 mm, pooled with the
+/// lack of fit and from the cycles alone (the value the report's `noise_source` gives
+/// beside the pooled one).
 #[test]
 #[ignore = "cargo test --release -p kinematics --test kinematics creep_calibration -- --ignored --nocapture"]
 fn creep_calibration() {
@@ -488,13 +492,36 @@ fn creep_calibration() {
     let effects: Vec<TrueEffect> = std::env::var("CASE")
         .map(|c| c.split(',').map(library_effect).collect())
         .unwrap_or_default();
+    let stats = |v: &[f64]| {
+        let m = v.iter().sum::<f64>() / v.len() as f64;
+        let sd = (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (v.len() as f64 - 1.0)).sqrt();
+        let within = v.iter().filter(|x| (*x / 0.02 - 1.0).abs() <= 0.3).count();
+        let (lo, hi) = v
+            .iter()
+            .fold((f64::MAX, f64::MIN), |(a, b), x| (a.min(*x), b.max(*x)));
+        format!(
+            "{m:.4} +- {sd:.4} mm, {lo:.4}..{hi:.4}, within 30 %: {within} of {}",
+            v.len()
+        )
+    };
     for design in [Design::IsoCycles, Design::Shuffled] {
-        let mut ps: Vec<f64> = (0..n)
-            .filter_map(|s| {
-                let data = campaign(&World::new(effects.clone()), design, 9000 + s);
-                run_diagnosis(&data).cycle_trend_p_value
-            })
-            .collect();
+        let (mut ps, mut reported, mut cycles) = (Vec::new(), Vec::new(), Vec::new());
+        for s in 0..n {
+            let data = campaign(&World::new(effects.clone()), design, 9000 + s);
+            let r = run_diagnosis(&data);
+            ps.extend(r.cycle_trend_p_value);
+            let Some(est) = r.cmm_noise_mm else { continue };
+            reported.push(est);
+            // "..., 0.0110 mm from the cycles, ...": the pure error before the pooling.
+            let alone = r
+                .noise_source
+                .split(" mm from the cycles")
+                .next()
+                .filter(|head| head.len() < r.noise_source.len())
+                .and_then(|head| head.rsplit(' ').next())
+                .and_then(|v| v.parse::<f64>().ok());
+            cycles.push(alone.unwrap_or(est));
+        }
         ps.sort_by(f64::total_cmp);
         let below = |x: f64| ps.iter().filter(|p| **p < x).count();
         println!(
@@ -505,6 +532,8 @@ fn creep_calibration() {
             below(0.001),
             ps.first()
         );
+        println!("  CMM noise reported: {}", stats(&reported));
+        println!("  from the cycles alone: {}", stats(&cycles));
     }
 }
 
