@@ -2235,3 +2235,108 @@ fn table_9_7_positions_and_their_modelled_displacements() {
         );
     }
 }
+
+/// What would close cases 3 and 4 of Table 9-6 (docs/stiffness.md, "What would close cases
+/// 3 and 4"): each value on the load path of case 3 (link 3 removed, 98.1 N vertical at
+/// joint B: link 4, joint B0's bearings, drive 4, link 5, and D0 in case 4) is made softer
+/// by the factor that brings case 3 to the thesis' modelled 0.183 mm, everything else at
+/// its default; printed with every case's difference from the thesis' modelled column and
+/// R against the measurements. A sensitivity, not a fit: the defaults do not change.
+#[test]
+#[ignore = "cargo test -p kinematics --release --test kinematics what_closes_cases_3_and_4 -- --ignored --nocapture"]
+fn what_closes_cases_3_and_4() {
+    use kinematics::stiffness::arm::*;
+    use kinematics::stiffness::elements::Bearing;
+    let soften_bearing = |b: &mut Bearing, f: f64| {
+        // `scaled(c, s)` is s times stiffer; 1 / f is f times softer.
+        b.radial = scaled(&b.radial, 1.0 / f);
+        b.axial = scaled(&b.axial, 1.0 / f);
+        if let Some(t) = &mut b.tilt {
+            *t = scaled(t, 1.0 / f);
+        }
+        for c in [&mut b.radial_with_moment, &mut b.axial_with_moment]
+            .into_iter()
+            .flatten()
+        {
+            c.curve = scaled(&c.curve, 1.0 / f);
+        }
+    };
+    type Soften = Box<dyn Fn(&mut ArmStiffness, f64)>;
+    let values: Vec<(&str, Soften)> = vec![
+        ("drive 4", Box::new(|a, f| a.drive4_k /= f)),
+        (
+            "link 5 (kx, kz)",
+            Box::new(|a, f| {
+                a.link5_kx /= f;
+                a.link5_kz /= f;
+            }),
+        ),
+        ("link 5 kz alone", Box::new(|a, f| a.link5_kz /= f)),
+        ("link 5 kx alone", Box::new(|a, f| a.link5_kx /= f)),
+        ("link 4 kz", Box::new(|a, f| a.link4_k[2] /= f)),
+        (
+            "bearings FAG 3807 (A0, A, B0)",
+            Box::new(move |a, f| soften_bearing(&mut a.bearing_3807, f)),
+        ),
+        (
+            "D0 tilts and main axis",
+            Box::new(|a, f| {
+                a.d0_krx /= f;
+                a.d0_kry /= f;
+                a.d0_krz /= f;
+            }),
+        ),
+    ];
+    let cases = load_cases();
+    let defaults = ArmStiffness::default();
+    let case = |a: &ArmStiffness, k: usize| model_load_case(a, &cases[k - 1]).unwrap();
+    println!(
+        "defaults: case 3 {:.3}, case 4 {:.3} mm (thesis {:.3}, {:.3}), R {:.3}",
+        case(&defaults, 3),
+        case(&defaults, 4),
+        cases[2].thesis_modelled_mm,
+        cases[3].thesis_modelled_mm,
+        arm_residual(&defaults)
+    );
+    for (name, soften) in &values {
+        let at = |f: f64| {
+            let mut a = defaults.clone();
+            soften(&mut a, f);
+            a
+        };
+        // Case 3 grows with the softening; bisect log f over 1..1e4.
+        let target = cases[2].thesis_modelled_mm;
+        let (mut lo, mut hi) = (0.0f64, 4.0f64);
+        if case(&at(10f64.powf(hi)), 3) < target {
+            println!(
+                "{name}: 1e4 times softer still leaves case 3 at {:.3} mm",
+                case(&at(1e4), 3)
+            );
+            continue;
+        }
+        for _ in 0..60 {
+            let mid = 0.5 * (lo + hi);
+            if case(&at(10f64.powf(mid)), 3) < target {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        let f = 10f64.powf(0.5 * (lo + hi));
+        let a = at(f);
+        let diffs: Vec<String> = cases
+            .iter()
+            .map(|c| {
+                format!(
+                    "{:+.3}",
+                    model_load_case(&a, c).unwrap() - c.thesis_modelled_mm
+                )
+            })
+            .collect();
+        println!(
+            "{name}: {f:.2} times softer; cases 1-8 minus the thesis' modelled: {}; R {:.3}",
+            diffs.join(", "),
+            arm_residual(&a)
+        );
+    }
+}
