@@ -7,7 +7,8 @@ use kinematics::effects::{Augmented, Effect};
 
 use super::diagnose::declared_ap;
 use super::unseen::{
-    campaign, declared_world_fit_ap, library_effect, library_effects, run_diagnosis,
+    campaign, declared_world_fit_ap, declared_world_model, identification_bic, library_effect,
+    library_effects, run_diagnosis,
 };
 use super::world::{Design, TrueEffect, World};
 
@@ -39,6 +40,10 @@ pub struct CaseOutcome {
     pub ap_declared: f64,
     pub cmm_mm: Option<f64>,
     pub unexplained: bool,
+    /// BIC of the true structure declared minus that of the structure found, both fitted
+    /// afresh on the identification poses: above -10 (the selection's bar), those data do
+    /// not prefer the truth to what was found.
+    pub truth_bic_minus_found: f64,
 }
 
 impl CaseOutcome {
@@ -58,6 +63,14 @@ impl CaseOutcome {
             && self.ap_after <= 1.3 * self.ap_declared.max(1e-9)
             && self.ap_after <= self.ap_before + 1e-9
             && !self.unexplained
+    }
+
+    /// Whether the identification poses prefer the true structure to the one found by more
+    /// than the selection's BIC bar of 10: a wrong case where they do not is one the data
+    /// of the selection cannot tell from what was found (a limit of the campaign, not of
+    /// the search; the reference poses, which tell them apart, are not the selection's).
+    pub fn truth_preferred(&self) -> bool {
+        self.truth_bic_minus_found < -10.0
     }
 
     /// The CMM noise the diagnosis reports against the world's 0.02 mm: within 30 %.
@@ -82,6 +95,17 @@ pub fn run_world_case(
     let world = World::new(effects.clone());
     let data = campaign(&world, design, seed);
     let r = run_diagnosis(&data);
+    let joints: Vec<String> = ["phi0", "phi1", "phi4"].map(String::from).to_vec();
+    let found_model = Augmented::new(
+        "hybrid",
+        r.effect_specs
+            .iter()
+            .map(|spec| Effect::from_spec(spec, &joints).unwrap())
+            .collect(),
+    )
+    .unwrap();
+    let truth_bic_minus_found = identification_bic(&declared_world_model(truth, &effects), &data)
+        - identification_bic(&found_model, &data);
     let as_rival: Vec<String> = r
         .steps
         .iter()
@@ -100,6 +124,7 @@ pub fn run_world_case(
         ap_declared: declared_world_fit_ap(&data, truth, &effects),
         cmm_mm: r.cmm_noise_mm,
         unexplained: r.unexplained,
+        truth_bic_minus_found,
     }
 }
 
@@ -154,8 +179,8 @@ fn on_two_threads<T: Sync, R: Send>(items: &[T], f: impl Fn(&T) -> R + Sync) -> 
 fn print_failures(outcomes: &[CaseOutcome]) {
     for o in outcomes.iter().filter(|o| !o.right() || !o.noise_right()) {
         eprintln!(
-            "{:?} {:?} seed {}: found {:?} (rivals {:?}), AP {:.4} -> {:.4} (declared {:.4}), CMM {:?}, unexplained {}",
-            o.design, o.truth, o.seed, o.found, o.as_rival, o.ap_before, o.ap_after, o.ap_declared, o.cmm_mm, o.unexplained
+            "{:?} {:?} seed {}: found {:?} (rivals {:?}), AP {:.4} -> {:.4} (declared {:.4}), CMM {:?}, unexplained {}, BIC truth - found {:.1}",
+            o.design, o.truth, o.seed, o.found, o.as_rival, o.ap_before, o.ap_after, o.ap_declared, o.cmm_mm, o.unexplained, o.truth_bic_minus_found
         );
     }
 }
@@ -213,8 +238,12 @@ fn matrix_study() {
                 .fold(0.0, f64::max);
             let over = c.iter().filter(|o| ratio(o) > 1.3).count();
             let worse = c.iter().filter(|o| o.ap_after > o.ap_before).count();
+            let unpreferred = c
+                .iter()
+                .filter(|o| !o.right() && !o.truth_preferred())
+                .count();
             println!(
-                "| {design:?} | {size} | {} | {right} ({:.1} %) | {noise} | {worst:.2} | {worst_right:.2} | {over} | {worse} |",
+                "| {design:?} | {size} | {} | {right} ({:.1} %) | {noise} | {worst:.2} | {worst_right:.2} | {over} | {worse} | {unpreferred} |",
                 c.len(),
                 100.0 * right as f64 / c.len() as f64
             );
@@ -326,8 +355,8 @@ fn varied_matrix_study() {
         .filter(|(o, _)| !o.right() || !o.noise_right())
     {
         eprintln!(
-            "{:?} {:?} seed {}: found {:?} (rivals {:?}), AP {:.4} -> {:.4} (declared {:.4}), CMM {:?}, unexplained {}\n    world {:?}",
-            o.design, o.truth, o.seed, o.found, o.as_rival, o.ap_before, o.ap_after, o.ap_declared, o.cmm_mm, o.unexplained, e
+            "{:?} {:?} seed {}: found {:?} (rivals {:?}), AP {:.4} -> {:.4} (declared {:.4}), CMM {:?}, unexplained {}, BIC truth - found {:.1}\n    world {:?}",
+            o.design, o.truth, o.seed, o.found, o.as_rival, o.ap_before, o.ap_after, o.ap_declared, o.cmm_mm, o.unexplained, o.truth_bic_minus_found, e
         );
     }
     for design in [Design::IsoCycles, Design::Shuffled] {
@@ -343,8 +372,12 @@ fn varied_matrix_study() {
                 .iter()
                 .filter(|o| o.ap_after > 1.3 * o.ap_declared)
                 .count();
+            let unpreferred = c
+                .iter()
+                .filter(|o| !o.right() && !o.truth_preferred())
+                .count();
             println!(
-                "| {design:?} | {size} | {} | {right} ({:.1} %) | {noise} | {over} |",
+                "| {design:?} | {size} | {} | {right} ({:.1} %) | {noise} | {over} | {unpreferred} |",
                 c.len(),
                 100.0 * right as f64 / c.len().max(1) as f64
             );
@@ -413,12 +446,16 @@ fn one_matrix_case() {
     println!("kept {:?} specs {:?}", r.effects, r.effect_specs);
     for s in &r.steps {
         println!(
-            "step {} orders {:?} params {} held-out {:.4} ident {:.4} ambiguous {} rivals {:?}",
+            "step {} orders {:?} params {} held-out {:.4} ident {:.4} dBIC {:.1} gain {:.3} breadth {:.3} sign p {:.1e} ambiguous {} rivals {:?}",
             s.effect,
             s.orders,
             s.params,
             s.heldout_rms_mm,
             s.ident_rms_mm,
+            s.evidence.delta_bic,
+            s.evidence.heldout_gain,
+            s.evidence.breadth,
+            s.evidence.sign_p_value,
             s.ambiguous,
             s.rivals.iter().map(|v| v.label()).collect::<Vec<_>>()
         );

@@ -52,13 +52,19 @@ pub fn declared_fit_ap(data: &ArmData, effects: &[&str]) -> f64 {
 /// [`declared_fit_ap`] for world effects of any size and order: `names[i]` is the library
 /// effect `truth[i]` is found as.
 pub fn declared_world_fit_ap(data: &ArmData, names: &[&str], truth: &[TrueEffect]) -> f64 {
+    let m = declared_world_model(names, truth);
+    declared_ap(&m, &data.identification, &data.reference)
+}
+
+/// The hybrid model with the true structure declared: `names[i]` is the library effect
+/// `truth[i]` is found as, a transmission error with the harmonic order the world has (the
+/// effect's default, order 1, is not it).
+pub fn declared_world_model(names: &[&str], truth: &[TrueEffect]) -> Augmented {
     let joints: Vec<String> = ["phi0", "phi1", "phi4"].map(String::from).to_vec();
     let effs: Vec<Effect> = names
         .iter()
         .zip(truth)
         .map(|(n, e)| {
-            // The true structure, orders included: a transmission error is declared with
-            // the harmonic order the world has (the effect's default, order 1, is not it).
             let orders = match e {
                 TrueEffect::Transmission { order, .. } => Some(vec![*order]),
                 _ => None,
@@ -71,8 +77,25 @@ pub fn declared_world_fit_ap(data: &ArmData, names: &[&str], truth: &[TrueEffect
             Effect::from_spec(&spec, &joints).unwrap()
         })
         .collect();
-    let m = Augmented::new("hybrid", effs).unwrap();
-    declared_ap(&m, &data.identification, &data.reference)
+    Augmented::new("hybrid", effs).unwrap()
+}
+
+/// The BIC of `m` identified on the campaign's identification poses, as the diagnosis
+/// computes it: m ln(RSS / m) + k ln m over the 3 m scalar residuals, k the parameters
+/// identified.
+pub fn identification_bic(m: &Augmented, data: &ArmData) -> f64 {
+    use kinematics::model::Model;
+    let start = ParameterSet::nominal(m.parameters());
+    let id = identify(m, &start, &data.identification, &IdentifyOptions::default()).unwrap();
+    let p = id.params.si();
+    let rss: f64 = data
+        .identification
+        .iter()
+        .map(|s| (m.position(&p, &s.obs) - s.measured).norm_squared())
+        .sum();
+    let k = id.params.free.iter().filter(|f| **f).count() as f64;
+    let n = 3.0 * data.identification.len() as f64;
+    n * (rss / n).ln() + k * n.ln()
 }
 
 /// KINEMATICS.md: with an effect that changes between the cycles of a reference pose, the
