@@ -213,21 +213,21 @@ pub(super) fn lack_of_fit(
     let mut sum = vec![Vector3::zeros(); poses];
     let mut enc_sum = vec![Matrix3::zeros(); poses];
     let mut n = vec![0usize; poses];
-    for (s, &k) in samples.iter().zip(pose_of) {
+    for (s, &pose) in samples.iter().zip(pose_of) {
         let r = s.measured - model.position(p, &s.obs);
         if !r.iter().all(|v| v.is_finite()) {
             return None;
         }
-        sum[k] += r;
-        enc_sum[k] += encoder_covariance(model, p, &s.obs, enc);
-        n[k] += 1;
+        sum[pose] += r;
+        enc_sum[pose] += encoder_covariance(model, p, &s.obs, enc);
+        n[pose] += 1;
     }
     let groups: Vec<Group> = (0..poses)
-        .filter(|&k| n[k] > 0)
-        .map(|k| {
-            let c = n[k] as f64;
-            let mean = sum[k] / c;
-            group_of(&(mean * mean.transpose() * c), share, &(enc_sum[k] / c))
+        .filter(|&pose| n[pose] > 0)
+        .map(|pose| {
+            let c = n[pose] as f64;
+            let mean = sum[pose] / c;
+            group_of(&(mean * mean.transpose() * c), share, &(enc_sum[pose] / c))
         })
         .collect();
     maximise(&groups)

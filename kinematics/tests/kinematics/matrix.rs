@@ -7,8 +7,8 @@ use kinematics::effects::{Augmented, Effect};
 
 use super::diagnose::declared_ap;
 use super::unseen::{
-    campaign, declared_world_fit_ap, declared_world_model, identification_bic, library_effect,
-    library_effects, run_diagnosis,
+    campaign, declared_world_fit_ap, declared_world_model, hybrid_with, identification_bic,
+    library_effect, library_effects, run_diagnosis,
 };
 use super::world::{Design, TrueEffect, World};
 
@@ -95,17 +95,8 @@ pub fn run_world_case(
     let world = World::new(effects.clone());
     let data = campaign(&world, design, seed);
     let r = run_diagnosis(&data);
-    let joints: Vec<String> = ["phi0", "phi1", "phi4"].map(String::from).to_vec();
-    let found_model = Augmented::new(
-        "hybrid",
-        r.effect_specs
-            .iter()
-            .map(|spec| Effect::from_spec(spec, &joints).unwrap())
-            .collect(),
-    )
-    .unwrap();
     let truth_bic_minus_found = identification_bic(&declared_world_model(truth, &effects), &data)
-        - identification_bic(&found_model, &data);
+        - identification_bic(&hybrid_with(&r.effect_specs), &data);
     let as_rival: Vec<String> = r
         .steps
         .iter()
@@ -503,13 +494,7 @@ fn one_matrix_case() {
     }
     // The diagnosis' own specs, fitted afresh with every sample: tells a different structure
     // (orders) from a different fit of the same structure.
-    let joints: Vec<String> = ["phi0", "phi1", "phi4"].map(String::from).to_vec();
-    let effs: Vec<Effect> = r
-        .effect_specs
-        .iter()
-        .map(|spec| Effect::from_spec(spec, &joints).unwrap())
-        .collect();
-    let m = Augmented::new("hybrid", effs).unwrap();
+    let m = hybrid_with(&r.effect_specs);
     println!(
         "the kept specs fitted afresh: AP {:.4}",
         declared_ap(&m, &data.identification, &data.reference)
@@ -590,10 +575,7 @@ fn other_campaigns_study() {
     for design in [Design::IsoCycles, Design::Shuffled] {
         let (mut n, mut right, mut noise_ok) = (0, 0, 0);
         for (k, (names, effects)) in sets.iter().enumerate() {
-            if names
-                .iter()
-                .any(|e| design == Design::IsoCycles && matches!(*e, "payload" | "thermal"))
-            {
+            if !names.iter().all(|e| observable(e, design)) {
                 continue;
             }
             for s in 0..3u64 {

@@ -60,22 +60,27 @@ pub fn declared_world_fit_ap(data: &ArmData, names: &[&str], truth: &[TrueEffect
 /// `truth[i]` is found as, a transmission error with the harmonic order the world has (the
 /// effect's default, order 1, is not it).
 pub fn declared_world_model(names: &[&str], truth: &[TrueEffect]) -> Augmented {
-    let joints: Vec<String> = ["phi0", "phi1", "phi4"].map(String::from).to_vec();
-    let effs: Vec<Effect> = names
+    let specs: Vec<EffectSpec> = names
         .iter()
         .zip(truth)
-        .map(|(n, e)| {
-            let orders = match e {
+        .map(|(n, e)| EffectSpec {
+            name: n.to_string(),
+            orders: match e {
                 TrueEffect::Transmission { order, .. } => Some(vec![*order]),
                 _ => None,
-            };
-            let spec = EffectSpec {
-                name: n.to_string(),
-                orders,
-                t0_c: Some(22.0),
-            };
-            Effect::from_spec(&spec, &joints).unwrap()
+            },
+            t0_c: Some(22.0),
         })
+        .collect();
+    hybrid_with(&specs)
+}
+
+/// The hybrid model with these effects (a diagnosis' `effect_specs`, or a declared set).
+pub fn hybrid_with(specs: &[EffectSpec]) -> Augmented {
+    let joints: Vec<String> = ["phi0", "phi1", "phi4"].map(String::from).to_vec();
+    let effs: Vec<Effect> = specs
+        .iter()
+        .map(|spec| Effect::from_spec(spec, &joints).unwrap())
         .collect();
     Augmented::new("hybrid", effs).unwrap()
 }

@@ -89,7 +89,7 @@ async fn cancel_a_queued_job_and_a_running_one() {
     let id = s.create_campaign("cancel").await;
     assert_eq!(s.upload(id, &campaign_csv("1", 1, 2)).await.status(), 201);
     // A pose selection from many candidates keeps the only worker busy for a few seconds:
-    // 60,000 candidates, about 3.4 s (30,000 took 1.7 s from the release CLI). The kinematics
+    // 60,000 candidates, twice the 30,000 that took 1.7 s from the release CLI. The kinematics
     // crate is optimised in the test profile too, so the 700 candidates this test had in
     // debug builds took 0.05 s, and the job could end between "running" and the cancel
     // (409 on the PostgreSQL pass of CI). It stops at its next progress point once cancelled.
