@@ -3,8 +3,6 @@
 //! and diagnosed blind; the suite's test of the single effects, the full study, the study at
 //! other sizes and orders, and a look at one case.
 
-use kinematics::effects::{Augmented, Effect};
-
 use super::diagnose::declared_ap;
 use super::unseen::{
     campaign, declared_world_fit_ap, declared_world_model, hybrid_with, identification_bic,
