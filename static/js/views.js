@@ -1388,6 +1388,7 @@ export async function diagnosisView(panel, ctx) {
         ? `ambiguous: ${s.rivals.map((v) => `${v.effect}${v.alongside ? " beside it" : ""} (${f4(v.heldout_rms_mm)} mm${v.passes ? "" : ", fails a test"})`).join(", ")}`
         : "–";
     const ambiguous = r.steps.filter((s) => s.ambiguous).length;
+    const closing = r.steps.filter((s) => s.closes).length;
     panel.append(
       card(
         ctx,
@@ -1407,7 +1408,11 @@ export async function diagnosisView(panel, ctx) {
             "rivals within the CV scatter",
           ],
           r.steps.map((s) => [
-            s.effect,
+            s.together_with
+              ? `${s.effect} (together with ${s.together_with})`
+              : s.closes
+                ? `${s.effect} (closes the model)`
+                : s.effect,
             s.params,
             s.evidence.delta_bic.toFixed(1),
             s.evidence.p_value.toExponential(2),
@@ -1424,6 +1429,13 @@ export async function diagnosisView(panel, ctx) {
               "p",
               { class: "note", id: "diag-ambiguous" },
               `${ambiguous} step(s) ambiguous: another effect predicts the held-out poses as well, within the cross-validation's scatter; the data cannot tell them apart, and among those that pass every test the one with the lowest BIC was kept.`,
+            )
+          : null,
+        closing
+          ? ctx.h(
+              "p",
+              { class: "note", id: "diag-closing" },
+              `${closing} effect(s) kept because the model then leaves nothing unexplained, although alone they fail a test of a step (breadth, sign, or, for two added together, any): once the residual is down to the noise there is no local distortion left for them to fit.`,
             )
           : null,
       ),

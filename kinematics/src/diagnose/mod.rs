@@ -26,6 +26,11 @@
 //!      1946). A local distortion that some regressor happens to fit at a few poses fails
 //!      this.
 //!
+//!    When no candidate passes and the tests of step 3 still find structure, the best few
+//!    that lower the BIC and pass the F test are tried two at a time under the same tests;
+//!    a pair is kept only when it leaves nothing unexplained (`together_with` on its two
+//!    steps; `select::pair_step`).
+//!
 //!    Candidates within the cross-validation's scatter of the one kept are its `rivals`
 //!    (the step is `ambiguous`); a swap check after the selection adds what could replace an
 //!    effect kept.
@@ -303,7 +308,7 @@ pub fn diagnose(
         reports,
     };
     for _ in 0..opts.max_effects {
-        if !select::forward_step(&ctx, &applicable, noise_floor_mm, &mut sel)? {
+        if !select::forward_step(&ctx, &applicable, &noise, noise_floor_mm, &mut sel)? {
             break;
         }
     }
@@ -358,7 +363,7 @@ pub fn diagnose(
         Some(f) => (&f.model, f.params.si()),
         None => (&sel.current.model, p_final.clone()),
     };
-    let verdict = remaining_structure(&ctx, &sel, &p_final, (timed.0, &timed.1), &mut noise, &enc);
+    let verdict = remaining_structure(&ctx, &sel, &p_final, (timed.0, &timed.1), &mut noise);
     // With nothing left unexplained, the model's lack of fit is noise too (noise.rs).
     if let (false, Some(p_lof)) = (verdict.unexplained, verdict.residual_p_value) {
         if let Some(lof) = noise::lack_of_fit(
@@ -473,6 +478,54 @@ fn neighbour_evidence(ctx: &Context, cv_resid: &[Vector3<f64>]) -> Option<Neighb
     neighbour_test(&joints_of_pose, &mean_resid, ctx.opts.seed)
 }
 
+/// What a fit leaves against a noise floor of `sigma_m` per axis (with `dof` when it was
+/// estimated): the overall and per-pose tests of [`deletion`], with each sample's CMM noise
+/// plus its encoder noise carried through the joint Jacobian.
+fn left_against_noise(
+    ctx: &Context,
+    fitted: &CandidateFit,
+    p: &[f64],
+    cv_resid: &[Vector3<f64>],
+    sigma_m: f64,
+    dof: Option<usize>,
+) -> deletion::StructureLeft {
+    let model = &fitted.model;
+    let enc = model.encoder_noise();
+    deletion::structure_left(
+        fitted,
+        p,
+        ctx.identification,
+        &ctx.data,
+        cv_resid,
+        &|s: &Sample| {
+            Matrix3::identity() * (sigma_m * sigma_m)
+                + noise::encoder_covariance(model, p, &s.obs, &enc)
+        },
+        dof,
+        ctx.opts.unexplained_p,
+    )
+}
+
+/// Whether a fit leaves structure the noise does not explain, by the test the final verdict
+/// uses (the residual against the noise floor, overall and per pose; with no floor, the
+/// neighbours'). `None` when neither can judge. The pair step (select.rs) asks it before and
+/// after a pair.
+fn structure_remains(
+    ctx: &Context,
+    fitted: &CandidateFit,
+    cv_resid: &[Vector3<f64>],
+    noise: &NoiseFloor,
+) -> Option<bool> {
+    match noise.sigma_m {
+        Some(sc) => {
+            let left =
+                left_against_noise(ctx, fitted, &fitted.params.si(), cv_resid, sc, noise.dof);
+            Some(left.p_value < ctx.opts.unexplained_p || !left.poses.is_empty())
+        }
+        None => neighbour_evidence(ctx, cv_resid).map(|t| t.p_value < ctx.opts.unexplained_p),
+    }
+}
+
 /// Unexplained structure: the final residual against the noise floor (deletion.rs) and the
 /// repeated cycles' creep in time under `timed` (the model kept, fitted to every sample
 /// when effects were added), or, with no noise floor, the neighbours' test (which then also
@@ -483,7 +536,6 @@ fn remaining_structure(
     p_final: &[f64],
     timed: (&Augmented, &[f64]),
     noise: &mut NoiseFloor,
-    enc: &[f64],
 ) -> Verdict {
     let opts = ctx.opts;
     let neighbour = neighbour_evidence(ctx, &sel.cv_resid);
@@ -496,20 +548,7 @@ fn remaining_structure(
         warnings: Vec::new(),
     };
     if let Some(sc) = noise.sigma_m {
-        let model = &sel.current.model;
-        let left = deletion::structure_left(
-            &sel.current,
-            p_final,
-            ctx.identification,
-            &ctx.data,
-            &sel.cv_resid,
-            &|s: &Sample| {
-                Matrix3::identity() * (sc * sc)
-                    + noise::encoder_covariance(model, p_final, &s.obs, enc)
-            },
-            noise.dof,
-            opts.unexplained_p,
-        );
+        let left = left_against_noise(ctx, &sel.current, p_final, &sel.cv_resid, sc, noise.dof);
         v.residual_p_value = Some(left.p_value);
         v.unexplained = left.p_value < opts.unexplained_p || !left.poses.is_empty();
         v.poses = left.poses;
@@ -711,15 +750,25 @@ fn same_target(a: &Effect, b: &Effect) -> bool {
 }
 
 fn added_effect_name(current: &[Effect], trial: &[Effect], joints: &[String]) -> String {
-    for e in trial {
-        let name = e.name(joints);
-        match current.iter().find(|c| c.name(joints) == name) {
-            None => return name,
-            Some(c) if c != e => return name,
-            _ => {}
-        }
-    }
-    "none".into()
+    added_effect_names(current, trial, joints)
+        .into_iter()
+        .next()
+        .unwrap_or_else(|| "none".into())
+}
+
+/// Every effect `trial` adds to `current` or changes in it (two for a pair step).
+fn added_effect_names(current: &[Effect], trial: &[Effect], joints: &[String]) -> Vec<String> {
+    trial
+        .iter()
+        .filter(|e| {
+            let name = e.name(joints);
+            current
+                .iter()
+                .find(|c| c.name(joints) == name)
+                .is_none_or(|c| c != *e)
+        })
+        .map(|e| e.name(joints))
+        .collect()
 }
 
 /// How much the added effect moves the TCP at each pose (mean over its samples, m): the
@@ -735,16 +784,18 @@ fn effect_activity(
     let mut p0 = p.clone();
     let specs = cf.model.parameters();
     let joints = cf.model.joint_names();
-    let added = added_effect_name(current, trial, &joints);
+    let added = added_effect_names(current, trial, &joints);
     let cur_model_names: Vec<String> = cf
         .model
         .rebuild(current.to_vec())
         .map(|m| m.parameters().iter().map(|s| s.name.clone()).collect())
         .unwrap_or_default();
-    let parallelogram = added == "parallelogram";
     for (i, s) in specs.iter().enumerate() {
         let new = !cur_model_names.contains(&s.name);
-        if new && (parallelogram || s.name.starts_with(&format!("{added}."))) {
+        let of_added = added
+            .iter()
+            .any(|a| a == "parallelogram" || s.name.starts_with(&format!("{a}.")));
+        if new && of_added {
             p0[i] = 0.0;
         }
     }

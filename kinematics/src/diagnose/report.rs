@@ -162,6 +162,14 @@ pub struct Step {
     /// re-registered unless measured in the same setup), mm (`--validate`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub validation_rms_mm: Option<f64>,
+    /// The effect added in the same step: neither passed the tests alone, the two together
+    /// did (a pair step, `select::pair_step`); the evidence and errors are the pair's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub together_with: Option<String>,
+    /// Kept because it leaves nothing unexplained, when it would not pass every test of a
+    /// step by itself (`select::closing_singles`), and on every pair step.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub closes: bool,
 }
 
 /// An effect the step could not tell from the one it kept.

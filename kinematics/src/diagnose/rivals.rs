@@ -59,6 +59,8 @@ pub(super) fn adopt_gain_error(
         ambiguous: false,
         rivals: vec![],
         validation_rms_mm: None,
+        together_with: None,
+        closes: false,
     });
 }
 

@@ -6,6 +6,7 @@
 use super::*;
 
 /// The tests of one candidate that was cross-validated.
+#[derive(Clone)]
 struct Scored {
     /// Index of the candidate in the step's trials.
     index: usize,
@@ -20,6 +21,7 @@ struct Scored {
 pub(super) fn forward_step(
     ctx: &Context,
     applicable: &[Effect],
+    noise: &NoiseFloor,
     noise_floor_mm: Option<f64>,
     sel: &mut Selection,
 ) -> Result<bool, String> {
@@ -45,6 +47,40 @@ pub(super) fn forward_step(
         }
     }
     let Some(best) = best else {
+        if let Some(closing) = closing_singles(ctx, noise, sel, &fits, &scored) {
+            let best = closing
+                .iter()
+                .filter(|s| s.passes)
+                .max_by(|a, b| a.evidence.heldout_gain.total_cmp(&b.evidence.heldout_gain))
+                .map(|s| s.index)
+                .expect("closing candidates pass");
+            let (kept, rivals) = choose(ctx, &fits, &trials, &cur_effects, &closing, best)?;
+            keep(
+                ctx,
+                fits,
+                &trials,
+                &cur_effects,
+                &closing,
+                kept,
+                rivals,
+                sel,
+            )?;
+            if let Some(step) = sel.steps.last_mut() {
+                step.closes = true;
+            }
+            return Ok(true);
+        }
+        if pair_step(
+            ctx,
+            noise,
+            noise_floor_mm,
+            sel,
+            &trials,
+            &scored,
+            &cur_effects,
+        )? {
+            return Ok(true);
+        }
         if let Some(cur_pose) = sel.current.cv_pose_sq.as_deref() {
             alongside_rivals(
                 &mut sel.steps,
@@ -64,12 +100,245 @@ pub(super) fn forward_step(
     Ok(true)
 }
 
+/// When no candidate passes and structure is left, a candidate that lowers the BIC by the
+/// step's bar, passes the F test and lowers the held-out error by `min_relative_gain` (and
+/// the validation campaign's error, when there is one), but fails the breadth or the sign
+/// test, is kept when it leaves nothing unexplained (`structure_remains`). Those two tests
+/// guard against an effect fitting a local distortion of the grid; an effect that takes the
+/// residual down to the noise has no distortion left to fit. In the effect matrix the sign
+/// test, with 7 poses where a gain error of phi1 acts beside a drift, refused it at 4 of 7
+/// improved (ISO seed 2279, BIC 70 lower). Returns the scores with `passes` set for the
+/// candidates that close the model, or `None` when none does.
+fn closing_singles(
+    ctx: &Context,
+    noise: &NoiseFloor,
+    sel: &Selection,
+    fits: &[Option<CandidateFit>],
+    scored: &[Scored],
+) -> Option<Vec<Scored>> {
+    let opts = ctx.opts;
+    if structure_remains(ctx, &sel.current, &sel.cv_resid, noise) != Some(true) {
+        return None;
+    }
+    let mut out = scored.to_vec();
+    let mut any = false;
+    for s in out.iter_mut() {
+        let ev = &s.evidence;
+        s.passes = false;
+        if !(ev.delta_bic < opts.bic_threshold
+            && ev.p_value < opts.p_threshold
+            && ev.heldout_gain > opts.min_relative_gain)
+        {
+            continue;
+        }
+        let Some(f) = fits[s.index].as_ref() else {
+            continue;
+        };
+        let Some(cv) = f.cv_resid.as_deref() else {
+            continue;
+        };
+        if let (Some(v), Some(now)) = (&opts.validation, &sel.validation) {
+            match validation_errors(f, v) {
+                Some(there) if rms_of(&there) < rms_of(now) => s.validation = Some(there),
+                _ => continue,
+            }
+        }
+        if structure_remains(ctx, f, cv, noise) == Some(false) {
+            s.passes = true;
+            any = true;
+        }
+    }
+    any.then_some(out)
+}
+
+/// How many of a step's candidates, best BIC first, are tried in pairs.
+const PAIR_CANDIDATES: usize = 4;
+
+/// When no candidate passes alone and the model still leaves structure the noise does not
+/// explain, pairs of the best few candidates that each lower the BIC and pass the F test are
+/// tried together, under every test of a single step: two effects that each explain part of
+/// what remains can each fail the held-out, breadth or sign test alone (the other's part
+/// left in the residual is noise to it) and pass together. In the effect matrix
+/// (docs/diagnosis-matrix.md, twelfth session) a third-order transmission error of phi1 with
+/// a gain error of phi4 was left with nothing found, `unexplained: true` and the truth's BIC
+/// 116 below the geometry's.
+///
+/// A pair is a search over many more models than a step, so it must do more than a step: it
+/// must leave nothing unexplained (`structure_remains`, the final verdict's test). Without
+/// that, on the UR10 series A (no repeated cycles, 0.4 mm of structure left), a pair of a
+/// transmission error and joint compliance took the series' own held-out poses from 0.399
+/// to 0.363 mm and the series measured elsewhere from 0.444 to 0.814 mm (B) and 0.519 to
+/// 1.359 mm (C): it fitted the grid's surface. Each member must also earn its place: the
+/// pair's BIC is below the better member's alone by the step's bar. The pair kept is written
+/// as two steps, each naming the other in `together_with`, with the pair's evidence.
+/// Returns whether a pair was kept.
+#[allow(clippy::too_many_arguments)]
+fn pair_step(
+    ctx: &Context,
+    noise: &NoiseFloor,
+    noise_floor_mm: Option<f64>,
+    sel: &mut Selection,
+    trials: &[Vec<Effect>],
+    scored: &[Scored],
+    cur_effects: &[Effect],
+) -> Result<bool, String> {
+    let opts = ctx.opts;
+    if structure_remains(ctx, &sel.current, &sel.cv_resid, noise) != Some(true) {
+        return Ok(false);
+    }
+    let mut single: Vec<&Scored> = scored
+        .iter()
+        .filter(|s| {
+            s.evidence.delta_bic < opts.bic_threshold && s.evidence.p_value < opts.p_threshold
+        })
+        .collect();
+    single.sort_by(|a, b| a.evidence.delta_bic.total_cmp(&b.evidence.delta_bic));
+    // (name, effect, its BIC change alone)
+    let mut chosen: Vec<(String, &Effect, f64)> = Vec::new();
+    for s in single {
+        let name = added_effect_name(cur_effects, &trials[s.index], &ctx.joints);
+        if chosen.iter().any(|(n, _, _)| *n == name) {
+            continue;
+        }
+        let Some(e) = trials[s.index].iter().find(|e| e.name(&ctx.joints) == name) else {
+            continue;
+        };
+        chosen.push((name, e, s.evidence.delta_bic));
+        if chosen.len() == PAIR_CANDIDATES {
+            break;
+        }
+    }
+    // Each pair with the larger of its members' BIC changes alone: the pair must lower the
+    // BIC below that by the step's bar too, so that each member earns its place beside the
+    // other (a weak effect does not ride in on a strong one).
+    let mut pairs: Vec<Vec<Effect>> = Vec::new();
+    let mut alone: Vec<f64> = Vec::new();
+    for a in 0..chosen.len() {
+        for b in a + 1..chosen.len() {
+            let first = extend(cur_effects, chosen[a].1);
+            if let Some(t) = first.and_then(|f| extend(&f, chosen[b].1)) {
+                pairs.push(t);
+                alone.push(chosen[a].2.min(chosen[b].2));
+            }
+        }
+    }
+    if pairs.is_empty() {
+        return Ok(false);
+    }
+    // The test of what is left is asked of each pair's own fit first, and only a pair that
+    // leaves nothing there is cross-validated (with a noise floor that is the test itself;
+    // the neighbours' test is asked again of the held-out residuals below). On the UR10
+    // series A, cross-validating pairs that leave structure was most of the step's time.
+    let closes_in_sample = |f: &CandidateFit| {
+        let p = f.params.si();
+        let resid: Vec<Vector3<f64>> = ctx
+            .identification
+            .iter()
+            .map(|s| s.measured - f.model.position(&p, &s.obs))
+            .collect();
+        structure_remains(ctx, f, &resid, noise) == Some(false)
+    };
+    let fits = fit_screened(ctx, &pairs, &sel.current, &closes_in_sample);
+    if ctx.runner.cancelled() {
+        return Err(CANCELLED.into());
+    }
+    // The candidates' own report lines keep their single evidence: a pair is not theirs.
+    let reports = std::mem::take(&mut sel.reports);
+    let passed = sel.passed.clone();
+    let pair_scored = score(ctx, &fits, &pairs, cur_effects, noise_floor_mm, sel);
+    sel.reports = reports;
+    sel.passed = passed;
+    let Some(best) = pair_scored
+        .iter()
+        .filter(|s| s.passes && s.evidence.delta_bic - alone[s.index] < opts.bic_threshold)
+        .filter(|s| {
+            fits[s.index].as_ref().is_some_and(|f| {
+                f.cv_resid
+                    .as_deref()
+                    .is_some_and(|cv| structure_remains(ctx, f, cv, noise) == Some(false))
+            })
+        })
+        .max_by(|a, b| a.evidence.heldout_gain.total_cmp(&b.evidence.heldout_gain))
+    else {
+        return Ok(false);
+    };
+    let names = added_effect_names(cur_effects, &pairs[best.index], &ctx.joints);
+    let ev = best.evidence.clone();
+    let validation = best.validation.clone();
+    let mut fit = fits
+        .into_iter()
+        .nth(best.index)
+        .flatten()
+        .ok_or("the pair was not fitted")?;
+    let cv_resid = fit.cv_resid.take().ok_or("cross-validation failed")?;
+    let n = ctx.identification.len();
+    let heldout_rms_mm = cv_rms_mm(cv_resid.iter().map(|e| e.norm_squared()).sum(), n);
+    let ident_rms_mm = (fit.rss / n as f64).sqrt() * 1e3;
+    let params_of = |name: &str| {
+        fit.model
+            .parameters()
+            .iter()
+            .filter(|sp| sp.name.starts_with(&format!("{name}.")))
+            .count()
+    };
+    for (k, name) in names.iter().enumerate() {
+        let other = names
+            .iter()
+            .enumerate()
+            .find(|(j, _)| *j != k)
+            .map(|(_, o)| o.clone());
+        let orders = match pairs[best.index]
+            .iter()
+            .find(|e| e.name(&ctx.joints) == *name)
+        {
+            Some(Effect::Transmission { orders, .. }) => Some(orders.clone()),
+            _ => None,
+        };
+        if let Some(r) = sel.reports.iter_mut().find(|r| r.effect == *name) {
+            r.added = true;
+        }
+        if !sel.passed.contains(name) {
+            sel.passed.push(name.clone());
+        }
+        sel.steps.push(Step {
+            effect: name.clone(),
+            orders,
+            params: params_of(name),
+            heldout_rms_mm,
+            ident_rms_mm,
+            evidence: ev.clone(),
+            alternatives: vec![],
+            ambiguous: false,
+            rivals: vec![],
+            validation_rms_mm: validation.as_deref().map(|e| rms_of(e) * 1e3),
+            together_with: other,
+            closes: true,
+        });
+    }
+    if let Some(v) = validation {
+        sel.validation = Some(v);
+    }
+    sel.current = fit;
+    sel.cv_resid = cv_resid;
+    Ok(true)
+}
+
 /// Each trial fitted from the current parameters, and cross-validated when its BIC passes
 /// the screen (the cross-validation is the expensive part).
 fn fit_candidates(
     ctx: &Context,
     trials: &[Vec<Effect>],
     current: &CandidateFit,
+) -> Vec<Option<CandidateFit>> {
+    fit_screened(ctx, trials, current, &|_: &CandidateFit| true)
+}
+
+/// [`fit_candidates`] with one more screen before the cross-validation: `worth` of the fit.
+fn fit_screened(
+    ctx: &Context,
+    trials: &[Vec<Effect>],
+    current: &CandidateFit,
+    worth: &(dyn Fn(&CandidateFit) -> bool + Sync),
 ) -> Vec<Option<CandidateFit>> {
     let cur_bic = bic(current.rss, ctx.m, current.k);
     let warm_specs = current.model.parameters().to_vec();
@@ -83,7 +352,7 @@ fn fit_candidates(
             ctx.identification,
         )?;
         // Screen by BIC before paying for the cross-validation.
-        if bic(cf.rss, ctx.m, cf.k) - cur_bic < ctx.opts.bic_threshold {
+        if bic(cf.rss, ctx.m, cf.k) - cur_bic < ctx.opts.bic_threshold && worth(&cf) {
             if let Some((per_pose, resid)) = cross_validate(&cf, &ctx.base_free, &ctx.data) {
                 cf.cv_pose_sq = Some(per_pose);
                 cf.cv_resid = Some(resid);
@@ -318,6 +587,8 @@ fn keep(
         ambiguous: !rivals.is_empty(),
         rivals,
         validation_rms_mm: kept_scored.validation.as_deref().map(|e| rms_of(e) * 1e3),
+        together_with: None,
+        closes: false,
     });
     if let Some(v) = &kept_scored.validation {
         sel.validation = Some(v.clone());

@@ -379,7 +379,7 @@ fn varied_matrix_study() {
 /// --nocapture`. Prints what was kept, each step's orders and held-out error, and the AP of
 /// the declared structure beside the diagnosis' (docs/diagnosis-matrix.md, fifth session).
 #[test]
-#[ignore = "a look at one case of the matrix study (CASE, DESIGN=iso|shuffled, SEED)"]
+#[ignore = "a look at one case of the matrix study (CASE, DESIGN=iso|shuffled, SEED, CSV)"]
 fn one_matrix_case() {
     let names = std::env::var("CASE").unwrap_or_else(|_| "transmission_phi1,drift".into());
     let lib = library_effects();
@@ -429,13 +429,25 @@ fn one_matrix_case() {
         })
         .collect();
     let world = World::new(effects.clone());
+    // CSV=path writes the campaign as a lab's file, to upload to the dashboard or diagnose
+    // with `paracal diagnose`.
+    if let Ok(path) = std::env::var("CSV") {
+        let poses = kinematics::paragrip::Workspace::default().random_deg(60, seed);
+        let csv = world.campaign_csv(
+            &poses,
+            &kinematics::paragrip::reference_poses_deg(),
+            design,
+            seed,
+        );
+        std::fs::write(&path, csv).expect("CSV: the campaign file is written");
+    }
     let data = campaign(&world, design, seed);
     let r = run_diagnosis(&data);
     println!("truth {truth:?} {design:?} seed {seed} world {effects:?}");
     println!("kept {:?} specs {:?}", r.effects, r.effect_specs);
     for s in &r.steps {
         println!(
-            "step {} orders {:?} params {} held-out {:.4} ident {:.4} dBIC {:.1} gain {:.3} breadth {:.3} sign p {:.1e} ambiguous {} rivals {:?}",
+            "step {} orders {:?} params {} held-out {:.4} ident {:.4} dBIC {:.1} gain {:.3} breadth {:.3} sign p {:.1e} together with {:?} closes {} ambiguous {} rivals {:?}",
             s.effect,
             s.orders,
             s.params,
@@ -445,6 +457,8 @@ fn one_matrix_case() {
             s.evidence.heldout_gain,
             s.evidence.breadth,
             s.evidence.sign_p_value,
+            s.together_with,
+            s.closes,
             s.ambiguous,
             s.rivals.iter().map(|v| v.label()).collect::<Vec<_>>()
         );

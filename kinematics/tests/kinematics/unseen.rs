@@ -655,3 +655,87 @@ fn a_drift_that_shows_in_the_reference_cycles_is_not_taken_for_noise() {
         r.warnings
     );
 }
+
+/// Two effects that each fail the selection's tests alone are found together: the matrix'
+/// ISO case of a third-order transmission error of phi1 with a gain error of phi4 (seed
+/// 1852), where each alone lowers the BIC by 36 and 46 and fails the breadth test (-0.05,
+/// 0.09 against the bar 0.15), so nothing was added and the structure was called
+/// unexplained with the AP at twice the declared fit's (0.0287 against 0.0145 mm). The pair
+/// step tries the best candidates two at a time under the same tests.
+#[test]
+fn two_effects_that_fail_alone_are_found_together() {
+    let truth = ["transmission_phi1", "scale_phi4"];
+    let effects: Vec<TrueEffect> = truth.iter().map(|n| library_effect(n)).collect();
+    let data = campaign(&World::new(effects.clone()), Design::IsoCycles, 1852);
+    let r = run_diagnosis(&data);
+    let mut found = r.effects.clone();
+    found.sort();
+    assert_eq!(found, ["scale_phi4", "transmission_phi1"], "{:?}", r.steps);
+    let together: Vec<(&str, Option<&str>)> = r
+        .steps
+        .iter()
+        .map(|s| (s.effect.as_str(), s.together_with.as_deref()))
+        .collect();
+    assert!(
+        together.contains(&("transmission_phi1", Some("scale_phi4")))
+            && together.contains(&("scale_phi4", Some("transmission_phi1"))),
+        "{together:?}"
+    );
+    assert!(!r.unexplained, "{:?}", r.warnings);
+    // The bound against the true structure declared up front.
+    let declared = declared_world_fit_ap(&data, &truth, &effects);
+    assert!(
+        r.after.reference.ap_mean_mm <= 1.3 * declared,
+        "AP {} against {declared} declared",
+        r.after.reference.ap_mean_mm
+    );
+}
+
+/// The pair step runs only while structure is left, and keeps a pair only when it leaves
+/// none: the matrix' shuffled case of gravity with a gain error of phi1 (seed 1323), where
+/// gravity alone leaves the lack of fit at p = 0.65 against the pure error and the gain
+/// error is named beside it. Without that condition a pair of order-1 transmission errors
+/// was added on top (`select::pair_step`, docs/diagnosis-matrix.md, twelfth session).
+#[test]
+fn no_pair_is_tried_when_nothing_is_left_to_explain() {
+    let truth = ["gravity", "scale_phi1"];
+    let effects: Vec<TrueEffect> = truth.iter().map(|n| library_effect(n)).collect();
+    let data = campaign(&World::new(effects), Design::Shuffled, 1323);
+    let r = run_diagnosis(&data);
+    assert_eq!(r.effects, ["gravity"], "{:?}", r.steps);
+    assert!(r.steps.iter().all(|s| s.together_with.is_none()));
+    let gravity = &r.steps[0];
+    assert!(
+        gravity.ambiguous && gravity.rivals.iter().any(|v| v.effect == "scale_phi1"),
+        "{:?}",
+        gravity.rivals
+    );
+    assert!(!r.unexplained, "{:?}", r.warnings);
+}
+
+/// A true effect the sign test refuses is kept when it leaves nothing unexplained: the
+/// matrix' ISO case of a gain error of phi1 beside a drift (seed 2279). Beside the drift
+/// the gain error lowers the BIC by 70 and the held-out error by 17 %, but of the 7 poses
+/// where it moves the TCP by more than the noise 4 improve (sign-test p = 0.5, bar 0.2), so
+/// the drift was kept alone, the structure called unexplained and the AP left at 2.4 times
+/// the declared fit's (0.084 against 0.035 mm). With it the lack of fit is at p = 0.60
+/// (`select::closing_singles`).
+#[test]
+fn an_effect_the_sign_test_refuses_is_kept_when_it_closes_the_model() {
+    let truth = ["scale_phi1", "drift"];
+    let effects: Vec<TrueEffect> = truth.iter().map(|n| library_effect(n)).collect();
+    let data = campaign(&World::new(effects.clone()), Design::IsoCycles, 2279);
+    let r = run_diagnosis(&data);
+    let mut found = r.effects.clone();
+    found.sort();
+    assert_eq!(found, ["drift", "scale_phi1"], "{:?}", r.steps);
+    let gain = r.steps.iter().find(|s| s.effect == "scale_phi1").unwrap();
+    assert!(gain.closes && gain.evidence.sign_p_value > 0.2, "{gain:?}");
+    assert!(!r.unexplained, "{:?}", r.warnings);
+    let declared = declared_world_fit_ap(&data, &truth, &effects);
+    assert!(
+        r.after.reference.ap_mean_mm <= 1.3 * declared,
+        "AP {} against {declared} declared",
+        r.after.reference.ap_mean_mm
+    );
+}

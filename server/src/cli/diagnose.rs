@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use clap::Args;
 
-use kinematics::diagnose::DiagnoseReport;
+use kinematics::diagnose::{DiagnoseReport, Step};
 use kinematics::workflow::request::split_list;
 use kinematics::workflow::{diagnose, DiagnoseRequest, ValidationCampaign};
 
@@ -137,52 +137,7 @@ fn text(r: &DiagnoseReport) -> String {
     } else {
         s.push_str("\nstep  effect                 params  held-out rms   ident rms    delta BIC   p value\n");
         for (i, st) in r.steps.iter().enumerate() {
-            let name = match &st.orders {
-                Some(o) => format!(
-                    "{} (orders {})",
-                    st.effect,
-                    o.iter()
-                        .map(|h| h.to_string())
-                        .collect::<Vec<_>>()
-                        .join(",")
-                ),
-                None => st.effect.clone(),
-            };
-            s.push_str(&format!(
-                "{:>4}  {:<22} {:>6}  {:>9.4} mm  {:>8.4} mm  {:>10.1}  {:>8.1e}\n",
-                i + 1,
-                name,
-                st.params,
-                st.heldout_rms_mm,
-                st.ident_rms_mm,
-                st.evidence.delta_bic,
-                st.evidence.p_value
-            ));
-            if !st.alternatives.is_empty() {
-                let alt: Vec<String> = st
-                    .alternatives
-                    .iter()
-                    .map(|a| {
-                        a.orders
-                            .iter()
-                            .map(|h| h.to_string())
-                            .collect::<Vec<_>>()
-                            .join("+")
-                    })
-                    .collect();
-                s.push_str(&format!(
-                    "      orders {} fit nearly as well: the joint range cannot tell them apart\n",
-                    alt.join(", ")
-                ));
-            }
-            if st.ambiguous {
-                let rivals: Vec<String> = st.rivals.iter().map(|r| r.label()).collect();
-                s.push_str(&format!(
-                    "      ambiguous: {} predict the held-out poses as well, within the \
-                     cross-validation's scatter\n",
-                    rivals.join(", ")
-                ));
-            }
+            s.push_str(&step_lines(i, st));
         }
     }
     s.push_str("\n                       nominal     before      after   (mm)\n");
@@ -240,4 +195,66 @@ fn text(r: &DiagnoseReport) -> String {
         s.push_str(&format!("warning: {w}\n"));
     }
     s
+}
+
+/// One step of the selection as text: its row, then what it was kept with or despite, the
+/// orders that fit nearly as well, and its rivals.
+fn step_lines(i: usize, st: &Step) -> String {
+    let mut out = String::new();
+    let name = match &st.orders {
+        Some(o) => format!(
+            "{} (orders {})",
+            st.effect,
+            o.iter()
+                .map(|h| h.to_string())
+                .collect::<Vec<_>>()
+                .join(",")
+        ),
+        None => st.effect.clone(),
+    };
+    out.push_str(&format!(
+        "{:>4}  {:<22} {:>6}  {:>9.4} mm  {:>8.4} mm  {:>10.1}  {:>8.1e}\n",
+        i + 1,
+        name,
+        st.params,
+        st.heldout_rms_mm,
+        st.ident_rms_mm,
+        st.evidence.delta_bic,
+        st.evidence.p_value
+    ));
+    if let Some(w) = &st.together_with {
+        out.push_str(&format!(
+            "      added together with {w}: neither passes the tests alone, the two leave nothing unexplained (the evidence is the pair's)\n"
+        ));
+    } else if st.closes {
+        out.push_str(
+            "      kept because it leaves nothing unexplained, although it fails the breadth or sign test\n",
+        );
+    }
+    if !st.alternatives.is_empty() {
+        let alt: Vec<String> = st
+            .alternatives
+            .iter()
+            .map(|a| {
+                a.orders
+                    .iter()
+                    .map(|h| h.to_string())
+                    .collect::<Vec<_>>()
+                    .join("+")
+            })
+            .collect();
+        out.push_str(&format!(
+            "      orders {} fit nearly as well: the joint range cannot tell them apart\n",
+            alt.join(", ")
+        ));
+    }
+    if st.ambiguous {
+        let rivals: Vec<String> = st.rivals.iter().map(|r| r.label()).collect();
+        out.push_str(&format!(
+            "      ambiguous: {} predict the held-out poses as well, within the \
+             cross-validation's scatter\n",
+            rivals.join(", ")
+        ));
+    }
+    out
 }

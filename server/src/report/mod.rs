@@ -407,10 +407,18 @@ fn diagnosis_section(d: &DiagnoseReport) -> String {
     for (k, st) in d.steps.iter().enumerate() {
         let rivals: Vec<String> = st.rivals.iter().map(|r| r.label()).collect();
         s.push_str(&format!(
-            "<tr><td class=\"num\">{}</td><td>{}{}</td><td class=\"num\">{}</td>{}{}{}{}{}<td>{}{}</td></tr>",
+            "<tr><td class=\"num\">{}</td><td>{}{}{}</td><td class=\"num\">{}</td>{}{}{}{}{}<td>{}{}</td></tr>",
             k + 1,
             esc(&st.effect),
             st.orders.as_ref().map_or(String::new(), |o| format!(" (orders {o:?})")),
+            match (&st.together_with, st.closes) {
+                (Some(w), _) => format!(
+                    " (together with {}: neither passes alone, the two leave nothing unexplained)",
+                    esc(w)
+                ),
+                (None, true) => " (leaves nothing unexplained; fails the breadth or sign test)".into(),
+                (None, false) => String::new(),
+            },
             st.params,
             num(&format!("steps[{k}].heldout_rms_mm"), st.heldout_rms_mm),
             num(&format!("steps[{k}].evidence.delta_bic"), st.evidence.delta_bic),
