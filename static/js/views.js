@@ -1428,14 +1428,14 @@ export async function diagnosisView(panel, ctx) {
           ? ctx.h(
               "p",
               { class: "note", id: "diag-ambiguous" },
-              `${ambiguous} step(s) ambiguous: another effect predicts the held-out poses as well, within the cross-validation's scatter; the data cannot tell them apart, and among those that pass every test the one with the lowest BIC was kept.`,
+              `${ambiguous} step(s) ambiguous: another effect predicts the held-out poses as well, within the cross-validation's scatter; the data cannot tell them apart, and among those that pass every test (in a step that closes the model: among those that close it) the one with the lowest BIC was kept.`,
             )
           : null,
         closing
           ? ctx.h(
               "p",
               { class: "note", id: "diag-closing" },
-              `${closing} effect(s) kept because the model then leaves nothing unexplained, although alone they fail a test of a step (breadth, sign, or, for two added together, any): once the residual is down to the noise there is no local distortion left for them to fit.`,
+              `${closing} effect(s) kept because the model then leaves nothing unexplained (against the noise floor the selection started from), although alone they fail a test of a step (breadth, sign, or, for two added together, any): once the residual is down to the noise there is no local distortion left for them to fit.`,
             )
           : null,
       ),

@@ -26,10 +26,13 @@
 //!      1946). A local distortion that some regressor happens to fit at a few poses fails
 //!      this.
 //!
-//!    When no candidate passes and the tests of step 3 still find structure, the best few
-//!    that lower the BIC and pass the F test are tried two at a time under the same tests;
-//!    a pair is kept only when it leaves nothing unexplained (`together_with` on its two
-//!    steps; `select::pair_step`).
+//!    When no candidate passes and the tests of step 3 (against the noise floor the
+//!    selection started from) still find structure, a candidate that fails only the breadth
+//!    or sign test is kept when the model with it leaves nothing unexplained
+//!    (`select::closing_singles`); else the best few that lower the BIC and pass the F test
+//!    are tried two at a time under every test, and a pair is kept only when it leaves
+//!    nothing unexplained (`select::pair_step`, `together_with` on its two steps). Such
+//!    steps have `closes: true`.
 //!
 //!    Candidates within the cross-validation's scatter of the one kept are its `rivals`
 //!    (the step is `ambiguous`); a swap check after the selection adds what could replace an
@@ -307,8 +310,10 @@ pub fn diagnose(
         passed: Vec::new(),
         reports,
     };
-    for _ in 0..opts.max_effects {
-        if !select::forward_step(&ctx, &applicable, &noise, noise_floor_mm, &mut sel)? {
+    // Each step adds one effect, a pair step two.
+    while sel.steps.len() < opts.max_effects {
+        let budget = opts.max_effects - sel.steps.len();
+        if !select::forward_step(&ctx, &applicable, &noise, noise_floor_mm, budget, &mut sel)? {
             break;
         }
     }
@@ -508,8 +513,10 @@ fn left_against_noise(
 
 /// Whether a fit leaves structure the noise does not explain, by the test the final verdict
 /// uses (the residual against the noise floor, overall and per pose; with no floor, the
-/// neighbours'). `None` when neither can judge. The pair step (select.rs) asks it before and
-/// after a pair.
+/// neighbours'). `None` when neither can judge. The closing rules of the selection
+/// (select.rs) ask it of the model before them and of each candidate or pair, with the
+/// noise floor the selection started from; the final verdict adds the creep test and the
+/// noise estimated again.
 fn structure_remains(
     ctx: &Context,
     fitted: &CandidateFit,

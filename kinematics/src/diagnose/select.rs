@@ -17,12 +17,15 @@ struct Scored {
 }
 
 /// Adds the best passing candidate to `sel` as a new step; `false` when none passes (or
-/// none is left to try).
+/// none is left to try). When none passes while structure is left, an effect or a pair that
+/// leaves none is kept instead ([`closing_singles`], [`pair_step`]); `budget` is how many
+/// effects the selection may still add (a pair takes two).
 pub(super) fn forward_step(
     ctx: &Context,
     applicable: &[Effect],
     noise: &NoiseFloor,
     noise_floor_mm: Option<f64>,
+    budget: usize,
     sel: &mut Selection,
 ) -> Result<bool, String> {
     let cur_effects = sel.current.model.effects().to_vec();
@@ -47,39 +50,25 @@ pub(super) fn forward_step(
         }
     }
     let Some(best) = best else {
-        if let Some(closing) = closing_singles(ctx, noise, sel, &fits, &scored) {
-            let best = closing
-                .iter()
-                .filter(|s| s.passes)
-                .max_by(|a, b| a.evidence.heldout_gain.total_cmp(&b.evidence.heldout_gain))
-                .map(|s| s.index)
-                .expect("closing candidates pass");
-            let (kept, rivals) = choose(ctx, &fits, &trials, &cur_effects, &closing, best)?;
-            keep(
-                ctx,
-                fits,
-                &trials,
-                &cur_effects,
-                &closing,
-                kept,
-                rivals,
-                sel,
-            )?;
-            if let Some(step) = sel.steps.last_mut() {
-                step.closes = true;
+        // The closing rules judge what is left once, against the selection's noise floor.
+        if structure_remains(ctx, &sel.current, &sel.cv_resid, noise) == Some(true) {
+            if let Some(closing) = closing_singles(ctx, noise, sel, &fits, &scored) {
+                keep_closing(ctx, fits, &trials, &cur_effects, &closing, sel)?;
+                return Ok(true);
             }
-            return Ok(true);
-        }
-        if pair_step(
-            ctx,
-            noise,
-            noise_floor_mm,
-            sel,
-            &trials,
-            &scored,
-            &cur_effects,
-        )? {
-            return Ok(true);
+            if budget >= 2
+                && pair_step(
+                    ctx,
+                    noise,
+                    noise_floor_mm,
+                    sel,
+                    &trials,
+                    &scored,
+                    &cur_effects,
+                )?
+            {
+                return Ok(true);
+            }
         }
         if let Some(cur_pose) = sel.current.cv_pose_sq.as_deref() {
             alongside_rivals(
@@ -100,6 +89,36 @@ pub(super) fn forward_step(
     Ok(true)
 }
 
+/// The closing candidate with the largest held-out gain, or among those that close within
+/// the cross-validation's scatter of it the lowest BIC (as [`choose`] does for a step),
+/// kept as a step that `closes`.
+fn keep_closing(
+    ctx: &Context,
+    fits: Vec<Option<CandidateFit>>,
+    trials: &[Vec<Effect>],
+    cur_effects: &[Effect],
+    closing: &[Scored],
+    sel: &mut Selection,
+) -> Result<(), String> {
+    let best = closing
+        .iter()
+        .filter(|s| s.passes)
+        .max_by(|a, b| a.evidence.heldout_gain.total_cmp(&b.evidence.heldout_gain))
+        .map(|s| s.index)
+        .ok_or("no closing candidate")?;
+    let (kept, rivals) = choose(ctx, &fits, trials, cur_effects, closing, best)?;
+    keep(ctx, fits, trials, cur_effects, closing, kept, rivals, sel)?;
+    if let Some(step) = sel.steps.last_mut() {
+        step.closes = true;
+        // No candidate of this step passed every test, so neither did a rival or another
+        // order of the same effect; those listed are the ones that close the model too.
+        for r in step.rivals.iter_mut() {
+            r.passes = false;
+        }
+    }
+    Ok(())
+}
+
 /// When no candidate passes and structure is left, a candidate that lowers the BIC by the
 /// step's bar, passes the F test and lowers the held-out error by `min_relative_gain` (and
 /// the validation campaign's error, when there is one), but fails the breadth or the sign
@@ -107,8 +126,9 @@ pub(super) fn forward_step(
 /// guard against an effect fitting a local distortion of the grid; an effect that takes the
 /// residual down to the noise has no distortion left to fit. In the effect matrix the sign
 /// test, with 7 poses where a gain error of phi1 acts beside a drift, refused it at 4 of 7
-/// improved (ISO seed 2279, BIC 70 lower). Returns the scores with `passes` set for the
-/// candidates that close the model, or `None` when none does.
+/// improved (ISO seed 2279, BIC 70 lower). Called only while structure is left. Returns the
+/// scores with `passes` set for the candidates that close the model, or `None` when none
+/// does.
 fn closing_singles(
     ctx: &Context,
     noise: &NoiseFloor,
@@ -117,9 +137,6 @@ fn closing_singles(
     scored: &[Scored],
 ) -> Option<Vec<Scored>> {
     let opts = ctx.opts;
-    if structure_remains(ctx, &sel.current, &sel.cv_resid, noise) != Some(true) {
-        return None;
-    }
     let mut out = scored.to_vec();
     let mut any = false;
     for s in out.iter_mut() {
@@ -164,7 +181,8 @@ const PAIR_CANDIDATES: usize = 4;
 /// 116 below the geometry's.
 ///
 /// A pair is a search over many more models than a step, so it must do more than a step: it
-/// must leave nothing unexplained (`structure_remains`, the final verdict's test). Without
+/// must leave nothing unexplained (`structure_remains`, the final verdict's test against the
+/// noise floor the selection started from). Called only while structure is left. Without
 /// that, on the UR10 series A (no repeated cycles, 0.4 mm of structure left), a pair of a
 /// transmission error and joint compliance took the series' own held-out poses from 0.399
 /// to 0.363 mm and the series measured elsewhere from 0.444 to 0.814 mm (B) and 0.519 to
@@ -183,9 +201,6 @@ fn pair_step(
     cur_effects: &[Effect],
 ) -> Result<bool, String> {
     let opts = ctx.opts;
-    if structure_remains(ctx, &sel.current, &sel.cv_resid, noise) != Some(true) {
-        return Ok(false);
-    }
     let mut single: Vec<&Scored> = scored
         .iter()
         .filter(|s| {
@@ -197,7 +212,11 @@ fn pair_step(
     let mut chosen: Vec<(String, &Effect, f64)> = Vec::new();
     for s in single {
         let name = added_effect_name(cur_effects, &trials[s.index], &ctx.joints);
-        if chosen.iter().any(|(n, _, _)| *n == name) {
+        // Only effects new to the model: a pair does not change one already kept (other
+        // orders of a transmission error are the orders' refit's business).
+        if chosen.iter().any(|(n, _, _)| *n == name)
+            || cur_effects.iter().any(|c| c.name(&ctx.joints) == name)
+        {
             continue;
         }
         let Some(e) = trials[s.index].iter().find(|e| e.name(&ctx.joints) == name) else {
@@ -208,9 +227,9 @@ fn pair_step(
             break;
         }
     }
-    // Each pair with the larger of its members' BIC changes alone: the pair must lower the
-    // BIC below that by the step's bar too, so that each member earns its place beside the
-    // other (a weak effect does not ride in on a strong one).
+    // Each pair with the better (more negative) of its members' BIC changes alone: the pair
+    // must lower the BIC below that by the step's bar too, so that each member earns its
+    // place beside the other (a weak effect does not ride in on a strong one).
     let mut pairs: Vec<Vec<Effect>> = Vec::new();
     let mut alone: Vec<f64> = Vec::new();
     for a in 0..chosen.len() {
@@ -226,9 +245,10 @@ fn pair_step(
         return Ok(false);
     }
     // The test of what is left is asked of each pair's own fit first, and only a pair that
-    // leaves nothing there is cross-validated (with a noise floor that is the test itself;
-    // the neighbours' test is asked again of the held-out residuals below). On the UR10
-    // series A, cross-validating pairs that leave structure was most of the step's time.
+    // leaves nothing there is cross-validated (with a noise floor that is the test itself,
+    // which judges the fit's own residual; the neighbours' test is asked again of the
+    // held-out residuals below). On the UR10 series A, cross-validating pairs that leave
+    // structure was most of the step's time.
     let closes_in_sample = |f: &CandidateFit| {
         let p = f.params.si();
         let resid: Vec<Vector3<f64>> = ctx
@@ -252,58 +272,90 @@ fn pair_step(
         .iter()
         .filter(|s| s.passes && s.evidence.delta_bic - alone[s.index] < opts.bic_threshold)
         .filter(|s| {
-            fits[s.index].as_ref().is_some_and(|f| {
-                f.cv_resid
-                    .as_deref()
-                    .is_some_and(|cv| structure_remains(ctx, f, cv, noise) == Some(false))
-            })
+            noise.sigma_m.is_some()
+                || fits[s.index].as_ref().is_some_and(|f| {
+                    f.cv_resid
+                        .as_deref()
+                        .is_some_and(|cv| structure_remains(ctx, f, cv, noise) == Some(false))
+                })
         })
         .max_by(|a, b| a.evidence.heldout_gain.total_cmp(&b.evidence.heldout_gain))
     else {
         return Ok(false);
     };
-    let names = added_effect_names(cur_effects, &pairs[best.index], &ctx.joints);
-    let ev = best.evidence.clone();
-    let validation = best.validation.clone();
-    let mut fit = fits
+    let fit = fits
         .into_iter()
         .nth(best.index)
         .flatten()
         .ok_or("the pair was not fitted")?;
+    keep_pair(ctx, sel, fit, &pairs[best.index], cur_effects, best)?;
+    Ok(true)
+}
+
+/// The pair kept, written as two steps, each naming the other in `together_with`, with the
+/// pair's evidence and errors.
+fn keep_pair(
+    ctx: &Context,
+    sel: &mut Selection,
+    mut fit: CandidateFit,
+    pair: &[Effect],
+    cur_effects: &[Effect],
+    best: &Scored,
+) -> Result<(), String> {
+    let names = added_effect_names(cur_effects, pair, &ctx.joints);
+    let ev = best.evidence.clone();
+    let validation = best.validation.clone();
     let cv_resid = fit.cv_resid.take().ok_or("cross-validation failed")?;
     let n = ctx.identification.len();
     let heldout_rms_mm = cv_rms_mm(cv_resid.iter().map(|e| e.norm_squared()).sum(), n);
     let ident_rms_mm = (fit.rss / n as f64).sqrt() * 1e3;
-    let params_of = |name: &str| {
-        fit.model
-            .parameters()
-            .iter()
-            .filter(|sp| sp.name.starts_with(&format!("{name}.")))
-            .count()
-    };
+    // The free parameters each member added (a parallelogram's are its base model's, not
+    // named after it: the new ones that are not the other member's).
+    let cur_names: Vec<&str> = sel
+        .current
+        .model
+        .parameters()
+        .iter()
+        .map(|sp| sp.name.as_str())
+        .collect();
+    let new_free: Vec<&str> = fit
+        .model
+        .parameters()
+        .iter()
+        .zip(&fit.params.free)
+        .filter(|(sp, free)| **free && !cur_names.contains(&sp.name.as_str()))
+        .map(|(sp, _)| sp.name.as_str())
+        .collect();
+    let others: Vec<String> = (0..names.len())
+        .map(|k| names[(k + 1) % names.len()].clone())
+        .collect();
+    let params: Vec<usize> = names
+        .iter()
+        .zip(&others)
+        .map(|(name, other)| {
+            let of = |n: &str, e: &str| n.starts_with(&format!("{e}."));
+            new_free
+                .iter()
+                .filter(|n| match name.as_str() {
+                    "parallelogram" => !of(n, other),
+                    _ => of(n, name),
+                })
+                .count()
+        })
+        .collect();
     for (k, name) in names.iter().enumerate() {
-        let other = names
-            .iter()
-            .enumerate()
-            .find(|(j, _)| *j != k)
-            .map(|(_, o)| o.clone());
-        let orders = match pairs[best.index]
-            .iter()
-            .find(|e| e.name(&ctx.joints) == *name)
-        {
+        let other = (names.len() > 1).then(|| others[k].clone());
+        let orders = match pair.iter().find(|e| e.name(&ctx.joints) == *name) {
             Some(Effect::Transmission { orders, .. }) => Some(orders.clone()),
             _ => None,
         };
         if let Some(r) = sel.reports.iter_mut().find(|r| r.effect == *name) {
             r.added = true;
         }
-        if !sel.passed.contains(name) {
-            sel.passed.push(name.clone());
-        }
         sel.steps.push(Step {
             effect: name.clone(),
             orders,
-            params: params_of(name),
+            params: params[k],
             heldout_rms_mm,
             ident_rms_mm,
             evidence: ev.clone(),
@@ -320,7 +372,7 @@ fn pair_step(
     }
     sel.current = fit;
     sel.cv_resid = cv_resid;
-    Ok(true)
+    Ok(())
 }
 
 /// Each trial fitted from the current parameters, and cross-validated when its BIC passes

@@ -656,6 +656,28 @@ fn a_drift_that_shows_in_the_reference_cycles_is_not_taken_for_noise() {
     );
 }
 
+/// The diagnosis of a world with these library effects, checked for what every matrix case
+/// must show: the true effects found (in any order), nothing unexplained, and the reference
+/// AP within the 1.3x of the fit with the true structure declared up front.
+fn found_right(truth: &[&str], design: Design, seed: u64) -> kinematics::diagnose::DiagnoseReport {
+    let effects: Vec<TrueEffect> = truth.iter().map(|n| library_effect(n)).collect();
+    let data = campaign(&World::new(effects.clone()), design, seed);
+    let r = run_diagnosis(&data);
+    let mut found = r.effects.clone();
+    found.sort();
+    let mut expected: Vec<&str> = truth.to_vec();
+    expected.sort();
+    assert_eq!(found, expected, "{:?}", r.steps);
+    assert!(!r.unexplained, "{:?}", r.warnings);
+    let declared = declared_world_fit_ap(&data, truth, &effects);
+    assert!(
+        r.after.reference.ap_mean_mm <= 1.3 * declared,
+        "AP {} against {declared} declared",
+        r.after.reference.ap_mean_mm
+    );
+    r
+}
+
 /// Two effects that each fail the selection's tests alone are found together: the matrix'
 /// ISO case of a third-order transmission error of phi1 with a gain error of phi4 (seed
 /// 1852), where each alone lowers the BIC by 36 and 46 and fails the breadth test (-0.05,
@@ -664,13 +686,11 @@ fn a_drift_that_shows_in_the_reference_cycles_is_not_taken_for_noise() {
 /// step tries the best candidates two at a time under the same tests.
 #[test]
 fn two_effects_that_fail_alone_are_found_together() {
-    let truth = ["transmission_phi1", "scale_phi4"];
-    let effects: Vec<TrueEffect> = truth.iter().map(|n| library_effect(n)).collect();
-    let data = campaign(&World::new(effects.clone()), Design::IsoCycles, 1852);
-    let r = run_diagnosis(&data);
-    let mut found = r.effects.clone();
-    found.sort();
-    assert_eq!(found, ["scale_phi4", "transmission_phi1"], "{:?}", r.steps);
+    let r = found_right(
+        &["transmission_phi1", "scale_phi4"],
+        Design::IsoCycles,
+        1852,
+    );
     let together: Vec<(&str, Option<&str>)> = r
         .steps
         .iter()
@@ -680,14 +700,6 @@ fn two_effects_that_fail_alone_are_found_together() {
         together.contains(&("transmission_phi1", Some("scale_phi4")))
             && together.contains(&("scale_phi4", Some("transmission_phi1"))),
         "{together:?}"
-    );
-    assert!(!r.unexplained, "{:?}", r.warnings);
-    // The bound against the true structure declared up front.
-    let declared = declared_world_fit_ap(&data, &truth, &effects);
-    assert!(
-        r.after.reference.ap_mean_mm <= 1.3 * declared,
-        "AP {} against {declared} declared",
-        r.after.reference.ap_mean_mm
     );
 }
 
@@ -722,20 +734,8 @@ fn no_pair_is_tried_when_nothing_is_left_to_explain() {
 /// (`select::closing_singles`).
 #[test]
 fn an_effect_the_sign_test_refuses_is_kept_when_it_closes_the_model() {
-    let truth = ["scale_phi1", "drift"];
-    let effects: Vec<TrueEffect> = truth.iter().map(|n| library_effect(n)).collect();
-    let data = campaign(&World::new(effects.clone()), Design::IsoCycles, 2279);
-    let r = run_diagnosis(&data);
-    let mut found = r.effects.clone();
-    found.sort();
-    assert_eq!(found, ["drift", "scale_phi1"], "{:?}", r.steps);
+    let r = found_right(&["scale_phi1", "drift"], Design::IsoCycles, 2279);
     let gain = r.steps.iter().find(|s| s.effect == "scale_phi1").unwrap();
     assert!(gain.closes && gain.evidence.sign_p_value > 0.2, "{gain:?}");
-    assert!(!r.unexplained, "{:?}", r.warnings);
-    let declared = declared_world_fit_ap(&data, &truth, &effects);
-    assert!(
-        r.after.reference.ap_mean_mm <= 1.3 * declared,
-        "AP {} against {declared} declared",
-        r.after.reference.ap_mean_mm
-    );
+    assert!(gain.rivals.iter().all(|v| !v.passes), "{:?}", gain.rivals);
 }

@@ -224,11 +224,11 @@ fn step_lines(i: usize, st: &Step) -> String {
     ));
     if let Some(w) = &st.together_with {
         out.push_str(&format!(
-            "      added together with {w}: neither passes the tests alone, the two leave nothing unexplained (the evidence is the pair's)\n"
+            "      added together with {w}: neither passes the tests alone, the two leave nothing unexplained against the noise floor the selection started from (the evidence is the pair's)\n"
         ));
     } else if st.closes {
         out.push_str(
-            "      kept because it leaves nothing unexplained, although it fails the breadth or sign test\n",
+            "      kept because the model with it leaves nothing unexplained against the noise floor the selection started from, although it fails the breadth or sign test\n",
         );
     }
     if !st.alternatives.is_empty() {

@@ -413,7 +413,7 @@ fn diagnosis_section(d: &DiagnoseReport) -> String {
             st.orders.as_ref().map_or(String::new(), |o| format!(" (orders {o:?})")),
             match (&st.together_with, st.closes) {
                 (Some(w), _) => format!(
-                    " (together with {}: neither passes alone, the two leave nothing unexplained)",
+                    " (together with {}: neither passes alone; the two leave nothing unexplained)",
                     esc(w)
                 ),
                 (None, true) => " (leaves nothing unexplained; fails the breadth or sign test)".into(),
