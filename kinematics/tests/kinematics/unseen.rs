@@ -739,3 +739,34 @@ fn an_effect_the_sign_test_refuses_is_kept_when_it_closes_the_model() {
     assert!(gain.closes && gain.evidence.sign_p_value > 0.2, "{gain:?}");
     assert!(gain.rivals.iter().all(|v| !v.passes), "{:?}", gain.rivals);
 }
+
+/// `--max-effects` bounds the effects a pair step adds too: with room for one effect the
+/// seed-1852 campaign, whose two effects are only found together, gets no pair.
+#[test]
+fn a_pair_is_not_tried_beyond_the_effects_allowed() {
+    use kinematics::diagnose::{diagnose, DiagnoseOptions};
+    use kinematics::params::ParameterSet;
+    use kinematics::runner::Sequential;
+    let effects: Vec<TrueEffect> = ["transmission_phi1", "scale_phi4"]
+        .iter()
+        .map(|n| library_effect(n))
+        .collect();
+    let data = campaign(&World::new(effects), Design::IsoCycles, 1852);
+    let hybrid = kinematics::model_by_name("hybrid").unwrap();
+    let opts = DiagnoseOptions {
+        max_effects: 1,
+        ..DiagnoseOptions::default()
+    };
+    let r = diagnose(
+        hybrid.as_ref(),
+        &ParameterSet::nominal(hybrid.parameters()),
+        "1",
+        &data.identification,
+        &data.reference,
+        &opts,
+        &Sequential,
+    )
+    .unwrap();
+    assert!(r.steps.len() <= 1, "{:?}", r.steps);
+    assert!(r.steps.iter().all(|s| s.together_with.is_none()));
+}
