@@ -302,7 +302,11 @@ fn keep_pair(
     cur_effects: &[Effect],
     best: &Scored,
 ) -> Result<(), String> {
+    // Both members are new to the model (`pair_step` takes no effect already kept).
     let names = added_effect_names(cur_effects, pair, &ctx.joints);
+    let [first, second] = names.as_slice() else {
+        return Err("a pair adds two effects".into());
+    };
     let ev = best.evidence.clone();
     let validation = best.validation.clone();
     let cv_resid = fit.cv_resid.take().ok_or("cross-validation failed")?;
@@ -326,25 +330,17 @@ fn keep_pair(
         .filter(|(sp, free)| **free && !cur_names.contains(&sp.name.as_str()))
         .map(|(sp, _)| sp.name.as_str())
         .collect();
-    let others: Vec<String> = (0..names.len())
-        .map(|k| names[(k + 1) % names.len()].clone())
-        .collect();
-    let params: Vec<usize> = names
-        .iter()
-        .zip(&others)
-        .map(|(name, other)| {
-            let of = |n: &str, e: &str| n.starts_with(&format!("{e}."));
-            new_free
-                .iter()
-                .filter(|n| match name.as_str() {
-                    "parallelogram" => !of(n, other),
-                    _ => of(n, name),
-                })
-                .count()
-        })
-        .collect();
-    for (k, name) in names.iter().enumerate() {
-        let other = (names.len() > 1).then(|| others[k].clone());
+    let params_of = |name: &str, other: &str| {
+        let of = |n: &str, e: &str| n.starts_with(&format!("{e}."));
+        new_free
+            .iter()
+            .filter(|n| match name {
+                "parallelogram" => !of(n, other),
+                _ => of(n, name),
+            })
+            .count()
+    };
+    for (name, other) in [(first, second), (second, first)] {
         let orders = match pair.iter().find(|e| e.name(&ctx.joints) == *name) {
             Some(Effect::Transmission { orders, .. }) => Some(orders.clone()),
             _ => None,
@@ -355,7 +351,7 @@ fn keep_pair(
         sel.steps.push(Step {
             effect: name.clone(),
             orders,
-            params: params[k],
+            params: params_of(name, other),
             heldout_rms_mm,
             ident_rms_mm,
             evidence: ev.clone(),
@@ -363,7 +359,7 @@ fn keep_pair(
             ambiguous: false,
             rivals: vec![],
             validation_rms_mm: validation.as_deref().map(|e| rms_of(e) * 1e3),
-            together_with: other,
+            together_with: Some(other.clone()),
             closes: true,
         });
     }

@@ -145,6 +145,21 @@ pub fn diagnose_samples(
     identification: &[Sample],
     reference: &[Sample],
 ) -> DiagnoseReport {
+    diagnose_samples_with(
+        model,
+        identification,
+        reference,
+        &DiagnoseOptions::default(),
+    )
+}
+
+/// [`diagnose_samples`] with options of its own.
+pub fn diagnose_samples_with(
+    model: &str,
+    identification: &[Sample],
+    reference: &[Sample],
+    opts: &DiagnoseOptions,
+) -> DiagnoseReport {
     let base = kinematics::model_by_name(model).unwrap();
     let start = ParameterSet::nominal(base.parameters());
     diagnose(
@@ -153,7 +168,7 @@ pub fn diagnose_samples(
         "1",
         identification,
         reference,
-        &DiagnoseOptions::default(),
+        opts,
         &Sequential,
     )
     .unwrap()

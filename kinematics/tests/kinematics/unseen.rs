@@ -10,7 +10,7 @@ use kinematics::identify::{identify, IdentifyOptions};
 use kinematics::paragrip::{reference_poses_deg, Workspace};
 use kinematics::ParameterSet;
 
-use super::diagnose::{declared_ap, diagnose_samples};
+use super::diagnose::{declared_ap, diagnose_samples, diagnose_samples_with};
 use super::world::{Design, TrueEffect, World};
 
 /// A 60-pose campaign of `world` as a lab's file.
@@ -660,8 +660,7 @@ fn a_drift_that_shows_in_the_reference_cycles_is_not_taken_for_noise() {
 /// must show: the true effects found (in any order), nothing unexplained, and the reference
 /// AP within the 1.3x of the fit with the true structure declared up front.
 fn found_right(truth: &[&str], design: Design, seed: u64) -> kinematics::diagnose::DiagnoseReport {
-    let effects: Vec<TrueEffect> = truth.iter().map(|n| library_effect(n)).collect();
-    let data = campaign(&World::new(effects.clone()), design, seed);
+    let data = library_campaign(truth, design, seed);
     let r = run_diagnosis(&data);
     let mut found = r.effects.clone();
     found.sort();
@@ -669,13 +668,19 @@ fn found_right(truth: &[&str], design: Design, seed: u64) -> kinematics::diagnos
     expected.sort();
     assert_eq!(found, expected, "{:?}", r.steps);
     assert!(!r.unexplained, "{:?}", r.warnings);
-    let declared = declared_world_fit_ap(&data, truth, &effects);
+    let declared = declared_fit_ap(&data, truth);
     assert!(
         r.after.reference.ap_mean_mm <= 1.3 * declared,
         "AP {} against {declared} declared",
         r.after.reference.ap_mean_mm
     );
     r
+}
+
+/// A 60-pose campaign of a world with these library effects at their matrix sizes.
+fn library_campaign(names: &[&str], design: Design, seed: u64) -> ArmData {
+    let effects: Vec<TrueEffect> = names.iter().map(|n| library_effect(n)).collect();
+    campaign(&World::new(effects), design, seed)
 }
 
 /// Two effects that each fail the selection's tests alone are found together: the matrix'
@@ -710,9 +715,7 @@ fn two_effects_that_fail_alone_are_found_together() {
 /// was added on top (`select::pair_step`, docs/diagnosis-matrix.md, twelfth session).
 #[test]
 fn no_pair_is_tried_when_nothing_is_left_to_explain() {
-    let truth = ["gravity", "scale_phi1"];
-    let effects: Vec<TrueEffect> = truth.iter().map(|n| library_effect(n)).collect();
-    let data = campaign(&World::new(effects), Design::Shuffled, 1323);
+    let data = library_campaign(&["gravity", "scale_phi1"], Design::Shuffled, 1323);
     let r = run_diagnosis(&data);
     assert_eq!(r.effects, ["gravity"], "{:?}", r.steps);
     assert!(r.steps.iter().all(|s| s.together_with.is_none()));
@@ -744,29 +747,16 @@ fn an_effect_the_sign_test_refuses_is_kept_when_it_closes_the_model() {
 /// seed-1852 campaign, whose two effects are only found together, gets no pair.
 #[test]
 fn a_pair_is_not_tried_beyond_the_effects_allowed() {
-    use kinematics::diagnose::{diagnose, DiagnoseOptions};
-    use kinematics::params::ParameterSet;
-    use kinematics::runner::Sequential;
-    let effects: Vec<TrueEffect> = ["transmission_phi1", "scale_phi4"]
-        .iter()
-        .map(|n| library_effect(n))
-        .collect();
-    let data = campaign(&World::new(effects), Design::IsoCycles, 1852);
-    let hybrid = kinematics::model_by_name("hybrid").unwrap();
-    let opts = DiagnoseOptions {
+    let data = library_campaign(
+        &["transmission_phi1", "scale_phi4"],
+        Design::IsoCycles,
+        1852,
+    );
+    let opts = kinematics::diagnose::DiagnoseOptions {
         max_effects: 1,
-        ..DiagnoseOptions::default()
+        ..Default::default()
     };
-    let r = diagnose(
-        hybrid.as_ref(),
-        &ParameterSet::nominal(hybrid.parameters()),
-        "1",
-        &data.identification,
-        &data.reference,
-        &opts,
-        &Sequential,
-    )
-    .unwrap();
+    let r = diagnose_samples_with("hybrid", &data.identification, &data.reference, &opts);
     assert!(r.steps.len() <= 1, "{:?}", r.steps);
     assert!(r.steps.iter().all(|s| s.together_with.is_none()));
 }
