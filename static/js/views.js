@@ -1547,7 +1547,7 @@ export async function stiffnessView(panel, ctx) {
     ["loadcases", "loadcases", {}],
     ["verification", "loadcases", { verification: true }],
     ["influence", "influence", {}],
-    ["stiffness_identify", "stiffness_identify", {}],
+    ["stiffness_identify", "stiffness_identify", { cross_validate: true }],
   ];
   for (const [key, kind, extra] of cards) {
     const info = kindInfo(ctx, kind);
@@ -1571,6 +1571,32 @@ export async function stiffnessView(panel, ctx) {
       }
     }
   }
+}
+
+// Leave-one-out of the stiffness identification: each test beside its in-sample fit and its
+// prediction from the values identified on the other tests.
+function crossValidationTable(ctx, r, cv) {
+  const mm3 = (v) => (v == null ? "-" : v.toFixed(3));
+  const summary =
+    cv.predicted > 0
+      ? `Out of sample, ${cv.predicted} of ${cv.cases.length} tests: R (eq. 5.56) ${cv.residual.toFixed(4)} against ${r.residual_after.toFixed(4)} in sample; |deviation| mean ${mm3(cv.mean_deviation_mm)} mm, largest ${mm3(cv.max_deviation_mm)} mm.`
+      : "No test could be predicted from the others.";
+  return [
+    ctx.h("h4", {}, "Each test predicted from the values identified on the others"),
+    table(
+      ctx,
+      ["test", "measured mm", "fitted mm", "predicted mm", "deviation mm", "note"],
+      cv.cases.map((h, i) => [
+        String(h.case),
+        mm3(h.measured_mm),
+        mm3(r.cases[i].after_mm),
+        mm3(h.predicted_mm),
+        h.predicted_mm == null ? "-" : mm3(h.predicted_mm - h.measured_mm),
+        h.not_predicted ?? "",
+      ]),
+    ),
+    ctx.h("p", { class: "note", id: "stiffness-cross-validation" }, summary),
+  ];
 }
 
 // A lab's own measurements of the verification cases (CSV: case, dx_mm, dy_mm, dz_mm): the
@@ -1866,6 +1892,7 @@ function drawStiffness(ctx, box, kind, job) {
       ...r.notes.map((n) => ctx.h("p", { class: "note" }, n)),
     );
   } else if (kind === "stiffness_identify") {
+    const cv = r.cross_validation;
     const el = chartBox(ctx, "chart-stiffness-identify");
     box.append(el);
     barChart(el, {
@@ -1876,6 +1903,15 @@ function drawStiffness(ctx, box, kind, job) {
         { label: "measured", values: r.cases.map((c) => c.measured_mm), color: COLORS[6] },
         { label: "model before", values: r.cases.map((c) => c.before_mm), color: COLORS[1] },
         { label: "model after", values: r.cases.map((c) => c.after_mm), color: COLORS[0] },
+        ...(cv
+          ? [
+              {
+                label: "predicted from the other tests",
+                values: cv.cases.map((h) => h.predicted_mm),
+                color: COLORS[3],
+              },
+            ]
+          : []),
       ],
     });
     box.append(
@@ -1896,6 +1932,7 @@ function drawStiffness(ctx, box, kind, job) {
         `Residual R (eq. 5.56) ${f4(r.residual_before)} before, ${f4(r.residual_after)} after, ${r.iterations} Nelder-Mead iterations, on ${r.source === "given" ? "the load tests sent with the job" : "the eight load cases of Table 9-6"}. Load tests of another arm: the job's "cases" parameter or paracal stiffness identify --cases FILE.`,
       ),
     );
+    if (cv) box.append(...crossValidationTable(ctx, r, cv));
   } else {
     const grid = ctx.h("div", { class: "grid2" });
     box.append(

@@ -1,6 +1,7 @@
 //! Stiffness model (thesis section 5): closed forms, the thesis' 1-DOF example, Logan's space
 //! frame, a PyNiteFEA peer, mechanisms, the PARAGRIP arm.
 
+use kinematics::runner::Sequential;
 use std::sync::Arc;
 
 use kinematics::stiffness::elements::{Beam, Predefined, Section, SectionProperties, Stiffness};
@@ -2030,8 +2031,9 @@ fn a_stiffness_value_no_load_test_sees_is_refused() {
         values: values.iter().map(|v| v.to_string()).collect(),
         cases: Some(vec![test.clone()]),
         iterations: 50,
+        cross_validate: false,
     };
-    let e = identify_report(&ArmStiffness::default(), &req(&["drive1"])).unwrap_err();
+    let e = identify_report(&ArmStiffness::default(), &req(&["drive1"]), &Sequential).unwrap_err();
     assert!(
         e.contains("'drive1' does not change any of the load tests"),
         "{e}"
@@ -2099,6 +2101,7 @@ fn stiffness_identification_recovers_drives_from_load_tests() {
         values: vec!["drive1".into(), "drive4".into()],
         cases: Some(tests.to_vec()),
         iterations: 400,
+        cross_validate: false,
     };
     let err = req(&tests).validate().unwrap_err();
     assert!(err.contains("cases[0].measured_mm"), "{err}");
@@ -2110,7 +2113,7 @@ fn stiffness_identification_recovers_drives_from_load_tests() {
     for (t, c) in tests.iter_mut().zip(&truth_cases) {
         t.measured_mm = model_load_case(&truth, c).unwrap();
     }
-    let r = identify_report(&model, &req(&tests)).unwrap();
+    let r = identify_report(&model, &req(&tests), &Sequential).unwrap();
     assert_eq!(r.source, "given");
     eprintln!(
         "R {} -> {}; identified {:?}",
@@ -2142,19 +2145,138 @@ fn stiffness_identification_recovers_drives_from_load_tests() {
     // Bad requests name what is wrong.
     let mut bad = req(&tests);
     bad.values = vec!["drive9".into()];
-    assert!(identify_report(&model, &bad)
+    assert!(identify_report(&model, &bad, &Sequential)
         .unwrap_err()
         .contains("values: unknown value 'drive9'"));
     let mut bad = req(&tests);
     bad.cases.as_mut().unwrap()[2].axis = "w".into();
-    assert!(identify_report(&model, &bad)
+    assert!(identify_report(&model, &bad, &Sequential)
         .unwrap_err()
         .contains("cases[2].axis"));
     let mut bad = req(&tests);
     bad.cases.as_mut().unwrap().truncate(1);
-    assert!(identify_report(&model, &bad)
+    assert!(identify_report(&model, &bad, &Sequential)
         .unwrap_err()
         .contains("cannot determine 2 values"));
+
+    // Leave one out: each test predicted from the values identified on the other five. They
+    // come back within 1 % (above), and a displacement through compliances in series moves
+    // by at most the largest relative change of one of them, so each prediction is within
+    // 1 % of the truth's displacement.
+    let mut cv_req = req(&tests);
+    cv_req.cross_validate = true;
+    let r = identify_report(&model, &cv_req, &Sequential).unwrap();
+    let cv = r.cross_validation.expect("asked for");
+    assert_eq!(cv.predicted, tests.len(), "{cv:?}");
+    for h in &cv.cases {
+        let p = h.predicted_mm.unwrap();
+        assert!(
+            (p - h.measured_mm).abs() <= 0.01 * h.measured_mm.abs(),
+            "test {}: predicted {p}, truth {}",
+            h.case,
+            h.measured_mm
+        );
+    }
+    // The model left as it is (drive 4 alone identified) predicts worse than it fits: the
+    // 30 % of drive 1 that it cannot take up shows in the tests drive 1 carries.
+    cv_req.values = vec!["drive4".into()];
+    let r = identify_report(&model, &cv_req, &Sequential).unwrap();
+    let cv = r.cross_validation.unwrap();
+    assert!(
+        cv.residual.unwrap() > r.residual_after,
+        "{cv:?} vs {}",
+        r.residual_after
+    );
+    // Two tests for two values: leaving one out leaves one test, which cannot determine them.
+    cv_req.values = vec!["drive1".into(), "drive4".into()];
+    cv_req.cases.as_mut().unwrap().truncate(2);
+    let cv = identify_report(&model, &cv_req, &Sequential)
+        .unwrap()
+        .cross_validation
+        .unwrap();
+    assert_eq!(cv.predicted, 0);
+    assert_eq!(cv.residual, None);
+    for h in &cv.cases {
+        assert_eq!(
+            h.not_predicted.as_deref(),
+            Some("1 other test cannot determine 2 values")
+        );
+    }
+}
+
+/// Table 9-6 from values not fitted to the case compared (issue 19's acceptance: each
+/// modelled case within 15 % or 0.05 mm of the thesis' modelled column). Of the values taken
+/// from Table 9-6, the garbled exponents of link 5 and drive 4 are ranked on cases 1-4 and
+/// the gripper's lateral stiffnesses identified on all eight (docs/stiffness.md). Each case
+/// is left out of both in turn: the exponents ranked on the other cases of 1-4 and the
+/// gripper identified on the other seven, from the first implementation's assumed 2.4e5 and
+/// 1.2e5 N/m, through `identify_report`'s cross-validation. What this protects is
+/// docs/stiffness.md's statement: the exponents do not depend on any single case; case 5
+/// alone sees the gripper's stiffness perpendicular to S, so it cannot be predicted from the
+/// others; cases 1, 2, 6, 7 and 8 are within the acceptance's tolerance and cases 3 and 4
+/// are not (0.072 and 0.056 mm below the thesis' model, "What would close cases 3 and 4").
+#[test]
+fn table_9_6_each_case_from_values_not_fitted_to_it() {
+    use kinematics::stiffness::analysis::*;
+    use kinematics::stiffness::arm::*;
+    use kinematics::stiffness::studies::*;
+    let arm = ArmStiffness::default();
+    let cases = load_cases();
+    let two = [GarbledValue::Link5, GarbledValue::Drive4];
+    for left in 1..=8u32 {
+        let others: Vec<LoadCase> = cases
+            .iter()
+            .filter(|c| c.case != left && c.case <= 4)
+            .copied()
+            .collect();
+        let r = rank_exponents(&arm, &two, &others, &[], 0).unwrap();
+        assert_eq!(
+            r[0].exponents,
+            exponents_of(&arm, &two),
+            "case {left} left out: {:?}",
+            r[0]
+        );
+    }
+    let mut start = arm.clone();
+    ArmParam::GripperParallel.set(&mut start, 2.4e5);
+    ArmParam::GripperPerpendicular.set(&mut start, 1.2e5);
+    let req = StiffnessIdentifyRequest {
+        values: vec!["gripper_parallel".into(), "gripper_perpendicular".into()],
+        cases: None,
+        iterations: 200,
+        cross_validate: true,
+    };
+    let cv = identify_report(&start, &req, &Sequential)
+        .unwrap()
+        .cross_validation
+        .unwrap();
+    let mut within = Vec::new();
+    for (h, c) in cv.cases.iter().zip(&cases) {
+        let thesis = c.thesis_modelled_mm;
+        match h.predicted_mm {
+            None => println!(
+                "case {}: not predicted ({})",
+                h.case,
+                h.not_predicted.as_deref().unwrap_or("")
+            ),
+            Some(p) => {
+                let off = p - thesis;
+                println!(
+                    "case {}: predicted {p:.3} mm, thesis' model {thesis:.3}, measured {:.2}: {off:+.3} mm ({:+.1} %)",
+                    h.case,
+                    c.measured_mm,
+                    100.0 * off / thesis
+                );
+                // Issue 19: within 15 % or 0.05 mm.
+                if off.abs() <= 0.05 || off.abs() <= 0.15 * thesis.abs() {
+                    within.push(h.case);
+                }
+            }
+        }
+    }
+    assert_eq!(cv.cases[4].only_this_test_sees, ["gripper_perpendicular"]);
+    assert!(cv.cases[4].predicted_mm.is_none());
+    assert_eq!(within, [1, 2, 6, 7, 8], "{cv:?}");
 }
 
 /// Table 9-7's verification positions read right. The nominal hybrid model's TCP at each

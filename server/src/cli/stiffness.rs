@@ -53,7 +53,8 @@ the model starts from the built-in PARAGRIP arm (docs/stiffness.md).
 
 Examples:
   paracal stiffness identify                      # Table 9-6, drives 1, 4, D0 and link 5
-  paracal stiffness identify --cases tests.json --values drive1,drive4 --json")]
+  paracal stiffness identify --cases tests.json --values drive1,drive4 --json
+  paracal stiffness identify --cross-validate     # and each test predicted from the others")]
 pub struct IdentifyArgs {
     /// Load tests (JSON); default: the eight load cases of Table 9-6.
     #[arg(long, value_name = "FILE")]
@@ -64,6 +65,13 @@ pub struct IdentifyArgs {
     /// Nelder-Mead iterations at most.
     #[arg(long, default_value_t = 300)]
     pub iterations: u64,
+    /// Also predict each test from the values identified on all the other tests (leave one
+    /// out).
+    #[arg(long)]
+    pub cross_validate: bool,
+    /// Threads for the cross-validation (default: one per core).
+    #[arg(long)]
+    pub threads: Option<usize>,
     #[arg(long)]
     pub json: bool,
 }
@@ -526,6 +534,7 @@ fn loadcases(a: LoadcasesArgs) -> Result<(), CliError> {
 fn identify(a: IdentifyArgs) -> Result<(), CliError> {
     let mut req = StiffnessIdentifyRequest {
         iterations: a.iterations,
+        cross_validate: a.cross_validate,
         ..StiffnessIdentifyRequest::default()
     };
     if let Some(p) = &a.values {
@@ -550,7 +559,8 @@ fn identify(a: IdentifyArgs) -> Result<(), CliError> {
             )),
         }
     })?;
-    let r = identify_report(&ArmStiffness::default(), &req).map_err(CliError::failed)?;
+    let runner = threads(a.threads)?;
+    let r = identify_report(&ArmStiffness::default(), &req, &runner).map_err(CliError::failed)?;
     if a.json {
         outln!("{}", to_json(&r));
         return Ok(());
@@ -592,7 +602,53 @@ fn identify(a: IdentifyArgs) -> Result<(), CliError> {
             "Table 9-6"
         }
     );
+    if let Some(cv) = &r.cross_validation {
+        out!("{}", cross_validation_text(cv));
+    }
     Ok(())
+}
+
+fn cross_validation_text(cv: &kinematics::stiffness::studies::CrossValidation) -> String {
+    let mut s = format!(
+        "\nEach test predicted from the values identified on the others (leave one out):\n\
+         {:>4} {:>10} {:>10} {:>10}\n",
+        "case", "measured", "predicted", "deviation"
+    );
+    for h in &cv.cases {
+        match h.predicted_mm {
+            Some(p) => {
+                s += &format!(
+                    "{:>4} {:>10.3} {:>10.3} {:>10.3}\n",
+                    h.case,
+                    h.measured_mm,
+                    p,
+                    p - h.measured_mm
+                )
+            }
+            None => {
+                s += &format!(
+                    "{:>4} {:>10.3} {:>10} {:>10}  not predicted: {}\n",
+                    h.case,
+                    h.measured_mm,
+                    "-",
+                    "-",
+                    h.not_predicted.as_deref().unwrap_or("")
+                )
+            }
+        }
+    }
+    match (cv.residual, cv.mean_deviation_mm, cv.max_deviation_mm) {
+        (Some(r), Some(mean), Some(max)) => {
+            s += &format!(
+                "Out of sample, {} of {} tests: R (eq. 5.56) {r:.4}, |deviation| mean {mean:.3} \
+                 mm, largest {max:.3} mm\n",
+                cv.predicted,
+                cv.cases.len()
+            )
+        }
+        _ => s += "No test could be predicted from the others.\n",
+    }
+    s
 }
 
 fn verification_text(r: &kinematics::stiffness::studies::VerificationReport) -> String {

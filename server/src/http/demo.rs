@@ -185,7 +185,7 @@ pub fn demo_jobs() -> Vec<Value> {
         // (20 samples instead of the thesis' 100, so the demo is ready in seconds).
         json!({"kind": "gravity_map"}),
         json!({"kind": "loadcases"}),
-        json!({"kind": "stiffness_identify"}),
+        json!({"kind": "stiffness_identify", "cross_validate": true}),
         json!({"kind": "influence", "samples": 20}),
     ]
 }

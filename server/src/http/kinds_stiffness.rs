@@ -286,16 +286,25 @@ impl JobKind for StiffnessIdentify {
                 "iterations",
                 "Nelder-Mead iterations at most, 1 to 100000; default 300",
             ),
+            (
+                "cross_validate",
+                "true: also predict each test from the values identified on all the other \
+                 tests (leave one out); default false",
+            ),
         ]
     }
 
     fn prepare(&self, params: Map<String, Value>, _: &CampaignInfo) -> Result<Value, String> {
-        reject_unknown(&params, &["values", "cases", "iterations"])?;
+        reject_unknown(
+            &params,
+            &["values", "cases", "iterations", "cross_validate"],
+        )?;
         let d = StiffnessIdentifyRequest::default();
         let req = StiffnessIdentifyRequest {
             values: get(&params, "values")?.unwrap_or(d.values),
             cases: get(&params, "cases")?.or(d.cases),
             iterations: get(&params, "iterations")?.unwrap_or(d.iterations),
+            cross_validate: get(&params, "cross_validate")?.unwrap_or(d.cross_validate),
         };
         req.validate()?;
         serde_json::to_value(req).map_err(|e| e.to_string())
@@ -303,9 +312,23 @@ impl JobKind for StiffnessIdentify {
 
     fn run(&self, params: &Value, ctx: &JobContext) -> Result<Box<RawValue>, JobError> {
         let req: StiffnessIdentifyRequest = stored(params)?;
-        ctx.progress
-            .step(0.05, "identifying the stiffness values")?;
-        let report = identify_report(&ArmStiffness::default(), &req).map_err(JobError::Failed)?;
+        ctx.progress.step(
+            0.05,
+            if req.cross_validate {
+                "identifying the stiffness values, then again without each test"
+            } else {
+                "identifying the stiffness values"
+            },
+        )?;
+        let cancel = ctx.progress.cancel_flag();
+        let threads = crate::parallel::Threads::default().with_cancel(cancel.clone());
+        let report = identify_report(&ArmStiffness::default(), &req, &threads).map_err(|e| {
+            if cancel.load(Ordering::SeqCst) {
+                JobError::Cancelled
+            } else {
+                JobError::Failed(e)
+            }
+        })?;
         ctx.progress.step(0.95, "storing the result")?;
         to_raw(&report)
     }

@@ -394,7 +394,21 @@ async fn a_lab_engineer_uploads_identifies_and_reads_every_view_in_chromium() {
         "chart-stiffness-identify",
     )
     .await;
-    assert_drawn(&c, "chart-stiffness-identify", 24).await; // 8 cases x 3
+    // 8 cases x (measured, before, after, predicted from the other tests): the card runs
+    // the identification with its leave-one-out.
+    assert_drawn(&c, "chart-stiffness-identify", 32).await;
+    let cv = until(
+        &c,
+        "the cross-validation's summary",
+        "document.querySelector('#stiffness-cross-validation')?.textContent",
+    )
+    .await;
+    assert!(
+        cv.as_str()
+            .unwrap()
+            .starts_with("Out of sample, 8 of 8 tests"),
+        "{cv}"
+    );
     screenshot(&c, "09-stiffness").await;
 
     // Keyboard: the tabs are reachable and move with the arrow keys.

@@ -172,6 +172,34 @@ async fn stiffness_jobs_equal_the_command_line() {
     assert_eq!(fit["source"], "given");
     assert_eq!(fit["cases"].as_array().unwrap().len(), 2);
     assert!(fit["residual_after"].as_f64().unwrap() < 0.05, "{fit}");
+    assert!(fit.get("cross_validation").is_none(), "{fit}");
+
+    // Leave one out: the job and the command line give the same predictions; on Table 9-6
+    // the gripper's perpendicular stiffness is seen by case 5 alone, so case 5 is named as
+    // not predicted and the other seven are.
+    let body = json!({"kind": "stiffness_identify",
+        "values": ["gripper_parallel", "gripper_perpendicular"], "cross_validate": true});
+    let fit = run_job(&s, id, body).await;
+    assert_eq!(
+        fit,
+        cli(&[
+            "identify",
+            "--values",
+            "gripper_parallel,gripper_perpendicular",
+            "--cross-validate",
+            "--json"
+        ])
+    );
+    let cv = &fit["cross_validation"];
+    assert_eq!(cv["predicted"], 7, "{cv}");
+    let case5 = &cv["cases"][4];
+    assert_eq!(case5["case"], 5);
+    assert!(case5["predicted_mm"].is_null(), "{case5}");
+    assert_eq!(
+        case5["only_this_test_sees"],
+        json!(["gripper_perpendicular"])
+    );
+    assert!(cv["cases"][0]["predicted_mm"].is_f64(), "{cv}");
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -219,6 +247,10 @@ async fn stiffness_job_parameters_are_checked_at_submission() {
         (
             json!({"kind": "stiffness_identify", "iterations": 0}),
             "iterations",
+        ),
+        (
+            json!({"kind": "stiffness_identify", "cross_validate": "yes"}),
+            "cross_validate",
         ),
     ] {
         let r = s.submit(id, body.clone()).await;

@@ -35,6 +35,10 @@ pub struct StiffnessIdentifyRequest {
     /// Nelder-Mead iterations at most.
     #[serde(default = "default_identify_iterations")]
     pub iterations: u64,
+    /// Also predict each test from the values identified on all the other tests (leave one
+    /// out): how well the identified model predicts a test it was not fitted to.
+    #[serde(default)]
+    pub cross_validate: bool,
 }
 
 fn default_identify_values() -> Vec<String> {
@@ -53,6 +57,7 @@ impl Default for StiffnessIdentifyRequest {
             values: default_identify_values(),
             cases: None,
             iterations: default_identify_iterations(),
+            cross_validate: false,
         }
     }
 }
@@ -84,6 +89,41 @@ pub struct StiffnessIdentifyReport {
     pub residual_before: f64,
     pub residual_after: f64,
     pub iterations: u64,
+    /// With `cross_validate`: each test predicted from the values identified without it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cross_validation: Option<CrossValidation>,
+}
+
+/// Leave-one-out cross-validation of the identification: for each test the values are
+/// identified again on every other test (the same start, values and iterations), and the
+/// test is modelled with them. In-sample agreement (`cases[].after_mm`) says how well the
+/// values fit the tests; this says how well they predict one they did not see.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CrossValidation {
+    /// One per test, in the order of the report's `cases`.
+    pub cases: Vec<HeldOutCase>,
+    /// How many tests could be predicted (the others are named with the reason).
+    pub predicted: usize,
+    /// R of eq. 5.56 over the predicted tests, their predictions against their measurements
+    /// (`None` when no test could be predicted).
+    pub residual: Option<f64>,
+    /// Mean and largest |predicted - measured| (mm) over the predicted tests.
+    pub mean_deviation_mm: Option<f64>,
+    pub max_deviation_mm: Option<f64>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HeldOutCase {
+    pub case: usize,
+    pub measured_mm: f64,
+    /// Modelled with the values identified on all the other tests; `None` when those tests
+    /// cannot determine the values (`not_predicted` says why).
+    pub predicted_mm: Option<f64>,
+    /// Values that no other test sees: only this test determines them.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub only_this_test_sees: Vec<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub not_predicted: Option<String>,
 }
 
 impl StiffnessIdentifyRequest {
@@ -182,11 +222,39 @@ fn load_test_case(i: usize, t: &LoadTest) -> Result<arm::LoadCase, String> {
     })
 }
 
+/// Which tests each value is seen by: `seen[p][c]` when doubling value `p` changes the
+/// modelled displacement of test `c` (`before`, modelled with `a`).
+fn seen_by(
+    a: &ArmStiffness,
+    params: &[ArmParam],
+    cases: &[arm::LoadCase],
+    before: &[f64],
+) -> Vec<Vec<bool>> {
+    params
+        .iter()
+        .map(|p| {
+            let mut changed = a.clone();
+            p.set(&mut changed, 2.0 * p.get(a));
+            cases
+                .iter()
+                .zip(before)
+                .map(|(c, &b)| {
+                    arm::model_load_case(&changed, c)
+                        .is_ok_and(|m| (m - b).abs() > 1e-9 * b.abs().max(1e-6))
+                })
+                .collect()
+        })
+        .collect()
+}
+
 /// Identifies the requested stiffness values from load tests (section 5.4.1: Nelder-Mead on
-/// R of eq. 5.52-5.56, as the thesis does with fminsearch), starting from `a`.
+/// R of eq. 5.52-5.56, as the thesis does with fminsearch), starting from `a`. With
+/// `cross_validate`, the leave-one-out identifications run through `runner`, one test per
+/// unit; `Err("cancelled")` when the runner was cancelled before they all ran.
 pub fn identify_report(
     a: &ArmStiffness,
     req: &StiffnessIdentifyRequest,
+    runner: &dyn Runner,
 ) -> Result<StiffnessIdentifyReport, String> {
     let (params, cases) = req.validate()?;
     let before: Vec<f64> = cases
@@ -196,14 +264,9 @@ pub fn identify_report(
         .map_err(|e| format!("the model cannot solve a load test before the fit: {e}"))?;
     // A value that none of the tests sees cannot be identified from them: say so instead of
     // returning its start value as if it were a result.
-    for p in &params {
-        let mut changed = a.clone();
-        p.set(&mut changed, 2.0 * p.get(a));
-        let moved = cases.iter().zip(&before).any(|(c, &b)| {
-            arm::model_load_case(&changed, c)
-                .is_ok_and(|m| (m - b).abs() > 1e-9 * b.abs().max(1e-6))
-        });
-        if !moved {
+    let seen = seen_by(a, &params, &cases, &before);
+    for (p, by) in params.iter().zip(&seen) {
+        if !by.iter().any(|&s| s) {
             return Err(format!(
                 "values: '{}' does not change any of the load tests (doubled, every modelled \
                  displacement stays the same); it cannot be identified from them",
@@ -214,6 +277,11 @@ pub fn identify_report(
     let fit = identify_arm_stiffness(a, &params, &cases, req.iterations)
         .map_err(|e| format!("identification failed: {e}"))?;
     let measured: Vec<f64> = cases.iter().map(|c| c.measured_mm).collect();
+    let cross_validation = if req.cross_validate {
+        Some(cross_validate(a, req, &params, &cases, &seen, runner)?)
+    } else {
+        None
+    };
     Ok(StiffnessIdentifyReport {
         source: if req.cases.is_some() {
             "given"
@@ -243,5 +311,88 @@ pub fn identify_report(
         residual_before: load_case_residual(&measured, &before),
         residual_after: fit.residual,
         iterations: fit.iterations,
+        cross_validation,
+    })
+}
+
+/// Each test left out in turn, the values identified on the others from the same start, the
+/// test modelled with them. A test is not predicted when the others are fewer than the values
+/// or when a value is seen by this test alone: the others would leave that value where the
+/// start put it, and the "prediction" would be the start's, not the identification's.
+fn cross_validate(
+    a: &ArmStiffness,
+    req: &StiffnessIdentifyRequest,
+    params: &[ArmParam],
+    cases: &[arm::LoadCase],
+    seen: &[Vec<bool>],
+    runner: &dyn Runner,
+) -> Result<CrossValidation, String> {
+    let n = cases.len();
+    let folds = crate::runner::map(runner, n, &|i| -> Result<HeldOutCase, String> {
+        let c = &cases[i];
+        let only: Vec<String> = params
+            .iter()
+            .zip(seen)
+            .filter(|(_, by)| by[i] && by.iter().enumerate().all(|(j, &s)| j == i || !s))
+            .map(|(p, _)| p.name().to_string())
+            .collect();
+        let mut held = HeldOutCase {
+            case: c.case as usize,
+            measured_mm: c.measured_mm,
+            predicted_mm: None,
+            only_this_test_sees: only,
+            not_predicted: None,
+        };
+        if n - 1 < params.len() {
+            held.not_predicted = Some(format!(
+                "{} other {} cannot determine {} values",
+                n - 1,
+                if n == 2 { "test" } else { "tests" },
+                params.len()
+            ));
+        } else if !held.only_this_test_sees.is_empty() {
+            held.not_predicted = Some(format!(
+                "no other test sees {}",
+                held.only_this_test_sees.join(", ")
+            ));
+        } else {
+            let others: Vec<arm::LoadCase> = cases
+                .iter()
+                .enumerate()
+                .filter(|(j, _)| *j != i)
+                .map(|(_, c)| *c)
+                .collect();
+            let fit = identify_arm_stiffness(a, params, &others, req.iterations)
+                .map_err(|e| format!("identification without test {}: {e}", c.case))?;
+            let p = arm::model_load_case(&fit.arm, c).map_err(|e| {
+                format!(
+                    "test {} cannot be modelled with the values identified without it: {e}",
+                    c.case
+                )
+            })?;
+            held.predicted_mm = Some(p);
+        }
+        Ok(held)
+    });
+    let held: Vec<HeldOutCase> = folds
+        .into_iter()
+        .map(|f| f.ok_or_else(|| "cancelled".to_string())?)
+        .collect::<Result<_, _>>()?;
+    let (measured, predicted): (Vec<f64>, Vec<f64>) = held
+        .iter()
+        .filter_map(|h| h.predicted_mm.map(|p| (h.measured_mm, p)))
+        .unzip();
+    let deviations: Vec<f64> = measured
+        .iter()
+        .zip(&predicted)
+        .map(|(m, p)| (p - m).abs())
+        .collect();
+    let k = deviations.len();
+    Ok(CrossValidation {
+        predicted: k,
+        residual: (k > 0).then(|| load_case_residual(&measured, &predicted)),
+        mean_deviation_mm: (k > 0).then(|| deviations.iter().sum::<f64>() / k as f64),
+        max_deviation_mm: deviations.iter().copied().reduce(f64::max),
+        cases: held,
     })
 }
