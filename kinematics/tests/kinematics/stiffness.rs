@@ -2277,6 +2277,24 @@ fn table_9_6_each_case_from_values_not_fitted_to_it() {
     assert_eq!(cv.cases[4].only_this_test_sees, ["gripper_perpendicular"]);
     assert!(cv.cases[4].predicted_mm.is_none());
     assert_eq!(within, [1, 2, 6, 7, 8], "{cv:?}");
+    // Case 5 by the text instead: section 5.3.4 makes the stiffness perpendicular to S the
+    // parallel one reduced by the rubber's rotational compliance, so at most the parallel
+    // one. With the parallel one identified on the other seven cases, the perpendicular one
+    // equal to it gives the least case 5 can be.
+    let others: Vec<LoadCase> = cases.iter().filter(|c| c.case != 5).copied().collect();
+    let fit = identify_arm_stiffness(&start, &[ArmParam::GripperParallel], &others, 200).unwrap();
+    let mut bound = fit.arm;
+    let parallel = ArmParam::GripperParallel.get(&bound);
+    ArmParam::GripperPerpendicular.set(&mut bound, parallel);
+    let least = model_load_case(&bound, &cases[4]).unwrap();
+    let mut softer = bound.clone();
+    ArmParam::GripperPerpendicular.set(&mut softer, 0.5 * parallel);
+    assert!(model_load_case(&softer, &cases[4]).unwrap() > least);
+    let thesis = cases[4].thesis_modelled_mm;
+    println!(
+        "case 5: at least {least:.3} mm (perpendicular = parallel), thesis' model {thesis:.3}"
+    );
+    assert!((least - thesis).abs() <= 0.05, "{least} vs {thesis}");
 }
 
 /// Table 9-7's verification positions read right. The nominal hybrid model's TCP at each
