@@ -1885,7 +1885,7 @@ function drawStiffness(ctx, box, kind, job) {
           c.position,
           c.joints_deg.map((v) => v.toFixed(2)).join(", "),
           `${c.axis} ${c.force_n.reduce((a, b) => a + b, 0).toFixed(2)} N`,
-          c.displacement_mm.map((v) => f3(v)).join(", "),
+          c.modelled_mm.map((v) => f3(v)).join(", "),
           f3(c.along_load_mm),
         ]),
       ),

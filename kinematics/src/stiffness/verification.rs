@@ -119,6 +119,24 @@ pub struct MeasuredComparison {
     pub thesis: DeviationStats,
 }
 
+/// Adds a lab's measurements to `report`: each measured case's `measured_mm` and
+/// `deviation_mm`, and the comparison with Table 5-2's statistics as `measured`. Nothing is
+/// changed when a measurement does not fit the report.
+pub fn add_measured(
+    report: &mut VerificationReport,
+    measured: &[MeasuredCase],
+) -> Result<(), String> {
+    let m = compare(report, measured)?;
+    for d in &m.cases {
+        if let Some(c) = report.cases.iter_mut().find(|c| c.case == d.case) {
+            c.measured_mm = Some(d.measured_mm);
+            c.deviation_mm = Some(d.deviation_mm);
+        }
+    }
+    report.measured = Some(m);
+    Ok(())
+}
+
 /// Compares the measurements with the modelled cases of `report` (Table 5-2's statistics).
 pub fn compare(
     report: &VerificationReport,
@@ -139,12 +157,12 @@ pub fn compare(
                     m.line, m.case
                 )
             })?;
-        let d: [f64; 3] = std::array::from_fn(|i| m.displacement_mm[i] - c.displacement_mm[i]);
+        let d: [f64; 3] = std::array::from_fn(|i| m.displacement_mm[i] - c.modelled_mm[i]);
         cases.push(CaseDeviation {
             case: m.case,
             position: c.position,
             axis: c.axis.clone(),
-            modelled_mm: c.displacement_mm,
+            modelled_mm: c.modelled_mm,
             measured_mm: m.displacement_mm,
             deviation_mm: d,
             deviation_norm_mm: d[0].hypot(d[1]).hypot(d[2]),
@@ -200,13 +218,15 @@ mod tests {
         let case = |case: u32, d: [f64; 3]| VerificationCase {
             case,
             position: case.div_ceil(3),
+            position_m: [0.0; 3],
             joints_deg: [0.0; 3],
-            thesis_tcp_mm: [0.0; 3],
             model_tcp_mm: [0.0; 3],
             axis: ["x", "y", "z"][(case as usize - 1) % 3].into(),
             force_n: [0.0; 3],
-            displacement_mm: d,
+            modelled_mm: d,
             along_load_mm: 0.0,
+            measured_mm: None,
+            deviation_mm: None,
         };
         VerificationReport {
             cases: vec![case(1, [1.0, 0.0, 0.0]), case(2, [0.0, 0.5, 0.0])],

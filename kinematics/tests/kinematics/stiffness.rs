@@ -2339,7 +2339,7 @@ fn table_9_7_positions_and_their_modelled_displacements() {
         let [q0, _, q4] = c.joints_deg.map(f64::to_radians);
         let u = [q4.cos() * q0.cos(), q4.cos() * q0.sin(), q4.sin()];
         let o: Vec<f64> = (0..3)
-            .map(|i| c.model_tcp_mm[i] - c.thesis_tcp_mm[i])
+            .map(|i| c.model_tcp_mm[i] - 1e3 * c.position_m[i])
             .collect();
         let along: f64 = (0..3).map(|i| o[i] * u[i]).sum();
         let across = (0..3)
@@ -2371,7 +2371,7 @@ fn table_9_7_positions_and_their_modelled_displacements() {
             c.along_load_mm > 0.0,
             "case {}: {:?}",
             c.case,
-            c.displacement_mm
+            c.modelled_mm
         );
     }
 }

@@ -509,10 +509,8 @@ fn loadcases(a: LoadcasesArgs) -> Result<(), CliError> {
                 .as_ref()
                 .map(|p| p.display().to_string())
                 .unwrap_or_default();
-            r.measured = Some(
-                kinematics::stiffness::verification::compare(&r, m)
-                    .map_err(|e| CliError::input(format!("{path}: {e}")))?,
-            );
+            kinematics::stiffness::verification::add_measured(&mut r, m)
+                .map_err(|e| CliError::input(format!("{path}: {e}")))?;
         }
         if a.json {
             outln!("{}", to_json(&r));
@@ -658,7 +656,7 @@ fn verification_text(r: &kinematics::stiffness::studies::VerificationReport) -> 
     );
     for c in &r.cases {
         let j = c.joints_deg;
-        let d = c.displacement_mm;
+        let d = c.modelled_mm;
         s.push_str(&format!(
             "{:>4} {:>3}  {:>7.2} {:>7.2} {:>7.2}  {:>4} {:>8.2}  {:>8.4} {:>8.4} {:>8.4}  {:>8.4}\n",
             c.case,

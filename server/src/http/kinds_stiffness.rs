@@ -233,13 +233,11 @@ impl JobKind for LoadCases {
                 kinematics::stiffness::studies::verification_report(&ArmStiffness::default())
                     .map_err(|e| JobError::Failed(e.to_string()))?;
             if let Some(text) = params["measured"].as_str() {
-                use kinematics::stiffness::verification::{compare, parse_measured};
+                use kinematics::stiffness::verification::{add_measured, parse_measured};
                 let measured = parse_measured(text)
                     .map_err(|e| JobError::Failed(format!("measured: {} error(s)", e.len())))?;
-                report.measured = Some(
-                    compare(&report, &measured)
-                        .map_err(|e| JobError::Failed(format!("measured: {e}")))?,
-                );
+                add_measured(&mut report, &measured)
+                    .map_err(|e| JobError::Failed(format!("measured: {e}")))?;
             }
             ctx.progress.step(0.95, "storing the result")?;
             return to_raw(&report);

@@ -87,6 +87,13 @@ async fn stiffness_jobs_equal_the_command_line() {
         cli(&["loadcases", "--verification", "--json"])
     );
     assert_eq!(verification["cases"].as_array().unwrap().len(), 24);
+    // The fields issue 19 names: cases[{case, position_m, force_n, modelled_mm}].
+    let first = &verification["cases"][0];
+    assert_eq!(first["case"], 1);
+    assert_eq!(first["position_m"], json!([0.7119, 0.4985, 0.2812]));
+    assert_eq!(first["force_n"], json!([23.05, 0.0, 0.0]));
+    assert!(first["modelled_mm"][0].as_f64().unwrap() > 0.0, "{first}");
+    assert!(first.get("deviation_mm").is_none(), "{first}");
     // A lab's measurements of 19 cases (without 1 and 13, as the thesis left out its
     // measurements 1 and 5 under x): the modelled displacement plus a known offset of
     // (0.03, -0.04, 0) mm, so every deviation is 0.05 mm.
@@ -97,7 +104,7 @@ async fn stiffness_jobs_equal_the_command_line() {
             continue;
         }
         let d: Vec<f64> = (0..3)
-            .map(|i| c["displacement_mm"][i].as_f64().unwrap())
+            .map(|i| c["modelled_mm"][i].as_f64().unwrap())
             .collect();
         csv.push_str(&format!(
             "{case},{},{},{}\n",
@@ -136,6 +143,18 @@ async fn stiffness_jobs_equal_the_command_line() {
         }
     }
     assert_eq!(m["thesis"]["mean_mm"][3], 0.13);
+    // Each measured case carries its deviation in the report's cases too; 1 and 13 were
+    // not measured.
+    for c in compared["cases"].as_array().unwrap() {
+        let case = c["case"].as_u64().unwrap();
+        if case > 21 || case == 1 || case == 13 {
+            assert!(c.get("deviation_mm").is_none(), "{c}");
+        } else {
+            let d = &c["deviation_mm"];
+            assert!((d[0].as_f64().unwrap() - 0.03).abs() < 1e-9, "{c}");
+            assert!((d[1].as_f64().unwrap() + 0.04).abs() < 1e-9, "{c}");
+        }
+    }
 
     // The identification from load tests: Table 9-6 by default, or tests sent with the job.
     let fit = run_job(

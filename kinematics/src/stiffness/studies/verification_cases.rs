@@ -24,18 +24,27 @@ pub const VERIFICATION_FORCES_N: [f64; 3] = [23.05, 11.53, 11.53];
 pub struct VerificationCase {
     /// 1..24: position 1 with x, y, z, then position 2, ...
     pub case: u32,
+    /// The position's number in Table 9-7 (1..8).
     pub position: u32,
+    /// The position's TCP as Table 9-7 prints it (m, arm base frame).
+    pub position_m: [f64; 3],
     pub joints_deg: [f64; 3],
-    /// The TCP of Table 9-7 (mm) and this model's nominal TCP at the joints (mm).
-    pub thesis_tcp_mm: [f64; 3],
+    /// This model's nominal TCP at the joints (mm).
     pub model_tcp_mm: [f64; 3],
     /// `x`, `y` or `z`.
     pub axis: String,
     pub force_n: [f64; 3],
-    /// The modelled TCP displacement under the load (mm), unmodified arm, drives active.
-    pub displacement_mm: [f64; 3],
+    /// Paracal's modelled TCP displacement under the load (mm), unmodified arm, drives
+    /// active.
+    pub modelled_mm: [f64; 3],
     /// Its component along the load.
     pub along_load_mm: f64,
+    /// With a lab's measurements (`--measured`): the measured displacement and the
+    /// deviation, measured minus modelled (mm).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub measured_mm: Option<[f64; 3]>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub deviation_mm: Option<[f64; 3]>,
 }
 
 /// `paracal stiffness loadcases --verification --json` and the `loadcases` job with
@@ -79,13 +88,15 @@ pub fn verification_report(a: &ArmStiffness) -> Result<VerificationReport, Stiff
             cases.push(VerificationCase {
                 case: (3 * k + axis + 1) as u32,
                 position: (k + 1) as u32,
+                position_m: *tcp_m,
                 joints_deg: *joints_deg,
-                thesis_tcp_mm: tcp_m.map(|v| v * 1e3),
                 model_tcp_mm: [model_tcp.x, model_tcp.y, model_tcp.z],
                 axis: ["x", "y", "z"][axis].into(),
                 force_n: force,
-                displacement_mm: [d.x, d.y, d.z],
+                modelled_mm: [d.x, d.y, d.z],
                 along_load_mm: d[axis],
+                measured_mm: None,
+                deviation_mm: None,
             });
         }
     }
