@@ -1,5 +1,6 @@
 //! Long work in independent units: the diagnosis' candidate fits, the self-calibration's Monte
-//! Carlo trials and the stiffness studies' poses all go through one [`Runner`].
+//! Carlo trials, the stiffness studies' poses and the stiffness identification's leave-one-out
+//! fits all go through one [`Runner`].
 //!
 //! The crate has no threads (it builds for wasm32): [`Sequential`] runs the units one after
 //! another, and the server passes its own runner (`paracal::parallel::Threads`: scoped

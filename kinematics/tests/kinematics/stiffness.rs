@@ -2033,7 +2033,13 @@ fn a_stiffness_value_no_load_test_sees_is_refused() {
         iterations: 50,
         cross_validate: false,
     };
-    let e = identify_report(&ArmStiffness::default(), &req(&["drive1"]), &Sequential).unwrap_err();
+    let e = identify_report(
+        &ArmStiffness::default(),
+        &req(&["drive1"]),
+        &Sequential,
+        &no_progress,
+    )
+    .unwrap_err();
     assert!(
         e.contains("'drive1' does not change any of the load tests"),
         "{e}"
@@ -2113,7 +2119,7 @@ fn stiffness_identification_recovers_drives_from_load_tests() {
     for (t, c) in tests.iter_mut().zip(&truth_cases) {
         t.measured_mm = model_load_case(&truth, c).unwrap();
     }
-    let r = identify_report(&model, &req(&tests), &Sequential).unwrap();
+    let r = identify_report(&model, &req(&tests), &Sequential, &no_progress).unwrap();
     assert_eq!(r.source, "given");
     eprintln!(
         "R {} -> {}; identified {:?}",
@@ -2145,27 +2151,29 @@ fn stiffness_identification_recovers_drives_from_load_tests() {
     // Bad requests name what is wrong.
     let mut bad = req(&tests);
     bad.values = vec!["drive9".into()];
-    assert!(identify_report(&model, &bad, &Sequential)
+    assert!(identify_report(&model, &bad, &Sequential, &no_progress)
         .unwrap_err()
         .contains("values: unknown value 'drive9'"));
     let mut bad = req(&tests);
     bad.cases.as_mut().unwrap()[2].axis = "w".into();
-    assert!(identify_report(&model, &bad, &Sequential)
+    assert!(identify_report(&model, &bad, &Sequential, &no_progress)
         .unwrap_err()
         .contains("cases[2].axis"));
     let mut bad = req(&tests);
     bad.cases.as_mut().unwrap().truncate(1);
-    assert!(identify_report(&model, &bad, &Sequential)
+    assert!(identify_report(&model, &bad, &Sequential, &no_progress)
         .unwrap_err()
         .contains("cannot determine 2 values"));
 
-    // Leave one out: each test predicted from the values identified on the other five. They
-    // come back within 1 % (above), and a displacement through compliances in series moves
-    // by at most the largest relative change of one of them, so each prediction is within
-    // 1 % of the truth's displacement.
+    // Leave one out: each test predicted from the values identified on the other five. With
+    // exact measurements a fold recovers the values as the fit on all six does (within 1 %,
+    // above). Every test measures along its own force, and that compliance (f^T K^-1 f) falls
+    // monotonically as any stiffness rises, so with every value within 1 % of the truth it
+    // lies between the arms 1 % softer and 1 % stiffer throughout: within about 1 % of the
+    // truth's displacement.
     let mut cv_req = req(&tests);
     cv_req.cross_validate = true;
-    let r = identify_report(&model, &cv_req, &Sequential).unwrap();
+    let r = identify_report(&model, &cv_req, &Sequential, &no_progress).unwrap();
     let cv = r.cross_validation.expect("asked for");
     assert_eq!(cv.predicted, tests.len(), "{cv:?}");
     for h in &cv.cases {
@@ -2180,7 +2188,7 @@ fn stiffness_identification_recovers_drives_from_load_tests() {
     // The model left as it is (drive 4 alone identified) predicts worse than it fits: the
     // 30 % of drive 1 that it cannot take up shows in the tests drive 1 carries.
     cv_req.values = vec!["drive4".into()];
-    let r = identify_report(&model, &cv_req, &Sequential).unwrap();
+    let r = identify_report(&model, &cv_req, &Sequential, &no_progress).unwrap();
     let cv = r.cross_validation.unwrap();
     assert!(
         cv.residual.unwrap() > r.residual_after,
@@ -2190,7 +2198,7 @@ fn stiffness_identification_recovers_drives_from_load_tests() {
     // Two tests for two values: leaving one out leaves one test, which cannot determine them.
     cv_req.values = vec!["drive1".into(), "drive4".into()];
     cv_req.cases.as_mut().unwrap().truncate(2);
-    let cv = identify_report(&model, &cv_req, &Sequential)
+    let cv = identify_report(&model, &cv_req, &Sequential, &no_progress)
         .unwrap()
         .cross_validation
         .unwrap();
@@ -2200,6 +2208,33 @@ fn stiffness_identification_recovers_drives_from_load_tests() {
         assert_eq!(
             h.not_predicted.as_deref(),
             Some("1 other test cannot determine 2 values")
+        );
+    }
+    // Three tests at one pose and one direction, three forces: the D0 tilts and link 5 move
+    // each of them in the same proportion, so no two of them tell the two values apart.
+    let same_direction: Vec<LoadTest> = [-98.1, -50.0, -150.0]
+        .map(|f| LoadTest {
+            joints_deg: [0.0, 90.0, 0.0],
+            without_link3: true,
+            d0_fixed: false,
+            at: "joint_a".into(),
+            force_n: [f, 0.0, 0.0],
+            axis: "x".into(),
+            measured_mm: f / 50.0,
+        })
+        .to_vec();
+    cv_req.values = vec!["d0_tilt".into(), "link5".into()];
+    cv_req.cases = Some(same_direction);
+    let cv = identify_report(&model, &cv_req, &Sequential, &no_progress)
+        .unwrap()
+        .cross_validation
+        .unwrap();
+    assert_eq!(cv.predicted, 0, "{cv:?}");
+    for h in &cv.cases {
+        assert_eq!(
+            h.not_predicted.as_deref(),
+            Some("the other tests do not tell the values apart"),
+            "{h:?}"
         );
     }
 }
@@ -2223,7 +2258,8 @@ fn table_9_6_each_case_from_values_not_fitted_to_it() {
     let arm = ArmStiffness::default();
     let cases = load_cases();
     let two = [GarbledValue::Link5, GarbledValue::Drive4];
-    for left in 1..=8u32 {
+    // Leaving out one of cases 5-8 ranks on all of 1-4: `garbled_exponents_follow_from_the_load_cases`.
+    for left in 1..=4u32 {
         let others: Vec<LoadCase> = cases
             .iter()
             .filter(|c| c.case != left && c.case <= 4)
@@ -2246,7 +2282,7 @@ fn table_9_6_each_case_from_values_not_fitted_to_it() {
         iterations: 200,
         cross_validate: true,
     };
-    let cv = identify_report(&start, &req, &Sequential)
+    let cv = identify_report(&start, &req, &Sequential, &no_progress)
         .unwrap()
         .cross_validation
         .unwrap();
@@ -2265,7 +2301,7 @@ fn table_9_6_each_case_from_values_not_fitted_to_it() {
                     "case {}: predicted {p:.3} mm, thesis' model {thesis:.3}, measured {:.2}: {off:+.3} mm ({:+.1} %)",
                     h.case,
                     c.measured_mm,
-                    100.0 * off / thesis
+                    100.0 * off / thesis.abs()
                 );
                 // Issue 19: within 15 % or 0.05 mm.
                 if off.abs() <= 0.05 || off.abs() <= 0.15 * thesis.abs() {

@@ -70,7 +70,7 @@ pub struct IdentifyArgs {
     #[arg(long)]
     pub cross_validate: bool,
     /// Threads for the cross-validation (default: one per core).
-    #[arg(long)]
+    #[arg(long, requires = "cross_validate")]
     pub threads: Option<usize>,
     #[arg(long)]
     pub json: bool,
@@ -558,7 +558,8 @@ fn identify(a: IdentifyArgs) -> Result<(), CliError> {
         }
     })?;
     let runner = threads(a.threads)?;
-    let r = identify_report(&ArmStiffness::default(), &req, &runner).map_err(CliError::failed)?;
+    let r = identify_report(&ArmStiffness::default(), &req, &runner, &no_progress)
+        .map_err(CliError::failed)?;
     if a.json {
         outln!("{}", to_json(&r));
         return Ok(());

@@ -320,13 +320,21 @@ impl JobKind for StiffnessIdentify {
         )?;
         let cancel = ctx.progress.cancel_flag();
         let threads = crate::parallel::Threads::default().with_cancel(cancel.clone());
-        let report = identify_report(&ArmStiffness::default(), &req, &threads).map_err(|e| {
-            if cancel.load(Ordering::SeqCst) {
-                JobError::Cancelled
-            } else {
-                JobError::Failed(e)
-            }
-        })?;
+        let tell = |done: usize, total: usize| {
+            let f = 0.1 + 0.85 * done as f64 / total.max(1) as f64;
+            // A cancel seen here is the runner's too: no further fold starts.
+            let _ = ctx
+                .progress
+                .step(f, format!("leave-one-out fits: {done} of {total}"));
+        };
+        let report =
+            identify_report(&ArmStiffness::default(), &req, &threads, &tell).map_err(|e| {
+                if cancel.load(Ordering::SeqCst) {
+                    JobError::Cancelled
+                } else {
+                    JobError::Failed(e)
+                }
+            })?;
         ctx.progress.step(0.95, "storing the result")?;
         to_raw(&report)
     }

@@ -394,9 +394,10 @@ async fn a_lab_engineer_uploads_identifies_and_reads_every_view_in_chromium() {
         "chart-stiffness-identify",
     )
     .await;
-    // 8 cases x (measured, before, after, predicted from the other tests): the card runs
-    // the identification with its leave-one-out.
-    assert_drawn(&c, "chart-stiffness-identify", 32).await;
+    // 8 cases x (measured, before, after) and 7 predicted from the other tests (case 5 is
+    // not: without it link 5 is not told from drives 1 and 4): the card runs the
+    // identification with its leave-one-out.
+    assert_drawn(&c, "chart-stiffness-identify", 31).await;
     let cv = until(
         &c,
         "the cross-validation's summary",
@@ -406,7 +407,7 @@ async fn a_lab_engineer_uploads_identifies_and_reads_every_view_in_chromium() {
     assert!(
         cv.as_str()
             .unwrap()
-            .starts_with("Out of sample, 8 of 8 tests"),
+            .starts_with("Out of sample, 7 of 8 tests"),
         "{cv}"
     );
     screenshot(&c, "09-stiffness").await;

@@ -222,14 +222,15 @@ fn load_test_case(i: usize, t: &LoadTest) -> Result<arm::LoadCase, String> {
     })
 }
 
-/// Which tests each value is seen by: `seen[p][c]` when doubling value `p` changes the
-/// modelled displacement of test `c` (`before`, modelled with `a`).
-fn seen_by(
+/// How each test sees each value: `sens[p][c]`, the change of test `c`'s modelled
+/// displacement (mm, from `before`, modelled with `a`) when value `p` is doubled; 0 where
+/// the change is below rounding or the doubled model does not solve.
+fn sensitivities(
     a: &ArmStiffness,
     params: &[ArmParam],
     cases: &[arm::LoadCase],
     before: &[f64],
-) -> Vec<Vec<bool>> {
+) -> Vec<Vec<f64>> {
     params
         .iter()
         .map(|p| {
@@ -238,23 +239,52 @@ fn seen_by(
             cases
                 .iter()
                 .zip(before)
-                .map(|(c, &b)| {
-                    arm::model_load_case(&changed, c)
-                        .is_ok_and(|m| (m - b).abs() > 1e-9 * b.abs().max(1e-6))
+                .map(|(c, &b)| match arm::model_load_case(&changed, c) {
+                    Ok(m) if (m - b).abs() > 1e-9 * b.abs().max(1e-6) => m - b,
+                    _ => 0.0,
                 })
                 .collect()
         })
         .collect()
 }
 
+/// Whether the tests `rows` tell the values apart: the matrix of their sensitivities (tests x
+/// values, each value's column scaled to unit norm) has full column rank. A value no test
+/// sees, or two values that move every test in the same proportion, leave it short, and a
+/// fit on those tests would keep part of the start.
+fn separable(sens: &[Vec<f64>], rows: &[usize]) -> bool {
+    let m = sens.len();
+    if rows.len() < m {
+        return false;
+    }
+    let mut j = nalgebra::DMatrix::<f64>::zeros(rows.len(), m);
+    for (col, s) in sens.iter().enumerate() {
+        let norm = rows.iter().map(|&r| s[r] * s[r]).sum::<f64>().sqrt();
+        if norm == 0.0 {
+            return false;
+        }
+        for (row, &r) in rows.iter().enumerate() {
+            j[(row, col)] = s[r] / norm;
+        }
+    }
+    // Unit columns: two at an angle theta give a smallest singular value of about theta /
+    // sqrt(2) beside a largest of about sqrt(2). Below 1e-3 of the largest (columns parallel
+    // within about 2 mrad, sensitivities proportional to 0.2 %), a load-dependent bearing's
+    // slight nonlinearity is all that tells them apart, not what the tests measure.
+    let sv = j.singular_values();
+    sv.min() > 1e-3 * sv.max()
+}
+
 /// Identifies the requested stiffness values from load tests (section 5.4.1: Nelder-Mead on
 /// R of eq. 5.52-5.56, as the thesis does with fminsearch), starting from `a`. With
 /// `cross_validate`, the leave-one-out identifications run through `runner`, one test per
-/// unit; `Err("cancelled")` when the runner was cancelled before they all ran.
+/// unit, `progress` told after each; `Err("cancelled")` when the runner was cancelled
+/// before they all ran.
 pub fn identify_report(
     a: &ArmStiffness,
     req: &StiffnessIdentifyRequest,
     runner: &dyn Runner,
+    progress: StudyProgress,
 ) -> Result<StiffnessIdentifyReport, String> {
     let (params, cases) = req.validate()?;
     let before: Vec<f64> = cases
@@ -264,9 +294,9 @@ pub fn identify_report(
         .map_err(|e| format!("the model cannot solve a load test before the fit: {e}"))?;
     // A value that none of the tests sees cannot be identified from them: say so instead of
     // returning its start value as if it were a result.
-    let seen = seen_by(a, &params, &cases, &before);
-    for (p, by) in params.iter().zip(&seen) {
-        if !by.iter().any(|&s| s) {
+    let sens = sensitivities(a, &params, &cases, &before);
+    for (p, by) in params.iter().zip(&sens) {
+        if by.iter().all(|&s| s == 0.0) {
             return Err(format!(
                 "values: '{}' does not change any of the load tests (doubled, every modelled \
                  displacement stays the same); it cannot be identified from them",
@@ -278,7 +308,9 @@ pub fn identify_report(
         .map_err(|e| format!("identification failed: {e}"))?;
     let measured: Vec<f64> = cases.iter().map(|c| c.measured_mm).collect();
     let cross_validation = if req.cross_validate {
-        Some(cross_validate(a, req, &params, &cases, &seen, runner)?)
+        Some(cross_validate(
+            a, req, &params, &cases, &sens, runner, progress,
+        )?)
     } else {
         None
     };
@@ -316,68 +348,43 @@ pub fn identify_report(
 }
 
 /// Each test left out in turn, the values identified on the others from the same start, the
-/// test modelled with them. A test is not predicted when the others are fewer than the values
-/// or when a value is seen by this test alone: the others would leave that value where the
-/// start put it, and the "prediction" would be the start's, not the identification's.
+/// test modelled with them. A test is not predicted when the other tests do not tell the
+/// values apart (fewer tests than values, a value seen by this test alone, or values the
+/// others move only together): the fit would leave part of the start in place, and the
+/// "prediction" would be the start's, not the identification's. A fold whose fit or model
+/// fails says so in its `not_predicted` and the others stand.
 fn cross_validate(
     a: &ArmStiffness,
     req: &StiffnessIdentifyRequest,
     params: &[ArmParam],
     cases: &[arm::LoadCase],
-    seen: &[Vec<bool>],
+    sens: &[Vec<f64>],
     runner: &dyn Runner,
+    progress: StudyProgress,
 ) -> Result<CrossValidation, String> {
     let n = cases.len();
-    let folds = crate::runner::map(runner, n, &|i| -> Result<HeldOutCase, String> {
-        let c = &cases[i];
-        let only: Vec<String> = params
-            .iter()
-            .zip(seen)
-            .filter(|(_, by)| by[i] && by.iter().enumerate().all(|(j, &s)| j == i || !s))
-            .map(|(p, _)| p.name().to_string())
-            .collect();
-        let mut held = HeldOutCase {
-            case: c.case as usize,
-            measured_mm: c.measured_mm,
-            predicted_mm: None,
-            only_this_test_sees: only,
-            not_predicted: None,
-        };
-        if n - 1 < params.len() {
-            held.not_predicted = Some(format!(
-                "{} other {} cannot determine {} values",
-                n - 1,
-                if n == 2 { "test" } else { "tests" },
-                params.len()
-            ));
-        } else if !held.only_this_test_sees.is_empty() {
-            held.not_predicted = Some(format!(
-                "no other test sees {}",
-                held.only_this_test_sees.join(", ")
-            ));
-        } else {
-            let others: Vec<arm::LoadCase> = cases
-                .iter()
-                .enumerate()
-                .filter(|(j, _)| *j != i)
-                .map(|(_, c)| *c)
-                .collect();
-            let fit = identify_arm_stiffness(a, params, &others, req.iterations)
-                .map_err(|e| format!("identification without test {}: {e}", c.case))?;
-            let p = arm::model_load_case(&fit.arm, c).map_err(|e| {
-                format!(
-                    "test {} cannot be modelled with the values identified without it: {e}",
-                    c.case
-                )
-            })?;
-            held.predicted_mm = Some(p);
-        }
-        Ok(held)
+    let done = AtomicUsize::new(0);
+    let folds = crate::runner::map(runner, n, &|i| {
+        let held = held_out(a, req, params, cases, sens, i);
+        progress(done.fetch_add(1, Ordering::Relaxed) + 1, n);
+        held
     });
+    if runner.cancelled() {
+        return Err("cancelled".into());
+    }
     let held: Vec<HeldOutCase> = folds
         .into_iter()
-        .map(|f| f.ok_or_else(|| "cancelled".to_string())?)
-        .collect::<Result<_, _>>()?;
+        .enumerate()
+        .map(|(i, f)| {
+            f.unwrap_or_else(|| HeldOutCase {
+                case: cases[i].case as usize,
+                measured_mm: cases[i].measured_mm,
+                predicted_mm: None,
+                only_this_test_sees: Vec::new(),
+                not_predicted: Some("the fit without this test did not finish".into()),
+            })
+        })
+        .collect();
     let (measured, predicted): (Vec<f64>, Vec<f64>) = held
         .iter()
         .filter_map(|h| h.predicted_mm.map(|p| (h.measured_mm, p)))
@@ -395,4 +402,62 @@ fn cross_validate(
         max_deviation_mm: deviations.iter().copied().reduce(f64::max),
         cases: held,
     })
+}
+
+/// Test `i` predicted from the values identified on all the other tests.
+fn held_out(
+    a: &ArmStiffness,
+    req: &StiffnessIdentifyRequest,
+    params: &[ArmParam],
+    cases: &[arm::LoadCase],
+    sens: &[Vec<f64>],
+    i: usize,
+) -> HeldOutCase {
+    let n = cases.len();
+    let c = &cases[i];
+    let only: Vec<String> = params
+        .iter()
+        .zip(sens)
+        .filter(|(_, by)| by[i] != 0.0 && by.iter().enumerate().all(|(j, &s)| j == i || s == 0.0))
+        .map(|(p, _)| p.name().to_string())
+        .collect();
+    let mut held = HeldOutCase {
+        case: c.case as usize,
+        measured_mm: c.measured_mm,
+        predicted_mm: None,
+        only_this_test_sees: only,
+        not_predicted: None,
+    };
+    let others: Vec<usize> = (0..n).filter(|&j| j != i).collect();
+    held.not_predicted = if others.len() < params.len() {
+        Some(format!(
+            "{} other {} cannot determine {} values",
+            others.len(),
+            if others.len() == 1 { "test" } else { "tests" },
+            params.len()
+        ))
+    } else if !held.only_this_test_sees.is_empty() {
+        Some(format!(
+            "no other test sees {}",
+            held.only_this_test_sees.join(", ")
+        ))
+    } else if !separable(sens, &others) {
+        Some("the other tests do not tell the values apart".into())
+    } else {
+        let others: Vec<arm::LoadCase> = others.iter().map(|&j| cases[j]).collect();
+        match identify_arm_stiffness(a, params, &others, req.iterations)
+            .map_err(|e| format!("the fit without this test failed: {e}"))
+            .and_then(|fit| {
+                arm::model_load_case(&fit.arm, c).map_err(|e| {
+                    format!("the values identified without this test do not solve it: {e}")
+                })
+            }) {
+            Ok(p) => {
+                held.predicted_mm = Some(p);
+                None
+            }
+            Err(e) => Some(e),
+        }
+    };
+    held
 }
