@@ -2210,33 +2210,34 @@ fn stiffness_identification_recovers_drives_from_load_tests() {
             Some("1 other test cannot determine 2 values")
         );
     }
-    // Three tests at one pose and one direction, three forces: the D0 tilts and link 5 move
-    // each of them in the same proportion, so no two of them tell the two values apart.
-    let same_direction: Vec<LoadTest> = [-98.1, -50.0, -150.0]
-        .map(|f| LoadTest {
-            joints_deg: [0.0, 90.0, 0.0],
-            without_link3: true,
-            d0_fixed: false,
-            at: "joint_a".into(),
-            force_n: [f, 0.0, 0.0],
-            axis: "x".into(),
-            measured_mm: f / 50.0,
-        })
-        .to_vec();
+    // Tests at one pose and one direction with D0 free: the D0 tilts and link 5 move each of
+    // them in one proportion (98.1 N and 50 N), so they cannot tell the two apart, and the
+    // identification says so instead of returning a split that the start decides. With D0
+    // fixed a third test sees link 5 alone and separates them, but only while it is in.
+    let at_a = |f: f64, d0_fixed: bool| LoadTest {
+        joints_deg: [0.0, 90.0, 0.0],
+        without_link3: true,
+        d0_fixed,
+        at: "joint_a".into(),
+        force_n: [f, 0.0, 0.0],
+        axis: "x".into(),
+        measured_mm: f / 50.0,
+    };
     cv_req.values = vec!["d0_tilt".into(), "link5".into()];
-    cv_req.cases = Some(same_direction);
+    cv_req.cases = Some(vec![at_a(-98.1, false), at_a(-50.0, false)]);
+    let e = identify_report(&model, &cv_req, &Sequential, &no_progress).unwrap_err();
+    assert!(e.contains("do not tell d0_tilt, link5 apart"), "{e}");
+    cv_req.cases.as_mut().unwrap().push(at_a(-98.1, true));
     let cv = identify_report(&model, &cv_req, &Sequential, &no_progress)
         .unwrap()
         .cross_validation
         .unwrap();
-    assert_eq!(cv.predicted, 0, "{cv:?}");
-    for h in &cv.cases {
-        assert_eq!(
-            h.not_predicted.as_deref(),
-            Some("the other tests do not tell the values apart"),
-            "{h:?}"
-        );
-    }
+    assert_eq!(cv.predicted, 2, "{cv:?}");
+    assert_eq!(
+        cv.cases[2].not_predicted.as_deref(),
+        Some("the other tests do not tell d0_tilt, link5 apart"),
+        "{cv:?}"
+    );
 }
 
 /// Table 9-6 from values not fitted to the case compared (issue 19's acceptance: each

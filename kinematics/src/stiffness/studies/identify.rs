@@ -248,31 +248,50 @@ fn sensitivities(
         .collect()
 }
 
-/// Whether the tests `rows` tell the values apart: the matrix of their sensitivities (tests x
-/// values, each value's column scaled to unit norm) has full column rank. A value no test
-/// sees, or two values that move every test in the same proportion, leave it short, and a
-/// fit on those tests would keep part of the start.
-fn separable(sens: &[Vec<f64>], rows: &[usize]) -> bool {
+/// The values the tests `rows` do not tell apart, or `None` when they tell every value from
+/// the others: the matrix of their sensitivities (tests x values, each value's column scaled
+/// to unit norm) has full column rank. A value no test sees, or values whose changes move
+/// every test in one proportion, leave it short, and a fit on those tests would keep part of
+/// the start. The values named are those of the combination the tests do not see (its
+/// components above 0.1).
+fn inseparable(sens: &[Vec<f64>], rows: &[usize]) -> Option<Vec<usize>> {
     let m = sens.len();
-    if rows.len() < m {
-        return false;
-    }
     let mut j = nalgebra::DMatrix::<f64>::zeros(rows.len(), m);
     for (col, s) in sens.iter().enumerate() {
         let norm = rows.iter().map(|&r| s[r] * s[r]).sum::<f64>().sqrt();
         if norm == 0.0 {
-            return false;
+            return Some(vec![col]);
         }
         for (row, &r) in rows.iter().enumerate() {
             j[(row, col)] = s[r] / norm;
         }
     }
+    if rows.len() < m {
+        return Some((0..m).collect());
+    }
+    let svd = j.svd(false, true);
+    let v_t = svd.v_t.as_ref()?;
+    let (k, smallest) = svd
+        .singular_values
+        .iter()
+        .enumerate()
+        .min_by(|a, b| a.1.total_cmp(b.1))?;
     // Unit columns: two at an angle theta give a smallest singular value of about theta /
     // sqrt(2) beside a largest of about sqrt(2). Below 1e-3 of the largest (columns parallel
     // within about 2 mrad, sensitivities proportional to 0.2 %), a load-dependent bearing's
     // slight nonlinearity is all that tells them apart, not what the tests measure.
-    let sv = j.singular_values();
-    sv.min() > 1e-3 * sv.max()
+    if *smallest > 1e-3 * svd.singular_values.max() {
+        return None;
+    }
+    Some((0..m).filter(|&c| v_t[(k, c)].abs() > 0.1).collect())
+}
+
+fn names(params: &[ArmParam], which: &[usize]) -> String {
+    which
+        .iter()
+        .map(|&i| params[i].name())
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 
 /// Identifies the requested stiffness values from load tests (section 5.4.1: Nelder-Mead on
@@ -303,6 +322,14 @@ pub fn identify_report(
                 p.name()
             ));
         }
+    }
+    let all: Vec<usize> = (0..cases.len()).collect();
+    if let Some(which) = inseparable(&sens, &all) {
+        return Err(format!(
+            "values: the load tests do not tell {} apart (they move every test only in one \
+             proportion); identify fewer of them or add tests that load them differently",
+            names(&params, &which)
+        ));
     }
     let fit = identify_arm_stiffness(a, &params, &cases, req.iterations)
         .map_err(|e| format!("identification failed: {e}"))?;
@@ -441,8 +468,11 @@ fn held_out(
             "no other test sees {}",
             held.only_this_test_sees.join(", ")
         ))
-    } else if !separable(sens, &others) {
-        Some("the other tests do not tell the values apart".into())
+    } else if let Some(which) = inseparable(sens, &others) {
+        Some(format!(
+            "the other tests do not tell {} apart",
+            names(params, &which)
+        ))
     } else {
         let others: Vec<arm::LoadCase> = others.iter().map(|&j| cases[j]).collect();
         match identify_arm_stiffness(a, params, &others, req.iterations)
