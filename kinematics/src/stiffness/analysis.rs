@@ -294,6 +294,8 @@ struct Problem<'a> {
     start: &'a ArmStiffness,
     params: &'a [ArmParam],
     cases: &'a [LoadCase],
+    /// Asked before every evaluation; `true` ends the fit with an error (a cancelled job).
+    stop: &'a (dyn Fn() -> bool + Sync),
 }
 
 impl Problem<'_> {
@@ -316,6 +318,9 @@ impl CostFunction for Problem<'_> {
     type Param = DVector<f64>;
     type Output = f64;
     fn cost(&self, x: &DVector<f64>) -> Result<f64, argmin::core::Error> {
+        if (self.stop)() {
+            return Err(argmin::core::Error::msg("stopped"));
+        }
         let measured: Vec<f64> = self.cases.iter().map(|c| c.measured_mm).collect();
         Ok(match self.modelled(&self.arm(x)) {
             Some(m) => load_case_residual(&measured, &m),
@@ -332,6 +337,18 @@ pub fn identify_arm_stiffness(
     cases: &[LoadCase],
     max_iters: u64,
 ) -> Result<StiffnessFit, StiffnessError> {
+    identify_arm_stiffness_until(start, params, cases, max_iters, &|| false)
+}
+
+/// [`identify_arm_stiffness`] that ends with an error as soon as `stop` says so (asked before
+/// each evaluation of R), so that a cancelled job does not wait for the fit's iterations.
+pub fn identify_arm_stiffness_until(
+    start: &ArmStiffness,
+    params: &[ArmParam],
+    cases: &[LoadCase],
+    max_iters: u64,
+    stop: &(dyn Fn() -> bool + Sync),
+) -> Result<StiffnessFit, StiffnessError> {
     let n = params.len();
     if n == 0 {
         return Err(StiffnessError::Invalid("no parameter to identify".into()));
@@ -346,6 +363,7 @@ pub fn identify_arm_stiffness(
         start,
         params,
         cases,
+        stop,
     };
     let solver = NelderMead::new(simplex)
         .with_sd_tolerance(1e-7)
@@ -363,6 +381,7 @@ pub fn identify_arm_stiffness(
         start,
         params,
         cases,
+        stop,
     };
     let a = problem.arm(&x);
     let modelled = problem

@@ -210,6 +210,40 @@ async fn a_gravity_map_cancelled_while_solving_poses_stops_within_a_second() {
     cancel_and_time(&s, job, "gravity map: pose", "gravity map").await;
 }
 
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_stiffness_identification_cancelled_while_fitting_stops_within_a_second() {
+    let _quiet = super::common::QUIET.lock().await;
+    let s = TestServer::start().await;
+    let id = s.create_campaign("long fit").await;
+    // Four hundred load tests over the workspace, five values and leave-one-out fits: each
+    // evaluation of R solves four hundred poses, so one fit alone takes many seconds.
+    let tests: Vec<Value> = (0..400)
+        .map(|i| {
+            let k = f64::from(i % 60);
+            let axis = ["x", "y", "z"][i as usize % 3];
+            json!({"joints_deg": [-40.0 + 1.3 * k, 70.0 + 0.8 * k, -10.0 + 0.6 * k],
+                   "at": "tcp", "force_n": [10.0, 5.0, -20.0 - 0.2 * k],
+                   "axis": axis, "measured_mm": 0.3 + 0.001 * f64::from(i)})
+        })
+        .collect();
+    let r = s
+        .submit(
+            id,
+            json!({"kind": "stiffness_identify", "cases": tests, "iterations": 100000,
+                   "cross_validate": true}),
+        )
+        .await;
+    assert_eq!(r.status(), 202);
+    let job = r.json::<Value>().await.unwrap()["id"].as_i64().unwrap();
+    cancel_and_time(
+        &s,
+        job,
+        "identifying the stiffness values",
+        "stiffness identification",
+    )
+    .await;
+}
+
 /// Waits until the running job's message contains `needle`, lets it work 300 ms more,
 /// cancels it, and asserts it is `cancelled` within a second of the request.
 async fn cancel_and_time(s: &TestServer, job: i64, needle: &str, what: &str) {

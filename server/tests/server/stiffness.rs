@@ -271,6 +271,11 @@ async fn stiffness_job_parameters_are_checked_at_submission() {
             json!({"kind": "stiffness_identify", "cross_validate": "yes"}),
             "cross_validate",
         ),
+        (
+            json!({"kind": "stiffness_identify", "cases": vec![json!({"joints_deg": [0, 90, 0],
+                "at": "tcp", "force_n": [1, 0, 0], "axis": "x", "measured_mm": 1}); 1001]}),
+            "cases: 1001 load tests, at most 1000",
+        ),
     ] {
         let r = s.submit(id, body.clone()).await;
         assert_eq!(r.status(), 422, "{body}");

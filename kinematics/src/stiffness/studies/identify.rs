@@ -126,6 +126,9 @@ pub struct HeldOutCase {
     pub not_predicted: Option<String>,
 }
 
+/// The most load tests an identification takes.
+pub const MAX_LOAD_TESTS: usize = 1000;
+
 impl StiffnessIdentifyRequest {
     /// The parameters and load cases, or a message naming the offending field.
     pub fn validate(&self) -> Result<(Vec<ArmParam>, Vec<arm::LoadCase>), String> {
@@ -147,6 +150,17 @@ impl StiffnessIdentifyRequest {
             return Err(format!(
                 "iterations: {} is out of range 1..=100000",
                 self.iterations
+            ));
+        }
+        if self
+            .cases
+            .as_ref()
+            .is_some_and(|c| c.len() > MAX_LOAD_TESTS)
+        {
+            return Err(format!(
+                "cases: {} load tests, at most {MAX_LOAD_TESTS} are taken (each evaluation \
+                 of R solves every test, and the cross-validation fits once per test)",
+                self.cases.as_ref().map_or(0, Vec::len)
             ));
         }
         let cases = match &self.cases {
@@ -331,7 +345,8 @@ pub fn identify_report(
             names(&params, &which)
         ));
     }
-    let fit = identify_arm_stiffness(a, &params, &cases, req.iterations)
+    let stop = || runner.cancelled();
+    let fit = identify_arm_stiffness_until(a, &params, &cases, req.iterations, &stop)
         .map_err(|e| format!("identification failed: {e}"))?;
     let measured: Vec<f64> = cases.iter().map(|c| c.measured_mm).collect();
     let cross_validation = if req.cross_validate {
@@ -392,7 +407,7 @@ fn cross_validate(
     let n = cases.len();
     let done = AtomicUsize::new(0);
     let folds = crate::runner::map(runner, n, &|i| {
-        let held = held_out(a, req, params, cases, sens, i);
+        let held = held_out(a, req, params, cases, sens, i, &|| runner.cancelled());
         progress(done.fetch_add(1, Ordering::Relaxed) + 1, n);
         held
     });
@@ -439,6 +454,7 @@ fn held_out(
     cases: &[arm::LoadCase],
     sens: &[Vec<f64>],
     i: usize,
+    stop: &(dyn Fn() -> bool + Sync),
 ) -> HeldOutCase {
     let n = cases.len();
     let c = &cases[i];
@@ -475,7 +491,7 @@ fn held_out(
         ))
     } else {
         let others: Vec<arm::LoadCase> = others.iter().map(|&j| cases[j]).collect();
-        match identify_arm_stiffness(a, params, &others, req.iterations)
+        match identify_arm_stiffness_until(a, params, &others, req.iterations, stop)
             .map_err(|e| format!("the fit without this test failed: {e}"))
             .and_then(|fit| {
                 arm::model_load_case(&fit.arm, c).map_err(|e| {

@@ -19,7 +19,7 @@ use nalgebra::{Matrix3, Vector3};
 use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 
-use super::analysis::{identify_arm_stiffness, load_case_residual, ArmParam};
+use super::analysis::{identify_arm_stiffness_until, load_case_residual, ArmParam};
 use super::arm::{self, ArmConfig, ArmStiffness};
 use super::{Member, Node, NodeLoad, SolveOptions, StiffnessError, Structure};
 use crate::paragrip::{nominal_inverse, Workspace};
