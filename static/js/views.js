@@ -1561,6 +1561,7 @@ export async function stiffnessView(panel, ctx) {
       runButton(ctx, jobs.length ? "Run again" : "Run", { kind, ...extra }),
     );
     if (key === "verification") body.append(measuredInput(ctx));
+    if (key === "stiffness_identify") body.append(loadTestsInput(ctx));
     if (!info) body.append(notRunHere(ctx, kind));
     panel.append(body);
     if (jobs.length) {
@@ -1597,6 +1598,45 @@ function crossValidationTable(ctx, r, cv) {
     ),
     ctx.h("p", { class: "note", id: "stiffness-cross-validation" }, summary),
   ];
+}
+
+// A lab's own load tests (the JSON list of paracal stiffness identify --cases): the
+// stiffness_identify job fits the default values to them, with its leave-one-out. The server
+// checks every field and names the one that is wrong.
+function loadTestsInput(ctx) {
+  const out = ctx.h("div", { class: "job-progress" });
+  const input = ctx.h("input", {
+    type: "file",
+    id: "identify-load-tests",
+    accept: ".json,application/json",
+  });
+  const btn = ctx.h("button", { type: "button", class: "secondary", hidden: true }, "");
+  input.addEventListener("change", async () => {
+    const file = input.files[0];
+    if (!file) return;
+    out.innerHTML = "";
+    const text = await file.text();
+    input.value = "";
+    let cases;
+    try {
+      cases = JSON.parse(text);
+    } catch (e) {
+      out.append(ctx.errorBox(new Error(`${file.name}: not JSON (${e.message})`)));
+      return;
+    }
+    await runJobInto(ctx, out, btn, { kind: "stiffness_identify", cases, cross_validate: true });
+  });
+  return ctx.h(
+    "div",
+    { class: "form-row" },
+    ctx.h(
+      "label",
+      { for: "identify-load-tests" },
+      "Identify from your load tests (JSON, as paracal stiffness identify --cases) ",
+    ),
+    input,
+    out,
+  );
 }
 
 // A lab's own measurements of the verification cases (CSV: case, dx_mm, dy_mm, dz_mm): the

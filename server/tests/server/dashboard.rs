@@ -410,6 +410,56 @@ async fn a_lab_engineer_uploads_identifies_and_reads_every_view_in_chromium() {
             .starts_with("Out of sample, 7 of 8 tests"),
         "{cv}"
     );
+    // A lab's own load tests from a file: a wrong field is named, then Table 9-6's eight
+    // cases written as that lab's file are identified as "the load tests sent with the job".
+    let test = |at: &str, no3: bool, d0: bool, f: [f64; 3], axis: &str, m: f64| {
+        json!({"joints_deg": [0.0, 90.0, 0.0], "without_link3": no3, "d0_fixed": d0,
+               "at": at, "force_n": f, "axis": axis, "measured_mm": m})
+    };
+    let mut tests = vec![
+        test("joint_a", true, true, [-98.1, 0.0, 0.0], "x", -1.90),
+        test("joint_a", true, false, [-98.1, 0.0, 0.0], "x", -2.36),
+        test("joint_b", true, true, [0.0, 0.0, 98.1], "z", 0.16),
+        test("joint_b", true, false, [0.0, 0.0, 98.1], "z", 0.18),
+        test("tcp", false, true, [0.0, 0.0, 46.66], "z", 2.82),
+        test("tcp", false, true, [46.66, 0.0, 0.0], "x", 0.89),
+        test("tcp", false, false, [0.0, -11.53, 0.0], "y", -0.98),
+        test("tcp", false, false, [0.0, 11.53, 0.0], "y", 1.00),
+    ];
+    let upload = |name: &str, tests: &[Value]| {
+        let path = dir.path().join(name);
+        std::fs::write(&path, json!(tests).to_string()).unwrap();
+        path
+    };
+    tests[2]["axis"] = json!("w");
+    let bad = upload("bad-tests.json", &tests);
+    c.find(Locator::Css("#identify-load-tests"))
+        .await
+        .unwrap()
+        .send_keys(bad.to_str().unwrap())
+        .await
+        .unwrap();
+    let e = until(
+        &c,
+        "the error naming the wrong field",
+        "document.querySelector('#identify-load-tests ~ .job-progress .error')?.textContent",
+    )
+    .await;
+    assert!(e.as_str().unwrap().contains("cases[2].axis"), "{e}");
+    tests[2]["axis"] = json!("z");
+    let good = upload("tests.json", &tests);
+    c.find(Locator::Css("#identify-load-tests"))
+        .await
+        .unwrap()
+        .send_keys(good.to_str().unwrap())
+        .await
+        .unwrap();
+    until(
+        &c,
+        "the identification on the lab's load tests",
+        "[...document.querySelectorAll('p.note')].find((p) => p.textContent.includes('the load tests sent with the job'))?.textContent",
+    )
+    .await;
     screenshot(&c, "09-stiffness").await;
 
     // Keyboard: the tabs are reachable and move with the arrow keys.
