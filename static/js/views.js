@@ -1600,16 +1600,11 @@ function crossValidationTable(ctx, r, cv) {
   ];
 }
 
-// A lab's own load tests (the JSON list of paracal stiffness identify --cases): the
-// stiffness_identify job fits the default values to them, with its leave-one-out. The server
-// checks every field and names the one that is wrong.
-function loadTestsInput(ctx) {
+// A file input that runs a job on the chosen file: `body(file, text)` gives the job's body,
+// or throws to show why the file cannot be sent.
+function fileJobInput(ctx, { id, accept, label, body }) {
   const out = ctx.h("div", { class: "job-progress" });
-  const input = ctx.h("input", {
-    type: "file",
-    id: "identify-load-tests",
-    accept: ".json,application/json",
-  });
+  const input = ctx.h("input", { type: "file", id, accept });
   const btn = ctx.h("button", { type: "button", class: "secondary", hidden: true }, "");
   input.addEventListener("change", async () => {
     const file = input.files[0];
@@ -1617,57 +1612,47 @@ function loadTestsInput(ctx) {
     out.innerHTML = "";
     const text = await file.text();
     input.value = "";
-    let cases;
+    let job;
     try {
-      cases = JSON.parse(text);
+      job = body(file, text);
     } catch (e) {
-      out.append(ctx.errorBox(new Error(`${file.name}: not JSON (${e.message})`)));
+      out.append(ctx.errorBox(e));
       return;
     }
-    await runJobInto(ctx, out, btn, { kind: "stiffness_identify", cases, cross_validate: true });
+    await runJobInto(ctx, out, btn, job);
   });
-  return ctx.h(
-    "div",
-    { class: "form-row" },
-    ctx.h(
-      "label",
-      { for: "identify-load-tests" },
-      "Identify from your load tests (JSON, as paracal stiffness identify --cases) ",
-    ),
-    input,
-    out,
-  );
+  return ctx.h("div", { class: "form-row" }, ctx.h("label", { for: id }, label), input, out);
+}
+
+// A lab's own load tests (the JSON list of paracal stiffness identify --cases): the
+// stiffness_identify job fits the default values to them, with its leave-one-out. The server
+// checks every field and names the one that is wrong.
+function loadTestsInput(ctx) {
+  return fileJobInput(ctx, {
+    id: "identify-load-tests",
+    accept: ".json,application/json",
+    label: "Identify from your load tests (JSON, as paracal stiffness identify --cases) ",
+    body: (file, text) => {
+      let cases;
+      try {
+        cases = JSON.parse(text);
+      } catch (e) {
+        throw new Error(`${file.name}: not JSON (${e.message})`);
+      }
+      return { kind: "stiffness_identify", cases, cross_validate: true };
+    },
+  });
 }
 
 // A lab's own measurements of the verification cases (CSV: case, dx_mm, dy_mm, dz_mm): the
 // loadcases job compares them with the model by the statistics of Table 5-2.
 function measuredInput(ctx) {
-  const out = ctx.h("div", { class: "job-progress" });
-  const input = ctx.h("input", {
-    type: "file",
+  return fileJobInput(ctx, {
     id: "verification-measured",
     accept: ".csv,text/csv",
+    label: "Compare with your measurements (CSV: case, dx_mm, dy_mm, dz_mm) ",
+    body: (_file, measured) => ({ kind: "loadcases", verification: true, measured }),
   });
-  const btn = ctx.h("button", { type: "button", class: "secondary", hidden: true }, "");
-  input.addEventListener("change", async () => {
-    const file = input.files[0];
-    if (!file) return;
-    out.innerHTML = "";
-    const measured = await file.text();
-    input.value = "";
-    await runJobInto(ctx, out, btn, { kind: "loadcases", verification: true, measured });
-  });
-  return ctx.h(
-    "div",
-    { class: "form-row" },
-    ctx.h(
-      "label",
-      { for: "verification-measured" },
-      "Compare with your measurements (CSV: case, dx_mm, dy_mm, dz_mm) ",
-    ),
-    input,
-    out,
-  );
 }
 
 // Points coloured by a value on a blue-to-red scale, drawn in uPlot's hook on its axes.

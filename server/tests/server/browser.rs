@@ -223,6 +223,18 @@ pub async fn click(c: &Client, css: &str) {
         .unwrap_or_else(|e| panic!("click {css}: {e}"));
 }
 
+/// Chooses the file at `path` in the file input matching `css` (as a person picking it in
+/// the file dialog: the input's change event fires).
+pub async fn choose_file(c: &Client, css: &str, path: &Path) {
+    let file = path.to_str().expect("a UTF-8 path");
+    c.find(Locator::Css(css))
+        .await
+        .unwrap_or_else(|e| panic!("{css}: {e}"))
+        .send_keys(file)
+        .await
+        .unwrap_or_else(|e| panic!("choose {file} in {css}: {e}"));
+}
+
 /// Clicks a view's run button (`#run-<kind>`) and waits until the chart `chart` is drawn.
 pub async fn run_from_view(c: &Client, kind: &str, what: &str, chart: &str) {
     click(c, &format!("#run-{kind}")).await;

@@ -16,8 +16,8 @@ use fantoccini::Locator;
 use serde_json::{json, Value};
 
 use super::browser::{
-    self, assert_drawn, browser, click, js, open_dashboard, open_tab, run_from_view, screenshot,
-    until, workspace,
+    self, assert_drawn, browser, choose_file, click, js, open_dashboard, open_tab, run_from_view,
+    screenshot, until, workspace,
 };
 use super::common::{campaign_csv, TestServer};
 
@@ -73,12 +73,7 @@ async fn a_lab_engineer_uploads_identifies_and_reads_every_view_in_chromium() {
          1,P2,1,identification,0,90,0,500,0\n",
     )
     .unwrap();
-    c.find(Locator::Css("#upload-file"))
-        .await
-        .unwrap()
-        .send_keys(bad.to_str().unwrap())
-        .await
-        .unwrap();
+    choose_file(&c, "#upload-file", &bad).await;
     until(
         &c,
         "the validation errors",
@@ -101,12 +96,7 @@ async fn a_lab_engineer_uploads_identifies_and_reads_every_view_in_chromium() {
     // A good file: preview, then store.
     let good = dir.path().join("campaign.csv");
     std::fs::write(&good, campaign_csv("1", 7, 30)).unwrap();
-    c.find(Locator::Css("#upload-file"))
-        .await
-        .unwrap()
-        .send_keys(good.to_str().unwrap())
-        .await
-        .unwrap();
+    choose_file(&c, "#upload-file", &good).await;
     until(
         &c,
         "the preview",
@@ -364,12 +354,7 @@ async fn a_lab_engineer_uploads_identifies_and_reads_every_view_in_chromium() {
         "case,dx_mm,dy_mm,dz_mm\n2,0.05,0.75,0.02\n3,0.01,0.02,0.66\n4,0.9,0.1,0.0\n",
     )
     .unwrap();
-    c.find(Locator::Css("#verification-measured"))
-        .await
-        .unwrap()
-        .send_keys(measured.to_str().unwrap())
-        .await
-        .unwrap();
+    choose_file(&c, "#verification-measured", &measured).await;
     let share = until(
         &c,
         "the Table 5-2 comparison",
@@ -433,12 +418,7 @@ async fn a_lab_engineer_uploads_identifies_and_reads_every_view_in_chromium() {
     };
     tests[2]["axis"] = json!("w");
     let bad = upload("bad-tests.json", &tests);
-    c.find(Locator::Css("#identify-load-tests"))
-        .await
-        .unwrap()
-        .send_keys(bad.to_str().unwrap())
-        .await
-        .unwrap();
+    choose_file(&c, "#identify-load-tests", &bad).await;
     let e = until(
         &c,
         "the error naming the wrong field",
@@ -448,12 +428,7 @@ async fn a_lab_engineer_uploads_identifies_and_reads_every_view_in_chromium() {
     assert!(e.as_str().unwrap().contains("cases[2].axis"), "{e}");
     tests[2]["axis"] = json!("z");
     let good = upload("tests.json", &tests);
-    c.find(Locator::Css("#identify-load-tests"))
-        .await
-        .unwrap()
-        .send_keys(good.to_str().unwrap())
-        .await
-        .unwrap();
+    choose_file(&c, "#identify-load-tests", &good).await;
     until(
         &c,
         "the identification on the lab's load tests",

@@ -11,7 +11,7 @@
 use std::path::Path;
 use std::time::Duration;
 
-use fantoccini::{Client, Locator};
+use fantoccini::Client;
 use serde_json::json;
 
 use super::browser::{
@@ -21,18 +21,13 @@ use super::common::TestServer;
 use super::measure_jobs::{leds_csv, marks_files, raw_bursts_csv, reference_csv, truth};
 
 /// Chooses the kind and the file in the upload form of the view.
-async fn choose_file(c: &Client, kind: &str, path: &Path) {
+async fn choose_raw_file(c: &Client, kind: &str, path: &Path) {
     js(
         c,
         &format!("document.querySelector('#raw-kind').value = '{kind}'; return 0;"),
     )
     .await;
-    c.find(Locator::Css("#raw-file"))
-        .await
-        .unwrap()
-        .send_keys(path.to_str().unwrap())
-        .await
-        .unwrap();
+    browser::choose_file(c, "#raw-file", path).await;
 }
 
 /// Runs a job from its button and waits for its chart.
@@ -79,7 +74,7 @@ async fn a_lab_engineer_preprocesses_raw_cmm_files_in_chromium() {
         "led,x_mm,y_mm,z_mm\n1,1.0,2.0,3.0\n1,\"1,5\",2.0,3.0\n",
     )
     .unwrap();
-    choose_file(&c, "leds", &bad).await;
+    choose_raw_file(&c, "leds", &bad).await;
     until(
         &c,
         "the upload errors",
@@ -101,7 +96,7 @@ async fn a_lab_engineer_preprocesses_raw_cmm_files_in_chromium() {
     for (k, (kind, name, text)) in files.iter().enumerate() {
         let path = dir.path().join(name);
         std::fs::write(&path, text).unwrap();
-        choose_file(&c, kind, &path).await;
+        choose_raw_file(&c, kind, &path).await;
         until(
             &c,
             &format!("the {kind} file in the list"),

@@ -152,8 +152,7 @@ async fn a_posted_robot_is_used_by_an_arm_and_identifies_as_the_model_file_does(
 /// server's message with its line.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_dashboard_uploads_and_lists_a_robot() {
-    use super::browser::{self, browser, open_dashboard, until, workspace};
-    use fantoccini::Locator;
+    use super::browser::{self, browser, choose_file, open_dashboard, until, workspace};
     if browser::skip() {
         return;
     }
@@ -173,12 +172,7 @@ async fn the_dashboard_uploads_and_lists_a_robot() {
         lab_arm_toml().replace("d_mm = 89.159", "d_mm = 89.159.2"),
     )
     .unwrap();
-    c.find(Locator::Css("#robot-file"))
-        .await
-        .unwrap()
-        .send_keys(broken.to_str().unwrap())
-        .await
-        .unwrap();
+    choose_file(&c, "#robot-file", &broken).await;
     let shown = until(
         &c,
         "the error",
@@ -188,12 +182,7 @@ async fn the_dashboard_uploads_and_lists_a_robot() {
     assert!(shown.as_str().unwrap().contains("line 8"), "{shown}");
     let good = s.dir.path().join("lab_arm.toml");
     std::fs::write(&good, lab_arm_toml()).unwrap();
-    c.find(Locator::Css("#robot-file"))
-        .await
-        .unwrap()
-        .send_keys(good.to_str().unwrap())
-        .await
-        .unwrap();
+    choose_file(&c, "#robot-file", &good).await;
     until(
         &c,
         "the stored robot",

@@ -110,7 +110,7 @@ async fn jacobi_and_landgraf_files_upload_as_paracal_import_converts_them() {
 /// On the dashboard: the Jacobi layout chosen, the public UR5 grid previewed and stored.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_dashboard_uploads_a_jacobi_grid() {
-    use super::browser::{self, browser, js, open_tab, screenshot, until, workspace};
+    use super::browser::{self, browser, choose_file, js, open_tab, screenshot, until, workspace};
     use fantoccini::Locator;
     if browser::skip() {
         return;
@@ -130,12 +130,7 @@ async fn the_dashboard_uploads_a_jacobi_grid() {
         "const f = document.querySelector('#upload-format'); f.value = 'jacobi&robot=ur5'; f.dispatchEvent(new Event('change')); return 0;",
     )
     .await;
-    c.find(Locator::Css("#upload-file"))
-        .await
-        .unwrap()
-        .send_keys(grid.to_str().unwrap())
-        .await
-        .unwrap();
+    choose_file(&c, "#upload-file", &grid).await;
     until(
         &c,
         "the preview",
