@@ -653,6 +653,8 @@ fn pynite_frame_peer() {
     // tests/reference/frame_pynite.py: 13 nodes, 25 members in mixed orientations, 4 fixed
     // supports, forces and moments; PyNiteFEA's displacements as the reference.
     let (v, spec, loads) = pynite_fixture();
+    // A guard that the fixture is the script's frame and not a stub: the script writes 25
+    // members, and 10 is well below that yet more than a trivial frame.
     assert!(spec.elements.len() >= 10);
     let s = spec.build().unwrap();
     let sol = s
@@ -666,6 +668,9 @@ fn pynite_frame_peer() {
             scale[i / 3] = scale[i / 3].max(x);
         }
     }
+    // A guard, not a tolerance: the comparison below is relative to the largest
+    // translation, so it needs one well above rounding. The script's loads move the frame
+    // by 6.5e-4 m; 1e-4 m (0.1 mm) is far above the 1e-12 of the comparison.
     assert!(scale[0] > 1e-4, "the frame must move: {scale:?}");
     let mut worst = 0.0f64;
     for (name, d) in reference {
@@ -1018,12 +1023,26 @@ fn table_9_6_agrees_with_the_measurements_as_the_thesis_model_agrees_with_its_ow
     let max = deviations.iter().cloned().fold(0.0, f64::max);
     assert!(mean <= 0.13, "mean deviation {mean:.3} mm: {deviations:?}");
     assert!(max <= 0.22, "largest deviation {max:.3} mm: {deviations:?}");
-    // The thesis' own modelled values meet the same bound (a check of the transcription).
-    let theirs: Vec<f64> = cases
-        .iter()
-        .map(|c| (c.thesis_modelled_mm - c.measured_mm).abs())
-        .collect();
-    assert!(theirs.iter().all(|d| *d <= 0.22), "{theirs:?}");
+    // On these cases the thesis' model does better than Table 5-2: Table 9-6 prints its
+    // absolute deviations, mean 0.030 mm and largest 0.066 mm. This model is held to that
+    // too (in sample as above; 0.022 and 0.065 mm on 2026-12-24).
+    assert!(mean <= 0.030, "mean deviation {mean:.3} mm: {deviations:?}");
+    assert!(
+        max <= 0.066,
+        "largest deviation {max:.3} mm: {deviations:?}"
+    );
+    // A check of the transcription: the measured and modelled columns as transcribed give
+    // Table 9-6's printed deviation column to the rounding of the measured values (printed
+    // to 0.01 mm, so up to 0.005 mm off the means the thesis subtracted).
+    let printed = [0.030, 0.023, 0.022, 0.030, 0.045, 0.066, 0.001, 0.016];
+    for (c, want) in cases.iter().zip(printed) {
+        let theirs = (c.thesis_modelled_mm - c.measured_mm).abs();
+        assert!(
+            (theirs - want).abs() <= 0.005 + 1e-12,
+            "case {}: {theirs:.3} against the printed {want}",
+            c.case
+        );
+    }
 }
 
 #[test]
@@ -1054,6 +1073,8 @@ fn stiffness_identification_lowers_the_residual() {
     // The start is a vertex of the first simplex, and Nelder-Mead's best vertex never gets
     // worse.
     assert!(fit.residual <= r0, "R {r0} -> {}", fit.residual);
+    // The same R of the same arm evaluated again: equal up to the rounding of eight solves
+    // and a sum of order 1 (1e-12 is ten thousand times f64's 1e-16 per term).
     assert!((arm_residual(&fit.arm) - fit.residual).abs() < 1e-12);
     // The fit lands in the decades the exponent derivation names (docs/stiffness.md):
     // drive 4 at 10^4 (cases 3, 4), D0's main axis at 10^4 or above (10^2 fails cases 7
@@ -1122,7 +1143,10 @@ fn with_gravity_model_adds_the_sag() {
     let obs = Observation::from_joints(vec![0.2, 1.7, 0.1]);
     let sag = gravity_sag(&ArmStiffness::default(), &obs.joints).unwrap();
     // Only needs to be non-trivial, so that the sum below tests something.
+    // (1e-9 m, a nanometre: the sag here is about 1e-4 m.)
     assert!(sag.norm() > 1e-9);
+    // position = base + sag is one addition per coordinate on values below 1 m: rounding
+    // of a few 1e-16 m, so 1e-15 m leaves some room and catches any real difference.
     assert!((m.position(&p, &obs) - base.position(&p, &obs) - sag).norm() < 1e-15);
     let (v, j) = m.position_jacobian(&p, &obs, &[0, 3]);
     let (vb, jb) = base.position_jacobian(&p, &obs, &[0, 3]);
@@ -1454,6 +1478,8 @@ fn largest_neighbour_step(m: &kinematics::stiffness::studies::GravityMapReport) 
             }
         }
     }
+    // A guard that the maximum is over a real neighbourhood: the grids used have 114 and
+    // 454 neighbour pairs; 20 is far below either and more than a handful of poses.
     assert!(pairs > 20, "only {pairs} neighbour pairs");
     worst
 }
@@ -1560,6 +1586,9 @@ fn gravity_map_statistics_mirror_in_phi0() {
         // small.
         assert!((v - w).abs() < 1e-10 * v, "{q:?}: {v} vs {w}");
         let (h, g) = (p.horizontal_mm.unwrap(), twin.horizontal_mm.unwrap());
+        // The horizontal sag is the norm of two components that each carry the vertical's
+        // rounding (1e-10 of it, above) and one of them changes sign: 1e-9 allows for that
+        // cancellation where the horizontal sag is a small difference.
         assert!((h - g).abs() < 1e-9 * v, "{q:?}");
         // TCP positions mirror in y (the same cosine, a sine of opposite sign: exact here,
         // 1e-9 mm allows rounding).
@@ -1632,6 +1661,7 @@ fn garbled_exponents_follow_from_the_load_cases() {
     // combination, so deriving the exponents again from them gives them back.
     let r = rank_exponents(&arm, &three, &cases, &[], 0).unwrap();
     assert_eq!(r[0].exponents, exponents_of(&arm, &three), "{:?}", r[0]);
+    // The same arm's R computed by the ranking and directly: rounding only (as above).
     assert!((r[0].residual - arm_residual(&arm)).abs() < 1e-12);
     // Link 4's kx and ky: no load case loads them (phi4 = 0, link 3 a two-force member
     // perpendicular to link 4), so R is the same for every exponent and they stay assumed.
@@ -1645,6 +1675,10 @@ fn garbled_exponents_follow_from_the_load_cases() {
     .unwrap();
     assert_eq!(r.len(), 25);
     let spread = r[r.len() - 1].residual - r[0].residual;
+    // Unloaded values change the solves only by rounding of the reduced matrix, whose
+    // stiffnesses span 1e3 to 1e10: relative 1e-16 times that conditioning is about 1e-9
+    // of R's order 1, so 1e-9 is the rounding bound, and a loaded value moves R by 1e-3
+    // or more (the table of docs/stiffness.md).
     assert!(spread < 1e-9, "link 4 changes R by {spread}");
     // The other reading of the rigid connection (link 5 bridged too) fits worse: it changes
     // only the cases with D0 fixed (1 and 3 of these four), and moves both further from the
@@ -1998,6 +2032,9 @@ fn d0_main_axis_at_10_3_needs_a_gripper_rigid_parallel_to_s() {
         let q = q.map(f64::to_radians);
         let a = gravity_sag(&default, &q).unwrap();
         let b = gravity_sag(&with(1e8), &q).unwrap();
+        // Rounding only: the gripper's 1e8 N/m beside drives of 1e3-1e5 N m/rad conditions
+        // the reduced matrix at about 1e5 to 1e7, so f64's 1e-16 gives up to about 1e-9
+        // relative (measured 2.4e-13 to 1.6e-12 at these poses, 2026-12-24).
         assert!((a - b).norm() < 1e-9 * a.norm(), "{a} {b}");
     }
 }
@@ -2137,8 +2174,10 @@ fn stiffness_identification_recovers_drives_from_load_tests() {
     // ... and every test back inside it leaves R at most sqrt(6) x 0.05 x 0.03 mm.
     let in_band = (tests.len() as f64).sqrt() * 0.05 * 0.03;
     assert!(r.residual_after <= in_band, "R after {}", r.residual_after);
-    // The "measurements" are exact, so what remains is Nelder-Mead's convergence; 1 % asks
-    // for the values themselves, a thirtieth of the 30 % offsets.
+    // The "measurements" are exact, so what remains is Nelder-Mead's convergence. 1 % is
+    // what a load test could resolve: a value 1 % off changes a displacement of about 1 mm
+    // by at most 0.01 mm, the dial indicator's resolution (section 5.4.1), and it is a
+    // thirtieth of the 30 % offsets to be found. (Today the fit lands within 1e-5.)
     for (p, want) in r.values.iter().zip([truth.drive1_k, truth.drive4_k]) {
         assert!(
             (p.identified / want - 1.0).abs() < 0.01,
@@ -2169,8 +2208,10 @@ fn stiffness_identification_recovers_drives_from_load_tests() {
     // exact measurements a fold recovers the values as the fit on all six does (within 1 %,
     // above). Every test measures along its own force, and that compliance (f^T K^-1 f) falls
     // monotonically as any stiffness rises, so with every value within 1 % of the truth it
-    // lies between the arms 1 % softer and 1 % stiffer throughout: within about 1 % of the
-    // truth's displacement.
+    // lies between the arms 1 % softer and 1 % stiffer throughout: within 1 / 0.99 - 1 =
+    // 1.02 % of the truth's displacement. (The report does not give a fold's values; each
+    // fold runs the same fit on five of the same exact tests, whose values the six-test fit
+    // above recovers within 1 %.)
     let mut cv_req = req(&tests);
     cv_req.cross_validate = true;
     let r = identify_report(&model, &cv_req, &Sequential, &no_progress).unwrap();
@@ -2179,7 +2220,7 @@ fn stiffness_identification_recovers_drives_from_load_tests() {
     for h in &cv.cases {
         let p = h.predicted_mm.unwrap();
         assert!(
-            (p - h.measured_mm).abs() <= 0.01 * h.measured_mm.abs(),
+            (p - h.measured_mm).abs() <= (1.0 / 0.99 - 1.0) * h.measured_mm.abs(),
             "test {}: predicted {p}, truth {}",
             h.case,
             h.measured_mm
