@@ -1315,6 +1315,9 @@ export async function diagnosisView(panel, ctx) {
         {},
         `${f4(r.before.reference.ap_mean_mm)} → ${f4(r.after.reference.ap_mean_mm)} mm`,
       ),
+      r.expected_ap_mm == null
+        ? ""
+        : `a right model gives about ${f4(r.expected_ap_mm)} mm here (its parameters' uncertainty and the noise)`,
     ),
     ctx.h(
       "div",
@@ -1336,6 +1339,7 @@ export async function diagnosisView(panel, ctx) {
       r.cycle_trend_p_value == null
         ? ""
         : `, cycles' creep in time p = ${f4(r.cycle_trend_p_value)}`,
+      r.reference_p_value == null ? "" : `, reference poses p = ${f4(r.reference_p_value)}`,
     ),
   );
   const bars = chartBox(ctx, "chart-diag-bars");

@@ -42,6 +42,11 @@
 //!    error, or the chi-square for a stated noise; without either, the nearest-neighbour
 //!    test of [`crate::neighbours`]. Structure no candidate explains is reported as
 //!    `unexplained`.
+//! 4. The reference poses, which chose nothing, judge the model kept ([`reference`]): their
+//!    deviations (the AP's vectors) against what its parameters' uncertainty and the noise
+//!    allow, a chi-square; the report gives the p value and the AP a right model gives
+//!    (`expected_ap_mm`), and below [`reference::REFERENCE_P`] the structure is
+//!    `unexplained`.
 //!
 //! Selection runs sequentially here (the crate has no threads); the candidates of a step are
 //! independent, so a caller may evaluate them in parallel through a [`Runner`], which also
@@ -64,6 +69,7 @@ mod deletion;
 mod fit;
 mod noise;
 mod orders;
+mod reference;
 mod report;
 mod rivals;
 mod select;
@@ -266,6 +272,7 @@ struct Verdict {
     poses: Vec<PoseResidual>,
     residual_p_value: Option<f64>,
     cycle_trend: Option<noise::CycleTrend>,
+    reference: Option<reference::ReferenceTest>,
     neighbour: Option<NeighbourTest>,
     warnings: Vec<String>,
 }
@@ -368,7 +375,7 @@ pub fn diagnose(
         Some(f) => (&f.model, f.params.si()),
         None => (&sel.current.model, p_final.clone()),
     };
-    let verdict = remaining_structure(&ctx, &sel, &p_final, (timed.0, &timed.1), &mut noise);
+    let mut verdict = remaining_structure(&ctx, &sel, &p_final, (timed.0, &timed.1), &mut noise);
     // With nothing left unexplained, the model's lack of fit is noise too (noise.rs).
     if let (false, Some(p_lof)) = (verdict.unexplained, verdict.residual_p_value) {
         if let Some(lof) = noise::lack_of_fit(
@@ -382,6 +389,33 @@ pub fn diagnose(
         ) {
             noise.pool_lack_of_fit(&lof, p_lof);
         }
+    }
+    // The reference poses against what the model kept allows there (reference.rs), with the
+    // noise as finally estimated. They did not choose the model; they judge it.
+    verdict.reference = noise.sigma_m.and_then(|sc| {
+        reference::reference_test(
+            &sel.current.model,
+            &sel.current.params,
+            identification,
+            ctx.reference,
+            sc,
+            &enc,
+        )
+    });
+    if let Some(t) = verdict
+        .reference
+        .filter(|t| t.p_value < reference::REFERENCE_P)
+    {
+        verdict.unexplained = true;
+        let ap = reference_accuracy(&sel.current.model, &p_final, ctx.reference).ap_mean_mm;
+        verdict.warnings.push(format!(
+            "the {} reference poses deviate from the model kept more than its parameters' \
+             uncertainty and the noise allow (AP {:.4} mm where a right model gives about \
+             {:.4} mm, p = {:.1e}): something acts there that the identification poses could \
+             not show; measure poses near the reference poses, or validate on another \
+             campaign (--validate)",
+            t.poses, ap, t.expected_ap_mm, t.p_value
+        ));
     }
     let noise_floor_mm = noise
         .sigma_m
@@ -551,6 +585,7 @@ fn remaining_structure(
         poses: Vec::new(),
         residual_p_value: None,
         cycle_trend: None,
+        reference: None,
         neighbour: None,
         warnings: Vec::new(),
     };
@@ -682,6 +717,8 @@ fn report(
         unexplained_poses: verdict.poses,
         residual_p_value: verdict.residual_p_value,
         cycle_trend_p_value: verdict.cycle_trend.map(|t| t.p_value),
+        reference_p_value: verdict.reference.map(|t| t.p_value),
+        expected_ap_mm: verdict.reference.map(|t| t.expected_ap_mm),
         nominal: block(
             &nominal_model,
             &nominal_p,

@@ -297,6 +297,16 @@ pub struct DiagnoseReport {
     /// without a noise floor from the cycles. Below 1e-5 it makes `unexplained` true.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub cycle_trend_p_value: Option<f64>,
+    /// p value of the test that the reference poses' deviations (the AP's vectors) are what
+    /// the model kept gives through its parameters' uncertainty and the cycles' noise
+    /// (chi-square, `diagnose/reference.rs`); absent without reference poses or a noise
+    /// floor.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reference_p_value: Option<f64>,
+    /// The mean AP (mm) that a right model would give at these reference poses, from the
+    /// same uncertainty and noise: the AP after to be read against it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub expected_ap_mm: Option<f64>,
     pub nominal: DiagnoseBlock,
     pub before: DiagnoseBlock,
     pub after: DiagnoseBlock,

@@ -42,6 +42,9 @@ pub struct CaseOutcome {
     /// afresh on the identification poses: above -10 (the selection's bar), those data do
     /// not prefer the truth to what was found.
     pub truth_bic_minus_found: f64,
+    /// The reference poses' consistency test with the model found, and the AP it expects.
+    pub reference_p: Option<f64>,
+    pub expected_ap: Option<f64>,
 }
 
 impl CaseOutcome {
@@ -114,6 +117,41 @@ pub fn run_world_case(
         cmm_mm: r.cmm_noise_mm,
         unexplained: r.unexplained,
         truth_bic_minus_found,
+        reference_p: r.reference_p_value,
+        expected_ap: r.expected_ap_mm,
+    }
+}
+
+/// How the reference poses' consistency test splits the cases: right ones it would flag,
+/// and wrong ones with the AP over 1.3x the declared fit's that it flags, at three levels.
+pub fn print_reference_test(outcomes: &[&CaseOutcome]) {
+    for level in [1e-2, 1e-3, 1e-5] {
+        let flagged = |o: &&&&CaseOutcome| o.reference_p.is_some_and(|p| p < level);
+        let right: Vec<&&CaseOutcome> = outcomes.iter().filter(|o| o.right()).collect();
+        let over: Vec<&&CaseOutcome> = outcomes
+            .iter()
+            .filter(|o| o.ap_after > 1.3 * o.ap_declared)
+            .collect();
+        println!(
+            "reference test p < {level:e}: right cases flagged {} of {}, AP over 1.3x flagged {} of {}",
+            right.iter().filter(flagged).count(),
+            right.len(),
+            over.iter().filter(flagged).count(),
+            over.len()
+        );
+    }
+    for o in outcomes {
+        eprintln!(
+            "REF {:?} {:?} seed {} right {} AP {:.4} declared {:.4} expected {:?} p {:?}",
+            o.design,
+            o.truth,
+            o.seed,
+            o.right(),
+            o.ap_after,
+            o.ap_declared,
+            o.expected_ap,
+            o.reference_p
+        );
     }
 }
 
@@ -209,6 +247,7 @@ fn matrix_study() {
         .collect();
     let outcomes = run_cases(&cases);
     print_failures(&outcomes);
+    print_reference_test(&outcomes.iter().collect::<Vec<_>>());
     for design in [Design::IsoCycles, Design::Shuffled] {
         let of: Vec<&CaseOutcome> = outcomes.iter().filter(|o| o.design == design).collect();
         for size in 0..=2 {
@@ -339,6 +378,7 @@ fn varied_matrix_study() {
     let outcomes: Vec<(CaseOutcome, Vec<TrueEffect>)> = on_two_threads(&cases, |(t, e, d, s)| {
         (run_world_case(t, e.clone(), *d, *s), e.clone())
     });
+    print_reference_test(&outcomes.iter().map(|(o, _)| o).collect::<Vec<_>>());
     for (o, e) in outcomes
         .iter()
         .filter(|(o, _)| !o.right() || !o.noise_right())

@@ -656,6 +656,56 @@ fn a_drift_that_shows_in_the_reference_cycles_is_not_taken_for_noise() {
     );
 }
 
+/// The reference poses judge the model they did not choose (`diagnose/reference.rs`): their
+/// deviations against what the model's parameter uncertainty and the noise allow.
+/// - Noise alone (ISO design, five seeds): the right model passes (p above 1e-3), and the AP
+///   it expects is the AP seen. For a 3-D Gaussian E|d| is 0.92 sqrt(trace); the mean over
+///   five poses scatters by about 0.17 of that, so the ratio lies within 0.92 +- 3 x 0.17.
+/// - The same campaigns with the instrument bumped by 0.1 mm in x between the
+///   identification poses and the reference cycles (as a tracker knocked between two
+///   sessions): the identification residual cannot show it, the reference test must (below
+///   1e-5, `unexplained`, the warning naming the reference poses).
+#[test]
+fn the_reference_poses_judge_the_model_they_did_not_choose() {
+    let world = World::new(vec![]);
+    for seed in 1000..1005 {
+        let mut data = campaign(&world, Design::IsoCycles, seed);
+        let r = run_diagnosis(&data);
+        let p = r
+            .reference_p_value
+            .expect("reference poses and a noise floor");
+        let expected = r.expected_ap_mm.expect("with the p value");
+        let ratio = r.after.reference.ap_mean_mm / expected;
+        assert!(p > 1e-3, "seed {seed}: p {p:e}");
+        assert!(
+            (0.92 - ratio).abs() < 3.0 * 0.17,
+            "seed {seed}: AP / expected {ratio}"
+        );
+        assert!(!r.unexplained, "seed {seed}: {:?}", r.warnings);
+
+        for s in data.reference.iter_mut() {
+            s.measured.x += 1e-4;
+        }
+        let r = run_diagnosis(&data);
+        let p = r
+            .reference_p_value
+            .expect("reference poses and a noise floor");
+        assert!(p < 1e-5, "seed {seed}, bumped: p {p:e}");
+        assert!(r.unexplained, "seed {seed}, bumped");
+        assert!(
+            r.warnings
+                .iter()
+                .any(|w| w.contains("reference poses deviate")),
+            "seed {seed}: {:?}",
+            r.warnings
+        );
+        assert!(
+            r.residual_p_value.is_some_and(|p| p > 1e-3),
+            "the identification poses are clean"
+        );
+    }
+}
+
 /// The diagnosis of a world with these library effects, checked for what every matrix case
 /// must show: the true effects found (in any order), nothing unexplained, and the reference
 /// AP within the 1.3x of the fit with the true structure declared up front.

@@ -168,6 +168,11 @@ fn text(r: &DiagnoseReport) -> String {
             r.before.reference.ap_max_mm,
             r.after.reference.ap_max_mm,
         ));
+        if let (Some(e), Some(p)) = (r.expected_ap_mm, r.reference_p_value) {
+            s.push_str(&format!(
+                "a right model's AP mean: about {e:.4} mm here (its parameters' uncertainty and the noise); the reference poses against it: p = {p:.1e}\n"
+            ));
+        }
     }
     if r.unexplained {
         s.push_str("\nunexplained structure remains");

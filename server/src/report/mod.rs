@@ -403,6 +403,14 @@ fn diagnosis_section(d: &DiagnoseReport) -> String {
         d.unexplained,
         if d.unexplained { "yes" } else { "no" }
     );
+    if let (Some(e), Some(p)) = (d.expected_ap_mm, d.reference_p_value) {
+        s.push_str(&format!(
+            "<p>A right model's ISO 9283 AP mean at these reference poses, from its parameters' \
+             uncertainty and the noise: about <span data-field=\"expected_ap_mm\" \
+             data-value=\"{e}\">{e:.4}</span> mm; the reference poses against it: p = \
+             <span data-field=\"reference_p_value\" data-value=\"{p}\">{p:.1e}</span>.</p>"
+        ));
+    }
     s.push_str("<table><tr><th>step</th><th>effect</th><th>parameters</th><th>held-out RMS, mm</th><th>ΔBIC</th><th>p (F)</th><th>p (sign)</th><th>breadth</th><th>rivals</th></tr>");
     for (k, st) in d.steps.iter().enumerate() {
         let rivals: Vec<String> = st.rivals.iter().map(|r| r.label()).collect();
