@@ -101,6 +101,21 @@ pub fn simulate(
     {
         return Err("noise levels must be finite and non-negative".into());
     }
+    // Beyond these a campaign's positions or readings leave what DATA.md lets a file hold
+    // (5 m, 360 deg), and the simulator would write a file its own reader refuses.
+    if spec.cmm_noise_mm.iter().any(|s| *s > 100.0)
+        || spec.encoder_noise_deg.iter().any(|s| *s > 10.0)
+        || spec.repeatability_deg > 10.0
+    {
+        return Err(
+            "noise levels: the CMM's at most 100 mm per axis, the encoders' and the \
+             repeatability at most 10 deg"
+                .into(),
+        );
+    }
+    if spec.arm.trim().is_empty() {
+        return Err("arm: the arm label is empty".into());
+    }
     let mut rng = StdRng::seed_from_u64(spec.seed);
     let cmm: Vec<Normal<f64>> = spec.cmm_noise_mm.iter().map(|&s| normal(s)).collect();
     let enc: Vec<Normal<f64>> = spec.encoder_noise_deg.iter().map(|&s| normal(s)).collect();

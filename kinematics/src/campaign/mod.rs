@@ -371,6 +371,16 @@ pub(crate) fn table_start(text: &str, errors: &mut Errors) -> Option<TableStart>
         errors.push(0, None, "empty file");
         return None;
     }
+    // Line ends of CR alone (classic Mac OS, some instrument exports) would make the whole
+    // file one header line of repeated names: say what it is instead.
+    if !text.contains('\n') && text.trim_end().contains('\r') {
+        errors.push(
+            1,
+            None,
+            "the line ends are CR alone (classic Mac OS); save the file with LF or CRLF line ends",
+        );
+        return None;
+    }
     let mut records = read_records(text, ',').into_iter();
     let header = records.next()?;
     if let Some(e) = &header.error {

@@ -325,6 +325,10 @@ pub fn parse_campaign(text: &str) -> Result<Campaign, Vec<CsvError>> {
 
     let mut rows = Vec::new();
     let mut seen: HashMap<RowKey, usize> = HashMap::new();
+    // Per arm, the first row without a setup label and the first with one (line, label).
+    type FirstRow = Option<(usize, String)>;
+    let mut setup_lines: std::collections::BTreeMap<String, (FirstRow, FirstRow)> =
+        std::collections::BTreeMap::new();
     for record in &table.rows {
         if errors.is_full() {
             break;
@@ -345,7 +349,28 @@ pub fn parse_campaign(text: &str) -> Result<Campaign, Vec<CsvError>> {
             }
             seen.insert(key, record.line);
         }
+        if let Some(m) = &measurement {
+            let (blank, labelled) = setup_lines.entry(m.arm.clone()).or_default();
+            let first = if m.setup.is_empty() { blank } else { labelled };
+            if first.is_none() {
+                *first = Some((record.line, m.setup.clone()));
+            }
+        }
         rows.extend(measurement);
+    }
+    // One arm's rows label their setup all or none (DATA.md: each setup has its own base
+    // frame, so a row without one would belong to no frame).
+    for (arm, lines) in &setup_lines {
+        if let (Some((blank, _)), Some((labelled, label))) = lines {
+            errors.push(
+                *blank,
+                Some("setup"),
+                format!(
+                    "arm {arm:?}: no setup label, while line {labelled} labels setup \
+                     {label:?}; label every row's setup or none"
+                ),
+            );
+        }
     }
 
     match plan.layout {

@@ -514,6 +514,29 @@ fn display_format() {
 }
 
 #[test]
+fn an_arm_labels_its_setups_all_or_none() {
+    let text = "arm,pose,role,phi0_deg,phi1_deg,phi4_deg,x_mm,y_mm,z_mm,setup\n\
+                1,P01,identification,1,2,3,10,20,30,A\n\
+                1,P02,identification,1,2,3,10,20,30,\n\
+                2,P01,identification,1,2,3,10,20,30,\n";
+    let e = parse_campaign(text).unwrap_err();
+    assert_eq!(e.len(), 1, "{e:?}");
+    assert_eq!(
+        e[0].to_string(),
+        "line 3, column setup: arm \"1\": no setup label, while line 2 labels setup \"A\"; \
+         label every row's setup or none"
+    );
+}
+
+#[test]
+fn line_ends_of_cr_alone_are_named() {
+    let text = format!("{HEADER}\r{GOOD}\r");
+    let e = parse_campaign(&text).unwrap_err();
+    assert_eq!(e.len(), 1, "{e:?}");
+    assert!(e[0].to_string().contains("CR alone"), "{}", e[0]);
+}
+
+#[test]
 fn odd_input_does_not_panic() {
     let long = "é".repeat(100);
     let inputs = [

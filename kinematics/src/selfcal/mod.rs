@@ -587,6 +587,18 @@ pub fn simulate_report(
     let wrist: Vec<Option<f64>> = trials.iter().map(|t| t.wrist_deviation_deg).collect();
     let r_sc: Vec<Option<f64>> = trials.iter().map(|t| t.r_sc).collect();
     let failed = trials.iter().filter(|t| t.after.is_none()).count();
+    // With no trial identified there is no "after" to summarise: zeros and an infinite
+    // improvement would read as a result.
+    if after.is_empty() {
+        return Err(SelfcalError::Failed(format!(
+            "every one of the {} trial(s) failed; the first: {}",
+            trials.len(),
+            trials
+                .iter()
+                .find_map(|t| t.error.clone())
+                .unwrap_or_else(|| "no reason given".into())
+        )));
+    }
     let summary = AccuracyCases {
         nominal: summarize_case(&nominal),
         before: summarize_case(&before),
@@ -740,12 +752,17 @@ pub struct StudyChoice {
 impl StudyChoice {
     /// The thesis' study on `system` with this choice applied; an error names the field.
     pub fn options(&self, system: &System) -> Result<StudyOptions, String> {
-        if !(self.arm_scale.is_finite() && self.arm_scale >= 0.0) {
-            return Err(format!("arm_scale {}: a factor >= 0", self.arm_scale));
-        }
-        if !(self.encoder_scale.is_finite() && self.encoder_scale >= 0.0) {
+        // A thousand times Table 6-1's noise (3 deg for drive 1) is far past any encoder;
+        // beyond it the study only shows the solver failing.
+        if !(self.arm_scale.is_finite() && (0.0..=1000.0).contains(&self.arm_scale)) {
             return Err(format!(
-                "encoder_scale {}: a factor >= 0",
+                "arm_scale {:?}: a factor from 0 to 1000",
+                self.arm_scale
+            ));
+        }
+        if !(self.encoder_scale.is_finite() && (0.0..=1000.0).contains(&self.encoder_scale)) {
+            return Err(format!(
+                "encoder_scale {:?}: a factor from 0 to 1000",
                 self.encoder_scale
             ));
         }

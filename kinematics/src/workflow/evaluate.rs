@@ -262,7 +262,30 @@ fn evaluate_data(
         rebase_report = Some(r);
         nominal = rebase(model, &nominal, &data.identification, &data.setups)?.0;
     }
-    let after = accuracy_block(model, &params.si(), &data.identification, &data.reference);
+    // Where the calibration's linkage cannot close, its error is not a number: say where,
+    // as identify does, instead of statistics over NaN.
+    let p = params.si();
+    let open: Vec<String> = data
+        .identification
+        .iter()
+        .chain(&data.reference)
+        .filter(|s| !model.position(&p, &s.obs).iter().all(|v| v.is_finite()))
+        .map(|s| format!("{} (cycle {})", s.pose, s.cycle))
+        .collect();
+    if !open.is_empty() {
+        let shown: Vec<&str> = open.iter().take(10).map(String::as_str).collect();
+        return Err(WorkflowError::field(
+            "params",
+            format!(
+                "the calibration has no solution at {} of the campaign's measurements, e.g. \
+                 {} (the four-bar linkage cannot close with these parameters); check the \
+                 calibration file",
+                open.len(),
+                shown.join(", ")
+            ),
+        ));
+    }
+    let after = accuracy_block(model, &p, &data.identification, &data.reference);
     let before = accuracy_block(model, &nominal.si(), &data.identification, &data.reference);
     let mut warnings = Vec::new();
     if data.reference.is_empty() {

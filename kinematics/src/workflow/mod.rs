@@ -291,6 +291,22 @@ impl DiagnoseRequest {
                     "an empty list; leave it out to try the whole library",
                 ));
             }
+            // A misspelt name would leave its effect out and the report would say that
+            // nothing explains the residual.
+            let joints = built.model.joint_names();
+            let known: Vec<String> = crate::effects::library(built.model.as_ref())
+                .iter()
+                .map(|e| e.name(&joints))
+                .collect();
+            if let Some(bad) = only.iter().find(|n| !known.contains(n)) {
+                return Err(WorkflowError::field(
+                    "only",
+                    format!(
+                        "unknown effect '{bad}'; the library of this model has {}",
+                        known.join(", ")
+                    ),
+                ));
+            }
         }
         let opts = DiagnoseOptions {
             folds: self.folds,

@@ -228,14 +228,30 @@ impl std::fmt::Display for CliError {
     }
 }
 
+/// The files this command has read (canonical paths): `write_output` refuses to replace one
+/// of them, so that `identify --out c.csv c.csv` cannot turn the campaign into its JSON.
+static INPUTS: std::sync::Mutex<Vec<PathBuf>> = std::sync::Mutex::new(Vec::new());
+
 pub fn read_text(path: &Path) -> Result<String, CliError> {
     let bytes = std::fs::read(path)
         .map_err(|e| CliError::input(format!("cannot read {}: {e}", path.display())))?;
+    if let (Ok(c), Ok(mut inputs)) = (path.canonicalize(), INPUTS.lock()) {
+        inputs.push(c);
+    }
     String::from_utf8(bytes).map_err(|e| {
+        let at = e.utf8_error().valid_up_to();
+        let before = &e.as_bytes()[..at];
+        let line = before.iter().filter(|&&b| b == b'\n').count() + 1;
+        let start = before
+            .iter()
+            .rposition(|&b| b == b'\n')
+            .map_or(0, |i| i + 1);
+        // Characters, not bytes, before the bad one on its line (the prefix is valid UTF-8).
+        let column = String::from_utf8_lossy(&before[start..]).chars().count() + 1;
         CliError::input(format!(
-            "{}: not UTF-8 text (byte {} is invalid); export the file as UTF-8 CSV",
-            path.display(),
-            e.utf8_error().valid_up_to()
+            "{}: line {line}, column {column}: not UTF-8 text (byte {at} of the file is invalid); \
+             export the file as UTF-8",
+            path.display()
         ))
     })
 }
@@ -275,6 +291,14 @@ pub fn csv_errors_text(errors: &[kinematics::campaign::CsvError]) -> String {
 }
 
 pub fn write_output(path: &PathBuf, text: impl AsRef<[u8]>) -> Result<(), CliError> {
+    if let (Ok(c), Ok(inputs)) = (path.canonicalize(), INPUTS.lock()) {
+        if inputs.contains(&c) {
+            return Err(CliError::input(format!(
+                "--out {}: this command read that file; write the output to another file",
+                path.display()
+            )));
+        }
+    }
     // Write to a temporary file first and rename, so a failed write leaves no half file.
     let tmp = path.with_extension("tmp-paracal");
     std::fs::write(&tmp, text)

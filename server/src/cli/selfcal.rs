@@ -296,7 +296,8 @@ fn run_simulate(a: SimulateArgs) -> Result<(), CliError> {
         return Ok(());
     }
     let threads = match a.threads {
-        Some(n) => Threads::new(n.max(1)),
+        Some(0) => return Err(CliError::input("--threads: at least 1")),
+        Some(n) => Threads::new(n),
         None => Threads::default(),
     };
     let bar = super::progress::bar("selfcal simulate: Monte Carlo trials", a.quiet);

@@ -260,9 +260,30 @@ fn simulation_spec(a: &SimulateArgs, poses: Vec<Vec<f64>>) -> Result<SimulationS
             })
             .collect::<Result<Vec<f64>, CliError>>()?,
     };
+    if a.identification_cycles == 0 {
+        return Err(CliError::input(
+            "--identification-cycles: at least 1 (each pose is measured once or more)",
+        ));
+    }
+    // The campaign is built in memory before it is written: bound its rows as --poses is
+    // bound, at a million (a few hundred MB).
+    let n_ref = if a.reference_cycles == 0 {
+        0
+    } else {
+        SimulationSpec::paragrip(Vec::new(), 0)
+            .reference_poses_deg
+            .len()
+    };
+    let rows = poses.len() as u64 * a.identification_cycles as u64
+        + n_ref as u64 * a.reference_cycles as u64;
+    if rows > 1_000_000 {
+        return Err(CliError::input(format!(
+            "--identification-cycles, --reference-cycles: {rows} rows; at most 1000000"
+        )));
+    }
     let mut spec = SimulationSpec::paragrip(poses, a.seed);
     spec.arm = a.arm.clone();
-    spec.identification_cycles = a.identification_cycles.max(1);
+    spec.identification_cycles = a.identification_cycles;
     spec.reference_cycles = a.reference_cycles;
     if a.reference_cycles == 0 {
         spec.reference_poses_deg.clear();

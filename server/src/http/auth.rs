@@ -227,17 +227,34 @@ pub async fn resolve(state: &AppState, token: &str) -> Result<Option<(String, Ro
 
 /// Checks a presented token against the throttle: 429 while the address must wait, 401 (and
 /// one more failure) when nobody has it.
+///
+/// A user's token that signed in within [`VERIFIED_TTL`] passes even while its address must
+/// wait: one client with an old token (or one user behind the lab's NAT) must not lock every
+/// signed-in user at that address out. This gives a guesser nothing: a user token carries
+/// 256 random bits (`users.rs`), so only its holder can present one that is in the cache.
+/// The `--token` secrets, which a lab may choose short, get no such pass.
 pub async fn sign_in(
     state: &AppState,
     ip: IpAddr,
     token: &str,
 ) -> Result<(String, Role), ApiError> {
-    if let Some(left) = state.access.throttle.blocked(ip) {
-        return Err(too_many(left));
+    let blocked = state.access.throttle.blocked(ip);
+    if let Some(left) = blocked {
+        let key: [u8; 32] = Sha256::digest(token.as_bytes()).into();
+        let recently_verified = lock(&state.access.verified)
+            .get(&key)
+            .is_some_and(|(_, at)| at.elapsed() < VERIFIED_TTL);
+        if !recently_verified {
+            return Err(too_many(left));
+        }
     }
     match resolve(state, token).await? {
         Some(user) => {
-            state.access.throttle.succeeded(ip);
+            // A pass while blocked does not forgive the address' failures: the guesser
+            // behind it would be let off by the other user's requests.
+            if blocked.is_none() {
+                state.access.throttle.succeeded(ip);
+            }
             Ok(user)
         }
         None => {

@@ -122,6 +122,12 @@ fn check_name(name: &str) -> ApiResult<String> {
     if name.chars().count() > 200 {
         return Err(ApiError::unprocessable("name: at most 200 characters"));
     }
+    // A NUL or a line break in a name breaks the lists, the report's title and file names.
+    if name.chars().any(char::is_control) {
+        return Err(ApiError::unprocessable(
+            "name: no control characters (tabs, line breaks, NUL)",
+        ));
+    }
     Ok(name.to_string())
 }
 
@@ -274,10 +280,11 @@ pub async fn insert_campaign(
     description: &str,
     by: &str,
 ) -> Result<i64, sqlx::Error> {
-    let (id,): (i64,) = sqlx::query_as(
-        "INSERT INTO campaigns (name, description, created_by, created_at)
-         VALUES ($1, $2, $3, $4) RETURNING id",
-    )
+    let (id_col, id_val) = db::new_id(db::engine(db), "campaigns");
+    let (id,): (i64,) = sqlx::query_as(&format!(
+        "INSERT INTO campaigns ({id_col}name, description, created_by, created_at)
+         VALUES ({id_val}$1, $2, $3, $4) RETURNING id"
+    ))
     .bind(name)
     .bind(description)
     .bind(by)
@@ -497,7 +504,38 @@ async fn campaign_history(
     ApiQuery(q): ApiQuery<HistoryQuery>,
 ) -> ApiResult<Json<History>> {
     jobs::check_limit(q.limit)?;
-    let name = require_campaign(&state.db, id).await?;
+    let name = match require_campaign(&state.db, id).await {
+        Ok(name) => name,
+        // A purged campaign's history is its audit entries, which outlive it.
+        Err(not_found) => {
+            let audit = archive::campaign_audit(&state.db, id).await?;
+            let Some(purge) = audit
+                .iter()
+                .find(|e| e.action == "purge" && e.object == "campaign")
+            else {
+                return Err(not_found);
+            };
+            let name = purge.detail.clone();
+            let mut items: Vec<HistoryItem> = audit
+                .into_iter()
+                .map(|e| HistoryItem {
+                    kind: e.action.clone(),
+                    at: e.at.clone(),
+                    by: e.actor.clone(),
+                    measurement_set: None,
+                    job: None,
+                    event: Some(e),
+                })
+                .collect();
+            items.sort_by(|a, b| b.at.cmp(&a.at).then_with(|| item_id(b).cmp(&item_id(a))));
+            items.truncate(q.limit.unwrap_or(500));
+            return Ok(Json(History {
+                campaign_id: id,
+                name,
+                items,
+            }));
+        }
+    };
     let mut items: Vec<HistoryItem> = measurements::list_sets(&state.db, id, true)
         .await?
         .into_iter()

@@ -245,11 +245,45 @@ pub async fn table_counts(db: &Db) -> Result<BTreeMap<String, i64>, sqlx::Error>
     Ok(out)
 }
 
+/// The id column and its value for a new row of `table` (campaigns, jobs, measurement_sets,
+/// raw_files), to put first in an INSERT's columns and VALUES. On SQLite the id is given
+/// explicitly, one above both the largest id present and the largest ever deleted
+/// (`id_high_water`, migration 20261224000000): SQLite's own choice, the largest present
+/// plus one, would hand a purged campaign's id to the next one. Writers are serialised on
+/// SQLite, so two inserts cannot compute the same id. On PostgreSQL the identity sequence
+/// decides, and it never goes back.
+pub fn new_id(engine: Engine, table: &'static str) -> (&'static str, String) {
+    match engine {
+        Engine::Sqlite => (
+            "id, ",
+            format!(
+                "(SELECT MAX(v) + 1 FROM (SELECT COALESCE(MAX(id), 0) AS v FROM {table} \
+                 UNION ALL SELECT last_id FROM id_high_water WHERE name = '{table}')), "
+            ),
+        ),
+        Engine::Postgres => ("", String::new()),
+    }
+}
+
 /// `($1, $2), ($3, $4)`: the VALUES of a multi-row insert of `rows` rows of `width` columns,
-/// with the placeholders both engines read (sqlx's QueryBuilder writes `?` for `Any`).
-pub fn values_placeholders(rows: usize, width: usize) -> String {
+/// numbered as PostgreSQL reads them; with `anonymous`, `(?, ?), (?, ?)` for SQLite.
+///
+/// SQLite could read the numbered form too, but sqlx asks SQLite for each parameter's name
+/// (`sqlite3_bind_parameter_name`, a walk of the statement's list of names), which makes a
+/// statement of n numbered parameters cost n^2: 32,000 of them took seconds each, and a
+/// 200,000-row upload held the database's write lock for two minutes. Anonymous `?`
+/// parameters have no names, so sqlx binds them by position.
+pub fn values_placeholders(rows: usize, width: usize, anonymous: bool) -> String {
     let row = |i: usize| {
-        let cols: Vec<String> = (1..=width).map(|j| format!("${}", i * width + j)).collect();
+        let cols: Vec<String> = (1..=width)
+            .map(|j| {
+                if anonymous {
+                    "?".to_string()
+                } else {
+                    format!("${}", i * width + j)
+                }
+            })
+            .collect();
         format!("({})", cols.join(", "))
     };
     (0..rows).map(row).collect::<Vec<_>>().join(", ")
@@ -274,8 +308,12 @@ mod tests {
 
     #[test]
     fn placeholders_number_every_value_once() {
-        assert_eq!(super::values_placeholders(2, 2), "($1, $2), ($3, $4)");
-        assert_eq!(super::values_placeholders(1, 3), "($1, $2, $3)");
+        assert_eq!(
+            super::values_placeholders(2, 2, false),
+            "($1, $2), ($3, $4)"
+        );
+        assert_eq!(super::values_placeholders(1, 3, false), "($1, $2, $3)");
+        assert_eq!(super::values_placeholders(2, 2, true), "(?, ?), (?, ?)");
     }
 
     #[test]

@@ -301,10 +301,11 @@ pub async fn submit(
         }
     }
     let mut tx = state.db.begin().await?;
-    let (id,): (i64,) = sqlx::query_as(
-        "INSERT INTO jobs (campaign_id, kind, params, status, created_by, created_at)
-         VALUES ($1, $2, $3, 'queued', $4, $5) RETURNING id",
-    )
+    let (id_col, id_val) = db::new_id(db::engine(&state.db), "jobs");
+    let (id,): (i64,) = sqlx::query_as(&format!(
+        "INSERT INTO jobs ({id_col}campaign_id, kind, params, status, created_by, created_at)
+         VALUES ({id_val}$1, $2, $3, 'queued', $4, $5) RETURNING id"
+    ))
     .bind(campaign_id)
     .bind(kind.name())
     .bind(params.to_string())

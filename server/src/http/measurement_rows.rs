@@ -131,10 +131,11 @@ pub async fn insert(
     let names: Vec<&str> = cols.iter().map(|col| col.name()).collect();
     let insert = format!("INSERT INTO measurements ({}) ", names.join(", "));
     let batch = (MAX_BOUND_VALUES / cols.len()).max(1);
+    let anonymous = conn.backend_name() == "SQLite";
     for chunk in c.rows.chunks(batch) {
         let sql = format!(
             "{insert}VALUES {}",
-            super::db::values_placeholders(chunk.len(), cols.len())
+            super::db::values_placeholders(chunk.len(), cols.len(), anonymous)
         );
         let mut q = sqlx::query(&sql);
         for m in chunk {

@@ -355,11 +355,12 @@ pub async fn store(
     // The write comes first: SQLite then holds the write lock for the whole transaction, and
     // the reads below cannot be overtaken by another upload (a deferred transaction that reads
     // first fails with SQLITE_BUSY when another writer commits in between).
-    let inserted: Result<(i64,), sqlx::Error> = sqlx::query_as(
-        "INSERT INTO measurement_sets (campaign_id, filename, layout, columns, extra_columns,
-            arms, row_count, size_bytes, uploaded_by, created_at, raw)
-         VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11) RETURNING id",
-    )
+    let (id_col, id_val) = db::new_id(db::engine(db), "measurement_sets");
+    let inserted: Result<(i64,), sqlx::Error> = sqlx::query_as(&format!(
+        "INSERT INTO measurement_sets ({id_col}campaign_id, filename, layout, columns,
+            extra_columns, arms, row_count, size_bytes, uploaded_by, created_at, raw)
+         VALUES ({id_val}$1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11) RETURNING id"
+    ))
     .bind(campaign_id)
     .bind(filename)
     .bind(&layout)

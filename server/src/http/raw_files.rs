@@ -237,11 +237,12 @@ async fn upload_raw_file(
     let records = i64::try_from(records).unwrap_or(i64::MAX);
     let size = i64::try_from(upload.size_bytes).unwrap_or(i64::MAX);
     let now = db::now();
-    let (file_id,): (i64,) = sqlx::query_as(
+    let (id_col, id_val) = db::new_id(db::engine(&state.db), "raw_files");
+    let (file_id,): (i64,) = sqlx::query_as(&format!(
         "INSERT INTO raw_files
-            (campaign_id, kind, filename, records, size_bytes, uploaded_by, created_at, raw)
-         VALUES ($1, $2, $3, $4, $5, $6, $7, $8) RETURNING id",
-    )
+            ({id_col}campaign_id, kind, filename, records, size_bytes, uploaded_by, created_at, raw)
+         VALUES ({id_val}$1, $2, $3, $4, $5, $6, $7, $8) RETURNING id"
+    ))
     .bind(id)
     .bind(kind.as_str())
     .bind(&upload.filename)

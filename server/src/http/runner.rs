@@ -244,6 +244,7 @@ async fn worker(state: AppState, n: usize) {
     }
 }
 
+#[derive(Clone)]
 enum Outcome {
     Done(Box<RawValue>),
     Cancelled,
@@ -267,8 +268,24 @@ async fn run(state: &AppState, job: Claimed) {
         Err(e) => Outcome::Failed(e),
     };
     state.jobs.unregister(id);
-    if let Err(e) = finish(&state.db, &state.jobs.server, &job, outcome).await {
-        tracing::error!(job = id, error = %e, "cannot store the end of a job");
+    // The end is what the work was for: a database busy for a while (another writer holds
+    // the lock) must not leave the job "running" with its result lost. Try again for about
+    // eight minutes (1, 2, 4, ... 60 s); a job whose end still cannot be stored stays
+    // `running` until the server restarts and queues it again (`requeue_interrupted`).
+    let mut wait = Duration::from_secs(1);
+    for attempt in 1.. {
+        match finish(&state.db, &state.jobs.server, &job, outcome.clone()).await {
+            Ok(()) => break,
+            Err(e) if attempt < 10 => {
+                tracing::warn!(job = id, attempt, error = %e, "cannot store the end of a job yet; trying again");
+                tokio::time::sleep(wait).await;
+                wait = (wait * 2).min(Duration::from_secs(60));
+            }
+            Err(e) => {
+                tracing::error!(job = id, error = %e, "cannot store the end of a job");
+                break;
+            }
+        }
     }
 }
 

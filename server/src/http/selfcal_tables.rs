@@ -99,11 +99,12 @@ pub async fn store_selfcal(
 ) -> ApiResult<Uploaded> {
     let arms = selfcal_labels(rows);
     let columns = header_columns(text);
-    let inserted: Result<(i64,), sqlx::Error> = sqlx::query_as(
-        "INSERT INTO measurement_sets (campaign_id, filename, layout, columns, extra_columns,
-            arms, row_count, size_bytes, uploaded_by, created_at, raw)
-         VALUES ($1, $2, $3, $4, '[]', $5, $6, $7, $8, $9, $10) RETURNING id",
-    )
+    let (id_col, id_val) = db::new_id(db::engine(db), "measurement_sets");
+    let inserted: Result<(i64,), sqlx::Error> = sqlx::query_as(&format!(
+        "INSERT INTO measurement_sets ({id_col}campaign_id, filename, layout, columns,
+            extra_columns, arms, row_count, size_bytes, uploaded_by, created_at, raw)
+         VALUES ({id_val}$1, $2, $3, $4, '[]', $5, $6, $7, $8, $9, $10) RETURNING id"
+    ))
     .bind(campaign_id)
     .bind(filename)
     .bind(SELFCAL_LAYOUT)

@@ -272,6 +272,14 @@ async fn a_revocation_takes_effect_at_once_and_the_last_revoked_user_keeps_it_cl
 async fn repeated_failed_sign_ins_from_one_address_are_slowed_down() {
     let (s, tokens) = server_with_users().await;
     let try_token = |t: String| s.client.get(s.url("/api/campaigns")).bearer_auth(t).send();
+    // The engineer signed in before the failures began.
+    assert_eq!(
+        try_token(tokens["engineer"].clone())
+            .await
+            .unwrap()
+            .status(),
+        200
+    );
     for i in 0..paracal::http::auth::Throttle::FREE {
         let r = try_token(format!("guess-{i}")).await.unwrap();
         assert_eq!(r.status(), 401, "try {i}");
@@ -292,6 +300,16 @@ async fn repeated_failed_sign_ins_from_one_address_are_slowed_down() {
             "{e}"
         );
     }
+    // A user's token that signed in recently still passes: one client with a stale token
+    // does not lock out everyone behind the same address.
+    assert_eq!(
+        try_token(tokens["engineer"].clone())
+            .await
+            .unwrap()
+            .status(),
+        200
+    );
+    assert_eq!(try_token("guess-y".into()).await.unwrap().status(), 429);
     // The sign-in route obeys the same throttle.
     let r = s
         .client

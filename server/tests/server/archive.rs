@@ -218,4 +218,41 @@ async fn only_an_admin_purges_and_the_purge_is_recorded() {
     assert_eq!(counts["audit_log"], 1);
     let (code, _) = open.get(&format!("/api/campaigns/{id}")).await;
     assert_eq!(code, 404);
+    // Its history is the audit entry, which outlives it (README, "kept even after a purge").
+    let (code, history) = open.get(&format!("/api/campaigns/{id}/history")).await;
+    assert_eq!(code, 200, "{history}");
+    assert_eq!(history["name"], "scratch");
+    assert_eq!(history["items"][0]["event"]["action"], "purge");
+    assert_eq!(history["items"][0]["by"], "carol");
+    // Ids are never given twice: the purged campaign was the newest (SQLite would give its
+    // id to the next one), and its set and job too.
+    let next = open.create_campaign("after").await;
+    assert!(next > id, "campaign {next} after purged {id}");
+    let r = open.upload(next, &campaign_csv("1", 3, 0)).await;
+    assert_eq!(r.status(), 201);
+    let set = r.json::<Value>().await.unwrap()["measurement_set"]
+        .as_i64()
+        .unwrap();
+    let next_job = open
+        .run_job(next, json!({"kind": "identify", "arm": "1"}))
+        .await;
+    assert!(
+        next_job["id"].as_i64().unwrap() > job["id"].as_i64().unwrap(),
+        "job {} after purged {}",
+        next_job["id"],
+        job["id"]
+    );
+    assert!(
+        set > 1,
+        "measurement set {set}: the purged campaign's was 1"
+    );
+    let (_, history) = open.get(&format!("/api/campaigns/{next}/history")).await;
+    assert!(
+        history["items"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|i| i["type"] != "purge"),
+        "{history}"
+    );
 }

@@ -306,6 +306,10 @@ async fn bad_job_requests_are_422() {
     let cases = [
         (json!({"kind": "fly"}), "unknown kind 'fly'"),
         (json!({"kind": "diagnose", "folds": 1}), "folds"),
+        (
+            json!({"kind": "diagnose", "only": ["backlash_ph1"]}),
+            "only: unknown effect 'backlash_ph1'",
+        ),
         (json!({"kind": "gravity_map", "grid": 0}), "grid"),
         (json!({"arm": "1"}), "kind: missing"),
         (json!({"kind": 3}), "kind: must be a string"),
@@ -385,6 +389,18 @@ async fn bad_job_requests_are_422() {
         .await
         .unwrap();
     expect_error(r, 422, "blank name").await;
+    let r = s
+        .client
+        .post(s.url("/api/campaigns"))
+        .json(&json!({"name": "nul\u{0}byte"}))
+        .send()
+        .await
+        .unwrap();
+    let e = expect_error(r, 422, "a NUL in the name").await;
+    assert!(
+        e["error"].as_str().unwrap().contains("control characters"),
+        "{e}"
+    );
     assert_eq!(s.counts().await, before);
 }
 

@@ -517,3 +517,60 @@ async fn diagnose_job_validates_on_another_campaign_as_the_command_line_does() {
         assert!(e["error"].as_str().unwrap().contains(needle), "{body}: {e}");
     }
 }
+
+/// `--out` never replaces a file the command read: `identify --out c.csv c.csv` once turned
+/// the campaign into its calibration JSON. Both are refused with exit code 2 and the input
+/// left byte for byte; an unknown `--only` effect is refused as the job's `only` is.
+#[test]
+fn the_command_line_never_writes_over_its_input() {
+    let dir = std::env::temp_dir().join(format!("paracal-out-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let csv = dir.join("c.csv");
+    std::fs::write(&csv, campaign_csv("1", 3, 2)).unwrap();
+    let before = std::fs::read(&csv).unwrap();
+    let c = csv.to_str().unwrap();
+    let calib = dir.join("calib.json");
+    let k = calib.to_str().unwrap();
+    for (args, says) in [
+        (
+            vec!["identify", "--out", c, c],
+            "this command read that file",
+        ),
+        (
+            vec!["diagnose", "--quiet", "--out", c, c],
+            "this command read that file",
+        ),
+        (
+            vec!["diagnose", "--quiet", "--only", "backlash_ph1", c],
+            "unknown effect 'backlash_ph1'",
+        ),
+    ] {
+        let out = Command::new(env!("CARGO_BIN_EXE_paracal"))
+            .args(&args)
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(says), "{args:?}: {err}");
+        assert_eq!(std::fs::read(&csv).unwrap(), before, "{args:?}");
+    }
+    // The same file through another name is the same file.
+    super::common::paracal(&["identify", "--json", "--out", k, c]);
+    let calib_before = std::fs::read(&calib).unwrap();
+    let same = dir.join(".").join("calib.json");
+    let out = Command::new(env!("CARGO_BIN_EXE_paracal"))
+        .args([
+            "export",
+            "table",
+            k,
+            "--format",
+            "csv",
+            "--out",
+            same.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert_eq!(std::fs::read(&calib).unwrap(), calib_before);
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -184,15 +184,30 @@ impl StiffnessIdentifyRequest {
 
 fn load_test_case(i: usize, t: &LoadTest) -> Result<arm::LoadCase, String> {
     let field = |f: &str| format!("cases[{i}].{f}");
-    if t.joints_deg.iter().any(|v| !v.is_finite()) {
-        return Err(format!("{}: must be finite", field("joints_deg")));
-    }
-    if t.force_n.iter().any(|v| !v.is_finite()) || t.force_n.iter().all(|&v| v == 0.0) {
-        return Err(format!("{}: must be finite and not zero", field("force_n")));
-    }
-    if !t.measured_mm.is_finite() || t.measured_mm == 0.0 {
+    // Angles as DATA.md bounds encoder readings.
+    if t.joints_deg
+        .iter()
+        .any(|v| !v.is_finite() || v.abs() > 360.0)
+    {
         return Err(format!(
-            "{}: must be finite and not zero (eq. 5.54 divides by it)",
+            "{}: angles must be finite and within -360..360 deg",
+            field("joints_deg")
+        ));
+    }
+    // A load test loads the arm elastically: a dial indicator's test of Table 9-5 takes
+    // 100 N and gives millimetres. 100 kN or a metre is no such test (and would only show
+    // the linear model far outside where it holds).
+    if t.force_n.iter().any(|v| !v.is_finite() || v.abs() > 1e5)
+        || t.force_n.iter().all(|&v| v == 0.0)
+    {
+        return Err(format!(
+            "{}: must be finite, not zero and at most 1e5 N per component",
+            field("force_n")
+        ));
+    }
+    if !t.measured_mm.is_finite() || t.measured_mm == 0.0 || t.measured_mm.abs() > 1000.0 {
+        return Err(format!(
+            "{}: must be finite, not zero (eq. 5.54 divides by it) and at most 1000 mm",
             field("measured_mm")
         ));
     }
