@@ -74,14 +74,9 @@ fn normal(sigma: f64) -> Normal<f64> {
     Normal::new(0.0, sigma.max(0.0)).unwrap_or_else(|_| Normal::new(0.0, 0.0).expect("zero"))
 }
 
-/// Simulates a campaign. The truth model gets the actual joint positions; the file records
-/// noisy encoder readings of them and noisy CMM positions.
-pub fn simulate(
-    truth: &dyn Model,
-    truth_params_si: &[f64],
-    spec: &SimulationSpec,
-) -> Result<Campaign, String> {
-    let nj = truth.joint_names().len();
+/// The settings a simulation can run with: one encoder noise per joint, noise levels that
+/// keep the file within what a reader takes, an arm label.
+fn check_spec(spec: &SimulationSpec, nj: usize) -> Result<(), String> {
     if spec.encoder_noise_deg.len() != nj {
         return Err(format!(
             "encoder noise has {} entries for {} joints",
@@ -116,6 +111,18 @@ pub fn simulate(
     if spec.arm.trim().is_empty() {
         return Err("arm: the arm label is empty".into());
     }
+    Ok(())
+}
+
+/// Simulates a campaign. The truth model gets the actual joint positions; the file records
+/// noisy encoder readings of them and noisy CMM positions.
+pub fn simulate(
+    truth: &dyn Model,
+    truth_params_si: &[f64],
+    spec: &SimulationSpec,
+) -> Result<Campaign, String> {
+    let nj = truth.joint_names().len();
+    check_spec(spec, nj)?;
     let mut rng = StdRng::seed_from_u64(spec.seed);
     let cmm: Vec<Normal<f64>> = spec.cmm_noise_mm.iter().map(|&s| normal(s)).collect();
     let enc: Vec<Normal<f64>> = spec.encoder_noise_deg.iter().map(|&s| normal(s)).collect();

@@ -390,33 +390,7 @@ pub fn diagnose(
             noise.pool_lack_of_fit(&lof, p_lof);
         }
     }
-    // The reference poses against what the model kept allows there (reference.rs), with the
-    // noise as finally estimated. They did not choose the model; they judge it.
-    verdict.reference = noise.sigma_m.and_then(|sc| {
-        reference::reference_test(
-            &sel.current.model,
-            &sel.current.params,
-            identification,
-            ctx.reference,
-            sc,
-            &enc,
-        )
-    });
-    if let Some(t) = verdict
-        .reference
-        .filter(|t| t.p_value < reference::REFERENCE_P)
-    {
-        verdict.unexplained = true;
-        let ap = reference_accuracy(&sel.current.model, &p_final, ctx.reference).ap_mean_mm;
-        verdict.warnings.push(format!(
-            "the {} reference poses deviate from the model kept more than its parameters' \
-             uncertainty and the noise allow (AP {:.4} mm where a right model gives about \
-             {:.4} mm, p = {:.1e}): something acts there that the identification poses could \
-             not show; measure poses near the reference poses, or validate on another \
-             campaign (--validate)",
-            t.poses, ap, t.expected_ap_mm, t.p_value
-        ));
-    }
+    judge_by_reference(&ctx, &sel.current, noise.sigma_m, &enc, &mut verdict);
     let noise_floor_mm = noise
         .sigma_m
         .map(|sc| ctx.floor_mm(sc, &sel.current.model, &p_final, &enc));
@@ -440,6 +414,43 @@ pub fn diagnose(
         verdict,
         evidence,
     )
+}
+
+/// The reference poses against what the model kept allows there (reference.rs), with the
+/// noise as finally estimated (`sigma_m`). They did not choose the model; they judge it.
+fn judge_by_reference(
+    ctx: &Context,
+    current: &CandidateFit,
+    sigma_m: Option<f64>,
+    enc: &[f64],
+    verdict: &mut Verdict,
+) {
+    verdict.reference = sigma_m.and_then(|sc| {
+        reference::reference_test(
+            &current.model,
+            &current.params,
+            ctx.identification,
+            ctx.reference,
+            sc,
+            enc,
+        )
+    });
+    if let Some(t) = verdict
+        .reference
+        .filter(|t| t.p_value < reference::REFERENCE_P)
+    {
+        verdict.unexplained = true;
+        let p = current.params.si();
+        let ap = reference_accuracy(&current.model, &p, ctx.reference).ap_mean_mm;
+        verdict.warnings.push(format!(
+            "the {} reference poses deviate from the model kept more than its parameters' \
+             uncertainty and the noise allow (AP {:.4} mm where a right model gives about \
+             {:.4} mm, p = {:.1e}): something acts there that the identification poses could \
+             not show; measure poses near the reference poses, or validate on another \
+             campaign (--validate)",
+            t.poses, ap, t.expected_ap_mm, t.p_value
+        ));
+    }
 }
 
 /// The geometric model alone, fitted and cross-validated (and its error on the validation

@@ -494,7 +494,8 @@ pub struct HistoryQuery {
     pub limit: Option<usize>,
 }
 
-/// Every measurement set and job of the campaign (each job with its result), newest first.
+/// Every measurement set and job of the campaign (each job with its result) and its archive,
+/// restore and purge entries, newest first; of a purged campaign, those entries alone.
 #[utoipa::path(get, path = "/api/campaigns/{id}/history", tag = "campaigns",
     params(("id" = i64, Path, description = "campaign id"), HistoryQuery),
     responses((status = 200, body = History), (status = 404, body = ErrorBody)))]
@@ -504,76 +505,55 @@ async fn campaign_history(
     ApiQuery(q): ApiQuery<HistoryQuery>,
 ) -> ApiResult<Json<History>> {
     jobs::check_limit(q.limit)?;
-    let name = match require_campaign(&state.db, id).await {
-        Ok(name) => name,
-        // A purged campaign's history is its audit entries, which outlive it.
-        Err(not_found) => {
-            let audit = archive::campaign_audit(&state.db, id).await?;
-            let Some(purge) = audit
-                .iter()
-                .find(|e| e.action == "purge" && e.object == "campaign")
-            else {
-                return Err(not_found);
-            };
-            let name = purge.detail.clone();
-            let mut items: Vec<HistoryItem> = audit
-                .into_iter()
-                .map(|e| HistoryItem {
-                    kind: e.action.clone(),
-                    at: e.at.clone(),
-                    by: e.actor.clone(),
-                    measurement_set: None,
-                    job: None,
-                    event: Some(e),
-                })
-                .collect();
-            items.sort_by(|a, b| b.at.cmp(&a.at).then_with(|| item_id(b).cmp(&item_id(a))));
-            items.truncate(q.limit.unwrap_or(500));
-            return Ok(Json(History {
-                campaign_id: id,
-                name,
-                items,
-            }));
-        }
+    let audit = archive::campaign_audit(&state.db, id).await?;
+    // A purged campaign's history is its audit entries, which outlive it.
+    let (name, live) = match require_campaign(&state.db, id).await {
+        Ok(name) => (name, true),
+        Err(not_found) => match audit
+            .iter()
+            .find(|e| e.action == "purge" && e.object == "campaign")
+        {
+            Some(purge) => (purge.detail.clone(), false),
+            None => return Err(not_found),
+        },
     };
-    let mut items: Vec<HistoryItem> = measurements::list_sets(&state.db, id, true)
-        .await?
-        .into_iter()
-        .map(|s| HistoryItem {
-            kind: "measurement_set".into(),
-            at: s.created_at.clone(),
-            by: s.uploaded_by.clone(),
-            measurement_set: Some(s),
-            job: None,
-            event: None,
-        })
-        .collect();
-    items.extend(
-        archive::campaign_audit(&state.db, id)
-            .await?
-            .into_iter()
-            .map(|e| HistoryItem {
-                kind: e.action.clone(),
-                at: e.at.clone(),
-                by: e.actor.clone(),
-                measurement_set: None,
-                job: None,
-                event: Some(e),
-            }),
-    );
-    items.extend(
-        jobs::list_jobs(&state.db, Some(id), None, usize::MAX)
-            .await?
-            .into_iter()
-            .map(|j| HistoryItem {
-                kind: "job".into(),
-                at: j.created_at.clone(),
-                by: j.created_by.clone(),
-                measurement_set: None,
-                job: Some(j),
-                event: None,
-            }),
-    );
+    let mut items: Vec<HistoryItem> = Vec::new();
+    if live {
+        items.extend(
+            measurements::list_sets(&state.db, id, true)
+                .await?
+                .into_iter()
+                .map(|s| HistoryItem {
+                    kind: "measurement_set".into(),
+                    at: s.created_at.clone(),
+                    by: s.uploaded_by.clone(),
+                    measurement_set: Some(s),
+                    job: None,
+                    event: None,
+                }),
+        );
+        items.extend(
+            jobs::list_jobs(&state.db, Some(id), None, usize::MAX)
+                .await?
+                .into_iter()
+                .map(|j| HistoryItem {
+                    kind: "job".into(),
+                    at: j.created_at.clone(),
+                    by: j.created_by.clone(),
+                    measurement_set: None,
+                    job: Some(j),
+                    event: None,
+                }),
+        );
+    }
+    items.extend(audit.into_iter().map(|e| HistoryItem {
+        kind: e.action.clone(),
+        at: e.at.clone(),
+        by: e.actor.clone(),
+        measurement_set: None,
+        job: None,
+        event: Some(e),
+    }));
     // Newest first; at equal times a job before the upload it was run on ("job" sorts
     // before "measurement_set").
     items.sort_by(|a, b| {
