@@ -198,13 +198,18 @@ impl CalibrationFile {
 }
 
 /// Builds the parameter set of `specs` from a calibration file's parameters, by name. Unknown
-/// names and non-finite values are errors; parameters the file lacks stay nominal.
+/// names, a name given twice and non-finite values are errors; parameters the file lacks
+/// stay nominal.
 pub fn parameters_from_file(
     specs: &[ParamSpec],
     params: &[ParameterReport],
 ) -> Result<ParameterSet, String> {
     let mut set = ParameterSet::nominal(specs);
-    for p in params {
+    for (i, p) in params.iter().enumerate() {
+        // Two values for one parameter: the later would win without a word.
+        if params[..i].iter().any(|q| q.name == p.name) {
+            return Err(format!("parameter {}: given twice in the file", p.name));
+        }
         set.set(&p.name, p.value).map_err(|e| e.to_string())?;
         if let Some(i) = set.index_of(&p.name) {
             if specs[i].unit != p.unit {
@@ -245,4 +250,31 @@ pub struct RebaseReport {
     pub parameters: Vec<ParameterReport>,
     /// RMS position error of the identification rows after the rebase, mm.
     pub rms_mm: f64,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A calibration file with one parameter twice is refused: the later value would win
+    /// without a word.
+    #[test]
+    fn a_parameter_given_twice_is_refused() {
+        let hybrid = crate::model_by_name("hybrid").unwrap();
+        let p = |value: f64| ParameterReport {
+            name: "dl1".into(),
+            unit: hybrid.parameters()[hybrid
+                .parameters()
+                .iter()
+                .position(|s| s.name == "dl1")
+                .unwrap()]
+            .unit,
+            value,
+            std: None,
+            free: true,
+        };
+        let e = parameters_from_file(hybrid.parameters(), &[p(1.0), p(2.0)]).unwrap_err();
+        assert_eq!(e, "parameter dl1: given twice in the file");
+        assert!(parameters_from_file(hybrid.parameters(), &[p(1.0)]).is_ok());
+    }
 }

@@ -557,5 +557,5 @@ pub fn model_from_calibration(
         Box::new(crate::effects::Augmented::new_on(base.as_ref(), effects)?)
     };
     // A level-3 calibration's parameters hold with the gravity sag added (eq. 4.51).
-    model_at_level(model, file.level.unwrap_or(2))
+    model_at_level(model, file.level.unwrap_or(2)).map_err(|e| format!("level: {e}"))
 }

@@ -203,6 +203,14 @@ pub fn start_parameters(
     fix: &[String],
 ) -> Result<ParameterSet, WorkflowError> {
     let mut set = ParameterSet::nominal(model.parameters());
+    // A name in both lists is a contradiction the order of application would settle
+    // silently.
+    if let Some(both) = free.iter().find(|n| fix.contains(n)) {
+        return Err(WorkflowError::field(
+            "fix",
+            format!("'{both}' is also in free; name a parameter in one of the two"),
+        ));
+    }
     for (field, list) in [("free", free), ("fix", fix)] {
         parse_name_list(&list.join(","), &set).map_err(|e| {
             WorkflowError::field(
@@ -249,6 +257,17 @@ pub fn parse_effect_list(items: &[String]) -> Result<Vec<EffectSpec>, WorkflowEr
                         })
                     })
                     .collect::<Result<Vec<u32>, _>>()?;
+                // The same order twice would be the same two parameters.
+                if let Some(h) = orders
+                    .iter()
+                    .enumerate()
+                    .find_map(|(i, h)| orders[..i].contains(h).then_some(h))
+                {
+                    return Err(WorkflowError::field(
+                        "effects",
+                        format!("{item}: harmonic order {h} is given twice"),
+                    ));
+                }
                 (n.trim().to_string(), Some(orders))
             }
             None => (item.to_string(), None),
@@ -319,4 +338,42 @@ pub(crate) fn residual<'de, D: Deserializer<'de>>(d: D) -> Result<Residual, D::E
         WorkflowError::Field { message, .. } => de::Error::custom(message),
         other => de::Error::custom(other),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn names(list: &[&str]) -> Vec<String> {
+        list.iter().map(|s| s.to_string()).collect()
+    }
+
+    /// Contradictions a person can type are refused with the field named, not settled by
+    /// the order the lists are applied in.
+    #[test]
+    fn contradictory_requests_are_refused() {
+        let hybrid = crate::model_by_name("hybrid").unwrap();
+        let e = start_parameters(hybrid.as_ref(), &names(&["dl4"]), &names(&["dl4"]))
+            .err()
+            .unwrap();
+        assert_eq!(
+            e.to_string(),
+            WorkflowError::field(
+                "fix",
+                "'dl4' is also in free; name a parameter in one of the two"
+            )
+            .to_string()
+        );
+        let e = parse_effect_list(&names(&["transmission_phi4:3+5+3"]))
+            .err()
+            .unwrap();
+        assert!(
+            e.to_string().contains("harmonic order 3 is given twice"),
+            "{e}"
+        );
+        assert_eq!(
+            parse_effect_list(&names(&["transmission_phi4:3+5"])).unwrap()[0].orders,
+            Some(vec![3, 5])
+        );
+    }
 }

@@ -217,6 +217,18 @@ impl From<JsonRejection> for ApiError {
 
 impl From<PathRejection> for ApiError {
     fn from(r: PathRejection) -> Self {
+        use axum::extract::path::ErrorKind;
+        // Every path parameter is an id: say so in those words, not in Rust's type names.
+        if let PathRejection::FailedToDeserializePathParams(e) = &r {
+            if let ErrorKind::ParseErrorAtKey { value, .. }
+            | ErrorKind::ParseErrorAtIndex { value, .. }
+            | ErrorKind::ParseError { value, .. } = e.kind()
+            {
+                return ApiError::bad_request(format!(
+                    "bad path: '{value}' is not an id (a whole number)"
+                ));
+            }
+        }
         ApiError::bad_request(format!("bad path: {}", r.body_text()))
     }
 }

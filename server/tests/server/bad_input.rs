@@ -283,7 +283,8 @@ async fn unknown_ids_are_404() {
     expect_error(r, 404, "arm of no campaign").await;
     // Not an id at all, and not a route.
     let r = s.client.get(s.url("/api/jobs/abc")).send().await.unwrap();
-    expect_error(r, 400, "id that is not a number").await;
+    let e = expect_error(r, 400, "id that is not a number").await;
+    assert_eq!(e["error"], "bad path: 'abc' is not an id (a whole number)");
     let r = s.client.get(s.url("/api/nothing")).send().await.unwrap();
     expect_error(r, 404, "unknown route").await;
     let r = s
