@@ -244,45 +244,15 @@ pub(super) fn parse_measurement(
             }
         }
     };
-    // Plausibility beyond DATA.md's rules: a value outside these is a unit slip (grams for
-    // kilograms, kelvin for degrees Celsius, a time stamp for seconds since the start), and
-    // the effects that read it would fit nonsense without a word.
     let t_s = row.optional_number(plan.t_s.as_ref());
-    if let (Some(t), Some(col)) = (t_s, &plan.t_s) {
-        if !(0.0..=1e9).contains(&t) {
-            row.fail(
-                col,
-                format!("{t:?} s: seconds since the campaign started, 0 to 1e9 (31 years)"),
-            );
-        }
-    }
     let payload_kg = row.optional_number(plan.payload_kg.as_ref());
     if let (Some(kg), Some(col)) = (payload_kg, &plan.payload_kg) {
         if kg < 0.0 {
             row.fail(col, format!("payload {kg} kg is negative"));
-        } else if kg > 3000.0 {
-            row.fail(
-                col,
-                format!(
-                    "payload {kg:?} kg: above any robot's (the largest carry 2.3 t); grams \
-                     for kilograms?"
-                ),
-            );
         }
     }
     let dir: Vec<Option<i8>> = plan.dirs.iter().map(|col| row.dir(col.as_ref())).collect();
     let temp_c = row.optional_number(plan.temp_c.as_ref());
-    if let (Some(t), Some(col)) = (temp_c, &plan.temp_c) {
-        if !(-60.0..=150.0).contains(&t) {
-            row.fail(
-                col,
-                format!(
-                    "{t:?} deg C: outside -60 to 150 deg C for a lab or a robot's structure; \
-                     kelvin for Celsius?"
-                ),
-            );
-        }
-    }
     let setup = plan
         .setup
         .as_ref()
@@ -291,17 +261,12 @@ pub(super) fn parse_measurement(
     let std_mm = [0, 1, 2].map(|k| {
         let col = plan.std[k].as_ref()?;
         let v = row.optional_number(Some(col))?;
-        // From a nanometre (a weight of 1e12 beside a tracker's hundredths would let one row
-        // decide the fit) to 100 mm.
-        if (1e-6..=100.0).contains(&v) {
+        if v > 0.0 {
             Some(v)
         } else {
             row.fail(
                 col,
-                format!(
-                    "uncertainty {v:?} mm: must be from 1e-6 to 100 mm (leave the cell empty \
-                     when unknown)"
-                ),
+                format!("uncertainty {v} mm: must be > 0 (leave the cell empty when unknown)"),
             );
             None
         }

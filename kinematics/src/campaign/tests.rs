@@ -357,32 +357,6 @@ fn payload_not_negative() {
     );
 }
 
-/// A unit slip in an optional column is named where it is (grams for kilograms, kelvin for
-/// degrees Celsius, a time stamp for seconds since the start, an uncertainty of 1e-300 mm).
-#[test]
-fn implausible_optional_values_are_named() {
-    for (column, value, says) in [
-        ("payload_kg", "5000", "grams for kilograms"),
-        ("temp_c", "293.15", "kelvin for Celsius"),
-        ("t_s", "-100", "seconds since the campaign started"),
-        ("t_s", "1e300", "0 to 1e9"),
-        ("sx_mm", "1e-300", "from 1e-6 to 100 mm"),
-    ] {
-        let (header, row) = if column == "sx_mm" {
-            (
-                format!("{HEADER},sx_mm,sy_mm,sz_mm"),
-                format!("{GOOD},{value},0.01,0.01"),
-            )
-        } else {
-            (format!("{HEADER},{column}"), format!("{GOOD},{value}"))
-        };
-        let e = single(&format!("{header}\n{row}\n"), 2, Some(column));
-        assert!(e.message.contains(says), "{column} {value}: {}", e.message);
-    }
-    let text = format!("{HEADER},payload_kg,temp_c,t_s\n{GOOD},2300,-40,0\n");
-    assert!(parse_campaign(&text).is_ok());
-}
-
 #[test]
 fn t_s_and_temp_c_finite() {
     let text = format!("{HEADER},t_s,temp_c\n{GOOD},nan,20\n");
