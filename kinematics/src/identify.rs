@@ -825,6 +825,85 @@ impl Uncertainty {
     }
 }
 
+/// The column-normalised error propagation matrix X (eq. 4.54) and the pseudo-inverse of its
+/// normal matrix from the SVD (eq. 4.56), A^-1 = V S^-2 V^T over the directions the data
+/// determine (singular values above 1e-12 of the largest). The identification's uncertainty
+/// and the diagnosis' reference test (`diagnose/reference.rs`) both start from it.
+pub(crate) struct NormalInverse {
+    /// X with each column scaled to unit norm.
+    pub xn: DMatrix<f64>,
+    /// The norms the columns were divided by.
+    pub norms: Vec<f64>,
+    pub a_inv: DMatrix<f64>,
+    /// Singular values of `xn`, in the SVD's order.
+    pub singular_values: DVector<f64>,
+}
+
+impl NormalInverse {
+    pub fn new(x: DMatrix<f64>) -> NormalInverse {
+        let norms: Vec<f64> = x.column_iter().map(|c| c.norm().max(1e-300)).collect();
+        let mut xn = x;
+        for (k, n) in norms.iter().enumerate() {
+            xn.column_mut(k).scale_mut(1.0 / n);
+        }
+        let svd = xn.clone().svd(false, true);
+        let k = norms.len();
+        let mut a_inv = DMatrix::zeros(k, k);
+        if let Some(vt) = &svd.v_t {
+            let smax = svd.singular_values.max();
+            for (idx, &s) in svd.singular_values.iter().enumerate() {
+                if s <= smax * 1e-12 {
+                    continue;
+                }
+                let v = vt.row(idx).transpose();
+                a_inv += (&v * v.transpose()) / (s * s);
+            }
+        }
+        NormalInverse {
+            xn,
+            norms,
+            a_inv,
+            singular_values: svd.singular_values,
+        }
+    }
+
+    /// The encoder noise of each sample carried into position noise, S_i = Jq diag(sq^2)
+    /// Jq^T, and into the normal equations: B = sum X_i^T S_i X_i (normalised) and sum tr S_i.
+    pub fn encoder_term(
+        &self,
+        model: &dyn Model,
+        params: &[f64],
+        samples: &[Sample],
+        enc: &[f64],
+    ) -> (DMatrix<f64>, f64) {
+        let k = self.norms.len();
+        let mut b = DMatrix::zeros(k, k);
+        let mut tr_s = 0.0;
+        if enc.iter().any(|s| *s > 0.0) {
+            for (i, smp) in samples.iter().enumerate() {
+                let s_i = encoder_covariance(model, params, &smp.obs, enc);
+                tr_s += s_i.trace();
+                let xi = self.xn.rows(3 * i, 3);
+                b += xi.transpose() * s_i * xi;
+            }
+        }
+        (b, tr_s)
+    }
+
+    /// The parameter covariance in SI units, with positions of covariance s_c^2 I + S_i:
+    /// the sandwich A^-1 (s_c^2 A + B) A^-1 = s_c^2 A^-1 + A^-1 B A^-1, columns unscaled.
+    pub fn covariance(&self, sigma2: f64, b: &DMatrix<f64>) -> DMatrix<f64> {
+        let mut cov = &self.a_inv * sigma2 + &self.a_inv * b * &self.a_inv;
+        let k = self.norms.len();
+        for a in 0..k {
+            for bb in 0..k {
+                cov[(a, bb)] /= self.norms[a] * self.norms[bb];
+            }
+        }
+        cov
+    }
+}
+
 fn uncertainty(
     model: &dyn Model,
     start: &ParameterSet,
@@ -839,46 +918,17 @@ fn uncertainty(
         .iter()
         .map(|s| (model.position(params, &s.obs) - s.measured).norm_squared())
         .sum();
-    let j = stacked_jacobian(model, params, samples, free);
-    let norms: Vec<f64> = j.column_iter().map(|c| c.norm().max(1e-300)).collect();
-    let mut jn = j;
-    for (k, n) in norms.iter().enumerate() {
-        jn.column_mut(k).scale_mut(1.0 / n);
-    }
-    let svd = jn.clone().svd(false, true);
+    let ni = NormalInverse::new(stacked_jacobian(model, params, samples, free));
     let singular_values: Vec<f64> = {
-        let mut s: Vec<f64> = svd.singular_values.iter().cloned().collect();
+        let mut s: Vec<f64> = ni.singular_values.iter().cloned().collect();
         s.sort_by(|a, b| b.total_cmp(a));
         s
     };
-    // Pseudo-inverse of the normalised normal matrix, A^-1 = V S^-2 V^T.
     let k = free.len();
-    let mut a_inv = DMatrix::zeros(k, k);
-    if let Some(vt) = &svd.v_t {
-        let smax = svd.singular_values.max();
-        for (idx, &s) in svd.singular_values.iter().enumerate() {
-            if s <= smax * 1e-12 {
-                continue;
-            }
-            let v = vt.row(idx).transpose();
-            a_inv += (&v * v.transpose()) / (s * s);
-        }
-    }
-    // Encoder noise carried into position noise per pose, S_i = Jq diag(sq^2) Jq^T. The
-    // positions then have covariance s_c^2 I + S_i; the parameter covariance is the sandwich
-    // A^-1 (s_c^2 A + sum J_i^T S_i J_i) A^-1 = s_c^2 A^-1 + A^-1 B A^-1, and s_c^2 is the
-    // part of the residual the encoders do not explain: E[RSS] = s_c^2 (m - k) + tr((I-H) S).
-    let mut b = DMatrix::zeros(k, k);
-    let mut tr_s = 0.0;
-    if enc.iter().any(|s| *s > 0.0) {
-        for (i, smp) in samples.iter().enumerate() {
-            let s_i = encoder_covariance(model, params, &smp.obs, enc);
-            tr_s += s_i.trace();
-            let ji = jn.rows(3 * i, 3);
-            b += ji.transpose() * s_i * ji;
-        }
-    }
-    let tr_hs = (&a_inv * &b).trace();
+    // s_c^2 is the part of the residual the encoders do not explain:
+    // E[RSS] = s_c^2 (m - k) + tr((I-H) S).
+    let (b, tr_s) = ni.encoder_term(model, params, samples, enc);
+    let tr_hs = (&ni.a_inv * &b).trace();
     let resid_ss = (rss_m2 - (tr_s - tr_hs)).max(0.0);
     let (rep_ss, rep_dof) = replicate_noise(model, params, replicates, enc);
     let sigma2_resid = if dof > 0 { resid_ss / dof as f64 } else { 0.0 };
@@ -888,12 +938,7 @@ fn uncertainty(
     } else {
         0.0
     };
-    let mut cov = &a_inv * sigma2 + &a_inv * &b * &a_inv;
-    for a in 0..k {
-        for bb in 0..k {
-            cov[(a, bb)] /= norms[a] * norms[bb];
-        }
-    }
+    let cov = ni.covariance(sigma2, &b);
     let mut std = vec![None; start.len()];
     for (a, &i) in free.iter().enumerate() {
         std[i] = Some(cov[(a, a)].max(0.0).sqrt() / start.specs[i].unit.to_si());

@@ -440,15 +440,13 @@ fn judge_by_reference(
         .filter(|t| t.p_value < reference::REFERENCE_P)
     {
         verdict.unexplained = true;
-        let p = current.params.si();
-        let ap = reference_accuracy(&current.model, &p, ctx.reference).ap_mean_mm;
         verdict.warnings.push(format!(
             "the {} reference poses deviate from the model kept more than its parameters' \
              uncertainty and the noise allow (AP {:.4} mm where a right model gives about \
              {:.4} mm, p = {:.1e}): something acts there that the identification poses could \
              not show; measure poses near the reference poses, or validate on another \
              campaign (--validate)",
-            t.poses, ap, t.expected_ap_mm, t.p_value
+            t.poses, t.ap_mm, t.expected_ap_mm, t.p_value
         ));
     }
 }

@@ -11,8 +11,8 @@
 //! the per-cycle model points (the AP's vector, KINEMATICS.md) is the sum of two independent
 //! parts:
 //! - the noise of the mean over its n_g cycles, with covariance (s_c^2 I + E_g) / n_g (CMM
-//!   noise s_c per axis, or the file's per-row uncertainty, and E_g the encoders' share
-//!   carried through the joint Jacobian, averaged over the cycles);
+//!   noise s_c per axis, the diagnosis' noise floor, and E_g the encoders' share carried
+//!   through the joint Jacobian, averaged over the cycles);
 //! - the error of the identified parameters carried to the pose, J_g Sigma J_h^T between
 //!   poses g and h, J_g the mean over the cycles of the position Jacobian in the free
 //!   parameters and Sigma the least-squares sandwich of the identification poses' noise,
@@ -26,7 +26,7 @@
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 
 use crate::accuracy::{group_by_pose, Sample};
-use crate::identify::stacked_jacobian;
+use crate::identify::{stacked_jacobian, NormalInverse};
 use crate::model::Model;
 use crate::params::ParameterSet;
 use crate::stats::chi2_sf;
@@ -50,29 +50,17 @@ pub(super) struct ReferenceTest {
     pub p_value: f64,
     /// Reference poses compared.
     pub poses: usize,
+    /// Their AP mean (mm): the mean norm of the deviations tested.
+    pub ap_mm: f64,
     /// Mean over the poses of the expected norm of the deviation for a right model (mm):
     /// sqrt(trace) of each pose's 3 x 3 block of C, averaged.
     pub expected_ap_mm: f64,
 }
 
-/// The noise covariance of one measured position: the file's per-row uncertainty when given,
-/// else the CMM noise `sc` per axis, plus the encoders' share.
-fn sample_covariance(
-    model: &dyn Model,
-    p: &[f64],
-    s: &Sample,
-    sc: f64,
-    enc: &[f64],
-) -> Matrix3<f64> {
-    let cmm = match s.std_m {
-        Some(std) => Matrix3::from_diagonal(&std.component_mul(&std)),
-        None => Matrix3::identity() * (sc * sc),
-    };
-    cmm + encoder_covariance(model, p, &s.obs, enc)
-}
-
 /// The test, or `None` without reference poses, without a noise floor (`sc`), or when the
-/// covariance cannot be formed (no free parameter, a singular C).
+/// covariance cannot be formed (no free parameter, a singular C). Each measured position
+/// has the noise the diagnosis' other tests give it (`left_against_noise`): `sc` per axis
+/// plus the encoders' share.
 pub(super) fn reference_test(
     model: &dyn Model,
     params: &ParameterSet,
@@ -92,36 +80,12 @@ pub(super) fn reference_test(
     if k == 0 {
         return None;
     }
-    // Sigma: the sandwich on the column-normalised X, its pseudo-inverse over the directions
-    // the identification poses determine (as `identify`'s uncertainty).
-    let x = stacked_jacobian(model, &p, identification, &free);
-    let norms: Vec<f64> = x.column_iter().map(|c| c.norm().max(1e-300)).collect();
-    let mut xn = x;
-    for (c, n) in norms.iter().enumerate() {
-        xn.column_mut(c).scale_mut(1.0 / n);
-    }
-    let svd = xn.clone().svd(false, true);
-    let v_t = svd.v_t.as_ref()?;
-    let smax = svd.singular_values.max();
-    let mut a_inv = DMatrix::zeros(k, k);
-    for (i, &s) in svd.singular_values.iter().enumerate() {
-        if s > smax * 1e-12 {
-            let v = v_t.row(i).transpose();
-            a_inv += (&v * v.transpose()) / (s * s);
-        }
-    }
-    let mut meat = DMatrix::zeros(k, k);
-    for (i, s) in identification.iter().enumerate() {
-        let w = sample_covariance(model, &p, s, sc, enc);
-        let xi = xn.rows(3 * i, 3);
-        meat += xi.transpose() * w * xi;
-    }
-    let mut sigma = &a_inv * meat * &a_inv;
-    for a in 0..k {
-        for b in 0..k {
-            sigma[(a, b)] /= norms[a] * norms[b];
-        }
-    }
+    // Sigma: the identification's sandwich (`identify::NormalInverse`, as its uncertainty).
+    let ni = NormalInverse::new(stacked_jacobian(model, &p, identification, &free));
+    let (b, _) = ni.encoder_term(model, &p, identification, enc);
+    let sigma = ni.covariance(sc * sc, &b);
+    let noise =
+        |s: &Sample| Matrix3::identity() * (sc * sc) + encoder_covariance(model, &p, &s.obs, enc);
 
     // The deviations, their Jacobians and their noise, pose by pose.
     let mut d = DVector::<f64>::zeros(3 * g);
@@ -131,7 +95,7 @@ pub(super) fn reference_test(
         let n = cycles.len() as f64;
         let mut mean_meas = Vector3::zeros();
         let mut mean_model = Vector3::zeros();
-        let mut noise = Matrix3::zeros();
+        let mut noise_sum = Matrix3::zeros();
         for s in cycles {
             let (pos, jac) = model.position_jacobian(&p, &s.obs, &free);
             mean_meas += s.measured;
@@ -141,7 +105,7 @@ pub(super) fn reference_test(
                     j[(3 * gi + row, col)] += v[row] / n;
                 }
             }
-            noise += sample_covariance(model, &p, s, sc, enc);
+            noise_sum += noise(s);
         }
         let dev = (mean_meas - mean_model) / n;
         if !dev.iter().all(|v| v.is_finite()) {
@@ -150,7 +114,7 @@ pub(super) fn reference_test(
         d.rows_mut(3 * gi, 3).copy_from(&dev);
         // The mean of n independent cycles: the mean covariance over n.
         c.view_mut((3 * gi, 3 * gi), (3, 3))
-            .copy_from(&(noise / (n * n)));
+            .copy_from(&(noise_sum / (n * n)));
     }
     c += &j * sigma * j.transpose();
     let expected_ap_mm = (0..g)
@@ -162,11 +126,13 @@ pub(super) fn reference_test(
         .sum::<f64>()
         / g as f64
         * 1e3;
+    let ap_mm = (0..g).map(|gi| d.rows(3 * gi, 3).norm()).sum::<f64>() / g as f64 * 1e3;
     let chol = c.cholesky()?;
     let statistic = d.dot(&chol.solve(&d));
     Some(ReferenceTest {
         p_value: chi2_sf(statistic, (3 * g) as f64),
         poses: g,
+        ap_mm,
         expected_ap_mm,
     })
 }
