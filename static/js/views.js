@@ -14,6 +14,15 @@ const f4 = (v) =>
       : v.toFixed(4);
 const norm = (v) => Math.hypot(v[0], v[1], v[2]);
 
+// As the CLI and the HTML report say an exchange (`Exchange::label` in the kinematics crate).
+function exchangeLabel(x) {
+  const what = x.orders_removed
+    ? `order ${x.orders_removed.join(", ")} of ${x.removed}`
+    : x.removed;
+  const bic = `${x.delta_bic >= 0 ? "+" : ""}${x.delta_bic.toFixed(1)}`;
+  return `${what} taken out${x.added ? ` for ${x.added}` : ""} (BIC ${bic}, held-out ${f4(x.heldout_rms_before_mm)} -> ${f4(x.heldout_rms_after_mm)} mm)`;
+}
+
 function card(ctx, title, ...children) {
   return ctx.h("div", { class: "card" }, ctx.h("h2", {}, title), ...children);
 }
@@ -1416,7 +1425,9 @@ export async function diagnosisView(panel, ctx) {
               ? `${s.effect} (together with ${s.together_with})`
               : s.closes
                 ? `${s.effect} (closes the model)`
-                : s.effect,
+                : s.replaces
+                  ? `${s.effect} (in place of ${s.replaces})`
+                  : s.effect,
             s.params,
             s.evidence.delta_bic.toFixed(1),
             s.evidence.p_value.toExponential(2),
@@ -1433,6 +1444,18 @@ export async function diagnosisView(panel, ctx) {
               "p",
               { class: "note", id: "diag-ambiguous" },
               `${ambiguous} step(s) ambiguous: another effect predicts the held-out poses as well, within the cross-validation's scatter; the data cannot tell them apart, and among those that pass every test (in a step that closes the model: among those that close it) the one with the lowest BIC was kept.`,
+            )
+          : null,
+        (r.exchanges || []).length
+          ? ctx.h(
+              "div",
+              { class: "note", id: "diag-exchanges" },
+              ctx.h(
+                "p",
+                {},
+                "After the selection, a model with no more parameters that fits better by the BIC and predicts the held-out poses better took the place of the one kept:",
+              ),
+              ctx.h("ul", {}, ...r.exchanges.map((x) => ctx.h("li", {}, exchangeLabel(x)))),
             )
           : null,
         closing
@@ -1961,6 +1984,10 @@ function drawStiffness(ctx, box, kind, job) {
         `Residual R (eq. 5.56) ${f4(r.residual_before)} before, ${f4(r.residual_after)} after, ${r.iterations} Nelder-Mead iterations, on ${r.source === "given" ? "the load tests sent with the job" : "the eight load cases of Table 9-6"}. Load tests of another arm: the job's "cases" parameter or paracal stiffness identify --cases FILE.`,
       ),
     );
+    if (r.warnings?.length)
+      box.append(
+        ctx.h("p", { class: "note", id: "stiffness-identify-warnings" }, r.warnings.join("; ")),
+      );
     if (cv) box.append(...crossValidationTable(ctx, r, cv));
   } else {
     const grid = ctx.h("div", { class: "grid2" });

@@ -34,6 +34,11 @@
 //!    nothing unexplained (`select::pair_step`, `together_with` on its two steps). Such
 //!    steps have `closes: true`.
 //!
+//!    When the selection stops, each effect kept is taken out or replaced in turn by a
+//!    candidate of no more parameters; a model that fits better by the step's BIC bar and
+//!    predicts the held-out poses better takes its place, and the selection goes on
+//!    ([`exchange`], the report's `exchanges`).
+//!
 //!    Candidates within the cross-validation's scatter of the one kept are its `rivals`
 //!    (the step is `ambiguous`); a swap check after the selection adds what could replace an
 //!    effect kept.
@@ -66,6 +71,7 @@ use crate::runner::Runner;
 use crate::stats::{f_sf, sign_test_p};
 
 mod deletion;
+mod exchange;
 mod fit;
 mod noise;
 mod orders;
@@ -78,6 +84,7 @@ use noise::NoiseFloor;
 use orders::after_selection;
 pub use report::*;
 use rivals::*;
+use select::extend;
 
 /// The error of a diagnosis whose runner was cancelled.
 pub const CANCELLED: &str = "the diagnosis was cancelled";
@@ -252,6 +259,8 @@ struct Selection {
     /// Errors on the validation campaign under `current` (m), with `--validate`.
     validation: Option<Vec<f64>>,
     steps: Vec<Step>,
+    /// Effects taken out after the forward selection (exchange.rs).
+    exchanges: Vec<Exchange>,
     reports: Vec<CandidateReport>,
     /// Candidates that passed every test of some step, kept or not
     /// ([`rivals::taken_up_rivals`]).
@@ -314,28 +323,37 @@ pub fn diagnose(
         cv_resid: before.cv_resid.clone(),
         validation: before.validation.clone(),
         steps: Vec::new(),
+        exchanges: Vec::new(),
         passed: Vec::new(),
         reports,
     };
-    // Each step adds one effect, a pair step two.
-    while sel.steps.len() < opts.max_effects {
-        let budget = opts.max_effects - sel.steps.len();
-        if !select::forward_step(&ctx, &applicable, &noise, noise_floor_mm, budget, &mut sel)? {
+    // Each step adds one effect, a pair step two. After the selection and the checks of
+    // the orders and gain errors, an effect that a model without it (or with another in its
+    // place) beats is taken out, and the selection goes on (exchange.rs); every exchange
+    // lowers the BIC, so the rounds end, and `exchange::MAX_ROUNDS` bounds them.
+    for round in 0.. {
+        while sel.steps.len() < opts.max_effects {
+            let budget = opts.max_effects - sel.steps.len();
+            if !select::forward_step(&ctx, &applicable, &noise, noise_floor_mm, budget, &mut sel)? {
+                break;
+            }
+        }
+        after_selection(
+            &mut sel.steps,
+            &mut sel.current,
+            &mut sel.cv_resid,
+            &mut sel.validation,
+            &applicable,
+            declared,
+            &ctx.base_free,
+            &ctx.data,
+            opts,
+            runner,
+        );
+        if round >= exchange::MAX_ROUNDS || !exchange::exchange(&ctx, &applicable, &mut sel) {
             break;
         }
     }
-    after_selection(
-        &mut sel.steps,
-        &mut sel.current,
-        &mut sel.cv_resid,
-        &mut sel.validation,
-        &applicable,
-        declared,
-        &ctx.base_free,
-        &ctx.data,
-        opts,
-        runner,
-    );
     // A gain error adopted there is an effect added.
     let kept: Vec<String> = sel
         .current
@@ -721,6 +739,7 @@ fn report(
         effect_specs: current.model.effect_specs(),
         effects,
         steps: sel.steps,
+        exchanges: sel.exchanges,
         candidates: sel.reports,
         unexplained: verdict.unexplained,
         unexplained_poses: verdict.poses,
@@ -755,51 +774,6 @@ fn report(
         warnings: verdict.warnings,
         elapsed_ms: 0.0,
     })
-}
-
-/// The effect list with `cand` added, or `None` when it is already there. A transmission
-/// order on a joint that already has a transmission effect joins that effect.
-fn extend(current: &[Effect], cand: &Effect) -> Option<Vec<Effect>> {
-    let mut out = current.to_vec();
-    match cand {
-        Effect::Transmission { joint, orders } => {
-            if let Some(Effect::Transmission { orders: have, .. }) = out
-                .iter_mut()
-                .find(|e| matches!(e, Effect::Transmission { joint: j, .. } if j == joint))
-            {
-                if orders.iter().all(|h| have.contains(h)) {
-                    return None;
-                }
-                let new: Vec<u32> = orders
-                    .iter()
-                    .filter(|h| !have.contains(h))
-                    .cloned()
-                    .collect();
-                have.extend(new);
-                have.sort();
-                return Some(out);
-            }
-            out.push(cand.clone());
-            Some(out)
-        }
-        _ => {
-            if out.iter().any(|e| {
-                std::mem::discriminant(e) == std::mem::discriminant(cand) && same_target(e, cand)
-            }) {
-                return None;
-            }
-            out.push(cand.clone());
-            Some(out)
-        }
-    }
-}
-
-fn same_target(a: &Effect, b: &Effect) -> bool {
-    match (a, b) {
-        (Effect::Scale { joint: x }, Effect::Scale { joint: y })
-        | (Effect::Backlash { joint: x }, Effect::Backlash { joint: y }) => x == y,
-        _ => true,
-    }
 }
 
 fn added_effect_name(current: &[Effect], trial: &[Effect], joints: &[String]) -> String {

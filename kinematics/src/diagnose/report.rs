@@ -170,6 +170,11 @@ pub struct Step {
     /// step by itself (`select::closing_singles`), and on every pair step.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub closes: bool,
+    /// The effect this one took the place of after the forward selection: the model with
+    /// it instead, no more parameters, fits better by the BIC and predicts the held-out
+    /// poses better (`exchange.rs`); its evidence is against the model before the exchange.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub replaces: Option<String>,
 }
 
 /// An effect the step could not tell from the one it kept.
@@ -200,6 +205,52 @@ impl Rival {
             self.effect,
             if self.alongside { ", beside it" } else { "" },
             self.heldout_rms_mm
+        )
+    }
+}
+
+/// An effect, or one harmonic order of a transmission error, taken out after the forward
+/// selection because a model without it (or with another effect in its place, with no
+/// more parameters) fits better by the BIC and predicts the held-out poses better
+/// (`exchange.rs`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Exchange {
+    pub removed: String,
+    /// The harmonic orders taken out of a transmission error kept with others.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub orders_removed: Option<Vec<u32>>,
+    /// The effect that took its place, if any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub added: Option<String>,
+    /// BIC of the model after the exchange less the model's before it (negative).
+    pub delta_bic: f64,
+    /// Cross-validated RMS error before and after, mm.
+    pub heldout_rms_before_mm: f64,
+    pub heldout_rms_after_mm: f64,
+}
+
+impl Exchange {
+    /// How the CLI text and the reports say it: `transmission_phi4 taken out for
+    /// scale_phi4 (BIC -12.3, held-out 0.0571 -> 0.0566 mm)`.
+    pub fn label(&self) -> String {
+        let what = match &self.orders_removed {
+            Some(o) => format!(
+                "order {} of {}",
+                o.iter()
+                    .map(|h| h.to_string())
+                    .collect::<Vec<_>>()
+                    .join(", "),
+                self.removed
+            ),
+            None => self.removed.clone(),
+        };
+        let with = match &self.added {
+            Some(a) => format!(" for {a}"),
+            None => String::new(),
+        };
+        format!(
+            "{what} taken out{with} (BIC {:+.1}, held-out {:.4} -> {:.4} mm)",
+            self.delta_bic, self.heldout_rms_before_mm, self.heldout_rms_after_mm
         )
     }
 }
@@ -286,6 +337,9 @@ pub struct DiagnoseReport {
     /// The effects with their configuration (harmonic orders, reference temperature).
     pub effect_specs: Vec<EffectSpec>,
     pub steps: Vec<Step>,
+    /// Effects taken out or replaced after the forward selection, in order.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub exchanges: Vec<Exchange>,
     pub candidates: Vec<CandidateReport>,
     pub unexplained: bool,
     pub unexplained_poses: Vec<PoseResidual>,

@@ -20,7 +20,6 @@ pub(super) fn adopt_gain_error(
     orders: Vec<u32>,
     joints: &[String],
     data: &Data,
-    cur_bic: f64,
     m: usize,
 ) {
     let tname = Effect::Transmission {
@@ -29,8 +28,33 @@ pub(super) fn adopt_gain_error(
     }
     .name(joints);
     retake_orders(steps, &tname, &orders);
+    if let Some(step) = step_against(
+        before,
+        chosen,
+        Effect::Scale { joint }.name(joints),
+        None,
+        data,
+        m,
+    ) {
+        steps.push(step);
+    }
+}
+
+/// The step that takes the model from `before` to `chosen` outside the forward selection
+/// (a gain error adopted, an effect exchanged), with its evidence against `before`: the BIC
+/// difference, the F test of the extra sum of squares (one degree of freedom when the
+/// parameter count did not grow), the held-out gain, breadth and sign test over every
+/// pose. `None` when either was not cross-validated.
+pub(super) fn step_against(
+    before: &CandidateFit,
+    chosen: &CandidateFit,
+    effect: String,
+    orders: Option<Vec<u32>>,
+    data: &Data,
+    m: usize,
+) -> Option<Step> {
     let (Some(cv), Some(cur_cv)) = (chosen.cv_pose_sq.as_ref(), before.cv_pose_sq.as_ref()) else {
-        return;
+        return None;
     };
     let n = data.poses.len();
     let cur_sum: f64 = cur_cv.iter().sum();
@@ -40,14 +64,14 @@ pub(super) fn adopt_gain_error(
     let fstat =
         ((before.rss - chosen.rss).max(0.0) / dk as f64) / (chosen.rss / dof as f64).max(1e-300);
     let improved = (0..n).filter(|&k| cv[k] < cur_cv[k]).count();
-    steps.push(Step {
-        effect: Effect::Scale { joint }.name(joints),
-        orders: None,
+    Some(Step {
+        effect,
+        orders,
         params: chosen.k.saturating_sub(before.k),
         heldout_rms_mm: cv_rms_mm(sum, data.samples.len()),
         ident_rms_mm: (chosen.rss / data.samples.len() as f64).sqrt() * 1e3,
         evidence: StepEvidence {
-            delta_bic: bic(chosen.rss, m, chosen.k) - cur_bic,
+            delta_bic: bic(chosen.rss, m, chosen.k) - bic(before.rss, m, before.k),
             p_value: f_sf(fstat, dk as f64, dof as f64),
             sign_p_value: sign_test_p(improved, n),
             improved_poses: improved,
@@ -61,7 +85,8 @@ pub(super) fn adopt_gain_error(
         validation_rms_mm: None,
         together_with: None,
         closes: false,
-    });
+        replaces: None,
+    })
 }
 
 /// A trial model fitted; cross-validated too when its BIC is below `cv_below` (a fit
@@ -216,17 +241,7 @@ pub(super) fn transmission_gain_rivals(
             let joint = trials[i].0;
             let orders = trial_orders[i].clone();
             let mut chosen = fits.into_iter().nth(i).flatten().expect("adopted fit");
-            adopt_gain_error(
-                steps,
-                current,
-                &mut chosen,
-                joint,
-                orders,
-                &joints,
-                data,
-                cur_bic,
-                m,
-            );
+            adopt_gain_error(steps, current, &mut chosen, joint, orders, &joints, data, m);
             if let Some(cv_resid) = chosen.cv_resid.take() {
                 *current_cv_resid = cv_resid;
             }

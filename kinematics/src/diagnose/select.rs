@@ -361,6 +361,7 @@ fn keep_pair(
             validation_rms_mm: validation.as_deref().map(|e| rms_of(e) * 1e3),
             together_with: Some(other.clone()),
             closes: true,
+            replaces: None,
         });
     }
     if let Some(v) = validation {
@@ -637,6 +638,7 @@ fn keep(
         validation_rms_mm: kept_scored.validation.as_deref().map(|e| rms_of(e) * 1e3),
         together_with: None,
         closes: false,
+        replaces: None,
     });
     if let Some(v) = &kept_scored.validation {
         sel.validation = Some(v.clone());
@@ -644,4 +646,49 @@ fn keep(
     sel.current = chosen;
     sel.cv_resid = cv_resid;
     Ok(())
+}
+
+/// The effect list with `cand` added, or `None` when it is already there. A transmission
+/// order on a joint that already has a transmission effect joins that effect.
+pub(super) fn extend(current: &[Effect], cand: &Effect) -> Option<Vec<Effect>> {
+    let mut out = current.to_vec();
+    match cand {
+        Effect::Transmission { joint, orders } => {
+            if let Some(Effect::Transmission { orders: have, .. }) = out
+                .iter_mut()
+                .find(|e| matches!(e, Effect::Transmission { joint: j, .. } if j == joint))
+            {
+                if orders.iter().all(|h| have.contains(h)) {
+                    return None;
+                }
+                let new: Vec<u32> = orders
+                    .iter()
+                    .filter(|h| !have.contains(h))
+                    .cloned()
+                    .collect();
+                have.extend(new);
+                have.sort();
+                return Some(out);
+            }
+            out.push(cand.clone());
+            Some(out)
+        }
+        _ => {
+            if out.iter().any(|e| {
+                std::mem::discriminant(e) == std::mem::discriminant(cand) && same_target(e, cand)
+            }) {
+                return None;
+            }
+            out.push(cand.clone());
+            Some(out)
+        }
+    }
+}
+
+fn same_target(a: &Effect, b: &Effect) -> bool {
+    match (a, b) {
+        (Effect::Scale { joint: x }, Effect::Scale { joint: y })
+        | (Effect::Backlash { joint: x }, Effect::Backlash { joint: y }) => x == y,
+        _ => true,
+    }
 }

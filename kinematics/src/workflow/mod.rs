@@ -31,7 +31,7 @@ pub use evaluate::{
 pub use observability::{
     observability_report, ObservabilityReport, ObservabilityRequest, PoseSetReport,
 };
-pub use request::{Request, WorkflowError};
+pub use request::{plain_serde, Request, WorkflowError};
 
 use crate::campaign::Campaign;
 use crate::dataset::{arm_data, ArmData};

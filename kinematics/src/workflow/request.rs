@@ -59,8 +59,76 @@ impl fmt::Display for WorkflowError {
 
 impl std::error::Error for WorkflowError {}
 
+/// A serde or axum message in a client's words: axum's prefix goes, and Rust's type names
+/// become what a JSON client sends (`expected u8` is "expected a whole number from 0 to
+/// 255", `expected struct NewCampaign with 2 elements` is "expected a JSON object").
+pub fn plain_serde(msg: &str) -> String {
+    let mut s = msg.to_string();
+    for prefix in [
+        "Failed to deserialize the JSON body into the target type: ",
+        "Failed to deserialize query string: ",
+    ] {
+        if let Some(rest) = s.strip_prefix(prefix) {
+            s = rest.to_string();
+        }
+    }
+    // `struct Name with N elements` / `struct Name` / `enum Name` / `tuple struct Name`.
+    for kind in ["tuple struct ", "struct variant ", "struct "] {
+        let marker = format!("expected {kind}");
+        while let Some(at) = s.find(&marker) {
+            let tail = &s[at + marker.len()..];
+            let name_end = tail
+                .find(|c: char| !(c.is_alphanumeric() || c == '_'))
+                .unwrap_or(tail.len());
+            let mut end = at + marker.len() + name_end;
+            if let Some(rest) = s[end..].strip_prefix(" with ") {
+                if let Some(el) = rest.find(" element") {
+                    end += " with ".len() + el + " element".len();
+                    if s[end..].starts_with('s') {
+                        end += 1;
+                    }
+                }
+            }
+            s.replace_range(at..end, "expected a JSON object");
+        }
+    }
+    let whole = |lo: &str, hi: &str| format!("a whole number from {lo} to {hi}");
+    let names: [(&str, String); 12] = [
+        ("u8", whole("0", "255")),
+        ("u16", whole("0", "65535")),
+        ("u32", whole("0", "4294967295")),
+        ("u64", "a whole number, 0 or more".into()),
+        ("usize", "a whole number, 0 or more".into()),
+        ("i8", whole("-128", "127")),
+        ("i16", whole("-32768", "32767")),
+        ("i32", whole("-2147483648", "2147483647")),
+        ("i64", "a whole number".into()),
+        ("isize", "a whole number".into()),
+        ("f32", "a number".into()),
+        ("f64", "a number".into()),
+    ];
+    for (ty, words) in names {
+        let marker = format!("expected {ty}");
+        let mut from = 0;
+        while let Some(rel) = s[from..].find(&marker) {
+            let at = from + rel;
+            let end = at + marker.len();
+            let next = s[end..].chars().next();
+            if next.is_some_and(|c| c.is_alphanumeric() || c == '_') {
+                from = end;
+                continue;
+            }
+            let with = format!("expected {words}");
+            s.replace_range(at..end, &with);
+            from = at + with.len();
+        }
+    }
+    s.replace("expected a sequence", "expected a JSON list")
+        .replace("expected a map", "expected a JSON object")
+}
+
 /// Reads a request from JSON, naming the field of a wrong value (`level: invalid type:
-/// string "two", expected u8`) and listing unknown fields.
+/// string "two", expected a whole number from 0 to 255`) and listing unknown fields.
 pub fn request_from_json<T: serde::de::DeserializeOwned>(
     value: serde_json::Value,
     fields: &[&str],
@@ -84,7 +152,7 @@ pub fn request_from_json<T: serde::de::DeserializeOwned>(
     }
     serde_path_to_error::deserialize(value).map_err(|e| {
         let path = e.path().to_string();
-        let inner = e.into_inner().to_string();
+        let inner = plain_serde(&e.into_inner().to_string());
         // The top-level field is what the user names; deeper paths (robot.joints[2].a)
         // stay in the message.
         let field = path.split(['.', '[']).next().unwrap_or("").to_string();
@@ -375,5 +443,32 @@ mod tests {
             parse_effect_list(&names(&["transmission_phi4:3+5"])).unwrap()[0].orders,
             Some(vec![3, 5])
         );
+    }
+
+    #[test]
+    fn serde_messages_lose_rust_type_names() {
+        assert_eq!(
+            plain_serde("Failed to deserialize the JSON body into the target type: invalid length 0, expected struct NewCampaign with 2 elements at line 1 column 2"),
+            "invalid length 0, expected a JSON object at line 1 column 2"
+        );
+        assert_eq!(
+            plain_serde("invalid value: integer `-1`, expected u8"),
+            "invalid value: integer `-1`, expected a whole number from 0 to 255"
+        );
+        assert_eq!(
+            plain_serde("invalid type: string \"5\", expected usize"),
+            "invalid type: string \"5\", expected a whole number, 0 or more"
+        );
+        assert_eq!(
+            plain_serde("invalid type: string \"x\", expected struct RobotDescription"),
+            "invalid type: string \"x\", expected a JSON object"
+        );
+        assert_eq!(
+            plain_serde("invalid type: map, expected a sequence"),
+            "invalid type: map, expected a JSON list"
+        );
+        // Words that merely start like a type name stay.
+        assert_eq!(plain_serde("expected u8x"), "expected u8x");
+        assert_eq!(plain_serde("no type names here"), "no type names here");
     }
 }

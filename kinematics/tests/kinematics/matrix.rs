@@ -503,6 +503,9 @@ fn one_matrix_case() {
             s.rivals.iter().map(|v| v.label()).collect::<Vec<_>>()
         );
     }
+    for x in &r.exchanges {
+        println!("exchange: {}", x.label());
+    }
     println!(
         "AP before {:.4} after {:.4} declared {:.4}; unexplained {}",
         r.before.reference.ap_mean_mm,

@@ -66,7 +66,7 @@ fn field_error<R: Request + std::fmt::Debug>(v: Value) -> (String, String) {
 fn a_wrong_value_names_its_field() {
     let (f, m) = field_error::<IdentifyRequest>(json!({"level": "two"}));
     assert_eq!(f, "level");
-    assert!(m.contains("expected u8"), "{m}");
+    assert!(m.contains("expected a whole number from 0 to 255"), "{m}");
     let (f, m) = field_error::<IdentifyRequest>(json!({"residual": "l3"}));
     assert_eq!(f, "residual");
     assert!(m.contains("'l3' is not one of l2, linf"), "{m}");

@@ -2083,6 +2083,75 @@ fn a_stiffness_value_no_load_test_sees_is_refused() {
     );
 }
 
+/// A value the fit takes 100 times away from its start is named (`RUNAWAY`): three tests
+/// whose displacements the model overstates six to fourteen times, with only drive 4 free,
+/// push it towards rigid (a new user's walk-through: 8.5e4 -> 1.4e13 N m/rad with R hardly
+/// lower, and no word of it). The eight tests of Table 9-6 with the thesis' five values
+/// keep every value within the bound and give no warning.
+#[test]
+fn a_stiffness_value_that_runs_away_is_named() {
+    use kinematics::stiffness::arm::ArmStiffness;
+    use kinematics::stiffness::studies::*;
+    let test =
+        |joints_deg: [f64; 3], d0_fixed, at: &str, force_n, axis: &str, measured_mm| LoadTest {
+            joints_deg,
+            without_link3: at == "joint_a",
+            d0_fixed,
+            at: at.into(),
+            force_n,
+            axis: axis.into(),
+            measured_mm,
+        };
+    let tests = vec![
+        test(
+            [0.0, 90.0, 0.0],
+            false,
+            "tcp",
+            [0.0, 0.0, -100.0],
+            "z",
+            -0.5,
+        ),
+        test(
+            [10.0, 100.0, 10.0],
+            true,
+            "tcp",
+            [100.0, 0.0, 0.0],
+            "x",
+            0.3,
+        ),
+        test(
+            [-10.0, 120.0, 20.0],
+            false,
+            "joint_a",
+            [0.0, 100.0, 0.0],
+            "y",
+            0.2,
+        ),
+    ];
+    let req = StiffnessIdentifyRequest {
+        values: vec!["drive4".into()],
+        cases: Some(tests),
+        iterations: 300,
+        cross_validate: false,
+    };
+    let r = identify_report(&ArmStiffness::default(), &req, &Sequential, &no_progress).unwrap();
+    let v = &r.values[0];
+    assert!(v.identified / v.start > RUNAWAY, "{v:?}");
+    assert!(
+        r.warnings.len() == 1 && r.warnings[0].starts_with("drive4 went from"),
+        "{:?}",
+        r.warnings
+    );
+    let table = identify_report(
+        &ArmStiffness::default(),
+        &StiffnessIdentifyRequest::default(),
+        &Sequential,
+        &no_progress,
+    )
+    .unwrap();
+    assert!(table.warnings.is_empty(), "{:?}", table.values);
+}
+
 #[test]
 fn stiffness_identification_recovers_drives_from_load_tests() {
     use kinematics::stiffness::analysis::ArmParam;

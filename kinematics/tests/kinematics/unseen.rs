@@ -810,3 +810,99 @@ fn a_pair_is_not_tried_beyond_the_effects_allowed() {
     assert!(r.steps.len() <= 1, "{:?}", r.steps);
     assert!(r.steps.iter().all(|s| s.together_with.is_none()));
 }
+
+/// The effects of a varied-study world found, with nothing unexplained and the AP within
+/// 1.3 times the fit with the true structure declared (the matrix' acceptance).
+fn world_found_right(
+    names: &[&str],
+    truth: Vec<TrueEffect>,
+    design: Design,
+    seed: u64,
+) -> kinematics::diagnose::DiagnoseReport {
+    let data = campaign(&World::new(truth.clone()), design, seed);
+    let r = run_diagnosis(&data);
+    let mut found = r.effects.clone();
+    found.sort();
+    let mut expected: Vec<&str> = names.to_vec();
+    expected.sort();
+    assert_eq!(found, expected, "{:?} {:?}", r.steps, r.exchanges);
+    assert!(!r.unexplained, "{:?}", r.warnings);
+    let declared = declared_world_fit_ap(&data, names, &truth);
+    assert!(
+        r.after.reference.ap_mean_mm <= 1.3 * declared,
+        "AP {} against {declared} declared",
+        r.after.reference.ap_mean_mm
+    );
+    r
+}
+
+/// An effect the forward selection kept early is exchanged for one that fits better with no
+/// more parameters (`diagnose/exchange.rs`): the varied study's shuffled gravity at 1.46x
+/// with a gain error of phi4 at 2.2x (seed 8017). The first step kept an order-1
+/// transmission error of phi4, which over phi4's range is nearly its gain error and took up
+/// some of gravity too (BIC 517 below the geometry's, the gain error's 400); gravity came
+/// second, and the gain error never passed beside them. The AP stayed at 0.0142 mm against
+/// 0.0104 mm for the declared truth (1.37x). Replaced, the AP is the declared fit's.
+#[test]
+fn an_effect_kept_early_is_exchanged_for_one_that_fits_better() {
+    let gravity = TrueEffect::Gravity {
+        c1_deg_per_nm: 0.00218784,
+        c4_deg_per_nm: 0.00218784,
+        tilt_deg_per_nm: 0.000437568,
+    };
+    let gain = TrueEffect::Scale {
+        joint: 2,
+        s: 0.0033375,
+    };
+    let r = world_found_right(
+        &["gravity", "scale_phi4"],
+        vec![gravity, gain],
+        Design::Shuffled,
+        8017,
+    );
+    assert!(
+        r.exchanges
+            .iter()
+            .any(|x| x.removed == "transmission_phi4" && x.added.as_deref() == Some("scale_phi4")),
+        "{:?}",
+        r.exchanges
+    );
+    let step = r.steps.iter().find(|s| s.effect == "scale_phi4").unwrap();
+    assert_eq!(step.replaces.as_deref(), Some("transmission_phi4"));
+    assert!(r
+        .exchanges
+        .iter()
+        .all(|x| x.delta_bic < -2.0 && x.heldout_rms_after_mm < x.heldout_rms_before_mm));
+}
+
+/// An effect that the ones added after it take up is taken out: the varied study's shuffled
+/// fourth-order transmission error of phi4 at 0.94x with a gain error of phi1 at 2.3x (seed
+/// 8027). Gravity was kept first (it does part of what the two do), the two came after it,
+/// and beside them gravity no longer earns its three parameters.
+#[test]
+fn an_effect_the_later_ones_take_up_is_taken_out() {
+    let transmission = TrueEffect::Transmission {
+        joint: 2,
+        order: 4,
+        a_deg: -0.0233985,
+        b_deg: 0.0140391,
+    };
+    let gain = TrueEffect::Scale {
+        joint: 1,
+        s: -0.00338712,
+    };
+    let r = world_found_right(
+        &["transmission_phi4", "scale_phi1"],
+        vec![transmission, gain],
+        Design::Shuffled,
+        8027,
+    );
+    assert!(
+        r.exchanges
+            .iter()
+            .any(|x| x.removed == "gravity" && x.added.is_none()),
+        "{:?}",
+        r.exchanges
+    );
+    assert!(r.steps.iter().all(|s| s.effect != "gravity"));
+}

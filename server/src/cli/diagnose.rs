@@ -19,7 +19,10 @@ pub struct DiagnoseArgs {
     /// Try only these candidate effects, comma separated (default: the whole library).
     #[arg(long, value_name = "NAMES")]
     pub only: Option<String>,
-    /// CMM noise per axis in mm, when known (default: estimated from repeated cycles).
+    /// CMM noise per axis in mm, when known (default: estimated from repeated cycles). It
+    /// sets the noise floor that judges what is left unexplained (overall and per pose); it
+    /// does not change which effects are kept: the selection compares models with each
+    /// other (BIC, F test, cross-validation) on the data's own scatter.
     #[arg(long)]
     pub cmm_noise_mm: Option<f64>,
     /// Cross-validation folds (by pose).
@@ -140,6 +143,14 @@ fn text(r: &DiagnoseReport) -> String {
             s.push_str(&step_lines(i, st));
         }
     }
+    if !r.exchanges.is_empty() {
+        s.push_str(
+            "\nafter the selection (a model with no more parameters that fits better by the BIC and predicts the held-out poses better):\n",
+        );
+        for x in &r.exchanges {
+            s.push_str(&format!("      {}\n", x.label()));
+        }
+    }
     s.push_str("\n                       nominal     before      after   (mm)\n");
     let row =
         |label: &str, a: f64, b: f64, c: f64| format!("{label:<22} {a:>9.4}  {b:>9.4}  {c:>9.4}\n");
@@ -227,6 +238,11 @@ fn step_lines(i: usize, st: &Step) -> String {
         st.evidence.delta_bic,
         st.evidence.p_value
     ));
+    if let Some(w) = &st.replaces {
+        out.push_str(&format!(
+            "      in place of {w}: the model with it instead fits better by the BIC and predicts the held-out poses better (the evidence is against the model with {w})\n"
+        ));
+    }
     if let Some(w) = &st.together_with {
         out.push_str(&format!(
             "      added together with {w}: neither passes the tests alone, the two leave nothing unexplained against the noise floor the selection started from (the evidence is the pair's)\n"

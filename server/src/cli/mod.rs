@@ -233,8 +233,12 @@ impl std::fmt::Display for CliError {
 static INPUTS: std::sync::Mutex<Vec<PathBuf>> = std::sync::Mutex::new(Vec::new());
 
 pub fn read_text(path: &Path) -> Result<String, CliError> {
-    let bytes = std::fs::read(path)
-        .map_err(|e| CliError::input(format!("cannot read {}: {e}", path.display())))?;
+    let bytes = if path == Path::new("-") {
+        read_stdin()?
+    } else {
+        std::fs::read(path)
+            .map_err(|e| CliError::input(format!("cannot read {}: {e}", path.display())))?
+    };
     if let (Ok(c), Ok(mut inputs)) = (path.canonicalize(), INPUTS.lock()) {
         inputs.push(c);
     }
@@ -256,16 +260,38 @@ pub fn read_text(path: &Path) -> Result<String, CliError> {
     })
 }
 
+/// Standard input, for a file named `-` (`paracal simulate | paracal identify -`); it can be
+/// read once per command.
+fn read_stdin() -> Result<Vec<u8>, CliError> {
+    use std::io::Read;
+    static READ: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+    if READ.swap(true, std::sync::atomic::Ordering::SeqCst) {
+        return Err(CliError::input(
+            "'-' (standard input) is named twice: it can be read once; give the other as a file",
+        ));
+    }
+    let mut bytes = Vec::new();
+    std::io::stdin()
+        .read_to_end(&mut bytes)
+        .map_err(|e| CliError::input(format!("cannot read standard input: {e}")))?;
+    Ok(bytes)
+}
+
 /// Reads a calibration file (the JSON of `identify`, or the `--out` file of `identify` or
 /// `diagnose`), naming line and column when it is not one.
 pub fn read_calibration(path: &Path) -> Result<kinematics::report::CalibrationFile, CliError> {
     let text = read_text(path)?;
     serde_json::from_str(&text).map_err(|e| {
+        // serde_json puts the place at the end of its message; it is given once, up front.
+        let place = format!(" at line {} column {}", e.line(), e.column());
+        let message = e.to_string();
+        let message = message.strip_suffix(&place).unwrap_or(&message);
         CliError::input(format!(
-            "{}: not a calibration file (line {}, column {}: {e})",
+            "{}: not a calibration file (line {}, column {}: {})",
             path.display(),
             e.line(),
-            e.column()
+            e.column(),
+            kinematics::workflow::plain_serde(message)
         ))
     })
 }

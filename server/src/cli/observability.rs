@@ -19,7 +19,10 @@ pub struct ObservabilityArgs {
     /// Number of poses to propose (default: as many as analysed).
     #[arg(long)]
     pub select: Option<usize>,
-    /// Number of workspace grid candidates to choose from.
+    /// Workspace grid candidates to choose from, at least: the grid is the smallest k x k x k
+    /// lattice of joint angles with this many points inside the workspace, so the report's
+    /// count is a little higher (2310 for 2000). A serial robot's candidates are the
+    /// campaign's own poses.
     #[arg(long, default_value_t = 2000)]
     pub candidates: usize,
     /// Minimum distance between proposed TCP positions, mm (0: no limit).

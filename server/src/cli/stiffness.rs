@@ -604,6 +604,9 @@ fn identify(a: IdentifyArgs) -> Result<(), CliError> {
     if let Some(cv) = &r.cross_validation {
         out!("{}", cross_validation_text(cv));
     }
+    for w in &r.warnings {
+        eprintln!("warning: {w}");
+    }
     Ok(())
 }
 

@@ -186,6 +186,8 @@ impl From<tokio::task::JoinError> for ApiError {
     }
 }
 
+pub use kinematics::workflow::plain_serde;
+
 impl From<JsonRejection> for ApiError {
     /// axum's own JSON errors are plain text; this gives them the API's shape and status.
     fn from(r: JsonRejection) -> Self {
@@ -193,12 +195,13 @@ impl From<JsonRejection> for ApiError {
             JsonRejection::MissingJsonContentType(_) => ApiError::unsupported_media_type(
                 "send the body as JSON with Content-Type: application/json",
             ),
-            JsonRejection::JsonSyntaxError(e) => {
-                ApiError::bad_request(format!("the body is not valid JSON: {}", e.body_text()))
-            }
+            JsonRejection::JsonSyntaxError(e) => ApiError::bad_request(format!(
+                "the body is not valid JSON: {}",
+                plain_serde(&e.body_text())
+            )),
             JsonRejection::JsonDataError(e) => ApiError::unprocessable(format!(
                 "the JSON does not fit this request: {}",
-                e.body_text()
+                plain_serde(&e.body_text())
             )),
             JsonRejection::BytesRejection(e) => {
                 if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
@@ -229,13 +232,13 @@ impl From<PathRejection> for ApiError {
                 ));
             }
         }
-        ApiError::bad_request(format!("bad path: {}", r.body_text()))
+        ApiError::bad_request(format!("bad path: {}", plain_serde(&r.body_text())))
     }
 }
 
 impl From<QueryRejection> for ApiError {
     fn from(r: QueryRejection) -> Self {
-        ApiError::bad_request(format!("bad query string: {}", r.body_text()))
+        ApiError::bad_request(format!("bad query string: {}", plain_serde(&r.body_text())))
     }
 }
 

@@ -182,7 +182,8 @@ fn pick_arm(
 // Helpers shared by every kind module (`kinds_*.rs`).
 
 /// The value of `key` in a client's parameters (absent or null: None); an error names the
-/// field (`level: invalid type: string "two", expected u8`).
+/// field in a client's words (`level: invalid type: string "two", expected a whole number
+/// from 0 to 255`).
 pub(super) fn param<T: DeserializeOwned>(
     params: &Map<String, Value>,
     key: &str,
@@ -191,7 +192,7 @@ pub(super) fn param<T: DeserializeOwned>(
         None | Some(Value::Null) => Ok(None),
         Some(v) => serde_json::from_value(v.clone())
             .map(Some)
-            .map_err(|e| format!("{key}: {e}")),
+            .map_err(|e| format!("{key}: {}", super::error::plain_serde(&e.to_string()))),
     }
 }
 

@@ -28,9 +28,8 @@ fn read_system(p: &Map<String, Value>) -> Result<SystemSpec, String> {
             }
             builtin_spec(arms)
         }
-        Some(v) => {
-            serde_json::from_value::<SystemSpec>(v.clone()).map_err(|e| format!("system: {e}"))?
-        }
+        Some(v) => serde_json::from_value::<SystemSpec>(v.clone())
+            .map_err(|e| format!("system: {}", super::error::plain_serde(&e.to_string())))?,
     };
     System::new(spec.clone()).map_err(|e| e.to_string())?;
     Ok(spec)

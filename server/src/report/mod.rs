@@ -426,7 +426,10 @@ fn diagnosis_section(d: &DiagnoseReport) -> String {
                 ),
                 (None, true) => " (leaves nothing unexplained; fails the breadth or sign test)".into(),
                 (None, false) => String::new(),
-            },
+            } + &st.replaces.as_ref().map_or(String::new(), |w| format!(
+                " (in place of {}: fits better by the BIC and predicts the held-out poses better)",
+                esc(w)
+            )),
             st.params,
             num(&format!("steps[{k}].heldout_rms_mm"), st.heldout_rms_mm),
             num(&format!("steps[{k}].evidence.delta_bic"), st.evidence.delta_bic),
@@ -441,6 +444,16 @@ fn diagnosis_section(d: &DiagnoseReport) -> String {
         s.push_str("<tr><td colspan=\"9\">No effect passed the tests.</td></tr>");
     }
     s.push_str("</table>");
+    if !d.exchanges.is_empty() {
+        s.push_str("<p>After the selection, a model with no more parameters that fits better by the BIC and predicts the held-out poses better took the place of the one kept:</p><ul>");
+        for (k, x) in d.exchanges.iter().enumerate() {
+            s.push_str(&format!(
+                "<li data-field=\"exchanges[{k}]\">{}</li>",
+                esc(&x.label())
+            ));
+        }
+        s.push_str("</ul>");
+    }
     if let Some(v) = &d.validation {
         s.push_str(&format!(
             "<p>Validation on {} ({} poses, {}): RMS {:.4} mm geometry alone, {:.4} mm with the effects.</p>",

@@ -92,6 +92,39 @@ pub struct StiffnessIdentifyReport {
     /// With `cross_validate`: each test predicted from the values identified without it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub cross_validation: Option<CrossValidation>,
+    /// Values the fit took more than [`RUNAWAY`] times (or less than its inverse) their
+    /// start: the tests hardly hold them there.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub warnings: Vec<String>,
+}
+
+/// A value identified more than this factor away from its start has run away: a joint or
+/// element made 100 times stiffer (or softer) than the drawings say is not a calibration of
+/// it but a sign that the tests do not load it (near-rigid, its share of every test near
+/// zero) or that a compliance the model lacks is being put into it. In the thesis' own fit
+/// of Table 9-6 the values stay within a few times their Table 9-4 starts.
+pub const RUNAWAY: f64 = 100.0;
+
+/// The warnings for values that ran away ([`RUNAWAY`]).
+fn runaway_warnings(values: &[IdentifiedStiffness]) -> Vec<String> {
+    values
+        .iter()
+        .filter(|v| {
+            let ratio = v.identified / v.start;
+            v.start != 0.0 && !(1.0 / RUNAWAY..=RUNAWAY).contains(&ratio.abs())
+        })
+        .map(|v| {
+            format!(
+                "{} went from {:.4e} to {:.4e} {} ({:.1e} times its start): the load tests hardly \
+                 hold it there; fix it (leave it out of the values) or add tests that load it",
+                v.name,
+                v.start,
+                v.identified,
+                v.unit,
+                v.identified / v.start
+            )
+        })
+        .collect()
 }
 
 /// Leave-one-out cross-validation of the identification: for each test the values are
@@ -371,6 +404,16 @@ pub fn identify_report(
     } else {
         None
     };
+    let values: Vec<IdentifiedStiffness> = params
+        .iter()
+        .map(|p| IdentifiedStiffness {
+            name: p.name().into(),
+            unit: p.unit().into(),
+            start: p.get(a),
+            identified: p.get(&fit.arm),
+        })
+        .collect();
+    let warnings = runaway_warnings(&values);
     Ok(StiffnessIdentifyReport {
         source: if req.cases.is_some() {
             "given"
@@ -378,15 +421,7 @@ pub fn identify_report(
             "table_9_6"
         }
         .into(),
-        values: params
-            .iter()
-            .map(|p| IdentifiedStiffness {
-                name: p.name().into(),
-                unit: p.unit().into(),
-                start: p.get(a),
-                identified: p.get(&fit.arm),
-            })
-            .collect(),
+        values,
         cases: cases
             .iter()
             .enumerate()
@@ -401,6 +436,7 @@ pub fn identify_report(
         residual_after: fit.residual,
         iterations: fit.iterations,
         cross_validation,
+        warnings,
     })
 }
 

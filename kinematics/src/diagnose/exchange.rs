@@ -1,0 +1,211 @@
+//! Sequential replacement after the forward selection (A. J. Miller, *Subset Selection in
+//! Regression*, 2nd ed., Chapman & Hall 2002, section 3.5; M. A. Efroymson's stepwise
+//! regression, 1960, takes out a variable that no longer earns its place beside those added
+//! after it).
+//!
+//! The forward selection adds what helps most at each step, against the model of that
+//! step. An effect added early can take up part of one the arm has and stand in for it: in
+//! the varied study (docs/diagnosis-matrix.md, fifteenth session) an order-1 transmission
+//! error of phi4, which over phi4's range is nearly its gain error, was kept before gravity
+//! where the arm has gravity and the gain error; and gravity was kept first where the arm
+//! has a transmission error of phi4 and a gain error of phi1, which together do what it did.
+//!
+//! So once the selection stops, each effect kept is taken out in turn: alone, one harmonic
+//! order at a time for a transmission error with several, and replaced by each other
+//! candidate. A trial with no more parameters than the model kept replaces it when it fits
+//! better by the BIC, by the forward step's `bic_threshold`, and predicts the held-out poses better (and is no
+//! worse on a validation campaign): the lowest BIC of those. The forward selection then goes
+//! on from the new model. No exchange adds a parameter: an effect that brings more must pass
+//! every test of a forward step, which guards against fitting the grid's surface.
+
+use super::*;
+
+/// The BIC an exchange must get below: the drop it must bring is the forward step's, `bic_threshold` (10, "very
+/// strong" on the scale of R. E. Kass, A. E. Raftery, "Bayes factors", JASA 90, 1995): an
+/// exchange overturns a choice the selection made on that evidence. At 2 (the orders'
+/// [`orders::MARGIN`]) gravity was swapped for an order-1 transmission error on the
+/// strength of its one parameter fewer (BIC 3.7 to 5.1 lower, held-out error 0.6 to 2.8 %
+/// lower) where the world has gravity: the AP of the matrix' ISO gravity +
+/// `transmission_phi1` seed 1276 went from 0.0187 to 0.0224 mm (docs/diagnosis-matrix.md,
+/// fifteenth session).
+fn below(ctx: &Context, cur_bic: f64) -> f64 {
+    cur_bic + ctx.opts.bic_threshold
+}
+
+/// Rounds of selection and exchange at most. Every exchange lowers the BIC, so the rounds
+/// cannot cycle; the bound keeps a pathological campaign's run time in reach.
+pub(super) const MAX_ROUNDS: usize = 3;
+
+/// One trial: what it takes out and puts in, and the effects it fits.
+struct Trial {
+    removed: String,
+    orders_removed: Option<Vec<u32>>,
+    added: Option<Effect>,
+    effects: Vec<Effect>,
+}
+
+/// Tries every exchange of the model kept ([module docs](self)); adopts the best one that
+/// beats it and returns whether one was adopted.
+pub(super) fn exchange(ctx: &Context, applicable: &[Effect], sel: &mut Selection) -> bool {
+    let Some(cur_cv) = sel.current.cv_pose_sq.clone() else {
+        return false;
+    };
+    let trials = trials(ctx, applicable, &sel.current);
+    if trials.is_empty() {
+        return false;
+    }
+    let m = ctx.m;
+    let cur_bic = bic(sel.current.rss, m, sel.current.k);
+    let warm_specs = sel.current.model.parameters().to_vec();
+    let warm_vals = sel.current.params.values.clone();
+    let evaluate = |i: usize| -> Option<CandidateFit> {
+        let model = Augmented::new_on(ctx.declared, trials[i].effects.clone()).ok()?;
+        fit_then_cv(
+            model,
+            (&warm_specs, &warm_vals),
+            &ctx.base_free,
+            &ctx.data,
+            below(ctx, cur_bic),
+        )
+    };
+    let fits = run_fits(ctx.runner, trials.len(), &evaluate);
+    if ctx.runner.cancelled() {
+        return false;
+    }
+    let Some(i) = best_passing(&fits, m, below(ctx, cur_bic), &cur_cv) else {
+        return false;
+    };
+    let Some(there) = validation_allows(ctx.opts, &sel.validation, fits[i].as_ref()) else {
+        return false;
+    };
+    let mut chosen = fits.into_iter().nth(i).flatten().expect("adopted fit");
+    adopt(ctx, &trials[i], &mut chosen, sel, m);
+    if let Some(e) = there {
+        sel.validation = Some(e);
+    }
+    true
+}
+
+/// The exchanges of the model `current`: each effect taken out, each of a multi-order
+/// transmission error's orders taken out, and each effect replaced by a candidate not kept,
+/// of at most the model's parameter count.
+fn trials(ctx: &Context, applicable: &[Effect], current: &CandidateFit) -> Vec<Trial> {
+    let effects = current.model.effects().to_vec();
+    let joints = &ctx.joints;
+    let names: Vec<String> = effects.iter().map(|e| e.name(joints)).collect();
+    let size = |t: &[Effect]| {
+        Augmented::new_on(ctx.declared, t.to_vec())
+            .map(|m| m.parameters().len())
+            .unwrap_or(usize::MAX)
+    };
+    let now = current.model.parameters().len();
+    let mut out: Vec<Trial> = Vec::new();
+    for (pos, e) in effects.iter().enumerate() {
+        let removed = e.name(joints);
+        let mut without = effects.clone();
+        without.remove(pos);
+        if let Effect::Transmission { joint, orders } = e {
+            if orders.len() > 1 {
+                for h in orders {
+                    let mut t = effects.clone();
+                    t[pos] = Effect::Transmission {
+                        joint: *joint,
+                        orders: orders.iter().copied().filter(|o| o != h).collect(),
+                    };
+                    out.push(Trial {
+                        removed: removed.clone(),
+                        orders_removed: Some(vec![*h]),
+                        added: None,
+                        effects: t,
+                    });
+                }
+            }
+        }
+        for c in applicable {
+            // Another order of the same transmission error is `orders.rs`' change.
+            if names.contains(&c.name(joints)) {
+                continue;
+            }
+            if let Some(t) = extend(&without, c).filter(|t| size(t) <= now) {
+                out.push(Trial {
+                    removed: removed.clone(),
+                    orders_removed: None,
+                    added: Some(c.clone()),
+                    effects: t,
+                });
+            }
+        }
+        out.push(Trial {
+            removed,
+            orders_removed: None,
+            added: None,
+            effects: without,
+        });
+    }
+    out
+}
+
+/// The selection after `trial` was adopted: the steps of what it took out go (or a
+/// transmission error's first step takes its remaining orders), what it put in is one more
+/// step with its evidence against the model before, which `replaces` the effect taken out.
+fn adopt(ctx: &Context, trial: &Trial, chosen: &mut CandidateFit, sel: &mut Selection, m: usize) {
+    let joints = &ctx.joints;
+    let n = ctx.identification.len();
+    let before_rms = cv_rms_mm(sel.current.cv_pose_sq.iter().flatten().sum(), n);
+    let after_rms = cv_rms_mm(chosen.cv_pose_sq.iter().flatten().sum(), n);
+    match &trial.orders_removed {
+        Some(_) => {
+            let kept = chosen
+                .model
+                .effects()
+                .iter()
+                .find(|e| e.name(joints) == trial.removed);
+            if let Some(Effect::Transmission { orders, .. }) = kept {
+                retake_orders(&mut sel.steps, &trial.removed, orders);
+            }
+        }
+        None => sel.steps.retain(|s| s.effect != trial.removed),
+    }
+    let added = trial.added.as_ref().map(|e| e.name(joints));
+    if let Some(a) = &trial.added {
+        let orders = match a {
+            Effect::Transmission { orders, .. } => Some(orders.clone()),
+            _ => None,
+        };
+        let name = a.name(joints);
+        let prefix = format!("{name}.");
+        let own = chosen
+            .params
+            .specs
+            .iter()
+            .zip(&chosen.params.free)
+            .filter(|(spec, free)| **free && spec.name.starts_with(&prefix))
+            .count();
+        if let Some(mut step) = step_against(&sel.current, chosen, name, orders, &ctx.data, m) {
+            // Its own parameters: the model's count may have fallen with the exchange.
+            step.params = own;
+            step.replaces = Some(trial.removed.clone());
+            sel.steps.push(step);
+        }
+    }
+    for r in sel.reports.iter_mut() {
+        if trial.orders_removed.is_none() && r.effect == trial.removed {
+            r.added = false;
+        }
+        if added.as_deref() == Some(r.effect.as_str()) {
+            r.added = true;
+        }
+    }
+    sel.exchanges.push(Exchange {
+        removed: trial.removed.clone(),
+        orders_removed: trial.orders_removed.clone(),
+        added,
+        delta_bic: bic(chosen.rss, m, chosen.k) - bic(sel.current.rss, m, sel.current.k),
+        heldout_rms_before_mm: before_rms,
+        heldout_rms_after_mm: after_rms,
+    });
+    if let Some(cv_resid) = chosen.cv_resid.take() {
+        sel.cv_resid = cv_resid;
+    }
+    std::mem::swap(&mut sel.current, chosen);
+}
