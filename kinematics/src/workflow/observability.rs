@@ -9,6 +9,10 @@ use crate::observability::{observability, select_poses, Observability, SelectOpt
 use crate::paragrip::{boundary_poses_deg, Workspace};
 use crate::params::ParameterSet;
 
+/// The largest minimum distance between proposed poses: DATA.md bounds a TCP position to
+/// 5000 mm from the origin, so no two are further apart than this.
+pub const MAX_MIN_DISTANCE_MM: f64 = 10_000.0;
+
 /// One pose set with its observability.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct PoseSetReport {
@@ -110,10 +114,13 @@ impl ObservabilityRequest {
         if self.candidates == 0 || self.candidates > 200_000 {
             return Err(WorkflowError::field("candidates", "between 1 and 200000"));
         }
-        if !(self.min_distance_mm.is_finite() && self.min_distance_mm >= 0.0) {
+        if !(self.min_distance_mm.is_finite()
+            && (0.0..=MAX_MIN_DISTANCE_MM).contains(&self.min_distance_mm))
+        {
             return Err(WorkflowError::field(
                 "min_distance_mm",
-                "a non-negative number",
+                "between 0 and 10000 mm (two TCP positions within DATA.md's 5000 mm of the \
+                 origin are at most that far apart)",
             ));
         }
         self.model_choice().build()
@@ -142,8 +149,10 @@ pub fn observability_report(
     if columns.is_empty() {
         return Err("all parameters are fixed".into());
     }
-    if !(req.min_distance_mm.is_finite() && req.min_distance_mm >= 0.0) {
-        return Err("min_distance_mm must be a non-negative number".into());
+    if !(req.min_distance_mm.is_finite()
+        && (0.0..=MAX_MIN_DISTANCE_MM).contains(&req.min_distance_mm))
+    {
+        return Err("min_distance_mm: between 0 and 10000 mm".into());
     }
     if req.candidates == 0 || req.candidates > 200_000 {
         return Err("candidates: between 1 and 200000".into());

@@ -281,13 +281,16 @@ pub fn start_parameters(
     }
     for (field, list) in [("free", free), ("fix", fix)] {
         parse_name_list(&list.join(","), &set).map_err(|e| {
+            // An unknown name's error lists the parameters already: name the model there.
+            let text = e.to_string();
+            let own = format!("the {} model has", model.name());
             WorkflowError::field(
                 field,
-                format!(
-                    "{e} (the {} model has {})",
-                    model.name(),
-                    set.names().join(", ")
-                ),
+                if text.contains("this model has") {
+                    text.replace("this model has", &own)
+                } else {
+                    format!("{text} ({own} {})", set.names().join(", "))
+                },
             )
         })?;
     }

@@ -138,9 +138,19 @@ fn text(r: &DiagnoseReport) -> String {
     if r.steps.is_empty() {
         s.push_str("\nno effect added: nothing improves the held-out error significantly\n");
     } else {
-        s.push_str("\nstep  effect                 params  held-out rms   ident rms    delta BIC   p value\n");
+        let w = r
+            .steps
+            .iter()
+            .map(|st| step_name(st).chars().count())
+            .max()
+            .unwrap_or(0)
+            .max(22);
+        s.push_str(&format!(
+            "\nstep  {:<w$} params  held-out rms   ident rms    delta BIC   p value\n",
+            "effect"
+        ));
         for (i, st) in r.steps.iter().enumerate() {
-            s.push_str(&step_lines(i, st));
+            s.push_str(&step_lines(i, st, w));
         }
     }
     if !r.exchanges.is_empty() {
@@ -215,23 +225,29 @@ fn text(r: &DiagnoseReport) -> String {
 
 /// One step of the selection as text: its row, then what it was kept with or despite, the
 /// orders that fit nearly as well, and its rivals.
-fn step_lines(i: usize, st: &Step) -> String {
-    let mut out = String::new();
-    let name = match &st.orders {
+/// A step's effect with its harmonic orders: `transmission_phi4 (order 3)`.
+fn step_name(st: &Step) -> String {
+    match &st.orders {
         Some(o) => format!(
-            "{} (orders {})",
+            "{} (order{} {})",
             st.effect,
+            if o.len() == 1 { "" } else { "s" },
             o.iter()
                 .map(|h| h.to_string())
                 .collect::<Vec<_>>()
                 .join(",")
         ),
         None => st.effect.clone(),
-    };
+    }
+}
+
+/// `w`: the width of the effect column.
+fn step_lines(i: usize, st: &Step, w: usize) -> String {
+    let mut out = String::new();
     out.push_str(&format!(
-        "{:>4}  {:<22} {:>6}  {:>9.4} mm  {:>8.4} mm  {:>10.1}  {:>8.1e}\n",
+        "{:>4}  {:<w$} {:>6}  {:>9.4} mm  {:>8.4} mm  {:>10.1}  {:>8.1e}\n",
         i + 1,
-        name,
+        step_name(st),
         st.params,
         st.heldout_rms_mm,
         st.ident_rms_mm,
@@ -272,9 +288,14 @@ fn step_lines(i: usize, st: &Step) -> String {
     if st.ambiguous {
         let rivals: Vec<String> = st.rivals.iter().map(|r| r.label()).collect();
         out.push_str(&format!(
-            "      ambiguous: {} predict the held-out poses as well, within the \
+            "      ambiguous: {} {} the held-out poses as well, within the \
              cross-validation's scatter\n",
-            rivals.join(", ")
+            rivals.join("; "),
+            if rivals.len() == 1 {
+                "predicts"
+            } else {
+                "predict"
+            }
         ));
     }
     out

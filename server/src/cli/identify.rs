@@ -77,14 +77,26 @@ fn identify_text(r: &IdentifyReport) -> String {
         r.solver.iterations,
         r.elapsed_ms
     ));
-    s.push_str("parameter        value          std   unit\n");
+    // The name column as wide as the longest name (effect parameters such as
+    // `transmission_phi4.a3` are longer than the geometry's).
+    let w = r
+        .parameters
+        .iter()
+        .map(|p| p.name.chars().count())
+        .max()
+        .unwrap_or(0)
+        .max(10);
+    s.push_str(&format!(
+        "{:<w$} {:>12} {:>12}   unit\n",
+        "parameter", "value", "std"
+    ));
     for p in &r.parameters {
         let std = match p.std {
             Some(v) => format!("{v:12.5}"),
             None => format!("{:>12}", "fixed"),
         };
         s.push_str(&format!(
-            "{:<10} {:>12.5} {} {}\n",
+            "{:<w$} {:>12.5} {} {}\n",
             p.name,
             p.value,
             std,

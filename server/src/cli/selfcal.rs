@@ -182,13 +182,14 @@ fn run_identify(a: IdentifyArgs) -> Result<(), CliError> {
 
 fn identify_summary(r: &SelfcalIdentifyReport) -> String {
     let mut s = format!(
-        "self-calibration of {} ({} poses, {}), R_sc {:.5} (R_alpha {:.4} deg, R_TCP {:.6} m)\n",
+        "self-calibration of {} ({} poses, {}), R_sc {:.5} (R_alpha {:.4} deg, R_TCP {:.3} mm; \
+         R_sc = R_alpha / 9 + R_TCP in m, eq. 6.34)\n",
         r.system,
         r.poses,
         r.solver.as_str(),
         r.residual.r_sc,
         r.residual.r_alpha_deg,
-        r.residual.r_tcp_m
+        r.residual.r_tcp_m * 1e3
     );
     s.push_str("arm  plane   u, v nominal (mm)      u, v identified (mm)         dalpha_R (deg)\n");
     for a in &r.arms {

@@ -540,10 +540,13 @@ fn identify(a: IdentifyArgs) -> Result<(), CliError> {
     }
     if let Some(path) = &a.cases {
         let text = read_text(path)?;
-        req.cases = Some(
-            serde_json::from_str(&text)
-                .map_err(|e| CliError::input(format!("{}: {e}", path.display())))?,
-        );
+        req.cases = Some(serde_json::from_str(&text).map_err(|e| {
+            CliError::input(format!(
+                "{}: {}",
+                path.display(),
+                kinematics::workflow::plain_serde(&e.to_string())
+            ))
+        })?);
     }
     req.validate().map_err(|e| {
         let flag = e.split(':').next().unwrap_or("");

@@ -48,6 +48,14 @@ impl Engine {
         match scheme {
             "sqlite" => Ok(Engine::Sqlite),
             "postgres" | "postgresql" => Ok(Engine::Postgres),
+            // A plain path is most likely a SQLite file: say how to name it, rather than
+            // guess (a path may hold a colon).
+            _ if !url.contains("://") => anyhow::bail!(
+                "bad database URL '{}': it must start with sqlite: or postgres: (for a SQLite \
+                 file at that path: sqlite://{})",
+                redact(url),
+                url
+            ),
             _ => anyhow::bail!(
                 "bad database URL '{}': it must start with sqlite: or postgres:",
                 redact(url)
