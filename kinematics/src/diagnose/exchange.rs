@@ -79,8 +79,11 @@ pub(super) fn exchange(ctx: &Context, applicable: &[Effect], sel: &mut Selection
         return false;
     };
     let mut chosen = fits.into_iter().nth(i).flatten().expect("adopted fit");
-    adopt(ctx, &trials[i], &mut chosen, sel, m);
+    let stepped = adopt(ctx, &trials[i], &mut chosen, sel, m);
     if let Some(e) = there {
+        if let Some(step) = sel.steps.last_mut().filter(|_| stepped) {
+            step.validation_rms_mm = Some(rms_of(&e) * 1e3);
+        }
         sel.validation = Some(e);
     }
     true
@@ -148,7 +151,14 @@ fn trials(ctx: &Context, applicable: &[Effect], current: &CandidateFit) -> Vec<T
 /// The selection after `trial` was adopted: the steps of what it took out go (or a
 /// transmission error's first step takes its remaining orders), what it put in is one more
 /// step with its evidence against the model before, which `replaces` the effect taken out.
-fn adopt(ctx: &Context, trial: &Trial, chosen: &mut CandidateFit, sel: &mut Selection, m: usize) {
+/// Returns whether that step was added.
+fn adopt(
+    ctx: &Context,
+    trial: &Trial,
+    chosen: &mut CandidateFit,
+    sel: &mut Selection,
+    m: usize,
+) -> bool {
     let joints = &ctx.joints;
     let n = ctx.identification.len();
     let before_rms = cv_rms_mm(sel.current.cv_pose_sq.iter().flatten().sum(), n);
@@ -164,9 +174,19 @@ fn adopt(ctx: &Context, trial: &Trial, chosen: &mut CandidateFit, sel: &mut Sele
                 retake_orders(&mut sel.steps, &trial.removed, orders);
             }
         }
-        None => sel.steps.retain(|s| s.effect != trial.removed),
+        None => {
+            sel.steps.retain(|s| s.effect != trial.removed);
+            // The other member of a pair step stays, kept on the evidence of the pair: it
+            // was kept with an effect that is gone.
+            for s in sel.steps.iter_mut() {
+                if s.together_with.as_deref() == Some(trial.removed.as_str()) {
+                    s.together_with = None;
+                }
+            }
+        }
     }
     let added = trial.added.as_ref().map(|e| e.name(joints));
+    let mut stepped = false;
     if let Some(a) = &trial.added {
         let orders = match a {
             Effect::Transmission { orders, .. } => Some(orders.clone()),
@@ -186,6 +206,7 @@ fn adopt(ctx: &Context, trial: &Trial, chosen: &mut CandidateFit, sel: &mut Sele
             step.params = own;
             step.replaces = Some(trial.removed.clone());
             sel.steps.push(step);
+            stepped = true;
         }
     }
     for r in sel.reports.iter_mut() {
@@ -208,4 +229,5 @@ fn adopt(ctx: &Context, trial: &Trial, chosen: &mut CandidateFit, sel: &mut Sele
         sel.cv_resid = cv_resid;
     }
     std::mem::swap(&mut sel.current, chosen);
+    stepped
 }
