@@ -1430,7 +1430,7 @@ export async function diagnosisView(panel, ctx) {
                   : s.effect,
             s.params,
             s.evidence.delta_bic.toFixed(1),
-            s.evidence.p_value.toExponential(2),
+            s.replaces ? "–" : s.evidence.p_value.toExponential(2),
             s.evidence.sign_p_value.toExponential(2),
             `${(100 * s.evidence.heldout_gain).toFixed(1)} %`,
             `${s.evidence.improved_poses} / ${s.evidence.active_poses}`,

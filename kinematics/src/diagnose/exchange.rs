@@ -72,13 +72,28 @@ pub(super) fn exchange(ctx: &Context, applicable: &[Effect], sel: &mut Selection
     if ctx.runner.cancelled() {
         return false;
     }
-    let Some(i) = best_passing(&fits, m, below(ctx, cur_bic), &cur_cv) else {
+    // The passing trials, lowest BIC first; the first that a validation campaign allows.
+    let bar = below(ctx, cur_bic);
+    let cur_sum: f64 = cur_cv.iter().sum();
+    let mut passing: Vec<(usize, f64)> = fits
+        .iter()
+        .enumerate()
+        .filter_map(|(i, f)| {
+            let f = f.as_ref()?;
+            let cv: f64 = f.cv_pose_sq.as_ref()?.iter().sum();
+            let b = bic(f.rss, m, f.k);
+            (b < bar && cv < cur_sum).then_some((i, b))
+        })
+        .collect();
+    passing.sort_by(|a, b| a.1.total_cmp(&b.1));
+    let Some((i, there)) = passing.iter().find_map(|&(i, _)| {
+        validation_allows(ctx.opts, &sel.validation, fits[i].as_ref()).map(|t| (i, t))
+    }) else {
         return false;
     };
-    let Some(there) = validation_allows(ctx.opts, &sel.validation, fits[i].as_ref()) else {
+    let Some(mut chosen) = fits.into_iter().nth(i).flatten() else {
         return false;
     };
-    let mut chosen = fits.into_iter().nth(i).flatten().expect("adopted fit");
     let stepped = adopt(ctx, &trials[i], &mut chosen, sel, m);
     if let Some(e) = there {
         if let Some(step) = sel.steps.last_mut().filter(|_| stepped) {
@@ -176,11 +191,12 @@ fn adopt(
         }
         None => {
             sel.steps.retain(|s| s.effect != trial.removed);
-            // The other member of a pair step stays, kept on the evidence of the pair: it
-            // was kept with an effect that is gone.
+            // The other member of a pair step stays: the model without its partner beat
+            // the pair, so it is neither kept with it nor as closing the model alone.
             for s in sel.steps.iter_mut() {
                 if s.together_with.as_deref() == Some(trial.removed.as_str()) {
                     s.together_with = None;
+                    s.closes = false;
                 }
             }
         }
@@ -193,13 +209,21 @@ fn adopt(
             _ => None,
         };
         let name = a.name(joints);
-        let prefix = format!("{name}.");
+        // Its own parameters: the free ones the model before did not have (the
+        // parallelogram's are geometric names, not prefixed with its own).
+        let had: Vec<&str> = sel
+            .current
+            .model
+            .parameters()
+            .iter()
+            .map(|p| p.name.as_str())
+            .collect();
         let own = chosen
             .params
             .specs
             .iter()
             .zip(&chosen.params.free)
-            .filter(|(spec, free)| **free && spec.name.starts_with(&prefix))
+            .filter(|(spec, free)| **free && !had.contains(&spec.name.as_str()))
             .count();
         if let Some(mut step) = step_against(&sel.current, chosen, name, orders, &ctx.data, m) {
             // Its own parameters: the model's count may have fallen with the exchange.

@@ -230,8 +230,11 @@ pub(super) fn transmission_gain_rivals(
     // breadth bar at 0, tenth session) at a gain of 0.27 %; with the 5 % the 795 cases of
     // the matrix came out as before in every cell (docs/diagnosis-matrix.md, item 8).
     let cur_sum: f64 = cur_cv.iter().sum();
+    // The gain error is one more effect: only within `max_effects` (this runs again after
+    // every exchange, exchange.rs).
+    let room = current.model.effects().len() < opts.max_effects;
     let adopt = best_passing(&fits, m, cur_bic + opts.bic_threshold, cur_cv).filter(|&i| {
-        fits[i]
+        room && fits[i]
             .as_ref()
             .and_then(|f| f.cv_pose_sq.as_ref())
             .is_some_and(|cv| cv.iter().sum::<f64>() < (1.0 - opts.min_relative_gain) * cur_sum)

@@ -67,29 +67,39 @@ pub fn plain_serde(msg: &str) -> String {
     for prefix in [
         "Failed to deserialize the JSON body into the target type: ",
         "Failed to deserialize query string: ",
+        "Failed to parse the request body as JSON: ",
     ] {
         if let Some(rest) = s.strip_prefix(prefix) {
             s = rest.to_string();
         }
     }
-    // `struct Name with N elements` / `struct Name` / `enum Name` / `tuple struct Name`.
-    for kind in ["tuple struct ", "struct variant ", "struct "] {
+    // `struct Name with N elements`, `struct variant Enum::Name`, `tuple struct Name`,
+    // `tuple variant Enum::Name`, `enum Name`: what JSON each takes.
+    for (kind, words) in [
+        ("tuple struct ", "a JSON list"),
+        ("tuple variant ", "a JSON list"),
+        ("struct variant ", "a JSON object"),
+        ("struct ", "a JSON object"),
+        ("enum ", "one of the names this field takes"),
+    ] {
         let marker = format!("expected {kind}");
         while let Some(at) = s.find(&marker) {
             let tail = &s[at + marker.len()..];
             let name_end = tail
-                .find(|c: char| !(c.is_alphanumeric() || c == '_'))
+                .find(|c: char| !(c.is_alphanumeric() || c == '_' || c == ':'))
                 .unwrap_or(tail.len());
             let mut end = at + marker.len() + name_end;
+            // ` with 2 elements`: a count, then the word.
             if let Some(rest) = s[end..].strip_prefix(" with ") {
-                if let Some(el) = rest.find(" element") {
-                    end += " with ".len() + el + " element".len();
+                let digits = rest.chars().take_while(char::is_ascii_digit).count();
+                if digits > 0 && rest[digits..].starts_with(" element") {
+                    end += " with ".len() + digits + " element".len();
                     if s[end..].starts_with('s') {
                         end += 1;
                     }
                 }
             }
-            s.replace_range(at..end, "expected a JSON object");
+            s.replace_range(at..end, &format!("expected {words}"));
         }
     }
     let whole = |lo: &str, hi: &str| format!("a whole number from {lo} to {hi}");
@@ -123,8 +133,23 @@ pub fn plain_serde(msg: &str) -> String {
             from = at + with.len();
         }
     }
-    s.replace("expected a sequence", "expected a JSON list")
-        .replace("expected a map", "expected a JSON object")
+    for (serde_words, json_words) in [
+        ("expected a sequence", "expected a JSON list"),
+        ("expected a map", "expected a JSON object"),
+    ] {
+        let mut from = 0;
+        while let Some(rel) = s[from..].find(serde_words) {
+            let at = from + rel;
+            let end = at + serde_words.len();
+            if s[end..].chars().next().is_some_and(char::is_alphanumeric) {
+                from = end;
+                continue;
+            }
+            s.replace_range(at..end, json_words);
+            from = at + json_words.len();
+        }
+    }
+    s
 }
 
 /// Reads a request from JSON, naming the field of a wrong value (`level: invalid type:
@@ -470,6 +495,24 @@ mod tests {
             plain_serde("invalid type: map, expected a sequence"),
             "invalid type: map, expected a JSON list"
         );
+        assert_eq!(
+            plain_serde("invalid type: string \"x\", expected struct variant Shape::Beam"),
+            "invalid type: string \"x\", expected a JSON object"
+        );
+        assert_eq!(
+            plain_serde("invalid length 1, expected tuple struct Pair with 2 elements"),
+            "invalid length 1, expected a JSON list"
+        );
+        assert_eq!(
+            plain_serde("invalid type: map, expected enum Axis"),
+            "invalid type: map, expected one of the names this field takes"
+        );
+        // " with " not followed by a count stays: it may be the user's own text.
+        assert_eq!(
+            plain_serde("expected struct A with the element list"),
+            "expected a JSON object with the element list"
+        );
+        assert_eq!(plain_serde("expected a mapping"), "expected a mapping");
         // Words that merely start like a type name stay.
         assert_eq!(plain_serde("expected u8x"), "expected u8x");
         assert_eq!(plain_serde("no type names here"), "no type names here");

@@ -872,7 +872,8 @@ fn an_effect_kept_early_is_exchanged_for_one_that_fits_better() {
     assert!(r
         .exchanges
         .iter()
-        .all(|x| x.delta_bic < -2.0 && x.heldout_rms_after_mm < x.heldout_rms_before_mm));
+        // The forward step's bar (bic_threshold, -10) and a lower held-out error.
+        .all(|x| x.delta_bic < -10.0 && x.heldout_rms_after_mm < x.heldout_rms_before_mm));
 }
 
 /// An effect that the ones added after it take up is taken out: the varied study's shuffled

@@ -244,15 +244,19 @@ fn step_name(st: &Step) -> String {
 /// `w`: the width of the effect column.
 fn step_lines(i: usize, st: &Step, w: usize) -> String {
     let mut out = String::new();
+    // A step that replaced another is not a nested model of the one before: no F test.
+    let p = match &st.replaces {
+        Some(_) => format!("{:>8}", "-"),
+        None => format!("{:>8.1e}", st.evidence.p_value),
+    };
     out.push_str(&format!(
-        "{:>4}  {:<w$} {:>6}  {:>9.4} mm  {:>8.4} mm  {:>10.1}  {:>8.1e}\n",
+        "{:>4}  {:<w$} {:>6}  {:>9.4} mm  {:>8.4} mm  {:>10.1}  {p}\n",
         i + 1,
         step_name(st),
         st.params,
         st.heldout_rms_mm,
         st.ident_rms_mm,
         st.evidence.delta_bic,
-        st.evidence.p_value
     ));
     if let Some(w) = &st.replaces {
         out.push_str(&format!(

@@ -87,7 +87,7 @@ fn identify_text(r: &IdentifyReport) -> String {
         .unwrap_or(0)
         .max(10);
     s.push_str(&format!(
-        "{:<w$} {:>12} {:>12}   unit\n",
+        "{:<w$} {:>12} {:>12} unit\n",
         "parameter", "value", "std"
     ));
     for p in &r.parameters {

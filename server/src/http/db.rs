@@ -50,7 +50,9 @@ impl Engine {
             "postgres" | "postgresql" => Ok(Engine::Postgres),
             // A plain path is most likely a SQLite file: say how to name it, rather than
             // guess (a path may hold a colon).
-            _ if !url.contains("://") => anyhow::bail!(
+            // Only for what looks like a path: no credentials (`user:secret@host`) or
+            // keywords (`password=...`) to repeat.
+            _ if !url.contains("://") && !url.contains('@') && !url.contains('=') => anyhow::bail!(
                 "bad database URL '{}': it must start with sqlite: or postgres: (for a SQLite \
                  file at that path: sqlite://{})",
                 redact(url),
@@ -86,7 +88,24 @@ pub fn redact(url: &str) -> String {
             let _ = u.set_password(Some("***"));
             u.to_string()
         }
-        _ => url.to_string(),
+        Ok(u) if u.has_host() => u.to_string(),
+        // Not a URL with an authority (`user:secret@host/db` without its scheme, a keyword
+        // DSN): mask what may be a password all the same.
+        _ => {
+            let mut out = url.to_string();
+            if let (Some(colon), Some(at)) = (out.find(':'), out.rfind('@')) {
+                if colon < at {
+                    out.replace_range(colon + 1..at, "***");
+                }
+            }
+            out.split(' ')
+                .map(|w| match w.split_once('=') {
+                    Some((k, _)) if k.eq_ignore_ascii_case("password") => format!("{k}=***"),
+                    _ => w.to_string(),
+                })
+                .collect::<Vec<_>>()
+                .join(" ")
+        }
     }
 }
 
@@ -322,6 +341,27 @@ mod tests {
         );
         assert_eq!(super::values_placeholders(1, 3, false), "($1, $2, $3)");
         assert_eq!(super::values_placeholders(2, 2, true), "(?, ?), (?, ?)");
+    }
+
+    #[test]
+    fn a_password_is_masked_in_urls_and_what_only_looks_like_one() {
+        use super::{redact, Engine};
+        assert_eq!(
+            redact("postgres://paracal:secret@db/lab"),
+            "postgres://paracal:***@db/lab"
+        );
+        assert_eq!(redact("paracal:secret@db/lab"), "paracal:***@db/lab");
+        assert_eq!(
+            redact("host=db password=secret dbname=lab"),
+            "host=db password=*** dbname=lab"
+        );
+        assert_eq!(redact("/tmp/lab.db"), "/tmp/lab.db");
+        let e = Engine::of_url("paracal:secret@db/lab")
+            .unwrap_err()
+            .to_string();
+        assert!(!e.contains("secret") && !e.contains("sqlite://"), "{e}");
+        let e = Engine::of_url("/tmp/lab.db").unwrap_err().to_string();
+        assert!(e.contains("sqlite:///tmp/lab.db"), "{e}");
     }
 
     #[test]

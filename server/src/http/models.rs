@@ -3,7 +3,7 @@
 use std::sync::Arc;
 
 use axum::extract::State;
-use axum::http::{header, HeaderMap};
+use axum::http::header;
 use axum::response::IntoResponse;
 use axum::{Extension, Json};
 use serde::Serialize;
@@ -13,7 +13,6 @@ use utoipa_axum::routes;
 
 use kinematics::model_info::ModelInfo;
 
-use super::auth::ClientIp;
 use super::error::ApiResult;
 use super::{db, AppState};
 
@@ -37,9 +36,8 @@ pub struct Health {
     pub status: String,
     pub version: String,
     pub workers: usize,
-    /// Rows in each table; only to a caller who may read the campaigns (on a closed server
-    /// without `--public-read`, one who sends a valid token): the sizes say what the lab
-    /// keeps.
+    /// Rows in each table; only where reads need no token (an open server, or
+    /// `--public-read`): the sizes say what the lab keeps.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub counts: Option<std::collections::BTreeMap<String, i64>>,
     /// Whether writes need a token (the server has users or `--token`).
@@ -48,25 +46,17 @@ pub struct Health {
     pub reads_need_token: bool,
 }
 
-/// Liveness, version, whether a token is needed, and the table sizes (to a caller who may
-/// read).
+/// Liveness, version, whether a token is needed, and the table sizes where reads need no
+/// token.
 #[utoipa::path(get, path = "/api/health", tag = "meta",
     responses((status = 200, body = Health)))]
-async fn health(
-    State(state): State<AppState>,
-    ClientIp(ip): ClientIp,
-    headers: HeaderMap,
-) -> ApiResult<Json<Health>> {
+async fn health(State(state): State<AppState>) -> ApiResult<Json<Health>> {
     let closed = super::auth::closed(&state).await?;
     let reads_need_token = closed && !state.config.public_read;
-    // The route is public (a probe sends no token, a stale cookie must not fail it), so the
-    // token is checked here, through the sign-in throttle: a wrong one gets no counts and
-    // counts as a failed sign-in, so this is no oracle for guessing tokens.
-    let may_read = !reads_need_token
-        || match super::auth::presented_token(&headers) {
-            Some(t) => super::auth::sign_in(&state, ip, &t).await.is_ok(),
-            None => false,
-        };
+    // The route is public and answers probes without a token, so it looks at none (a
+    // stale token must neither fail it nor count against the sign-in throttle): the table
+    // sizes, which say what the lab keeps, go only where reads need no token.
+    let may_read = !reads_need_token;
     Ok(Json(Health {
         status: "ok".into(),
         version: env!("CARGO_PKG_VERSION").into(),

@@ -418,7 +418,11 @@ fn diagnosis_section(d: &DiagnoseReport) -> String {
             "<tr><td class=\"num\">{}</td><td>{}{}{}</td><td class=\"num\">{}</td>{}{}{}{}{}<td>{}{}</td></tr>",
             k + 1,
             esc(&st.effect),
-            st.orders.as_ref().map_or(String::new(), |o| format!(" (orders {o:?})")),
+            st.orders.as_ref().map_or(String::new(), |o| format!(
+                " (order{} {})",
+                if o.len() == 1 { "" } else { "s" },
+                o.iter().map(|h| h.to_string()).collect::<Vec<_>>().join(", ")
+            )),
             match (&st.together_with, st.closes) {
                 (Some(w), _) => format!(
                     " (together with {}: neither passes alone; the two leave nothing unexplained)",
@@ -433,7 +437,11 @@ fn diagnosis_section(d: &DiagnoseReport) -> String {
             st.params,
             num(&format!("steps[{k}].heldout_rms_mm"), st.heldout_rms_mm),
             num(&format!("steps[{k}].evidence.delta_bic"), st.evidence.delta_bic),
-            num(&format!("steps[{k}].evidence.p_value"), st.evidence.p_value),
+            if st.replaces.is_some() {
+                "<td class=\"num\">–</td>".to_string()
+            } else {
+                num(&format!("steps[{k}].evidence.p_value"), st.evidence.p_value)
+            },
             num(&format!("steps[{k}].evidence.sign_p_value"), st.evidence.sign_p_value),
             num(&format!("steps[{k}].evidence.breadth"), st.evidence.breadth),
             if st.ambiguous { "<b>ambiguous</b>: " } else { "" },

@@ -421,14 +421,18 @@ async fn a_token_flag_is_an_engineer_and_public_read_opens_reads_only() {
     let (_, health) = s.get("/api/health").await;
     assert_eq!(health["token_required"], true);
     assert_eq!(health["reads_need_token"], true);
-    // The table sizes say what the lab keeps: only to a caller who may read.
+    // The table sizes say what the lab keeps: not where reads need a token. Health looks
+    // at no token (a probe's stale one must not count against the sign-in throttle).
     assert!(health.get("counts").is_none(), "{health}");
-    let with = |token: &'static str| {
-        let r = s.client.get(s.url("/api/health")).bearer_auth(token);
-        async move { r.send().await.unwrap().json::<Value>().await.unwrap() }
-    };
-    assert!(with("s3cret").await["counts"]["campaigns"].is_number());
-    assert!(with("wrong").await.get("counts").is_none());
+    let r = s
+        .client
+        .get(s.url("/api/health"))
+        .bearer_auth("wrong")
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 200);
+    assert!(r.json::<Value>().await.unwrap().get("counts").is_none());
     let r = s
         .client
         .post(s.url("/api/campaigns"))
