@@ -365,7 +365,7 @@ pub fn diagnose(
     for r in sel.reports.iter_mut() {
         r.added = kept.contains(&r.effect);
     }
-    drop_kept_alongside(&mut sel.steps, &kept);
+    drop_kept_rivals(&mut sel.steps, &kept);
     swap_rivals(
         &mut sel.steps,
         &sel.current,

@@ -575,12 +575,12 @@ pub(super) fn taken_up_rivals(
     }
 }
 
-/// Rivals beside an effect that the steps after it kept after all (a gain error adopted
-/// beside a transmission error, `orders.rs`) are no longer rivals: they are in the model.
-pub(super) fn drop_kept_alongside(steps: &mut [Step], kept: &[String]) {
+/// A rival that the model kept after all is no longer a rival: a gain error adopted beside
+/// a transmission error (`orders.rs`), a later step, or an exchange (`exchange.rs`) put it
+/// in the model.
+pub(super) fn drop_kept_rivals(steps: &mut [Step], kept: &[String]) {
     for step in steps.iter_mut() {
-        step.rivals
-            .retain(|r| !(r.alongside && kept.contains(&r.effect)));
+        step.rivals.retain(|r| !kept.contains(&r.effect));
         if step.rivals.is_empty() {
             step.ambiguous = false;
         }

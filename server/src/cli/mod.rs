@@ -149,7 +149,7 @@ impl ModelArgs {
 /// A robot description file: JSON, or TOML when the name ends in `.toml`.
 pub fn load_robot(path: &Path) -> Result<RobotDescription, CliError> {
     let text = read_text(path)?;
-    let where_ = path.display();
+    let where_ = shown(path);
     let format = if path.extension().is_some_and(|e| e == "toml") {
         paracal::robots::RobotFormat::Toml
     } else {
@@ -255,9 +255,18 @@ pub fn read_text(path: &Path) -> Result<String, CliError> {
         CliError::input(format!(
             "{}: line {line}, column {column}: not UTF-8 text (byte {at} of the file is invalid); \
              export the file as UTF-8",
-            path.display()
+            shown(path)
         ))
     })
+}
+
+/// How a file read is named in messages: `-` is standard input.
+pub fn shown(path: &Path) -> String {
+    if path == Path::new("-") {
+        "standard input".into()
+    } else {
+        path.display().to_string()
+    }
 }
 
 /// Standard input, for a file named `-` (`paracal simulate | paracal identify -`); it can be
@@ -288,7 +297,7 @@ pub fn read_calibration(path: &Path) -> Result<kinematics::report::CalibrationFi
         let message = message.strip_suffix(&place).unwrap_or(&message);
         CliError::input(format!(
             "{}: not a calibration file (line {}, column {}: {})",
-            path.display(),
+            shown(path),
             e.line(),
             e.column(),
             kinematics::workflow::plain_serde(message)
@@ -299,9 +308,8 @@ pub fn read_calibration(path: &Path) -> Result<kinematics::report::CalibrationFi
 /// Reads and validates a campaign file; every error of the file is listed.
 pub fn read_campaign(path: &Path) -> Result<Campaign, CliError> {
     let text = read_text(path)?;
-    parse_campaign(&text).map_err(|errors| {
-        CliError::input(format!("{}: {}", path.display(), csv_errors_text(&errors)))
-    })
+    parse_campaign(&text)
+        .map_err(|errors| CliError::input(format!("{}: {}", shown(path), csv_errors_text(&errors))))
 }
 
 /// "N error(s)" and the first 50, one per line with line and column.
