@@ -209,22 +209,7 @@ fn adopt(
             _ => None,
         };
         let name = a.name(joints);
-        // Its own parameters: the free ones the model before did not have (the
-        // parallelogram's are geometric names, not prefixed with its own).
-        let had: Vec<&str> = sel
-            .current
-            .model
-            .parameters()
-            .iter()
-            .map(|p| p.name.as_str())
-            .collect();
-        let own = chosen
-            .params
-            .specs
-            .iter()
-            .zip(&chosen.params.free)
-            .filter(|(spec, free)| **free && !had.contains(&spec.name.as_str()))
-            .count();
+        let own = new_free_parameters(&sel.current, chosen).len();
         if let Some(mut step) = step_against(&sel.current, chosen, name, orders, &ctx.data, m) {
             // Its own parameters: the model's count may have fallen with the exchange.
             step.params = own;

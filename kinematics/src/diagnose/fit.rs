@@ -71,6 +71,28 @@ pub(super) fn fit(
     })
 }
 
+/// The free parameters of `after` that `before` does not have, by name: what an effect
+/// added or put in (a parallelogram's are geometric names, not prefixed with its own).
+pub(super) fn new_free_parameters<'a>(
+    before: &CandidateFit,
+    after: &'a CandidateFit,
+) -> Vec<&'a str> {
+    let had: Vec<&str> = before
+        .model
+        .parameters()
+        .iter()
+        .map(|p| p.name.as_str())
+        .collect();
+    after
+        .params
+        .specs
+        .iter()
+        .zip(&after.params.free)
+        .filter(|(spec, free)| **free && !had.contains(&spec.name.as_str()))
+        .map(|(spec, _)| spec.name.as_str())
+        .collect()
+}
+
 /// Fold of each pose (by pose label), deterministic: poses in order of appearance, dealt
 /// round-robin after a seeded shuffle.
 pub(super) fn pose_folds(poses: &[String], folds: usize, seed: u64) -> Vec<usize> {

@@ -315,21 +315,7 @@ fn keep_pair(
     let ident_rms_mm = (fit.rss / n as f64).sqrt() * 1e3;
     // The free parameters each member added (a parallelogram's are its base model's, not
     // named after it: the new ones that are not the other member's).
-    let cur_names: Vec<&str> = sel
-        .current
-        .model
-        .parameters()
-        .iter()
-        .map(|sp| sp.name.as_str())
-        .collect();
-    let new_free: Vec<&str> = fit
-        .model
-        .parameters()
-        .iter()
-        .zip(&fit.params.free)
-        .filter(|(sp, free)| **free && !cur_names.contains(&sp.name.as_str()))
-        .map(|(sp, _)| sp.name.as_str())
-        .collect();
+    let new_free = new_free_parameters(&sel.current, &fit);
     let params_of = |name: &str, other: &str| {
         let of = |n: &str, e: &str| n.starts_with(&format!("{e}."));
         new_free
