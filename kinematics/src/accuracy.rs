@@ -120,10 +120,21 @@ pub fn reference_accuracy(model: &dyn Model, p: &[f64], samples: &[Sample]) -> R
         model_point /= n as f64;
         let dev = mean_meas - model_point;
         let ap = dev.norm() * 1e3;
-        // RP: distances of the cycles from their mean (eq. 4.42-4.44).
+        // RP: distances of the cycles from their mean (eq. 4.42-4.44). Cycles measured in
+        // another instrument setup are in another frame: each is taken from the mean of
+        // its own setup's cycles, so the frames' offset is not counted as scatter.
+        let setup_mean = |setup: usize| {
+            let (sum, k) = group
+                .iter()
+                .filter(|s| s.obs.setup == setup)
+                .fold((Vector3::zeros(), 0usize), |(a, k), s| {
+                    (a + s.measured, k + 1)
+                });
+            sum / k as f64
+        };
         let l: Vec<f64> = group
             .iter()
-            .map(|s| (s.measured - mean_meas).norm() * 1e3)
+            .map(|s| (s.measured - setup_mean(s.obs.setup)).norm() * 1e3)
             .collect();
         let l_mean = l.iter().sum::<f64>() / n as f64;
         let s_l = if n > 1 {

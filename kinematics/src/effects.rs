@@ -263,13 +263,59 @@ impl Effect {
         }
     }
 
+    /// Whether the effect is one for the base model named `base`; the reason when not. The
+    /// torque models of `gravity` and `payload` are the PARAGRIP arm's, `joint_gravity*` a
+    /// serial chain's, and `parallelogram` stands for the closure only the serial model of
+    /// the arm lacks.
+    pub fn fits_model(&self, base: &str) -> Result<(), String> {
+        let paragrip = base == "serial" || base == "hybrid";
+        match self {
+            Effect::Gravity if !paragrip => {
+                Err("PARAGRIP-specific torque model (serial chains: joint_gravity)".into())
+            }
+            Effect::JointGravity | Effect::JointGravityMasses if paragrip => {
+                Err("for serial chains (the PARAGRIP arm has gravity)".into())
+            }
+            Effect::Payload if !paragrip => Err("PARAGRIP-specific torque model".into()),
+            Effect::Parallelogram if base != "serial" => {
+                Err("only for the serial model (the hybrid model has the closure)".into())
+            }
+            _ => Ok(()),
+        }
+    }
+
+    /// The column the effect reads that some of `samples` lack, when one does: a calibration
+    /// with the effect then makes no correction for it there (no payload, no time since the
+    /// start, the reference temperature, no backlash), which a user must be told of.
+    pub fn missing_column(
+        &self,
+        joints: &[String],
+        samples: &[crate::accuracy::Sample],
+    ) -> Option<String> {
+        let lacks = |f: &dyn Fn(&Observation) -> bool| samples.iter().any(|s| !f(&s.obs));
+        match self {
+            Effect::Payload if lacks(&|o| o.payload_kg.is_some()) => Some("payload_kg".into()),
+            Effect::Drift if lacks(&|o| o.t_s.is_some()) => Some("t_s".into()),
+            Effect::Thermal { .. } if lacks(&|o| o.temp_c.is_some()) => Some("temp_c".into()),
+            Effect::Backlash { joint }
+                if lacks(&|o| o.dir.get(*joint).cloned().flatten().is_some()) =>
+            {
+                Some(format!(
+                    "dir_{}",
+                    joints.get(*joint).map_or("?", String::as_str)
+                ))
+            }
+            _ => None,
+        }
+    }
+
     /// Whether the campaign has what the effect needs; the reason when not.
     pub fn applicable(
         &self,
         base: &str,
         samples: &[crate::accuracy::Sample],
     ) -> Result<(), String> {
-        let paragrip = base == "serial" || base == "hybrid";
+        self.fits_model(base)?;
         let spread = |f: &dyn Fn(&Observation) -> Option<f64>| -> Option<f64> {
             let v: Vec<f64> = samples.iter().filter_map(|s| f(&s.obs)).collect();
             if v.len() < samples.len() || v.is_empty() {
@@ -280,21 +326,11 @@ impl Effect {
             Some(hi - lo)
         };
         match self {
-            Effect::Gravity if !paragrip => {
-                Err("PARAGRIP-specific torque model (serial chains: joint_gravity)".into())
-            }
-            Effect::JointGravity | Effect::JointGravityMasses if paragrip => {
-                Err("for serial chains (the PARAGRIP arm has gravity)".into())
-            }
-            Effect::Payload if !paragrip => Err("PARAGRIP-specific torque model".into()),
             Effect::Payload => match spread(&|o| o.payload_kg) {
                 None => Err("no payload_kg column".into()),
                 Some(s) if s <= 0.0 => Err("payload_kg does not vary".into()),
                 _ => Ok(()),
             },
-            Effect::Parallelogram if base != "serial" => {
-                Err("only for the serial model (the hybrid model has the closure)".into())
-            }
             Effect::Backlash { joint } => {
                 let dirs: Vec<Option<i8>> = samples
                     .iter()

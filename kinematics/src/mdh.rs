@@ -156,7 +156,7 @@ impl RobotDescription {
             ] {
                 if !v.is_finite() || v.abs() > 1e5 {
                     return Err(RobotError(format!(
-                        "robot {}, joint {}: {what} = {v} is not a finite value of sensible size",
+                        "robot {}, joint {}: {what} = {v:e} is not a finite value of sensible size",
                         self.name,
                         k + 1
                     )));

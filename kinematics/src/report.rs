@@ -226,6 +226,38 @@ pub fn parameters_from_file(
     Ok(set)
 }
 
+/// The robot parameters of `specs` (setup frames aside) that a calibration file does not
+/// give, as a warning: they are taken as nominal, which a truncated or hand-written file
+/// would otherwise do without a word.
+pub fn missing_parameters_warning(specs: &[ParamSpec], file: &CalibrationFile) -> Option<String> {
+    let missing: Vec<&str> = specs
+        .iter()
+        .map(|s| s.name.as_str())
+        .filter(|n| !crate::setups::is_setup_parameter(n))
+        .filter(|n| !file.parameters.iter().any(|p| p.name == *n))
+        .collect();
+    if missing.is_empty() {
+        return None;
+    }
+    let shown: Vec<&str> = missing.iter().take(12).copied().collect();
+    Some(format!(
+        "the calibration file gives {} of the model's {} parameters; {} taken as nominal: {}{}",
+        specs.len() - missing.len(),
+        specs.len(),
+        if missing.len() == 1 {
+            "1 is"
+        } else {
+            "the others are"
+        },
+        shown.join(", "),
+        if missing.len() > shown.len() {
+            ", ..."
+        } else {
+            ""
+        }
+    ))
+}
+
 /// Result of `paracal evaluate --json`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EvaluateReport {

@@ -45,10 +45,27 @@ fn line_column(text: &str, offset: usize) -> (usize, usize) {
 /// cannot be read, the field or parameter when a value is wrong.
 pub fn parse_robot(text: &str, format: RobotFormat) -> Result<RobotDescription, RobotFileError> {
     let desc: RobotDescription = match format {
-        RobotFormat::Json => serde_json::from_str(text).map_err(|e| RobotFileError {
-            line: Some(e.line()),
-            column: Some(e.column()),
-            message: e.to_string(),
+        RobotFormat::Json => serde_json::from_str(text).map_err(|e| {
+            // A file in another format fails on its first character: say what was expected
+            // rather than what the JSON parser wanted there.
+            let start = text.trim_start();
+            let message = if start.starts_with('<') {
+                "not JSON: this looks like XML (a URDF?), which is not read; a robot file is a \
+                 JSON robot description, or TOML when its name ends in .toml"
+                    .to_string()
+            } else if !start.is_empty() && !start.starts_with('{') {
+                format!(
+                    "not JSON ({e}); a robot file is a JSON robot description, or TOML when its \
+                     name ends in .toml"
+                )
+            } else {
+                e.to_string()
+            };
+            RobotFileError {
+                line: Some(e.line()),
+                column: Some(e.column()),
+                message,
+            }
         })?,
         RobotFormat::Toml => toml::from_str(text).map_err(|e| {
             let (line, column) = match e.span() {
@@ -65,10 +82,14 @@ pub fn parse_robot(text: &str, format: RobotFormat) -> Result<RobotDescription, 
             }
         })?,
     };
+    // The description's own checks name it already.
     let checked = |e: kinematics::mdh::RobotError| RobotFileError {
         line: None,
         column: None,
-        message: e.to_string(),
+        message: e
+            .to_string()
+            .trim_start_matches("robot description: ")
+            .to_string(),
     };
     desc.validate().map_err(checked)?;
     // The model must build (its fixed/free names exist).
@@ -98,4 +119,34 @@ pub fn check_stored_name(desc: &RobotDescription) -> Result<(), String> {
         ));
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A file in another format than the one its name says is named as such, not answered
+    /// with the JSON parser's wish at line 1; the description's own checks are not
+    /// prefixed twice.
+    #[test]
+    fn a_robot_file_in_another_format_says_what_is_expected() {
+        let urdf = parse_robot(
+            "<?xml version=\"1.0\"?>\n<robot name=\"r\"/>",
+            RobotFormat::Json,
+        )
+        .unwrap_err();
+        assert!(urdf.message.contains("looks like XML (a URDF?)"), "{urdf}");
+        let toml = parse_robot("name = \"r\"\n[[joints]]\n", RobotFormat::Json).unwrap_err();
+        assert!(toml.message.starts_with("not JSON ("), "{toml}");
+        assert!(
+            toml.message.contains("TOML when its name ends in .toml"),
+            "{toml}"
+        );
+        let unnamed = parse_robot(
+            r#"{"name": " ", "joints": [{"a_mm": 0, "alpha_deg": 0, "d_mm": 0, "theta_deg": 0}]}"#,
+            RobotFormat::Json,
+        )
+        .unwrap_err();
+        assert_eq!(unnamed.to_string(), "robot description: empty name");
+    }
 }

@@ -279,6 +279,20 @@ pub(super) fn plan_campaign(table: &Table, errors: &mut Errors) -> CampaignPlan 
     }
 
     let position = POSITION.map(|name| table.required(name, errors));
+    // One axis' uncertainty alone would be dropped without a word: a row's uncertainty is
+    // its three axes'.
+    let std = STD.map(|name| table.col(name));
+    if std.iter().any(Option::is_some) {
+        for (col, name) in std.iter().zip(STD) {
+            if col.is_none() {
+                errors.push(
+                    line,
+                    Some(name),
+                    "missing column: the uncertainty needs sx_mm, sy_mm and sz_mm together",
+                );
+            }
+        }
+    }
 
     CampaignPlan {
         layout,
@@ -293,7 +307,7 @@ pub(super) fn plan_campaign(table: &Table, errors: &mut Errors) -> CampaignPlan 
         payload_kg: table.col("payload_kg"),
         temp_c: table.col("temp_c"),
         setup: table.col("setup"),
-        std: STD.map(|name| table.col(name)),
+        std,
         dirs,
         extras,
     }

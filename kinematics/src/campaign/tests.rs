@@ -622,3 +622,19 @@ fn selfcal_values_checked() {
     let errors = selfcal_errors("pose;arm\n");
     find(&errors, 1, None);
 }
+
+/// One axis' uncertainty alone would be dropped without a word: the file is refused with
+/// the columns it lacks.
+#[test]
+fn an_uncertainty_column_needs_its_two_partners() {
+    let text = format!("{HEADER},sx_mm\n{GOOD},0.01\n");
+    let errors = errors_of(&text);
+    assert_eq!(errors.len(), 2, "{errors:#?}");
+    for col in ["sy_mm", "sz_mm"] {
+        assert!(find(&errors, 1, Some(col))
+            .message
+            .contains("sx_mm, sy_mm and sz_mm together"));
+    }
+    let all = format!("{HEADER},sx_mm,sy_mm,sz_mm\n{GOOD},0.01,0.02,0.03\n");
+    assert!(parse_campaign(&all).is_ok());
+}

@@ -46,7 +46,9 @@
 //!    pose by its deletion statistic, [`deletion`]): the lack-of-fit F test against the pure
 //!    error, or the chi-square for a stated noise; without either, the nearest-neighbour
 //!    test of [`crate::neighbours`]. Structure no candidate explains is reported as
-//!    `unexplained`.
+//!    `unexplained`. The encoder noise those tests assume is first tested on the cycles of
+//!    the model kept, and scaled down when they refute it ([`encoder`]). The report's
+//!    `evidence` series show each candidate's trend before and after ([`evidence`]).
 //! 4. The reference poses, which chose nothing, judge the model kept ([`reference`]): their
 //!    deviations (the AP's vectors) against what its parameters' uncertainty and the noise
 //!    allow, a chi-square; the report gives the p value and the AP a right model gives
@@ -71,6 +73,8 @@ use crate::runner::Runner;
 use crate::stats::{f_sf, sign_test_p};
 
 mod deletion;
+mod encoder;
+mod evidence;
 mod exchange;
 mod fit;
 mod noise;
@@ -79,6 +83,7 @@ mod reference;
 mod report;
 mod rivals;
 mod select;
+use evidence::evidence_series;
 use fit::*;
 use noise::NoiseFloor;
 use orders::after_selection;
@@ -102,6 +107,12 @@ struct Context<'a> {
     data: Data<'a>,
     /// Scalar residuals, three per sample (the BIC's m).
     m: usize,
+    /// The encoder noise per joint (rad) that every noise test carries through the joint
+    /// Jacobian: stated, the model's, or the model's scaled to what the cycles support
+    /// ([`encoder::settle`]).
+    enc: Vec<f64>,
+    /// Where `enc` comes from.
+    enc_source: EncoderNoiseSource,
 }
 
 impl<'a> Context<'a> {
@@ -175,6 +186,14 @@ impl<'a> Context<'a> {
                 frames: setup_frames,
             },
             m: 3 * identification.len(),
+            enc: match &opts.encoder_noise_deg {
+                Some(deg) => deg.iter().map(|d| d.to_radians()).collect(),
+                None => base_model.encoder_noise(),
+            },
+            enc_source: match opts.encoder_noise_deg {
+                Some(_) => EncoderNoiseSource::Option,
+                None => EncoderNoiseSource::Model,
+            },
         })
     }
 
@@ -187,11 +206,11 @@ impl<'a> Context<'a> {
 
     /// The noise floor (mm): the RMS of the CMM noise `sc` per axis and the encoders' share
     /// carried to the TCP, over the identification poses.
-    fn floor_mm(&self, sc: f64, model: &dyn Model, p: &[f64], enc: &[f64]) -> f64 {
+    fn floor_mm(&self, sc: f64, model: &dyn Model, p: &[f64]) -> f64 {
         let mean_tr: f64 = self
             .identification
             .iter()
-            .map(|s| 3.0 * sc * sc + noise::encoder_covariance(model, p, &s.obs, enc).trace())
+            .map(|s| 3.0 * sc * sc + noise::encoder_covariance(model, p, &s.obs, &self.enc).trace())
             .sum::<f64>()
             / self.identification.len() as f64;
         mean_tr.sqrt() * 1e3
@@ -241,6 +260,7 @@ impl<'a> Context<'a> {
                     best_delta_bic: None,
                     evidence: None,
                     added: false,
+                    refused_by_validation: false,
                 });
             }
             if verdict.is_ok() {
@@ -286,6 +306,14 @@ struct Verdict {
     warnings: Vec<String>,
 }
 
+/// How many times the noise floor a same-setup validation campaign's error must exceed
+/// before the report asks whether its frame is really this campaign's. On an outside
+/// simulator's campaign with a transmission error of phi1 (sixteenth session) the geometric
+/// model fitted there left its same-setup validation campaign at 2.3 times the floor, and
+/// the same validation campaign moved by 2 mm at 126 times: 10 times is a frame, not a
+/// model.
+const VALIDATION_FRAME_RATIO: f64 = 10.0;
+
 /// Runs the diagnosis on the identification samples (reference samples only for the ISO
 /// report; replicates for the noise floor).
 #[allow(clippy::too_many_arguments)]
@@ -298,11 +326,12 @@ pub fn diagnose(
     opts: &DiagnoseOptions,
     runner: &dyn Runner,
 ) -> Result<DiagnoseReport, String> {
-    let ctx = Context::new(declared, start, identification, reference, opts, runner)?;
+    let mut ctx = Context::new(declared, start, identification, reference, opts, runner)?;
     let (current, before) = fit_geometry(&ctx, start)?;
 
-    // Noise floor (noise.rs).
-    let enc = current.model.encoder_noise();
+    // Noise floor (noise.rs). The selection judges with the encoder noise assumed; the
+    // cycles test it once the model is chosen (below).
+    let enc = ctx.enc.clone();
     let mut noise = NoiseFloor::initial(
         &current.model,
         &before.params,
@@ -313,7 +342,7 @@ pub fn diagnose(
     );
     let noise_floor_mm = noise
         .sigma_m
-        .map(|sc| ctx.floor_mm(sc, &current.model, &before.params, &enc));
+        .map(|sc| ctx.floor_mm(sc, &current.model, &before.params));
 
     // Forward selection (select.rs), then the orders and gain errors again (orders.rs)
     // and the swap check of the rivals (rivals.rs).
@@ -382,6 +411,9 @@ pub fn diagnose(
     }
 
     let p_final = sel.current.params.si();
+    // The encoder noise assumed, tested on the cycles of the model chosen (encoder.rs).
+    let encoder_warning = encoder::settle(&mut ctx, &sel.current.model, &p_final, &mut noise);
+    let enc = ctx.enc.clone();
     let mut over_all = None;
     if !sel.steps.is_empty() && noise.source == NoiseFloorSource::Cycles {
         over_all = re_estimate_noise(&ctx, &sel.current, &mut noise, &enc)?;
@@ -394,6 +426,7 @@ pub fn diagnose(
         None => (&sel.current.model, p_final.clone()),
     };
     let mut verdict = remaining_structure(&ctx, &sel, &p_final, (timed.0, &timed.1), &mut noise);
+    verdict.warnings.extend(encoder_warning);
     // With nothing left unexplained, the model's lack of fit is noise too (noise.rs).
     if let (false, Some(p_lof)) = (verdict.unexplained, verdict.residual_p_value) {
         if let Some(lof) = noise::lack_of_fit(
@@ -411,7 +444,7 @@ pub fn diagnose(
     judge_by_reference(&ctx, &sel.current, noise.sigma_m, &enc, &mut verdict);
     let noise_floor_mm = noise
         .sigma_m
-        .map(|sc| ctx.floor_mm(sc, &sel.current.model, &p_final, &enc));
+        .map(|sc| ctx.floor_mm(sc, &sel.current.model, &p_final));
     let evidence = evidence_series(
         &applicable,
         &ctx.joints,
@@ -524,6 +557,21 @@ fn re_estimate_noise(
     Ok(refit)
 }
 
+/// The standard deviations of the model kept's parameters (thesis eq. 4.47-4.48), for the
+/// report and the calibration file it writes (`export table` prints them): the model
+/// identified once more from its own values, with the uncertainty and the encoder noise the
+/// tests used. None when that fails.
+fn parameter_std(ctx: &Context, current: &CandidateFit) -> Option<Vec<Option<f64>>> {
+    let opts = IdentifyOptions {
+        uncertainty: true,
+        encoder_noise_rad: Some(ctx.enc.clone()),
+        ..fit_options()
+    };
+    identify(&current.model, &current.params, ctx.identification, &opts)
+        .ok()
+        .map(|id| id.std)
+}
+
 /// Replicate-free evidence: do neighbouring poses' held-out residuals agree?
 fn neighbour_evidence(ctx: &Context, cv_resid: &[Vector3<f64>]) -> Option<NeighbourTest> {
     let poses = ctx.data.poses.len();
@@ -556,7 +604,7 @@ fn left_against_noise(
     dof: Option<usize>,
 ) -> deletion::StructureLeft {
     let model = &fitted.model;
-    let enc = model.encoder_noise();
+    let enc = &ctx.enc;
     deletion::structure_left(
         fitted,
         p,
@@ -565,7 +613,7 @@ fn left_against_noise(
         cv_resid,
         &|s: &Sample| {
             Matrix3::identity() * (sigma_m * sigma_m)
-                + noise::encoder_covariance(model, p, &s.obs, &enc)
+                + noise::encoder_covariance(model, p, &s.obs, enc)
         },
         dof,
         ctx.opts.unexplained_p,
@@ -652,10 +700,13 @@ fn remaining_structure(
         // No noise floor: the neighbours decide, and the nugget bounds the noise.
         noise.source = NoiseFloorSource::Neighbours;
         noise.text = format!(
-            "no repeated cycles and no stated noise: nearest neighbours in joint space \
-             ({} poses, {:.1} deg apart on average) decide on structure; the noise per \
-             axis is at most {:.4} mm",
-            t.poses, t.mean_distance_deg, t.noise_bound_mm
+            "{} and no stated noise: nearest neighbours in joint space ({} poses, {:.1} \
+             deg apart on average) decide on structure; the noise per axis is at most \
+             {:.4} mm",
+            noise::no_cycles(&ctx.every_sample()),
+            t.poses,
+            t.mean_distance_deg,
+            t.noise_bound_mm
         );
         v.unexplained = t.p_value < opts.unexplained_p;
         if v.unexplained {
@@ -666,11 +717,11 @@ fn remaining_structure(
             ));
         }
     } else {
-        v.warnings.push(
-            "no repeated cycles: the noise floor is unknown, so unexplained structure \
-             cannot be judged; measure some poses several times or give the CMM noise"
-                .into(),
-        );
+        v.warnings.push(format!(
+            "{}: the noise floor is unknown, so unexplained structure cannot be judged; \
+             measure some poses several times in one condition or give the CMM noise",
+            noise::no_cycles(&ctx.every_sample())
+        ));
     }
     v.neighbour = neighbour;
     v
@@ -721,6 +772,21 @@ fn report(
         }
         _ => None,
     };
+    let mut warnings = verdict.warnings;
+    if let (Some(v), Some(floor)) = (&validation, noise_floor_mm) {
+        // Far above the noise, the validation campaign's error is its frame's, not the
+        // robot's: every effect is then judged by what it does to a misregistered frame.
+        if !v.rebased && v.before.rms_mm > VALIDATION_FRAME_RATIO * floor {
+            warnings.push(format!(
+                "the validation campaign's error ({:.4} mm rms) is {:.0} times the noise \
+                 floor, with its base frame taken as this campaign's (--validate-same-setup): \
+                 if it was measured in another instrument setup, leave that option out so that \
+                 its frame is re-registered",
+                v.before.rms_mm,
+                v.before.rms_mm / floor
+            ));
+        }
+    }
     Ok(DiagnoseReport {
         model: ctx.declared.name().to_string(),
         arm: arm.to_string(),
@@ -728,6 +794,8 @@ fn report(
         cmm_noise_mm: noise.sigma_m.map(|s| s * 1e3),
         noise_source: noise.text,
         noise_floor_source: noise.source,
+        encoder_noise_deg: ctx.enc.iter().map(|e| e.to_degrees()).collect(),
+        encoder_noise_source: ctx.enc_source,
         neighbour_test: verdict.neighbour,
         folds_by: if ctx.data.frames.is_some() {
             "setup"
@@ -768,10 +836,10 @@ fn report(
             &sel.cv_resid,
             reference,
         ),
-        parameters: parameter_reports(&current.params, None),
+        parameters: parameter_reports(&current.params, parameter_std(ctx, current).as_deref()),
         evidence,
         validation,
-        warnings: verdict.warnings,
+        warnings,
         elapsed_ms: 0.0,
     })
 }
@@ -870,98 +938,4 @@ fn effect_activity(
         .zip(cnt)
         .map(|(a, c)| a / c.max(1) as f64)
         .collect()
-}
-
-fn regressor(e: &Effect, joints: &[String], s: &Sample) -> (String, f64) {
-    let q = &s.obs.joints;
-    match e {
-        Effect::Gravity => (
-            "cos(phi1) (gravity torque shape)".into(),
-            q.get(1).map(|x| x.cos()).unwrap_or(0.0),
-        ),
-        Effect::Payload => ("payload_kg".into(), s.obs.payload_kg.unwrap_or(0.0)),
-        Effect::Parallelogram => ("phi1 - phi4 (deg)".into(), (q[1] - q[2]).to_degrees()),
-        Effect::Transmission { joint, .. } | Effect::Scale { joint } => {
-            (format!("{}_deg", joints[*joint]), q[*joint].to_degrees())
-        }
-        Effect::Backlash { joint } => (
-            format!("dir_{}", joints[*joint]),
-            s.obs.dir.get(*joint).cloned().flatten().unwrap_or(0) as f64,
-        ),
-        Effect::Drift => ("t_s".into(), s.obs.t_s.unwrap_or(0.0)),
-        Effect::Thermal { .. } => ("temp_c".into(), s.obs.temp_c.unwrap_or(0.0)),
-        // The shoulder's share of the gravity torque, the largest for an upright arm.
-        Effect::JointGravity | Effect::JointGravityMasses => (
-            format!(
-                "cos({}) (shoulder gravity torque shape)",
-                joints.get(1).map(String::as_str).unwrap_or("q2")
-            ),
-            q.get(1).map(|x| x.cos()).unwrap_or(0.0),
-        ),
-    }
-}
-
-#[allow(clippy::too_many_arguments)]
-fn evidence_series(
-    candidates: &[Effect],
-    joints: &[String],
-    before: &Augmented,
-    pb: &[f64],
-    after: &dyn Model,
-    pa: &[f64],
-    samples: &[Sample],
-) -> Vec<EvidenceSeries> {
-    let mut out: Vec<EvidenceSeries> = Vec::new();
-    for e in candidates {
-        let name = e.name(joints);
-        if out.iter().any(|s| s.effect == name) {
-            continue;
-        }
-        // Direction in which the effect moves the TCP: its Jacobian column(s) on a unit
-        // parameter, from a model that has just this effect.
-        let Ok(probe) = before.rebuild(vec![e.clone()]) else {
-            continue;
-        };
-        let nb = probe.base_parameter_count();
-        let pp: Vec<f64> = {
-            let mut v = map_by_name(before.parameters(), pb, probe.parameters());
-            v.truncate(probe.parameters().len());
-            v
-        };
-        let cols: Vec<usize> = (nb..probe.parameters().len()).collect();
-        let mut points = Vec::new();
-        for s in samples {
-            let (_, j) = probe.position_jacobian(&pp, &s.obs, &cols);
-            let dir = if j.ncols() > 0 {
-                let c = j.column(0).into_owned();
-                let n = c.norm();
-                if n > 0.0 {
-                    c / n
-                } else {
-                    Vector3::z()
-                }
-            } else {
-                Vector3::z()
-            };
-            let rb = s.measured - before.position(pb, &s.obs);
-            let ra = s.measured - after.position(pa, &s.obs);
-            let (_, x) = regressor(e, joints, s);
-            points.push(EvidencePoint {
-                pose: s.pose.clone(),
-                x,
-                before_mm: rb.dot(&dir) * 1e3,
-                after_mm: ra.dot(&dir) * 1e3,
-            });
-        }
-        let label = samples
-            .first()
-            .map(|s| regressor(e, joints, s).0)
-            .unwrap_or_default();
-        out.push(EvidenceSeries {
-            effect: name,
-            regressor: label,
-            points,
-        });
-    }
-    out
 }

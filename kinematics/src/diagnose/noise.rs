@@ -30,7 +30,7 @@ use crate::model::Model;
 const POOL_P: f64 = 0.25;
 
 /// Fewest degrees of freedom counted for a pure-error estimate.
-const MIN_DOF: usize = 6;
+pub(super) const MIN_DOF: usize = 6;
 
 /// The CMM noise a diagnosis judges against, where it came from, and the degrees of
 /// freedom of an estimated one (None: stated, taken as known).
@@ -103,7 +103,7 @@ impl NoiseFloor {
         }
         NoiseFloor {
             sigma_m: None,
-            text: "unknown: no pose was measured in several cycles".into(),
+            text: format!("unknown: {}", no_cycles(&all)),
             source: NoiseFloorSource::Unknown,
             dof: None,
         }
@@ -141,6 +141,20 @@ impl NoiseFloor {
             pe.counted
         );
         self.source = NoiseFloorSource::Residual;
+    }
+}
+
+/// Why the cycles give no pure error: none repeat, or a pose's cycles all differ in a
+/// covariate (approach direction, payload, setup) so that none agree in every one.
+pub(super) fn no_cycles(samples: &[Sample]) -> &'static str {
+    let repeated = crate::accuracy::group_by_pose(samples)
+        .iter()
+        .any(|(_, g)| g.len() > 1);
+    if repeated {
+        "no pose was measured twice in one condition (its cycles differ in approach \
+         direction, payload or setup)"
+    } else {
+        "no repeated cycles"
     }
 }
 
@@ -259,8 +273,8 @@ impl PureError {
 
 /// One group's sufficient statistics in the encoder noise's eigenbasis: per direction,
 /// (degrees of freedom, encoder variance, scatter along it).
-struct Group {
-    dirs: [(f64, f64, f64); 3],
+pub(super) struct Group {
+    pub dirs: [(f64, f64, f64); 3],
 }
 
 fn group_of(scatter: &Matrix3<f64>, dof: f64, enc: &Matrix3<f64>) -> Group {
@@ -284,7 +298,7 @@ fn score(groups: &[Group], v: f64) -> f64 {
         .sum()
 }
 
-fn log_likelihood(groups: &[Group], v: f64) -> f64 {
+pub(super) fn log_likelihood(groups: &[Group], v: f64) -> f64 {
     -0.5 * groups
         .iter()
         .flat_map(|g| g.dirs.iter())
@@ -294,7 +308,7 @@ fn log_likelihood(groups: &[Group], v: f64) -> f64 {
 }
 
 /// The maximum-likelihood v >= 0 and its effective degrees of freedom.
-fn maximise(groups: &[Group]) -> Option<PureError> {
+pub(super) fn maximise(groups: &[Group]) -> Option<PureError> {
     let counted: f64 = groups.iter().map(|g| 3.0 * g.dirs[0].0).sum();
     if counted < 1.0 {
         return None;
@@ -343,8 +357,8 @@ fn maximise(groups: &[Group]) -> Option<PureError> {
 
 /// Scatter statistics of the cycles of each pose: per condition group (within) and between
 /// the condition groups' means (between), each with the pose's encoder covariance.
-struct PoseScatter {
-    within: Vec<Group>,
+pub(super) struct PoseScatter {
+    pub within: Vec<Group>,
     between: Vec<Group>,
     /// Whether a straight line in time was taken out of some group ([`time_trend`]).
     detrended: bool,
@@ -400,7 +414,12 @@ fn time_trend(group: &[&Sample], res: &[Vector3<f64>], mean: &Vector3<f64>) -> O
     })
 }
 
-fn scatter(model: &dyn Model, p: &[f64], samples: &[Sample], enc: &[f64]) -> PoseScatter {
+pub(super) fn scatter(
+    model: &dyn Model,
+    p: &[f64],
+    samples: &[Sample],
+    enc: &[f64],
+) -> PoseScatter {
     let enc_cov = |s: &Sample| encoder_covariance(model, p, &s.obs, enc);
     // Condition groups, then gathered by pose.
     let groups = crate::identify::replicate_groups(samples);

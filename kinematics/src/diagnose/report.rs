@@ -20,6 +20,9 @@ pub struct DiagnoseOptions {
     pub cmm_noise_mm: Option<f64>,
     /// Restrict the candidates to these effect names (`transmission_phi1` covers all orders).
     pub only: Option<Vec<String>>,
+    /// Encoder noise per joint (deg, standard deviation) when known; otherwise the model's
+    /// (the PARAGRIP arm's Table 6-1), scaled when the repeated cycles refute it.
+    pub encoder_noise_deg: Option<Vec<f64>>,
     pub seed: u64,
     /// The instrument setups of the samples (`obs.setup` indexes them), when there are two
     /// or more: the cross-validation then holds out whole setups, and each held-out setup's
@@ -75,6 +78,7 @@ impl Default for DiagnoseOptions {
             unexplained_p: 1e-3,
             cmm_noise_mm: None,
             only: None,
+            encoder_noise_deg: None,
             seed: 1,
             setups: None,
             validation: None,
@@ -109,6 +113,22 @@ pub enum NoiseFloorSource {
     #[default]
     #[serde(rename = "unknown")]
     Unknown,
+}
+
+/// Where a diagnosis' encoder noise comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub enum EncoderNoiseSource {
+    /// The model's own (the PARAGRIP arm: thesis Table 6-1; a serial robot: its robot
+    /// file's `encoder_noise_deg`, else none).
+    #[default]
+    #[serde(rename = "model")]
+    Model,
+    /// `--encoder-noise-deg` (`encoder_noise_deg` of the job).
+    #[serde(rename = "option")]
+    Option,
+    /// The model's, scaled to what the repeated cycles support, because they refuted it.
+    #[serde(rename = "cycles")]
+    Cycles,
 }
 
 /// Error blocks of one model state.
@@ -275,6 +295,10 @@ pub struct CandidateReport {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub evidence: Option<StepEvidence>,
     pub added: bool,
+    /// It passed every test on this campaign in some step but did not lower the error on
+    /// the validation campaign (`--validate`).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub refused_by_validation: bool,
 }
 
 /// A pose whose residual the noise does not explain.
@@ -322,6 +346,12 @@ pub struct DiagnoseReport {
     /// Where the noise floor comes from, as a key (`noise_source` says it in words).
     #[serde(default)]
     pub noise_floor_source: NoiseFloorSource,
+    /// The encoder noise per joint (deg, standard deviation) the noise tests carried
+    /// through the joint Jacobian, and where it comes from.
+    #[serde(default)]
+    pub encoder_noise_deg: Vec<f64>,
+    #[serde(default)]
+    pub encoder_noise_source: EncoderNoiseSource,
     /// Whether neighbouring poses' held-out residuals agree ([`crate::neighbours`]); it
     /// decides `unexplained` when there is no noise floor.
     #[serde(default)]

@@ -482,6 +482,11 @@ fn score(
                 None => false,
             };
         }
+        if validation.is_some() && !passes {
+            if let Some(r) = sel.reports.iter_mut().find(|r| r.effect == added) {
+                r.refused_by_validation = true;
+            }
+        }
         if passes && !sel.passed.contains(&added) {
             sel.passed.push(added.clone());
         }

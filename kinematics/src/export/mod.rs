@@ -95,12 +95,18 @@ pub fn export(
     source: &str,
 ) -> Result<Export, String> {
     let calib = Calibrated::new(file, source)?;
-    match format {
+    let mut out = match format {
         ExportFormat::Urdf => urdf::export(&calib),
         ExportFormat::UrKinematics => ur::export(&calib),
         ExportFormat::TableCsv => Ok(table::csv(&calib)),
         ExportFormat::TableJson => Ok(table::json(&calib)),
-    }
+    }?;
+    out.warnings
+        .extend(crate::report::missing_parameters_warning(
+            calib.model.parameters(),
+            file,
+        ));
+    Ok(out)
 }
 
 /// A calibration resolved for export: the model, the parameter values, and for a serial

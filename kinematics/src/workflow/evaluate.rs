@@ -131,6 +131,7 @@ pub fn evaluate(
     let (model, params) = calibrated_model(calibration)?;
     let data =
         arm_data(campaign, req.arm.as_deref(), model.as_ref()).map_err(WorkflowError::Campaign)?;
+    let notes = calibration_notes(calibration, model.as_ref(), &data);
     let (model, mut params) = with_setup_frames(model, &params, &data.setups)?;
     if data.setups.len() > 1 {
         let mut missing = Vec::new();
@@ -159,7 +160,42 @@ pub fn evaluate(
             ));
         }
     }
-    evaluate_data(model.as_ref(), &params, data, req.rebase)
+    let mut report = evaluate_data(model.as_ref(), &params, data, req.rebase)?;
+    report.warnings.extend(notes);
+    Ok(report)
+}
+
+/// What a calibration file leaves to assumption on this campaign: parameters it does not
+/// give, and effects whose column the campaign lacks (no correction from them there).
+fn calibration_notes(
+    calibration: &CalibrationFile,
+    model: &dyn Model,
+    data: &ArmData,
+) -> Vec<String> {
+    let mut notes: Vec<String> =
+        crate::report::missing_parameters_warning(model.parameters(), calibration)
+            .into_iter()
+            .collect();
+    let joints = model.joint_names();
+    let rows: Vec<Sample> = data
+        .identification
+        .iter()
+        .chain(&data.reference)
+        .cloned()
+        .collect();
+    for spec in calibration.effect_list() {
+        let Ok(effect) = crate::effects::Effect::from_spec(&spec, &joints) else {
+            continue;
+        };
+        if let Some(column) = effect.missing_column(&joints, &rows) {
+            notes.push(format!(
+                "effect {}: the campaign lacks {column} (in some rows or all); there the \
+                 calibration makes no correction for it",
+                spec.name
+            ));
+        }
+    }
+    notes
 }
 
 /// Errors of a saved parameter set on a campaign (all its rows; reference poses by ISO 9283).

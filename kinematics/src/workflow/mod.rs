@@ -72,6 +72,9 @@ pub struct IdentifyRequest {
     pub residual: Residual,
     /// Seed of the multi-start used when the first fit is poor.
     pub seed: u64,
+    /// Encoder noise (deg, standard deviation) for the parameters' uncertainty: one value
+    /// for every joint or one per joint, 0 for exact readings; otherwise the model's.
+    pub encoder_noise_deg: Option<Vec<f64>>,
 }
 
 impl Default for IdentifyRequest {
@@ -86,13 +89,23 @@ impl Default for IdentifyRequest {
             level: 2,
             residual: Residual::L2,
             seed: 1,
+            encoder_noise_deg: None,
         }
     }
 }
 
 impl Request for IdentifyRequest {
     const FIELDS: &'static [&'static str] = &[
-        "arm", "model", "robot", "fix", "free", "effects", "level", "residual", "seed",
+        "arm",
+        "model",
+        "robot",
+        "fix",
+        "free",
+        "effects",
+        "level",
+        "residual",
+        "seed",
+        "encoder_noise_deg",
     ];
 }
 
@@ -110,7 +123,11 @@ impl IdentifyRequest {
 
     /// Checks the request against its model, before any data is read.
     pub fn check(&self) -> Result<request::BuiltModel, WorkflowError> {
-        self.model_choice().build()
+        let built = self.model_choice().build()?;
+        if let Some(g) = &self.encoder_noise_deg {
+            encoder_noise_per_joint(g, built.model.as_ref())?;
+        }
+        Ok(built)
     }
 }
 
@@ -122,9 +139,19 @@ pub fn identify(
     now_ms: &dyn Fn() -> f64,
 ) -> Result<IdentifyReport, WorkflowError> {
     let built = req.check()?;
+    let encoder_noise_rad = match &req.encoder_noise_deg {
+        Some(g) => Some(
+            encoder_noise_per_joint(g, built.model.as_ref())?
+                .iter()
+                .map(|d| d.to_radians())
+                .collect(),
+        ),
+        None => None,
+    };
     let opts = IdentifyOptions {
         residual: req.residual,
         seed: req.seed,
+        encoder_noise_rad,
         ..Default::default()
     };
     let data = arm_data(campaign, req.arm.as_deref(), built.model.as_ref())
@@ -210,6 +237,10 @@ pub struct DiagnoseRequest {
     pub only: Option<Vec<String>>,
     /// CMM noise per axis (mm) when known; otherwise estimated from the campaign.
     pub cmm_noise_mm: Option<f64>,
+    /// Encoder noise (deg, standard deviation): one value for every joint or one per
+    /// joint, 0 for exact readings; otherwise the model's, scaled when the repeated cycles
+    /// refute it.
+    pub encoder_noise_deg: Option<Vec<f64>>,
     /// Cross-validation folds (by pose), 2 to 20.
     pub folds: usize,
     /// Most effects to add.
@@ -233,6 +264,7 @@ impl Default for DiagnoseRequest {
             free: vec![],
             only: None,
             cmm_noise_mm: None,
+            encoder_noise_deg: None,
             folds: o.folds,
             max_effects: o.max_effects,
             seed: o.seed,
@@ -250,11 +282,46 @@ impl Request for DiagnoseRequest {
         "free",
         "only",
         "cmm_noise_mm",
+        "encoder_noise_deg",
         "folds",
         "max_effects",
         "seed",
         "validate_same_setup",
     ];
+}
+
+/// The encoder noise of a request, one value per joint of `model`: `given` holds one value
+/// for every joint or one per joint, each a standard deviation in degrees from 0 (exact
+/// readings) to 1.
+pub fn encoder_noise_per_joint(
+    given: &[f64],
+    model: &dyn Model,
+) -> Result<Vec<f64>, WorkflowError> {
+    let joints = model.joint_names();
+    if let Some((i, v)) = given
+        .iter()
+        .enumerate()
+        .find(|(_, v)| !(v.is_finite() && (0.0..=1.0).contains(*v)))
+    {
+        return Err(WorkflowError::field(
+            "encoder_noise_deg",
+            format!(
+                "value {} ({v}) is not a standard deviation from 0 to 1 deg",
+                i + 1
+            ),
+        ));
+    }
+    match given.len() {
+        1 => Ok(vec![given[0]; joints.len()]),
+        n if n == joints.len() => Ok(given.to_vec()),
+        n => Err(WorkflowError::field(
+            "encoder_noise_deg",
+            format!(
+                "{n} values; give one for every joint or one per joint ({})",
+                joints.join(", ")
+            ),
+        )),
+    }
 }
 
 impl DiagnoseRequest {
@@ -284,6 +351,11 @@ impl DiagnoseRequest {
             return Err(WorkflowError::field("max_effects", "at least 1"));
         }
         let built = self.model_choice().build()?;
+        let encoder_noise_deg = self
+            .encoder_noise_deg
+            .as_deref()
+            .map(|g| encoder_noise_per_joint(g, built.model.as_ref()))
+            .transpose()?;
         if let Some(only) = &self.only {
             if only.is_empty() {
                 return Err(WorkflowError::field(
@@ -294,17 +366,33 @@ impl DiagnoseRequest {
             // A misspelt name would leave its effect out and the report would say that
             // nothing explains the residual.
             let joints = built.model.joint_names();
-            let known: Vec<String> = crate::effects::library(built.model.as_ref())
-                .iter()
-                .map(|e| e.name(&joints))
-                .collect();
+            let base = built.model.name();
+            let library = crate::effects::library(built.model.as_ref());
+            let mut known: Vec<String> = Vec::new();
+            for e in library.iter().filter(|e| e.fits_model(base).is_ok()) {
+                let name = e.name(&joints);
+                if !known.contains(&name) {
+                    known.push(name);
+                }
+            }
             if let Some(bad) = only.iter().find(|n| !known.contains(n)) {
+                let why = match (
+                    bad.split_once(':'),
+                    library.iter().find(|e| e.name(&joints) == *bad),
+                ) {
+                    (Some((name, _)), _) => format!(
+                        "'{bad}': give effect names without orders ('{name}' tries every \
+                         order)"
+                    ),
+                    (None, Some(e)) => format!(
+                        "'{bad}' is not for the {base} model: {}",
+                        e.fits_model(base).err().unwrap_or_default()
+                    ),
+                    (None, None) => format!("unknown effect '{bad}'"),
+                };
                 return Err(WorkflowError::field(
                     "only",
-                    format!(
-                        "unknown effect '{bad}'; the library of this model has {}",
-                        known.join(", ")
-                    ),
+                    format!("{why}; the library of this model has {}", known.join(", ")),
                 ));
             }
         }
@@ -313,6 +401,7 @@ impl DiagnoseRequest {
             max_effects: self.max_effects,
             cmm_noise_mm: self.cmm_noise_mm,
             only: self.only.clone(),
+            encoder_noise_deg,
             seed: self.seed,
             ..Default::default()
         };

@@ -271,6 +271,20 @@ impl ModelChoice<'_> {
                 .map(|e| Effect::from_spec(e, &joints))
                 .collect::<Result<Vec<_>, _>>()
                 .map_err(|m| WorkflowError::field("effects", m))?;
+            // An effect of another kind of robot would be fitted with parameters named
+            // after joints this one lacks and move nothing.
+            for (e, spec) in list.iter().zip(&effects) {
+                e.fits_model(base.name()).map_err(|why| {
+                    WorkflowError::field(
+                        "effects",
+                        format!(
+                            "'{}' is not for the {} model: {why}",
+                            spec.name,
+                            base.name()
+                        ),
+                    )
+                })?;
+            }
             Box::new(
                 Augmented::new_on(base.as_ref(), list)
                     .map_err(|m| WorkflowError::field("effects", m))?,

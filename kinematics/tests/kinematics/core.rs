@@ -510,6 +510,22 @@ fn iso_9283_ap_and_rp_on_a_hand_computed_example() {
     let s = (l.iter().map(|x| (x - lm).powi(2)).sum::<f64>() / 2.0).sqrt();
     assert_abs_diff_eq!(acc.points[0].rp_mm, lm + 3.0 * s, epsilon = 1e-9);
     assert_eq!(acc.points[0].cycles, 3);
+
+    // The same three cycles again from a second instrument setup whose frame is 100 mm
+    // away: each cycle's distance is from its own setup's mean, so RP sees the scatter and
+    // not the frames' offset (it had been about 100 mm).
+    let mut both = samples.clone();
+    both.extend(samples.iter().map(|s| {
+        let mut s = s.clone();
+        s.cycle += 3;
+        s.obs.setup = 1;
+        s.measured += Vector3::new(0.1, 0.0, 0.0);
+        s
+    }));
+    let acc = reference_accuracy(&m, &p, &both);
+    let s6 = (2.0 * l.iter().map(|x| (x - lm).powi(2)).sum::<f64>() / 5.0).sqrt();
+    assert_abs_diff_eq!(acc.points[0].rp_mm, lm + 3.0 * s6, epsilon = 1e-9);
+    assert_eq!(acc.points[0].cycles, 6);
 }
 
 #[test]

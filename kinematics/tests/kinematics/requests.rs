@@ -86,6 +86,62 @@ fn a_wrong_value_names_its_field() {
     assert!(m.starts_with("robot.joints[2].a:"), "{m}");
 }
 
+/// The encoder noise of a request: one value for every joint or one per joint, from 0 to
+/// 1 deg; a wrong count or value names the field; an effect of another kind of robot and a
+/// transmission order in `only` are refused with what to give instead.
+#[test]
+fn the_encoder_noise_and_the_effects_of_a_request_are_checked_against_the_model() {
+    let checked = |v: Value| DiagnoseRequest::from_json(v).unwrap().check();
+    let (_, opts) = checked(json!({"encoder_noise_deg": [0]})).ok().unwrap();
+    assert_eq!(opts.encoder_noise_deg, Some(vec![0.0; 3]));
+    let (_, opts) = checked(json!({"encoder_noise_deg": [0.001, 0.002, 0.003]}))
+        .ok()
+        .unwrap();
+    assert_eq!(opts.encoder_noise_deg, Some(vec![0.001, 0.002, 0.003]));
+    for (bad, says) in [
+        (
+            json!([0.1, 0.2]),
+            "2 values; give one for every joint or one per joint",
+        ),
+        (
+            json!([-0.1]),
+            "value 1 (-0.1) is not a standard deviation from 0 to 1 deg",
+        ),
+    ] {
+        match checked(json!({ "encoder_noise_deg": bad })) {
+            Err(WorkflowError::Field { field, message }) => {
+                assert_eq!(field, "encoder_noise_deg");
+                assert!(message.contains(says), "{message}");
+            }
+            other => panic!("{:?}", other.err()),
+        }
+    }
+    let only = |o: &str| match checked(json!({ "only": [o] })) {
+        Err(WorkflowError::Field { message, .. }) => message,
+        other => panic!("{:?}", other.err()),
+    };
+    assert!(only("transmission_phi1:2").contains("give effect names without orders"));
+    assert!(only("joint_gravity").contains("is not for the hybrid model"));
+    // Each name once, and only those of this model.
+    let m = only("gravty");
+    assert_eq!(m.matches("transmission_phi1").count(), 1, "{m}");
+    assert!(
+        !m.contains("parallelogram") && !m.contains("joint_gravity"),
+        "{m}"
+    );
+    let id = IdentifyRequest::from_json(json!({"model": "ur5", "effects": ["payload"]})).unwrap();
+    match id.check() {
+        Err(WorkflowError::Field { field, message }) => {
+            assert_eq!(field, "effects");
+            assert!(
+                message.contains("'payload' is not for the ur5 model"),
+                "{message}"
+            );
+        }
+        other => panic!("{:?}", other.err()),
+    }
+}
+
 #[test]
 fn lists_labels_and_norms_take_the_forms_people_type() {
     let a: IdentifyRequest =

@@ -148,6 +148,30 @@ fn two_setups_share_the_robot_and_each_keeps_its_frame() {
         r.identification.rms_mm,
         epsilon = 1e-9
     );
+    assert!(
+        !e.warnings.iter().any(|w| w.contains("nominal")),
+        "{:?}",
+        e.warnings
+    );
+    // What a file leaves to assumption is said: a parameter it lacks is taken as nominal,
+    // and an effect whose column the campaign lacks makes no correction there.
+    let mut short = calib.clone();
+    short.parameters.retain(|p| p.name != "dl1");
+    short.effects = vec![kinematics::report::EffectEntry::Name("thermal".into())];
+    let mut cool = c.clone();
+    cool.rows.iter_mut().for_each(|r| r.temp_c = None);
+    let e = evaluate(&short, &cool, &EvaluateRequest::default()).unwrap();
+    let said = |what: &str| e.warnings.iter().any(|w| w.contains(what));
+    assert!(
+        said("taken as nominal: dl1, thermal.alpha"),
+        "{:?}",
+        e.warnings
+    );
+    assert!(
+        said("effect thermal: the campaign lacks temp_c"),
+        "{:?}",
+        e.warnings
+    );
     let mut other = c.clone();
     other
         .rows

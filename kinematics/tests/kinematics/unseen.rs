@@ -368,6 +368,59 @@ fn the_demo_campaigns_noise_is_not_called_structure() {
     );
 }
 
+/// The encoder noise the diagnosis assumes (thesis Table 6-1 for the PARAGRIP arm) is
+/// tested on the repeated cycles. A lab whose readings are better than that (here exact)
+/// cycles tighter than the assumption allows: before the test the CMM noise came out as 0
+/// with one effective degree of freedom, and the tests of what is left lost their power (an
+/// outside simulator's effect that no candidate explains was reported explained). Now the
+/// encoder noise is scaled to what the cycles support and the CMM noise is recovered; where
+/// the world draws the assumed noise the assumption stands; a stated noise is taken as given.
+#[test]
+fn the_encoder_noise_assumed_is_tested_on_the_cycles() {
+    use kinematics::diagnose::{DiagnoseOptions, EncoderNoiseSource};
+    let mut exact = World::new(vec![]);
+    exact.encoder_deg = [0.0; 3];
+    exact.cmm_mm = 0.01;
+    let data = campaign(&exact, Design::IsoCycles, 4101);
+    let r = run_diagnosis(&data);
+    assert_eq!(
+        r.encoder_noise_source,
+        EncoderNoiseSource::Cycles,
+        "{:?}",
+        r.warnings
+    );
+    assert!(
+        r.encoder_noise_deg.iter().all(|e| *e < 0.001),
+        "{:?}",
+        r.encoder_noise_deg
+    );
+    // The pure error of 5 x 30 reference cycles and the identification poses' lack of fit,
+    // several hundred degrees of freedom: 20 % is beyond four standard errors.
+    let cmm = r.cmm_noise_mm.unwrap();
+    assert!((cmm / 0.01 - 1.0).abs() < 0.2, "CMM {cmm} mm for 0.01");
+    assert!(r.effects.is_empty() && !r.unexplained, "{:?}", r.effects);
+    assert!(r.warnings.iter().any(|w| w.contains("--encoder-noise-deg")));
+
+    let stated = DiagnoseOptions {
+        encoder_noise_deg: Some(vec![0.0; 3]),
+        ..Default::default()
+    };
+    let r = diagnose_samples_with("hybrid", &data.identification, &data.reference, &stated);
+    assert_eq!(r.encoder_noise_source, EncoderNoiseSource::Option);
+    assert_eq!(r.encoder_noise_deg, vec![0.0; 3]);
+    assert!((r.cmm_noise_mm.unwrap() / 0.01 - 1.0).abs() < 0.2);
+
+    let assumed = World::new(vec![]);
+    let r = run_diagnosis(&campaign(&assumed, Design::IsoCycles, 4101));
+    assert_eq!(
+        r.encoder_noise_source,
+        EncoderNoiseSource::Model,
+        "{:?}",
+        r.warnings
+    );
+    assert!((r.encoder_noise_deg[0] - 0.003).abs() < 1e-12);
+}
+
 /// `diagnose --validate`: an effect the other campaign also has is kept and lowers the
 /// error there; when the other campaign's robot lacks it (another robot's transmission,
 /// say), the gate refuses it although the training campaign alone would keep it.

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use clap::Args;
 
-use kinematics::diagnose::{DiagnoseReport, Step};
+use kinematics::diagnose::{DiagnoseReport, EncoderNoiseSource, Step};
 use kinematics::workflow::request::split_list;
 use kinematics::workflow::{diagnose, DiagnoseRequest, ValidationCampaign};
 
@@ -25,6 +25,17 @@ pub struct DiagnoseArgs {
     /// other (BIC, F test, cross-validation) on the data's own scatter.
     #[arg(long)]
     pub cmm_noise_mm: Option<f64>,
+    /// Encoder noise in deg (standard deviation), one value for every joint or one per
+    /// joint, comma separated; 0 for exact readings. Default: the model's (for the
+    /// PARAGRIP arm thesis Table 6-1), scaled to what the repeated cycles support when they
+    /// refute it. It enters the noise floor like --cmm-noise-mm.
+    #[arg(
+        long,
+        value_name = "DEG",
+        value_delimiter = ',',
+        allow_negative_numbers = true
+    )]
+    pub encoder_noise_deg: Option<Vec<f64>>,
     /// Cross-validation folds (by pose).
     #[arg(long, default_value_t = 5)]
     pub folds: usize,
@@ -64,6 +75,7 @@ pub fn run(a: DiagnoseArgs) -> Result<(), CliError> {
         free: a.model.free(),
         only: a.only.as_deref().map(split_list),
         cmm_noise_mm: a.cmm_noise_mm,
+        encoder_noise_deg: a.encoder_noise_deg.clone(),
         folds: a.folds,
         max_effects: a.max_effects,
         seed: a.seed,
@@ -97,6 +109,24 @@ pub fn run(a: DiagnoseArgs) -> Result<(), CliError> {
     Ok(())
 }
 
+/// The encoder noise of the noise floor, and where it comes from.
+fn encoder_text(r: &DiagnoseReport) -> String {
+    if r.encoder_noise_deg.iter().all(|e| *e == 0.0) {
+        return "no encoder noise".into();
+    }
+    let deg: Vec<String> = r
+        .encoder_noise_deg
+        .iter()
+        .map(|e| format!("{e:.4}"))
+        .collect();
+    let from = match r.encoder_noise_source {
+        EncoderNoiseSource::Model => "the model's",
+        EncoderNoiseSource::Option => "given",
+        EncoderNoiseSource::Cycles => "the model's scaled to the cycles",
+    };
+    format!("encoder noise {} deg, {from}", deg.join(", "))
+}
+
 fn text(r: &DiagnoseReport) -> String {
     let mut s = format!(
         "{} model, arm {}: diagnosis in {:.0} ms\n",
@@ -104,10 +134,11 @@ fn text(r: &DiagnoseReport) -> String {
     );
     match r.noise_floor_mm {
         Some(n) => s.push_str(&format!(
-            "noise floor {:.4} mm (CMM {:.4} mm per axis from {}, plus encoder noise)\n",
+            "noise floor {:.4} mm (CMM {:.4} mm per axis from {}, plus {})\n",
             n,
             r.cmm_noise_mm.unwrap_or(0.0),
-            r.noise_source
+            r.noise_source,
+            encoder_text(r)
         )),
         None => s.push_str(&format!("noise floor unknown ({})\n", r.noise_source)),
     }
@@ -135,7 +166,19 @@ fn text(r: &DiagnoseReport) -> String {
             v.after.rms_mm
         ));
     }
-    if r.steps.is_empty() {
+    let refused: Vec<&str> = r
+        .candidates
+        .iter()
+        .filter(|c| c.refused_by_validation && !c.added)
+        .map(|c| c.effect.as_str())
+        .collect();
+    if r.steps.is_empty() && !refused.is_empty() {
+        s.push_str(&format!(
+            "\nno effect added: {} passed every test on this campaign but did not lower the \
+             error on the validation campaign\n",
+            refused.join(", ")
+        ));
+    } else if r.steps.is_empty() {
         s.push_str("\nno effect added: nothing improves the held-out error significantly\n");
     } else {
         let w = r
@@ -284,8 +327,13 @@ fn step_lines(i: usize, st: &Step, w: usize) -> String {
                     .join("+")
             })
             .collect();
+        let (what, fit) = match alt.as_slice() {
+            [one] if !one.contains('+') => ("order", "fits"),
+            [_] => ("orders", "fit"),
+            _ => ("the orders", "fit"),
+        };
         out.push_str(&format!(
-            "      orders {} fit nearly as well: the joint range cannot tell them apart\n",
+            "      {what} {} {fit} nearly as well: the joint range cannot tell them apart\n",
             alt.join(", ")
         ));
     }

@@ -37,6 +37,16 @@ pub struct IdentifyArgs {
     /// Seed of the multi-start used when the first fit is poor.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Encoder noise in deg (standard deviation), one value for every joint or one per
+    /// joint, comma separated; 0 for exact readings. It enters the parameters'
+    /// uncertainty (default: the model's, for the PARAGRIP arm thesis Table 6-1).
+    #[arg(
+        long,
+        value_name = "DEG",
+        value_delimiter = ',',
+        allow_negative_numbers = true
+    )]
+    pub encoder_noise_deg: Option<Vec<f64>>,
     /// The campaign CSV (format of shared/spec/DATA.md).
     pub campaign: PathBuf,
 }
@@ -52,6 +62,7 @@ pub fn run_identify(a: IdentifyArgs) -> Result<(), CliError> {
         level: a.level,
         residual: parse_residual(&a.residual).map_err(|e| workflow_error(e, &a.campaign))?,
         seed: a.seed,
+        encoder_noise_deg: a.encoder_noise_deg.clone(),
     };
     // The request is checked before the campaign is read, as the job checks it at submission.
     req.check().map_err(|e| workflow_error(e, &a.campaign))?;

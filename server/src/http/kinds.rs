@@ -327,6 +327,10 @@ impl JobKind for Identify {
                 "seed",
                 "seed of the multi-start used when the first fit is poor; default 1",
             ),
+            (
+                "encoder_noise_deg",
+                "encoder noise in deg (standard deviation) for the uncertainty: one value for every joint or one per joint, 0 for exact readings (default: the model's)",
+            ),
         ]
     }
 
@@ -417,6 +421,10 @@ impl JobKind for Diagnose {
             (
                 "cmm_noise_mm",
                 "CMM noise per axis when known (default: from repeated cycles)",
+            ),
+            (
+                "encoder_noise_deg",
+                "encoder noise in deg (standard deviation): one value for every joint or one per joint, 0 for exact readings (default: the model's, scaled when the repeated cycles refute it)",
             ),
             ("folds", "cross-validation folds by pose, 2 to 20; default 5"),
             ("max_effects", "most effects to add; default 6"),

@@ -143,7 +143,8 @@ async fn multipart_upload_and_defaults_give_the_same_result() {
     assert_eq!(
         done["params"],
         json!({"arm": "7", "model": "hybrid", "robot": null, "fix": [], "free": [],
-               "effects": [], "level": 2, "residual": "l2", "seed": 1})
+               "effects": [], "level": 2, "residual": "l2", "seed": 1,
+               "encoder_noise_deg": null})
     );
     assert_eq!(done["result"]["arm"], "7");
     assert_eq!(done["created_by"], "anonymous");
