@@ -1277,14 +1277,25 @@ export async function diagnosisView(panel, ctx) {
   );
   const body = { kind: "diagnose", arm: ctx.state.arm ?? undefined };
   const sameSetup = ctx.h("input", { type: "checkbox", id: "diag-validate-same-setup" });
+  // Empty: the model's encoder noise, tested on the cycles; else one value per joint or one
+  // for all, 0 for exact readings (the server names a wrong value).
+  const encoder = ctx.h("input", {
+    type: "text",
+    id: "diag-encoder-noise",
+    placeholder: "the model's",
+    size: 14,
+  });
   const sync = () => {
     body.validate = validateSel.value ? Number(validateSel.value) : undefined;
     sameSetup.disabled = !validateSel.value;
     body.validate_same_setup = validateSel.value && sameSetup.checked ? true : undefined;
+    const e = encoder.value.trim();
+    body.encoder_noise_deg = e ? e.split(",").map((x) => Number(x.trim())) : undefined;
   };
   sync();
   validateSel.addEventListener("change", sync);
   sameSetup.addEventListener("change", sync);
+  encoder.addEventListener("input", sync);
   panel.append(
     card(
       ctx,
@@ -1299,6 +1310,7 @@ export async function diagnosisView(panel, ctx) {
         { class: "form-row" },
         ctx.h("label", {}, "Validate on ", validateSel),
         ctx.h("label", {}, sameSetup, " measured in this campaign's setup (no re-registration)"),
+        ctx.h("label", {}, "Encoder noise (deg) ", encoder),
       ),
       runButton(ctx, jobs.length ? "Run the diagnosis again" : "Run the diagnosis", body),
     ),
@@ -1334,6 +1346,17 @@ export async function diagnosisView(panel, ctx) {
       "CMM noise",
       ctx.h("b", {}, `${f4(r.cmm_noise_mm)} mm`),
       `${r.noise_source} [${r.noise_floor_source ?? "cycles"}]`,
+    ),
+    ctx.h(
+      "div",
+      { id: "diag-encoder" },
+      "encoder noise",
+      ctx.h("b", {}, `${(r.encoder_noise_deg ?? []).map((v) => v.toFixed(4)).join(", ")} deg`),
+      {
+        model: "the model's",
+        option: "given",
+        cycles: "the model's, scaled down to what the repeated cycles support",
+      }[r.encoder_noise_source ?? "model"],
     ),
     ctx.h(
       "div",

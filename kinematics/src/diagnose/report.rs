@@ -131,6 +131,27 @@ pub enum EncoderNoiseSource {
     Cycles,
 }
 
+impl DiagnoseReport {
+    /// The encoder noise of the noise floor and where it comes from, in words: "0.0030,
+    /// 0.0020, 0.0020 deg (the model's)", "none".
+    pub fn encoder_noise_label(&self) -> String {
+        if self.encoder_noise_deg.iter().all(|e| *e == 0.0) {
+            return "none".into();
+        }
+        let deg: Vec<String> = self
+            .encoder_noise_deg
+            .iter()
+            .map(|e| format!("{e:.4}"))
+            .collect();
+        let from = match self.encoder_noise_source {
+            EncoderNoiseSource::Model => "the model's",
+            EncoderNoiseSource::Option => "given",
+            EncoderNoiseSource::Cycles => "the model's scaled down to what the cycles support",
+        };
+        format!("{} deg ({from})", deg.join(", "))
+    }
+}
+
 /// Error blocks of one model state.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 pub struct DiagnoseBlock {

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use clap::Args;
 
-use kinematics::diagnose::{DiagnoseReport, EncoderNoiseSource, Step};
+use kinematics::diagnose::{DiagnoseReport, Step};
 use kinematics::workflow::request::split_list;
 use kinematics::workflow::{diagnose, DiagnoseRequest, ValidationCampaign};
 
@@ -109,24 +109,6 @@ pub fn run(a: DiagnoseArgs) -> Result<(), CliError> {
     Ok(())
 }
 
-/// The encoder noise of the noise floor, and where it comes from.
-fn encoder_text(r: &DiagnoseReport) -> String {
-    if r.encoder_noise_deg.iter().all(|e| *e == 0.0) {
-        return "no encoder noise".into();
-    }
-    let deg: Vec<String> = r
-        .encoder_noise_deg
-        .iter()
-        .map(|e| format!("{e:.4}"))
-        .collect();
-    let from = match r.encoder_noise_source {
-        EncoderNoiseSource::Model => "the model's",
-        EncoderNoiseSource::Option => "given",
-        EncoderNoiseSource::Cycles => "the model's scaled to the cycles",
-    };
-    format!("encoder noise {} deg, {from}", deg.join(", "))
-}
-
 fn text(r: &DiagnoseReport) -> String {
     let mut s = format!(
         "{} model, arm {}: diagnosis in {:.0} ms\n",
@@ -134,11 +116,11 @@ fn text(r: &DiagnoseReport) -> String {
     );
     match r.noise_floor_mm {
         Some(n) => s.push_str(&format!(
-            "noise floor {:.4} mm (CMM {:.4} mm per axis from {}, plus {})\n",
+            "noise floor {:.4} mm (CMM {:.4} mm per axis from {}, plus encoder noise {})\n",
             n,
             r.cmm_noise_mm.unwrap_or(0.0),
             r.noise_source,
-            encoder_text(r)
+            r.encoder_noise_label()
         )),
         None => s.push_str(&format!("noise floor unknown ({})\n", r.noise_source)),
     }

@@ -392,11 +392,12 @@ fn list(items: &[String]) -> String {
 
 fn diagnosis_section(d: &DiagnoseReport) -> String {
     let mut s = format!(
-        "<p>Noise floor {} mm ({}); CMM noise {} mm per axis; held-out errors by {} ({} folds). \
+        "<p>Noise floor {} mm ({}); CMM noise {} mm per axis; encoder noise {}; held-out errors by {} ({} folds). \
          Effects kept: <b>{}</b>. Structure left unexplained: <b data-field=\"unexplained\" data-value=\"{}\">{}</b>.</p>",
         d.noise_floor_mm.map_or("unknown".into(), |v| format!("{v:.4}")),
         esc(&d.noise_source),
         d.cmm_noise_mm.map_or("unknown".into(), |v| format!("{v:.4}")),
+        esc(&d.encoder_noise_label()),
         esc(&d.folds_by),
         d.folds,
         if d.effects.is_empty() { "none".into() } else { esc(&d.effects.join(", ")) },

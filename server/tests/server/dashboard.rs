@@ -302,6 +302,24 @@ async fn a_lab_engineer_uploads_identifies_and_reads_every_view_in_chromium() {
     );
     screenshot(&c, "08a-diagnosis-validated").await;
 
+    // The encoder noise stated in the view reaches the job (exact readings here), and the
+    // result says it was given.
+    js(
+        &c,
+        "const e = document.getElementById('diag-encoder-noise'); e.value = '0'; \
+         e.dispatchEvent(new Event('input')); return true;",
+    )
+    .await;
+    click(&c, "#run-diagnose").await;
+    let enc = until(
+        &c,
+        "the encoder noise given",
+        "(document.getElementById('diag-encoder')?.innerText || '').includes('given') \
+         && document.getElementById('diag-encoder').innerText",
+    )
+    .await;
+    assert!(enc.as_str().unwrap().contains("0.0000"), "{enc}");
+
     // Validation: the newest calibration (the diagnosis') evaluated on the campaign with the
     // base frame re-registered, run from its view.
     open_tab(&c, &base, campaign, "validate").await;
