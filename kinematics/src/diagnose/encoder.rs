@@ -15,8 +15,9 @@ use super::noise::{log_likelihood, maximise, scatter, Group, NoiseFloor, MIN_DOF
 use super::*;
 
 /// Significance below which the cycles refute the encoder noise the model assumes
-/// ([`check_encoder_noise`]). Strict, so that where the assumption holds (the matrix'
-/// simulator draws Table 6-1's noise) it is kept but in one campaign in a thousand.
+/// ([`check_encoder_noise`]). Strict, so that where the assumption holds it is kept but in
+/// one campaign in a thousand (the matrix' simulator draws Table 6-1's noise: kept in all
+/// 795 cases).
 pub(super) const ENCODER_P: f64 = 1e-3;
 
 /// What the repeated cycles say of the encoder noise assumed: the factor on its standard
@@ -35,14 +36,7 @@ pub(super) struct EncoderCheck {
 /// when the best k is 0, on the boundary). Only a smaller encoder noise is taken from the
 /// cycles: what the model lacks (a drift, the heat, a backlash between the conditions of a
 /// shuffled design) only adds to their scatter, and taken for encoder noise it would raise
-/// the floor that is to show it. Why the test: the thesis'
-/// Table 6-1 encoder noise (0.003
-/// deg on phi0, 0.04 mm at the TCP) is the PARAGRIP arm's; a campaign whose readings are
-/// better cycles tighter than it allows, the CMM noise then comes out as 0 with one
-/// effective degree of freedom, and every test against the pure error loses its power (an
-/// effect outside the library was reported as explained, with a floor of 0.077 mm
-/// against a scatter of 0.017 mm: the sixteenth session's outside campaigns). None without
-/// an encoder noise or enough cycles.
+/// the floor that is to show it. None without an encoder noise or enough cycles.
 pub(super) fn check_encoder_noise(
     model: &dyn Model,
     p: &[f64],
