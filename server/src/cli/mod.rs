@@ -333,6 +333,13 @@ pub fn write_output(path: &PathBuf, text: impl AsRef<[u8]>) -> Result<(), CliErr
             )));
         }
     }
+    // Something that is not a file (/dev/null, /dev/stdout, a named pipe) is written to as
+    // it is: renamed over, a device would be replaced by a plain file (as root, /dev/null
+    // itself; the sixteenth session's outside checks broke every later build that way).
+    if std::fs::metadata(path).is_ok_and(|m| !m.is_file() && !m.is_dir()) {
+        return std::fs::write(path, text)
+            .map_err(|e| CliError::input(format!("cannot write {}: {e}", path.display())));
+    }
     // Write to a temporary file first and rename, so a failed write leaves no half file.
     let tmp = path.with_extension("tmp-paracal");
     std::fs::write(&tmp, text)
@@ -512,5 +519,35 @@ mod tests {
             };
             assert_eq!(&back, field);
         }
+    }
+
+    /// `--out` onto something that is not a file (here a named pipe; /dev/null is one such)
+    /// writes into it: renamed over, the pipe or device was replaced by a plain file.
+    #[test]
+    fn an_output_that_is_not_a_file_is_written_into_not_replaced() {
+        use std::io::Read;
+        use std::os::unix::fs::{FileTypeExt, OpenOptionsExt};
+        let dir = std::env::temp_dir().join(format!("paracal-fifo-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let fifo = dir.join("out");
+        let _ = std::fs::remove_file(&fifo);
+        let made = std::process::Command::new("mkfifo").arg(&fifo).status();
+        if !made.is_ok_and(|s| s.success()) {
+            eprintln!("skipped: mkfifo is not available");
+            return;
+        }
+        // A reader that does not block on open (O_NONBLOCK), so that the writer's open
+        // finds it.
+        let mut reader = std::fs::OpenOptions::new()
+            .read(true)
+            .custom_flags(0o4000)
+            .open(&fifo)
+            .unwrap();
+        super::write_output(&fifo, "calibration\n").unwrap();
+        assert!(std::fs::metadata(&fifo).unwrap().file_type().is_fifo());
+        let mut got = String::new();
+        reader.read_to_string(&mut got).unwrap();
+        assert_eq!(got, "calibration\n");
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }
