@@ -16,8 +16,8 @@ use super::*;
 
 /// Significance below which the cycles refute the encoder noise the model assumes
 /// ([`check_encoder_noise`]). Strict, so that where the assumption holds it is kept but in
-/// one campaign in a thousand (the matrix' simulator draws Table 6-1's noise: kept in all
-/// 795 cases).
+/// one campaign in a thousand (the matrix' simulator draws Table 6-1's noise, and every
+/// one of its 795 cases gave the same result with the test as without).
 pub(super) const ENCODER_P: f64 = 1e-3;
 
 /// What the repeated cycles say of the encoder noise assumed: the factor on its standard

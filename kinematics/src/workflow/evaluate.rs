@@ -177,17 +177,14 @@ fn calibration_notes(
             .into_iter()
             .collect();
     let joints = model.joint_names();
-    let rows: Vec<Sample> = data
-        .identification
-        .iter()
-        .chain(&data.reference)
-        .cloned()
-        .collect();
     for spec in calibration.effect_list() {
         let Ok(effect) = crate::effects::Effect::from_spec(&spec, &joints) else {
             continue;
         };
-        if let Some(column) = effect.missing_column(&joints, &rows) {
+        let missing = effect
+            .missing_column(&joints, &data.identification)
+            .or_else(|| effect.missing_column(&joints, &data.reference));
+        if let Some(column) = missing {
             notes.push(format!(
                 "effect {}: the campaign lacks {column} (in some rows or all); there the \
                  calibration makes no correction for it",
