@@ -60,6 +60,12 @@ pub enum Effect {
     /// vertical axis feels no torque and points on one spot give one column: the
     /// identification's rank analysis fixes those parameters.
     JointGravityMasses,
+    /// Joint deflection under a payload m at the TCP, for serial chains: joint k deflects by
+    /// c_k m tau_k(q), with tau_k the gravity torque about axis k of 1 kg at the TCP (nominal
+    /// geometry, gravity along -z of the base frame) and c_k the joint's compliance, the
+    /// parameter. Unlike `joint_gravity`, whose c_k carries the unknown link masses, the mass
+    /// here is the campaign's `payload_kg`, so c_k is the joint's own compliance.
+    JointPayload,
 }
 
 /// How an effect is written in files and JSON.
@@ -92,6 +98,7 @@ impl Effect {
             Effect::Thermal { .. } => "thermal".into(),
             Effect::JointGravity => "joint_gravity".into(),
             Effect::JointGravityMasses => "joint_gravity_masses".into(),
+            Effect::JointPayload => "joint_payload".into(),
         }
     }
 
@@ -129,6 +136,7 @@ impl Effect {
             "drift" => Effect::Drift,
             "joint_gravity" => Effect::JointGravity,
             "joint_gravity_masses" => Effect::JointGravityMasses,
+            "joint_payload" => Effect::JointPayload,
             "thermal" => Effect::Thermal {
                 t0_c: spec.t0_c.unwrap_or(20.0),
             },
@@ -260,6 +268,17 @@ impl Effect {
                 }
                 out
             }
+            Effect::JointPayload => joints
+                .iter()
+                .map(|j| {
+                    p(
+                        &format!("c_{j}"),
+                        Unit::DegPerKnm,
+                        0.5,
+                        "compliance of this joint under the payload's gravity torque",
+                    )
+                })
+                .collect(),
         }
     }
 
@@ -276,7 +295,12 @@ impl Effect {
             Effect::JointGravity | Effect::JointGravityMasses if paragrip => {
                 Err("for serial chains (the PARAGRIP arm has gravity)".into())
             }
-            Effect::Payload if !paragrip => Err("PARAGRIP-specific torque model".into()),
+            Effect::JointPayload if paragrip => {
+                Err("for serial chains (the PARAGRIP arm has payload)".into())
+            }
+            Effect::Payload if !paragrip => {
+                Err("PARAGRIP-specific torque model (serial chains: joint_payload)".into())
+            }
             Effect::Parallelogram if base != "serial" => {
                 Err("only for the serial model (the hybrid model has the closure)".into())
             }
@@ -294,7 +318,9 @@ impl Effect {
     ) -> Option<String> {
         let lacks = |f: &dyn Fn(&Observation) -> bool| samples.iter().any(|s| !f(&s.obs));
         match self {
-            Effect::Payload if lacks(&|o| o.payload_kg.is_some()) => Some("payload_kg".into()),
+            Effect::Payload | Effect::JointPayload if lacks(&|o| o.payload_kg.is_some()) => {
+                Some("payload_kg".into())
+            }
             Effect::Drift if lacks(&|o| o.t_s.is_some()) => Some("t_s".into()),
             Effect::Thermal { .. } if lacks(&|o| o.temp_c.is_some()) => Some("temp_c".into()),
             Effect::Backlash { joint }
@@ -326,7 +352,7 @@ impl Effect {
             Some(hi - lo)
         };
         match self {
-            Effect::Payload => match spread(&|o| o.payload_kg) {
+            Effect::Payload | Effect::JointPayload => match spread(&|o| o.payload_kg) {
                 None => Err("no payload_kg column".into()),
                 Some(s) if s <= 0.0 => Err("payload_kg does not vary".into()),
                 _ => Ok(()),
@@ -365,7 +391,9 @@ impl Effect {
             Effect::Transmission { joint, .. }
             | Effect::Scale { joint }
             | Effect::Backlash { joint } => vec![*joint],
-            Effect::JointGravity | Effect::JointGravityMasses => (0..nj).collect(),
+            Effect::JointGravity | Effect::JointGravityMasses | Effect::JointPayload => {
+                (0..nj).collect()
+            }
             _ => Vec::new(),
         }
     }
@@ -390,6 +418,19 @@ impl Effect {
             let mut g = JointMap::zeros(nj, nj);
             for (k, t) in tau.iter().enumerate() {
                 *g.at(k, k) = t.iter().sum();
+            }
+            return Some(g);
+        }
+        if let Effect::JointPayload = self {
+            // The TCP's term is the last of each joint's (see [`gravity_torque_terms`]).
+            let tau = torques?;
+            if tau.len() != nj {
+                return None;
+            }
+            let m = obs.payload_kg.unwrap_or(0.0);
+            let mut g = JointMap::zeros(nj, nj);
+            for (k, t) in tau.iter().enumerate() {
+                *g.at(k, k) = m * t.last().copied().unwrap_or(0.0);
             }
             return Some(g);
         }
@@ -651,11 +692,12 @@ impl Augmented {
     /// evaluates every pose dozens of times: each model keeps them per pose.
     fn gravity_torques(&self, q: &[f64]) -> Option<std::sync::Arc<Vec<Vec<f64>>>> {
         use std::sync::Arc;
-        if !self
-            .effects
-            .iter()
-            .any(|e| matches!(e, Effect::JointGravity | Effect::JointGravityMasses))
-        {
+        if !self.effects.iter().any(|e| {
+            matches!(
+                e,
+                Effect::JointGravity | Effect::JointGravityMasses | Effect::JointPayload
+            )
+        }) {
             return None;
         }
         let key: Vec<u64> = q.iter().map(|x| x.to_bits()).collect();
@@ -934,5 +976,6 @@ pub fn library(base: &dyn Model) -> Vec<Effect> {
     out.push(Effect::Thermal { t0_c: 20.0 });
     out.push(Effect::JointGravity);
     out.push(Effect::JointGravityMasses);
+    out.push(Effect::JointPayload);
     out
 }

@@ -13,7 +13,9 @@ fn regressor(e: &Effect, joints: &[String], s: &Sample) -> (String, f64) {
             "cos(phi1) (gravity torque shape)".into(),
             q.get(1).map(|x| x.cos()).unwrap_or(0.0),
         ),
-        Effect::Payload => ("payload_kg".into(), s.obs.payload_kg.unwrap_or(0.0)),
+        Effect::Payload | Effect::JointPayload => {
+            ("payload_kg".into(), s.obs.payload_kg.unwrap_or(0.0))
+        }
         Effect::Parallelogram => ("phi1 - phi4 (deg)".into(), (q[1] - q[2]).to_degrees()),
         Effect::Transmission { joint, .. } | Effect::Scale { joint } => {
             (format!("{}_deg", joints[*joint]), q[*joint].to_degrees())

@@ -785,3 +785,232 @@ fn joint_gravity_is_found_on_a_serial_chain_that_sags() {
         .unwrap_err()
         .contains("serial chains"));
 }
+
+/// Standard DH frames of a chain (written independently of the MDH code, like
+/// [`standard_dh`]): each joint's axis and origin in the base frame (the z axis and origin
+/// of the frame before it), and the flange's origin, in mm.
+fn standard_dh_axes(
+    rows: &[[f64; 4]],
+    q_deg: &[f64],
+) -> (Vec<(Vector3<f64>, Vector3<f64>)>, Vector3<f64>) {
+    let mut t = Matrix4::identity();
+    let mut axes = Vec::new();
+    for (r, q) in rows.iter().zip(q_deg) {
+        axes.push((
+            Vector3::new(t[(0, 2)], t[(1, 2)], t[(2, 2)]),
+            Vector3::new(t[(0, 3)], t[(1, 3)], t[(2, 3)]),
+        ));
+        let (d, a, alpha) = (r[0], r[1], r[2].to_radians());
+        let (st, ct) = (q + r[3]).to_radians().sin_cos();
+        let (sa, ca) = alpha.sin_cos();
+        #[rustfmt::skip]
+        let m = Matrix4::new(
+            ct, -st * ca, st * sa, a * ct,
+            st, ct * ca, -ct * sa, a * st,
+            0.0, sa, ca, d,
+            0.0, 0.0, 0.0, 1.0,
+        );
+        t *= m;
+    }
+    (axes, Vector3::new(t[(0, 3)], t[(1, 3)], t[(2, 3)]))
+}
+
+/// A UR10 that bends under a payload, simulated without the crate: a standard DH chain with
+/// its lengths and offsets off nominal, joint compliances (rad/N m) that turn the links by
+/// the payload's gravity torque about each axis, solved to equilibrium on the bent chain,
+/// and 0.01 mm CMM noise. One row per pose, the payload cycling through `payloads_kg`;
+/// `link_kg` are the masses of the links, lumped at the origin of each joint's frame (the
+/// first at joint 2's), which bend the chain by their weight as well.
+fn bending_ur10_campaign(
+    compliance: &[f64; 6],
+    link_kg: &[f64; 5],
+    payloads_kg: &[f64],
+    poses: usize,
+    seed: u64,
+) -> kinematics::campaign::Campaign {
+    use rand_distr::{Distribution, Normal};
+    let mut rng = StdRng::seed_from_u64(seed);
+    let noise = Normal::new(0.0, 0.01).unwrap();
+    let mut rows = UR10_DH;
+    // The robot's own geometry, fixed across campaigns (seeded apart from the poses).
+    let mut geometry = StdRng::seed_from_u64(7);
+    for r in rows.iter_mut() {
+        r[0] += geometry.random_range(-0.5..0.5);
+        r[1] += geometry.random_range(-0.5..0.5);
+        r[2] += geometry.random_range(-0.03..0.03);
+        r[3] += geometry.random_range(-0.05..0.05);
+    }
+    let mut text = String::from(
+        "arm,pose,role,q1_deg,q2_deg,q3_deg,q4_deg,q5_deg,q6_deg,x_mm,y_mm,z_mm,payload_kg\n",
+    );
+    for i in 0..poses {
+        let q: Vec<f64> = (0..6).map(|_| rng.random_range(-160.0..160.0)).collect();
+        let m = payloads_kg[i % payloads_kg.len()];
+        let weight = |kg: f64| Vector3::new(0.0, 0.0, -9.80665 * kg);
+        let mut link = q.clone();
+        for _ in 0..6 {
+            let (axes, tcp) = standard_dh_axes(&rows, &link);
+            // Each load and the point it hangs at: the links' at the later joints' origins.
+            let loads: Vec<(Vector3<f64>, f64)> = (1..6)
+                .map(|j| (axes[j].1, link_kg[j - 1]))
+                .chain(std::iter::once((tcp, m)))
+                .collect();
+            for k in 0..6 {
+                let (axis, origin) = axes[k];
+                let torque_nm: f64 = loads
+                    .iter()
+                    .enumerate()
+                    .filter(|(j, _)| *j + 1 > k)
+                    .map(|(_, (at, kg))| axis.dot(&((at - origin) * 1e-3).cross(&weight(*kg))))
+                    .sum();
+                link[k] = q[k] + (compliance[k] * torque_nm).to_degrees();
+            }
+        }
+        let r = standard_dh(&rows, &link);
+        let cells: Vec<String> = q.iter().map(|x| format!("{x:.6}")).collect();
+        text += &format!(
+            "ur10,P{i:03},identification,{},{:.5},{:.5},{:.5},{m}\n",
+            cells.join(","),
+            r.x + noise.sample(&mut rng),
+            r.y + noise.sample(&mut rng),
+            r.z + noise.sample(&mut rng),
+        );
+    }
+    parse_campaign(&text).expect("campaign")
+}
+
+/// A payload on a serial chain: `joint_payload` (joint compliance times the payload's
+/// gravity torque) is found on a UR10 that bends under 0, 5 and 10 kg, its compliances come
+/// back, and it predicts another campaign of other poses under 7.5 and 12.5 kg; without it
+/// the report says structure remains. With the links' own weight bending the same joints,
+/// it is kept beside a self-weight effect. The truth is [`bending_ur10_campaign`], which
+/// shares no code with the model fitted.
+#[test]
+fn joint_payload_is_found_on_a_serial_chain_under_a_payload() {
+    use kinematics::diagnose::DiagnoseOptions;
+    use kinematics::effects::{Augmented, Effect};
+    use kinematics::runner::Sequential;
+    use kinematics::workflow::diagnose_campaign;
+
+    let m = flange(ur10_description());
+    // Shoulder and elbow of a UR10-sized arm, rad/N m: 0.2 mm and 0.1 mm at full reach under
+    // 10 kg. The wrist's compliance does not show at 0.1 m of lever.
+    let compliance = [0.0, 1.5e-6, 2.0e-6, 0.0, 0.0, 0.0];
+    let c = bending_ur10_campaign(&compliance, &[0.0; 5], &[0.0, 5.0, 10.0], 150, 61);
+
+    // The effect's Jacobian against finite differences, on a pose with a payload.
+    let model = Augmented::new_on(&m, vec![Effect::JointPayload]).unwrap();
+    let mut p = ParameterSet::nominal(model.parameters());
+    p.set("joint_payload.c_q2", 3.0).unwrap();
+    let mut obs = obs_deg(&[10.0, -60.0, 45.0, -30.0, 80.0, 0.0]);
+    obs.payload_kg = Some(8.0);
+    let cols: Vec<usize> = (m.parameters().len()..model.parameters().len()).collect();
+    let (_, jac) = model.position_jacobian(&p.si(), &obs, &cols);
+    for (k, &col) in cols.iter().enumerate() {
+        let fd = fd_column(&model, &p.si(), &obs, col, 1e-7);
+        approx::assert_abs_diff_eq!(jac.column(k).into_owned(), fd, epsilon = 1e-8);
+    }
+
+    let start = ParameterSet::nominal(m.parameters());
+    let opts = DiagnoseOptions {
+        cmm_noise_mm: Some(0.01),
+        encoder_noise_deg: Some(vec![0.0; 6]),
+        only: Some(vec![
+            "joint_payload".into(),
+            "joint_gravity".into(),
+            "transmission_q2".into(),
+            "scale_q2".into(),
+        ]),
+        ..Default::default()
+    };
+    // Another campaign of other poses, under payloads the first did not have, in the same
+    // instrument setup.
+    let other = bending_ur10_campaign(&compliance, &[0.0; 5], &[7.5, 12.5], 60, 62);
+    let samples = arm_data(&other, None, &m).unwrap().identification;
+    let opts = DiagnoseOptions {
+        validation: Some(kinematics::diagnose::Validation {
+            name: "other".into(),
+            setups: vec![samples],
+            rebase: false,
+        }),
+        ..opts
+    };
+    let r = diagnose_campaign(&m, &start, &c, None, &opts, &Sequential).expect("diagnose");
+    assert_eq!(r.effects, ["joint_payload"], "{:?}", r.steps);
+    // A 3D noise of 0.01 mm per axis is 0.0173 mm rms; what is left is that within half
+    // again (parameter scatter, the torques taken on the nominal chain), on the held-out
+    // poses and on the other campaign.
+    assert!(
+        r.after.heldout.rms_mm < 1.5 * 0.0173,
+        "{:?}",
+        r.after.heldout
+    );
+    assert!(r.before.heldout.rms_mm > 3.0 * r.after.heldout.rms_mm);
+    let v = r.validation.as_ref().expect("validation");
+    assert!(v.after.rms_mm < 1.5 * 0.0173, "{v:?}");
+    assert!(v.before.rms_mm > 3.0 * v.after.rms_mm, "{v:?}");
+    // deg/kN m against rad/N m: 1.5e-6 rad/N m is 0.086 deg/kN m. The shoulder's compliance
+    // is seen at every pose, within 5 %; the elbow's shares its torque's shape in part.
+    let value = |r: &kinematics::diagnose::DiagnoseReport, name: &str| {
+        let i = r
+            .parameters
+            .iter()
+            .position(|q| q.name == name)
+            .expect(name);
+        r.parameters[i].value
+    };
+    let deg_per_knm = |c: f64| c.to_degrees() * 1e3;
+    let (c2, c3) = (deg_per_knm(compliance[1]), deg_per_knm(compliance[2]));
+    approx::assert_relative_eq!(value(&r, "joint_payload.c_q2"), c2, max_relative = 0.05);
+    approx::assert_relative_eq!(value(&r, "joint_payload.c_q3"), c3, max_relative = 0.15);
+
+    // Without it, the self-weight's shape takes what it can, and the report says that
+    // structure remains: it does not call the payload's bending explained.
+    let without = DiagnoseOptions {
+        only: Some(vec![
+            "joint_gravity".into(),
+            "transmission_q2".into(),
+            "scale_q2".into(),
+        ]),
+        ..opts.clone()
+    };
+    let w = diagnose_campaign(&m, &start, &c, None, &without, &Sequential).expect("diagnose");
+    assert!(w.unexplained, "{:?}", w.effects);
+    let wv = w.validation.as_ref().expect("validation");
+    assert!(wv.after.rms_mm > 3.0 * v.after.rms_mm, "{wv:?}");
+
+    // The links' weight (kg, lumped at the joints) bends the same joints beside the payload.
+    let links = [0.0, 8.0, 4.0, 2.0, 1.0];
+    let c = bending_ur10_campaign(&compliance, &links, &[0.0, 5.0, 10.0], 150, 63);
+    let other = bending_ur10_campaign(&compliance, &links, &[7.5, 12.5], 60, 64);
+    let opts = DiagnoseOptions {
+        only: Some(vec![
+            "joint_payload".into(),
+            "joint_gravity".into(),
+            "joint_gravity_masses".into(),
+            "scale_q2".into(),
+        ]),
+        validation: Some(kinematics::diagnose::Validation {
+            name: "other".into(),
+            setups: vec![arm_data(&other, None, &m).unwrap().identification],
+            rebase: false,
+        }),
+        ..opts
+    };
+    let r = diagnose_campaign(&m, &start, &c, None, &opts, &Sequential).expect("diagnose");
+    assert!(
+        r.effects.iter().any(|e| e == "joint_payload"),
+        "{:?}",
+        r.effects
+    );
+    assert!(
+        r.effects.iter().any(|e| e.starts_with("joint_gravity")),
+        "{:?}",
+        r.effects
+    );
+    assert!(!r.unexplained, "{:?}", r.warnings);
+    let v = r.validation.as_ref().expect("validation");
+    assert!(v.after.rms_mm < 1.5 * 0.0173, "{v:?}");
+    // The payload's compliance is the joint's own, whatever the links weigh.
+    approx::assert_relative_eq!(value(&r, "joint_payload.c_q2"), c2, max_relative = 0.05);
+}
