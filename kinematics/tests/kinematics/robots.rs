@@ -786,13 +786,13 @@ fn joint_gravity_is_found_on_a_serial_chain_that_sags() {
         .contains("serial chains"));
 }
 
+/// A joint's axis (unit) and a point on it.
+type AxisAt = (Vector3<f64>, Vector3<f64>);
+
 /// Standard DH frames of a chain (written independently of the MDH code, like
 /// [`standard_dh`]): each joint's axis and origin in the base frame (the z axis and origin
 /// of the frame before it), and the flange's origin, in mm.
-fn standard_dh_axes(
-    rows: &[[f64; 4]],
-    q_deg: &[f64],
-) -> (Vec<(Vector3<f64>, Vector3<f64>)>, Vector3<f64>) {
+fn standard_dh_axes(rows: &[[f64; 4]], q_deg: &[f64]) -> (Vec<AxisAt>, Vector3<f64>) {
     let mut t = Matrix4::identity();
     let mut axes = Vec::new();
     for (r, q) in rows.iter().zip(q_deg) {
