@@ -282,6 +282,23 @@ impl Effect {
         }
     }
 
+    /// Whether the model with `self` already holds `other`: each of `other`'s joint shifts
+    /// is one of `self`'s (a transmission error of the same joint with fewer orders, the
+    /// lumped self-weight in the per-point one), so adding it beside `self` changes nothing.
+    pub fn contains(&self, other: &Effect) -> bool {
+        match (self, other) {
+            (Effect::JointGravityMasses, Effect::JointGravity) => true,
+            (
+                Effect::Transmission { joint, orders },
+                Effect::Transmission {
+                    joint: j,
+                    orders: o,
+                },
+            ) => joint == j && o.iter().all(|h| orders.contains(h)),
+            _ => self == other,
+        }
+    }
+
     /// Whether the effect is one for the base model named `base`; the reason when not. The
     /// torque models of `gravity` and `payload` are the PARAGRIP arm's, `joint_gravity*` a
     /// serial chain's, and `parallelogram` stands for the closure only the serial model of

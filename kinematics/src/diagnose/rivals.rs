@@ -464,20 +464,28 @@ pub(super) fn alongside_rivals(
     }
 }
 
-/// Whether the effect kept in `step` moves one of the joints `moved`.
-fn moves_a_joint_of(step: &Step, current: &[Effect], joints: &[String], moved: &[usize]) -> bool {
-    current
-        .iter()
-        .find(|e| e.name(joints) == step.effect)
-        .is_some_and(|kept| {
-            kept.joints_moved(joints.len())
-                .iter()
-                .any(|k| moved.contains(k))
-        })
+/// The effect kept in `step`.
+fn kept_in<'e>(step: &Step, current: &'e [Effect], joints: &[String]) -> Option<&'e Effect> {
+    current.iter().find(|e| e.name(joints) == step.effect)
 }
 
-/// Names `name` (a candidate moving the joints `moved`) as a rival beside every step whose
-/// kept effect moves one of those joints, and calls those steps ambiguous.
+/// Whether the effect kept in `step` moves one of the joints `moved`.
+fn moves_a_joint_of(step: &Step, current: &[Effect], joints: &[String], moved: &[usize]) -> bool {
+    kept_in(step, current, joints).is_some_and(|kept| {
+        kept.joints_moved(joints.len())
+            .iter()
+            .any(|k| moved.contains(k))
+    })
+}
+
+/// Names `name` (a candidate moving the joints `moved`) as a rival beside the step whose
+/// kept effect is closest to it, and calls that step ambiguous. Closest: of the kept
+/// effects that move one of those joints, the one that moves the fewest joints (a gain
+/// error of phi1 is named beside a transmission error of phi1 rather than beside gravity,
+/// which moves phi4 too), the later step on a tie. Once, not under every such step: its
+/// held-out error is the final model's with it, which is no step's own. A candidate that
+/// a kept effect contains (`joint_gravity` in `joint_gravity_masses`) adds nothing beside
+/// it and is not named.
 fn name_beside(
     steps: &mut [Step],
     current: &[Effect],
@@ -486,19 +494,40 @@ fn name_beside(
     moved: &[usize],
     heldout_rms_mm: f64,
 ) {
-    for step in steps.iter_mut() {
-        if moves_a_joint_of(step, current, joints, moved)
-            && step.effect != name
-            && !step.rivals.iter().any(|r| r.effect == name)
-        {
-            step.rivals.push(Rival {
-                effect: name.to_string(),
-                heldout_rms_mm,
-                passes: false,
-                alongside: true,
-            });
-            step.ambiguous = true;
-        }
+    let nj = joints.len();
+    let candidate = crate::effects::Effect::from_spec(
+        &crate::effects::EffectSpec {
+            name: name.to_string(),
+            orders: None,
+            t0_c: None,
+        },
+        joints,
+    );
+    if candidate.is_ok_and(|c| current.iter().any(|e| e.contains(&c))) {
+        return;
+    }
+    let closest = steps
+        .iter()
+        .enumerate()
+        .filter(|(_, s)| s.effect != name && moves_a_joint_of(s, current, joints, moved))
+        .filter(|(_, s)| !s.rivals.iter().any(|r| r.effect == name))
+        .min_by_key(|(i, s)| {
+            let width = kept_in(s, current, joints).map_or(nj, |e| e.joints_moved(nj).len());
+            (width, std::cmp::Reverse(*i))
+        })
+        .map(|(i, _)| i);
+    // Already named beside one of them (a rival of that step's own): nothing to add.
+    let named = steps.iter().any(|s| {
+        s.rivals.iter().any(|r| r.effect == name) && moves_a_joint_of(s, current, joints, moved)
+    });
+    if let (Some(i), false) = (closest, named) {
+        steps[i].rivals.push(Rival {
+            effect: name.to_string(),
+            heldout_rms_mm,
+            passes: false,
+            alongside: true,
+        });
+        steps[i].ambiguous = true;
     }
 }
 

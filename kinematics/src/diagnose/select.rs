@@ -616,6 +616,17 @@ fn keep(
         cv_resid.len(),
     );
     let orders = orders_of(&trials[kept]);
+    // An effect the kept one contains is taken out (`extend`): its step goes.
+    let replaced = cur_effects
+        .iter()
+        .map(|e| e.name(&ctx.joints))
+        .find(|name| !trials[kept].iter().any(|e| e.name(&ctx.joints) == *name));
+    if let Some(gone) = &replaced {
+        sel.steps.retain(|s| s.effect != *gone);
+        if let Some(r) = sel.reports.iter_mut().find(|r| r.effect == *gone) {
+            r.added = false;
+        }
+    }
     sel.steps.push(Step {
         effect: added,
         orders,
@@ -629,7 +640,7 @@ fn keep(
         validation_rms_mm: kept_scored.validation.as_deref().map(|e| rms_of(e) * 1e3),
         together_with: None,
         closes: false,
-        replaces: None,
+        replaces: replaced,
     });
     if let Some(v) = &kept_scored.validation {
         sel.validation = Some(v.clone());
@@ -640,7 +651,9 @@ fn keep(
 }
 
 /// The effect list with `cand` added, or `None` when it is already there. A transmission
-/// order on a joint that already has a transmission effect joins that effect.
+/// order on a joint that already has a transmission effect joins that effect; an effect
+/// that contains one already there takes its place (`joint_gravity_masses` the lumped
+/// `joint_gravity`), since beside it that one would add nothing.
 pub(super) fn extend(current: &[Effect], cand: &Effect) -> Option<Vec<Effect>> {
     let mut out = current.to_vec();
     match cand {
@@ -670,6 +683,7 @@ pub(super) fn extend(current: &[Effect], cand: &Effect) -> Option<Vec<Effect>> {
             }) {
                 return None;
             }
+            out.retain(|e| !cand.contains(e));
             out.push(cand.clone());
             Some(out)
         }

@@ -131,7 +131,8 @@ pub fn evaluate(
     let (model, params) = calibrated_model(calibration)?;
     let data =
         arm_data(campaign, req.arm.as_deref(), model.as_ref()).map_err(WorkflowError::Campaign)?;
-    let notes = calibration_notes(calibration, model.as_ref(), &data);
+    let mut notes = calibration_notes(calibration, model.as_ref(), &data);
+    notes.extend(super::orientation_unused(campaign, &data.arm));
     let (model, mut params) = with_setup_frames(model, &params, &data.setups)?;
     if data.setups.len() > 1 {
         let mut missing = Vec::new();

@@ -162,6 +162,9 @@ pub fn identify(
     report.elapsed_ms = now_ms() - t0;
     report.level = req.level;
     report.effects = built.effects;
+    report
+        .warnings
+        .extend(orientation_unused(campaign, &data.arm));
     Ok(report)
 }
 
@@ -540,7 +543,27 @@ pub fn diagnose(
     let t0 = now_ms();
     let mut report = diagnose_data(model.as_ref(), &start, &data, &opts, runner)?;
     report.elapsed_ms = now_ms() - t0;
+    report
+        .warnings
+        .extend(orientation_unused(campaign, &data.arm));
     Ok(report)
+}
+
+/// The note that the arm's measured orientations (`rx_deg`..`rz_deg`, DATA.md) were read and
+/// kept but not used: every model here is fitted to positions. Said rather than left for the
+/// user to assume that a 6D campaign was calibrated in 6D.
+pub(crate) fn orientation_unused(campaign: &Campaign, arm: &str) -> Option<String> {
+    let rows = campaign
+        .rows
+        .iter()
+        .filter(|r| r.arm == arm && r.orientation_deg.is_some())
+        .count();
+    (rows > 0).then(|| {
+        format!(
+            "the orientation measured in {rows} row(s) (rx_deg, ry_deg, rz_deg) is not used: \
+             the parameters are identified from the positions alone"
+        )
+    })
 }
 
 /// Diagnoses one arm with a model already built; `elapsed_ms` is 0 ([`diagnose`] fills it).

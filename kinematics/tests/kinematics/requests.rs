@@ -4,6 +4,7 @@
 use kinematics::identify::{IdentifyOptions, Residual};
 use kinematics::paragrip::boundary_poses_deg;
 use kinematics::simulate::{simulate, thesis_arm1, SimulationSpec};
+use kinematics::Model;
 use kinematics::workflow::{
     identify, identify_campaign, DiagnoseRequest, EvaluateRequest, IdentifyRequest,
     ObservabilityRequest, Request, WorkflowError,
@@ -240,4 +241,67 @@ fn the_identify_request_gives_the_report_of_the_steps_it_stands_for() {
         identify(&req, &c, &zero),
         Err(WorkflowError::Campaign(m)) if m.contains("no arm '9'")
     ));
+}
+
+/// A campaign's measured orientation (`rx_deg`..`rz_deg`) is read but every fit here uses
+/// positions: identify, diagnose and evaluate say so instead of leaving a 6D campaign to
+/// look calibrated in 6D, and say nothing when the campaign has none.
+#[test]
+fn a_measured_orientation_is_said_to_be_unused() {
+    let m = kinematics::mdh::builtin("ur5").unwrap();
+    let poses: Vec<Vec<f64>> = (0..40)
+        .map(|i| {
+            let t = i as f64;
+            vec![
+                (t * 37.0) % 300.0 - 150.0,
+                -90.0 + (t * 23.0) % 120.0 - 60.0,
+                (t * 53.0) % 240.0 - 120.0,
+                (t * 71.0) % 300.0 - 150.0,
+                (t * 29.0) % 300.0 - 150.0,
+                (t * 41.0) % 300.0 - 150.0,
+            ]
+        })
+        .collect();
+    let spec = SimulationSpec {
+        identification_poses_deg: poses,
+        reference_poses_deg: vec![],
+        encoder_noise_deg: vec![0.0; 6],
+        ..SimulationSpec::paragrip(vec![], 3)
+    };
+    let plain = simulate(
+        &m,
+        &kinematics::ParameterSet::nominal(m.parameters()).si(),
+        &spec,
+    )
+    .unwrap();
+    let mut oriented = plain.clone();
+    for r in oriented.rows.iter_mut().take(7) {
+        r.orientation_deg = Some([180.0, 0.0, 90.0]);
+    }
+    let said = |w: &[String]| {
+        w.iter()
+            .any(|w| w.contains("orientation measured in 7 row(s)"))
+    };
+    let zero = || 0.0;
+    let id = IdentifyRequest::from_json(json!({"model": "ur5"})).unwrap();
+    assert!(said(&identify(&id, &oriented, &zero).unwrap().warnings));
+    assert!(!identify(&id, &plain, &zero)
+        .unwrap()
+        .warnings
+        .iter()
+        .any(|w| w.contains("orientation")));
+    let dg = DiagnoseRequest::from_json(json!({"model": "ur5", "only": ["scale_q2"]})).unwrap();
+    let r = kinematics::workflow::diagnose(
+        &dg,
+        &oriented,
+        None,
+        &kinematics::runner::Sequential,
+        &zero,
+    )
+    .unwrap();
+    assert!(said(&r.warnings), "{:?}", r.warnings);
+    let calibration = r.calibration_file(&m);
+    let ev = EvaluateRequest::default();
+    let e = kinematics::workflow::evaluate(&calibration, &oriented, &ev).unwrap();
+    assert!(said(&e.warnings), "{:?}", e.warnings);
 }
