@@ -20,6 +20,9 @@ use serde::{Deserialize, Serialize};
 use crate::model::{Model, Observation};
 use crate::params::{ParamSpec, Unit};
 
+mod torques;
+pub use torques::{gravity_torque_shapes, gravity_torque_terms, msa_sag};
+
 /// Standard gravity, m/s^2.
 const G: f64 = 9.80665;
 
@@ -64,7 +67,9 @@ pub enum Effect {
     /// c_k m tau_k(q), with tau_k the gravity torque about axis k of 1 kg at the TCP (nominal
     /// geometry, gravity along -z of the base frame) and c_k the joint's compliance, the
     /// parameter. Unlike `joint_gravity`, whose c_k carries the unknown link masses, the mass
-    /// here is the campaign's `payload_kg`, so c_k is the joint's own compliance.
+    /// here is the campaign's `payload_kg`, so c_k is the joint's own compliance, as far as
+    /// the payload's centre of mass is at the TCP: one 100 mm out along the tool still fits to
+    /// the noise but biases the wrist's c_k (docs/real-robots.md).
     JointPayload,
 }
 
@@ -325,30 +330,50 @@ impl Effect {
         }
     }
 
-    /// The column the effect reads that some of `samples` lack, when one does: a calibration
-    /// with the effect then makes no correction for it there (no payload, no time since the
-    /// start, the reference temperature, no backlash), which a user must be told of.
+    /// The column the effect reads (`payload_kg`, `t_s`, `temp_c`, `dir_<joint>`) and that
+    /// column's value in one observation; `None` for effects that read only the joints.
+    fn column(&self, joints: &[String]) -> Option<(String, ColumnOf)> {
+        match self {
+            Effect::Payload | Effect::JointPayload => Some((
+                "payload_kg".into(),
+                Box::new(|o: &Observation| o.payload_kg),
+            )),
+            Effect::Drift => Some(("t_s".into(), Box::new(|o: &Observation| o.t_s))),
+            Effect::Thermal { .. } => Some(("temp_c".into(), Box::new(|o: &Observation| o.temp_c))),
+            Effect::Backlash { joint } => {
+                let k = *joint;
+                Some((
+                    format!("dir_{}", joints.get(k).map_or("?", String::as_str)),
+                    Box::new(move |o: &Observation| o.dir.get(k).cloned().flatten().map(f64::from)),
+                ))
+            }
+            _ => None,
+        }
+    }
+
+    /// The column the effect reads, when some of `samples` lack it, with how many and the
+    /// first: a calibration with the effect then makes no correction for it there (no
+    /// payload, no time since the start, the reference temperature, no backlash), which a
+    /// user must be told of. E.g. `payload_kg (empty in 15 of 150 rows, the first pose P003
+    /// cycle 1)`, or just `payload_kg` when no row has it.
     pub fn missing_column(
         &self,
         joints: &[String],
         samples: &[crate::accuracy::Sample],
     ) -> Option<String> {
-        let lacks = |f: &dyn Fn(&Observation) -> bool| samples.iter().any(|s| !f(&s.obs));
-        match self {
-            Effect::Payload | Effect::JointPayload if lacks(&|o| o.payload_kg.is_some()) => {
-                Some("payload_kg".into())
-            }
-            Effect::Drift if lacks(&|o| o.t_s.is_some()) => Some("t_s".into()),
-            Effect::Thermal { .. } if lacks(&|o| o.temp_c.is_some()) => Some("temp_c".into()),
-            Effect::Backlash { joint }
-                if lacks(&|o| o.dir.get(*joint).cloned().flatten().is_some()) =>
-            {
-                Some(format!(
-                    "dir_{}",
-                    joints.get(*joint).map_or("?", String::as_str)
-                ))
-            }
-            _ => None,
+        let (name, value) = self.column(joints)?;
+        let blank: Vec<&crate::accuracy::Sample> =
+            samples.iter().filter(|s| value(&s.obs).is_none()).collect();
+        match blank.first() {
+            None => None,
+            Some(_) if blank.len() == samples.len() => Some(name),
+            Some(first) => Some(format!(
+                "{name} (empty in {} of {} rows, the first pose {} cycle {})",
+                blank.len(),
+                samples.len(),
+                first.pose,
+                first.cycle
+            )),
         }
     }
 
@@ -359,44 +384,36 @@ impl Effect {
         samples: &[crate::accuracy::Sample],
     ) -> Result<(), String> {
         self.fits_model(base)?;
-        let spread = |f: &dyn Fn(&Observation) -> Option<f64>| -> Option<f64> {
-            let v: Vec<f64> = samples.iter().filter_map(|s| f(&s.obs)).collect();
-            if v.len() < samples.len() || v.is_empty() {
-                return None;
-            }
-            let lo = v.iter().cloned().fold(f64::INFINITY, f64::min);
-            let hi = v.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
-            Some(hi - lo)
+        // No joint names here: the backlash reason names the column generically.
+        let joints: Vec<String> = Vec::new();
+        let Some((name, value)) = self.column(&joints) else {
+            return Ok(());
         };
-        match self {
-            Effect::Payload | Effect::JointPayload => match spread(&|o| o.payload_kg) {
-                None => Err("no payload_kg column".into()),
-                Some(s) if s <= 0.0 => Err("payload_kg does not vary".into()),
-                _ => Ok(()),
-            },
-            Effect::Backlash { joint } => {
-                let dirs: Vec<Option<i8>> = samples
-                    .iter()
-                    .map(|s| s.obs.dir.get(*joint).cloned().flatten())
-                    .collect();
-                if dirs.iter().any(|d| d.is_none()) {
-                    Err("no dir column for this joint".into())
-                } else if dirs.iter().all(|d| *d == dirs[0]) {
-                    Err("the approach direction never changes".into())
-                } else {
-                    Ok(())
+        if let Some(missing) = self.missing_column(&joints, samples) {
+            return Err(if missing == name {
+                match self {
+                    Effect::Backlash { .. } => "no dir column for this joint".into(),
+                    _ => format!("no {name} column"),
                 }
+            } else {
+                let what = match self {
+                    Effect::Backlash { .. } => missing.replacen("dir_?", "the dir column", 1),
+                    _ => missing,
+                };
+                format!("{what}: give every row a value")
+            });
+        }
+        let v: Vec<f64> = samples.iter().filter_map(|s| value(&s.obs)).collect();
+        let lo = v.iter().cloned().fold(f64::INFINITY, f64::min);
+        let hi = v.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+        match self {
+            Effect::Backlash { .. } if hi <= lo => {
+                Err("the approach direction never changes".into())
             }
-            Effect::Drift => match spread(&|o| o.t_s) {
-                None => Err("no t_s column".into()),
-                Some(s) if s <= 0.0 => Err("t_s does not vary".into()),
-                _ => Ok(()),
-            },
-            Effect::Thermal { .. } => match spread(&|o| o.temp_c) {
-                None => Err("no temp_c column".into()),
-                Some(s) if s < 0.1 => Err("temp_c varies by less than 0.1 K".into()),
-                _ => Ok(()),
-            },
+            Effect::Thermal { .. } if hi - lo < 0.1 => {
+                Err("temp_c varies by less than 0.1 K".into())
+            }
+            _ if hi <= lo => Err(format!("{name} does not vary")),
             _ => Ok(()),
         }
     }
@@ -529,6 +546,9 @@ impl Effect {
         d
     }
 }
+
+/// How an effect's column is read from one observation ([`Effect::column`]).
+type ColumnOf = Box<dyn Fn(&Observation) -> Option<f64>>;
 
 /// The matrix G(q, obs) of an effect acting on the joints: row j, column c is the shift of
 /// joint j per unit of the effect's parameter c.
@@ -889,70 +909,6 @@ impl Model for Augmented {
     fn nominal_inverse(&self, target: &Vector3<f64>) -> Option<Vec<f64>> {
         self.base.nominal_inverse(target)
     }
-}
-
-/// The stiffness model's self-weight sag (m) of the PARAGRIP arm at the joint readings (rad),
-/// memoised: the diagnosis evaluates every pose many times, and the sag of a pose costs a
-/// structure solve. NaN where the stiffness model has no trustworthy solution.
-pub fn msa_sag(joints: &[f64]) -> Vector3<f64> {
-    use std::collections::HashMap;
-    use std::sync::{Mutex, OnceLock};
-    static CACHE: OnceLock<Mutex<HashMap<Vec<u64>, Vector3<f64>>>> = OnceLock::new();
-    static ARM: OnceLock<crate::stiffness::arm::ArmStiffness> = OnceLock::new();
-    if joints.len() != 3 {
-        return Vector3::repeat(f64::NAN);
-    }
-    let key: Vec<u64> = joints.iter().map(|q| q.to_bits()).collect();
-    let cache = CACHE.get_or_init(|| Mutex::new(HashMap::new()));
-    if let Some(v) = cache.lock().ok().and_then(|c| c.get(&key).cloned()) {
-        return v;
-    }
-    let arm = ARM.get_or_init(crate::stiffness::arm::ArmStiffness::default);
-    let v = crate::stiffness::arm::gravity_sag(arm, joints)
-        .unwrap_or_else(|_| Vector3::repeat(f64::NAN));
-    if let Ok(mut c) = cache.lock() {
-        // Bounded: a long-running server sees many poses.
-        if c.len() > 200_000 {
-            c.clear();
-        }
-        c.insert(key, v);
-    }
-    v
-}
-
-/// Gravity torque about each joint axis (N m) of unit masses (1 kg) at every joint origin
-/// downstream of it and at the TCP, nominal geometry, gravity along -z: the shape of
-/// [`Effect::JointGravity`]. Empty when the model exposes no joint axes.
-pub fn gravity_torque_shapes(base: &dyn Model, q: &[f64]) -> Vec<f64> {
-    gravity_torque_terms(base, q)
-        .iter()
-        .map(|terms| terms.iter().sum())
-        .collect()
-}
-
-/// Gravity torque about each joint axis (N m) of a 1 kg mass at each point downstream of
-/// it (every later joint origin, then the TCP), nominal geometry, gravity along -z: the
-/// terms of [`Effect::JointGravityMasses`], joint by joint. Empty when the model exposes no
-/// joint axes.
-pub fn gravity_torque_terms(base: &dyn Model, q: &[f64]) -> Vec<Vec<f64>> {
-    let p0 = vec![0.0; base.parameters().len()];
-    let axes = base.joint_axes(&p0, q);
-    if axes.is_empty() {
-        return Vec::new();
-    }
-    let tcp = base.position(&p0, &Observation::from_joints(q.to_vec()));
-    let weight = Vector3::new(0.0, 0.0, -G);
-    (0..axes.len())
-        .map(|k| {
-            let (axis, origin) = axes[k];
-            axes[k + 1..]
-                .iter()
-                .map(|(_, o)| *o)
-                .chain(std::iter::once(tcp))
-                .map(|r| axis.dot(&(r - origin).cross(&weight)))
-                .collect()
-        })
-        .collect()
 }
 
 /// Maps parameter values by name from one registry to another (for warm starts: the

@@ -249,6 +249,14 @@ pub(super) fn parse_measurement(
     if let (Some(kg), Some(col)) = (payload_kg, &plan.payload_kg) {
         if kg < 0.0 {
             row.fail(col, format!("payload {kg} kg is negative"));
+        } else if kg > MAX_PAYLOAD_KG {
+            row.fail(
+                col,
+                format!(
+                    "payload {kg:e} kg is more than any robot arm carries (at most \
+                     {MAX_PAYLOAD_KG} kg here); the column is in kg"
+                ),
+            );
         }
     }
     let dir: Vec<Option<i8>> = plan.dirs.iter().map(|col| row.dir(col.as_ref())).collect();
@@ -311,6 +319,11 @@ pub(super) fn parse_measurement(
     };
     (key, Some(measurement))
 }
+
+/// The largest payload a row may give, kg: the heaviest industrial arms carry about 2.3 t
+/// (a Fanuc M-2000iA/2300), so anything above 10 t is a wrong unit or a typing error, and
+/// it would turn the compliance effects into nonsense rather than fail.
+const MAX_PAYLOAD_KG: f64 = 10_000.0;
 
 /// Reads an arm measurement table (PARAGRIP or serial robot, see `DATA.md`).
 ///

@@ -350,6 +350,16 @@ fn payload_not_negative() {
     assert!(e.message.contains("negative"), "{}", e.message);
     let text = format!("{HEADER},payload_kg\n{GOOD},inf\n");
     single(&text, 2, Some("payload_kg"));
+    // A wrong unit (grams, or a typing error) is not a payload: 10 t is the bound.
+    let text = format!("{HEADER},payload_kg\n{GOOD},1e9\n");
+    let e = single(&text, 2, Some("payload_kg"));
+    assert!(
+        e.message.contains("1e9 kg is more than any robot arm"),
+        "{}",
+        e.message
+    );
+    let text = format!("{HEADER},payload_kg\n{GOOD},2300\n");
+    assert!(parse_campaign(&text).is_ok());
     let text = format!("{HEADER},payload_kg\n{GOOD},0\n");
     assert_eq!(
         parse_campaign(&text).map(|c| c.rows[0].payload_kg),

@@ -178,21 +178,12 @@ fn calibration_notes(
             .into_iter()
             .collect();
     let joints = model.joint_names();
-    for spec in calibration.effect_list() {
-        let Ok(effect) = crate::effects::Effect::from_spec(&spec, &joints) else {
-            continue;
-        };
-        let missing = effect
-            .missing_column(&joints, &data.identification)
-            .or_else(|| effect.missing_column(&joints, &data.reference));
-        if let Some(column) = missing {
-            notes.push(format!(
-                "effect {}: the campaign lacks {column} (in some rows or all); there the \
-                 calibration makes no correction for it",
-                spec.name
-            ));
-        }
-    }
+    notes.extend(super::column_notes(
+        &calibration.effect_list(),
+        &joints,
+        data,
+        "the campaign",
+    ));
     notes
 }
 

@@ -74,6 +74,7 @@ pub struct IdentifyRequest {
     pub seed: u64,
     /// Encoder noise (deg, standard deviation) for the parameters' uncertainty: one value
     /// for every joint or one per joint, 0 for exact readings; otherwise the model's.
+    #[serde(deserialize_with = "request::optional_numbers")]
     pub encoder_noise_deg: Option<Vec<f64>>,
 }
 
@@ -165,7 +166,41 @@ pub fn identify(
     report
         .warnings
         .extend(orientation_unused(campaign, &data.arm));
+    let joints = model.joint_names();
+    report.warnings.extend(column_notes(
+        &report.effects,
+        &joints,
+        &data,
+        "the campaign",
+    ));
     Ok(report)
+}
+
+/// For each effect in `effects` whose column some of `data`'s rows lack: that there the
+/// model makes no correction for it (no payload, no time, the reference temperature, no
+/// backlash). `what` names the campaign in the sentence.
+pub(crate) fn column_notes(
+    effects: &[crate::effects::EffectSpec],
+    joints: &[String],
+    data: &ArmData,
+    what: &str,
+) -> Vec<String> {
+    let mut notes = Vec::new();
+    for spec in effects {
+        let Ok(effect) = crate::effects::Effect::from_spec(spec, joints) else {
+            continue;
+        };
+        let missing = effect
+            .missing_column(joints, &data.identification)
+            .or_else(|| effect.missing_column(joints, &data.reference));
+        if let Some(column) = missing {
+            notes.push(format!(
+                "effect {}: {what} lacks {column}; there it makes no correction for it",
+                spec.name
+            ));
+        }
+    }
+    notes
 }
 
 /// Identifies one arm of a campaign with a model already built; the report's `level` is 2
@@ -243,6 +278,7 @@ pub struct DiagnoseRequest {
     /// Encoder noise (deg, standard deviation): one value for every joint or one per
     /// joint, 0 for exact readings; otherwise the model's, scaled when the repeated cycles
     /// refute it.
+    #[serde(deserialize_with = "request::optional_numbers")]
     pub encoder_noise_deg: Option<Vec<f64>>,
     /// Cross-validation folds (by pose), 2 to 20.
     pub folds: usize,
@@ -546,7 +582,53 @@ pub fn diagnose(
     report
         .warnings
         .extend(orientation_unused(campaign, &data.arm));
+    if let (Some(v), Some(set)) = (&validation, &opts.validation) {
+        report
+            .warnings
+            .extend(validation_lacks(v.name, set, model.as_ref(), &data));
+    }
     Ok(report)
+}
+
+/// The columns the validation campaign lacks that an effect applicable here reads: an
+/// effect cannot lower the error there where it makes no correction, so the validation
+/// refuses it for want of a column, which the report must say.
+fn validation_lacks(
+    name: &str,
+    set: &crate::diagnose::Validation,
+    model: &dyn Model,
+    data: &ArmData,
+) -> Vec<String> {
+    let joints = model.joint_names();
+    let samples: Vec<crate::accuracy::Sample> = set.setups.iter().flatten().cloned().collect();
+    let mut by_column: Vec<(String, Vec<String>)> = Vec::new();
+    for e in crate::effects::library(model) {
+        if e.applicable(model.name(), &data.identification).is_err() {
+            continue;
+        }
+        if let Some(column) = e.missing_column(&joints, &samples) {
+            let effect = e.name(&joints);
+            match by_column.iter_mut().find(|(c, _)| *c == column) {
+                Some((_, names)) => names.push(effect),
+                None => by_column.push((column, vec![effect])),
+            }
+        }
+    }
+    by_column
+        .into_iter()
+        .map(|(column, effects)| {
+            let (verb, them) = if effects.len() == 1 {
+                ("makes", "it")
+            } else {
+                ("make", "them")
+            };
+            format!(
+                "the validation campaign {name} lacks {column}: {} {verb} no correction \
+                 there, so it cannot confirm {them}",
+                effects.join(", ")
+            )
+        })
+        .collect()
 }
 
 /// The note that the arm's measured orientations (`rx_deg`..`rz_deg`, DATA.md) were read and

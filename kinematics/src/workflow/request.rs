@@ -426,6 +426,32 @@ pub(crate) fn optional_names<'de, D: Deserializer<'de>>(
     }
 }
 
+/// Numbers per joint, as `0.002`, `[0.003, 0.002, 0.002]` or `"0.003,0.002,0.002"` (the
+/// command line's form); absent and null are `None`.
+pub(crate) fn optional_numbers<'de, D: Deserializer<'de>>(
+    d: D,
+) -> Result<Option<Vec<f64>>, D::Error> {
+    #[derive(Deserialize)]
+    #[serde(untagged)]
+    enum Numbers {
+        One(f64),
+        List(Vec<f64>),
+        Text(String),
+    }
+    let wrong = || de::Error::custom("a number or a list of numbers, as 0.002 or [0.003, 0.002]");
+    match Option::<Numbers>::deserialize(d) {
+        Ok(None) => Ok(None),
+        Ok(Some(Numbers::One(x))) => Ok(Some(vec![x])),
+        Ok(Some(Numbers::List(l))) => Ok(Some(l)),
+        Ok(Some(Numbers::Text(s))) => split_list(&s)
+            .iter()
+            .map(|x| x.parse::<f64>().map_err(|_| wrong()))
+            .collect::<Result<Vec<f64>, D::Error>>()
+            .map(Some),
+        Err(_) => Err(wrong()),
+    }
+}
+
 /// An arm label, as `"1"` or `1`.
 pub(crate) fn label<'de, D: Deserializer<'de>>(d: D) -> Result<Option<String>, D::Error> {
     match Option::<serde_json::Value>::deserialize(d)? {

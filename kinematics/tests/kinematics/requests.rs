@@ -4,11 +4,11 @@
 use kinematics::identify::{IdentifyOptions, Residual};
 use kinematics::paragrip::boundary_poses_deg;
 use kinematics::simulate::{simulate, thesis_arm1, SimulationSpec};
-use kinematics::Model;
 use kinematics::workflow::{
     identify, identify_campaign, DiagnoseRequest, EvaluateRequest, IdentifyRequest,
     ObservabilityRequest, Request, WorkflowError,
 };
+use kinematics::Model;
 use serde_json::{json, Value};
 
 /// The keys of a request's serialized default are its declared fields, all of them.
@@ -163,6 +163,23 @@ fn lists_labels_and_norms_take_the_forms_people_type() {
         Some(vec!["drift".to_string(), "backlash_phi1".to_string()])
     );
     assert_eq!(DiagnoseRequest::default().only, None);
+    // The encoder noise: one number, a list, or the command line's comma form.
+    let noise = |v: Value| DiagnoseRequest::from_json(json!({ "encoder_noise_deg": v }));
+    assert_eq!(noise(json!(0)).unwrap().encoder_noise_deg, Some(vec![0.0]));
+    assert_eq!(
+        noise(json!("0.003, 0.002,0.002"))
+            .unwrap()
+            .encoder_noise_deg,
+        Some(vec![0.003, 0.002, 0.002])
+    );
+    assert_eq!(
+        noise(json!([0.003, 0.002])).unwrap().encoder_noise_deg,
+        Some(vec![0.003, 0.002])
+    );
+    assert_eq!(noise(json!(null)).unwrap().encoder_noise_deg, None);
+    let (f, m) = field_error::<IdentifyRequest>(json!({"encoder_noise_deg": "a lot"}));
+    assert_eq!(f, "encoder_noise_deg");
+    assert!(m.contains("a number or a list of numbers"), "{m}");
 }
 
 #[test]

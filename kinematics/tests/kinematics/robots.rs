@@ -1014,3 +1014,80 @@ fn joint_payload_is_found_on_a_serial_chain_under_a_payload() {
     // The payload's compliance is the joint's own, whatever the links weigh.
     approx::assert_relative_eq!(value(&r, "joint_payload.c_q2"), c2, max_relative = 0.05);
 }
+
+/// A payload column with blank cells, here or in the validation campaign, is named with the
+/// rows it lacks, not taken for an absent column or for an effect the other campaign
+/// refutes, and `identify` says where its effect makes no correction.
+#[test]
+fn a_payload_column_with_blanks_is_named_where_it_matters() {
+    use kinematics::diagnose::DiagnoseOptions;
+    use kinematics::runner::Sequential;
+    use kinematics::workflow::{
+        diagnose, diagnose_campaign, identify, DiagnoseRequest, IdentifyRequest, Request,
+        ValidationCampaign,
+    };
+
+    let compliance = [0.0, 1.5e-6, 2.0e-6, 0.0, 0.0, 0.0];
+    let full = bending_ur10_campaign(&compliance, &[0.0; 5], &[0.0, 5.0, 10.0], 60, 71);
+    let mut blanks = full.clone();
+    for r in blanks.rows.iter_mut().skip(3).step_by(10) {
+        r.payload_kg = None;
+    }
+    let m = flange(ur10_description());
+    let start = ParameterSet::nominal(m.parameters());
+    let opts = DiagnoseOptions {
+        cmm_noise_mm: Some(0.01),
+        encoder_noise_deg: Some(vec![0.0; 6]),
+        only: Some(vec!["joint_payload".into()]),
+        ..Default::default()
+    };
+    let r = diagnose_campaign(&m, &start, &blanks, None, &opts, &Sequential).unwrap();
+    let reason = r
+        .candidates
+        .iter()
+        .find(|c| c.effect == "joint_payload")
+        .and_then(|c| c.reason.clone())
+        .unwrap_or_default();
+    assert_eq!(
+        reason,
+        "payload_kg (empty in 6 of 60 rows, the first pose P003 cycle 1): give every row a value"
+    );
+
+    // identify with the effect given takes a blank as no payload, and says so.
+    let robot = serde_json::to_value(ur10_description()).unwrap();
+    let zero = || 0.0;
+    let id = IdentifyRequest::from_json(
+        serde_json::json!({"robot": robot, "effects": ["joint_payload"]}),
+    )
+    .unwrap();
+    let w = identify(&id, &blanks, &zero).unwrap().warnings;
+    assert!(
+        w.iter().any(|w| w.starts_with(
+            "effect joint_payload: the campaign lacks payload_kg (empty in 6 of 60 rows"
+        )),
+        "{w:?}"
+    );
+
+    // A validation campaign without the column cannot confirm the effect: said as such.
+    let mut bare = bending_ur10_campaign(&compliance, &[0.0; 5], &[7.5, 12.5], 30, 72);
+    for r in bare.rows.iter_mut() {
+        r.payload_kg = None;
+    }
+    let req = DiagnoseRequest::from_json(serde_json::json!({
+        "robot": robot, "only": ["joint_payload"], "cmm_noise_mm": 0.01,
+        "encoder_noise_deg": 0, "validate_same_setup": true,
+    }))
+    .unwrap();
+    let v = Some(ValidationCampaign {
+        name: "other.csv",
+        campaign: &bare,
+    });
+    let r = diagnose(&req, &full, v, &Sequential, &zero).unwrap();
+    assert!(
+        r.warnings.iter().any(|w| w
+            == "the validation campaign other.csv lacks payload_kg: joint_payload makes no \
+                correction there, so it cannot confirm it"),
+        "{:?}",
+        r.warnings
+    );
+}

@@ -1,0 +1,72 @@
+//! The shapes the gravity and payload effects follow: the stiffness model's self-weight sag
+//! of the PARAGRIP arm (thesis 5.5) and, for serial chains, the gravity torque about each
+//! joint axis of unit masses downstream of it.
+
+use nalgebra::Vector3;
+
+use super::G;
+use crate::model::{Model, Observation};
+
+/// The stiffness model's self-weight sag (m) of the PARAGRIP arm at the joint readings (rad),
+/// memoised: the diagnosis evaluates every pose many times, and the sag of a pose costs a
+/// structure solve. NaN where the stiffness model has no trustworthy solution.
+pub fn msa_sag(joints: &[f64]) -> Vector3<f64> {
+    use std::collections::HashMap;
+    use std::sync::{Mutex, OnceLock};
+    static CACHE: OnceLock<Mutex<HashMap<Vec<u64>, Vector3<f64>>>> = OnceLock::new();
+    static ARM: OnceLock<crate::stiffness::arm::ArmStiffness> = OnceLock::new();
+    if joints.len() != 3 {
+        return Vector3::repeat(f64::NAN);
+    }
+    let key: Vec<u64> = joints.iter().map(|q| q.to_bits()).collect();
+    let cache = CACHE.get_or_init(|| Mutex::new(HashMap::new()));
+    if let Some(v) = cache.lock().ok().and_then(|c| c.get(&key).cloned()) {
+        return v;
+    }
+    let arm = ARM.get_or_init(crate::stiffness::arm::ArmStiffness::default);
+    let v = crate::stiffness::arm::gravity_sag(arm, joints)
+        .unwrap_or_else(|_| Vector3::repeat(f64::NAN));
+    if let Ok(mut c) = cache.lock() {
+        // Bounded: a long-running server sees many poses.
+        if c.len() > 200_000 {
+            c.clear();
+        }
+        c.insert(key, v);
+    }
+    v
+}
+
+/// Gravity torque about each joint axis (N m) of unit masses (1 kg) at every joint origin
+/// downstream of it and at the TCP, nominal geometry, gravity along -z: the shape of
+/// [`Effect::JointGravity`]. Empty when the model exposes no joint axes.
+pub fn gravity_torque_shapes(base: &dyn Model, q: &[f64]) -> Vec<f64> {
+    gravity_torque_terms(base, q)
+        .iter()
+        .map(|terms| terms.iter().sum())
+        .collect()
+}
+
+/// Gravity torque about each joint axis (N m) of a 1 kg mass at each point downstream of
+/// it (every later joint origin, then the TCP), nominal geometry, gravity along -z: the
+/// terms of [`Effect::JointGravityMasses`], joint by joint. Empty when the model exposes no
+/// joint axes.
+pub fn gravity_torque_terms(base: &dyn Model, q: &[f64]) -> Vec<Vec<f64>> {
+    let p0 = vec![0.0; base.parameters().len()];
+    let axes = base.joint_axes(&p0, q);
+    if axes.is_empty() {
+        return Vec::new();
+    }
+    let tcp = base.position(&p0, &Observation::from_joints(q.to_vec()));
+    let weight = Vector3::new(0.0, 0.0, -G);
+    (0..axes.len())
+        .map(|k| {
+            let (axis, origin) = axes[k];
+            axes[k + 1..]
+                .iter()
+                .map(|(_, o)| *o)
+                .chain(std::iter::once(tcp))
+                .map(|r| axis.dot(&(r - origin).cross(&weight)))
+                .collect()
+        })
+        .collect()
+}
