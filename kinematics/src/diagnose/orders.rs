@@ -7,7 +7,8 @@
 //! with each single order 1 to 8 in place of its own, every other effect as kept; the best
 //! (lowest BIC, the parameter count being the same for single orders) replaces it when its
 //! BIC is lower by more than [`MARGIN`], its held-out error is lower, and it is no worse on
-//! a validation campaign.
+//! a validation campaign. Where the BIC cannot tell them apart (within the margin either
+//! way), a validation campaign decides ([`validation_tie`]).
 
 use super::*;
 
@@ -97,6 +98,13 @@ pub(super) fn refine_orders(
             .filter(|set| set != orders)
             .collect();
         let cur_bic = bic(current.rss, m, current.k);
+        // With a validation campaign, orders within the margin are cross-validated too: the
+        // other campaign may tell them apart ([`validation_tie`]).
+        let tie = if opts.validation.is_some() {
+            MARGIN
+        } else {
+            -MARGIN
+        };
         let warm_specs = current.model.parameters().to_vec();
         let warm_vals = current.params.values.clone();
         let evaluate = |i: usize| -> Option<CandidateFit> {
@@ -114,14 +122,16 @@ pub(super) fn refine_orders(
                 (&warm_specs, &warm_vals),
                 base_free,
                 data,
-                cur_bic - MARGIN,
+                cur_bic + tie,
             )
         };
         let fits = run_fits(runner, trials.len(), &evaluate);
-        let Some(i) = best_passing(&fits, m, cur_bic - MARGIN, &cur_cv) else {
-            continue;
-        };
-        let Some(there) = validation_allows(opts, current_validation, fits[i].as_ref()) else {
+        let by_bic = best_passing(&fits, m, cur_bic - MARGIN, &cur_cv).and_then(|i| {
+            validation_allows(opts, current_validation, fits[i].as_ref()).map(|t| (i, t))
+        });
+        let Some((i, there)) = by_bic
+            .or_else(|| validation_tie(opts, current_validation, &fits, m, cur_bic + tie, &cur_cv))
+        else {
             continue;
         };
         let mut chosen = fits.into_iter().nth(i).flatten().expect("the best fit");
@@ -141,4 +151,37 @@ pub(super) fn refine_orders(
         changed += 1;
     }
     changed
+}
+
+/// When the BIC cannot tell the orders apart (within [`MARGIN`] of the model kept) and a
+/// validation campaign is given: the trial that predicts it best, if better than the model
+/// kept, and no worse on the held-out poses (within the cross-validation's scatter). The
+/// other campaign is data the choice has not seen, so where this campaign's poses cannot
+/// tell order 1 from order 2 (1 BIC unit apart in an outside check of a serial robot), it
+/// decides; where they can, the BIC rule above stands.
+fn validation_tie(
+    opts: &DiagnoseOptions,
+    current_validation: &Option<Vec<f64>>,
+    fits: &[Option<CandidateFit>],
+    m: usize,
+    bic_below: f64,
+    cur_cv: &[f64],
+) -> Option<(usize, Option<Vec<f64>>)> {
+    let (Some(v), Some(now)) = (&opts.validation, current_validation.as_ref()) else {
+        return None;
+    };
+    let cur_sum: f64 = cur_cv.iter().sum();
+    fits.iter()
+        .enumerate()
+        .filter_map(|(i, f)| f.as_ref().map(|f| (i, f)))
+        .filter(|(_, f)| {
+            bic(f.rss, m, f.k) < bic_below
+                && f.cv_pose_sq.as_ref().is_some_and(|cv| {
+                    cv.iter().sum::<f64>() <= cur_sum || within_cv_noise(cv, cur_cv)
+                })
+        })
+        .filter_map(|(i, f)| validation_errors(f, v).map(|e| (i, e)))
+        .filter(|(_, e)| rms_of(e) < rms_of(now))
+        .min_by(|a, b| rms_of(&a.1).total_cmp(&rms_of(&b.1)))
+        .map(|(i, e)| (i, Some(e)))
 }

@@ -960,3 +960,60 @@ fn an_effect_the_later_ones_take_up_is_taken_out() {
     );
     assert!(r.steps.iter().all(|s| s.effect != "gravity"));
 }
+
+/// Orders the BIC cannot tell apart are told apart by a validation campaign. An order-2
+/// transmission error of phi0 beside a backlash of phi4 (iso design, seed 1709): order 1
+/// fits this campaign 0.6 BIC units better, within the refit's margin of 2, and is kept;
+/// another campaign of the same robot (shuffled, other poses) is predicted better by order
+/// 2, which then replaces it, and the reference AP comes down to the declared structure's.
+/// Where the BIC does decide (seed 1708: order 2 worse by 11.6) the validation campaign
+/// does not overrule it.
+#[test]
+fn a_validation_campaign_decides_between_orders_the_bic_cannot_tell_apart() {
+    use kinematics::workflow::{diagnose, DiagnoseRequest, Request};
+    let lib = library_effects();
+    let pick = |n: &str| lib.iter().find(|(m, _)| *m == n).unwrap().1.clone();
+    let names = ["transmission_phi0", "backlash_phi4"];
+    let truth: Vec<TrueEffect> = names.iter().map(|n| pick(n)).collect();
+    let world = World::new(truth.clone());
+    let orders = |r: &kinematics::diagnose::DiagnoseReport| {
+        r.effect_specs
+            .iter()
+            .find(|e| e.name == "transmission_phi0")
+            .and_then(|e| e.orders.clone())
+    };
+    let req = DiagnoseRequest::from_json(serde_json::json!({"validate_same_setup": true})).unwrap();
+    let train = campaign_file(&world, Design::IsoCycles, 1709);
+    let alone = diagnose(
+        &DiagnoseRequest::default(),
+        &train,
+        None,
+        &kinematics::runner::Sequential,
+        &|| 0.0,
+    )
+    .unwrap();
+    assert_eq!(orders(&alone), Some(vec![1]));
+    let with = validated(&req, &train, &campaign_file(&world, Design::Shuffled, 1710)).unwrap();
+    assert_eq!(orders(&with), Some(vec![2]));
+    let data = kinematics::dataset::arm_data(
+        &train,
+        None,
+        kinematics::model_by_name("hybrid").unwrap().as_ref(),
+    )
+    .unwrap();
+    let declared = declared_world_fit_ap(&data, &names, &truth);
+    let (before, after) = (
+        alone.after.reference.ap_mean_mm,
+        with.after.reference.ap_mean_mm,
+    );
+    eprintln!("reference AP {before:.4} -> {after:.4} mm, declared structure {declared:.4} mm");
+    // The AP bound of the matrix' right cases (1.3 times the declared structure's).
+    assert!(
+        after <= 1.3 * declared && before > 1.2 * after,
+        "{before} -> {after}, declared {declared}"
+    );
+
+    let train = campaign_file(&world, Design::IsoCycles, 1708);
+    let with = validated(&req, &train, &campaign_file(&world, Design::Shuffled, 1709)).unwrap();
+    assert_eq!(orders(&with), Some(vec![1]));
+}
