@@ -53,7 +53,7 @@ pub enum Effect {
     Thermal { t0_c: f64 },
     /// Joint compliance times gravity torque, for serial chains: joint k deflects by
     /// c_k tau_k(q), with tau_k the gravity torque about axis k of unit masses (1 kg) at the
-    /// downstream joints and the TCP, gravity along -z of the base frame. The link masses are
+    /// downstream joints and the TCP, gravity along the robot file's `gravity` (default -z). The link masses are
     /// unknown, so c_k absorbs them: it is the deflection per N m of that lumped torque.
     JointGravity,
     /// Joint compliance under the chain's own gravity torques with the masses unknown: joint
@@ -65,7 +65,7 @@ pub enum Effect {
     JointGravityMasses,
     /// Joint deflection under a payload m at the TCP, for serial chains: joint k deflects by
     /// c_k m tau_k(q), with tau_k the gravity torque about axis k of 1 kg at the TCP (nominal
-    /// geometry, gravity along -z of the base frame) and c_k the joint's compliance, the
+    /// geometry, gravity as in [`Effect::JointGravity`]) and c_k the joint's compliance, the
     /// parameter. Unlike `joint_gravity`, whose c_k carries the unknown link masses, the mass
     /// here is the campaign's `payload_kg`, so c_k is the joint's own compliance, as far as
     /// the payload's centre of mass is at the TCP: one 100 mm out along the tool still fits to

@@ -102,6 +102,11 @@ pub struct RobotDescription {
     /// Parameters fixed by default to identify anyway, e.g. `["j1.theta"]`.
     #[serde(default)]
     pub free: Vec<String>,
+    /// Direction of gravity in the frame the positions are measured in (any length), for the
+    /// gravity and payload effects; default `[0, 0, -1]`, a level measurement frame. A robot
+    /// on a wall or a ceiling measured in its own base frame gives it here.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gravity: Option<[f64; 3]>,
 }
 
 /// Problem with a robot description.
@@ -161,6 +166,16 @@ impl RobotDescription {
                         k + 1
                     )));
                 }
+            }
+        }
+        if let Some(g) = self.gravity {
+            let norm = g.iter().map(|x| x * x).sum::<f64>().sqrt();
+            if !norm.is_finite() || norm < 1e-9 {
+                return Err(RobotError(format!(
+                    "robot {}: gravity {g:?} is not a direction (three finite numbers, not all \
+                     zero, e.g. [0, 0, -1])",
+                    self.name
+                )));
             }
         }
         if self
@@ -752,6 +767,7 @@ pub fn ur5_description() -> RobotDescription {
         encoder_noise_deg: vec![],
         fixed: vec![],
         free: vec![],
+        gravity: None,
     }
 }
 
@@ -781,6 +797,7 @@ pub fn ur10_description() -> RobotDescription {
         encoder_noise_deg: vec![],
         fixed: vec![],
         free: vec![],
+        gravity: None,
     }
 }
 
@@ -819,6 +836,7 @@ pub fn wam_description() -> RobotDescription {
         encoder_noise_deg: vec![],
         fixed: vec![],
         free: vec![],
+        gravity: None,
     }
 }
 

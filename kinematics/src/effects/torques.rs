@@ -37,7 +37,7 @@ pub fn msa_sag(joints: &[f64]) -> Vector3<f64> {
 }
 
 /// Gravity torque about each joint axis (N m) of unit masses (1 kg) at every joint origin
-/// downstream of it and at the TCP, nominal geometry, gravity along -z: the shape of
+/// downstream of it and at the TCP, nominal geometry, gravity along [`gravity_of`]: the shape of
 /// [`Effect::JointGravity`]. Empty when the model exposes no joint axes.
 pub fn gravity_torque_shapes(base: &dyn Model, q: &[f64]) -> Vec<f64> {
     gravity_torque_terms(base, q)
@@ -47,7 +47,7 @@ pub fn gravity_torque_shapes(base: &dyn Model, q: &[f64]) -> Vec<f64> {
 }
 
 /// Gravity torque about each joint axis (N m) of a 1 kg mass at each point downstream of
-/// it (every later joint origin, then the TCP), nominal geometry, gravity along -z: the
+/// it (every later joint origin, then the TCP), nominal geometry, gravity along [`gravity_of`]: the
 /// terms of [`Effect::JointGravityMasses`], joint by joint. Empty when the model exposes no
 /// joint axes.
 pub fn gravity_torque_terms(base: &dyn Model, q: &[f64]) -> Vec<Vec<f64>> {
@@ -57,7 +57,7 @@ pub fn gravity_torque_terms(base: &dyn Model, q: &[f64]) -> Vec<Vec<f64>> {
         return Vec::new();
     }
     let tcp = base.position(&p0, &Observation::from_joints(q.to_vec()));
-    let weight = Vector3::new(0.0, 0.0, -G);
+    let weight = gravity_of(base) * G;
     (0..axes.len())
         .map(|k| {
             let (axis, origin) = axes[k];
@@ -69,4 +69,14 @@ pub fn gravity_torque_terms(base: &dyn Model, q: &[f64]) -> Vec<Vec<f64>> {
                 .collect()
         })
         .collect()
+}
+
+/// The unit direction of gravity in the measurement frame: the robot description's
+/// `gravity` when it gives one, else -z.
+pub fn gravity_of(base: &dyn Model) -> Vector3<f64> {
+    base.robot_description()
+        .and_then(|d| d.gravity)
+        .map(|g| Vector3::from(g).normalize())
+        .filter(|g| g.iter().all(|x| x.is_finite()))
+        .unwrap_or(-Vector3::z())
 }

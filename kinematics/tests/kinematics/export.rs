@@ -62,6 +62,7 @@ fn own_robot() -> RobotDescription {
         encoder_noise_deg: vec![],
         fixed: vec![],
         free: vec![],
+        gravity: None,
     }
 }
 

@@ -828,6 +828,19 @@ fn bending_ur10_campaign(
     poses: usize,
     seed: u64,
 ) -> kinematics::campaign::Campaign {
+    bending_ur10_campaign_under(-Vector3::z(), compliance, link_kg, payloads_kg, poses, seed)
+}
+
+/// [`bending_ur10_campaign`] with gravity along `down` (unit) of the robot's base frame: a
+/// robot on a wall measured in its own frame.
+fn bending_ur10_campaign_under(
+    down: Vector3<f64>,
+    compliance: &[f64; 6],
+    link_kg: &[f64; 5],
+    payloads_kg: &[f64],
+    poses: usize,
+    seed: u64,
+) -> kinematics::campaign::Campaign {
     use rand_distr::{Distribution, Normal};
     let mut rng = StdRng::seed_from_u64(seed);
     let noise = Normal::new(0.0, 0.01).unwrap();
@@ -846,7 +859,7 @@ fn bending_ur10_campaign(
     for i in 0..poses {
         let q: Vec<f64> = (0..6).map(|_| rng.random_range(-160.0..160.0)).collect();
         let m = payloads_kg[i % payloads_kg.len()];
-        let weight = |kg: f64| Vector3::new(0.0, 0.0, -9.80665 * kg);
+        let weight = |kg: f64| down * 9.80665 * kg;
         let mut link = q.clone();
         for _ in 0..6 {
             let (axes, tcp) = standard_dh_axes(&rows, &link);
@@ -1089,5 +1102,63 @@ fn a_payload_column_with_blanks_is_named_where_it_matters() {
                 correction there, so it cannot confirm it"),
         "{:?}",
         r.warnings
+    );
+}
+
+/// A UR10 on a wall, measured in its own base frame: gravity is along -x there. The robot
+/// file's `gravity` says so, and `joint_payload` then predicts the other campaign to the
+/// noise; with gravity left at -z its torque shapes are wrong, and the other campaign is
+/// missed by several times the noise.
+#[test]
+fn a_robot_on_a_wall_gives_its_gravity_in_the_robot_file() {
+    use kinematics::diagnose::{DiagnoseOptions, Validation};
+    use kinematics::runner::Sequential;
+    use kinematics::workflow::diagnose_campaign;
+
+    let compliance = [0.0, 1.5e-6, 2.0e-6, 0.0, 0.0, 0.0];
+    let down = -Vector3::x();
+    let c = bending_ur10_campaign_under(down, &compliance, &[0.0; 5], &[0.0, 5.0, 10.0], 150, 81);
+    let other = bending_ur10_campaign_under(down, &compliance, &[0.0; 5], &[7.5, 12.5], 60, 82);
+    let run = |gravity: Option<[f64; 3]>| {
+        let mut desc = ur10_description();
+        desc.tool_mm = [0.0; 3];
+        desc.gravity = gravity;
+        let m = MdhModel::new(desc).unwrap();
+        let opts = DiagnoseOptions {
+            cmm_noise_mm: Some(0.01),
+            encoder_noise_deg: Some(vec![0.0; 6]),
+            only: Some(vec!["joint_payload".into()]),
+            validation: Some(Validation {
+                name: "other".into(),
+                setups: vec![arm_data(&other, None, &m).unwrap().identification],
+                rebase: false,
+            }),
+            ..Default::default()
+        };
+        let start = ParameterSet::nominal(m.parameters());
+        diagnose_campaign(&m, &start, &c, None, &opts, &Sequential).unwrap()
+    };
+    let wall = run(Some([-2.0, 0.0, 0.0]));
+    let level = run(None);
+    let rms =
+        |r: &kinematics::diagnose::DiagnoseReport| r.validation.as_ref().unwrap().after.rms_mm;
+    eprintln!(
+        "validation rms: gravity given {:.4} mm, left at -z {:.4} mm",
+        rms(&wall),
+        rms(&level)
+    );
+    assert_eq!(wall.effects, ["joint_payload"]);
+    assert!(rms(&wall) < 1.5 * 0.0173, "{}", rms(&wall));
+    assert!(rms(&level) > 2.0 * rms(&wall), "{}", rms(&level));
+    // A gravity that is no direction is refused, naming the field.
+    let mut desc = ur10_description();
+    desc.gravity = Some([0.0, 0.0, 0.0]);
+    let Err(err) = MdhModel::new(desc) else {
+        panic!("a zero gravity is refused");
+    };
+    let err = err.to_string();
+    assert!(
+        err.contains("gravity [0.0, 0.0, 0.0] is not a direction"),
+        "{err}"
     );
 }
