@@ -171,15 +171,8 @@ fn validation_tie(
         return None;
     };
     let cur_sum: f64 = cur_cv.iter().sum();
-    fits.iter()
-        .enumerate()
-        .filter_map(|(i, f)| f.as_ref().map(|f| (i, f)))
-        .filter(|(_, f)| {
-            bic(f.rss, m, f.k) < bic_below
-                && f.cv_pose_sq.as_ref().is_some_and(|cv| {
-                    cv.iter().sum::<f64>() <= cur_sum || within_cv_noise(cv, cur_cv)
-                })
-        })
+    let no_worse = |cv: &[f64]| cv.iter().sum::<f64>() <= cur_sum || within_cv_noise(cv, cur_cv);
+    fits_below(fits, m, bic_below, &no_worse)
         .filter_map(|(i, f)| validation_errors(f, v).map(|e| (i, e)))
         .filter(|(_, e)| rms_of(e) < rms_of(now))
         .min_by(|a, b| rms_of(&a.1).total_cmp(&rms_of(&b.1)))

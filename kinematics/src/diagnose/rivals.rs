@@ -119,17 +119,25 @@ pub(super) fn best_passing(
     cur_cv: &[f64],
 ) -> Option<usize> {
     let cur_sum: f64 = cur_cv.iter().sum();
+    fits_below(fits, m, bic_below, &|cv| cv.iter().sum::<f64>() < cur_sum)
+        .min_by(|a, b| bic(a.1.rss, m, a.1.k).total_cmp(&bic(b.1.rss, m, b.1.k)))
+        .map(|(i, _)| i)
+}
+
+/// The trials with a BIC below `bic_below` whose cross-validated squared errors per pose
+/// pass `held_out`, with their indices.
+pub(super) fn fits_below<'f>(
+    fits: &'f [Option<CandidateFit>],
+    m: usize,
+    bic_below: f64,
+    held_out: &'f dyn Fn(&[f64]) -> bool,
+) -> impl Iterator<Item = (usize, &'f CandidateFit)> + 'f {
     fits.iter()
         .enumerate()
         .filter_map(|(i, f)| f.as_ref().map(|f| (i, f)))
-        .filter(|(_, f)| {
-            bic(f.rss, m, f.k) < bic_below
-                && f.cv_pose_sq
-                    .as_ref()
-                    .is_some_and(|cv| cv.iter().sum::<f64>() < cur_sum)
+        .filter(move |(_, f)| {
+            bic(f.rss, m, f.k) < bic_below && f.cv_pose_sq.as_deref().is_some_and(held_out)
         })
-        .min_by(|a, b| bic(a.1.rss, m, a.1.k).total_cmp(&bic(b.1.rss, m, b.1.k)))
-        .map(|(i, _)| i)
 }
 
 /// Whether a validation campaign lets `fit` replace the model kept: `Some(errors there)`

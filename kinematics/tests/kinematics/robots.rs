@@ -27,24 +27,10 @@ fn flange(desc: kinematics::mdh::RobotDescription) -> MdhModel {
     MdhModel::new(d).expect("valid description")
 }
 
-/// Standard (distal) DH, written independently of the MDH code: T = prod Rz Tz Tx Rx.
+/// Standard (distal) DH, written independently of the MDH code: T = prod Rz Tz Tx Rx; the
+/// flange's origin ([`standard_dh_axes`]).
 fn standard_dh(rows: &[[f64; 4]], q_deg: &[f64]) -> Vector3<f64> {
-    let mut t = Matrix4::identity();
-    for (r, q) in rows.iter().zip(q_deg) {
-        let (d, a, alpha) = (r[0], r[1], r[2].to_radians());
-        let th = (q + r[3]).to_radians();
-        let (st, ct) = th.sin_cos();
-        let (sa, ca) = alpha.sin_cos();
-        #[rustfmt::skip]
-        let m = Matrix4::new(
-            ct, -st * ca, st * sa, a * ct,
-            st, ct * ca, -ct * sa, a * st,
-            0.0, sa, ca, d,
-            0.0, 0.0, 0.0, 1.0,
-        );
-        t *= m;
-    }
-    Vector3::new(t[(0, 3)], t[(1, 3)], t[(2, 3)])
+    standard_dh_axes(rows, q_deg).1
 }
 
 /// Universal Robots' standard DH tables (d, a, alpha, theta) in mm and deg, from the UR
