@@ -21,7 +21,9 @@ use crate::model::{Model, Observation};
 use crate::params::{ParamSpec, Unit};
 
 mod torques;
-pub use torques::{gravity_torque_shapes, gravity_torque_terms, msa_sag};
+pub use torques::{
+    gravity_of, gravity_shapes, gravity_torque_shapes, gravity_torque_terms, msa_sag, GravityShapes,
+};
 
 /// Standard gravity, m/s^2.
 const G: f64 = 9.80665;
@@ -435,17 +437,17 @@ impl Effect {
     /// Joint correction G(q, obs) p: the matrix G (a row per joint, a column per effect
     /// parameter), or `None` when the effect does not act on joints.
     ///
-    /// `torques` are [`gravity_torque_terms`] at the observation's joints, needed by the
-    /// joint gravity effects only (computed once per pose by [`Augmented`]).
+    /// `torques` are [`gravity_shapes`] at the observation's joints, needed by the joint
+    /// gravity and payload effects only (computed once per pose by [`Augmented`]).
     fn joint_rows(
         &self,
-        torques: Option<&[Vec<f64>]>,
+        torques: Option<&GravityShapes>,
         obs: &Observation,
         nj: usize,
     ) -> Option<JointMap> {
         let q = &obs.joints;
         if let Effect::JointGravity = self {
-            let tau = torques?;
+            let tau = &torques?.terms;
             if tau.len() != nj {
                 return None;
             }
@@ -456,20 +458,19 @@ impl Effect {
             return Some(g);
         }
         if let Effect::JointPayload = self {
-            // The TCP's term is the last of each joint's (see [`gravity_torque_terms`]).
-            let tau = torques?;
+            let tau = &torques?.payload;
             if tau.len() != nj {
                 return None;
             }
             let m = obs.payload_kg.unwrap_or(0.0);
             let mut g = JointMap::zeros(nj, nj);
             for (k, t) in tau.iter().enumerate() {
-                *g.at(k, k) = m * t.last().copied().unwrap_or(0.0);
+                *g.at(k, k) = m * t;
             }
             return Some(g);
         }
         if let Effect::JointGravityMasses = self {
-            let tau = torques?;
+            let tau = &torques?.terms;
             if tau.len() != nj {
                 return None;
             }
@@ -597,7 +598,7 @@ pub struct Augmented {
     torque_cache: std::sync::Mutex<TorqueCache>,
 }
 
-type TorqueCache = std::collections::HashMap<Vec<u64>, std::sync::Arc<Vec<Vec<f64>>>>;
+type TorqueCache = std::collections::HashMap<Vec<u64>, std::sync::Arc<GravityShapes>>;
 
 impl Augmented {
     /// Builds `declared` (a model name) extended by `effects`.
@@ -720,14 +721,14 @@ impl Augmented {
         let torques = self.gravity_torques(&obs.joints);
         self.effects
             .iter()
-            .map(|e| e.joint_rows(torques.as_deref().map(Vec::as_slice), obs, nj))
+            .map(|e| e.joint_rows(torques.as_deref(), obs, nj))
             .collect()
     }
 
-    /// [`gravity_torque_terms`] of the base model at joints `q`, when a joint gravity effect
+    /// [`gravity_shapes`] of the base model at joints `q`, when a joint gravity effect
     /// is in the model. They depend on the joints alone (nominal geometry), and a fit
     /// evaluates every pose dozens of times: each model keeps them per pose.
-    fn gravity_torques(&self, q: &[f64]) -> Option<std::sync::Arc<Vec<Vec<f64>>>> {
+    fn gravity_torques(&self, q: &[f64]) -> Option<std::sync::Arc<GravityShapes>> {
         use std::sync::Arc;
         if !self.effects.iter().any(|e| {
             matches!(
@@ -746,7 +747,7 @@ impl Augmented {
         {
             return Some(t);
         }
-        let t = Arc::new(gravity_torque_terms(self.base.as_ref(), q));
+        let t = Arc::new(gravity_shapes(self.base.as_ref(), q));
         if let Ok(mut c) = self.torque_cache.lock() {
             // Bounded: a model of a long-running server sees many poses.
             if c.len() > 200_000 {

@@ -107,6 +107,11 @@ pub struct RobotDescription {
     /// on a wall or a ceiling measured in its own base frame gives it here.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub gravity: Option<[f64; 3]>,
+    /// Centre of mass of the payload (`payload_kg`) in the last joint frame, mm, like
+    /// `tool_mm`, for `joint_payload`; default the TCP. A gripper holding the load off the
+    /// flange axis gives it here.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub payload_com_mm: Option<[f64; 3]>,
 }
 
 /// Problem with a robot description.
@@ -177,6 +182,15 @@ impl RobotDescription {
                     self.name
                 )));
             }
+        }
+        if self
+            .payload_com_mm
+            .is_some_and(|c| c.iter().any(|v| !v.is_finite() || v.abs() > 1e5))
+        {
+            return Err(RobotError(format!(
+                "robot {}: payload_com_mm must be three finite values of sensible size (mm)",
+                self.name
+            )));
         }
         if self
             .base
@@ -768,6 +782,7 @@ pub fn ur5_description() -> RobotDescription {
         fixed: vec![],
         free: vec![],
         gravity: None,
+        payload_com_mm: None,
     }
 }
 
@@ -798,6 +813,7 @@ pub fn ur10_description() -> RobotDescription {
         fixed: vec![],
         free: vec![],
         gravity: None,
+        payload_com_mm: None,
     }
 }
 
@@ -837,6 +853,7 @@ pub fn wam_description() -> RobotDescription {
         fixed: vec![],
         free: vec![],
         gravity: None,
+        payload_com_mm: None,
     }
 }
 

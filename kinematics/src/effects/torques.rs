@@ -80,3 +80,47 @@ pub fn gravity_of(base: &dyn Model) -> Vector3<f64> {
         .filter(|g| g.iter().all(|x| x.is_finite()))
         .unwrap_or(-Vector3::z())
 }
+
+/// The torque shapes of the serial gravity effects at one pose: [`gravity_torque_terms`],
+/// and the torque about each joint axis of 1 kg at the payload's centre of mass
+/// ([`payload_point`]) for `joint_payload`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GravityShapes {
+    pub terms: Vec<Vec<f64>>,
+    pub payload: Vec<f64>,
+}
+
+/// [`GravityShapes`] of `base` at joints `q` (nominal geometry).
+pub fn gravity_shapes(base: &dyn Model, q: &[f64]) -> GravityShapes {
+    let terms = gravity_torque_terms(base, q);
+    let payload = match payload_point(base, q) {
+        None => terms
+            .iter()
+            .map(|t| t.last().copied().unwrap_or(0.0))
+            .collect(),
+        Some(at) => {
+            let p0 = vec![0.0; base.parameters().len()];
+            let weight = gravity_of(base) * G;
+            base.joint_axes(&p0, q)
+                .iter()
+                .map(|(axis, origin)| axis.dot(&(at - origin).cross(&weight)))
+                .collect()
+        }
+    };
+    GravityShapes { terms, payload }
+}
+
+/// Where the payload's centre of mass is at joints `q` (nominal geometry, m), when the robot
+/// description gives it (`payload_com_mm`, in the last joint frame like `tool_mm`); `None`:
+/// at the TCP. The point is the chain's with the tool moved there.
+pub fn payload_point(base: &dyn Model, q: &[f64]) -> Option<Vector3<f64>> {
+    let desc = base.robot_description()?;
+    let com = desc.payload_com_mm?;
+    let specs = base.parameters();
+    let mut p = vec![0.0; specs.len()];
+    for (axis, name) in ["tool.x", "tool.y", "tool.z"].iter().enumerate() {
+        let i = specs.iter().position(|s| s.name == *name)?;
+        p[i] = (com[axis] - desc.tool_mm[axis]) * 1e-3;
+    }
+    Some(base.position(&p, &Observation::from_joints(q.to_vec())))
+}

@@ -63,6 +63,7 @@ fn own_robot() -> RobotDescription {
         fixed: vec![],
         free: vec![],
         gravity: None,
+        payload_com_mm: None,
     }
 }
 

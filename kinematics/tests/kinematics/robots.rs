@@ -779,6 +779,15 @@ type AxisAt = (Vector3<f64>, Vector3<f64>);
 /// [`standard_dh`]): each joint's axis and origin in the base frame (the z axis and origin
 /// of the frame before it), and the flange's origin, in mm.
 fn standard_dh_axes(rows: &[[f64; 4]], q_deg: &[f64]) -> (Vec<AxisAt>, Vector3<f64>) {
+    let (axes, flange, _) = standard_dh_flange(rows, q_deg);
+    (axes, flange)
+}
+
+/// [`standard_dh_axes`] and the flange's z axis (the tool axis).
+fn standard_dh_flange(
+    rows: &[[f64; 4]],
+    q_deg: &[f64],
+) -> (Vec<AxisAt>, Vector3<f64>, Vector3<f64>) {
     let mut t = Matrix4::identity();
     let mut axes = Vec::new();
     for (r, q) in rows.iter().zip(q_deg) {
@@ -798,7 +807,11 @@ fn standard_dh_axes(rows: &[[f64; 4]], q_deg: &[f64]) -> (Vec<AxisAt>, Vector3<f
         );
         t *= m;
     }
-    (axes, Vector3::new(t[(0, 3)], t[(1, 3)], t[(2, 3)]))
+    (
+        axes,
+        Vector3::new(t[(0, 3)], t[(1, 3)], t[(2, 3)]),
+        Vector3::new(t[(0, 2)], t[(1, 2)], t[(2, 2)]),
+    )
 }
 
 /// A UR10 that bends under a payload, simulated without the crate: a standard DH chain with
@@ -814,13 +827,23 @@ fn bending_ur10_campaign(
     poses: usize,
     seed: u64,
 ) -> kinematics::campaign::Campaign {
-    bending_ur10_campaign_under(-Vector3::z(), compliance, link_kg, payloads_kg, poses, seed)
+    bending_ur10_campaign_under(
+        -Vector3::z(),
+        0.0,
+        compliance,
+        link_kg,
+        payloads_kg,
+        poses,
+        seed,
+    )
 }
 
-/// [`bending_ur10_campaign`] with gravity along `down` (unit) of the robot's base frame: a
-/// robot on a wall measured in its own frame.
+/// [`bending_ur10_campaign`] with gravity along `down` (unit) of the robot's base frame (a
+/// robot on a wall measured in its own frame), and the payload's centre of mass `com_mm`
+/// out along the tool axis from the flange.
 fn bending_ur10_campaign_under(
     down: Vector3<f64>,
+    com_mm: f64,
     compliance: &[f64; 6],
     link_kg: &[f64; 5],
     payloads_kg: &[f64],
@@ -848,11 +871,11 @@ fn bending_ur10_campaign_under(
         let weight = |kg: f64| down * 9.80665 * kg;
         let mut link = q.clone();
         for _ in 0..6 {
-            let (axes, tcp) = standard_dh_axes(&rows, &link);
+            let (axes, tcp, tool_axis) = standard_dh_flange(&rows, &link);
             // Each load and the point it hangs at: the links' at the later joints' origins.
             let loads: Vec<(Vector3<f64>, f64)> = (1..6)
                 .map(|j| (axes[j].1, link_kg[j - 1]))
-                .chain(std::iter::once((tcp, m)))
+                .chain(std::iter::once((tcp + tool_axis * com_mm, m)))
                 .collect();
             for k in 0..6 {
                 let (axis, origin) = axes[k];
@@ -1103,8 +1126,17 @@ fn a_robot_on_a_wall_gives_its_gravity_in_the_robot_file() {
 
     let compliance = [0.0, 1.5e-6, 2.0e-6, 0.0, 0.0, 0.0];
     let down = -Vector3::x();
-    let c = bending_ur10_campaign_under(down, &compliance, &[0.0; 5], &[0.0, 5.0, 10.0], 150, 81);
-    let other = bending_ur10_campaign_under(down, &compliance, &[0.0; 5], &[7.5, 12.5], 60, 82);
+    let c = bending_ur10_campaign_under(
+        down,
+        0.0,
+        &compliance,
+        &[0.0; 5],
+        &[0.0, 5.0, 10.0],
+        150,
+        81,
+    );
+    let other =
+        bending_ur10_campaign_under(down, 0.0, &compliance, &[0.0; 5], &[7.5, 12.5], 60, 82);
     let run = |gravity: Option<[f64; 3]>| {
         let mut desc = ur10_description();
         desc.tool_mm = [0.0; 3];
@@ -1147,4 +1179,73 @@ fn a_robot_on_a_wall_gives_its_gravity_in_the_robot_file() {
         err.contains("gravity [0.0, 0.0, 0.0] is not a direction"),
         "{err}"
     );
+}
+
+/// A payload held 100 mm out along the tool axis: with the robot file's `payload_com_mm`
+/// the compliances come back as with the load at the TCP; left at the TCP, the fit still
+/// reaches the noise but the wrist's compliance comes out biased (the outside check's case:
+/// 29 to 44 % high).
+#[test]
+fn the_payloads_centre_of_mass_is_given_in_the_robot_file() {
+    use kinematics::diagnose::DiagnoseOptions;
+    use kinematics::runner::Sequential;
+    use kinematics::workflow::diagnose_campaign;
+
+    let compliance = [0.0, 1.5e-6, 2.0e-6, 0.0, 5.0e-5, 0.0];
+    let c = bending_ur10_campaign_under(
+        -Vector3::z(),
+        100.0,
+        &compliance,
+        &[0.0; 5],
+        &[0.0, 5.0, 10.0],
+        150,
+        91,
+    );
+    let run = |com: Option<[f64; 3]>| {
+        let mut desc = ur10_description();
+        desc.tool_mm = [0.0; 3];
+        desc.payload_com_mm = com;
+        let m = MdhModel::new(desc).unwrap();
+        let opts = DiagnoseOptions {
+            cmm_noise_mm: Some(0.01),
+            encoder_noise_deg: Some(vec![0.0; 6]),
+            only: Some(vec!["joint_payload".into()]),
+            ..Default::default()
+        };
+        let start = ParameterSet::nominal(m.parameters());
+        diagnose_campaign(&m, &start, &c, None, &opts, &Sequential).unwrap()
+    };
+    let value = |r: &kinematics::diagnose::DiagnoseReport, name: &str| {
+        r.parameters
+            .iter()
+            .find(|q| q.name == name)
+            .map(|q| q.value)
+            .unwrap()
+    };
+    let deg_per_knm = |c: f64| c.to_degrees() * 1e3;
+    let given = run(Some([0.0, 0.0, 100.0]));
+    let at_tcp = run(None);
+    for r in [&given, &at_tcp] {
+        eprintln!(
+            "c_q2 {:.4} c_q3 {:.4} c_q5 {:.4} (truth {:.4} {:.4} {:.4}), held-out {:.4} mm",
+            value(r, "joint_payload.c_q2"),
+            value(r, "joint_payload.c_q3"),
+            value(r, "joint_payload.c_q5"),
+            deg_per_knm(compliance[1]),
+            deg_per_knm(compliance[2]),
+            deg_per_knm(compliance[4]),
+            r.after.heldout.rms_mm
+        );
+    }
+    assert_eq!(given.effects, ["joint_payload"]);
+    for (k, tol) in [(1, 0.05), (2, 0.15), (4, 0.10)] {
+        let name = format!("joint_payload.c_q{}", k + 1);
+        approx::assert_relative_eq!(
+            value(&given, &name),
+            deg_per_knm(compliance[k]),
+            max_relative = tol
+        );
+    }
+    let bias = value(&at_tcp, "joint_payload.c_q5") / deg_per_knm(compliance[4]) - 1.0;
+    assert!(bias.abs() > 0.2, "at the TCP, c_q5 off by {bias}");
 }
