@@ -141,6 +141,17 @@ pub(super) fn refine_orders(
         }
         .name(&joints);
         retake_orders(steps, &tname, &trials[i]);
+        // The last step's errors are the final model's, so with the new orders (its BIC
+        // drop stays the one it was kept by, against the model before it); an earlier
+        // step's are of a model that no longer exists and stay as measured.
+        if let Some(st) = steps.last_mut().filter(|s| s.effect == tname) {
+            if let Some(cv) = &chosen.cv_pose_sq {
+                st.heldout_rms_mm = cv_rms_mm(cv.iter().sum(), data.samples.len());
+            }
+            if let Some(e) = &there {
+                st.validation_rms_mm = Some(rms_of(e) * 1e3);
+            }
+        }
         if let Some(resid) = chosen.cv_resid.take() {
             *current_cv_resid = resid;
         }

@@ -169,6 +169,8 @@ pub(super) fn retake_orders(steps: &mut Vec<Step>, tname: &str, orders: &[u32]) 
             first = false;
             st.params = 2 * orders.len();
             st.orders = Some(orders.to_vec());
+            // The orders now kept are no alternative to themselves.
+            st.alternatives.retain(|a| a.orders != orders);
             true
         } else {
             false

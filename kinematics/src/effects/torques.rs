@@ -90,6 +90,10 @@ pub struct GravityShapes {
     pub payload: Vec<f64>,
 }
 
+/// How near a joint's axis the TCP must lie for that joint not to move it (1 mm): a TCP on
+/// the flange axis, as nominal tools are, is exactly on it.
+const AXIS_THROUGH_TCP_M: f64 = 1e-3;
+
 /// [`GravityShapes`] of `base` at joints `q` (nominal geometry).
 pub fn gravity_shapes(base: &dyn Model, q: &[f64]) -> GravityShapes {
     let terms = gravity_torque_terms(base, q);
@@ -101,9 +105,19 @@ pub fn gravity_shapes(base: &dyn Model, q: &[f64]) -> GravityShapes {
         Some(at) => {
             let p0 = vec![0.0; base.parameters().len()];
             let weight = gravity_of(base) * G;
+            let tcp = base.position(&p0, &Observation::from_joints(q.to_vec()));
             base.joint_axes(&p0, q)
                 .iter()
-                .map(|(axis, origin)| axis.dot(&(at - origin).cross(&weight)))
+                .map(|(axis, origin)| {
+                    // A joint whose axis runs through the TCP turns under a load held off
+                    // it, but the TCP does not move: its compliance cannot be seen, and a
+                    // tool point a hair off the axis would give it a wild value.
+                    if axis.cross(&(tcp - origin)).norm() < AXIS_THROUGH_TCP_M {
+                        0.0
+                    } else {
+                        axis.dot(&(at - origin).cross(&weight))
+                    }
+                })
                 .collect()
         }
     };

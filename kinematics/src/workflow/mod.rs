@@ -173,7 +173,38 @@ pub fn identify(
         &data,
         "the campaign",
     ));
+    report
+        .warnings
+        .extend(negative_compliances(&report.parameters));
     Ok(report)
+}
+
+/// Compliances identified below zero by more than two standard deviations. A joint does not
+/// give way against its load, so such a value says the torque's shape is wrong: gravity in
+/// another direction than the model's (the robot file's `gravity`), or the payload's centre
+/// of mass elsewhere (`payload_com_mm`). Only the effects whose parameters are compliances
+/// proper (the serial `joint_gravity`'s and `joint_payload`'s, the PARAGRIP `payload`'s).
+pub(crate) fn negative_compliances(parameters: &[crate::report::ParameterReport]) -> Vec<String> {
+    let compliance = |n: &str| {
+        n.starts_with("joint_payload.c_")
+            || n.starts_with("joint_gravity.c_")
+            || n.starts_with("payload.c_")
+    };
+    parameters
+        .iter()
+        .filter(|p| p.free && compliance(&p.name))
+        .filter_map(|p| {
+            let std = p.std?;
+            (p.value + 2.0 * std < 0.0).then(|| {
+                format!(
+                    "{} = {:.4} deg/kN m (std {:.4}) is a negative compliance: the torque's \
+                     shape does not fit; check the direction of gravity (the robot file's \
+                     gravity) and where the payload's centre of mass is (payload_com_mm)",
+                    p.name, p.value, std
+                )
+            })
+        })
+        .collect()
 }
 
 /// For each effect in `effects` whose column some of `data`'s rows lack: that there the
@@ -678,7 +709,7 @@ fn diagnose_data(
     if data.setups.len() > 1 {
         opts.setups = Some(data.setups.clone());
     }
-    crate::diagnose::diagnose(
+    let mut report = crate::diagnose::diagnose(
         model,
         start,
         &data.arm,
@@ -687,7 +718,11 @@ fn diagnose_data(
         &opts,
         runner,
     )
-    .map_err(WorkflowError::Failed)
+    .map_err(WorkflowError::Failed)?;
+    report
+        .warnings
+        .extend(negative_compliances(&report.parameters));
+    Ok(report)
 }
 
 /// The model of a calibration level: level 2 is the kinematic model itself; level 3 (thesis

@@ -1248,4 +1248,29 @@ fn the_payloads_centre_of_mass_is_given_in_the_robot_file() {
     }
     let bias = value(&at_tcp, "joint_payload.c_q5") / deg_per_knm(compliance[4]) - 1.0;
     assert!(bias.abs() > 0.2, "at the TCP, c_q5 off by {bias}");
+    // Held sideways, the load turns joint 6, whose axis runs through the TCP: that cannot be
+    // seen, and the compliance stays fixed instead of taking a wild value (the outside
+    // check's -9086 +- 4353 deg/kN m).
+    let sideways = run(Some([80.0, 0.0, 0.0]));
+    let c6 = sideways
+        .parameters
+        .iter()
+        .find(|q| q.name == "joint_payload.c_q6")
+        .unwrap();
+    assert!(!c6.free && c6.value == 0.0, "{c6:?}");
+    // A centre of mass on the wrong side bends the wrist the wrong way: said.
+    let wrong = run(Some([0.0, 0.0, -100.0]));
+    assert!(
+        wrong
+            .warnings
+            .iter()
+            .any(|w| w.contains("is a negative compliance")),
+        "{:?} {:?}",
+        wrong.warnings,
+        wrong
+            .parameters
+            .iter()
+            .filter(|q| q.name.starts_with("joint_payload"))
+            .collect::<Vec<_>>()
+    );
 }

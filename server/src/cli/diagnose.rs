@@ -310,12 +310,15 @@ fn step_lines(i: usize, st: &Step, w: usize) -> String {
             })
             .collect();
         let (what, fit) = match alt.as_slice() {
-            [one] if !one.contains('+') => ("order", "fits"),
-            [_] => ("orders", "fit"),
-            _ => ("the orders", "fit"),
+            [one] if !one.contains('+') => ("order", "predicts"),
+            [_] => ("orders", "predict"),
+            _ => ("the orders", "predict"),
         };
+        // The alternatives are those within a tenth of the held-out gain: what is said is
+        // that, not that the BIC cannot tell them apart (it may, by far).
         out.push_str(&format!(
-            "      {what} {} {fit} nearly as well: the joint range cannot tell them apart\n",
+            "      {what} {} {fit} the held-out poses nearly as well (within a tenth of the \
+             gain)\n",
             alt.join(", ")
         ));
     }
