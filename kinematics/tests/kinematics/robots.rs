@@ -1114,16 +1114,47 @@ fn a_payload_column_with_blanks_is_named_where_it_matters() {
     );
 }
 
+/// `diagnose --only joint_payload` (0.01 mm CMM noise, exact encoders) of `c` on the UR10's
+/// flange (no tool) with the robot file changed by `edit`, validated on `other` in the same
+/// setup when given.
+fn diagnose_payload_on_flange_ur10(
+    c: &kinematics::campaign::Campaign,
+    other: Option<&kinematics::campaign::Campaign>,
+    edit: impl Fn(&mut kinematics::mdh::RobotDescription),
+) -> kinematics::diagnose::DiagnoseReport {
+    let mut desc = ur10_description();
+    desc.tool_mm = [0.0; 3];
+    edit(&mut desc);
+    let m = MdhModel::new(desc).unwrap();
+    let opts = kinematics::diagnose::DiagnoseOptions {
+        cmm_noise_mm: Some(0.01),
+        encoder_noise_deg: Some(vec![0.0; 6]),
+        only: Some(vec!["joint_payload".into()]),
+        validation: other.map(|o| kinematics::diagnose::Validation {
+            name: "other".into(),
+            setups: vec![arm_data(o, None, &m).unwrap().identification],
+            rebase: false,
+        }),
+        ..Default::default()
+    };
+    let start = ParameterSet::nominal(m.parameters());
+    kinematics::workflow::diagnose_campaign(
+        &m,
+        &start,
+        c,
+        None,
+        &opts,
+        &kinematics::runner::Sequential,
+    )
+    .unwrap()
+}
+
 /// A UR10 on a wall, measured in its own base frame: gravity is along -x there. The robot
 /// file's `gravity` says so, and `joint_payload` then predicts the other campaign to the
 /// noise; with gravity left at -z its torque shapes are wrong, and the other campaign is
 /// missed by several times the noise.
 #[test]
 fn a_robot_on_a_wall_gives_its_gravity_in_the_robot_file() {
-    use kinematics::diagnose::{DiagnoseOptions, Validation};
-    use kinematics::runner::Sequential;
-    use kinematics::workflow::diagnose_campaign;
-
     let compliance = [0.0, 1.5e-6, 2.0e-6, 0.0, 0.0, 0.0];
     let down = -Vector3::x();
     let c = bending_ur10_campaign_under(
@@ -1138,23 +1169,7 @@ fn a_robot_on_a_wall_gives_its_gravity_in_the_robot_file() {
     let other =
         bending_ur10_campaign_under(down, 0.0, &compliance, &[0.0; 5], &[7.5, 12.5], 60, 82);
     let run = |gravity: Option<[f64; 3]>| {
-        let mut desc = ur10_description();
-        desc.tool_mm = [0.0; 3];
-        desc.gravity = gravity;
-        let m = MdhModel::new(desc).unwrap();
-        let opts = DiagnoseOptions {
-            cmm_noise_mm: Some(0.01),
-            encoder_noise_deg: Some(vec![0.0; 6]),
-            only: Some(vec!["joint_payload".into()]),
-            validation: Some(Validation {
-                name: "other".into(),
-                setups: vec![arm_data(&other, None, &m).unwrap().identification],
-                rebase: false,
-            }),
-            ..Default::default()
-        };
-        let start = ParameterSet::nominal(m.parameters());
-        diagnose_campaign(&m, &start, &c, None, &opts, &Sequential).unwrap()
+        diagnose_payload_on_flange_ur10(&c, Some(&other), |d| d.gravity = gravity)
     };
     let wall = run(Some([-2.0, 0.0, 0.0]));
     let level = run(None);
@@ -1187,10 +1202,6 @@ fn a_robot_on_a_wall_gives_its_gravity_in_the_robot_file() {
 /// 29 to 44 % high).
 #[test]
 fn the_payloads_centre_of_mass_is_given_in_the_robot_file() {
-    use kinematics::diagnose::DiagnoseOptions;
-    use kinematics::runner::Sequential;
-    use kinematics::workflow::diagnose_campaign;
-
     let compliance = [0.0, 1.5e-6, 2.0e-6, 0.0, 5.0e-5, 0.0];
     let c = bending_ur10_campaign_under(
         -Vector3::z(),
@@ -1202,18 +1213,7 @@ fn the_payloads_centre_of_mass_is_given_in_the_robot_file() {
         91,
     );
     let run = |com: Option<[f64; 3]>| {
-        let mut desc = ur10_description();
-        desc.tool_mm = [0.0; 3];
-        desc.payload_com_mm = com;
-        let m = MdhModel::new(desc).unwrap();
-        let opts = DiagnoseOptions {
-            cmm_noise_mm: Some(0.01),
-            encoder_noise_deg: Some(vec![0.0; 6]),
-            only: Some(vec!["joint_payload".into()]),
-            ..Default::default()
-        };
-        let start = ParameterSet::nominal(m.parameters());
-        diagnose_campaign(&m, &start, &c, None, &opts, &Sequential).unwrap()
+        diagnose_payload_on_flange_ur10(&c, None, |d| d.payload_com_mm = com)
     };
     let value = |r: &kinematics::diagnose::DiagnoseReport, name: &str| {
         r.parameters
