@@ -3,7 +3,7 @@
 //! one assumption the thesis text leaves open or prints ambiguously, and gives the sag over
 //! the workspace grid together with what it does to the load cases the stiffness values were
 //! fitted on (R of eq. 5.56 over Table 9-6, and cases 3 and 4, which the thesis models as
-//! 0.183 and 0.210 mm). docs/stiffness.md ("Why the sag is smaller than the thesis'") reads
+//! 0.183 and 0.210 mm, and case 8, the lateral load a bearing pair's play shows in). docs/stiffness.md ("Why the sag is smaller than the thesis'") reads
 //! this table.
 //!
 //!     cargo run --release -p kinematics --example sag_sensitivity [GRID]
@@ -15,6 +15,7 @@ use kinematics::stiffness::analysis::{identify_arm_stiffness, load_case_residual
 use kinematics::stiffness::arm::{
     load_cases, model_load_case, node, ArmConfig, ArmPose, ArmStiffness,
 };
+use kinematics::stiffness::elements::Curve;
 use kinematics::stiffness::SolveOptions;
 
 /// A change to one arm pose's loads (masses), applied after `ArmStiffness::pose`.
@@ -43,6 +44,14 @@ fn end_effector_at_tcp(p: &mut ArmPose) {
     }
 }
 
+/// `c` with `backlash` (m) added to every displacement: the play taken up before the balls
+/// carry load.
+fn with_backlash(c: &Curve, backlash: f64) -> Curve {
+    Curve {
+        points: c.points.iter().map(|p| [p[0], p[1] + backlash]).collect(),
+    }
+}
+
 /// Vertical sag min / mean / max and horizontal mean over the grid, mm.
 fn sag(arm: &ArmStiffness, change: &dyn Fn(&mut ArmPose), grid: &[[f64; 3]]) -> [f64; 4] {
     let opts = SolveOptions::default();
@@ -67,9 +76,9 @@ fn sag(arm: &ArmStiffness, change: &dyn Fn(&mut ArmPose), grid: &[[f64; 3]]) -> 
     [lo, sum / n, hi, hsum / n]
 }
 
-/// R of eq. 5.56 over Table 9-6 and the modelled cases 3 and 4 (mm), with the gripper's two
+/// R of eq. 5.56 over Table 9-6 and the modelled cases 3, 4 and 8 (mm), with the gripper's two
 /// lateral stiffnesses fitted again when `refit` (they were fitted on the same table).
-fn load_fit(arm: &ArmStiffness, refit: bool) -> (ArmStiffness, f64, f64, f64) {
+fn load_fit(arm: &ArmStiffness, refit: bool) -> (ArmStiffness, f64, [f64; 3]) {
     let cases = load_cases();
     let arm = if refit {
         identify_arm_stiffness(
@@ -89,7 +98,7 @@ fn load_fit(arm: &ArmStiffness, refit: bool) -> (ArmStiffness, f64, f64, f64) {
         .collect();
     let measured: Vec<f64> = cases.iter().map(|c| c.measured_mm).collect();
     let r = load_case_residual(&measured, &modelled);
-    (arm, r, modelled[2], modelled[3])
+    (arm, r, [modelled[2], modelled[3], modelled[7]])
 }
 
 fn main() {
@@ -110,6 +119,18 @@ fn main() {
         let mut a = base.clone();
         // The same digits as link 4's transverse (z) stiffness, 1.5353e6.
         a.link4_k[2] = 1.5353e6;
+        a
+    };
+    let backlash = {
+        let mut a = base.clone();
+        // The curves of Figure 5-13 "take into account the backlash of the bearing" (section
+        // 5.3.2), ours have none: 10 um added to every radial displacement of the FAG 3807
+        // (joints A0, A, B0), the curve under a moment too.
+        let b = &mut a.bearing_3807;
+        b.radial = with_backlash(&b.radial, 10e-6);
+        if let Some(c) = &mut b.radial_with_moment {
+            c.curve = with_backlash(&c.curve, 10e-6);
+        }
         a
     };
     let heavy_end_effector = {
@@ -147,6 +168,12 @@ fn main() {
             false,
         ),
         (
+            "FAG 3807 radial backlash 10 um, gripper refitted",
+            &backlash,
+            unchanged,
+            true,
+        ),
+        (
             "link 4 kz 1.5353e6, gripper refitted",
             &transverse,
             unchanged,
@@ -163,16 +190,16 @@ fn main() {
     println!("the model's moving masses: {moving_kg:.2} kg");
     println!(
         "{} poses; thesis (section 5.5): vertical 0.15 / 0.63 / 1.28 mm, horizontal mean 0.25 mm; \
-         cases 3 and 4 modelled 0.183 / 0.210 mm",
+         cases 3, 4 and 8 modelled 0.183 / 0.210 / 0.981 mm (measured 0.16 / 0.18 / 1.00)",
         grid.len()
     );
-    println!("| assumption | vertical min / mean / max (mm) | horizontal mean (mm) | R (Table 9-6) | case 3 | case 4 |");
-    println!("| --- | --- | --- | --- | --- | --- |");
+    println!("| assumption | vertical min / mean / max (mm) | horizontal mean (mm) | R (Table 9-6) | case 3 | case 4 | case 8 |");
+    println!("| --- | --- | --- | --- | --- | --- | --- |");
     for (name, arm, change, refit) in rows {
-        let (arm, r, c3, c4) = load_fit(arm, refit);
+        let (arm, r, [c3, c4, c8]) = load_fit(arm, refit);
         let s = sag(&arm, &change, &grid);
         println!(
-            "| {name} | {:.3} / {:.3} / {:.3} | {:.3} | {r:.3} | {c3:.3} | {c4:.3} |",
+            "| {name} | {:.3} / {:.3} / {:.3} | {:.3} | {r:.3} | {c3:.3} | {c4:.3} | {c8:.3} |",
             s[0], s[1], s[2], s[3]
         );
     }

@@ -85,10 +85,10 @@ pub struct RobotDescription {
     pub joints: Vec<MdhJoint>,
     /// Nominal base frame in the measurement frame: x, y, z (mm), rx, ry, rz (deg),
     /// `T = Trans(x, y, z) Rx(rx) Ry(ry) Rz(rz)`.
-    #[serde(default)]
+    #[serde(default, deserialize_with = "exact::base")]
     pub base: [f64; 6],
     /// Nominal TCP in the last joint frame, mm.
-    #[serde(default)]
+    #[serde(default, deserialize_with = "exact::tool_mm")]
     pub tool_mm: [f64; 3],
     /// Joint names; default `q1` .. `qN` (the campaign columns are `q1_deg` ...).
     #[serde(default)]
@@ -105,13 +105,76 @@ pub struct RobotDescription {
     /// Direction of gravity in the frame the positions are measured in (any length), for the
     /// gravity and payload effects; default `[0, 0, -1]`, a level measurement frame. A robot
     /// on a wall or a ceiling measured in its own base frame gives it here.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(
+        default,
+        skip_serializing_if = "Option::is_none",
+        deserialize_with = "exact::gravity"
+    )]
     pub gravity: Option<[f64; 3]>,
     /// Centre of mass of the payload (`payload_kg`) in the last joint frame, mm, like
     /// `tool_mm`, for `joint_payload`; default the TCP. A gripper holding the load off the
     /// flange axis gives it here.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(
+        default,
+        skip_serializing_if = "Option::is_none",
+        deserialize_with = "exact::payload_com_mm"
+    )]
     pub payload_com_mm: Option<[f64; 3]>,
+}
+
+/// The robot file's fixed-length lists, read as lists that must have exactly their length.
+/// Serde's own reading of `[f64; 3]` says "trailing characters" for one number too many in
+/// JSON, and a TOML file's extra numbers were dropped without a word.
+mod exact {
+    use serde::de::Error;
+    use serde::{Deserialize, Deserializer};
+
+    fn exactly<E: Error, const N: usize>(
+        v: Vec<f64>,
+        field: &str,
+        what: &str,
+    ) -> Result<[f64; N], E> {
+        let n = v.len();
+        v.try_into().map_err(|_| {
+            E::custom(format!(
+                "{field}: {n} numbers where {N} ({what}) are expected"
+            ))
+        })
+    }
+
+    fn numbers<'de, D: Deserializer<'de>, const N: usize>(
+        d: D,
+        field: &str,
+        what: &str,
+    ) -> Result<[f64; N], D::Error> {
+        exactly(Vec::<f64>::deserialize(d)?, field, what)
+    }
+
+    /// An optional list: absent or `null` is `None`.
+    fn optional<'de, D: Deserializer<'de>>(
+        d: D,
+        field: &str,
+    ) -> Result<Option<[f64; 3]>, D::Error> {
+        Option::<Vec<f64>>::deserialize(d)?
+            .map(|v| exactly(v, field, "x, y, z"))
+            .transpose()
+    }
+
+    pub fn base<'de, D: Deserializer<'de>>(d: D) -> Result<[f64; 6], D::Error> {
+        numbers(d, "base", "x, y, z in mm, rx, ry, rz in deg")
+    }
+
+    pub fn tool_mm<'de, D: Deserializer<'de>>(d: D) -> Result<[f64; 3], D::Error> {
+        numbers(d, "tool_mm", "x, y, z")
+    }
+
+    pub fn gravity<'de, D: Deserializer<'de>>(d: D) -> Result<Option<[f64; 3]>, D::Error> {
+        optional(d, "gravity")
+    }
+
+    pub fn payload_com_mm<'de, D: Deserializer<'de>>(d: D) -> Result<Option<[f64; 3]>, D::Error> {
+        optional(d, "payload_com_mm")
+    }
 }
 
 /// Problem with a robot description.

@@ -149,4 +149,39 @@ mod tests {
         .unwrap_err();
         assert_eq!(unnamed.to_string(), "robot description: empty name");
     }
+
+    /// A fixed-length list with a number too many or too few is refused with its field and
+    /// both counts, in JSON and in TOML alike (serde's own reading said "trailing characters"
+    /// in JSON and dropped the extra number of a TOML file); `null` is no gravity given.
+    #[test]
+    fn a_list_of_the_wrong_length_is_named() {
+        let joint = r#"[{"a_mm": 0, "alpha_deg": 0, "d_mm": 100, "theta_deg": 0}]"#;
+        let json = |field: &str| format!(r#"{{"name": "r", "joints": {joint}, {field}}}"#);
+        for (field, says) in [
+            (
+                r#""gravity": [1, 0, 0, 0]"#,
+                "gravity: 4 numbers where 3 (x, y, z) are expected",
+            ),
+            (
+                r#""payload_com_mm": [1, 2]"#,
+                "payload_com_mm: 2 numbers where 3",
+            ),
+            (r#""tool_mm": [1, 2, 3, 4]"#, "tool_mm: 4 numbers where 3"),
+            (r#""base": [0, 0, 0]"#, "base: 3 numbers where 6"),
+        ] {
+            let err = parse_robot(&json(field), RobotFormat::Json).unwrap_err();
+            assert!(err.message.contains(says), "{field}: {err}");
+        }
+        let null = parse_robot(&json(r#""gravity": null"#), RobotFormat::Json).unwrap();
+        assert_eq!(null.gravity, None);
+        let given = parse_robot(&json(r#""gravity": [-1, 0, 0]"#), RobotFormat::Json).unwrap();
+        assert_eq!(given.gravity, Some([-1.0, 0.0, 0.0]));
+        let toml = "name = \"r\"\ngravity = [1, 0, 0, 0]\n[[joints]]\nd_mm = 100\n";
+        let err = parse_robot(toml, RobotFormat::Toml).unwrap_err();
+        assert!(
+            err.message
+                .contains("gravity: 4 numbers where 3 (x, y, z) are expected"),
+            "{err}"
+        );
+    }
 }

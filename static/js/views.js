@@ -23,6 +23,19 @@ function exchangeLabel(x) {
   return `${what} taken out${x.added ? ` for ${x.added}` : ""} (BIC ${bic}, held-out ${f4(x.heldout_rms_before_mm)} -> ${f4(x.heldout_rms_after_mm)} mm)`;
 }
 
+// As the CLI and the HTML report say a change of orders after the selection
+// (`Reorder::label` in the kinematics crate).
+function reorderedLabel(r) {
+  const what = r.from.length === 1 ? "order" : "orders";
+  const bic = `${r.delta_bic >= 0 ? "+" : ""}${r.delta_bic.toFixed(1)}`;
+  const validation = r.validation_rms_mm
+    ? `, validation ${f4(r.validation_rms_mm[0])} -> ${f4(r.validation_rms_mm[1])} mm`
+    : "";
+  return r.decided_by === "validation"
+    ? `${what} ${r.from.join("+")} at first; changed after the selection by the validation campaign, the BIC being within its margin (${bic})${validation}`
+    : `${what} ${r.from.join("+")} at first; changed after the selection by the BIC (${bic})${validation}`;
+}
+
 function card(ctx, title, ...children) {
   return ctx.h("div", { class: "card" }, ctx.h("h2", {}, title), ...children);
 }
@@ -1450,7 +1463,9 @@ export async function diagnosisView(panel, ctx) {
                 ? `${s.effect} (closes the model)`
                 : s.replaces
                   ? `${s.effect} (in place of ${s.replaces})`
-                  : s.effect,
+                  : s.reordered
+                    ? `${s.effect} (${reorderedLabel(s.reordered)})`
+                    : s.effect,
             s.params,
             s.evidence.delta_bic.toFixed(1),
             s.replaces ? "–" : s.evidence.p_value.toExponential(2),

@@ -126,12 +126,15 @@ pub(super) fn refine_orders(
             )
         };
         let fits = run_fits(runner, trials.len(), &evaluate);
-        let by_bic = best_passing(&fits, m, cur_bic - MARGIN, &cur_cv).and_then(|i| {
-            validation_allows(opts, current_validation, fits[i].as_ref()).map(|t| (i, t))
-        });
-        let Some((i, there)) = by_bic
-            .or_else(|| validation_tie(opts, current_validation, &fits, m, cur_bic + tie, &cur_cv))
-        else {
+        let by_bic = best_passing(&fits, m, cur_bic - MARGIN, &cur_cv)
+            .and_then(|i| {
+                validation_allows(opts, current_validation, fits[i].as_ref()).map(|t| (i, t))
+            })
+            .map(|(i, t)| (i, t, ReorderBy::Bic));
+        let Some((i, there, decided_by)) = by_bic.or_else(|| {
+            validation_tie(opts, current_validation, &fits, m, cur_bic + tie, &cur_cv)
+                .map(|(i, t)| (i, t, ReorderBy::Validation))
+        }) else {
             continue;
         };
         let mut chosen = fits.into_iter().nth(i).flatten().expect("the best fit");
@@ -141,6 +144,23 @@ pub(super) fn refine_orders(
         }
         .name(&joints);
         retake_orders(steps, &tname, &trials[i]);
+        // Say it on the step: the orders the selection kept, and what changed them (a
+        // step changed by the validation campaign rests on other data than its evidence).
+        if let Some(st) = steps.iter_mut().find(|s| s.effect == tname) {
+            let from = st
+                .reordered
+                .as_ref()
+                .map_or_else(|| orders.clone(), |r| r.from.clone());
+            st.reordered = Some(Reorder {
+                from,
+                decided_by,
+                delta_bic: bic(chosen.rss, m, chosen.k) - cur_bic,
+                validation_rms_mm: current_validation
+                    .as_ref()
+                    .zip(there.as_ref())
+                    .map(|(a, b)| [rms_of(a) * 1e3, rms_of(b) * 1e3]),
+            });
+        }
         // The last step's errors are the final model's, so with the new orders (its BIC
         // drop stays the one it was kept by, against the model before it); an earlier
         // step's are of a model that no longer exists and stay as measured.

@@ -216,6 +216,65 @@ pub struct Step {
     /// poses better (`exchange.rs`); its evidence is against the model before the exchange.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub replaces: Option<String>,
+    /// The harmonic orders were chosen again after the selection and changed
+    /// (`orders.rs`): from which, and what decided.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reordered: Option<Reorder>,
+}
+
+/// A transmission error's orders changed after the forward selection (`orders.rs`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Reorder {
+    /// The orders the step had kept.
+    pub from: Vec<u32>,
+    pub decided_by: ReorderBy,
+    /// BIC of the model with the new orders minus that with the old (negative: better).
+    pub delta_bic: f64,
+    /// Validation RMS error with the old and with the new orders, mm (`--validate`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub validation_rms_mm: Option<[f64; 2]>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ReorderBy {
+    /// A BIC lower by more than the margin, and a lower held-out error.
+    Bic,
+    /// Within the BIC's margin either way: the validation campaign predicted better with
+    /// the new orders, no worse held out.
+    Validation,
+}
+
+impl Reorder {
+    /// How the CLI, the text report and the run report say it: `order 1 before; the
+    /// validation campaign decided (BIC +0.6, validation 0.0222 -> 0.0177 mm)`.
+    pub fn label(&self) -> String {
+        let from = self
+            .from
+            .iter()
+            .map(|h| h.to_string())
+            .collect::<Vec<_>>()
+            .join("+");
+        let what = if self.from.len() == 1 {
+            "order"
+        } else {
+            "orders"
+        };
+        let validation = self.validation_rms_mm.map_or(String::new(), |[a, b]| {
+            format!(", validation {a:.4} -> {b:.4} mm")
+        });
+        match self.decided_by {
+            ReorderBy::Bic => format!(
+                "{what} {from} at first; changed after the selection by the BIC ({:+.1}){validation}",
+                self.delta_bic
+            ),
+            ReorderBy::Validation => format!(
+                "{what} {from} at first; changed after the selection by the validation \
+                 campaign, the BIC being within its margin ({:+.1}){validation}",
+                self.delta_bic
+            ),
+        }
+    }
 }
 
 /// An effect the step could not tell from the one it kept.

@@ -86,6 +86,7 @@ pub(super) fn step_against(
         together_with: None,
         closes: false,
         replaces: None,
+        reordered: None,
     })
 }
 

@@ -348,6 +348,7 @@ fn keep_pair(
             together_with: Some(other.clone()),
             closes: true,
             replaces: None,
+            reordered: None,
         });
     }
     if let Some(v) = validation {
@@ -641,6 +642,7 @@ fn keep(
         together_with: None,
         closes: false,
         replaces: replaced,
+        reordered: None,
     });
     if let Some(v) = &kept_scored.validation {
         sel.validation = Some(v.clone());

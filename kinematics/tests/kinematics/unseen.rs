@@ -995,6 +995,30 @@ fn a_validation_campaign_decides_between_orders_the_bic_cannot_tell_apart() {
     assert_eq!(orders(&alone), Some(vec![1]));
     let with = validated(&req, &train, &campaign_file(&world, Design::Shuffled, 1710)).unwrap();
     assert_eq!(orders(&with), Some(vec![2]));
+    // The step says that the validation campaign, not its evidence, chose the order.
+    let step = |r: &kinematics::diagnose::DiagnoseReport| {
+        r.steps
+            .iter()
+            .find(|s| s.effect == "transmission_phi0")
+            .cloned()
+            .expect("the transmission's step")
+    };
+    assert!(step(&alone)
+        .reordered
+        .is_none_or(|r| r.decided_by != kinematics::diagnose::ReorderBy::Validation));
+    let r = step(&with)
+        .reordered
+        .expect("the order changed after the selection");
+    eprintln!("{}", r.label());
+    assert_eq!(r.from, vec![1]);
+    assert_eq!(r.decided_by, kinematics::diagnose::ReorderBy::Validation);
+    assert!(
+        r.delta_bic.abs() <= 2.0,
+        "within the margin: {}",
+        r.delta_bic
+    );
+    let [old, new] = r.validation_rms_mm.expect("the validation errors");
+    assert!(new < old, "{old} -> {new}");
     let data = kinematics::dataset::arm_data(
         &train,
         None,

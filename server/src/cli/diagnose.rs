@@ -288,6 +288,9 @@ fn step_lines(i: usize, st: &Step, w: usize) -> String {
             "      in place of {w}: the model with it instead fits better by the BIC and predicts the held-out poses better (the evidence is against the model with {w})\n"
         ));
     }
+    if let Some(r) = &st.reordered {
+        out.push_str(&format!("      {}\n", r.label()));
+    }
     if let Some(w) = &st.together_with {
         out.push_str(&format!(
             "      added together with {w}: neither passes the tests alone, the two leave nothing unexplained against the noise floor the selection started from (the evidence is the pair's)\n"

@@ -434,6 +434,9 @@ fn diagnosis_section(d: &DiagnoseReport) -> String {
             } + &st.replaces.as_ref().map_or(String::new(), |w| format!(
                 " (in place of {}: fits better by the BIC and predicts the held-out poses better)",
                 esc(w)
+            )) + &st.reordered.as_ref().map_or(String::new(), |r| format!(
+                " ({})",
+                esc(&r.label())
             )),
             st.params,
             num(&format!("steps[{k}].heldout_rms_mm"), st.heldout_rms_mm),
