@@ -22,7 +22,8 @@ use crate::params::{ParamSpec, Unit};
 
 mod torques;
 pub use torques::{
-    gravity_of, gravity_shapes, gravity_torque_shapes, gravity_torque_terms, msa_sag, GravityShapes,
+    gravity_of, gravity_shapes, gravity_shapes_along, gravity_torque_shapes, gravity_torque_terms,
+    msa_sag, GravityShapes,
 };
 
 /// Standard gravity, m/s^2.
@@ -596,6 +597,9 @@ pub struct Augmented {
     declared_model: Option<Box<dyn Model>>,
     /// [`Augmented::gravity_torques`] per pose (joint readings' bits).
     torque_cache: std::sync::Mutex<TorqueCache>,
+    /// Gravity's direction for the joint gravity effects in place of the base model's
+    /// ([`gravity_of`]): the diagnosis tries other mounts with it ([`Augmented::with_gravity`]).
+    gravity: Option<Vector3<f64>>,
 }
 
 type TorqueCache = std::collections::HashMap<Vec<u64>, std::sync::Arc<GravityShapes>>;
@@ -634,12 +638,33 @@ impl Augmented {
         Ok(out)
     }
 
-    /// The same declared base model with other effects.
+    /// The same declared base model with other effects (and the same gravity).
     pub fn rebuild(&self, effects: Vec<Effect>) -> Result<Augmented, String> {
-        match &self.declared_model {
+        let mut out = match &self.declared_model {
             Some(m) => Self::new_on(m.as_ref(), effects),
             None => Self::new(&self.declared, effects),
+        }?;
+        out.gravity = self.gravity;
+        Ok(out)
+    }
+
+    /// The joint gravity effects with gravity along `direction` (measurement frame, any
+    /// length) instead of the robot description's; a zero or non-finite direction is
+    /// refused.
+    pub fn with_gravity(mut self, direction: Vector3<f64>) -> Result<Augmented, String> {
+        let g = direction.normalize();
+        if !g.iter().all(|x| x.is_finite()) {
+            return Err(format!("gravity {direction:?} is not a direction"));
         }
+        self.gravity = Some(g);
+        self.torque_cache = Default::default();
+        Ok(self)
+    }
+
+    /// The direction of gravity the joint gravity effects use (unit, measurement frame).
+    pub fn gravity(&self) -> Vector3<f64> {
+        self.gravity
+            .unwrap_or_else(|| gravity_of(self.base.as_ref()))
     }
 
     /// As [`Augmented::new`] with an explicit base model object.
@@ -680,6 +705,7 @@ impl Augmented {
             joints,
             declared_model: None,
             torque_cache: Default::default(),
+            gravity: None,
         })
     }
 
@@ -747,7 +773,7 @@ impl Augmented {
         {
             return Some(t);
         }
-        let t = Arc::new(gravity_shapes(self.base.as_ref(), q));
+        let t = Arc::new(gravity_shapes_along(self.base.as_ref(), q, self.gravity()));
         if let Ok(mut c) = self.torque_cache.lock() {
             // Bounded: a model of a long-running server sees many poses.
             if c.len() > 200_000 {

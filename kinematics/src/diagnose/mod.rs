@@ -54,6 +54,9 @@
 //!    allow, a chi-square; the report gives the p value and the AP a right model gives
 //!    (`expected_ap_mm`), and below [`reference::REFERENCE_P`] the structure is
 //!    `unexplained`.
+//! 5. When something is left unexplained on a serial robot whose file gives no `gravity`,
+//!    `joint_gravity` alone is fitted with gravity along each axis of the measurement frame;
+//!    one other than -z that fits clearly better is named in a warning ([`mount`]).
 //!
 //! Selection runs sequentially here (the crate has no threads); the candidates of a step are
 //! independent, so a caller may evaluate them in parallel through a [`Runner`], which also
@@ -77,6 +80,7 @@ mod encoder;
 mod evidence;
 mod exchange;
 mod fit;
+mod mount;
 mod noise;
 mod orders;
 mod reference;
@@ -469,6 +473,7 @@ pub fn diagnose(
 
 /// The reference poses against what the model kept allows there (reference.rs), with the
 /// noise as finally estimated (`sigma_m`). They did not choose the model; they judge it.
+/// Then, with anything unexplained, the check of gravity's direction ([`mount`]).
 fn judge_by_reference(
     ctx: &Context,
     current: &CandidateFit,
@@ -499,6 +504,12 @@ fn judge_by_reference(
              campaign (--validate)",
             t.poses, t.ap_mm, t.expected_ap_mm, t.p_value
         ));
+    }
+    // What is unexplained may be gravity along another axis than the robot file's (mount.rs).
+    if verdict.unexplained {
+        verdict
+            .warnings
+            .extend(mount::gravity_elsewhere(ctx, current));
     }
 }
 

@@ -51,13 +51,18 @@ pub fn gravity_torque_shapes(base: &dyn Model, q: &[f64]) -> Vec<f64> {
 /// terms of [`Effect::JointGravityMasses`], joint by joint. Empty when the model exposes no
 /// joint axes.
 pub fn gravity_torque_terms(base: &dyn Model, q: &[f64]) -> Vec<Vec<f64>> {
+    gravity_torque_terms_along(base, q, gravity_of(base))
+}
+
+/// [`gravity_torque_terms`] with gravity along the unit vector `down`.
+fn gravity_torque_terms_along(base: &dyn Model, q: &[f64], down: Vector3<f64>) -> Vec<Vec<f64>> {
     let p0 = vec![0.0; base.parameters().len()];
     let axes = base.joint_axes(&p0, q);
     if axes.is_empty() {
         return Vec::new();
     }
     let tcp = base.position(&p0, &Observation::from_joints(q.to_vec()));
-    let weight = gravity_of(base) * G;
+    let weight = down * G;
     (0..axes.len())
         .map(|k| {
             let (axis, origin) = axes[k];
@@ -96,7 +101,12 @@ const AXIS_THROUGH_TCP_M: f64 = 1e-3;
 
 /// [`GravityShapes`] of `base` at joints `q` (nominal geometry).
 pub fn gravity_shapes(base: &dyn Model, q: &[f64]) -> GravityShapes {
-    let terms = gravity_torque_terms(base, q);
+    gravity_shapes_along(base, q, gravity_of(base))
+}
+
+/// [`gravity_shapes`] with gravity along the unit vector `down` instead of [`gravity_of`].
+pub fn gravity_shapes_along(base: &dyn Model, q: &[f64], down: Vector3<f64>) -> GravityShapes {
+    let terms = gravity_torque_terms_along(base, q, down);
     let payload = match payload_point(base, q) {
         None => terms
             .iter()
@@ -104,7 +114,7 @@ pub fn gravity_shapes(base: &dyn Model, q: &[f64]) -> GravityShapes {
             .collect(),
         Some(at) => {
             let p0 = vec![0.0; base.parameters().len()];
-            let weight = gravity_of(base) * G;
+            let weight = down * G;
             let tcp = base.position(&p0, &Observation::from_joints(q.to_vec()));
             base.joint_axes(&p0, q)
                 .iter()

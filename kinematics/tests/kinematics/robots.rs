@@ -1196,6 +1196,72 @@ fn a_robot_on_a_wall_gives_its_gravity_in_the_robot_file() {
     );
 }
 
+/// The same wall, the robot file silent on gravity, the whole library and the links'
+/// self-weight too: nothing along -z fits, the report says `unexplained`, and names gravity
+/// along -x as fitting far better. Given in the robot file, or with the robot level, no
+/// such warning.
+#[test]
+fn a_wall_robot_without_gravity_in_its_file_is_told_where_gravity_fits() {
+    let compliance = [0.0, 1.5e-6, 2.0e-6, 0.0, 0.0, 0.0];
+    let links = [8.0, 4.0, 2.0, 1.0, 0.0];
+    let run = |down: Vector3<f64>, gravity: Option<[f64; 3]>| {
+        let c =
+            bending_ur10_campaign_under(down, 0.0, &compliance, &links, &[0.0, 5.0, 10.0], 150, 83);
+        let mut desc = ur10_description();
+        desc.tool_mm = [0.0; 3];
+        desc.gravity = gravity;
+        let m = MdhModel::new(desc).unwrap();
+        let opts = kinematics::diagnose::DiagnoseOptions {
+            cmm_noise_mm: Some(0.01),
+            encoder_noise_deg: Some(vec![0.0; 6]),
+            ..Default::default()
+        };
+        let start = ParameterSet::nominal(m.parameters());
+        kinematics::workflow::diagnose_campaign(
+            &m,
+            &start,
+            &c,
+            None,
+            &opts,
+            &kinematics::runner::Sequential,
+        )
+        .unwrap()
+    };
+    let hint = |r: &kinematics::diagnose::DiagnoseReport| {
+        r.warnings
+            .iter()
+            .find(|w| w.contains("gravity may not be along -z"))
+            .cloned()
+    };
+    for (down, name) in [(-Vector3::x(), "-x"), (Vector3::y(), "+y")] {
+        let silent = run(down, None);
+        eprintln!(
+            "kept {:?}, unexplained {}",
+            silent.effects, silent.unexplained
+        );
+        let said = hint(&silent).expect("the wall is named");
+        eprintln!("{said}");
+        assert!(silent.unexplained);
+        assert!(
+            said.contains(&format!("with gravity along {name} fit")),
+            "{said}"
+        );
+        assert!(said.contains("`gravity` in the robot file"), "{said}");
+    }
+    let given = run(-Vector3::x(), Some([-1.0, 0.0, 0.0]));
+    eprintln!(
+        "given: kept {:?}, unexplained {}",
+        given.effects, given.unexplained
+    );
+    assert_eq!(hint(&given), None);
+    let level = run(-Vector3::z(), None);
+    eprintln!(
+        "level: kept {:?}, unexplained {}",
+        level.effects, level.unexplained
+    );
+    assert_eq!(hint(&level), None);
+}
+
 /// A payload held 100 mm out along the tool axis: with the robot file's `payload_com_mm`
 /// the compliances come back as with the load at the TCP; left at the TCP, the fit still
 /// reaches the noise but the wrist's compliance comes out biased (the outside check's case:
