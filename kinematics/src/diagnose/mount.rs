@@ -1,17 +1,16 @@
 //! The direction of gravity, checked when something is left unexplained on a serial robot
 //! whose file gives none. The joint gravity effects take gravity along -z of the
-//! measurement frame unless the robot file's `gravity` says otherwise; a robot on a wall or
-//! a ceiling, or a measurement frame that is not level, then gets no gravity effect that
-//! fits, and the report said only "unexplained" (an outside check: a wall-mounted arm kept
-//! nothing and left 0.035 to 0.044 mm of true error). So `joint_gravity` alone (with
-//! `joint_payload` where the payload varies) is fitted with gravity along each axis of the
-//! measurement frame, and when one other than -z fits
-//! the identification poses clearly better (by [`BIC_MARGIN`]) and predicts the held-out
-//! poses better, the report says which and how much, and points to the robot file's field.
-//! Only the axes of the measurement frame are tried: they are the mounts a robot is built
-//! for, and a tilted frame in between still shows as the nearest axis fitting better than
-//! z. A robot hanging from a ceiling fits as well along -z, with compliances below zero,
-//! which the report's warning on negative compliances points out.
+//! measurement frame unless the robot file's `gravity` says otherwise; a robot on a wall,
+//! or a measurement frame that is not level, then gets no gravity effect that fits, and the
+//! report said only "unexplained" (an outside check: a wall-mounted arm kept nothing and
+//! left 0.035 to 0.044 mm of true error). So `joint_gravity` alone (with `joint_payload`
+//! where the payload varies) is fitted with gravity along each axis of the measurement
+//! frame, and when x or y fits the identification poses clearly better than z (by
+//! [`BIC_MARGIN`]) and predicts the held-out poses better, the report says which and how
+//! much, and points to the robot file's field. Only the axes are tried: they are the
+//! mounts a robot is built for, and a frame tilted in between still shows as the nearest
+//! axis fitting better than z. A robot hanging from a ceiling fits as well along -z, with
+//! compliances below zero, which the report's warning on negative compliances points out.
 
 use super::*;
 
@@ -103,8 +102,8 @@ pub(super) fn gravity_elsewhere(ctx: &Context, current: &CandidateFit) -> Option
         "gravity may not be along -z of the measurement frame, as the robot file leaves it: \
          {} with gravity along {} fit the identification poses better by {:.0} BIC \
          units than along z and predict the held-out poses with {there:.4} mm against \
-         {here:.4} mm{}; if the robot stands on a wall, hangs from a ceiling or was measured \
-         in a frame that is not level, give the direction as `gravity` in the robot file and \
+         {here:.4} mm{}; if the robot stands on a wall or was measured in a frame that is not \
+         level, give the direction as `gravity` in the robot file and \
          diagnose again",
         names.join(" and "),
         direction(fits[best].as_ref()?, best),
