@@ -48,7 +48,8 @@ pub enum Effect {
     Transmission { joint: usize, orders: Vec<u32> },
     /// Encoder gain error: s q.
     Scale { joint: usize },
-    /// Backlash: b/2 times the sign of the last motion (`dir_*`).
+    /// Backlash: the link stops b/2 short of the reading on the side it came from, i.e.
+    /// -b/2 times the sign of the last motion (`dir_*`); b > 0 for the play of a gear.
     Backlash { joint: usize },
     /// The measurement frame moving linearly with time: v t.
     Drift,
@@ -218,7 +219,12 @@ impl Effect {
                 })
                 .collect(),
             Effect::Scale { .. } => vec![p("s", Unit::One, 1e-4, "encoder gain error")],
-            Effect::Backlash { .. } => vec![p("b", Unit::Deg, 0.02, "backlash (full width)")],
+            Effect::Backlash { .. } => vec![p(
+                "b",
+                Unit::Deg,
+                0.02,
+                "backlash (full width; > 0: the link lags its motion)",
+            )],
             Effect::Drift => vec![
                 p(
                     "vx",
@@ -512,8 +518,12 @@ impl Effect {
                 }
             }
             Effect::Scale { joint } => *g.at(*joint, 0) = q[*joint],
+            // The link stops b/2 short of the reading on the side it came from: b > 0 is a
+            // gear's play, whose link lags its motor (an outside check's b = 0.02 deg had
+            // come back as -0.020 when the sign was the other way).
             Effect::Backlash { joint } => {
-                *g.at(*joint, 0) = 0.5 * obs.dir.get(*joint).cloned().flatten().unwrap_or(0) as f64;
+                *g.at(*joint, 0) =
+                    -0.5 * obs.dir.get(*joint).cloned().flatten().unwrap_or(0) as f64;
             }
             _ => {}
         }

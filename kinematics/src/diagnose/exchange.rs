@@ -14,7 +14,10 @@
 //! order at a time for a transmission error with several, and replaced by each other
 //! candidate. A trial with no more parameters than the model kept replaces it when it fits
 //! better by the BIC, by the forward step's `bic_threshold`, and predicts the held-out poses better (and is no
-//! worse on a validation campaign): the lowest BIC of those. The forward selection then goes
+//! worse on a validation campaign), and, when it puts an effect in, beats taking the same
+//! effect out alone by that bar too ([`earns_its_place`]): the lowest BIC of those. A trial
+//! that only takes out needs a held-out error within the cross-validation's scatter of the
+//! model kept, not below it. The forward selection then goes
 //! on from the new model. No exchange adds a parameter: an effect that brings more must pass
 //! every test of a forward step, which guards against fitting the grid's surface.
 
@@ -75,14 +78,24 @@ pub(super) fn exchange(ctx: &Context, applicable: &[Effect], sel: &mut Selection
     // The passing trials, lowest BIC first; the first that a validation campaign allows.
     let bar = below(ctx, cur_bic);
     let cur_sum: f64 = cur_cv.iter().sum();
+    let bics: Vec<Option<f64>> = fits
+        .iter()
+        .map(|f| f.as_ref().map(|f| bic(f.rss, m, f.k)))
+        .collect();
     let mut passing: Vec<(usize, f64)> = fits
         .iter()
         .enumerate()
         .filter_map(|(i, f)| {
             let f = f.as_ref()?;
-            let cv: f64 = f.cv_pose_sq.as_ref()?.iter().sum();
-            let b = bic(f.rss, m, f.k);
-            (b < bar && cv < cur_sum).then_some((i, b))
+            let cv_pose = f.cv_pose_sq.as_ref()?;
+            let cv: f64 = cv_pose.iter().sum();
+            let b = bics[i]?;
+            // Taking out alone, with the BIC's bar met, needs no better held-out error than
+            // one within the cross-validation's scatter: fewer parameters that predict as
+            // well are the better model.
+            let predicts =
+                cv < cur_sum || (trials[i].added.is_none() && within_cv_noise(cv_pose, &cur_cv));
+            (b < bar && predicts && earns_its_place(ctx, &trials, &bics, i)).then_some((i, b))
         })
         .collect();
     passing.sort_by(|a, b| a.1.total_cmp(&b.1));
@@ -102,6 +115,29 @@ pub(super) fn exchange(ctx: &Context, applicable: &[Effect], sel: &mut Selection
         sel.validation = Some(e);
     }
     true
+}
+
+/// Whether trial `i`, when it puts an effect in, beats the trial that only takes the same
+/// effect out by the forward step's BIC bar: what it puts in is an addition to the model
+/// without the effect taken out, and must earn its place there as in a forward step. Without
+/// this, an effect of many parameters that the selection had wrongly kept was swapped for
+/// whatever of fewer parameters fitted a hair of noise, its BIC gain being mostly the
+/// parameters dropped (an outside check of a serial robot with two order-1 transmission
+/// errors: `joint_gravity_masses` replaced by an order-6 transmission error of 2 standard
+/// deviations, held out 0.018484 -> 0.018482 mm, where taking it out alone was right).
+fn earns_its_place(ctx: &Context, trials: &[Trial], bics: &[Option<f64>], i: usize) -> bool {
+    let t = &trials[i];
+    if t.added.is_none() {
+        return true;
+    }
+    let removal = trials
+        .iter()
+        .position(|r| r.removed == t.removed && r.added.is_none() && r.orders_removed.is_none());
+    match removal.and_then(|r| bics[r]) {
+        Some(without) => bics[i].is_some_and(|b| b < without + ctx.opts.bic_threshold),
+        // The model without it could not be fitted: nothing to compare with.
+        None => true,
+    }
 }
 
 /// The exchanges of the model `current`: each effect taken out, each of a multi-order

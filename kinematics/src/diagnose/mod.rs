@@ -785,16 +785,19 @@ fn report(
     };
     let mut warnings = verdict.warnings;
     if let (Some(v), Some(floor)) = (&validation, noise_floor_mm) {
-        // Far above the noise, the validation campaign's error is its frame's, not the
-        // robot's: every effect is then judged by what it does to a misregistered frame.
-        if !v.rebased && v.before.rms_mm > VALIDATION_FRAME_RATIO * floor {
+        // Far above the noise with the model kept, the validation campaign's error is its
+        // frame's, not the robot's: every effect is then judged by what it does to a
+        // misregistered frame. (The geometric model's error there is no sign of it: an
+        // outside check's backlash and gain errors left it at 11 times the floor, and the
+        // model kept at the floor.)
+        if !v.rebased && v.after.rms_mm > VALIDATION_FRAME_RATIO * floor {
             warnings.push(format!(
-                "the validation campaign's error ({:.4} mm rms) is {:.0} times the noise \
-                 floor, with its base frame taken as this campaign's (--validate-same-setup): \
-                 if it was measured in another instrument setup, leave that option out so that \
-                 its frame is re-registered",
-                v.before.rms_mm,
-                v.before.rms_mm / floor
+                "the validation campaign's error with the model kept ({:.4} mm rms) is {:.0} \
+                 times the noise floor, with its base frame taken as this campaign's \
+                 (--validate-same-setup): if it was measured in another instrument setup, \
+                 leave that option out so that its frame is re-registered",
+                v.after.rms_mm,
+                v.after.rms_mm / floor
             ));
         }
     }

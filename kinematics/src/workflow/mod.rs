@@ -195,11 +195,21 @@ pub(crate) fn negative_compliances(parameters: &[crate::report::ParameterReport]
         .filter(|p| p.free && compliance(&p.name))
         .filter_map(|p| {
             let std = p.std?;
+            // What to check depends on whose torque it is: the payload's centre of mass
+            // only for the payload's compliances, the robot file only for a serial robot.
+            let check = if p.name.starts_with("joint_payload.") {
+                "check the direction of gravity (the robot file's gravity) and where the \
+                 payload's centre of mass is (payload_com_mm)"
+            } else if p.name.starts_with("joint_gravity.") {
+                "check the direction of gravity (the robot file's gravity); with it right, the \
+                 effect takes up an error of the same shape that is not a compliance"
+            } else {
+                "check that payload_kg is the mass held at the end-effector, in kg"
+            };
             (p.value + 2.0 * std < 0.0).then(|| {
                 format!(
                     "{} = {:.4} deg/kN m (std {:.4}) is a negative compliance: the torque's \
-                     shape does not fit; check the direction of gravity (the robot file's \
-                     gravity) and where the payload's centre of mass is (payload_com_mm)",
+                     shape does not fit; {check}",
                     p.name, p.value, std
                 )
             })
@@ -226,7 +236,7 @@ pub(crate) fn column_notes(
             .or_else(|| effect.missing_column(joints, &data.reference));
         if let Some(column) = missing {
             notes.push(format!(
-                "effect {}: {what} lacks {column}; there it makes no correction for it",
+                "effect {}: {what} gives no {column}; there it makes no correction for it",
                 spec.name
             ));
         }
@@ -645,6 +655,17 @@ fn validation_lacks(
             }
         }
     }
+    // One sentence for all the approach directions: a file without `dir_*` columns lacks
+    // them for every joint, and a warning per joint said the same thing six times.
+    if let Some(first) = by_column.iter().position(|(c, _)| c.starts_with("dir_")) {
+        let (dirs, rest): (Vec<_>, Vec<_>) = by_column
+            .into_iter()
+            .partition(|(c, _)| c.starts_with("dir_"));
+        let columns: Vec<String> = dirs.iter().map(|(c, _)| c.clone()).collect();
+        let effects: Vec<String> = dirs.into_iter().flat_map(|(_, e)| e).collect();
+        by_column = rest;
+        by_column.insert(first.min(by_column.len()), (columns.join(", "), effects));
+    }
     by_column
         .into_iter()
         .map(|(column, effects)| {
@@ -654,7 +675,7 @@ fn validation_lacks(
                 ("make", "them")
             };
             format!(
-                "the validation campaign {name} lacks {column}: {} {verb} no correction \
+                "the validation campaign {name} gives no {column}: {} {verb} no correction \
                  there, so it cannot confirm {them}",
                 effects.join(", ")
             )

@@ -1085,7 +1085,7 @@ fn a_payload_column_with_blanks_is_named_where_it_matters() {
     let w = identify(&id, &blanks, &zero).unwrap().warnings;
     assert!(
         w.iter().any(|w| w.starts_with(
-            "effect joint_payload: the campaign lacks payload_kg (empty in 6 of 60 rows"
+            "effect joint_payload: the campaign gives no payload_kg (empty in 6 of 60 rows"
         )),
         "{w:?}"
     );
@@ -1107,7 +1107,7 @@ fn a_payload_column_with_blanks_is_named_where_it_matters() {
     let r = diagnose(&req, &full, v, &Sequential, &zero).unwrap();
     assert!(
         r.warnings.iter().any(|w| w
-            == "the validation campaign other.csv lacks payload_kg: joint_payload makes no \
+            == "the validation campaign other.csv gives no payload_kg: joint_payload makes no \
                 correction there, so it cannot confirm it"),
         "{:?}",
         r.warnings

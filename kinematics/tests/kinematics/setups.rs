@@ -168,7 +168,7 @@ fn two_setups_share_the_robot_and_each_keeps_its_frame() {
         e.warnings
     );
     assert!(
-        said("effect thermal: the campaign lacks temp_c"),
+        said("effect thermal: the campaign gives no temp_c"),
         "{:?}",
         e.warnings
     );

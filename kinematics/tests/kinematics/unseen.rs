@@ -1041,3 +1041,60 @@ fn a_validation_campaign_decides_between_orders_the_bic_cannot_tell_apart() {
     let with = validated(&req, &train, &campaign_file(&world, Design::Shuffled, 1709)).unwrap();
     assert_eq!(orders(&with), Some(vec![1]));
 }
+
+/// A same-setup validation campaign is judged by the model kept: a large backlash leaves
+/// the geometric model far off it, which is no sign of another frame (an outside check: 21
+/// of 90 runs were told to leave `--validate-same-setup` out). Moved by 2 mm it is. And a
+/// validation campaign without approach directions is said to be so once, not per joint.
+#[test]
+fn a_same_setup_validation_is_judged_by_the_model_kept_and_missing_directions_said_once() {
+    use kinematics::workflow::Request;
+    let world = World::new(vec![TrueEffect::Backlash {
+        joint: 2,
+        b_deg: 0.1,
+    }]);
+    let req = kinematics::workflow::DiagnoseRequest::from_json(
+        serde_json::json!({"validate_same_setup": true}),
+    )
+    .unwrap();
+    let train = campaign_file(&world, Design::IsoCycles, 1801);
+    let other = campaign_file(&world, Design::Shuffled, 1802);
+    let frame = |r: &kinematics::diagnose::DiagnoseReport| {
+        r.warnings
+            .iter()
+            .any(|w| w.contains("leave that option out"))
+    };
+    let same = validated(&req, &train, &other).unwrap();
+    let v = same.validation.as_ref().unwrap();
+    let floor = same.noise_floor_mm.unwrap();
+    eprintln!(
+        "kept {:?}; validation {:.4} -> {:.4} mm rms, floor {floor:.4} mm",
+        same.effects, v.before.rms_mm, v.after.rms_mm
+    );
+    assert_eq!(same.effects, ["backlash_phi4"]);
+    assert!(v.before.rms_mm > 10.0 * floor, "the geometry is far off it");
+    assert!(!frame(&same), "{:?}", same.warnings);
+    let mut moved = other.clone();
+    for r in &mut moved.rows {
+        r.position_mm[0] += 2.0;
+    }
+    let moved = validated(&req, &train, &moved).unwrap();
+    assert!(frame(&moved), "{:?}", moved.warnings);
+    let mut blind = other.clone();
+    for r in &mut blind.rows {
+        r.dir = vec![None; r.dir.len()];
+    }
+    let blind = validated(&req, &train, &blind).unwrap();
+    let said: Vec<&String> = blind
+        .warnings
+        .iter()
+        .filter(|w| w.contains("dir_"))
+        .collect();
+    eprintln!("{said:?}");
+    assert_eq!(said.len(), 1, "{said:?}");
+    assert!(
+        said[0].contains("gives no dir_phi0, dir_phi1, dir_phi4"),
+        "{}",
+        said[0]
+    );
+}
