@@ -23,7 +23,9 @@ pub struct DiagnoseArgs {
     /// sets the noise floor that judges what is left unexplained (overall and per pose); it
     /// does not change which effects are kept: the selection compares models with each
     /// other (BIC, F test, cross-validation) on the data's own scatter.
-    #[arg(long)]
+    // A negative value is a value (refused by the request's check, naming the option), not
+    // an unknown option "-0".
+    #[arg(long, allow_negative_numbers = true)]
     pub cmm_noise_mm: Option<f64>,
     /// Encoder noise in deg (standard deviation), one value for every joint or one per
     /// joint, comma separated; 0 for exact readings. Default: the model's (for the

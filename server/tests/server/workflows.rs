@@ -219,6 +219,19 @@ async fn diagnose_job_equals_the_command_line_for_every_option() {
         without_elapsed(cli)
     );
     assert_eq!(done["result"]["noise_floor_source"], "option");
+    // A negative noise is refused naming the option, not taken for an unknown option "-0".
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_paracal"))
+        .args([
+            "diagnose",
+            "--cmm-noise-mm",
+            "-0.01",
+            file.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(err.contains("--cmm-noise-mm: a positive number"), "{err}");
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
