@@ -1464,7 +1464,7 @@ export async function diagnosisView(panel, ctx) {
                 : s.replaces
                   ? `${s.effect} (in place of ${s.replaces})`
                   : s.reordered
-                    ? `${s.effect} (${reorderedLabel(s.reordered)})`
+                    ? `${s.effect} (order${s.orders && s.orders.length > 1 ? "s" : ""} ${(s.orders || []).join("+")}, changed after the selection)`
                     : s.effect,
             s.params,
             s.evidence.delta_bic.toFixed(1),
@@ -1482,6 +1482,24 @@ export async function diagnosisView(panel, ctx) {
               "p",
               { class: "note", id: "diag-ambiguous" },
               `${ambiguous} step(s) ambiguous: another effect predicts the held-out poses as well, within the cross-validation's scatter; the data cannot tell them apart, and among those that pass every test (in a step that closes the model: among those that close it) the one with the lowest BIC was kept.`,
+            )
+          : null,
+        r.steps.some((s) => s.reordered)
+          ? ctx.h(
+              "div",
+              { class: "note", id: "diag-reordered" },
+              ctx.h(
+                "p",
+                {},
+                "The harmonic orders of each transmission error kept were chosen again once the selection was done:",
+              ),
+              ctx.h(
+                "ul",
+                {},
+                ...r.steps
+                  .filter((s) => s.reordered)
+                  .map((s) => ctx.h("li", {}, `${s.effect}: ${reorderedLabel(s.reordered)}`)),
+              ),
             )
           : null,
         (r.exchanges || []).length
