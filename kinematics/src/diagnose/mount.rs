@@ -28,12 +28,22 @@ const AXES: [([f64; 3], [&str; 2]); 3] = [
 ];
 
 /// The direction of an axis' fit: as tried when its compliances (the effects' parameters)
-/// sum positive, else the opposite. A joint bends along the torque of its load, so a fit
-/// with compliances below zero says that gravity acts the other way.
-fn direction(f: &CandidateFit, axis: usize) -> &'static str {
+/// come out positive, else the opposite. A joint bends along the torque of its load, so a
+/// fit with compliances below zero says that gravity acts the other way. Each compliance
+/// counts by its significance (value over standard deviation, [`parameter_std`]): a plain
+/// sum was decided by an insignificant self-weight compliance of the wrist (0.2 +- 0.23
+/// deg/kN m against the payload's -0.058 +- 0.002 of the elbow), and named +x for a wall
+/// whose gravity is along -x (an outside check's simulator, 2 of 3 seeds).
+fn direction(ctx: &Context, f: &CandidateFit, axis: usize) -> &'static str {
     let base = f.model.base_parameter_count();
-    let sum: f64 = f.params.values[base..].iter().sum();
-    AXES[axis].1[usize::from(sum < 0.0)]
+    let std = parameter_std(ctx, f).unwrap_or_default();
+    let evidence: f64 = (base..f.params.values.len())
+        .filter_map(|i| {
+            let s = std.get(i).copied().flatten().filter(|s| *s > 0.0)?;
+            Some(f.params.values[i] / s)
+        })
+        .sum();
+    AXES[axis].1[usize::from(evidence < 0.0)]
 }
 
 /// The warning, when gravity along x or y of the measurement frame explains what the
@@ -106,7 +116,7 @@ pub(super) fn gravity_elsewhere(ctx: &Context, current: &CandidateFit) -> Option
          level, give the direction as `gravity` in the robot file and \
          diagnose again",
         names.join(" and "),
-        direction(fits[best].as_ref()?, best),
+        direction(ctx, fits[best].as_ref()?, best),
         down - best_bic,
         kept.map_or(String::new(), |k| format!(" (the model kept: {k:.4} mm)"))
     ))
