@@ -22,8 +22,8 @@ use crate::params::{ParamSpec, Unit};
 
 mod torques;
 pub use torques::{
-    gravity_of, gravity_shapes, gravity_shapes_along, gravity_torque_shapes, gravity_torque_terms,
-    msa_sag, GravityShapes,
+    gravity_of, gravity_shapes, gravity_torque_shapes, gravity_torque_terms, msa_sag,
+    unit_direction, GravityShapes,
 };
 
 /// Standard gravity, m/s^2.
@@ -662,10 +662,8 @@ impl Augmented {
     /// length) instead of the robot description's; a zero or non-finite direction is
     /// refused.
     pub fn with_gravity(mut self, direction: Vector3<f64>) -> Result<Augmented, String> {
-        let g = direction.normalize();
-        if !g.iter().all(|x| x.is_finite()) {
-            return Err(format!("gravity {direction:?} is not a direction"));
-        }
+        let g = unit_direction(direction)
+            .ok_or_else(|| format!("gravity {direction:?} is not a direction"))?;
         self.gravity = Some(g);
         self.torque_cache = Default::default();
         Ok(self)
@@ -783,7 +781,7 @@ impl Augmented {
         {
             return Some(t);
         }
-        let t = Arc::new(gravity_shapes_along(self.base.as_ref(), q, self.gravity()));
+        let t = Arc::new(gravity_shapes(self.base.as_ref(), q, self.gravity()));
         if let Ok(mut c) = self.torque_cache.lock() {
             // Bounded: a model of a long-running server sees many poses.
             if c.len() > 200_000 {

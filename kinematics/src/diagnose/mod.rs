@@ -55,8 +55,9 @@
 //!    (`expected_ap_mm`), and below [`reference::REFERENCE_P`] the structure is
 //!    `unexplained`.
 //! 5. When something is left unexplained on a serial robot whose file gives no `gravity`,
-//!    `joint_gravity` alone is fitted with gravity along each axis of the measurement frame;
-//!    one other than -z that fits clearly better is named in a warning ([`mount`]).
+//!    `joint_gravity` (with `joint_payload` where the payload varies) is fitted with gravity
+//!    along x, y and z of the measurement frame; x or y fitting clearly better than z is
+//!    named in a warning ([`mount`]).
 //!
 //! Selection runs sequentially here (the crate has no threads); the candidates of a step are
 //! independent, so a caller may evaluate them in parallel through a [`Runner`], which also

@@ -246,8 +246,9 @@ pub enum ReorderBy {
 }
 
 impl Reorder {
-    /// How the CLI, the text report and the run report say it: `order 1 before; the
-    /// validation campaign decided (BIC +0.6, validation 0.0222 -> 0.0177 mm)`.
+    /// How the CLI and the run report say it (the dashboard's `reorderedLabel` in the same
+    /// words): `order 1 at first; changed after the selection by the validation campaign,
+    /// the BIC being within its margin (+0.6), validation 0.0539 -> 0.0526 mm`.
     pub fn label(&self) -> String {
         let from = self
             .from

@@ -51,29 +51,13 @@ pub fn gravity_torque_shapes(base: &dyn Model, q: &[f64]) -> Vec<f64> {
 /// terms of [`Effect::JointGravityMasses`], joint by joint. Empty when the model exposes no
 /// joint axes.
 pub fn gravity_torque_terms(base: &dyn Model, q: &[f64]) -> Vec<Vec<f64>> {
-    gravity_torque_terms_along(base, q, gravity_of(base))
+    gravity_shapes(base, q, gravity_of(base)).terms
 }
 
-/// [`gravity_torque_terms`] with gravity along the unit vector `down`.
-fn gravity_torque_terms_along(base: &dyn Model, q: &[f64], down: Vector3<f64>) -> Vec<Vec<f64>> {
-    let p0 = vec![0.0; base.parameters().len()];
-    let axes = base.joint_axes(&p0, q);
-    if axes.is_empty() {
-        return Vec::new();
-    }
-    let tcp = base.position(&p0, &Observation::from_joints(q.to_vec()));
-    let weight = down * G;
-    (0..axes.len())
-        .map(|k| {
-            let (axis, origin) = axes[k];
-            axes[k + 1..]
-                .iter()
-                .map(|(_, o)| *o)
-                .chain(std::iter::once(tcp))
-                .map(|r| axis.dot(&(r - origin).cross(&weight)))
-                .collect()
-        })
-        .collect()
+/// The unit vector along `v`, when `v` is a direction (non-zero and finite).
+pub fn unit_direction(v: Vector3<f64>) -> Option<Vector3<f64>> {
+    let u = v.normalize();
+    u.iter().all(|x| x.is_finite()).then_some(u)
 }
 
 /// The unit direction of gravity in the measurement frame: the robot description's
@@ -81,8 +65,7 @@ fn gravity_torque_terms_along(base: &dyn Model, q: &[f64], down: Vector3<f64>) -
 pub fn gravity_of(base: &dyn Model) -> Vector3<f64> {
     base.robot_description()
         .and_then(|d| d.gravity)
-        .map(|g| Vector3::from(g).normalize())
-        .filter(|g| g.iter().all(|x| x.is_finite()))
+        .and_then(|g| unit_direction(Vector3::from(g)))
         .unwrap_or(-Vector3::z())
 }
 
@@ -99,37 +82,53 @@ pub struct GravityShapes {
 /// the flange axis, as nominal tools are, is exactly on it.
 const AXIS_THROUGH_TCP_M: f64 = 1e-3;
 
-/// [`GravityShapes`] of `base` at joints `q` (nominal geometry).
-pub fn gravity_shapes(base: &dyn Model, q: &[f64]) -> GravityShapes {
-    gravity_shapes_along(base, q, gravity_of(base))
-}
-
-/// [`gravity_shapes`] with gravity along the unit vector `down` instead of [`gravity_of`].
-pub fn gravity_shapes_along(base: &dyn Model, q: &[f64], down: Vector3<f64>) -> GravityShapes {
-    let terms = gravity_torque_terms_along(base, q, down);
+/// [`GravityShapes`] of `base` at joints `q` (nominal geometry), gravity along the unit
+/// vector `down` ([`gravity_of`] for the robot description's). One walk of the chain for
+/// both: the joint axes and the TCP serve the self-weight terms and the payload's torques.
+pub fn gravity_shapes(base: &dyn Model, q: &[f64], down: Vector3<f64>) -> GravityShapes {
+    let p0 = vec![0.0; base.parameters().len()];
+    let axes = base.joint_axes(&p0, q);
+    if axes.is_empty() {
+        return GravityShapes {
+            terms: Vec::new(),
+            payload: Vec::new(),
+        };
+    }
+    let tcp = base.position(&p0, &Observation::from_joints(q.to_vec()));
+    let weight = down * G;
+    let torque = |axis: &Vector3<f64>, origin: &Vector3<f64>, at: &Vector3<f64>| {
+        axis.dot(&(at - origin).cross(&weight))
+    };
+    let terms: Vec<Vec<f64>> = (0..axes.len())
+        .map(|k| {
+            let (axis, origin) = axes[k];
+            axes[k + 1..]
+                .iter()
+                .map(|(_, o)| *o)
+                .chain(std::iter::once(tcp))
+                .map(|r| torque(&axis, &origin, &r))
+                .collect()
+        })
+        .collect();
     let payload = match payload_point(base, q) {
+        // At the TCP: each joint's last term.
         None => terms
             .iter()
             .map(|t| t.last().copied().unwrap_or(0.0))
             .collect(),
-        Some(at) => {
-            let p0 = vec![0.0; base.parameters().len()];
-            let weight = down * G;
-            let tcp = base.position(&p0, &Observation::from_joints(q.to_vec()));
-            base.joint_axes(&p0, q)
-                .iter()
-                .map(|(axis, origin)| {
-                    // A joint whose axis runs through the TCP turns under a load held off
-                    // it, but the TCP does not move: its compliance cannot be seen, and a
-                    // tool point a hair off the axis would give it a wild value.
-                    if axis.cross(&(tcp - origin)).norm() < AXIS_THROUGH_TCP_M {
-                        0.0
-                    } else {
-                        axis.dot(&(at - origin).cross(&weight))
-                    }
-                })
-                .collect()
-        }
+        Some(at) => axes
+            .iter()
+            .map(|(axis, origin)| {
+                // A joint whose axis runs through the TCP turns under a load held off it,
+                // but the TCP does not move: its compliance cannot be seen, and a tool point
+                // a hair off the axis would give it a wild value.
+                if axis.cross(&(tcp - origin)).norm() < AXIS_THROUGH_TCP_M {
+                    0.0
+                } else {
+                    torque(axis, origin, &at)
+                }
+            })
+            .collect(),
     };
     GravityShapes { terms, payload }
 }

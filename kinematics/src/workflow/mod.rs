@@ -185,27 +185,32 @@ pub fn identify(
 /// of mass elsewhere (`payload_com_mm`). Only the effects whose parameters are compliances
 /// proper (the serial `joint_gravity`'s and `joint_payload`'s, the PARAGRIP `payload`'s).
 pub(crate) fn negative_compliances(parameters: &[crate::report::ParameterReport]) -> Vec<String> {
-    let compliance = |n: &str| {
-        n.starts_with("joint_payload.c_")
-            || n.starts_with("joint_gravity.c_")
-            || n.starts_with("payload.c_")
-    };
+    // What to check depends on whose torque it is: the payload's centre of mass only for
+    // the payload's compliances, the robot file only for a serial robot.
+    const ADVICE: [(&str, &str); 3] = [
+        (
+            "joint_payload.c_",
+            "check the direction of gravity (the robot file's gravity) and where the \
+             payload's centre of mass is (payload_com_mm)",
+        ),
+        (
+            "joint_gravity.c_",
+            "check the direction of gravity (the robot file's gravity); with it right, the \
+             effect takes up an error of the same shape that is not a compliance",
+        ),
+        (
+            "payload.c_",
+            "check that payload_kg is the mass held at the end-effector, in kg",
+        ),
+    ];
     parameters
         .iter()
-        .filter(|p| p.free && compliance(&p.name))
+        .filter(|p| p.free)
         .filter_map(|p| {
+            let (_, check) = ADVICE
+                .iter()
+                .find(|(prefix, _)| p.name.starts_with(prefix))?;
             let std = p.std?;
-            // What to check depends on whose torque it is: the payload's centre of mass
-            // only for the payload's compliances, the robot file only for a serial robot.
-            let check = if p.name.starts_with("joint_payload.") {
-                "check the direction of gravity (the robot file's gravity) and where the \
-                 payload's centre of mass is (payload_com_mm)"
-            } else if p.name.starts_with("joint_gravity.") {
-                "check the direction of gravity (the robot file's gravity); with it right, the \
-                 effect takes up an error of the same shape that is not a compliance"
-            } else {
-                "check that payload_kg is the mass held at the end-effector, in kg"
-            };
             (p.value + 2.0 * std < 0.0).then(|| {
                 format!(
                     "{} = {:.4} deg/kN m (std {:.4}) is a negative compliance: the torque's \
@@ -649,22 +654,24 @@ fn validation_lacks(
         }
         if let Some(column) = e.missing_column(&joints, &samples) {
             let effect = e.name(&joints);
-            match by_column.iter_mut().find(|(c, _)| *c == column) {
-                Some((_, names)) => names.push(effect),
+            // One sentence for all the approach directions: a file without `dir_*` columns
+            // lacks them for every joint, and a warning per joint said the same thing six
+            // times.
+            let dir = column.starts_with("dir_");
+            match by_column
+                .iter_mut()
+                .find(|(c, _)| *c == column || (dir && c.starts_with("dir_")))
+            {
+                Some((c, names)) => {
+                    if *c != column {
+                        c.push_str(", ");
+                        c.push_str(&column);
+                    }
+                    names.push(effect)
+                }
                 None => by_column.push((column, vec![effect])),
             }
         }
-    }
-    // One sentence for all the approach directions: a file without `dir_*` columns lacks
-    // them for every joint, and a warning per joint said the same thing six times.
-    if let Some(first) = by_column.iter().position(|(c, _)| c.starts_with("dir_")) {
-        let (dirs, rest): (Vec<_>, Vec<_>) = by_column
-            .into_iter()
-            .partition(|(c, _)| c.starts_with("dir_"));
-        let columns: Vec<String> = dirs.iter().map(|(c, _)| c.clone()).collect();
-        let effects: Vec<String> = dirs.into_iter().flat_map(|(_, e)| e).collect();
-        by_column = rest;
-        by_column.insert(first.min(by_column.len()), (columns.join(", "), effects));
     }
     by_column
         .into_iter()
