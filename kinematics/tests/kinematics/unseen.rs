@@ -1072,6 +1072,15 @@ fn a_same_setup_validation_is_judged_by_the_model_kept_and_missing_directions_sa
         same.effects, v.before.rms_mm, v.after.rms_mm
     );
     assert_eq!(same.effects, ["backlash_phi4"]);
+    // The world's link stops b/2 short on the side it came from, as a gear's play does;
+    // the fitted full width is positive for it (within the 10 % a 60-pose fit allows).
+    let b = same
+        .parameters
+        .iter()
+        .find(|p| p.name == "backlash_phi4.b")
+        .unwrap()
+        .value;
+    assert!((b - 0.1).abs() < 0.01, "backlash_phi4.b = {b}");
     assert!(v.before.rms_mm > 10.0 * floor, "the geometry is far off it");
     assert!(!frame(&same), "{:?}", same.warnings);
     let mut moved = other.clone();
